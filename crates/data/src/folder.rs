@@ -1,0 +1,237 @@
+//! Labelled dataset folders: `images/*.{png,jpg,jpeg,tif,tiff}`, `masks/<stem>.png` (RGB or
+//! palette colour masks) and `classes.toml`; cut into fixed-size crops or overlapping tiles.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::classes::{ClassTable, LabelMap};
+use crate::error::{Error, Result};
+use crate::io::read_rgb;
+
+const IMAGE_EXTENSIONS: [&str; 5] = ["png", "jpg", "jpeg", "tif", "tiff"];
+
+/// A labelled folder, opened and indexed; images are decoded on demand.
+#[derive(Debug, Clone)]
+pub struct LabelledFolder {
+    root: PathBuf,
+    classes: ClassTable,
+    entries: Vec<Entry>,
+}
+
+/// One image/mask pair of a folder.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Entry {
+    pub stem: String,
+    pub image: PathBuf,
+    pub mask: PathBuf,
+}
+
+/// A decoded image with its per-pixel labels.
+#[derive(Debug, Clone)]
+pub struct LabelledImage {
+    pub stem: String,
+    pub rgb: image::RgbImage,
+    pub labels: LabelMap,
+}
+
+/// A window into an image: top-left corner and size, in pixels.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Window {
+    pub x: usize,
+    pub y: usize,
+    pub width: usize,
+    pub height: usize,
+}
+
+impl LabelledFolder {
+    /// Indexes a folder; every image needs a mask of the same stem, and `classes.toml` must parse.
+    pub fn open(root: &Path) -> Result<Self> {
+        let classes = ClassTable::from_toml_file(&root.join("classes.toml"))?;
+        let images_dir = root.join("images");
+        let read = std::fs::read_dir(&images_dir).map_err(|e| Error::io(&images_dir, e))?;
+        let mut entries = Vec::new();
+        for item in read {
+            let item = item.map_err(|e| Error::io(&images_dir, e))?;
+            let path = item.path();
+            let ext = path
+                .extension()
+                .and_then(|e| e.to_str())
+                .map(str::to_ascii_lowercase)
+                .unwrap_or_default();
+            if !IMAGE_EXTENSIONS.contains(&ext.as_str()) {
+                continue;
+            }
+            let Some(stem) = path.file_stem().and_then(|s| s.to_str()).map(String::from) else {
+                continue;
+            };
+            let mask = root.join("masks").join(format!("{stem}.png"));
+            if !mask.is_file() {
+                return Err(Error::MissingMask { image: path });
+            }
+            entries.push(Entry {
+                stem,
+                image: path,
+                mask,
+            });
+        }
+        if entries.is_empty() {
+            return Err(Error::Folder {
+                path: images_dir,
+                message: "no images (png, jpg, jpeg, tif, tiff)".into(),
+            });
+        }
+        entries.sort_by(|a, b| a.stem.cmp(&b.stem));
+        Ok(Self {
+            root: root.to_path_buf(),
+            classes,
+            entries,
+        })
+    }
+
+    pub fn root(&self) -> &Path {
+        &self.root
+    }
+
+    pub fn classes(&self) -> &ClassTable {
+        &self.classes
+    }
+
+    pub fn entries(&self) -> &[Entry] {
+        &self.entries
+    }
+
+    pub fn len(&self) -> usize {
+        self.entries.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.entries.is_empty()
+    }
+
+    /// Decodes entry `i`: its image and its mask mapped to class indices.
+    pub fn load(&self, i: usize) -> Result<LabelledImage> {
+        let entry = self.entries.get(i).ok_or_else(|| {
+            Error::invalid(format!("image index {i} out of range (folder has {})", self.len()))
+        })?;
+        let rgb = read_rgb(&entry.image)?;
+        let mask = read_rgb(&entry.mask)?;
+        if mask.dimensions() != rgb.dimensions() {
+            return Err(Error::SizeMismatch {
+                what: format!("{} vs {}", entry.mask.display(), entry.image.display()),
+                expected: (rgb.width() as usize, rgb.height() as usize),
+                found: (mask.width() as usize, mask.height() as usize),
+            });
+        }
+        let labels = self.classes.labels_from_mask(&mask, &entry.mask)?;
+        Ok(LabelledImage {
+            stem: entry.stem.clone(),
+            rgb,
+            labels,
+        })
+    }
+}
+
+impl LabelledImage {
+    /// The window's image and labels.
+    pub fn crop(&self, w: Window) -> Option<LabelledImage> {
+        if w.x + w.width > self.labels.width() || w.y + w.height > self.labels.height() {
+            return None;
+        }
+        let rgb = image::imageops::crop_imm(
+            &self.rgb,
+            w.x as u32,
+            w.y as u32,
+            w.width as u32,
+            w.height as u32,
+        )
+        .to_image();
+        Some(LabelledImage {
+            stem: format!("{}_x{}_y{}", self.stem, w.x, w.y),
+            rgb,
+            labels: self.labels.crop(w.x, w.y, w.width, w.height)?,
+        })
+    }
+}
+
+/// Windows of `tile` x `tile` covering a `width` x `height` image with at least `overlap`
+/// pixels shared between neighbours; the last row and column are flush with the edges. An
+/// image smaller than a tile is an error naming it.
+pub fn tiles(width: usize, height: usize, tile: usize, overlap: usize, path: &Path) -> Result<Vec<Window>> {
+    if tile == 0 || overlap >= tile {
+        return Err(Error::invalid(format!(
+            "tile size {tile} must be positive and larger than the overlap {overlap}"
+        )));
+    }
+    if width < tile || height < tile {
+        return Err(Error::ImageTooSmall {
+            path: path.to_path_buf(),
+            found: (width, height),
+            tile,
+        });
+    }
+    let starts = |len: usize| -> Vec<usize> {
+        let stride = tile - overlap;
+        let n = (len - tile).div_ceil(stride) + 1;
+        if n == 1 {
+            return vec![0];
+        }
+        // Spread the starts evenly so every overlap is at least the one asked for.
+        (0..n).map(|i| i * (len - tile) / (n - 1)).collect()
+    };
+    let (xs, ys) = (starts(width), starts(height));
+    Ok(ys
+        .iter()
+        .flat_map(|&y| {
+            xs.iter().map(move |&x| Window {
+                x,
+                y,
+                width: tile,
+                height: tile,
+            })
+        })
+        .collect())
+}
+
+/// Non-overlapping `tile` x `tile` crops, as many as fit, centred in the image.
+pub fn crops(width: usize, height: usize, tile: usize) -> Vec<Window> {
+    if tile == 0 {
+        return Vec::new();
+    }
+    let (nx, ny) = (width / tile, height / tile);
+    let (ox, oy) = ((width - nx * tile) / 2, (height - ny * tile) / 2);
+    (0..ny)
+        .flat_map(|j| {
+            (0..nx).map(move |i| Window {
+                x: ox + i * tile,
+                y: oy + j * tile,
+                width: tile,
+                height: tile,
+            })
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn tiles_cover_with_overlap_and_touch_edges() {
+        let t = tiles(600, 256, 256, 32, Path::new("x")).unwrap();
+        let xs: Vec<usize> = t.iter().map(|w| w.x).collect();
+        assert_eq!(xs, vec![0, 172, 344]);
+        assert!(t.iter().all(|w| w.y == 0));
+        for pair in xs.windows(2) {
+            assert!(pair[0] + 256 - pair[1] >= 32);
+        }
+        assert!(tiles(100, 300, 256, 0, Path::new("small.png")).unwrap_err().to_string().contains("small.png"));
+    }
+
+    #[test]
+    fn crops_fit_inside() {
+        let c = crops(600, 520, 256);
+        assert_eq!(c.len(), 4);
+        assert!(c.iter().all(|w| w.x + 256 <= 600 && w.y + 256 <= 520));
+    }
+}

@@ -1,0 +1,413 @@
+//! Sparse energy measurements: simulated robot logs along transects, and the CSV format
+//! (`x_px,y_px,e_j_per_m`) that every tool of the project reads and writes.
+
+use std::path::Path;
+
+use polars::prelude::*;
+use rand::Rng;
+use rand_distr::{Distribution, Normal};
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+use crate::io::write_atomic;
+use crate::raster::Grid;
+use crate::transect::Transect;
+
+/// Header of a measurements CSV.
+pub const MEASUREMENT_COLUMNS: [&str; 3] = ["x_px", "y_px", "e_j_per_m"];
+
+/// One measured pixel.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Measurement {
+    pub x: usize,
+    pub y: usize,
+    /// Unit-distance energy (J/m).
+    pub e: f32,
+    /// Distance driven inside this pixel (px); weights the pixel in per-class E/L sums.
+    pub length_px: f32,
+}
+
+/// The measurements of one image: at most one per pixel, sorted by row then column.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Measurements {
+    width: usize,
+    height: usize,
+    points: Vec<Measurement>,
+}
+
+/// How a robot logs: at a fixed rate while driving at constant speed. Each logged sample is the
+/// mean unit-distance energy over the stretch driven since the previous one.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct LoggingConfig {
+    pub speed_m_per_s: f32,
+    pub rate_hz: f32,
+    /// Ground sample distance (m/px).
+    pub gsd_m: f32,
+}
+
+impl Default for LoggingConfig {
+    /// 1 m/s logged at 5 Hz over 0.1 m/px imagery: one sample every 2 px.
+    fn default() -> Self {
+        Self {
+            speed_m_per_s: 1.0,
+            rate_hz: 5.0,
+            gsd_m: 0.1,
+        }
+    }
+}
+
+impl LoggingConfig {
+    /// Distance between logged samples, in pixels.
+    pub fn sample_length_px(&self) -> f32 {
+        self.speed_m_per_s / (self.rate_hz * self.gsd_m)
+    }
+}
+
+impl Measurements {
+    /// Checks and normalises points: inside the image, finite and non-negative energy, positive
+    /// length; several points on one pixel merge into their length-weighted mean.
+    pub fn new(width: usize, height: usize, mut points: Vec<Measurement>) -> Result<Self> {
+        for p in &points {
+            if p.x >= width || p.y >= height {
+                return Err(Error::invalid(format!(
+                    "measurement at ({}, {}) lies outside the {width}x{height} image",
+                    p.x, p.y
+                )));
+            }
+            if !p.e.is_finite() || p.e < 0.0 {
+                return Err(Error::InvalidValue {
+                    what: format!("measurement at ({}, {})", p.x, p.y),
+                    value: p.e as f64,
+                });
+            }
+            if !(p.length_px.is_finite() && p.length_px > 0.0) {
+                return Err(Error::InvalidValue {
+                    what: format!("measured length at ({}, {})", p.x, p.y),
+                    value: p.length_px as f64,
+                });
+            }
+        }
+        points.sort_by_key(|p| (p.y, p.x));
+        let mut merged: Vec<Measurement> = Vec::with_capacity(points.len());
+        for p in points {
+            match merged.last_mut() {
+                Some(q) if q.x == p.x && q.y == p.y => {
+                    let l = q.length_px + p.length_px;
+                    q.e = (q.e * q.length_px + p.e * p.length_px) / l;
+                    q.length_px = l;
+                }
+                _ => merged.push(p),
+            }
+        }
+        Ok(Self {
+            width,
+            height,
+            points: merged,
+        })
+    }
+
+    /// Builds measurements from per-pixel sums of `e * length` and of `length`.
+    pub(crate) fn from_sums(energy_length: &Grid<f64>, length: &Grid<f64>) -> Self {
+        let points = energy_length
+            .iter_xy()
+            .zip(length.as_slice())
+            .filter(|&(_, &l)| l > 0.0)
+            .map(|((x, y, &el), &l)| Measurement {
+                x,
+                y,
+                e: (el / l) as f32,
+                length_px: l as f32,
+            })
+            .collect();
+        Self {
+            width: energy_length.width(),
+            height: energy_length.height(),
+            points,
+        }
+    }
+
+    pub fn width(&self) -> usize {
+        self.width
+    }
+
+    pub fn height(&self) -> usize {
+        self.height
+    }
+
+    pub fn points(&self) -> &[Measurement] {
+        &self.points
+    }
+
+    pub fn len(&self) -> usize {
+        self.points.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.points.is_empty()
+    }
+
+    /// The sparse measurement channel: e where measured, 0 elsewhere.
+    pub fn raster(&self) -> Grid<f32> {
+        let mut g = Grid::filled(self.width, self.height, 0.0);
+        for p in &self.points {
+            g.set(p.x, p.y, p.e);
+        }
+        g
+    }
+
+    /// Which pixels are measured.
+    pub fn mask(&self) -> Grid<bool> {
+        let mut g = Grid::filled(self.width, self.height, false);
+        for p in &self.points {
+            g.set(p.x, p.y, true);
+        }
+        g
+    }
+
+    /// Length-weighted mean e (J/m); `None` when empty.
+    pub fn mean(&self) -> Option<f32> {
+        let l: f64 = self.points.iter().map(|p| p.length_px as f64).sum();
+        (l > 0.0).then(|| {
+            (self.points.iter().map(|p| (p.e * p.length_px) as f64).sum::<f64>() / l) as f32
+        })
+    }
+
+    /// Every value multiplied by `k` (the reference's "inputs x2" ablation).
+    pub fn scaled(&self, k: f32) -> Self {
+        let mut s = self.clone();
+        s.points.iter_mut().for_each(|p| p.e *= k);
+        s
+    }
+
+    /// The measurements inside a window, in the window's coordinates.
+    pub fn crop(&self, x0: usize, y0: usize, w: usize, h: usize) -> Self {
+        let points = self
+            .points
+            .iter()
+            .filter(|p| p.x >= x0 && p.x < x0 + w && p.y >= y0 && p.y < y0 + h)
+            .map(|p| Measurement {
+                x: p.x - x0,
+                y: p.y - y0,
+                ..*p
+            })
+            .collect();
+        Self {
+            width: w,
+            height: h,
+            points,
+        }
+    }
+
+    /// Writes `x_px,y_px,e_j_per_m`, one row per measured pixel, atomically.
+    pub fn write_csv(&self, path: &Path) -> Result<()> {
+        let table_err = |e: PolarsError| Error::Table {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        };
+        let xs: Vec<u32> = self.points.iter().map(|p| p.x as u32).collect();
+        let ys: Vec<u32> = self.points.iter().map(|p| p.y as u32).collect();
+        let es: Vec<f32> = self.points.iter().map(|p| p.e).collect();
+        let mut df = df!(
+            MEASUREMENT_COLUMNS[0] => xs,
+            MEASUREMENT_COLUMNS[1] => ys,
+            MEASUREMENT_COLUMNS[2] => es,
+        )
+        .map_err(table_err)?;
+        write_atomic(path, |w| {
+            CsvWriter::new(w).include_header(true).finish(&mut df).map_err(table_err)
+        })
+    }
+
+    /// Reads a measurements CSV for a `width` x `height` image. Coordinates may be fractional
+    /// (they are floored to the pixel); errors name the row (1-based, header excluded).
+    pub fn read_csv(path: &Path, width: usize, height: usize) -> Result<Self> {
+        let df = crate::table::read_table(path)?;
+        let cols: Vec<Vec<f64>> = MEASUREMENT_COLUMNS
+            .iter()
+            .map(|c| crate::table::f64_column(&df, c, path))
+            .collect::<Result<_>>()?;
+        let mut points = Vec::with_capacity(df.height());
+        for row in 0..df.height() {
+            let (x, y, e) = (cols[0][row], cols[1][row], cols[2][row]);
+            let bad = |message: String| Error::BadRow {
+                path: path.to_path_buf(),
+                row: row + 1,
+                message,
+            };
+            if !(x >= 0.0 && y >= 0.0 && x < width as f64 && y < height as f64) {
+                return Err(bad(format!(
+                    "pixel ({x}, {y}) lies outside the {width}x{height} image"
+                )));
+            }
+            if !(e.is_finite() && e >= 0.0) {
+                return Err(bad(format!("e_j_per_m = {e} must be finite and non-negative")));
+            }
+            points.push(Measurement {
+                x: x as usize,
+                y: y as usize,
+                e: e as f32,
+                length_px: 1.0,
+            });
+        }
+        Self::new(width, height, points)
+    }
+}
+
+/// Simulates a robot driving each transect over the true map `energy` (J/m) and logging at a
+/// fixed rate: every sample is the mean e over its stretch plus Gaussian noise of `noise_std`,
+/// and a pixel's value is the overlap-weighted mean of the samples that cover it. Boundaries
+/// between classes are therefore blurred over one sample length, as in real logs.
+pub fn simulate_transects<R: Rng + ?Sized>(
+    energy: &Grid<f32>,
+    drives: &[Transect],
+    noise_std: f32,
+    logging: &LoggingConfig,
+    rng: &mut R,
+) -> Result<Measurements> {
+    let step = logging.sample_length_px();
+    if !(step.is_finite() && step > 0.0) {
+        return Err(Error::invalid(format!(
+            "logging gives a sample length of {step} px; speed, rate and gsd must be positive"
+        )));
+    }
+    let noise = noise_distribution(noise_std)?;
+    let (w, h) = (energy.width(), energy.height());
+    let mut el = Grid::filled(w, h, 0.0f64);
+    let mut len = Grid::filled(w, h, 0.0f64);
+    let step = step as f64;
+    for d in drives {
+        let pixels: Vec<(usize, usize)> = d.pixels().collect();
+        let n = pixels.len() as f64;
+        // The first log falls at a random phase, so sample edges do not align with pixels.
+        let mut a = -rng.random::<f64>() * step;
+        while a < n {
+            let (s0, s1) = (a.max(0.0), (a + step).min(n));
+            a += step;
+            if s1 <= s0 {
+                continue;
+            }
+            let covered = (s0.floor() as usize)..(s1.ceil() as usize);
+            let overlap = |i: usize| (s1.min(i as f64 + 1.0) - s0.max(i as f64)).max(0.0);
+            let mean = covered
+                .clone()
+                .map(|i| overlap(i) * *energy.get(pixels[i].0, pixels[i].1) as f64)
+                .sum::<f64>()
+                / (s1 - s0);
+            let logged = (mean + noise.sample(rng)).max(0.0);
+            for i in covered {
+                let (x, y) = pixels[i];
+                let o = overlap(i);
+                *el.get_mut(x, y) += o * logged;
+                *len.get_mut(x, y) += o;
+            }
+        }
+    }
+    Ok(Measurements::from_sums(&el, &len))
+}
+
+/// Point measurements at given pixels: true e plus Gaussian noise (for uniform sampling).
+pub fn simulate_points<R: Rng + ?Sized>(
+    energy: &Grid<f32>,
+    pixels: &[(usize, usize)],
+    noise_std: f32,
+    rng: &mut R,
+) -> Result<Measurements> {
+    let noise = noise_distribution(noise_std)?;
+    let points = pixels
+        .iter()
+        .map(|&(x, y)| Measurement {
+            x,
+            y,
+            e: (*energy.get(x, y) as f64 + noise.sample(rng)).max(0.0) as f32,
+            length_px: 1.0,
+        })
+        .collect();
+    Measurements::new(energy.width(), energy.height(), points)
+}
+
+fn noise_distribution(std: f32) -> Result<Normal<f64>> {
+    if !(std.is_finite() && std >= 0.0) {
+        return Err(Error::InvalidValue {
+            what: "measurement noise std".into(),
+            value: std as f64,
+        });
+    }
+    Normal::new(0.0, std as f64).map_err(|e| Error::invalid(e.to_string()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::transect::Orientation;
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+
+    fn line(len: usize) -> Transect {
+        Transect {
+            x: 0,
+            y: 0,
+            orientation: Orientation::Horizontal,
+            length: len,
+        }
+    }
+
+    #[test]
+    fn noise_free_constant_map_is_measured_exactly() {
+        let energy = Grid::filled(50, 3, 140.0f32);
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let m =
+            simulate_transects(&energy, &[line(50)], 0.0, &LoggingConfig::default(), &mut rng)
+                .unwrap();
+        assert_eq!(m.len(), 50);
+        assert!(m.points().iter().all(|p| (p.e - 140.0).abs() < 1e-4));
+        let total: f32 = m.points().iter().map(|p| p.length_px).sum();
+        assert!((total - 50.0).abs() < 1e-3);
+    }
+
+    #[test]
+    fn logging_blurs_a_boundary_but_keeps_far_pixels() {
+        let energy = Grid::from_fn(40, 1, |x, _| if x < 20 { 100.0 } else { 200.0 });
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let m =
+            simulate_transects(&energy, &[line(40)], 0.0, &LoggingConfig::default(), &mut rng)
+                .unwrap();
+        let r = m.raster();
+        assert!((r.get(5, 0) - 100.0).abs() < 1e-3 && (r.get(35, 0) - 200.0).abs() < 1e-3);
+        let (l, h) = (*r.get(19, 0), *r.get(20, 0));
+        assert!(l >= 100.0 && h <= 200.0 && l <= h);
+    }
+
+    #[test]
+    fn csv_round_trip_and_bad_rows() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("m.csv");
+        let pts = vec![
+            Measurement { x: 3, y: 1, e: 120.5, length_px: 1.0 },
+            Measurement { x: 0, y: 0, e: 99.0, length_px: 1.0 },
+        ];
+        let m = Measurements::new(10, 5, pts).unwrap();
+        m.write_csv(&p).unwrap();
+        let text = std::fs::read_to_string(&p).unwrap();
+        assert!(text.starts_with("x_px,y_px,e_j_per_m\n"), "{text}");
+        assert_eq!(Measurements::read_csv(&p, 10, 5).unwrap(), m);
+        let e = Measurements::read_csv(&p, 3, 5).unwrap_err().to_string();
+        assert!(e.contains("row 2") && e.contains("outside"), "{e}");
+        std::fs::write(&p, "x_px,y_px,e_j_per_m\n1,1,NaN\n").unwrap();
+        let e = Measurements::read_csv(&p, 10, 5).unwrap_err().to_string();
+        assert!(e.contains("row 1"), "{e}");
+        std::fs::write(&p, "x,y,e\n1,1,3\n").unwrap();
+        let e = Measurements::read_csv(&p, 10, 5).unwrap_err().to_string();
+        assert!(e.contains("x_px"), "{e}");
+    }
+
+    #[test]
+    fn duplicates_merge_by_length() {
+        let pts = vec![
+            Measurement { x: 1, y: 1, e: 100.0, length_px: 1.0 },
+            Measurement { x: 1, y: 1, e: 200.0, length_px: 3.0 },
+        ];
+        let m = Measurements::new(4, 4, pts).unwrap();
+        assert_eq!(m.len(), 1);
+        assert_eq!(m.points()[0].e, 175.0);
+    }
+}

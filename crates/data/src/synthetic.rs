@@ -1,0 +1,332 @@
+//! Synthetic labelled samples and the paper-shaped synthetic dataset: scenes, transects,
+//! simulated measurements and the reference's E/L ground truth, written in the labelled-folder
+//! layout that [`crate::folder::LabelledFolder`] reads.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use polars::prelude::*;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+use crate::io::{write_atomic, write_f32_tiff, write_png, write_text};
+use crate::measure::{LoggingConfig, Measurements, simulate_transects};
+use crate::raster::Grid;
+use crate::robot::RobotProfile;
+use crate::scene::{Environment, Scene, generate};
+use crate::transect::{Coverage, Orientation, TransectConfig, TransectSet};
+use crate::truth::{GroundTruth, Unmeasured, interpolate_ground_truth};
+
+/// One synthetic training or test sample.
+#[derive(Debug, Clone)]
+pub struct Sample {
+    pub scene: Scene,
+    /// The robot's true per-pixel e (J/m): what an ideal map would show.
+    pub true_energy: Grid<f32>,
+    pub transects: TransectSet,
+    pub coverage: Coverage,
+    pub measurements: Measurements,
+    /// The reference's ground truth (per-class E/L of the measurements).
+    pub truth: GroundTruth,
+}
+
+/// How samples are drawn.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SampleConfig {
+    pub size: usize,
+    pub transects: TransectConfig,
+    pub logging: LoggingConfig,
+}
+
+impl Default for SampleConfig {
+    fn default() -> Self {
+        Self {
+            size: 256,
+            transects: TransectConfig::default(),
+            logging: LoggingConfig::default(),
+        }
+    }
+}
+
+impl Sample {
+    /// Generates a scene, drives the robot along fresh transects and builds the ground truth.
+    /// A traversable class the transects missed gets the robot's own cost, and is listed in
+    /// `truth.unmeasured`.
+    pub fn generate(
+        environment: Environment,
+        robot: &RobotProfile,
+        config: &SampleConfig,
+        seed: u64,
+    ) -> Result<Self> {
+        let scene = generate(environment, config.size, config.size, seed);
+        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x7a5e_c700_0000_0000);
+        Self::measure(scene, robot, config, &mut rng)
+    }
+
+    /// Measures an existing scene with transects drawn from `rng`.
+    pub fn measure(
+        scene: Scene,
+        robot: &RobotProfile,
+        config: &SampleConfig,
+        rng: &mut ChaCha8Rng,
+    ) -> Result<Self> {
+        let true_energy = robot.energy_map(&scene.labels, &scene.classes)?;
+        let measurable = scene.classes.measurable_mask(&scene.labels);
+        let transects = TransectSet::sample(&measurable, &config.transects, rng);
+        let coverage = transects.coverage(&measurable);
+        let measurements =
+            simulate_transects(&true_energy, &transects.drives, robot.noise_std, &config.logging, rng)?;
+        let truth = interpolate_ground_truth(
+            &scene.labels,
+            &scene.classes,
+            &measurements,
+            robot.untraversable_cost,
+            config.logging.gsd_m,
+            Unmeasured::Robot(robot),
+        )?;
+        Ok(Self {
+            scene,
+            true_energy,
+            transects,
+            coverage,
+            measurements,
+            truth,
+        })
+    }
+}
+
+/// One split of the synthetic dataset.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SplitSpec {
+    /// Folder name under the dataset root.
+    pub name: String,
+    pub environment: Environment,
+    /// A built-in robot name.
+    pub robot: String,
+    pub count: usize,
+}
+
+/// The whole dataset: splits, sizes and seed.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DatasetConfig {
+    pub seed: u64,
+    pub sample: SampleConfig,
+    pub splits: Vec<SplitSpec>,
+}
+
+impl DatasetConfig {
+    /// The reference's shape: 79 labelled cornfield images (40 train, 39 validation) with the
+    /// Rover, a similar-area cornfield test set, and a garden with the Husky (4 images to
+    /// fine-tune on, the rest to test).
+    pub fn paper(seed: u64) -> Self {
+        Self::with_counts(seed, 256, [40, 39, 20, 4, 20])
+    }
+
+    /// A small version for quick runs and tests.
+    pub fn quick(seed: u64) -> Self {
+        Self::with_counts(seed, 256, [12, 6, 6, 4, 6])
+    }
+
+    /// Counts for cornfield-train, cornfield-val, similar-area, garden-train, garden-test.
+    pub fn with_counts(seed: u64, size: usize, counts: [usize; 5]) -> Self {
+        let split = |name: &str, environment, robot: &str, count| SplitSpec {
+            name: name.into(),
+            environment,
+            robot: robot.into(),
+            count,
+        };
+        Self {
+            seed,
+            sample: SampleConfig {
+                size,
+                ..SampleConfig::default()
+            },
+            splits: vec![
+                split("cornfield-train", Environment::Cornfield, "rover", counts[0]),
+                split("cornfield-val", Environment::Cornfield, "rover", counts[1]),
+                split("similar-area", Environment::SimilarCornfield, "rover", counts[2]),
+                split("garden-train", Environment::Garden, "husky", counts[3]),
+                split("garden-test", Environment::Garden, "husky", counts[4]),
+            ],
+        }
+    }
+
+    /// Total number of images.
+    pub fn total(&self) -> usize {
+        self.splits.iter().map(|s| s.count).sum()
+    }
+}
+
+/// Per-split figures written to `split.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SplitSummary {
+    pub name: String,
+    pub environment: Environment,
+    pub robot: String,
+    pub images: usize,
+    pub mean_planned_coverage: f64,
+    pub mean_measured_coverage: f64,
+    /// Images where some traversable class got no measurement (its truth is the robot's cost).
+    pub images_with_unmeasured_class: usize,
+    pub class_pixel_share: Vec<(String, f64)>,
+}
+
+/// Writes every split under `out` (`<split>/{images,masks,measurements,truth,transects}/`,
+/// `classes.toml`, `split.json`, and `dataset.json` at the root). `progress(done, total)` is
+/// called after each image.
+pub fn write_dataset(
+    out: &Path,
+    config: &DatasetConfig,
+    mut progress: impl FnMut(usize, usize),
+) -> Result<Vec<SplitSummary>> {
+    let total = config.total();
+    let mut done = 0;
+    let mut summaries = Vec::new();
+    for (split_index, split) in config.splits.iter().enumerate() {
+        let robot = RobotProfile::builtin(&split.robot).ok_or_else(|| Error::UnknownRobot {
+            name: split.robot.clone(),
+            builtins: crate::robot::BUILTIN_ROBOTS.join(", "),
+        })?;
+        let dir = out.join(&split.name);
+        let classes = split.environment.class_table();
+        write_text(&dir.join("classes.toml"), &classes.to_toml_string())?;
+        let mut planned = 0.0;
+        let mut measured = 0.0;
+        let mut with_unmeasured = 0;
+        let mut class_pixels = vec![0usize; classes.len()];
+        for i in 0..split.count {
+            let seed = image_seed(config.seed, split_index as u64, i as u64);
+            let sample = Sample::generate(split.environment, &robot, &config.sample, seed)?;
+            let stem = format!("{}_{i:03}", split.name);
+            write_sample(&dir, &stem, &sample)?;
+            planned += sample.coverage.planned_fraction();
+            measured += sample.coverage.fraction();
+            with_unmeasured += usize::from(!sample.truth.unmeasured.is_empty());
+            for &l in sample.scene.labels.as_slice() {
+                class_pixels[l as usize] += 1;
+            }
+            done += 1;
+            progress(done, total);
+        }
+        let n = split.count.max(1) as f64;
+        let all: usize = class_pixels.iter().sum::<usize>().max(1);
+        let summary = SplitSummary {
+            name: split.name.clone(),
+            environment: split.environment,
+            robot: split.robot.clone(),
+            images: split.count,
+            mean_planned_coverage: planned / n,
+            mean_measured_coverage: measured / n,
+            images_with_unmeasured_class: with_unmeasured,
+            class_pixel_share: classes
+                .iter()
+                .zip(&class_pixels)
+                .map(|(c, &p)| (c.name.clone(), p as f64 / all as f64))
+                .collect(),
+        };
+        write_json(&dir.join("split.json"), &summary)?;
+        summaries.push(summary);
+    }
+    #[derive(Serialize)]
+    struct Manifest<'a> {
+        config: &'a DatasetConfig,
+        splits: &'a [SplitSummary],
+    }
+    write_json(
+        &out.join("dataset.json"),
+        &Manifest {
+            config,
+            splits: &summaries,
+        },
+    )?;
+    Ok(summaries)
+}
+
+/// Writes one sample's files under a split folder.
+pub fn write_sample(dir: &Path, stem: &str, sample: &Sample) -> Result<()> {
+    let path = |sub: &str, ext: &str| -> PathBuf { dir.join(sub).join(format!("{stem}.{ext}")) };
+    write_png(&path("images", "png"), &sample.scene.rgb)?;
+    write_png(&path("masks", "png"), &sample.scene.classes.colourise(&sample.scene.labels))?;
+    sample.measurements.write_csv(&path("measurements", "csv"))?;
+    write_f32_tiff(&path("truth", "tif"), &sample.truth.map)?;
+    write_transects_csv(&path("transects", "csv"), &sample.transects)
+}
+
+/// Transect geometry: one row per planned transect (`x_px,y_px,orientation,length_px`).
+pub fn write_transects_csv(path: &Path, set: &TransectSet) -> Result<()> {
+    let table_err = |e: PolarsError| Error::Table {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    };
+    let t = &set.transects;
+    let mut df = df!(
+        "x_px" => t.iter().map(|t| t.x as u32).collect::<Vec<_>>(),
+        "y_px" => t.iter().map(|t| t.y as u32).collect::<Vec<_>>(),
+        "orientation" => t.iter().map(|t| match t.orientation {
+            Orientation::Horizontal => "horizontal",
+            Orientation::Vertical => "vertical",
+        }).collect::<Vec<_>>(),
+        "length_px" => t.iter().map(|t| t.length as u32).collect::<Vec<_>>(),
+    )
+    .map_err(table_err)?;
+    write_atomic(path, |w| CsvWriter::new(w).include_header(true).finish(&mut df).map_err(table_err))
+}
+
+fn write_json(path: &Path, value: &impl Serialize) -> Result<()> {
+    write_atomic(path, |w| {
+        serde_json::to_writer_pretty(&mut *w, value)
+            .map_err(|e| Error::invalid(format!("{}: {e}", path.display())))?;
+        w.write_all(b"\n").map_err(|e| Error::io(path, e))
+    })
+}
+
+/// A well-mixed seed per image (splitmix64), so neighbouring images are unrelated.
+pub fn image_seed(seed: u64, split: u64, index: u64) -> u64 {
+    let mut z = seed
+        .wrapping_add(split.wrapping_mul(0x9E37_79B9_7F4A_7C15))
+        .wrapping_add(index.wrapping_mul(0xD1B5_4A32_D192_ED03));
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::folder::LabelledFolder;
+    use crate::io::read_f32_tiff;
+
+    #[test]
+    fn written_split_reads_back_as_a_labelled_folder() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut cfg = DatasetConfig::with_counts(5, 64, [2, 1, 1, 1, 1]);
+        cfg.sample.transects.length = 20..=40;
+        let mut calls = 0;
+        let summaries = write_dataset(dir.path(), &cfg, |_, _| calls += 1).unwrap();
+        assert_eq!(calls, 6);
+        assert_eq!(summaries.len(), 5);
+        let folder = LabelledFolder::open(&dir.path().join("cornfield-train")).unwrap();
+        assert_eq!(folder.len(), 2);
+        let img = folder.load(0).unwrap();
+        let stem = &folder.entries()[0].stem;
+        let truth = read_f32_tiff(&dir.path().join(format!("cornfield-train/truth/{stem}.tif"))).unwrap();
+        assert_eq!((truth.width(), truth.height()), (64, 64));
+        let m = Measurements::read_csv(
+            &dir.path().join(format!("cornfield-train/measurements/{stem}.csv")),
+            64,
+            64,
+        )
+        .unwrap();
+        let measurable = folder.classes().measurable_mask(&img.labels);
+        assert!(m.points().iter().all(|p| *measurable.get(p.x, p.y)));
+        assert!(dir.path().join("dataset.json").is_file());
+        // Regenerating with the same seed gives identical files.
+        let again = tempfile::tempdir().unwrap();
+        write_dataset(again.path(), &cfg, |_, _| {}).unwrap();
+        let a = std::fs::read(dir.path().join(format!("cornfield-train/images/{stem}.png"))).unwrap();
+        let b = std::fs::read(again.path().join(format!("cornfield-train/images/{stem}.png"))).unwrap();
+        assert_eq!(a, b);
+    }
+}

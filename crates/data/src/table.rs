@@ -1,0 +1,73 @@
+//! Reading tables (CSV or Parquet) with polars, with errors that name the file and column.
+
+use std::fs::File;
+use std::path::Path;
+
+use polars::prelude::*;
+
+use crate::error::{Error, Result};
+
+/// Reads a CSV (with header) or, by extension `.parquet`/`.pq`, a Parquet file.
+pub fn read_table(path: &Path) -> Result<DataFrame> {
+    let table_err = |e: PolarsError| Error::Table {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    };
+    if !path.is_file() {
+        return Err(Error::io(
+            path,
+            std::io::Error::new(std::io::ErrorKind::NotFound, "no such file"),
+        ));
+    }
+    let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
+    if matches!(ext.as_str(), "parquet" | "pq") {
+        let file = File::open(path).map_err(|e| Error::io(path, e))?;
+        ParquetReader::new(file).finish().map_err(table_err)
+    } else {
+        CsvReadOptions::default()
+            .with_has_header(true)
+            .with_infer_schema_length(Some(10_000))
+            .try_into_reader_with_file_path(Some(path.to_path_buf()))
+            .map_err(table_err)?
+            .finish()
+            .map_err(table_err)
+    }
+}
+
+/// A column as `f64` values; a missing column, non-numeric text or an empty cell is an error
+/// naming the column (and the row, 1-based, header excluded).
+pub fn f64_column(df: &DataFrame, name: &str, path: &Path) -> Result<Vec<f64>> {
+    let col = df.column(name).map_err(|_| Error::MissingColumn {
+        path: path.to_path_buf(),
+        column: name.to_string(),
+        present: df
+            .get_column_names()
+            .iter()
+            .map(|s| s.as_str())
+            .collect::<Vec<_>>()
+            .join(", "),
+    })?;
+    let cast = col.cast(&DataType::Float64).map_err(|e| Error::Table {
+        path: path.to_path_buf(),
+        message: format!("column '{name}' is not numeric: {e}"),
+    })?;
+    let ca = cast.f64().map_err(|e| Error::Table {
+        path: path.to_path_buf(),
+        message: format!("column '{name}': {e}"),
+    })?;
+    let original_nulls = col.null_count();
+    ca.iter()
+        .enumerate()
+        .map(|(row, v)| {
+            v.ok_or_else(|| Error::BadRow {
+                path: path.to_path_buf(),
+                row: row + 1,
+                message: if original_nulls > 0 {
+                    format!("column '{name}' is empty")
+                } else {
+                    format!("column '{name}' is not a number")
+                },
+            })
+        })
+        .collect()
+}

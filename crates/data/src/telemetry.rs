@@ -1,0 +1,338 @@
+//! Robot telemetry logs (CSV or Parquet, read with polars) turned into energy measurements:
+//! integrate motor power V*I over time, divide by the distance driven, segment by segment.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+use crate::measure::Measurements;
+use crate::raster::Grid;
+use crate::table::{f64_column, read_table};
+
+/// Column names of a log.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct TelemetryColumns {
+    pub time: String,
+    pub x: String,
+    pub y: String,
+    pub voltage: String,
+    pub current: String,
+}
+
+impl Default for TelemetryColumns {
+    fn default() -> Self {
+        Self {
+            time: "time".into(),
+            x: "x".into(),
+            y: "y".into(),
+            voltage: "voltage".into(),
+            current: "current".into(),
+        }
+    }
+}
+
+/// Unit of the logged positions, in the image frame (x right, y down, origin top-left).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum PositionUnit {
+    Metres,
+    Pixels,
+}
+
+/// How to read a log.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TelemetryConfig {
+    pub columns: TelemetryColumns,
+    pub unit: PositionUnit,
+    /// Ground sample distance of the image (m/px).
+    pub gsd_m: f64,
+    /// Drop segments where the robot did not move (their energy is not per metre of anything)
+    /// instead of failing on them.
+    pub skip_stationary: bool,
+}
+
+impl Default for TelemetryConfig {
+    fn default() -> Self {
+        Self {
+            columns: TelemetryColumns::default(),
+            unit: PositionUnit::Metres,
+            gsd_m: 0.1,
+            skip_stationary: false,
+        }
+    }
+}
+
+/// One logged sample, position in pixels.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Sample {
+    pub time_s: f64,
+    pub x_px: f64,
+    pub y_px: f64,
+    pub voltage_v: f64,
+    pub current_a: f64,
+}
+
+/// The stretch between two consecutive samples.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Segment {
+    /// 1-based row of the segment's first sample.
+    pub row: usize,
+    pub from_px: (f64, f64),
+    pub to_px: (f64, f64),
+    pub energy_j: f64,
+    pub length_m: f64,
+}
+
+impl Segment {
+    /// Unit-distance energy (J/m).
+    pub fn e_j_per_m(&self) -> f64 {
+        self.energy_j / self.length_m
+    }
+}
+
+/// A validated log.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Telemetry {
+    pub source: PathBuf,
+    pub samples: Vec<Sample>,
+    pub gsd_m: f64,
+    pub skip_stationary: bool,
+}
+
+/// What ingestion did with a log.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct IngestReport {
+    pub samples: usize,
+    pub segments: usize,
+    pub stationary_segments: usize,
+    pub distance_m: f64,
+    pub energy_j: f64,
+    /// Distance driven outside the image (not measured).
+    pub outside_m: f64,
+    pub measured_pixels: usize,
+}
+
+impl Telemetry {
+    /// Reads a CSV or Parquet log and checks it.
+    pub fn read(path: &Path, config: &TelemetryConfig) -> Result<Self> {
+        if !(config.gsd_m.is_finite() && config.gsd_m > 0.0) {
+            return Err(Error::InvalidValue {
+                what: "ground sample distance (m/px)".into(),
+                value: config.gsd_m,
+            });
+        }
+        let df = read_table(path)?;
+        let c = &config.columns;
+        let col = |name: &str| f64_column(&df, name, path);
+        let (t, x, y, v, i) = (col(&c.time)?, col(&c.x)?, col(&c.y)?, col(&c.voltage)?, col(&c.current)?);
+        let to_px = match config.unit {
+            PositionUnit::Metres => 1.0 / config.gsd_m,
+            PositionUnit::Pixels => 1.0,
+        };
+        let samples = (0..t.len())
+            .map(|k| Sample {
+                time_s: t[k],
+                x_px: x[k] * to_px,
+                y_px: y[k] * to_px,
+                voltage_v: v[k],
+                current_a: i[k],
+            })
+            .collect();
+        Self::from_samples(path, samples, config)
+    }
+
+    /// Checks samples: all finite, time strictly increasing, at least two of them.
+    pub fn from_samples(source: &Path, samples: Vec<Sample>, config: &TelemetryConfig) -> Result<Self> {
+        let bad = |row: usize, message: String| Error::BadRow {
+            path: source.to_path_buf(),
+            row,
+            message,
+        };
+        if samples.len() < 2 {
+            return Err(Error::Table {
+                path: source.to_path_buf(),
+                message: format!("a log needs at least 2 samples, found {}", samples.len()),
+            });
+        }
+        let c = &config.columns;
+        for (k, s) in samples.iter().enumerate() {
+            for (name, value) in [
+                (&c.time, s.time_s),
+                (&c.x, s.x_px),
+                (&c.y, s.y_px),
+                (&c.voltage, s.voltage_v),
+                (&c.current, s.current_a),
+            ] {
+                if !value.is_finite() {
+                    return Err(bad(k + 1, format!("column '{name}' is {value}")));
+                }
+            }
+            if k > 0 && s.time_s <= samples[k - 1].time_s {
+                return Err(bad(
+                    k + 1,
+                    format!(
+                        "time {} s does not increase (previous row: {} s)",
+                        s.time_s,
+                        samples[k - 1].time_s
+                    ),
+                ));
+            }
+        }
+        Ok(Self {
+            source: source.to_path_buf(),
+            samples,
+            gsd_m: config.gsd_m,
+            skip_stationary: config.skip_stationary,
+        })
+    }
+
+    /// Energy (trapezoidal integral of V*I) and distance of each moving segment.
+    pub fn segments(&self) -> Result<(Vec<Segment>, usize)> {
+        let mut out = Vec::with_capacity(self.samples.len() - 1);
+        let mut stationary = 0;
+        for (k, pair) in self.samples.windows(2).enumerate() {
+            let (a, b) = (pair[0], pair[1]);
+            let power = 0.5 * (a.voltage_v * a.current_a + b.voltage_v * b.current_a);
+            let energy_j = power * (b.time_s - a.time_s);
+            let length_m = (b.x_px - a.x_px).hypot(b.y_px - a.y_px) * self.gsd_m;
+            let row = k + 1;
+            if length_m <= 0.0 {
+                if self.skip_stationary {
+                    stationary += 1;
+                    continue;
+                }
+                return Err(Error::BadRow {
+                    path: self.source.clone(),
+                    row,
+                    message: format!(
+                        "zero distance between rows {row} and {}: the robot did not move, so \
+                         energy per metre is undefined (allow stationary segments to drop them)",
+                        row + 1
+                    ),
+                });
+            }
+            if energy_j < 0.0 {
+                return Err(Error::BadRow {
+                    path: self.source.clone(),
+                    row,
+                    message: format!("negative energy {energy_j} J between rows {row} and {}", row + 1),
+                });
+            }
+            out.push(Segment {
+                row,
+                from_px: (a.x_px, a.y_px),
+                to_px: (b.x_px, b.y_px),
+                energy_j,
+                length_m,
+            });
+        }
+        if out.is_empty() {
+            return Err(Error::Table {
+                path: self.source.clone(),
+                message: "the robot never moved: no segment has a positive distance".into(),
+            });
+        }
+        Ok((out, stationary))
+    }
+
+    /// Per-pixel measurements for a `width` x `height` image: every segment's J/m spread over
+    /// the pixels it crosses, weighted by the length inside each.
+    pub fn to_measurements(&self, width: usize, height: usize) -> Result<(Measurements, IngestReport)> {
+        let (segments, stationary) = self.segments()?;
+        let mut el = Grid::filled(width, height, 0.0f64);
+        let mut len = Grid::filled(width, height, 0.0f64);
+        let mut outside_px = 0.0;
+        for s in &segments {
+            let e = s.e_j_per_m();
+            let (dx, dy) = (s.to_px.0 - s.from_px.0, s.to_px.1 - s.from_px.1);
+            let d = dx.hypot(dy);
+            // Quarter-pixel steps: the per-pixel length is exact to a fraction of a pixel.
+            let n = (d * 4.0).ceil().max(1.0) as usize;
+            let step = d / n as f64;
+            for k in 0..n {
+                let t = (k as f64 + 0.5) / n as f64;
+                let (x, y) = (s.from_px.0 + t * dx, s.from_px.1 + t * dy);
+                let (ix, iy) = (x.floor() as i64, y.floor() as i64);
+                if el.contains(ix, iy) {
+                    *el.get_mut(ix as usize, iy as usize) += e * step;
+                    *len.get_mut(ix as usize, iy as usize) += step;
+                } else {
+                    outside_px += step;
+                }
+            }
+        }
+        let m = Measurements::from_sums(&el, &len);
+        let report = IngestReport {
+            samples: self.samples.len(),
+            segments: segments.len(),
+            stationary_segments: stationary,
+            distance_m: segments.iter().map(|s| s.length_m).sum(),
+            energy_j: segments.iter().map(|s| s.energy_j).sum(),
+            outside_m: outside_px * self.gsd_m,
+            measured_pixels: m.len(),
+        };
+        Ok((m, report))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
+        let p = dir.join(name);
+        std::fs::write(&p, text).unwrap();
+        p
+    }
+
+    #[test]
+    fn straight_drive_at_constant_power() {
+        let dir = tempfile::tempdir().unwrap();
+        // 24 V * 5 A = 120 W at 0.5 m/s -> 240 J/m, along row 2 of a 0.1 m/px image.
+        let mut csv = String::from("time,x,y,voltage,current\n");
+        for k in 0..11 {
+            csv.push_str(&format!("{},{},0.25,24,5\n", k as f64 * 0.2, 0.05 + k as f64 * 0.1));
+        }
+        let p = write(dir.path(), "log.csv", &csv);
+        let log = Telemetry::read(&p, &TelemetryConfig::default()).unwrap();
+        let (m, r) = log.to_measurements(20, 5).unwrap();
+        assert!((r.distance_m - 1.0).abs() < 1e-9 && (r.energy_j - 240.0).abs() < 1e-9);
+        assert!(m.points().iter().all(|p| p.y == 2 && (p.e - 240.0).abs() < 1e-3));
+        // Half-pixel starts and ends: 0.5 px to 10.5 px touches 11 pixels.
+        assert_eq!(m.len(), 11);
+    }
+
+    #[test]
+    fn bad_logs_name_the_row_or_column() {
+        let dir = tempfile::tempdir().unwrap();
+        let cfg = TelemetryConfig::default();
+        let err = |text: &str| {
+            let p = write(dir.path(), "bad.csv", text);
+            Telemetry::read(&p, &cfg)
+                .and_then(|t| t.segments().map(|_| ()))
+                .unwrap_err()
+                .to_string()
+        };
+        let e = err("time,x,y,voltage\n0,0,0,1\n1,1,0,1\n");
+        assert!(e.contains("'current'") && e.contains("bad.csv"), "{e}");
+        let e = err("time,x,y,voltage,current\n0,0,0,1,1\n1,1,0,1,1\n1,2,0,1,1\n");
+        assert!(e.contains("row 3") && e.contains("does not increase"), "{e}");
+        let e = err("time,x,y,voltage,current\n0,0,0,1,1\n1,0,0,1,1\n");
+        assert!(e.contains("row 1") && e.contains("zero distance"), "{e}");
+        let e = err("time,x,y,voltage,current\n0,0,0,1,1\n1,1,0,NaN,1\n");
+        assert!(e.contains("row 2") && e.contains("voltage"), "{e}");
+        let e = err("time,x,y,voltage,current\n0,0,0,1,1\n1,1,0,,1\n");
+        assert!(e.contains("row 2") && e.contains("voltage"), "{e}");
+    }
+
+    #[test]
+    fn stationary_segments_can_be_dropped() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = write(dir.path(), "s.csv", "time,x,y,voltage,current\n0,0,0,10,1\n1,0,0,10,1\n2,1,0,10,1\n");
+        let cfg = TelemetryConfig { skip_stationary: true, ..Default::default() };
+        let (segs, stationary) = Telemetry::read(&p, &cfg).unwrap().segments().unwrap();
+        assert_eq!((segs.len(), stationary), (1, 1));
+        assert!((segs[0].e_j_per_m() - 10.0).abs() < 1e-9);
+    }
+}

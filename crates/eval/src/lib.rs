@@ -1,0 +1,133 @@
+//! Error metrics between predicted and ground-truth energy maps, over evaluated pixels only
+//! (pixels of `ignore` classes, and NaN truth, never count).
+
+use energymap_data::Grid;
+use serde::{Deserialize, Serialize};
+
+/// Errors of one prediction, or of many pooled together.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct MapMetrics {
+    /// Mean absolute error (J/m).
+    pub mae_j_per_m: f64,
+    /// Root mean squared error (J/m).
+    pub rmse_j_per_m: f64,
+    /// Mean absolute relative error, |pred - true| / true, as a fraction (0.02 = 2 %).
+    pub mare: f64,
+    /// Pixels evaluated.
+    pub pixels: usize,
+}
+
+/// Why metrics could not be computed.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum MetricsError {
+    #[error("prediction is {pred:?} but ground truth is {truth:?} (width, height)")]
+    SizeMismatch {
+        pred: (usize, usize),
+        truth: (usize, usize),
+    },
+    #[error("prediction has a non-finite value {value} at ({x}, {y})")]
+    NonFinitePrediction { x: usize, y: usize, value: f32 },
+    #[error("no pixel to evaluate: every pixel is masked out or has no ground truth")]
+    Empty,
+}
+
+/// Accumulates absolute, squared and relative errors, so metrics pool exactly over many maps.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct MetricsAccumulator {
+    abs: f64,
+    sq: f64,
+    rel: f64,
+    n: usize,
+}
+
+impl MetricsAccumulator {
+    /// Adds every pixel where `evaluate` is true (all when `None`) and the truth is finite and
+    /// positive (relative error needs a positive truth).
+    pub fn add(
+        &mut self,
+        pred: &Grid<f32>,
+        truth: &Grid<f32>,
+        evaluate: Option<&Grid<bool>>,
+    ) -> Result<(), MetricsError> {
+        let (ps, ts) = ((pred.width(), pred.height()), (truth.width(), truth.height()));
+        if ps != ts || evaluate.is_some_and(|m| (m.width(), m.height()) != ts) {
+            return Err(MetricsError::SizeMismatch { pred: ps, truth: ts });
+        }
+        for (i, (&p, &t)) in pred.as_slice().iter().zip(truth.as_slice()).enumerate() {
+            if !(t.is_finite() && t > 0.0) || evaluate.is_some_and(|m| !m.as_slice()[i]) {
+                continue;
+            }
+            if !p.is_finite() {
+                return Err(MetricsError::NonFinitePrediction {
+                    x: i % pred.width(),
+                    y: i / pred.width(),
+                    value: p,
+                });
+            }
+            let d = (p as f64 - t as f64).abs();
+            self.abs += d;
+            self.sq += d * d;
+            self.rel += d / t as f64;
+            self.n += 1;
+        }
+        Ok(())
+    }
+
+    /// The pooled metrics.
+    pub fn finish(&self) -> Result<MapMetrics, MetricsError> {
+        if self.n == 0 {
+            return Err(MetricsError::Empty);
+        }
+        let n = self.n as f64;
+        Ok(MapMetrics {
+            mae_j_per_m: self.abs / n,
+            rmse_j_per_m: (self.sq / n).sqrt(),
+            mare: self.rel / n,
+            pixels: self.n,
+        })
+    }
+}
+
+/// Metrics of one predicted map against its ground truth.
+pub fn map_metrics(
+    pred: &Grid<f32>,
+    truth: &Grid<f32>,
+    evaluate: Option<&Grid<bool>>,
+) -> Result<MapMetrics, MetricsError> {
+    let mut acc = MetricsAccumulator::default();
+    acc.add(pred, truth, evaluate)?;
+    acc.finish()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn hand_computed_case() {
+        let truth = Grid::from_vec(2, 2, vec![100.0f32, 200.0, f32::NAN, 50.0]).unwrap();
+        let pred = Grid::from_vec(2, 2, vec![110.0f32, 180.0, 1.0, 50.0]).unwrap();
+        let m = map_metrics(&pred, &truth, None).unwrap();
+        assert_eq!(m.pixels, 3);
+        assert!((m.mae_j_per_m - 10.0).abs() < 1e-12);
+        assert!((m.rmse_j_per_m - (500.0f64 / 3.0).sqrt()).abs() < 1e-9);
+        assert!((m.mare - (0.1 + 0.1) / 3.0).abs() < 1e-12);
+        let mask = Grid::from_vec(2, 2, vec![true, false, true, true]).unwrap();
+        let m = map_metrics(&pred, &truth, Some(&mask)).unwrap();
+        assert_eq!(m.pixels, 2);
+        assert!((m.mare - 0.05).abs() < 1e-12);
+    }
+
+    #[test]
+    fn errors_are_typed() {
+        let a = Grid::filled(2, 2, 1.0f32);
+        let b = Grid::filled(3, 2, 1.0f32);
+        assert!(matches!(map_metrics(&a, &b, None), Err(MetricsError::SizeMismatch { .. })));
+        let nan = Grid::filled(2, 2, f32::NAN);
+        assert_eq!(map_metrics(&a, &nan, None), Err(MetricsError::Empty));
+        assert!(matches!(
+            map_metrics(&nan, &a, None),
+            Err(MetricsError::NonFinitePrediction { x: 0, y: 0, .. })
+        ));
+    }
+}

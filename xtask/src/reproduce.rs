@@ -1,0 +1,232 @@
+//! `cargo xtask reproduce`: runs every experiment whose crates exist, in order, into
+//! `experiments/results/<profile>/`, skipping stages whose inputs are unchanged.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use energymap_data::io::{write_png, write_text};
+use energymap_data::synthetic::{DatasetConfig, Sample, SplitSummary, write_dataset};
+use energymap_data::transect::{TransectConfig, TransectSet};
+use energymap_data::viz::{colour_map, overlay_measurements, side_by_side, stacked};
+use energymap_data::{Environment, Grid, RobotProfile};
+use polars::prelude::*;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde_json::json;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Reduced scale (the default): fewer images and epochs, a few minutes.
+    #[arg(long, conflicts_with = "full")]
+    quick: bool,
+    /// The reference's scale; may take hours.
+    #[arg(long)]
+    full: bool,
+    /// Run one experiment only (see the list printed by a normal run).
+    #[arg(long)]
+    only: Option<String>,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Rerun stages even when their inputs are unchanged.
+    #[arg(long)]
+    force: bool,
+}
+
+/// Every experiment of the study, in run order, and the issue that brings those not yet here.
+const EXPERIMENTS: [(&str, Option<&str>); 13] = [
+    ("dataset", None),
+    ("transect_coverage", None),
+    ("scene_samples", None),
+    ("gp_sampling", Some("gp-baseline crate (issue 4)")),
+    ("map_building", Some("model crate (issue 5)")),
+    ("heldout_transects", Some("model crate (issue 5)")),
+    ("similar_area", Some("model crate (issue 5)")),
+    ("finetune_new_robot", Some("model crate (issue 5)")),
+    ("measurement_ablation", Some("model crate (issue 5)")),
+    ("fusion_ablation", Some("model crate (issue 5)")),
+    ("baselines", Some("model and gp-baseline crates (issues 4, 5)")),
+    ("path_planning", Some("planner crate (issue 3)")),
+    ("scaling", Some("model and planner crates (issues 3, 5)")),
+];
+
+pub fn run(args: &Args) -> Result<()> {
+    let profile = if args.full { "full" } else { "quick" };
+    let root = crate::workspace_root();
+    let out = root.join("experiments/results").join(profile);
+    let data_dir = root.join("datasets/synthetic").join(profile);
+    if let Some(only) = &args.only {
+        anyhow::ensure!(
+            EXPERIMENTS.iter().any(|(n, _)| n == only),
+            "unknown experiment '{only}'; known: {}",
+            EXPERIMENTS.map(|(n, _)| n).join(", ")
+        );
+    }
+    let config = if args.full {
+        DatasetConfig::paper(args.seed)
+    } else {
+        DatasetConfig::quick(args.seed)
+    };
+    let wanted = |name: &str| args.only.as_deref().is_none_or(|o| o == name);
+    let started = Instant::now();
+    let mut summary = serde_json::Map::new();
+    summary.insert("profile".into(), json!(profile));
+    summary.insert("seed".into(), json!(args.seed));
+    let mut not_available = Vec::new();
+    let mut splits: Option<Vec<SplitSummary>> = None;
+
+    for (name, missing) in EXPERIMENTS {
+        if !wanted(name) && !(name == "dataset" && args.only.is_some()) {
+            continue;
+        }
+        if let Some(reason) = missing {
+            println!("[{name}] not available yet: needs the {reason}");
+            not_available.push(json!({ "experiment": name, "needs": reason }));
+            continue;
+        }
+        let t = Instant::now();
+        match name {
+            "dataset" => splits = Some(dataset_stage(&data_dir, &config, args.force)?),
+            "transect_coverage" => {
+                let s = splits.as_deref().context("dataset stage did not run")?;
+                let mean = transect_coverage(&out, s, args.seed, if args.full { 4000 } else { 1000 })?;
+                summary.insert("transect_coverage_mean".into(), json!(mean));
+            }
+            "scene_samples" => {
+                let paths = write_scene_samples(&out.join("figures"), args.seed)?;
+                println!("[scene_samples] wrote {} figures", paths.len());
+            }
+            _ => unreachable!("every available experiment has a stage"),
+        }
+        println!("[{name}] done in {:.1} s", t.elapsed().as_secs_f64());
+    }
+    summary.insert("not_available".into(), json!(not_available));
+    summary.insert("seconds".into(), json!(started.elapsed().as_secs_f64()));
+    let text = serde_json::to_string_pretty(&serde_json::Value::Object(summary))? + "\n";
+    write_text(&out.join("summary.json"), &text)?;
+    write_report(&out, profile, &not_available)?;
+    println!("results in {}", out.display());
+    Ok(())
+}
+
+/// Writes the synthetic dataset unless one with the same configuration is already there.
+fn dataset_stage(dir: &Path, config: &DatasetConfig, force: bool) -> Result<Vec<SplitSummary>> {
+    let manifest = dir.join("dataset.json");
+    if !force && let Ok(text) = std::fs::read_to_string(&manifest) {
+        let old: serde_json::Value = serde_json::from_str(&text)?;
+        if old["config"] == serde_json::to_value(config)? {
+            println!("[dataset] unchanged, kept {}", dir.display());
+            return Ok(serde_json::from_value(old["splits"].clone())?);
+        }
+    }
+    let total = config.total();
+    let summaries = write_dataset(dir, config, |done, _| {
+        if done % 10 == 0 || done == total {
+            println!("[dataset] {done}/{total} images");
+        }
+    })?;
+    Ok(summaries)
+}
+
+/// The reference's ~1.5 % coverage, checked two ways: a Monte Carlo of transects over fully
+/// traversable 256x256 images, and the measured coverage of every dataset split.
+fn transect_coverage(out: &Path, splits: &[SplitSummary], seed: u64, draws: usize) -> Result<f64> {
+    let open = Grid::filled(256, 256, true);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let fractions: Vec<f64> = (0..draws)
+        .map(|_| TransectSet::sample(&open, &TransectConfig::default(), &mut rng).coverage(&open))
+        .map(|c| c.fraction() * 100.0)
+        .collect();
+    let mean = fractions.iter().sum::<f64>() / draws as f64;
+    let sd = (fractions.iter().map(|f| (f - mean).powi(2)).sum::<f64>() / draws as f64).sqrt();
+    let mut setting = vec!["all-traversable 256x256 (Monte Carlo)".to_string()];
+    let mut images = vec![draws as u32];
+    let mut planned = vec![mean];
+    let mut measured = vec![mean];
+    for s in splits {
+        setting.push(format!("{} ({})", s.name, s.robot));
+        images.push(s.images as u32);
+        planned.push(s.mean_planned_coverage * 100.0);
+        measured.push(s.mean_measured_coverage * 100.0);
+    }
+    let reference = vec![1.5f64; setting.len()];
+    let mut df = df!(
+        "setting" => setting,
+        "images" => images,
+        "planned_coverage_pct" => planned,
+        "measured_coverage_pct" => measured,
+        "reference_pct" => reference,
+    )?;
+    let path = out.join("tables/transect_coverage.csv");
+    energymap_data::io::write_atomic(&path, |w| {
+        CsvWriter::new(w).include_header(true).finish(&mut df).map_err(|e| {
+            energymap_data::Error::Table { path: path.clone(), message: e.to_string() }
+        })
+    })?;
+    println!("[transect_coverage] mean {mean:.3} % (sd {sd:.3} %) over {draws} draws; reference ~1.5 %");
+    Ok(mean / 100.0)
+}
+
+/// One picture per environment: image | mask | transect measurements | ground truth, and all
+/// three stacked in `scenes.png`.
+pub fn write_scene_samples(dir: &Path, seed: u64) -> Result<Vec<PathBuf>> {
+    let mut rows = Vec::new();
+    let mut paths = Vec::new();
+    for (env, robot) in [
+        (Environment::Cornfield, "rover"),
+        (Environment::SimilarCornfield, "rover"),
+        (Environment::Garden, "husky"),
+    ] {
+        let robot = RobotProfile::builtin(robot).context("built-in robot")?;
+        let s = Sample::generate(env, &robot, &Default::default(), seed)?;
+        let (lo, hi) = (100.0, 250.0);
+        let row = side_by_side(
+            &[
+                s.scene.rgb.clone(),
+                s.scene.classes.colourise(&s.scene.labels),
+                overlay_measurements(&s.scene.rgb, &s.measurements, lo, hi, 2),
+                colour_map(&s.truth.map, lo, hi),
+            ],
+            6,
+        );
+        let path = dir.join(format!("{}.png", env.name()));
+        write_png(&path, &row)?;
+        paths.push(path);
+        rows.push(row);
+    }
+    let path = dir.join("scenes.png");
+    write_png(&path, &stacked(&rows, 6))?;
+    paths.push(path);
+    Ok(paths)
+}
+
+fn write_report(out: &Path, profile: &str, not_available: &[serde_json::Value]) -> Result<()> {
+    let mut md = format!(
+        "# energymap study ({profile} profile)\n\n\
+         Generated by `cargo xtask reproduce{}`.\n\n\
+         ## Synthetic scenes\n\n\
+         ![scenes](figures/scenes.png)\n\n\
+         Rows: cornfield, similar-area cornfield, garden. Columns: aerial image, label mask, \
+         transect measurements (viridis, 100 to 250 J/m) over the dimmed image, and the \
+         reference-style ground truth (per-class E/L). The reference's Fig. 5 shows the same \
+         four panels for its real cornfield.\n\n\
+         ## Transect coverage\n\n\
+         [tables/transect_coverage.csv](tables/transect_coverage.csv): the share of pixels the \
+         transects measure. The reference reports about 1.5 % per 256x256 image; the Monte \
+         Carlo row reproduces it, and the dataset rows are lower where corn, shrubs and \
+         buildings cut transects (the robot never measures untraversable ground).\n\n",
+        if profile == "full" { " --full" } else { " --quick" }
+    );
+    if !not_available.is_empty() {
+        md.push_str("## Not yet available\n\n");
+        for v in not_available {
+            md.push_str(&format!(
+                "- `{}`: needs the {}\n",
+                v["experiment"].as_str().unwrap_or(""),
+                v["needs"].as_str().unwrap_or("")
+            ));
+        }
+    }
+    write_text(&out.join("report.md"), &md)?;
+    Ok(())
+}
