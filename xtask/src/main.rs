@@ -34,7 +34,7 @@ fn main() -> Result<()> {
         Command::Reproduce(args) => reproduce::run(&args),
         Command::Samples { out, seed } => {
             let root = workspace_root();
-            let paths = reproduce::write_scene_samples(&root.join(out), seed)?;
+            let paths = reproduce::write_scene_samples(&root.join(out), seed, false)?;
             for p in paths {
                 println!("wrote {}", p.display());
             }
@@ -45,5 +45,6 @@ fn main() -> Result<()> {
 
 /// The workspace root, so tasks work from any directory.
 pub fn workspace_root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..");
+    root.canonicalize().unwrap_or(root)
 }

@@ -45,7 +45,10 @@ const EXPERIMENTS: [(&str, Option<&str>); 13] = [
     ("finetune_new_robot", Some("model crate (issue 5)")),
     ("measurement_ablation", Some("model crate (issue 5)")),
     ("fusion_ablation", Some("model crate (issue 5)")),
-    ("baselines", Some("model and gp-baseline crates (issues 4, 5)")),
+    (
+        "baselines",
+        Some("model and gp-baseline crates (issues 4, 5)"),
+    ),
     ("path_planning", Some("planner crate (issue 3)")),
     ("scaling", Some("model and planner crates (issues 3, 5)")),
 ];
@@ -76,7 +79,9 @@ pub fn run(args: &Args) -> Result<()> {
     let mut splits: Option<Vec<SplitSummary>> = None;
 
     for (name, missing) in EXPERIMENTS {
-        if !wanted(name) && !(name == "dataset" && args.only.is_some()) {
+        // Every experiment but the scene pictures reads the dataset, so `--only` keeps it.
+        let input_of_only = name == "dataset" && args.only.as_deref() != Some("scene_samples");
+        if !(wanted(name) || input_of_only) {
             continue;
         }
         if let Some(reason) = missing {
@@ -89,11 +94,12 @@ pub fn run(args: &Args) -> Result<()> {
             "dataset" => splits = Some(dataset_stage(&data_dir, &config, args.force)?),
             "transect_coverage" => {
                 let s = splits.as_deref().context("dataset stage did not run")?;
-                let mean = transect_coverage(&out, s, args.seed, if args.full { 4000 } else { 1000 })?;
+                let mean =
+                    transect_coverage(&out, s, args.seed, if args.full { 4000 } else { 1000 })?;
                 summary.insert("transect_coverage_mean".into(), json!(mean));
             }
             "scene_samples" => {
-                let paths = write_scene_samples(&out.join("figures"), args.seed)?;
+                let paths = write_scene_samples(&out.join("figures"), args.seed, true)?;
                 println!("[scene_samples] wrote {} figures", paths.len());
             }
             _ => unreachable!("every available experiment has a stage"),
@@ -159,17 +165,23 @@ fn transect_coverage(out: &Path, splits: &[SplitSummary], seed: u64, draws: usiz
     )?;
     let path = out.join("tables/transect_coverage.csv");
     energymap_data::io::write_atomic(&path, |w| {
-        CsvWriter::new(w).include_header(true).finish(&mut df).map_err(|e| {
-            energymap_data::Error::Table { path: path.clone(), message: e.to_string() }
-        })
+        CsvWriter::new(w)
+            .include_header(true)
+            .finish(&mut df)
+            .map_err(|e| energymap_data::Error::Table {
+                path: path.clone(),
+                message: e.to_string(),
+            })
     })?;
-    println!("[transect_coverage] mean {mean:.3} % (sd {sd:.3} %) over {draws} draws; reference ~1.5 %");
+    println!(
+        "[transect_coverage] mean {mean:.3} % (sd {sd:.3} %) over {draws} draws; reference ~1.5 %"
+    );
     Ok(mean / 100.0)
 }
 
 /// One picture per environment: image | mask | transect measurements | ground truth, and all
 /// three stacked in `scenes.png`.
-pub fn write_scene_samples(dir: &Path, seed: u64) -> Result<Vec<PathBuf>> {
+pub fn write_scene_samples(dir: &Path, seed: u64, per_environment: bool) -> Result<Vec<PathBuf>> {
     let mut rows = Vec::new();
     let mut paths = Vec::new();
     for (env, robot) in [
@@ -189,9 +201,11 @@ pub fn write_scene_samples(dir: &Path, seed: u64) -> Result<Vec<PathBuf>> {
             ],
             6,
         );
-        let path = dir.join(format!("{}.png", env.name()));
-        write_png(&path, &row)?;
-        paths.push(path);
+        if per_environment {
+            let path = dir.join(format!("{}.png", env.name()));
+            write_png(&path, &row)?;
+            paths.push(path);
+        }
         rows.push(row);
     }
     let path = dir.join("scenes.png");
@@ -215,7 +229,11 @@ fn write_report(out: &Path, profile: &str, not_available: &[serde_json::Value]) 
          transects measure. The reference reports about 1.5 % per 256x256 image; the Monte \
          Carlo row reproduces it, and the dataset rows are lower where corn, shrubs and \
          buildings cut transects (the robot never measures untraversable ground).\n\n",
-        if profile == "full" { " --full" } else { " --quick" }
+        if profile == "full" {
+            " --full"
+        } else {
+            " --quick"
+        }
     );
     if !not_available.is_empty() {
         md.push_str("## Not yet available\n\n");

@@ -61,7 +61,10 @@ impl ClassTable {
         for (i, a) in classes.iter().enumerate() {
             for b in &classes[i + 1..] {
                 if a.name == b.name {
-                    return Err(Error::invalid(format!("class name '{}' is listed twice", a.name)));
+                    return Err(Error::invalid(format!(
+                        "class name '{}' is listed twice",
+                        a.name
+                    )));
                 }
                 if a.rgb == b.rgb {
                     return Err(Error::invalid(format!(
@@ -109,7 +112,10 @@ impl ClassTable {
         for c in &self.classes {
             out.push_str("\n[[class]]\n");
             out.push_str(&format!("name = {:?}\n", c.name));
-            out.push_str(&format!("rgb = [{}, {}, {}]\n", c.rgb[0], c.rgb[1], c.rgb[2]));
+            out.push_str(&format!(
+                "rgb = [{}, {}, {}]\n",
+                c.rgb[0], c.rgb[1], c.rgb[2]
+            ));
             out.push_str(&format!("traversable = {}\n", c.traversable));
             if c.ignore {
                 out.push_str("ignore = true\n");
@@ -139,18 +145,27 @@ impl ClassTable {
 
     /// Index of the class called `name`.
     pub fn index_of(&self, name: &str) -> Option<u8> {
-        self.classes.iter().position(|c| c.name == name).map(|i| i as u8)
+        self.classes
+            .iter()
+            .position(|c| c.name == name)
+            .map(|i| i as u8)
     }
 
     /// Index of the class with mask colour `rgb`.
     pub fn index_of_rgb(&self, rgb: [u8; 3]) -> Option<u8> {
-        self.classes.iter().position(|c| c.rgb == rgb).map(|i| i as u8)
+        self.classes
+            .iter()
+            .position(|c| c.rgb == rgb)
+            .map(|i| i as u8)
     }
 
     /// Robot names that have a cost key on at least one class.
     pub fn cost_keys(&self) -> Vec<String> {
-        let mut keys: Vec<String> =
-            self.classes.iter().flat_map(|c| c.costs.keys().cloned()).collect();
+        let mut keys: Vec<String> = self
+            .classes
+            .iter()
+            .flat_map(|c| c.costs.keys().cloned())
+            .collect();
         keys.sort();
         keys.dedup();
         keys
@@ -166,14 +181,17 @@ impl ClassTable {
 
     /// Per pixel: does it count in losses and metrics?
     pub fn evaluated_mask(&self, labels: &LabelMap) -> Grid<bool> {
-        let lut: Vec<bool> = (0..=255u8).map(|i| self.get(i).is_some_and(|c| !c.ignore)).collect();
+        let lut: Vec<bool> = (0..=255u8)
+            .map(|i| self.get(i).is_some_and(|c| !c.ignore))
+            .collect();
         labels.map(|&l| lut[l as usize])
     }
 
     /// Colour mask of a label map, as written to `masks/`.
     pub fn colourise(&self, labels: &LabelMap) -> image::RgbImage {
-        let lut: Vec<[u8; 3]> =
-            (0..=255u8).map(|i| self.get(i).map_or([0, 0, 0], |c| c.rgb)).collect();
+        let lut: Vec<[u8; 3]> = (0..=255u8)
+            .map(|i| self.get(i).map_or([0, 0, 0], |c| c.rgb))
+            .collect();
         image::RgbImage::from_fn(labels.width() as u32, labels.height() as u32, |x, y| {
             image::Rgb(lut[*labels.get(x as usize, y as usize) as usize])
         })
@@ -190,12 +208,14 @@ impl ClassTable {
             let class = match last {
                 Some((c, i)) if c == rgb => i,
                 _ => {
-                    let i = self.index_of_rgb(rgb).ok_or_else(|| Error::UnknownMaskColour {
-                        path: path.to_path_buf(),
-                        x: x as usize,
-                        y: y as usize,
-                        rgb,
-                    })?;
+                    let i = self
+                        .index_of_rgb(rgb)
+                        .ok_or_else(|| Error::UnknownMaskColour {
+                            path: path.to_path_buf(),
+                            x: x as usize,
+                            y: y as usize,
+                            rgb,
+                        })?;
                     last = Some((rgb, i));
                     i
                 }
@@ -227,15 +247,16 @@ fn parse_class(i: usize, entry: &toml::Value) -> Result<ClassInfo> {
             c.map(|c| [c[0], c[1], c[2]])
         })
         .ok_or_else(|| {
-            Error::invalid(format!("class '{name}': 'rgb' must be three integers 0..=255"))
+            Error::invalid(format!(
+                "class '{name}': 'rgb' must be three integers 0..=255"
+            ))
         })?;
     let flag = |key: &str| -> Result<Option<bool>> {
         match t.get(key) {
             None => Ok(None),
-            Some(v) => v
-                .as_bool()
-                .map(Some)
-                .ok_or_else(|| Error::invalid(format!("class '{name}': '{key}' must be true or false"))),
+            Some(v) => v.as_bool().map(Some).ok_or_else(|| {
+                Error::invalid(format!("class '{name}': '{key}' must be true or false"))
+            }),
         }
     };
     let ignore = flag("ignore")?.unwrap_or(false);
@@ -257,7 +278,9 @@ fn parse_class(i: usize, entry: &toml::Value) -> Result<ClassInfo> {
             .as_float()
             .or_else(|| value.as_integer().map(|n| n as f64))
             .ok_or_else(|| {
-                Error::invalid(format!("class '{name}': cost '{key}' must be a number (J/m)"))
+                Error::invalid(format!(
+                    "class '{name}': cost '{key}' must be a number (J/m)"
+                ))
             })?;
         if !cost.is_finite() || cost < 0.0 {
             return Err(Error::invalid(format!(
@@ -320,7 +343,12 @@ ignore = true
         let e = ClassTable::from_toml_str(dup).unwrap_err().to_string();
         assert!(e.contains("share the mask colour"), "{e}");
         let bad_cost = "[[class]]\nname='a'\nrgb=[1,2,3]\ntraversable=true\nrover='x'\n";
-        assert!(ClassTable::from_toml_str(bad_cost).unwrap_err().to_string().contains("rover"));
+        assert!(
+            ClassTable::from_toml_str(bad_cost)
+                .unwrap_err()
+                .to_string()
+                .contains("rover")
+        );
     }
 
     #[test]
@@ -328,10 +356,16 @@ ignore = true
         let t = ClassTable::from_toml_str(SAMPLE).unwrap();
         let labels = Grid::from_fn(5, 4, |x, y| ((x + y) % 3) as u8);
         let mask = t.colourise(&labels);
-        assert_eq!(t.labels_from_mask(&mask, Path::new("m.png")).unwrap(), labels);
+        assert_eq!(
+            t.labels_from_mask(&mask, Path::new("m.png")).unwrap(),
+            labels
+        );
         let mut bad = mask.clone();
         bad.put_pixel(3, 2, image::Rgb([1, 2, 3]));
-        let e = t.labels_from_mask(&bad, Path::new("m.png")).unwrap_err().to_string();
+        let e = t
+            .labels_from_mask(&bad, Path::new("m.png"))
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("(3, 2)") && e.contains("m.png"), "{e}");
     }
 }

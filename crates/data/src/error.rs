@@ -46,7 +46,9 @@ pub enum Error {
     MissingMask { image: PathBuf },
     #[error("{path}: {message}")]
     Folder { path: PathBuf, message: String },
-    #[error("unknown robot '{name}': not a built-in ({builtins}), a readable TOML file, or a cost key of the class table")]
+    #[error(
+        "unknown robot '{name}': not a built-in ({builtins}), a readable TOML file, or a cost key of the class table"
+    )]
     UnknownRobot { name: String, builtins: String },
     #[error("{path}: invalid robot profile: {message}")]
     RobotToml { path: PathBuf, message: String },

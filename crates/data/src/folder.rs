@@ -112,7 +112,10 @@ impl LabelledFolder {
     /// Decodes entry `i`: its image and its mask mapped to class indices.
     pub fn load(&self, i: usize) -> Result<LabelledImage> {
         let entry = self.entries.get(i).ok_or_else(|| {
-            Error::invalid(format!("image index {i} out of range (folder has {})", self.len()))
+            Error::invalid(format!(
+                "image index {i} out of range (folder has {})",
+                self.len()
+            ))
         })?;
         let rgb = read_rgb(&entry.image)?;
         let mask = read_rgb(&entry.mask)?;
@@ -157,7 +160,13 @@ impl LabelledImage {
 /// Windows of `tile` x `tile` covering a `width` x `height` image with at least `overlap`
 /// pixels shared between neighbours; the last row and column are flush with the edges. An
 /// image smaller than a tile is an error naming it.
-pub fn tiles(width: usize, height: usize, tile: usize, overlap: usize, path: &Path) -> Result<Vec<Window>> {
+pub fn tiles(
+    width: usize,
+    height: usize,
+    tile: usize,
+    overlap: usize,
+    path: &Path,
+) -> Result<Vec<Window>> {
     if tile == 0 || overlap >= tile {
         return Err(Error::invalid(format!(
             "tile size {tile} must be positive and larger than the overlap {overlap}"
@@ -225,7 +234,12 @@ mod tests {
         for pair in xs.windows(2) {
             assert!(pair[0] + 256 - pair[1] >= 32);
         }
-        assert!(tiles(100, 300, 256, 0, Path::new("small.png")).unwrap_err().to_string().contains("small.png"));
+        assert!(
+            tiles(100, 300, 256, 0, Path::new("small.png"))
+                .unwrap_err()
+                .to_string()
+                .contains("small.png")
+        );
     }
 
     #[test]

@@ -34,16 +34,19 @@ pub fn write_atomic(
 
 /// Writes text atomically.
 pub fn write_text(path: &Path, text: &str) -> Result<()> {
-    write_atomic(path, |w| w.write_all(text.as_bytes()).map_err(|e| Error::io(path, e)))
+    write_atomic(path, |w| {
+        w.write_all(text.as_bytes()).map_err(|e| Error::io(path, e))
+    })
 }
 
 /// Saves an RGB image as PNG, atomically.
 pub fn write_png(path: &Path, img: &image::RgbImage) -> Result<()> {
     write_atomic(path, |w| {
-        img.write_to(w, image::ImageFormat::Png).map_err(|source| Error::Image {
-            path: path.to_path_buf(),
-            source,
-        })
+        img.write_to(w, image::ImageFormat::Png)
+            .map_err(|source| Error::Image {
+                path: path.to_path_buf(),
+                source,
+            })
     })
 }
 
@@ -112,7 +115,13 @@ mod tests {
     fn tiff_round_trip_keeps_nan_and_values() {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("sub/map.tif");
-        let map = Grid::from_fn(7, 5, |x, y| if x == 2 { f32::NAN } else { (x * 10 + y) as f32 });
+        let map = Grid::from_fn(7, 5, |x, y| {
+            if x == 2 {
+                f32::NAN
+            } else {
+                (x * 10 + y) as f32
+            }
+        });
         write_f32_tiff(&p, &map).unwrap();
         let back = read_f32_tiff(&p).unwrap();
         assert_eq!((back.width(), back.height()), (7, 5));

@@ -20,12 +20,12 @@ pub mod viz;
 
 pub use classes::{ClassInfo, ClassTable, LabelMap};
 pub use error::{Error, Result};
+pub use folder::{LabelledFolder, LabelledImage, Window};
 pub use measure::{LoggingConfig, Measurement, Measurements};
 pub use raster::Grid;
 pub use robot::RobotProfile;
 pub use scene::{Environment, Scene};
-pub use transect::{Coverage, Orientation, Transect, TransectConfig, TransectSet};
-pub use truth::{GroundTruth, Unmeasured, interpolate_ground_truth};
-pub use folder::{LabelledFolder, LabelledImage, Window};
 pub use synthetic::{DatasetConfig, Sample, SampleConfig};
 pub use telemetry::{PositionUnit, Telemetry, TelemetryColumns, TelemetryConfig};
+pub use transect::{Coverage, Orientation, Transect, TransectConfig, TransectSet};
+pub use truth::{GroundTruth, Unmeasured, interpolate_ground_truth};

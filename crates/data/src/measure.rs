@@ -168,7 +168,12 @@ impl Measurements {
     pub fn mean(&self) -> Option<f32> {
         let l: f64 = self.points.iter().map(|p| p.length_px as f64).sum();
         (l > 0.0).then(|| {
-            (self.points.iter().map(|p| (p.e * p.length_px) as f64).sum::<f64>() / l) as f32
+            (self
+                .points
+                .iter()
+                .map(|p| (p.e * p.length_px) as f64)
+                .sum::<f64>()
+                / l) as f32
         })
     }
 
@@ -214,7 +219,10 @@ impl Measurements {
         )
         .map_err(table_err)?;
         write_atomic(path, |w| {
-            CsvWriter::new(w).include_header(true).finish(&mut df).map_err(table_err)
+            CsvWriter::new(w)
+                .include_header(true)
+                .finish(&mut df)
+                .map_err(table_err)
         })
     }
 
@@ -227,8 +235,8 @@ impl Measurements {
             .map(|c| crate::table::f64_column(&df, c, path))
             .collect::<Result<_>>()?;
         let mut points = Vec::with_capacity(df.height());
-        for row in 0..df.height() {
-            let (x, y, e) = (cols[0][row], cols[1][row], cols[2][row]);
+        let rows = cols[0].iter().zip(&cols[1]).zip(&cols[2]);
+        for (row, ((&x, &y), &e)) in rows.enumerate() {
             let bad = |message: String| Error::BadRow {
                 path: path.to_path_buf(),
                 row: row + 1,
@@ -240,7 +248,9 @@ impl Measurements {
                 )));
             }
             if !(e.is_finite() && e >= 0.0) {
-                return Err(bad(format!("e_j_per_m = {e} must be finite and non-negative")));
+                return Err(bad(format!(
+                    "e_j_per_m = {e} must be finite and non-negative"
+                )));
             }
             points.push(Measurement {
                 x: x as usize,
@@ -355,9 +365,14 @@ mod tests {
     fn noise_free_constant_map_is_measured_exactly() {
         let energy = Grid::filled(50, 3, 140.0f32);
         let mut rng = ChaCha8Rng::seed_from_u64(3);
-        let m =
-            simulate_transects(&energy, &[line(50)], 0.0, &LoggingConfig::default(), &mut rng)
-                .unwrap();
+        let m = simulate_transects(
+            &energy,
+            &[line(50)],
+            0.0,
+            &LoggingConfig::default(),
+            &mut rng,
+        )
+        .unwrap();
         assert_eq!(m.len(), 50);
         assert!(m.points().iter().all(|p| (p.e - 140.0).abs() < 1e-4));
         let total: f32 = m.points().iter().map(|p| p.length_px).sum();
@@ -368,9 +383,14 @@ mod tests {
     fn logging_blurs_a_boundary_but_keeps_far_pixels() {
         let energy = Grid::from_fn(40, 1, |x, _| if x < 20 { 100.0 } else { 200.0 });
         let mut rng = ChaCha8Rng::seed_from_u64(5);
-        let m =
-            simulate_transects(&energy, &[line(40)], 0.0, &LoggingConfig::default(), &mut rng)
-                .unwrap();
+        let m = simulate_transects(
+            &energy,
+            &[line(40)],
+            0.0,
+            &LoggingConfig::default(),
+            &mut rng,
+        )
+        .unwrap();
         let r = m.raster();
         assert!((r.get(5, 0) - 100.0).abs() < 1e-3 && (r.get(35, 0) - 200.0).abs() < 1e-3);
         let (l, h) = (*r.get(19, 0), *r.get(20, 0));
@@ -382,8 +402,18 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("m.csv");
         let pts = vec![
-            Measurement { x: 3, y: 1, e: 120.5, length_px: 1.0 },
-            Measurement { x: 0, y: 0, e: 99.0, length_px: 1.0 },
+            Measurement {
+                x: 3,
+                y: 1,
+                e: 120.5,
+                length_px: 1.0,
+            },
+            Measurement {
+                x: 0,
+                y: 0,
+                e: 99.0,
+                length_px: 1.0,
+            },
         ];
         let m = Measurements::new(10, 5, pts).unwrap();
         m.write_csv(&p).unwrap();
@@ -403,8 +433,18 @@ mod tests {
     #[test]
     fn duplicates_merge_by_length() {
         let pts = vec![
-            Measurement { x: 1, y: 1, e: 100.0, length_px: 1.0 },
-            Measurement { x: 1, y: 1, e: 200.0, length_px: 3.0 },
+            Measurement {
+                x: 1,
+                y: 1,
+                e: 100.0,
+                length_px: 1.0,
+            },
+            Measurement {
+                x: 1,
+                y: 1,
+                e: 200.0,
+                length_px: 3.0,
+            },
         ];
         let m = Measurements::new(4, 4, pts).unwrap();
         assert_eq!(m.len(), 1);

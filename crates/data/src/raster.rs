@@ -133,7 +133,10 @@ impl<T> Grid<T> {
     /// Iterates `(x, y, &value)` in row-major order.
     pub fn iter_xy(&self) -> impl Iterator<Item = (usize, usize, &T)> {
         let w = self.width.max(1);
-        self.data.iter().enumerate().map(move |(i, v)| (i % w, i / w, v))
+        self.data
+            .iter()
+            .enumerate()
+            .map(move |(i, v)| (i % w, i / w, v))
     }
 }
 

@@ -46,7 +46,10 @@ impl RobotProfile {
     pub fn builtin(name: &str) -> Option<Self> {
         let (costs, noise_std): (&[(&str, f32)], f32) = match name {
             "rover" => (&[("dirt", 117.0), ("grass", 185.0), ("corn", 250.0)], 6.0),
-            "husky" => (&[("dirt", 170.0), ("concrete", 160.0), ("grass", 240.0)], 8.0),
+            "husky" => (
+                &[("dirt", 170.0), ("concrete", 160.0), ("grass", 240.0)],
+                8.0,
+            ),
             _ => return None,
         };
         Some(Self {
@@ -133,7 +136,10 @@ impl RobotProfile {
             check(format!("robot '{}' cost of '{class}'", self.name), v)?;
         }
         check(format!("robot '{}' noise_std", self.name), self.noise_std)?;
-        check(format!("robot '{}' untraversable_cost", self.name), self.untraversable_cost)
+        check(
+            format!("robot '{}' untraversable_cost", self.name),
+            self.untraversable_cost,
+        )
     }
 
     /// The same robot with every traversable cost and the noise multiplied by `k`; the
@@ -141,7 +147,11 @@ impl RobotProfile {
     pub fn scaled(&self, k: f32) -> Self {
         Self {
             name: format!("{}x{k}", self.name),
-            costs: self.costs.iter().map(|(c, &v)| (c.clone(), v * k)).collect(),
+            costs: self
+                .costs
+                .iter()
+                .map(|(c, &v)| (c.clone(), v * k))
+                .collect(),
             noise_std: self.noise_std * k,
             untraversable_cost: self.untraversable_cost,
         }
@@ -175,10 +185,13 @@ impl RobotProfile {
         } else if !c.traversable {
             Ok(self.untraversable_cost)
         } else {
-            self.costs.get(&c.name).copied().ok_or_else(|| Error::MissingCost {
-                robot: self.name.clone(),
-                class: c.name.clone(),
-            })
+            self.costs
+                .get(&c.name)
+                .copied()
+                .ok_or_else(|| Error::MissingCost {
+                    robot: self.name.clone(),
+                    class: c.name.clone(),
+                })
         }
     }
 }
@@ -190,7 +203,10 @@ mod tests {
     #[test]
     fn builtins_have_the_reference_costs() {
         let r = RobotProfile::builtin("rover").unwrap();
-        assert_eq!((r.costs["dirt"], r.costs["grass"], r.costs["corn"]), (117.0, 185.0, 250.0));
+        assert_eq!(
+            (r.costs["dirt"], r.costs["grass"], r.costs["corn"]),
+            (117.0, 185.0, 250.0)
+        );
         let h = RobotProfile::builtin("husky").unwrap();
         assert_eq!(
             (h.costs["dirt"], h.costs["concrete"], h.costs["grass"]),
@@ -209,7 +225,9 @@ mod tests {
         assert_eq!(bot.costs["dirt"], 100.0);
         assert_eq!(bot.noise_std, DEFAULT_NOISE_STD);
         std::fs::write(&p, "name = \"bot\"\n[costs]\ndirt = -1.0\n").unwrap();
-        let e = RobotProfile::resolve(p.to_str().unwrap(), None).unwrap_err().to_string();
+        let e = RobotProfile::resolve(p.to_str().unwrap(), None)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("bot.toml") && e.contains("dirt"), "{e}");
         let e = RobotProfile::resolve("nope", None).unwrap_err().to_string();
         assert!(e.contains("nope") && e.contains("rover"), "{e}");

@@ -50,16 +50,51 @@ impl Environment {
         };
         let classes = match self {
             Self::Cornfield | Self::SimilarCornfield => vec![
-                class("dirt", [166, 124, 82], true, &[("rover", 117.0), ("husky", 170.0)]),
-                class("grass", [80, 200, 80], true, &[("rover", 185.0), ("husky", 240.0)]),
-                class("corn", [255, 220, 0], false, &[("rover", 250.0), ("husky", 250.0)]),
+                class(
+                    "dirt",
+                    [166, 124, 82],
+                    true,
+                    &[("rover", 117.0), ("husky", 170.0)],
+                ),
+                class(
+                    "grass",
+                    [80, 200, 80],
+                    true,
+                    &[("rover", 185.0), ("husky", 240.0)],
+                ),
+                class(
+                    "corn",
+                    [255, 220, 0],
+                    false,
+                    &[("rover", 250.0), ("husky", 250.0)],
+                ),
             ],
             Self::Garden => vec![
                 class("concrete", [180, 180, 180], true, &[("husky", 160.0)]),
-                class("dirt", [166, 124, 82], true, &[("rover", 117.0), ("husky", 170.0)]),
-                class("grass", [80, 200, 80], true, &[("rover", 185.0), ("husky", 240.0)]),
-                class("shrub", [0, 100, 0], false, &[("rover", 250.0), ("husky", 250.0)]),
-                class("building", [200, 40, 40], false, &[("rover", 250.0), ("husky", 250.0)]),
+                class(
+                    "dirt",
+                    [166, 124, 82],
+                    true,
+                    &[("rover", 117.0), ("husky", 170.0)],
+                ),
+                class(
+                    "grass",
+                    [80, 200, 80],
+                    true,
+                    &[("rover", 185.0), ("husky", 240.0)],
+                ),
+                class(
+                    "shrub",
+                    [0, 100, 0],
+                    false,
+                    &[("rover", 250.0), ("husky", 250.0)],
+                ),
+                class(
+                    "building",
+                    [200, 40, 40],
+                    false,
+                    &[("rover", 250.0), ("husky", 250.0)],
+                ),
             ],
         };
         ClassTable::new(classes).expect("built-in class tables are valid")
@@ -69,9 +104,12 @@ impl Environment {
 impl std::str::FromStr for Environment {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
-        Self::ALL.into_iter().find(|e| e.name() == s).ok_or_else(|| {
-            format!("unknown environment '{s}' (cornfield, similar-cornfield, garden)")
-        })
+        Self::ALL
+            .into_iter()
+            .find(|e| e.name() == s)
+            .ok_or_else(|| {
+                format!("unknown environment '{s}' (cornfield, similar-cornfield, garden)")
+            })
     }
 }
 
@@ -132,7 +170,9 @@ struct Ctx {
 impl Ctx {
     fn new(w: usize, h: usize, rng: &mut ChaCha8Rng) -> Self {
         let fbm = |rng: &mut ChaCha8Rng, freq: f64, oct: usize| {
-            Fbm::<Perlin>::new(rng.random()).set_frequency(freq).set_octaves(oct)
+            Fbm::<Perlin>::new(rng.random())
+                .set_frequency(freq)
+                .set_octaves(oct)
         };
         let angle = rng.random_range(0.0..2.0 * PI);
         let len = rng.random_range(0.6..1.3);
@@ -202,7 +242,11 @@ impl Band {
 
 fn mix(a: Rgb, b: Rgb, t: f32) -> Rgb {
     let t = t.clamp(0.0, 1.0);
-    [a[0] + (b[0] - a[0]) * t, a[1] + (b[1] - a[1]) * t, a[2] + (b[2] - a[2]) * t]
+    [
+        a[0] + (b[0] - a[0]) * t,
+        a[1] + (b[1] - a[1]) * t,
+        a[2] + (b[2] - a[2]) * t,
+    ]
 }
 
 fn scale(c: Rgb, k: f32) -> Rgb {
@@ -256,14 +300,20 @@ fn cast_shadows(rgb: &mut Grid<Rgb>, height: &Grid<f32>, ctx: &Ctx) {
 /// Lighting, white balance, vignetting-like illumination drift and sensor noise.
 fn finish(rgb: &Grid<Rgb>, ctx: &Ctx, rng: &mut ChaCha8Rng) -> image::RgbImage {
     let gain = rng.random_range(0.82..1.18f32);
-    let wb = [rng.random_range(0.93..1.07f32), 1.0, rng.random_range(0.9..1.1f32)];
+    let wb = [
+        rng.random_range(0.93..1.07f32),
+        1.0,
+        rng.random_range(0.9..1.1f32),
+    ];
     let drift = rng.random_range(0.05..0.14f32);
     let sensor = Normal::new(0.0f32, rng.random_range(2.0..5.0)).expect("valid std");
     image::RgbImage::from_fn(ctx.w as u32, ctx.h as u32, |x, y| {
         let c = rgb.get(x as usize, y as usize);
         let l = 1.0 + drift * ctx.light.get([x as f64, y as f64]) as f32;
         let px = |i: usize, rng: &mut ChaCha8Rng| {
-            (c[i] * gain * wb[i] * l + sensor.sample(rng)).round().clamp(0.0, 255.0) as u8
+            (c[i] * gain * wb[i] * l + sensor.sample(rng))
+                .round()
+                .clamp(0.0, 255.0) as u8
         };
         image::Rgb([px(0, rng), px(1, rng), px(2, rng)])
     })
@@ -357,7 +407,11 @@ fn cornfield(
     let (nx, ny) = (-row_angle.sin(), row_angle.cos());
     let labels = Grid::from_fn(ctx.w, ctx.h, |x, y| {
         let (wx, wy) = ctx.warped(x as f64, y as f64);
-        let mut label = if ctx.patch.get([wx, wy]) > patch_t { GRASS } else { CORN };
+        let mut label = if ctx.patch.get([wx, wy]) > patch_t {
+            GRASS
+        } else {
+            CORN
+        };
         for (road, vl, vr) in &roads {
             let (d, _) = road.local(wx, wy);
             let verge = if d < 0.0 { *vl } else { *vr };
@@ -467,7 +521,10 @@ impl Rect {
     /// Local coordinates relative to the half sizes (inside when both are within [-1, 1]).
     fn local(&self, x: f64, y: f64) -> (f64, f64) {
         let (dx, dy) = (x - self.cx, y - self.cy);
-        ((dx * self.ux + dy * self.uy) / self.hw, (-dx * self.uy + dy * self.ux) / self.hh)
+        (
+            (dx * self.ux + dy * self.uy) / self.hw,
+            (-dx * self.uy + dy * self.ux) / self.hh,
+        )
     }
 
     fn contains(&self, x: f64, y: f64) -> bool {
@@ -502,10 +559,12 @@ fn garden(ctx: &Ctx, rng: &mut ChaCha8Rng) -> (LabelMap, Grid<Rgb>, Grid<f32>) {
             Band::random(ctx, rng, a, width, 0.0)
         })
         .collect();
-    let patios: Vec<Rect> =
-        (0..count(rng, 0.0, 1.6) as usize).map(|_| Rect::random(ctx, rng, (18.0, 45.0))).collect();
-    let buildings: Vec<Rect> =
-        (0..count(rng, 0.0, 2.4) as usize).map(|_| Rect::random(ctx, rng, (28.0, 70.0))).collect();
+    let patios: Vec<Rect> = (0..count(rng, 0.0, 1.6) as usize)
+        .map(|_| Rect::random(ctx, rng, (18.0, 45.0)))
+        .collect();
+    let buildings: Vec<Rect> = (0..count(rng, 0.0, 2.4) as usize)
+        .map(|_| Rect::random(ctx, rng, (28.0, 70.0)))
+        .collect();
     let shrubs: Vec<Shrub> = (0..count(rng, 6.0, 18.0) as usize)
         .map(|_| Shrub {
             x: rng.random_range(0.0..1.0) * ctx.w as f64,
@@ -528,7 +587,10 @@ fn garden(ctx: &Ctx, rng: &mut ChaCha8Rng) -> (LabelMap, Grid<Rgb>, Grid<f32>) {
             jitter(rng, base, 0.08)
         })
         .collect();
-    let building_h: Vec<f32> = buildings.iter().map(|_| rng.random_range(8.0..16.0)).collect();
+    let building_h: Vec<f32> = buildings
+        .iter()
+        .map(|_| rng.random_range(8.0..16.0))
+        .collect();
     let lawn = jitter(rng, [86.0, 138.0, 60.0], 0.08);
     let lawn_dry = jitter(rng, [126.0, 146.0, 74.0], 0.08);
     let concrete = jitter(rng, [178.0, 176.0, 170.0], 0.06);
@@ -561,11 +623,16 @@ fn garden(ctx: &Ctx, rng: &mut ChaCha8Rng) -> (LabelMap, Grid<Rgb>, Grid<f32>) {
                 if d.abs() < r.half_width {
                     label = G_DIRT;
                     let rut = roads_track(d / r.half_width, 0.0, 0.3, fine);
-                    c = scale(dirt, 1.0 + 0.1 * patch as f32 + 0.08 * fine as f32 - 0.1 * rut);
+                    c = scale(
+                        dirt,
+                        1.0 + 0.1 * patch as f32 + 0.08 * fine as f32 - 0.1 * rut,
+                    );
                 }
             }
             // Paths are laid, so their edges are straight: no boundary warp.
-            let on_path = paths.iter().find(|p| p.local(xf, yf).0.abs() < p.half_width);
+            let on_path = paths
+                .iter()
+                .find(|p| p.local(xf, yf).0.abs() < p.half_width);
             let on_patio = patios.iter().find(|p| p.contains(xf, yf));
             if on_path.is_some() || on_patio.is_some() {
                 label = CONCRETE;
@@ -573,10 +640,21 @@ fn garden(ctx: &Ctx, rng: &mut ChaCha8Rng) -> (LabelMap, Grid<Rgb>, Grid<f32>) {
                     || on_patio.map_or(0.0, |p| p.local(xf, yf).0 * p.hw),
                     |p| p.local(xf, yf).1,
                 );
-                let seam = if along.rem_euclid(joint) < 1.0 { 0.82 } else { 1.0 };
-                c = scale(concrete, seam * (1.0 + 0.05 * fine as f32 + 0.06 * patch as f32));
+                let seam = if along.rem_euclid(joint) < 1.0 {
+                    0.82
+                } else {
+                    1.0
+                };
+                c = scale(
+                    concrete,
+                    seam * (1.0 + 0.05 * fine as f32 + 0.06 * patch as f32),
+                );
             }
-            if let Some((i, b)) = buildings.iter().enumerate().find(|(_, b)| b.contains(xf, yf)) {
+            if let Some((i, b)) = buildings
+                .iter()
+                .enumerate()
+                .find(|(_, b)| b.contains(xf, yf))
+            {
                 label = BUILDING;
                 let (u, _) = b.local(xf, yf);
                 // Two roof faces either side of the ridge, lit differently.
@@ -634,7 +712,11 @@ mod tests {
                 }
             }
             for (i, n) in seen.iter().enumerate() {
-                assert!(*n > 0, "{env:?}: class {} never drawn", table.get(i as u8).unwrap().name);
+                assert!(
+                    *n > 0,
+                    "{env:?}: class {} never drawn",
+                    table.get(i as u8).unwrap().name
+                );
             }
         }
     }

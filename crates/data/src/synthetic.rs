@@ -76,8 +76,13 @@ impl Sample {
         let measurable = scene.classes.measurable_mask(&scene.labels);
         let transects = TransectSet::sample(&measurable, &config.transects, rng);
         let coverage = transects.coverage(&measurable);
-        let measurements =
-            simulate_transects(&true_energy, &transects.drives, robot.noise_std, &config.logging, rng)?;
+        let measurements = simulate_transects(
+            &true_energy,
+            &transects.drives,
+            robot.noise_std,
+            &config.logging,
+            rng,
+        )?;
         let truth = interpolate_ground_truth(
             &scene.labels,
             &scene.classes,
@@ -144,9 +149,19 @@ impl DatasetConfig {
                 ..SampleConfig::default()
             },
             splits: vec![
-                split("cornfield-train", Environment::Cornfield, "rover", counts[0]),
+                split(
+                    "cornfield-train",
+                    Environment::Cornfield,
+                    "rover",
+                    counts[0],
+                ),
                 split("cornfield-val", Environment::Cornfield, "rover", counts[1]),
-                split("similar-area", Environment::SimilarCornfield, "rover", counts[2]),
+                split(
+                    "similar-area",
+                    Environment::SimilarCornfield,
+                    "rover",
+                    counts[2],
+                ),
                 split("garden-train", Environment::Garden, "husky", counts[3]),
                 split("garden-test", Environment::Garden, "husky", counts[4]),
             ],
@@ -248,8 +263,13 @@ pub fn write_dataset(
 pub fn write_sample(dir: &Path, stem: &str, sample: &Sample) -> Result<()> {
     let path = |sub: &str, ext: &str| -> PathBuf { dir.join(sub).join(format!("{stem}.{ext}")) };
     write_png(&path("images", "png"), &sample.scene.rgb)?;
-    write_png(&path("masks", "png"), &sample.scene.classes.colourise(&sample.scene.labels))?;
-    sample.measurements.write_csv(&path("measurements", "csv"))?;
+    write_png(
+        &path("masks", "png"),
+        &sample.scene.classes.colourise(&sample.scene.labels),
+    )?;
+    sample
+        .measurements
+        .write_csv(&path("measurements", "csv"))?;
     write_f32_tiff(&path("truth", "tif"), &sample.truth.map)?;
     write_transects_csv(&path("transects", "csv"), &sample.transects)
 }
@@ -271,7 +291,12 @@ pub fn write_transects_csv(path: &Path, set: &TransectSet) -> Result<()> {
         "length_px" => t.iter().map(|t| t.length as u32).collect::<Vec<_>>(),
     )
     .map_err(table_err)?;
-    write_atomic(path, |w| CsvWriter::new(w).include_header(true).finish(&mut df).map_err(table_err))
+    write_atomic(path, |w| {
+        CsvWriter::new(w)
+            .include_header(true)
+            .finish(&mut df)
+            .map_err(table_err)
+    })
 }
 
 fn write_json(path: &Path, value: &impl Serialize) -> Result<()> {
@@ -311,10 +336,12 @@ mod tests {
         assert_eq!(folder.len(), 2);
         let img = folder.load(0).unwrap();
         let stem = &folder.entries()[0].stem;
-        let truth = read_f32_tiff(&dir.path().join(format!("cornfield-train/truth/{stem}.tif"))).unwrap();
+        let truth =
+            read_f32_tiff(&dir.path().join(format!("cornfield-train/truth/{stem}.tif"))).unwrap();
         assert_eq!((truth.width(), truth.height()), (64, 64));
         let m = Measurements::read_csv(
-            &dir.path().join(format!("cornfield-train/measurements/{stem}.csv")),
+            &dir.path()
+                .join(format!("cornfield-train/measurements/{stem}.csv")),
             64,
             64,
         )
@@ -325,8 +352,17 @@ mod tests {
         // Regenerating with the same seed gives identical files.
         let again = tempfile::tempdir().unwrap();
         write_dataset(again.path(), &cfg, |_, _| {}).unwrap();
-        let a = std::fs::read(dir.path().join(format!("cornfield-train/images/{stem}.png"))).unwrap();
-        let b = std::fs::read(again.path().join(format!("cornfield-train/images/{stem}.png"))).unwrap();
+        let a = std::fs::read(
+            dir.path()
+                .join(format!("cornfield-train/images/{stem}.png")),
+        )
+        .unwrap();
+        let b = std::fs::read(
+            again
+                .path()
+                .join(format!("cornfield-train/images/{stem}.png")),
+        )
+        .unwrap();
         assert_eq!(a, b);
     }
 }

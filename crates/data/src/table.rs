@@ -19,7 +19,11 @@ pub fn read_table(path: &Path) -> Result<DataFrame> {
             std::io::Error::new(std::io::ErrorKind::NotFound, "no such file"),
         ));
     }
-    let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .unwrap_or("")
+        .to_ascii_lowercase();
     if matches!(ext.as_str(), "parquet" | "pq") {
         let file = File::open(path).map_err(|e| Error::io(path, e))?;
         ParquetReader::new(file).finish().map_err(table_err)

@@ -125,7 +125,13 @@ impl Telemetry {
         let df = read_table(path)?;
         let c = &config.columns;
         let col = |name: &str| f64_column(&df, name, path);
-        let (t, x, y, v, i) = (col(&c.time)?, col(&c.x)?, col(&c.y)?, col(&c.voltage)?, col(&c.current)?);
+        let (t, x, y, v, i) = (
+            col(&c.time)?,
+            col(&c.x)?,
+            col(&c.y)?,
+            col(&c.voltage)?,
+            col(&c.current)?,
+        );
         let to_px = match config.unit {
             PositionUnit::Metres => 1.0 / config.gsd_m,
             PositionUnit::Pixels => 1.0,
@@ -143,7 +149,11 @@ impl Telemetry {
     }
 
     /// Checks samples: all finite, time strictly increasing, at least two of them.
-    pub fn from_samples(source: &Path, samples: Vec<Sample>, config: &TelemetryConfig) -> Result<Self> {
+    pub fn from_samples(
+        source: &Path,
+        samples: Vec<Sample>,
+        config: &TelemetryConfig,
+    ) -> Result<Self> {
         let bad = |row: usize, message: String| Error::BadRow {
             path: source.to_path_buf(),
             row,
@@ -216,7 +226,10 @@ impl Telemetry {
                 return Err(Error::BadRow {
                     path: self.source.clone(),
                     row,
-                    message: format!("negative energy {energy_j} J between rows {row} and {}", row + 1),
+                    message: format!(
+                        "negative energy {energy_j} J between rows {row} and {}",
+                        row + 1
+                    ),
                 });
             }
             out.push(Segment {
@@ -238,7 +251,11 @@ impl Telemetry {
 
     /// Per-pixel measurements for a `width` x `height` image: every segment's J/m spread over
     /// the pixels it crosses, weighted by the length inside each.
-    pub fn to_measurements(&self, width: usize, height: usize) -> Result<(Measurements, IngestReport)> {
+    pub fn to_measurements(
+        &self,
+        width: usize,
+        height: usize,
+    ) -> Result<(Measurements, IngestReport)> {
         let (segments, stationary) = self.segments()?;
         let mut el = Grid::filled(width, height, 0.0f64);
         let mut len = Grid::filled(width, height, 0.0f64);
@@ -292,13 +309,21 @@ mod tests {
         // 24 V * 5 A = 120 W at 0.5 m/s -> 240 J/m, along row 2 of a 0.1 m/px image.
         let mut csv = String::from("time,x,y,voltage,current\n");
         for k in 0..11 {
-            csv.push_str(&format!("{},{},0.25,24,5\n", k as f64 * 0.2, 0.05 + k as f64 * 0.1));
+            csv.push_str(&format!(
+                "{},{},0.25,24,5\n",
+                k as f64 * 0.2,
+                0.05 + k as f64 * 0.1
+            ));
         }
         let p = write(dir.path(), "log.csv", &csv);
         let log = Telemetry::read(&p, &TelemetryConfig::default()).unwrap();
         let (m, r) = log.to_measurements(20, 5).unwrap();
         assert!((r.distance_m - 1.0).abs() < 1e-9 && (r.energy_j - 240.0).abs() < 1e-9);
-        assert!(m.points().iter().all(|p| p.y == 2 && (p.e - 240.0).abs() < 1e-3));
+        assert!(
+            m.points()
+                .iter()
+                .all(|p| p.y == 2 && (p.e - 240.0).abs() < 1e-3)
+        );
         // Half-pixel starts and ends: 0.5 px to 10.5 px touches 11 pixels.
         assert_eq!(m.len(), 11);
     }
@@ -317,7 +342,10 @@ mod tests {
         let e = err("time,x,y,voltage\n0,0,0,1\n1,1,0,1\n");
         assert!(e.contains("'current'") && e.contains("bad.csv"), "{e}");
         let e = err("time,x,y,voltage,current\n0,0,0,1,1\n1,1,0,1,1\n1,2,0,1,1\n");
-        assert!(e.contains("row 3") && e.contains("does not increase"), "{e}");
+        assert!(
+            e.contains("row 3") && e.contains("does not increase"),
+            "{e}"
+        );
         let e = err("time,x,y,voltage,current\n0,0,0,1,1\n1,0,0,1,1\n");
         assert!(e.contains("row 1") && e.contains("zero distance"), "{e}");
         let e = err("time,x,y,voltage,current\n0,0,0,1,1\n1,1,0,NaN,1\n");
@@ -329,8 +357,15 @@ mod tests {
     #[test]
     fn stationary_segments_can_be_dropped() {
         let dir = tempfile::tempdir().unwrap();
-        let p = write(dir.path(), "s.csv", "time,x,y,voltage,current\n0,0,0,10,1\n1,0,0,10,1\n2,1,0,10,1\n");
-        let cfg = TelemetryConfig { skip_stationary: true, ..Default::default() };
+        let p = write(
+            dir.path(),
+            "s.csv",
+            "time,x,y,voltage,current\n0,0,0,10,1\n1,0,0,10,1\n2,1,0,10,1\n",
+        );
+        let cfg = TelemetryConfig {
+            skip_stationary: true,
+            ..Default::default()
+        };
         let (segs, stationary) = Telemetry::read(&p, &cfg).unwrap().segments().unwrap();
         assert_eq!((segs.len(), stationary), (1, 1));
         assert!((segs[0].e_j_per_m() - 10.0).abs() < 1e-9);

@@ -168,7 +168,10 @@ impl TransectSet {
 
     /// Splits given transects into their drivable pieces.
     pub fn from_transects(transects: Vec<Transect>, measurable: &Grid<bool>) -> Self {
-        let drives = transects.iter().flat_map(|t| t.drives(measurable)).collect();
+        let drives = transects
+            .iter()
+            .flat_map(|t| t.drives(measurable))
+            .collect();
         Self { transects, drives }
     }
 

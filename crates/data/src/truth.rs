@@ -100,12 +100,15 @@ pub fn interpolate_ground_truth(
                     });
                 }
                 Unmeasured::Nan => f32::NAN,
-                Unmeasured::Robot(r) => r.costs.get(&c.name).copied().ok_or_else(|| {
-                    Error::MissingCost {
-                        robot: r.name.clone(),
-                        class: c.name.clone(),
-                    }
-                })?,
+                Unmeasured::Robot(r) => {
+                    r.costs
+                        .get(&c.name)
+                        .copied()
+                        .ok_or_else(|| Error::MissingCost {
+                            robot: r.name.clone(),
+                            class: c.name.clone(),
+                        })?
+                }
             }
         };
         classes.push(ClassEstimate {
@@ -144,11 +147,15 @@ mod tests {
     #[test]
     fn class_value_is_e_over_l_and_unmeasured_is_reported() {
         let labels = Grid::from_vec(4, 1, vec![0u8, 0, 2, 3]).unwrap();
-        let m = |x, e, l| Measurement { x, y: 0, e, length_px: l };
+        let m = |x, e, l| Measurement {
+            x,
+            y: 0,
+            e,
+            length_px: l,
+        };
         let ms = Measurements::new(4, 1, vec![m(0, 100.0, 1.0), m(1, 130.0, 2.0)]).unwrap();
-        let gt =
-            interpolate_ground_truth(&labels, &table(), &ms, 250.0, 0.5, Unmeasured::Error)
-                .unwrap();
+        let gt = interpolate_ground_truth(&labels, &table(), &ms, 250.0, 0.5, Unmeasured::Error)
+            .unwrap();
         assert_eq!(*gt.map.get(0, 0), 120.0);
         assert_eq!(*gt.map.get(2, 0), 250.0);
         assert!(gt.map.get(3, 0).is_nan());
@@ -159,8 +166,8 @@ mod tests {
         let e = interpolate_ground_truth(&labels, &table(), &ms, 250.0, 0.5, Unmeasured::Error)
             .unwrap_err();
         assert!(e.to_string().contains("grass"), "{e}");
-        let gt = interpolate_ground_truth(&labels, &table(), &ms, 250.0, 0.5, Unmeasured::Nan)
-            .unwrap();
+        let gt =
+            interpolate_ground_truth(&labels, &table(), &ms, 250.0, 0.5, Unmeasured::Nan).unwrap();
         assert_eq!(gt.unmeasured, vec!["grass".to_string()]);
         assert!(gt.map.get(3, 0).is_nan());
     }

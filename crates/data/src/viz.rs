@@ -5,7 +5,11 @@ use crate::raster::Grid;
 
 /// The colour of value `v` on a `[lo, hi]` viridis scale.
 pub fn viridis(v: f32, lo: f32, hi: f32) -> image::Rgb<u8> {
-    let t = if hi > lo { ((v - lo) / (hi - lo)).clamp(0.0, 1.0) } else { 0.5 };
+    let t = if hi > lo {
+        ((v - lo) / (hi - lo)).clamp(0.0, 1.0)
+    } else {
+        0.5
+    };
     let c = colorous::VIRIDIS.eval_continuous(t as f64);
     image::Rgb([c.r, c.g, c.b])
 }
@@ -14,7 +18,11 @@ pub fn viridis(v: f32, lo: f32, hi: f32) -> image::Rgb<u8> {
 pub fn colour_map(map: &Grid<f32>, lo: f32, hi: f32) -> image::RgbImage {
     image::RgbImage::from_fn(map.width() as u32, map.height() as u32, |x, y| {
         let v = *map.get(x as usize, y as usize);
-        if v.is_finite() { viridis(v, lo, hi) } else { image::Rgb([40, 40, 40]) }
+        if v.is_finite() {
+            viridis(v, lo, hi)
+        } else {
+            image::Rgb([40, 40, 40])
+        }
     })
 }
 
@@ -49,7 +57,8 @@ pub fn overlay_measurements(
 
 /// Images side by side with a `gap`-pixel white margin, top-aligned.
 pub fn side_by_side(images: &[image::RgbImage], gap: u32) -> image::RgbImage {
-    let w = images.iter().map(|i| i.width()).sum::<u32>() + gap * images.len().saturating_sub(1) as u32;
+    let w =
+        images.iter().map(|i| i.width()).sum::<u32>() + gap * images.len().saturating_sub(1) as u32;
     let h = images.iter().map(|i| i.height()).max().unwrap_or(0);
     let mut out = image::RgbImage::from_pixel(w, h, image::Rgb([255, 255, 255]));
     let mut x = 0;
@@ -62,7 +71,8 @@ pub fn side_by_side(images: &[image::RgbImage], gap: u32) -> image::RgbImage {
 
 /// Images stacked vertically with a `gap`-pixel white margin, left-aligned.
 pub fn stacked(images: &[image::RgbImage], gap: u32) -> image::RgbImage {
-    let h = images.iter().map(|i| i.height()).sum::<u32>() + gap * images.len().saturating_sub(1) as u32;
+    let h = images.iter().map(|i| i.height()).sum::<u32>()
+        + gap * images.len().saturating_sub(1) as u32;
     let w = images.iter().map(|i| i.width()).max().unwrap_or(0);
     let mut out = image::RgbImage::from_pixel(w, h, image::Rgb([255, 255, 255]));
     let mut y = 0;

@@ -49,9 +49,15 @@ impl MetricsAccumulator {
         truth: &Grid<f32>,
         evaluate: Option<&Grid<bool>>,
     ) -> Result<(), MetricsError> {
-        let (ps, ts) = ((pred.width(), pred.height()), (truth.width(), truth.height()));
+        let (ps, ts) = (
+            (pred.width(), pred.height()),
+            (truth.width(), truth.height()),
+        );
         if ps != ts || evaluate.is_some_and(|m| (m.width(), m.height()) != ts) {
-            return Err(MetricsError::SizeMismatch { pred: ps, truth: ts });
+            return Err(MetricsError::SizeMismatch {
+                pred: ps,
+                truth: ts,
+            });
         }
         for (i, (&p, &t)) in pred.as_slice().iter().zip(truth.as_slice()).enumerate() {
             if !(t.is_finite() && t > 0.0) || evaluate.is_some_and(|m| !m.as_slice()[i]) {
@@ -122,7 +128,10 @@ mod tests {
     fn errors_are_typed() {
         let a = Grid::filled(2, 2, 1.0f32);
         let b = Grid::filled(3, 2, 1.0f32);
-        assert!(matches!(map_metrics(&a, &b, None), Err(MetricsError::SizeMismatch { .. })));
+        assert!(matches!(
+            map_metrics(&a, &b, None),
+            Err(MetricsError::SizeMismatch { .. })
+        ));
         let nan = Grid::filled(2, 2, f32::NAN);
         assert_eq!(map_metrics(&a, &nan, None), Err(MetricsError::Empty));
         assert!(matches!(

@@ -36,10 +36,16 @@ mod tests {
 
     #[test]
     fn kernels_match_their_formulas() {
-        let se = Kernel::SquaredExponential { variance: 2.0, length_scale: 3.0 };
+        let se = Kernel::SquaredExponential {
+            variance: 2.0,
+            length_scale: 3.0,
+        };
         assert_eq!(se.at(0.0), 2.0);
         assert!((se.at(3.0) - 2.0 * (-0.5f64).exp()).abs() < 1e-12);
-        let m = Kernel::Matern52 { variance: 1.0, length_scale: 1.0 };
+        let m = Kernel::Matern52 {
+            variance: 1.0,
+            length_scale: 1.0,
+        };
         assert_eq!(m.at(0.0), 1.0);
         let a = 5f64.sqrt();
         assert!((m.at(1.0) - (1.0 + a + 5.0 / 3.0) * (-a).exp()).abs() < 1e-12);

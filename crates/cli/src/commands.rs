@@ -1,0 +1,252 @@
+//! The subcommands.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use clap::{Args, Subcommand, ValueEnum};
+use energymap_data::io::{read_rgb, write_png};
+use energymap_data::synthetic::{DatasetConfig, write_dataset};
+use energymap_data::telemetry::{PositionUnit, Telemetry, TelemetryColumns, TelemetryConfig};
+use energymap_data::viz::overlay_measurements;
+use indicatif::{ProgressBar, ProgressStyle};
+
+#[derive(Subcommand)]
+pub enum Command {
+    /// Write the synthetic datasets: cornfield train/validation (Rover), a similar-area
+    /// cornfield test set, and a garden (Husky), in the labelled-folder layout.
+    ///
+    /// Example: energymap dataset --out datasets/synthetic/paper --seed 0
+    Dataset(DatasetArgs),
+    /// Turn a telemetry log (time, x, y, voltage, current) into a measurements CSV
+    /// (x_px,y_px,e_j_per_m) for an image, plus a PNG of the measurements over it.
+    ///
+    /// Example: energymap ingest --telemetry drive.csv --image ortho.png --gsd 0.05 --out m.csv
+    Ingest(IngestArgs),
+    /// Train the energy-map network on labelled folders (not yet available).
+    Train(Unavailable),
+    /// Fine-tune a trained network for a new robot or site (not yet available).
+    Finetune(Unavailable),
+    /// Predict an energy map from an image and measurements (not yet available).
+    Predict(Unavailable),
+    /// Plan an energy-optimal path on an energy map (not yet available).
+    Plan(Unavailable),
+    /// Evaluate a network or the GP baseline on a labelled folder (not yet available).
+    Eval(Unavailable),
+}
+
+#[derive(Args)]
+pub struct DatasetArgs {
+    /// Folder to write the splits into.
+    #[arg(long)]
+    out: PathBuf,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// A small dataset (34 images) instead of the paper-shaped one (123 images).
+    #[arg(long)]
+    quick: bool,
+    /// Image side in pixels.
+    #[arg(long, default_value_t = 256)]
+    size: usize,
+    /// Images per split: cornfield-train, cornfield-val, similar-area, garden-train, garden-test
+    /// (overrides --quick).
+    #[arg(long, value_delimiter = ',', value_name = "N,N,N,N,N")]
+    counts: Option<Vec<usize>>,
+}
+
+#[derive(Args)]
+pub struct IngestArgs {
+    /// Telemetry log, CSV or Parquet.
+    #[arg(long)]
+    telemetry: PathBuf,
+    /// The image the measurements belong to (PNG, JPEG, TIFF).
+    #[arg(long)]
+    image: PathBuf,
+    /// Ground sample distance of the image (m/px).
+    #[arg(long)]
+    gsd: f64,
+    /// Unit of the logged positions (image frame: x right, y down, origin top-left).
+    #[arg(long, value_enum, default_value_t = Units::Metres)]
+    units: Units,
+    /// Measurements CSV to write; a PNG with the same stem is written beside it.
+    #[arg(long)]
+    out: PathBuf,
+    #[arg(long, default_value = "time")]
+    time_col: String,
+    #[arg(long, default_value = "x")]
+    x_col: String,
+    #[arg(long, default_value = "y")]
+    y_col: String,
+    #[arg(long, default_value = "voltage")]
+    voltage_col: String,
+    #[arg(long, default_value = "current")]
+    current_col: String,
+    /// Drop segments where the robot did not move instead of failing on them.
+    #[arg(long)]
+    allow_stationary: bool,
+    /// Print the ingestion report as one JSON object.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+pub enum Units {
+    Metres,
+    Pixels,
+}
+
+/// Arguments of a subcommand that later work brings; accepted so `--help` works.
+#[derive(Args)]
+pub struct Unavailable {
+    #[arg(trailing_var_arg = true, allow_hyphen_values = true, hide = true)]
+    args: Vec<String>,
+}
+
+pub fn run(command: Command, quiet: bool) -> Result<()> {
+    match command {
+        Command::Dataset(a) => dataset(&a, quiet),
+        Command::Ingest(a) => ingest(&a),
+        Command::Train(_) => unavailable("train", "the model crate"),
+        Command::Finetune(_) => unavailable("finetune", "the model crate"),
+        Command::Predict(_) => unavailable("predict", "the model crate"),
+        Command::Plan(_) => unavailable("plan", "the planner crate"),
+        Command::Eval(_) => unavailable("eval", "the model and eval crates"),
+    }
+}
+
+fn unavailable(name: &str, needs: &str) -> Result<()> {
+    bail!("`energymap {name}` is not yet available in this version: it needs {needs}")
+}
+
+fn dataset(a: &DatasetArgs, quiet: bool) -> Result<()> {
+    let mut config = if a.quick {
+        DatasetConfig::quick(a.seed)
+    } else {
+        DatasetConfig::paper(a.seed)
+    };
+    if let Some(c) = &a.counts {
+        if c.len() != 5 {
+            bail!(
+                "--counts takes 5 numbers (cornfield-train, cornfield-val, similar-area, garden-train, garden-test), got {}",
+                c.len()
+            );
+        }
+        config = DatasetConfig::with_counts(a.seed, a.size, [c[0], c[1], c[2], c[3], c[4]]);
+    }
+    if a.size < 16 {
+        bail!("--size {} is too small: scenes need at least 16 px", a.size);
+    }
+    config.sample.size = a.size;
+    if config.sample.transects.length.start() > &a.size {
+        let hi = a.size;
+        config.sample.transects.length = (hi / 4).max(1)..=(hi / 2).max(1);
+    }
+    let bar = progress(config.total() as u64, quiet, "images");
+    let summaries = write_dataset(&a.out, &config, |done, _| bar.set_position(done as u64))
+        .with_context(|| format!("writing the dataset to {}", a.out.display()))?;
+    bar.finish_and_clear();
+    if !quiet {
+        for s in &summaries {
+            println!(
+                "{:<16} {:>4} images  robot {:<6} coverage {:.2} % planned, {:.2} % measured",
+                s.name,
+                s.images,
+                s.robot,
+                100.0 * s.mean_planned_coverage,
+                100.0 * s.mean_measured_coverage
+            );
+        }
+        println!("wrote {}", a.out.display());
+    }
+    Ok(())
+}
+
+fn ingest(a: &IngestArgs) -> Result<()> {
+    let config = TelemetryConfig {
+        columns: TelemetryColumns {
+            time: a.time_col.clone(),
+            x: a.x_col.clone(),
+            y: a.y_col.clone(),
+            voltage: a.voltage_col.clone(),
+            current: a.current_col.clone(),
+        },
+        unit: match a.units {
+            Units::Metres => PositionUnit::Metres,
+            Units::Pixels => PositionUnit::Pixels,
+        },
+        gsd_m: a.gsd,
+        skip_stationary: a.allow_stationary,
+    };
+    let image = read_rgb(&a.image)?;
+    let log = Telemetry::read(&a.telemetry, &config)?;
+    let (measurements, report) =
+        log.to_measurements(image.width() as usize, image.height() as usize)?;
+    if measurements.is_empty() {
+        bail!(
+            "{}: no logged position falls inside {} ({}x{} px at {} m/px); check --gsd and --units",
+            a.telemetry.display(),
+            a.image.display(),
+            image.width(),
+            image.height(),
+            a.gsd
+        );
+    }
+    measurements.write_csv(&a.out)?;
+    let png = a.out.with_extension("png");
+    let (lo, hi) = value_range(&measurements);
+    let dot = ((image.width().max(image.height()) / 256) as u32).clamp(1, 8);
+    write_png(
+        &png,
+        &overlay_measurements(&image, &measurements, lo, hi, dot),
+    )?;
+    if a.json {
+        let mut v = serde_json::to_value(report)?;
+        v["measurements_csv"] = path_json(&a.out);
+        v["overlay_png"] = path_json(&png);
+        v["e_min_j_per_m"] = lo.into();
+        v["e_max_j_per_m"] = hi.into();
+        println!("{v}");
+    } else {
+        println!(
+            "{} samples, {} segments ({} stationary dropped), {:.2} m, {:.1} J, {} pixels measured{}",
+            report.samples,
+            report.segments,
+            report.stationary_segments,
+            report.distance_m,
+            report.energy_j,
+            report.measured_pixels,
+            if report.outside_m > 0.0 {
+                format!(", {:.2} m outside the image", report.outside_m)
+            } else {
+                String::new()
+            }
+        );
+        println!("wrote {} and {}", a.out.display(), png.display());
+    }
+    Ok(())
+}
+
+fn value_range(m: &energymap_data::Measurements) -> (f32, f32) {
+    let lo = m.points().iter().map(|p| p.e).fold(f32::INFINITY, f32::min);
+    let hi = m
+        .points()
+        .iter()
+        .map(|p| p.e)
+        .fold(f32::NEG_INFINITY, f32::max);
+    (lo, hi)
+}
+
+fn path_json(p: &Path) -> serde_json::Value {
+    p.display().to_string().into()
+}
+
+fn progress(total: u64, quiet: bool, unit: &str) -> ProgressBar {
+    if quiet {
+        return ProgressBar::hidden();
+    }
+    let bar = ProgressBar::new(total);
+    bar.set_style(
+        ProgressStyle::with_template(&format!("{{bar:40}} {{pos}}/{{len}} {unit} ({{eta}})"))
+            .expect("valid template"),
+    );
+    bar
+}

@@ -1,0 +1,166 @@
+//! Property tests of transects, ground-truth interpolation and telemetry ingestion.
+
+use std::path::Path;
+
+use energymap_data::measure::{Measurement, Measurements};
+use energymap_data::telemetry::{Sample, Telemetry, TelemetryConfig};
+use energymap_data::{
+    ClassInfo, ClassTable, Grid, Orientation, TransectConfig, TransectSet, Unmeasured,
+    interpolate_ground_truth,
+};
+use proptest::prelude::*;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+/// A random measurable mask: blocks of obstacles on open ground.
+fn mask_strategy() -> impl Strategy<Value = Grid<bool>> {
+    (20usize..160, 20usize..160, any::<u64>(), 0.0f64..0.6).prop_map(|(w, h, seed, p)| {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let cell = 8;
+        let blocked: Vec<bool> = (0..w.div_ceil(cell) * h.div_ceil(cell))
+            .map(|_| rand::Rng::random_bool(&mut rng, p))
+            .collect();
+        Grid::from_fn(w, h, |x, y| {
+            !blocked[(y / cell) * w.div_ceil(cell) + x / cell]
+        })
+    })
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(64))]
+
+    #[test]
+    fn transects_follow_the_reference(mask in mask_strategy(), seed in any::<u64>()) {
+        let cfg = TransectConfig::default();
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let set = TransectSet::sample(&mask, &cfg, &mut rng);
+        prop_assert!(set.transects.len() <= 16);
+        let open = mask.as_slice().iter().filter(|&&m| m).count();
+        if open > mask.len() / 4 {
+            // Plenty of open ground: every start is found within the redraws.
+            prop_assert!(set.transects.len() >= 6, "{} transects", set.transects.len());
+        }
+        for t in &set.transects {
+            let span = match t.orientation {
+                Orientation::Horizontal => mask.width(),
+                Orientation::Vertical => mask.height(),
+            };
+            prop_assert_eq!(t.length, t.length.clamp(60, 120).min(span));
+            prop_assert!(*mask.get(t.x, t.y), "start on untraversable ground");
+            let pixels: Vec<_> = t.pixels().collect();
+            prop_assert_eq!(pixels.len(), t.length);
+            for (i, &(x, y)) in pixels.iter().enumerate() {
+                prop_assert!(x < mask.width() && y < mask.height());
+                // One pixel wide: exactly one coordinate advances, by one per step.
+                match t.orientation {
+                    Orientation::Horizontal => prop_assert_eq!((x, y), (t.x + i, t.y)),
+                    Orientation::Vertical => prop_assert_eq!((x, y), (t.x, t.y + i)),
+                }
+            }
+        }
+        for d in &set.drives {
+            prop_assert!(d.pixels().all(|(x, y)| *mask.get(x, y)), "drive on untraversable pixel");
+        }
+        let planned: usize = set.transects.iter().map(|t| t.pixels().filter(|&(x, y)| *mask.get(x, y)).count()).sum();
+        let driven: usize = set.drives.iter().map(|d| d.length).sum();
+        prop_assert_eq!(planned, driven, "drives are exactly the traversable part");
+        let again = TransectSet::sample(&mask, &cfg, &mut ChaCha8Rng::seed_from_u64(seed));
+        prop_assert_eq!(again, set);
+    }
+
+    #[test]
+    fn truth_is_e_over_l_and_scales_with_measurements(
+        labels in prop::collection::vec(0u8..3, 64),
+        values in prop::collection::vec((50.0f32..400.0, 0.1f32..3.0), 64),
+        measured in prop::collection::vec(any::<bool>(), 64),
+        k in 0.1f32..5.0,
+    ) {
+        let table = ClassTable::new(vec![
+            ClassInfo::new("a", [1, 0, 0], true),
+            ClassInfo::new("b", [2, 0, 0], true),
+            ClassInfo::new("wall", [3, 0, 0], false),
+        ]).unwrap();
+        let labels = Grid::from_vec(8, 8, labels).unwrap();
+        let points: Vec<Measurement> = (0..64)
+            .filter(|&i| measured[i])
+            .map(|i| Measurement { x: i % 8, y: i / 8, e: values[i].0, length_px: values[i].1 })
+            .collect();
+        let m = Measurements::new(8, 8, points.clone()).unwrap();
+        let gt = interpolate_ground_truth(&labels, &table, &m, 250.0, 0.2, Unmeasured::Nan).unwrap();
+        for class in 0..2u8 {
+            let (e, l) = points.iter().filter(|p| *labels.get(p.x, p.y) == class)
+                .fold((0.0f64, 0.0f64), |(e, l), p| (e + (p.e * p.length_px) as f64, l + p.length_px as f64));
+            for (x, y, &lab) in labels.iter_xy() {
+                if lab == class {
+                    let v = *gt.map.get(x, y);
+                    if l > 0.0 {
+                        prop_assert!((v as f64 - e / l).abs() < 1e-3 * (e / l), "{v} vs {}", e / l);
+                    } else {
+                        prop_assert!(v.is_nan());
+                    }
+                }
+            }
+        }
+        let scaled = interpolate_ground_truth(&labels, &table, &m.scaled(k), 250.0, 0.2, Unmeasured::Nan).unwrap();
+        for (x, y, &lab) in labels.iter_xy() {
+            let (a, b) = (*gt.map.get(x, y), *scaled.map.get(x, y));
+            if lab == 2 {
+                prop_assert_eq!(b, 250.0);
+            } else if a.is_finite() {
+                prop_assert!((b - k * a).abs() <= 1e-3 * k * a, "{b} vs {k} * {a}");
+            }
+        }
+    }
+
+    #[test]
+    fn constant_power_and_speed_give_power_over_speed(
+        power in 20.0f64..2000.0,
+        speed in 0.1f64..3.0,
+        heading in 0.0f64..std::f64::consts::TAU,
+        rate in 2.0f64..50.0,
+        n in 3usize..200,
+    ) {
+        let gsd = 0.1;
+        let (vx, vy) = (speed * heading.cos(), speed * heading.sin());
+        let voltage = 24.0;
+        let samples: Vec<Sample> = (0..n)
+            .map(|k| {
+                let t = k as f64 / rate;
+                Sample { time_s: t, x_px: (50.0 + vx * t) / gsd, y_px: (50.0 + vy * t) / gsd, voltage_v: voltage, current_a: power / voltage }
+            })
+            .collect();
+        let cfg = TelemetryConfig { gsd_m: gsd, ..Default::default() };
+        let log = Telemetry::from_samples(Path::new("mem"), samples, &cfg).unwrap();
+        let (segments, _) = log.segments().unwrap();
+        for s in &segments {
+            prop_assert!((s.e_j_per_m() - power / speed).abs() < 1e-6 * power / speed);
+        }
+        let (m, _) = log.to_measurements(2000, 2000).unwrap();
+        for p in m.points() {
+            prop_assert!((p.e as f64 - power / speed).abs() < 1e-3 * power / speed);
+        }
+    }
+}
+
+#[test]
+fn transect_orientations_and_counts_cover_their_ranges() {
+    let mask = Grid::filled(256, 256, true);
+    let mut rng = ChaCha8Rng::seed_from_u64(9);
+    let mut counts = std::collections::BTreeSet::new();
+    let (mut horizontal, mut total) = (0, 0);
+    let (mut min_len, mut max_len) = (usize::MAX, 0);
+    for _ in 0..500 {
+        let set = TransectSet::sample(&mask, &TransectConfig::default(), &mut rng);
+        counts.insert(set.transects.len());
+        for t in &set.transects {
+            total += 1;
+            horizontal += usize::from(t.orientation == Orientation::Horizontal);
+            min_len = min_len.min(t.length);
+            max_len = max_len.max(t.length);
+        }
+    }
+    assert_eq!(counts, (6..=16).collect());
+    assert_eq!((min_len, max_len), (60, 120));
+    let share = horizontal as f64 / total as f64;
+    assert!((0.45..0.55).contains(&share), "horizontal share {share}");
+}

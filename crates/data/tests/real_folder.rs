@@ -1,0 +1,108 @@
+//! Tests on the real labelled imagery in `../shared/data/dubai-aerial` (CC0). Set
+//! `ENERGYMAP_DUBAI_DIR` to use another copy. Outside CI a missing folder skips these tests
+//! with a message; under CI (`CI` set) it fails them.
+
+use std::path::PathBuf;
+
+use energymap_data::folder::{LabelledFolder, tiles};
+use energymap_data::{RobotProfile, TransectConfig, TransectSet};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+fn dubai() -> Option<LabelledFolder> {
+    let dir = std::env::var_os("ENERGYMAP_DUBAI_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| {
+            PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/dubai-aerial")
+        });
+    if !dir.join("classes.toml").is_file() {
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "{} is missing under CI",
+            dir.display()
+        );
+        eprintln!(
+            "skipped: {} not found (see README: real imagery)",
+            dir.display()
+        );
+        return None;
+    }
+    Some(LabelledFolder::open(&dir).expect("the Dubai folder opens"))
+}
+
+#[test]
+fn classes_and_robots_from_the_real_table() {
+    let Some(folder) = dubai() else { return };
+    assert_eq!(folder.len(), 54);
+    let t = folder.classes();
+    assert_eq!(t.len(), 7);
+    assert!(t.get(t.index_of("unannotated").unwrap()).unwrap().ignore);
+    assert!(!t.get(t.index_of("water").unwrap()).unwrap().traversable);
+    let husky = RobotProfile::resolve("husky", Some(t)).unwrap();
+    assert_eq!(husky.costs["road"], 160.0);
+    assert_eq!(husky.costs["land"], 170.0);
+    assert_eq!(husky.costs["vegetation"], 240.0);
+    assert_eq!(husky.untraversable_cost, 250.0);
+    assert_eq!(
+        husky.noise_std,
+        RobotProfile::builtin("husky").unwrap().noise_std
+    );
+}
+
+#[test]
+fn rgb_and_palette_masks_decode_to_known_classes() {
+    let Some(folder) = dubai() else { return };
+    // tile1 masks are RGB PNGs, tile2 masks palette PNGs: both must map every pixel.
+    for stem in ["tile1_part001", "tile2_part001"] {
+        let i = folder
+            .entries()
+            .iter()
+            .position(|e| e.stem == stem)
+            .unwrap();
+        let img = folder.load(i).unwrap();
+        assert_eq!(
+            img.rgb.dimensions(),
+            (img.labels.width() as u32, img.labels.height() as u32)
+        );
+        let mut seen = [0usize; 7];
+        for &l in img.labels.as_slice() {
+            seen[l as usize] += 1;
+        }
+        assert!(
+            seen.iter().filter(|&&n| n > 0).count() >= 3,
+            "{stem}: {seen:?}"
+        );
+    }
+}
+
+#[test]
+fn crops_tiles_and_transects_on_a_real_image() {
+    let Some(folder) = dubai() else { return };
+    let img = folder.load(0).unwrap();
+    let (w, h) = (img.labels.width(), img.labels.height());
+    let windows = tiles(w, h, 256, 32, &folder.entries()[0].image).unwrap();
+    assert!(windows.iter().all(|t| t.x + 256 <= w && t.y + 256 <= h));
+    assert!(windows.iter().any(|t| t.x + 256 == w) && windows.iter().any(|t| t.y + 256 == h));
+    let crop = img.crop(windows[0]).unwrap();
+    assert_eq!((crop.labels.width(), crop.labels.height()), (256, 256));
+    let measurable = folder.classes().measurable_mask(&crop.labels);
+    let set = TransectSet::sample(
+        &measurable,
+        &TransectConfig::default(),
+        &mut ChaCha8Rng::seed_from_u64(1),
+    );
+    assert!(
+        set.drives
+            .iter()
+            .flat_map(|d| d.pixels())
+            .all(|(x, y)| *measurable.get(x, y))
+    );
+    let robot = RobotProfile::resolve("husky", Some(folder.classes())).unwrap();
+    let energy = robot.energy_map(&crop.labels, folder.classes()).unwrap();
+    assert!(
+        energy
+            .as_slice()
+            .iter()
+            .all(|v| v.is_nan() || (160.0..=250.0).contains(v))
+    );
+}
