@@ -1,0 +1,239 @@
+//! Dijkstra and A* over the pixel graph, and single-source cost fields.
+
+use std::cmp::Reverse;
+use std::collections::BinaryHeap;
+
+use energymap_data::Grid;
+
+use crate::error::{Endpoint, PlanError};
+use crate::map::{CostMap, STEP_PX};
+use crate::path::{Path, PlannedPath};
+
+/// Search strategy for a start-to-goal query; both return the same optimal energy.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Algorithm {
+    Dijkstra,
+    /// A* with the octile distance x the map's minimum e: admissible and consistent.
+    #[default]
+    AStar,
+}
+
+/// Energy-to-go from one start to every pixel, with the tree to recover any path.
+#[derive(Debug, Clone)]
+pub struct CostField {
+    width: usize,
+    height: usize,
+    stride: usize,
+    start: (usize, usize),
+    dist: Vec<f64>,
+    parent: Vec<u8>,
+    heap_peak: usize,
+}
+
+const NO_PARENT: u8 = u8::MAX;
+
+impl CostMap {
+    /// The least-energy path from `start` to `goal` (pixels, x = column, y = row).
+    pub fn energy_path(
+        &self,
+        start: (usize, usize),
+        goal: (usize, usize),
+        algorithm: Algorithm,
+    ) -> Result<PlannedPath, PlanError> {
+        let s = self.endpoint(Endpoint::Start, start)?;
+        let g = self.endpoint(Endpoint::Goal, goal)?;
+        let rate = self.min_e;
+        let weight = |i: usize, j: usize, d: usize| self.step_energy(i, j, d);
+        let run = match algorithm {
+            Algorithm::Dijkstra => search(self, s, Some(g), weight, |_| 0.0),
+            Algorithm::AStar => search(self, s, Some(g), weight, |i| {
+                self.octile_m(self.cell(i), goal) * rate
+            }),
+        };
+        self.finish(run, start, goal)
+    }
+
+    /// The geometrically shortest path that avoids untraversable pixels: the baseline.
+    pub fn shortest_path(
+        &self,
+        start: (usize, usize),
+        goal: (usize, usize),
+    ) -> Result<PlannedPath, PlanError> {
+        let s = self.endpoint(Endpoint::Start, start)?;
+        let g = self.endpoint(Endpoint::Goal, goal)?;
+        let gsd = self.gsd_m;
+        let run = search(
+            self,
+            s,
+            Some(g),
+            |_, _, d| STEP_PX[d] * gsd,
+            |i| self.octile_m(self.cell(i), goal),
+        );
+        self.finish(run, start, goal)
+    }
+
+    /// Energy-to-go from `start` to every reachable pixel.
+    pub fn cost_field(&self, start: (usize, usize)) -> Result<CostField, PlanError> {
+        let s = self.endpoint(Endpoint::Start, start)?;
+        let run = search(self, s, None, |i, j, d| self.step_energy(i, j, d), |_| 0.0);
+        Ok(CostField {
+            width: self.width,
+            height: self.height,
+            stride: self.stride,
+            start,
+            dist: run.dist,
+            parent: run.parent,
+            heap_peak: run.heap_peak,
+        })
+    }
+
+    /// A path along the parent tree of a search, evaluated on this map.
+    pub(crate) fn finish(
+        &self,
+        run: Run,
+        start: (usize, usize),
+        goal: (usize, usize),
+    ) -> Result<PlannedPath, PlanError> {
+        let g = self.index(goal.0, goal.1);
+        if !run.dist[g].is_finite() {
+            return Err(PlanError::NoPath {
+                from: start,
+                to: goal,
+            });
+        }
+        let path = trace(&run.parent, g, self.stride, &self.offsets);
+        let stats = self.evaluate(&path)?;
+        Ok(PlannedPath {
+            path,
+            stats,
+            cost: run.dist[g],
+            expanded: run.expanded,
+        })
+    }
+}
+
+impl CostField {
+    pub fn start(&self) -> (usize, usize) {
+        self.start
+    }
+
+    /// Least energy (J) from the start to `(x, y)`; `None` if unreachable or outside.
+    pub fn energy_to(&self, x: usize, y: usize) -> Option<f64> {
+        if x >= self.width || y >= self.height {
+            return None;
+        }
+        let v = self.dist[(y + 1) * self.stride + x + 1];
+        v.is_finite().then_some(v)
+    }
+
+    /// The least-energy path from the start to `goal`.
+    pub fn path_to(&self, goal: (usize, usize)) -> Result<Path, PlanError> {
+        if self.energy_to(goal.0, goal.1).is_none() {
+            if goal.0 >= self.width || goal.1 >= self.height {
+                return Err(PlanError::OutOfBounds {
+                    which: Endpoint::Goal,
+                    x: goal.0 as i64,
+                    y: goal.1 as i64,
+                    width: self.width,
+                    height: self.height,
+                });
+            }
+            return Err(PlanError::NoPath {
+                from: self.start,
+                to: goal,
+            });
+        }
+        let s = self.stride as isize;
+        let offsets = crate::map::DIRECTIONS.map(|(dx, dy)| dx as isize + dy as isize * s);
+        Ok(trace(
+            &self.parent,
+            (goal.1 + 1) * self.stride + goal.0 + 1,
+            self.stride,
+            &offsets,
+        ))
+    }
+
+    /// The field as a map (J), NaN where unreachable.
+    pub fn to_grid(&self) -> Grid<f32> {
+        Grid::from_fn(self.width, self.height, |x, y| {
+            self.energy_to(x, y).map_or(f32::NAN, |v| v as f32)
+        })
+    }
+
+    /// Bytes the field and its search used: distances, parents and the heap at its peak.
+    pub fn memory_bytes(&self) -> usize {
+        self.dist.len() * std::mem::size_of::<f64>()
+            + self.parent.len()
+            + self.heap_peak * std::mem::size_of::<Reverse<(u64, usize)>>()
+    }
+}
+
+/// The outcome of one search.
+pub(crate) struct Run {
+    pub dist: Vec<f64>,
+    pub parent: Vec<u8>,
+    pub heap_peak: usize,
+    pub expanded: usize,
+}
+
+/// Dijkstra (or A* with `heuristic`) from `source` over edge weights `weight(i, j, heading)`;
+/// stops when `target` is settled. Keys are non-negative f64 compared by their bit patterns,
+/// which order the same way.
+pub(crate) fn search(
+    map: &CostMap,
+    source: usize,
+    target: Option<usize>,
+    weight: impl Fn(usize, usize, usize) -> f64,
+    heuristic: impl Fn(usize) -> f64,
+) -> Run {
+    let n = map.cells();
+    let mut dist = vec![f64::INFINITY; n];
+    let mut parent = vec![NO_PARENT; n];
+    let mut heap = BinaryHeap::new();
+    let mut heap_peak = 0;
+    let mut expanded = 0;
+    dist[source] = 0.0;
+    heap.push(Reverse((heuristic(source).to_bits(), source)));
+    while let Some(Reverse((key, i))) = heap.pop() {
+        let g = dist[i];
+        if key > (g + heuristic(i)).to_bits() {
+            continue; // stale entry
+        }
+        expanded += 1;
+        if Some(i) == target {
+            break;
+        }
+        for d in 0..8 {
+            let Some(j) = map.step(i, d) else { continue };
+            let cand = g + weight(i, j, d);
+            if cand < dist[j] {
+                dist[j] = cand;
+                parent[j] = d as u8;
+                heap.push(Reverse(((cand + heuristic(j)).to_bits(), j)));
+            }
+        }
+        heap_peak = heap_peak.max(heap.len());
+    }
+    Run {
+        dist,
+        parent,
+        heap_peak,
+        expanded,
+    }
+}
+
+/// Follows parent headings back from `goal` and returns the path from the source.
+pub(crate) fn trace(parent: &[u8], goal: usize, stride: usize, offsets: &[isize; 8]) -> Path {
+    let mut cells = Vec::new();
+    let mut i = goal;
+    loop {
+        cells.push((i % stride - 1, i / stride - 1));
+        let d = parent[i];
+        if d == NO_PARENT {
+            break;
+        }
+        i = (i as isize - offsets[d as usize]) as usize;
+    }
+    cells.reverse();
+    Path { cells }
+}

@@ -1,0 +1,260 @@
+//! Property tests of the planner against its own guarantees and a brute-force reference.
+
+use energymap_data::Grid;
+use energymap_planner::{Algorithm, BlockedPolicy, CostMap, PlanError, Untraversable};
+use proptest::prelude::*;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// A random map: e in [100, 250] J/m with about `blocked` of the pixels NaN (untraversable).
+fn random_map(w: usize, h: usize, blocked: f64, seed: u64) -> Grid<f32> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    Grid::from_fn(w, h, |_, _| {
+        if rng.random_bool(blocked) {
+            f32::NAN
+        } else {
+            rng.random_range(100.0..250.0)
+        }
+    })
+}
+
+fn open_cells(g: &Grid<f32>) -> Vec<(usize, usize)> {
+    g.iter_xy()
+        .filter(|(_, _, v)| v.is_finite())
+        .map(|(x, y, _)| (x, y))
+        .collect()
+}
+
+/// Bellman-Ford over the same graph, written independently of the planner.
+fn bellman_ford(g: &Grid<f32>, gsd: f64, start: (usize, usize)) -> Vec<f64> {
+    let (w, h) = (g.width() as i64, g.height() as i64);
+    let ok = |x: i64, y: i64| {
+        x >= 0 && y >= 0 && x < w && y < h && g.get(x as usize, y as usize).is_finite()
+    };
+    let mut edges = Vec::new();
+    for y in 0..h {
+        for x in 0..w {
+            if !ok(x, y) {
+                continue;
+            }
+            for dy in -1..=1i64 {
+                for dx in -1..=1i64 {
+                    let (nx, ny) = (x + dx, y + dy);
+                    if (dx, dy) == (0, 0) || !ok(nx, ny) {
+                        continue;
+                    }
+                    if dx != 0 && dy != 0 && (!ok(x + dx, y) || !ok(x, y + dy)) {
+                        continue;
+                    }
+                    let len = ((dx * dx + dy * dy) as f64).sqrt() * gsd;
+                    let e = 0.5
+                        * (*g.get(x as usize, y as usize) as f64
+                            + *g.get(nx as usize, ny as usize) as f64);
+                    edges.push(((y * w + x) as usize, (ny * w + nx) as usize, len * e));
+                }
+            }
+        }
+    }
+    let mut dist = vec![f64::INFINITY; (w * h) as usize];
+    dist[start.1 * w as usize + start.0] = 0.0;
+    for _ in 0..dist.len() {
+        let mut changed = false;
+        for &(a, b, c) in &edges {
+            if dist[a] + c < dist[b] - 1e-12 {
+                dist[b] = dist[a] + c;
+                changed = true;
+            }
+        }
+        if !changed {
+            break;
+        }
+    }
+    dist
+}
+
+fn close(a: f64, b: f64) -> bool {
+    (a - b).abs() <= 1e-9 * a.abs().max(b.abs()).max(1.0)
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(48))]
+
+    #[test]
+    fn optimal_energy_is_consistent_and_bounded(w in 2usize..24, h in 2usize..24, blocked in 0.0f64..0.35, seed in any::<u64>(), gsd in 0.05f64..2.0) {
+        let g = random_map(w, h, blocked, seed);
+        let cells = open_cells(&g);
+        prop_assume!(cells.len() >= 2);
+        let map = CostMap::new(&g, gsd, Untraversable::default()).unwrap();
+        let (a, b) = (cells[seed as usize % cells.len()], cells[(seed as usize / 7) % cells.len()]);
+        let field = map.cost_field(a).unwrap();
+        let reference = bellman_ford(&g, gsd, a);
+        for &(x, y) in &cells {
+            let bf = reference[y * w + x];
+            match field.energy_to(x, y) {
+                Some(e) => prop_assert!(close(e, bf), "({x},{y}) {e} vs brute force {bf}"),
+                None => prop_assert!(bf.is_infinite()),
+            }
+        }
+        match (map.energy_path(a, b, Algorithm::Dijkstra), map.energy_path(a, b, Algorithm::AStar)) {
+            (Ok(d), Ok(s)) => {
+                prop_assert!(close(d.cost, s.cost), "dijkstra {} vs A* {}", d.cost, s.cost);
+                for p in [&d, &s] {
+                    let re = map.evaluate(&p.path).unwrap();
+                    prop_assert!(close(p.cost, re.energy_j));
+                    prop_assert_eq!(p.path.cells.first(), Some(&a));
+                    prop_assert_eq!(p.path.cells.last(), Some(&b));
+                }
+                prop_assert!(close(d.cost, field.energy_to(b.0, b.1).unwrap()));
+                let short = map.shortest_path(a, b).unwrap();
+                prop_assert!(d.cost <= short.stats.energy_j * (1.0 + 1e-12));
+                prop_assert!(short.stats.length_m <= d.stats.length_m * (1.0 + 1e-12));
+                let straight = ((a.0 as f64 - b.0 as f64).hypot(a.1 as f64 - b.1 as f64)) * gsd;
+                prop_assert!(d.cost >= straight * map.min_e() * (1.0 - 1e-12));
+            }
+            (Err(PlanError::NoPath { .. }), Err(PlanError::NoPath { .. })) => {
+                prop_assert!(reference[b.1 * w + b.0].is_infinite());
+            }
+            (x, y) => prop_assert!(false, "dijkstra {x:?} vs A* {y:?}"),
+        }
+    }
+
+    #[test]
+    fn budget_paths_respect_the_budget(w in 3usize..12, h in 3usize..12, blocked in 0.0f64..0.25, seed in any::<u64>(), slack in 0.0f64..0.5) {
+        let g = random_map(w, h, blocked, seed);
+        let cells = open_cells(&g);
+        prop_assume!(cells.len() >= 2);
+        let map = CostMap::new(&g, 1.0, Untraversable::default()).unwrap();
+        let (a, b) = (cells[0], cells[cells.len() - 1]);
+        let Ok(best) = map.energy_path(a, b, Algorithm::AStar) else { return Ok(()) };
+        let short = map.shortest_path(a, b).unwrap();
+        let budget = best.cost + slack * (short.stats.energy_j - best.cost).max(1.0);
+        let exact = map.shortest_within_budget_exact(a, b, budget, 2_000_000).unwrap();
+        let larac = map.shortest_within_budget_larac(a, b, budget).unwrap();
+        for p in [&exact, &larac] {
+            prop_assert!(p.planned.stats.energy_j <= budget * (1.0 + 1e-9), "{} > {budget}", p.planned.stats.energy_j);
+            prop_assert!(p.planned.stats.length_m >= short.stats.length_m * (1.0 - 1e-12));
+            prop_assert!(p.gap >= 0.0);
+        }
+        prop_assert!(exact.planned.stats.length_m <= larac.planned.stats.length_m * (1.0 + 1e-9));
+        prop_assert!(exact.planned.stats.length_m >= larac.lower_bound_m * (1.0 - 1e-9));
+        let too_little = map.shortest_within_budget_exact(a, b, best.cost * 0.99, 1000);
+        let is_below = matches!(too_little, Err(PlanError::BudgetBelowMinimum { .. }));
+        prop_assert!(best.cost == 0.0 || is_below);
+    }
+
+    #[test]
+    fn turn_costs_only_add_energy(w in 2usize..16, h in 2usize..16, seed in any::<u64>(), turn in 0.0f64..200.0) {
+        let g = random_map(w, h, 0.15, seed);
+        let cells = open_cells(&g);
+        prop_assume!(cells.len() >= 2);
+        let map = CostMap::new(&g, 0.5, Untraversable::default()).unwrap();
+        let (a, b) = (cells[0], cells[cells.len() - 1]);
+        let Ok(plain) = map.energy_path(a, b, Algorithm::Dijkstra) else { return Ok(()) };
+        let free = map.energy_path_with_turns(a, b, 0.0).unwrap();
+        prop_assert!(close(free.cost, plain.cost));
+        let turned = map.energy_path_with_turns(a, b, turn).unwrap();
+        let re = map.evaluate_with_turns(&turned.path, turn).unwrap();
+        prop_assert!(close(turned.cost, re.energy_j), "{} vs {}", turned.cost, re.energy_j);
+        prop_assert!(turned.cost >= plain.cost * (1.0 - 1e-12));
+        let plain_turned = map.evaluate_with_turns(&plain.path, turn).unwrap();
+        prop_assert!(turned.cost <= plain_turned.energy_j * (1.0 + 1e-12));
+    }
+}
+
+#[test]
+fn diagonals_do_not_cut_blocked_corners() {
+    // . #
+    // # .   the two open pixels touch only at a corner: no path.
+    let g = Grid::from_vec(2, 2, vec![100.0, f32::NAN, f32::NAN, 100.0]).unwrap();
+    let map = CostMap::new(&g, 1.0, Untraversable::default()).unwrap();
+    assert!(matches!(
+        map.energy_path((0, 0), (1, 1), Algorithm::AStar),
+        Err(PlanError::NoPath { .. })
+    ));
+    let high = Untraversable {
+        policy: BlockedPolicy::HighCost(250.0),
+        ..Default::default()
+    };
+    let map = CostMap::new(&g, 1.0, high).unwrap();
+    let p = map.energy_path((0, 0), (1, 1), Algorithm::AStar).unwrap();
+    assert!(
+        (p.cost - 100.0 * 2f64.sqrt()).abs() < 1e-9,
+        "diagonal allowed once nothing is blocked"
+    );
+}
+
+#[test]
+fn energy_path_detours_over_cheap_terrain() {
+    // A costly band across the middle with a cheap gap at the far left.
+    let g = Grid::from_fn(6, 11, |x, y| {
+        if (4..=6).contains(&y) && x > 0 {
+            1000.0
+        } else {
+            100.0
+        }
+    });
+    let map = CostMap::new(&g, 1.0, Untraversable::default()).unwrap();
+    let e = map.energy_path((5, 0), (5, 10), Algorithm::AStar).unwrap();
+    let s = map.shortest_path((5, 0), (5, 10)).unwrap();
+    assert!(e.stats.energy_j < s.stats.energy_j);
+    assert!(e.stats.length_m > s.stats.length_m);
+    assert!(energymap_planner::savings_pct(s.stats.energy_j, e.stats.energy_j) > 0.0);
+    let profile = map.profile(&e.path).unwrap();
+    assert_eq!(profile.len(), e.path.cells.len());
+    assert!((profile.last().unwrap().cumulative_j - e.stats.energy_j).abs() < 1e-9);
+}
+
+#[test]
+fn bad_queries_are_typed_errors() {
+    let mut g = Grid::filled(4, 4, 120.0f32);
+    g.set(1, 1, f32::NAN);
+    let map = CostMap::new(&g, 1.0, Untraversable::default()).unwrap();
+    let e = map
+        .energy_path((9, 0), (0, 0), Algorithm::AStar)
+        .unwrap_err();
+    assert!(e.to_string().contains("start (9, 0) is outside"), "{e}");
+    let e = map
+        .energy_path((0, 0), (1, 1), Algorithm::AStar)
+        .unwrap_err();
+    assert!(
+        e.to_string()
+            .contains("goal (1, 1) is on an untraversable pixel"),
+        "{e}"
+    );
+    g.set(2, 2, -5.0);
+    let e = CostMap::new(&g, 1.0, Untraversable::default()).unwrap_err();
+    assert_eq!(
+        e,
+        PlanError::InvalidCost {
+            x: 2,
+            y: 2,
+            value: -5.0
+        }
+    );
+    g.set(2, 2, 120.0);
+    let strict = Untraversable {
+        nan: false,
+        ..Default::default()
+    };
+    assert!(matches!(
+        CostMap::new(&g, 1.0, strict),
+        Err(PlanError::InvalidCost { x: 1, y: 1, .. })
+    ));
+    assert!(matches!(
+        CostMap::new(&g, 0.0, Untraversable::default()),
+        Err(PlanError::InvalidGsd(_))
+    ));
+    let t = Untraversable {
+        threshold: Some(119.0),
+        ..Default::default()
+    };
+    let e = CostMap::new(&g, 1.0, t)
+        .unwrap()
+        .energy_path((0, 0), (3, 3), Algorithm::AStar)
+        .unwrap_err();
+    assert!(matches!(e, PlanError::Untraversable { .. }));
+    let e = map
+        .shortest_within_budget_larac((0, 0), (3, 3), 10.0)
+        .unwrap_err();
+    assert!(matches!(e, PlanError::BudgetBelowMinimum { .. }), "{e}");
+}
