@@ -87,11 +87,11 @@ impl CostMap {
                     iterations: labels.len(),
                 });
             }
-            for d in 0..8 {
+            for (d, step_px) in STEP_PX.iter().enumerate() {
                 let Some(j) = self.step(l.node, d) else {
                     continue;
                 };
-                let len = l.len + STEP_PX[d] * self.gsd_m;
+                let len = l.len + step_px * self.gsd_m;
                 let energy = l.energy + self.step_energy(l.node, j, d);
                 if energy + to_goal[j] > limit {
                     continue;
