@@ -151,3 +151,100 @@ mod tests {
         assert_eq!(std::fs::read_to_string(&p).unwrap(), "old");
     }
 }
+
+/// Reads an energy map by extension: `.tif`/`.tiff` (single-band float32) or `.npy`
+/// (2-D float32 or float64, C order).
+pub fn read_energy_map(path: &Path) -> Result<Grid<f32>> {
+    let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
+    match ext.as_str() {
+        "tif" | "tiff" => read_f32_tiff(path),
+        "npy" => read_npy(path),
+        other => Err(Error::invalid(format!(
+            "{}: unknown energy-map format '.{other}' (use .tif or .npy)",
+            path.display()
+        ))),
+    }
+}
+
+/// Writes an energy map by extension (`.tif`/`.tiff` or `.npy`), atomically.
+pub fn write_energy_map(path: &Path, map: &Grid<f32>) -> Result<()> {
+    let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
+    match ext.as_str() {
+        "tif" | "tiff" => write_f32_tiff(path, map),
+        "npy" => write_npy(path, map),
+        other => Err(Error::invalid(format!(
+            "{}: unknown energy-map format '.{other}' (use .tif or .npy)",
+            path.display()
+        ))),
+    }
+}
+
+/// Reads a 2-D float32 or float64 `.npy` array (rows = y) as a map.
+pub fn read_npy(path: &Path) -> Result<Grid<f32>> {
+    let npy_err = |message: String| Error::Npy {
+        path: path.to_path_buf(),
+        message,
+    };
+    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    let npy = npyz::NpyFile::new(&bytes[..]).map_err(|e| npy_err(format!("not a .npy file: {e}")))?;
+    let shape = npy.shape().to_vec();
+    if shape.len() != 2 {
+        return Err(npy_err(format!("expected a 2-D array, found shape {shape:?}")));
+    }
+    if npy.order() != npyz::Order::C {
+        return Err(npy_err("expected C (row-major) order".into()));
+    }
+    let (h, w) = (shape[0] as usize, shape[1] as usize);
+    let data: Vec<f32> = match npy.dtype() {
+        npyz::DType::Plain(t) if t.to_string().ends_with("f4") => {
+            npy.into_vec::<f32>().map_err(|e| npy_err(e.to_string()))?
+        }
+        npyz::DType::Plain(t) if t.to_string().ends_with("f8") => npy
+            .into_vec::<f64>()
+            .map_err(|e| npy_err(e.to_string()))?
+            .into_iter()
+            .map(|v| v as f32)
+            .collect(),
+        other => return Err(npy_err(format!("expected float32 or float64, found {other:?}"))),
+    };
+    Grid::from_vec(w, h, data).ok_or_else(|| npy_err("data does not match its shape".into()))
+}
+
+/// Writes a map as a 2-D float32 `.npy` array, atomically.
+pub fn write_npy(path: &Path, map: &Grid<f32>) -> Result<()> {
+    write_atomic(path, |w| {
+        use npyz::WriterBuilder;
+        let mut writer = npyz::WriteOptions::<f32>::new()
+            .default_dtype()
+            .shape(&[map.height() as u64, map.width() as u64])
+            .writer(w)
+            .begin_nd()
+            .map_err(|e| Error::io(path, e))?;
+        writer.extend(map.as_slice().iter().copied()).map_err(|e| Error::io(path, e))?;
+        writer.finish().map_err(|e| Error::io(path, e))
+    })
+}
+
+#[cfg(test)]
+mod map_file_tests {
+    use super::*;
+
+    #[test]
+    fn npy_and_tiff_maps_round_trip_by_extension() {
+        let dir = tempfile::tempdir().unwrap();
+        let map = Grid::from_fn(5, 3, |x, y| if (x, y) == (1, 1) { f32::NAN } else { (x + 7 * y) as f32 });
+        for name in ["m.npy", "m.tif"] {
+            let p = dir.path().join(name);
+            write_energy_map(&p, &map).unwrap();
+            let back = read_energy_map(&p).unwrap();
+            assert_eq!((back.width(), back.height()), (5, 3));
+            assert_eq!(back.get(4, 2), map.get(4, 2));
+            assert!(back.get(1, 1).is_nan());
+        }
+        let e = read_energy_map(&dir.path().join("m.png")).unwrap_err().to_string();
+        assert!(e.contains("unknown energy-map format"), "{e}");
+        let bad = dir.path().join("bad.npy");
+        std::fs::write(&bad, b"\x93NUMPY garbage").unwrap();
+        assert!(read_energy_map(&bad).unwrap_err().to_string().contains("bad.npy"));
+    }
+}

@@ -3,6 +3,7 @@
 use energymap_data::Grid;
 use energymap_planner::{Algorithm, BlockedPolicy, CostMap, PlanError, Untraversable};
 use proptest::prelude::*;
+use proptest::test_runner::RngSeed;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -77,7 +78,8 @@ fn close(a: f64, b: f64) -> bool {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(48))]
+    // A fixed seed keeps CI reproducible; raise PROPTEST_CASES locally to explore more.
+    #![proptest_config(ProptestConfig { rng_seed: RngSeed::Fixed(0x9a70), ..ProptestConfig::with_cases(48) })]
 
     #[test]
     fn optimal_energy_is_consistent_and_bounded(w in 2usize..24, h in 2usize..24, blocked in 0.0f64..0.35, seed in any::<u64>(), gsd in 0.05f64..2.0) {
