@@ -28,8 +28,13 @@ pub enum Command {
     Finetune(Unavailable),
     /// Predict an energy map from an image and measurements (not yet available).
     Predict(Unavailable),
-    /// Plan an energy-optimal path on an energy map (not yet available).
-    Plan(Unavailable),
+    /// Plan the energy-optimal path on an energy map and compare it with the shortest path.
+    ///
+    /// Writes the path as CSV (x_px,y_px,x_m,y_m,e_j_per_m,cumulative_j) and a PNG of both
+    /// paths; prints length, energy and savings (one JSON object with --json).
+    ///
+    /// Example: energymap plan --map energy.tif --from 10,20 --to 240,200 --gsd 0.1 --out path.csv
+    Plan(crate::plan::PlanArgs),
     /// Evaluate a network or the GP baseline on a labelled folder (not yet available).
     Eval(Unavailable),
 }
@@ -108,7 +113,7 @@ pub fn run(command: Command, quiet: bool) -> Result<()> {
         Command::Train(_) => unavailable("train", "the model crate"),
         Command::Finetune(_) => unavailable("finetune", "the model crate"),
         Command::Predict(_) => unavailable("predict", "the model crate"),
-        Command::Plan(_) => unavailable("plan", "the planner crate"),
+        Command::Plan(a) => crate::plan::run(&a),
         Command::Eval(_) => unavailable("eval", "the model and eval crates"),
     }
 }

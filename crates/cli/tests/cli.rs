@@ -153,3 +153,110 @@ fn bad_inputs_fail_with_one_line_naming_the_problem() {
     run(&dir.path().join("missing.csv")).stderr(predicate::str::contains("missing.csv"));
     assert!(!out.exists(), "nothing written on failure");
 }
+
+#[test]
+fn plan_compares_energy_optimal_and_shortest_paths() {
+    let dir = tempfile::tempdir().unwrap();
+    // Costly band across the middle, cheap gap on the left: the energy path detours.
+    let map = energymap_data::Grid::from_fn(12, 11, |x, y| {
+        if (4..=6).contains(&y) && x > 0 {
+            1000.0f32
+        } else {
+            100.0
+        }
+    });
+    let map_path = dir.path().join("map.tif");
+    energymap_data::io::write_f32_tiff(&map_path, &map).unwrap();
+    let out = dir.path().join("path.csv");
+    let run = energymap()
+        .args([
+            "plan", "--from", "11,0", "--to", "11,10", "--gsd", "0.5", "--json", "--map",
+        ])
+        .arg(&map_path)
+        .arg("--out")
+        .arg(&out)
+        .assert()
+        .success();
+    let v: serde_json::Value = serde_json::from_slice(&run.get_output().stdout).unwrap();
+    for key in [
+        "length_m",
+        "energy_j",
+        "shortest_length_m",
+        "shortest_energy_j",
+        "savings_pct",
+    ] {
+        assert!(v[key].is_number(), "{key} missing in {v}");
+    }
+    assert!(v["savings_pct"].as_f64().unwrap() > 0.0);
+    assert!((v["shortest_length_m"].as_f64().unwrap() - 5.0).abs() < 1e-9);
+    let csv = std::fs::read_to_string(&out).unwrap();
+    assert!(
+        csv.starts_with("x_px,y_px,x_m,y_m,e_j_per_m,cumulative_j\n11,0,5.5,0,100,0\n"),
+        "{csv}"
+    );
+    let last = csv.lines().last().unwrap();
+    let total: f64 = last.rsplit(',').next().unwrap().parse().unwrap();
+    assert!((total - v["energy_j"].as_f64().unwrap()).abs() < 1e-6);
+    assert!(out.with_extension("png").is_file());
+
+    // Budget and turn cost run too.
+    energymap()
+        .args([
+            "plan", "--from", "11,0", "--to", "11,10", "--budget", "1e9", "--json", "--map",
+        ])
+        .arg(&map_path)
+        .arg("--out")
+        .arg(&out)
+        .assert()
+        .success()
+        .stdout(predicate::str::contains("\"optimality_gap\":0.0"));
+    energymap()
+        .args([
+            "plan",
+            "--from",
+            "11,0",
+            "--to",
+            "11,10",
+            "--turn-cost",
+            "50",
+            "--map",
+        ])
+        .arg(&map_path)
+        .arg("--out")
+        .arg(&out)
+        .assert()
+        .success();
+}
+
+#[test]
+fn plan_rejects_bad_endpoints_and_maps() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut map = energymap_data::Grid::filled(5, 5, 100.0f32);
+    map.set(2, 2, f32::NAN);
+    let map_path = dir.path().join("map.npy");
+    energymap_data::io::write_energy_map(&map_path, &map).unwrap();
+    let out = dir.path().join("p.csv");
+    let fail = |from: &str, to: &str, map: &std::path::Path| {
+        let r = energymap()
+            .args(["plan", "--from", from, "--to", to, "--map"])
+            .arg(map)
+            .arg("--out")
+            .arg(&out)
+            .assert()
+            .failure();
+        String::from_utf8(r.get_output().stderr.clone()).unwrap()
+    };
+    assert!(fail("2,2", "4,4", &map_path).contains("start (2, 2) is on an untraversable pixel"));
+    assert!(fail("0,0", "9,4", &map_path).contains("goal (9, 4) is outside the 5x5 map"));
+    let corrupt = dir.path().join("bad.tif");
+    std::fs::write(&corrupt, b"not a tiff").unwrap();
+    assert!(fail("0,0", "4,4", &corrupt).contains("bad.tif"));
+    let mut walled = energymap_data::Grid::filled(5, 5, 100.0f32);
+    for y in 0..5 {
+        walled.set(2, y, f32::NAN);
+    }
+    let walled_path = dir.path().join("walled.tif");
+    energymap_data::io::write_f32_tiff(&walled_path, &walled).unwrap();
+    assert!(fail("0,0", "4,4", &walled_path).contains("unreachable"));
+    assert!(!out.exists());
+}

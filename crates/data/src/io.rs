@@ -155,7 +155,11 @@ mod tests {
 /// Reads an energy map by extension: `.tif`/`.tiff` (single-band float32) or `.npy`
 /// (2-D float32 or float64, C order).
 pub fn read_energy_map(path: &Path) -> Result<Grid<f32>> {
-    let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .unwrap_or("")
+        .to_ascii_lowercase();
     match ext.as_str() {
         "tif" | "tiff" => read_f32_tiff(path),
         "npy" => read_npy(path),
@@ -168,7 +172,11 @@ pub fn read_energy_map(path: &Path) -> Result<Grid<f32>> {
 
 /// Writes an energy map by extension (`.tif`/`.tiff` or `.npy`), atomically.
 pub fn write_energy_map(path: &Path, map: &Grid<f32>) -> Result<()> {
-    let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .unwrap_or("")
+        .to_ascii_lowercase();
     match ext.as_str() {
         "tif" | "tiff" => write_f32_tiff(path, map),
         "npy" => write_npy(path, map),
@@ -186,10 +194,13 @@ pub fn read_npy(path: &Path) -> Result<Grid<f32>> {
         message,
     };
     let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
-    let npy = npyz::NpyFile::new(&bytes[..]).map_err(|e| npy_err(format!("not a .npy file: {e}")))?;
+    let npy =
+        npyz::NpyFile::new(&bytes[..]).map_err(|e| npy_err(format!("not a .npy file: {e}")))?;
     let shape = npy.shape().to_vec();
     if shape.len() != 2 {
-        return Err(npy_err(format!("expected a 2-D array, found shape {shape:?}")));
+        return Err(npy_err(format!(
+            "expected a 2-D array, found shape {shape:?}"
+        )));
     }
     if npy.order() != npyz::Order::C {
         return Err(npy_err("expected C (row-major) order".into()));
@@ -205,7 +216,11 @@ pub fn read_npy(path: &Path) -> Result<Grid<f32>> {
             .into_iter()
             .map(|v| v as f32)
             .collect(),
-        other => return Err(npy_err(format!("expected float32 or float64, found {other:?}"))),
+        other => {
+            return Err(npy_err(format!(
+                "expected float32 or float64, found {other:?}"
+            )));
+        }
     };
     Grid::from_vec(w, h, data).ok_or_else(|| npy_err("data does not match its shape".into()))
 }
@@ -220,7 +235,9 @@ pub fn write_npy(path: &Path, map: &Grid<f32>) -> Result<()> {
             .writer(w)
             .begin_nd()
             .map_err(|e| Error::io(path, e))?;
-        writer.extend(map.as_slice().iter().copied()).map_err(|e| Error::io(path, e))?;
+        writer
+            .extend(map.as_slice().iter().copied())
+            .map_err(|e| Error::io(path, e))?;
         writer.finish().map_err(|e| Error::io(path, e))
     })
 }
@@ -232,7 +249,13 @@ mod map_file_tests {
     #[test]
     fn npy_and_tiff_maps_round_trip_by_extension() {
         let dir = tempfile::tempdir().unwrap();
-        let map = Grid::from_fn(5, 3, |x, y| if (x, y) == (1, 1) { f32::NAN } else { (x + 7 * y) as f32 });
+        let map = Grid::from_fn(5, 3, |x, y| {
+            if (x, y) == (1, 1) {
+                f32::NAN
+            } else {
+                (x + 7 * y) as f32
+            }
+        });
         for name in ["m.npy", "m.tif"] {
             let p = dir.path().join(name);
             write_energy_map(&p, &map).unwrap();
@@ -241,10 +264,17 @@ mod map_file_tests {
             assert_eq!(back.get(4, 2), map.get(4, 2));
             assert!(back.get(1, 1).is_nan());
         }
-        let e = read_energy_map(&dir.path().join("m.png")).unwrap_err().to_string();
+        let e = read_energy_map(&dir.path().join("m.png"))
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("unknown energy-map format"), "{e}");
         let bad = dir.path().join("bad.npy");
         std::fs::write(&bad, b"\x93NUMPY garbage").unwrap();
-        assert!(read_energy_map(&bad).unwrap_err().to_string().contains("bad.npy"));
+        assert!(
+            read_energy_map(&bad)
+                .unwrap_err()
+                .to_string()
+                .contains("bad.npy")
+        );
     }
 }

@@ -15,16 +15,22 @@ use rand_chacha::ChaCha8Rng;
 
 /// A random measurable mask: blocks of obstacles on open ground.
 fn mask_strategy() -> impl Strategy<Value = Grid<bool>> {
-    (20usize..160, 20usize..160, any::<u64>(), prop_oneof![Just(0.0), 0.0f64..0.6]).prop_map(|(w, h, seed, p)| {
-        let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let cell = 8;
-        let blocked: Vec<bool> = (0..w.div_ceil(cell) * h.div_ceil(cell))
-            .map(|_| rand::Rng::random_bool(&mut rng, p))
-            .collect();
-        Grid::from_fn(w, h, |x, y| {
-            !blocked[(y / cell) * w.div_ceil(cell) + x / cell]
+    (
+        20usize..160,
+        20usize..160,
+        any::<u64>(),
+        prop_oneof![Just(0.0), 0.0f64..0.6],
+    )
+        .prop_map(|(w, h, seed, p)| {
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            let cell = 8;
+            let blocked: Vec<bool> = (0..w.div_ceil(cell) * h.div_ceil(cell))
+                .map(|_| rand::Rng::random_bool(&mut rng, p))
+                .collect();
+            Grid::from_fn(w, h, |x, y| {
+                !blocked[(y / cell) * w.div_ceil(cell) + x / cell]
+            })
         })
-    })
 }
 
 proptest! {

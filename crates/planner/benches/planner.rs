@@ -35,7 +35,10 @@ fn peer_successors(g: &Grid<f32>, (x, y): (usize, usize)) -> Vec<((usize, usize)
             let (nx, ny) = (x as i64 + dx, y as i64 + dy);
             (nx >= 0 && ny >= 0 && nx < w && ny < h).then(|| {
                 let e1 = *g.get(nx as usize, ny as usize) as f64;
-                ((nx as usize, ny as usize), (len * 0.5 * (e0 + e1) * 1e6) as u64)
+                (
+                    (nx as usize, ny as usize),
+                    (len * 0.5 * (e0 + e1) * 1e6) as u64,
+                )
             })
         })
         .collect()
@@ -52,19 +55,42 @@ fn bench(c: &mut Criterion) {
         if n >= 4096 {
             group.measurement_time(Duration::from_secs(60));
         }
-        group.bench_function("cost_field", |b| b.iter(|| black_box(map.cost_field(start).unwrap())));
-        for (name, algo) in [("path_astar", Algorithm::AStar), ("path_dijkstra", Algorithm::Dijkstra)] {
-            group.bench_function(name, |b| b.iter(|| black_box(map.energy_path(start, goal, algo).unwrap())));
+        group.bench_function("cost_field", |b| {
+            b.iter(|| black_box(map.cost_field(start).unwrap()))
+        });
+        for (name, algo) in [
+            ("path_astar", Algorithm::AStar),
+            ("path_dijkstra", Algorithm::Dijkstra),
+        ] {
+            group.bench_function(name, |b| {
+                b.iter(|| black_box(map.energy_path(start, goal, algo).unwrap()))
+            });
         }
         if PEER_SIZES.contains(&n) {
-            group.bench_with_input(BenchmarkId::new("pathfinding_dijkstra_all", n), &grid, |b, g| {
-                b.iter(|| black_box(pathfinding::prelude::dijkstra_all(&start, |&p| peer_successors(g, p))))
-            });
-            group.bench_with_input(BenchmarkId::new("pathfinding_dijkstra_path", n), &grid, |b, g| {
-                b.iter(|| {
-                    black_box(pathfinding::prelude::dijkstra(&start, |&p| peer_successors(g, p), |&p| p == goal))
-                })
-            });
+            group.bench_with_input(
+                BenchmarkId::new("pathfinding_dijkstra_all", n),
+                &grid,
+                |b, g| {
+                    b.iter(|| {
+                        black_box(pathfinding::prelude::dijkstra_all(&start, |&p| {
+                            peer_successors(g, p)
+                        }))
+                    })
+                },
+            );
+            group.bench_with_input(
+                BenchmarkId::new("pathfinding_dijkstra_path", n),
+                &grid,
+                |b, g| {
+                    b.iter(|| {
+                        black_box(pathfinding::prelude::dijkstra(
+                            &start,
+                            |&p| peer_successors(g, p),
+                            |&p| p == goal,
+                        ))
+                    })
+                },
+            );
         }
         group.finish();
         let field = map.cost_field(start).unwrap();

@@ -260,3 +260,31 @@ fn bad_queries_are_typed_errors() {
         .unwrap_err();
     assert!(matches!(e, PlanError::BudgetBelowMinimum { .. }), "{e}");
 }
+
+/// The cost field equals scikit-image's `MCP_Geometric.find_costs` (same edge model) on a
+/// committed 32x32 map. (With blocked pixels the two differ by design: scikit-image lets a
+/// diagonal cut a blocked corner, this planner does not.)
+#[test]
+fn cost_field_matches_scikit_image() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data");
+    let grid = energymap_data::io::read_npy(&dir.join("mcp_32.npy")).unwrap();
+    let reference: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("mcp_32.json")).unwrap()).unwrap();
+    let map = CostMap::new(&grid, 1.0, Untraversable::default()).unwrap();
+    let field = map.cost_field((0, 0)).unwrap();
+    let mut same = 0;
+    for p in reference["points"].as_array().unwrap() {
+        let (x, y) = (
+            p["x"].as_u64().unwrap() as usize,
+            p["y"].as_u64().unwrap() as usize,
+        );
+        let theirs = p["cost"].as_f64().unwrap();
+        let ours = field.energy_to(x, y).unwrap();
+        assert!(
+            (ours - theirs).abs() <= 1e-9 * theirs,
+            "({x},{y}) {ours} vs {theirs}"
+        );
+        same += 1;
+    }
+    assert_eq!(same, 121);
+}

@@ -1,0 +1,255 @@
+//! `energymap plan`: energy-optimal vs shortest path on an energy map.
+
+use std::fmt::Write as _;
+use std::path::PathBuf;
+
+use anyhow::{Context, Result, bail};
+use clap::{Args, ValueEnum};
+use energymap_data::io::{read_energy_map, read_rgb, write_png, write_text};
+use energymap_data::viz::colour_map;
+use energymap_planner::{
+    Algorithm, BlockedPolicy, CostMap, DEFAULT_LABEL_LIMIT, Path, PlannedPath, Untraversable,
+    savings_pct,
+};
+use serde_json::json;
+
+#[derive(Args)]
+pub struct PlanArgs {
+    /// Energy map: single-band float32 TIFF or .npy, J/m; NaN marks untraversable pixels.
+    #[arg(long)]
+    map: PathBuf,
+    /// Start as X,Y (x = column, y = row; pixels, or metres with --metres).
+    #[arg(long, value_parser = parse_point)]
+    from: (f64, f64),
+    /// Goal as X,Y.
+    #[arg(long, value_parser = parse_point)]
+    to: (f64, f64),
+    /// --from and --to are in metres (divided by --gsd).
+    #[arg(long)]
+    metres: bool,
+    /// Ground sample distance (m/px).
+    #[arg(long, default_value_t = 1.0)]
+    gsd: f64,
+    /// Values at or above this (J/m) are untraversable too.
+    #[arg(long)]
+    threshold: Option<f32>,
+    /// How untraversable pixels are treated.
+    #[arg(long, value_enum, default_value_t = Blocked::Blocked)]
+    untraversable: Blocked,
+    /// Cost of untraversable pixels under --untraversable high-cost (J/m).
+    #[arg(long, default_value_t = 250.0)]
+    high_cost: f32,
+    /// Energy per 45 degrees of heading change (J); plans over (pixel, heading) states.
+    #[arg(long)]
+    turn_cost: Option<f64>,
+    /// Energy budget (J): plan the shortest path whose energy stays within it.
+    #[arg(long)]
+    budget: Option<f64>,
+    /// Budget method: exact label setting (small maps) or Lagrangian (LARAC, any size).
+    #[arg(long, value_enum, default_value_t = BudgetMethod::Auto)]
+    budget_method: BudgetMethod,
+    #[arg(long, value_enum, default_value_t = Search::Astar)]
+    algorithm: Search,
+    /// Path CSV to write; a PNG of both paths is written beside it.
+    #[arg(long)]
+    out: PathBuf,
+    /// Background image for the PNG (same size as the map); the colour map otherwise.
+    #[arg(long)]
+    image: Option<PathBuf>,
+    /// Print the summary as one JSON object.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum Blocked {
+    Blocked,
+    HighCost,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum BudgetMethod {
+    Auto,
+    Exact,
+    Larac,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum Search {
+    Astar,
+    Dijkstra,
+}
+
+fn parse_point(s: &str) -> Result<(f64, f64), String> {
+    let (x, y) = s
+        .split_once(',')
+        .ok_or_else(|| format!("'{s}' is not X,Y"))?;
+    let num = |v: &str| {
+        v.trim()
+            .parse::<f64>()
+            .map_err(|_| format!("'{v}' in '{s}' is not a number"))
+    };
+    Ok((num(x)?, num(y)?))
+}
+
+pub fn run(a: &PlanArgs) -> Result<()> {
+    let grid = read_energy_map(&a.map)?;
+    let untraversable = Untraversable {
+        nan: true,
+        threshold: a.threshold,
+        policy: match a.untraversable {
+            Blocked::Blocked => BlockedPolicy::Blocked,
+            Blocked::HighCost => BlockedPolicy::HighCost(a.high_cost),
+        },
+    };
+    let map =
+        CostMap::new(&grid, a.gsd, untraversable).with_context(|| a.map.display().to_string())?;
+    let to_px = |p: (f64, f64), name: &str| -> Result<(usize, usize)> {
+        let k = if a.metres { 1.0 / a.gsd } else { 1.0 };
+        let (x, y) = (p.0 * k, p.1 * k);
+        if !(x.is_finite() && y.is_finite() && x >= 0.0 && y >= 0.0) {
+            bail!(
+                "{name} ({}, {}) is outside the {}x{} map",
+                p.0,
+                p.1,
+                map.width(),
+                map.height()
+            );
+        }
+        Ok((x.floor() as usize, y.floor() as usize))
+    };
+    let (start, goal) = (to_px(a.from, "start")?, to_px(a.to, "goal")?);
+    let algorithm = match a.algorithm {
+        Search::Astar => Algorithm::AStar,
+        Search::Dijkstra => Algorithm::Dijkstra,
+    };
+    let shortest = map.shortest_path(start, goal)?;
+    let mut summary = json!({});
+    let planned: PlannedPath = match (a.budget, a.turn_cost) {
+        (Some(_), Some(_)) => bail!("--budget and --turn-cost cannot be combined yet"),
+        (Some(budget), None) => {
+            let exact = match a.budget_method {
+                BudgetMethod::Exact => true,
+                BudgetMethod::Larac => false,
+                BudgetMethod::Auto => map.width() * map.height() <= 256 * 256,
+            };
+            let b = if exact {
+                map.shortest_within_budget_exact(start, goal, budget, DEFAULT_LABEL_LIMIT)?
+            } else {
+                map.shortest_within_budget_larac(start, goal, budget)?
+            };
+            summary["budget_j"] = json!(budget);
+            summary["budget_method"] = json!(if exact { "exact" } else { "larac" });
+            summary["lower_bound_m"] = json!(b.lower_bound_m);
+            summary["optimality_gap"] = json!(b.gap);
+            b.planned
+        }
+        (None, Some(turn)) => {
+            let p = map.energy_path_with_turns(start, goal, turn)?;
+            let with_turns = map.evaluate_with_turns(&p.path, turn)?;
+            let short_turns = map.evaluate_with_turns(&shortest.path, turn)?;
+            summary["turn_cost_j"] = json!(turn);
+            summary["energy_with_turns_j"] = json!(with_turns.energy_j);
+            summary["shortest_energy_with_turns_j"] = json!(short_turns.energy_j);
+            p
+        }
+        (None, None) => map.energy_path(start, goal, algorithm)?,
+    };
+    summary["length_m"] = json!(planned.stats.length_m);
+    summary["energy_j"] = json!(planned.stats.energy_j);
+    summary["shortest_length_m"] = json!(shortest.stats.length_m);
+    summary["shortest_energy_j"] = json!(shortest.stats.energy_j);
+    summary["savings_pct"] = json!(savings_pct(shortest.stats.energy_j, planned.stats.energy_j));
+    summary["path_csv"] = json!(a.out.display().to_string());
+
+    write_path_csv(a, &map, &planned.path)?;
+    let png = a.out.with_extension("png");
+    write_png(&png, &picture(a, &grid, &shortest.path, &planned.path)?)?;
+    summary["picture_png"] = json!(png.display().to_string());
+    if a.json {
+        println!("{summary}");
+    } else {
+        println!(
+            "energy-optimal: {:.2} m, {:.1} J\nshortest:       {:.2} m, {:.1} J\nsavings:        {:.1} % energy",
+            planned.stats.length_m,
+            planned.stats.energy_j,
+            shortest.stats.length_m,
+            shortest.stats.energy_j,
+            savings_pct(shortest.stats.energy_j, planned.stats.energy_j)
+        );
+        if let Some(gap) = summary.get("optimality_gap").and_then(|g| g.as_f64()) {
+            println!(
+                "budget:         {} J ({}, gap {:.2} %)",
+                a.budget.unwrap_or(0.0),
+                summary["budget_method"],
+                100.0 * gap
+            );
+        }
+        println!("wrote {} and {}", a.out.display(), png.display());
+    }
+    Ok(())
+}
+
+fn write_path_csv(a: &PlanArgs, map: &CostMap, path: &Path) -> Result<()> {
+    let mut csv = String::from("x_px,y_px,x_m,y_m,e_j_per_m,cumulative_j\n");
+    for (&(x, y), p) in path.cells.iter().zip(map.profile(path)?) {
+        let _ = writeln!(
+            csv,
+            "{x},{y},{},{},{},{}",
+            x as f64 * a.gsd,
+            y as f64 * a.gsd,
+            p.e_j_per_m,
+            p.cumulative_j
+        );
+    }
+    write_text(&a.out, &csv)?;
+    Ok(())
+}
+
+/// Both paths over the colour map (or the given image): shortest in white, energy-optimal in
+/// red.
+fn picture(
+    a: &PlanArgs,
+    grid: &energymap_data::Grid<f32>,
+    shortest: &Path,
+    planned: &Path,
+) -> Result<image::RgbImage> {
+    let mut img = match &a.image {
+        Some(p) => {
+            let img = read_rgb(p)?;
+            if (img.width() as usize, img.height() as usize) != (grid.width(), grid.height()) {
+                bail!(
+                    "{}: image is {}x{} but the map is {}x{}",
+                    p.display(),
+                    img.width(),
+                    img.height(),
+                    grid.width(),
+                    grid.height()
+                );
+            }
+            img
+        }
+        None => {
+            let finite = grid.as_slice().iter().copied().filter(|v| v.is_finite());
+            let (lo, hi) = finite.fold((f32::INFINITY, f32::NEG_INFINITY), |(l, h), v| {
+                (l.min(v), h.max(v))
+            });
+            colour_map(grid, lo, hi)
+        }
+    };
+    let r = (grid.width().max(grid.height()) / 400) as i64;
+    for (path, colour) in [(shortest, [255, 255, 255]), (planned, [230, 30, 30])] {
+        for &(x, y) in &path.cells {
+            for dy in -r..=r {
+                for dx in -r..=r {
+                    let (px, py) = (x as i64 + dx, y as i64 + dy);
+                    if px >= 0 && py >= 0 && (px as u32) < img.width() && (py as u32) < img.height()
+                    {
+                        img.put_pixel(px as u32, py as u32, image::Rgb(colour));
+                    }
+                }
+            }
+        }
+    }
+    Ok(img)
+}
