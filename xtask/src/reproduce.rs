@@ -49,8 +49,14 @@ const EXPERIMENTS: [(&str, Option<&str>); 13] = [
         "baselines",
         Some("model and gp-baseline crates (issues 4, 5)"),
     ),
-    ("path_planning", Some("planner crate (issue 3)")),
-    ("scaling", Some("model and planner crates (issues 3, 5)")),
+    (
+        "path_planning",
+        Some("model crate for predicted maps (issue 5)"),
+    ),
+    (
+        "scaling",
+        Some("model crate for inference timings (issue 5)"),
+    ),
 ];
 
 pub fn run(args: &Args) -> Result<()> {

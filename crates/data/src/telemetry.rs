@@ -355,6 +355,35 @@ mod tests {
     }
 
     #[test]
+    fn parquet_logs_read_like_csv() {
+        use polars::prelude::*;
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("log.parquet");
+        let mut df = df!(
+            "t" => [0.0f64, 1.0, 2.0],
+            "x" => [0.0f64, 0.5, 1.0],
+            "y" => [0.0f64, 0.0, 0.0],
+            "voltage" => [10.0f64, 10.0, 10.0],
+            "current" => [2.0f64, 2.0, 2.0],
+        )
+        .unwrap();
+        ParquetWriter::new(std::fs::File::create(&p).unwrap())
+            .finish(&mut df)
+            .unwrap();
+        let cfg = TelemetryConfig {
+            columns: TelemetryColumns {
+                time: "t".into(),
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        let (segs, _) = Telemetry::read(&p, &cfg).unwrap().segments().unwrap();
+        // 20 W at 0.5 m/s: 40 J/m.
+        assert_eq!(segs.len(), 2);
+        assert!(segs.iter().all(|s| (s.e_j_per_m() - 40.0).abs() < 1e-9));
+    }
+
+    #[test]
     fn stationary_segments_can_be_dropped() {
         let dir = tempfile::tempdir().unwrap();
         let p = write(
