@@ -170,15 +170,8 @@ fn transect_coverage(out: &Path, splits: &[SplitSummary], seed: u64, draws: usiz
         "reference_pct" => reference,
     )?;
     let path = out.join("tables/transect_coverage.csv");
-    energymap_data::io::write_atomic(&path, |w| {
-        CsvWriter::new(w)
-            .include_header(true)
-            .finish(&mut df)
-            .map_err(|e| energymap_data::Error::Table {
-                path: path.clone(),
-                message: e.to_string(),
-            })
-    })?;
+    energymap_data::table::write_csv(&path, &mut df)?;
+
     println!(
         "[transect_coverage] mean {mean:.3} % (sd {sd:.3} %) over {draws} draws; reference ~1.5 %"
     );

@@ -54,11 +54,7 @@ impl LabelledFolder {
         for item in read {
             let item = item.map_err(|e| Error::io(&images_dir, e))?;
             let path = item.path();
-            let ext = path
-                .extension()
-                .and_then(|e| e.to_str())
-                .map(str::to_ascii_lowercase)
-                .unwrap_or_default();
+            let ext = crate::io::extension(&path);
             if !IMAGE_EXTENSIONS.contains(&ext.as_str()) {
                 continue;
             }

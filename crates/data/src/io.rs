@@ -155,35 +155,43 @@ mod tests {
 /// Reads an energy map by extension: `.tif`/`.tiff` (single-band float32) or `.npy`
 /// (2-D float32 or float64, C order).
 pub fn read_energy_map(path: &Path) -> Result<Grid<f32>> {
-    let ext = path
-        .extension()
-        .and_then(|e| e.to_str())
-        .unwrap_or("")
-        .to_ascii_lowercase();
-    match ext.as_str() {
-        "tif" | "tiff" => read_f32_tiff(path),
-        "npy" => read_npy(path),
-        other => Err(Error::invalid(format!(
-            "{}: unknown energy-map format '.{other}' (use .tif or .npy)",
-            path.display()
-        ))),
+    match MapFormat::of(path)? {
+        MapFormat::Tiff => read_f32_tiff(path),
+        MapFormat::Npy => read_npy(path),
     }
 }
 
 /// Writes an energy map by extension (`.tif`/`.tiff` or `.npy`), atomically.
 pub fn write_energy_map(path: &Path, map: &Grid<f32>) -> Result<()> {
-    let ext = path
-        .extension()
+    match MapFormat::of(path)? {
+        MapFormat::Tiff => write_f32_tiff(path, map),
+        MapFormat::Npy => write_npy(path, map),
+    }
+}
+
+/// The lower-cased extension of a path ("" when it has none).
+pub fn extension(path: &Path) -> String {
+    path.extension()
         .and_then(|e| e.to_str())
         .unwrap_or("")
-        .to_ascii_lowercase();
-    match ext.as_str() {
-        "tif" | "tiff" => write_f32_tiff(path, map),
-        "npy" => write_npy(path, map),
-        other => Err(Error::invalid(format!(
-            "{}: unknown energy-map format '.{other}' (use .tif or .npy)",
-            path.display()
-        ))),
+        .to_ascii_lowercase()
+}
+
+enum MapFormat {
+    Tiff,
+    Npy,
+}
+
+impl MapFormat {
+    fn of(path: &Path) -> Result<Self> {
+        match extension(path).as_str() {
+            "tif" | "tiff" => Ok(Self::Tiff),
+            "npy" => Ok(Self::Npy),
+            other => Err(Error::invalid(format!(
+                "{}: unknown energy-map format '.{other}' (use .tif or .npy)",
+                path.display()
+            ))),
+        }
     }
 }
 

@@ -9,7 +9,6 @@ use rand_distr::{Distribution, Normal};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
-use crate::io::write_atomic;
 use crate::raster::Grid;
 use crate::transect::Transect;
 
@@ -218,12 +217,7 @@ impl Measurements {
             MEASUREMENT_COLUMNS[2] => es,
         )
         .map_err(table_err)?;
-        write_atomic(path, |w| {
-            CsvWriter::new(w)
-                .include_header(true)
-                .finish(&mut df)
-                .map_err(table_err)
-        })
+        crate::table::write_csv(path, &mut df)
     }
 
     /// Reads a measurements CSV for a `width` x `height` image. Coordinates may be fractional

@@ -48,53 +48,31 @@ impl Environment {
             c.costs = costs.iter().map(|&(k, v)| (k.to_string(), v)).collect();
             c
         };
+        // Shared classes keep one colour and one set of costs across environments.
+        let dirt = class(
+            "dirt",
+            [166, 124, 82],
+            true,
+            &[("rover", 117.0), ("husky", 170.0)],
+        );
+        let grass = class(
+            "grass",
+            [80, 200, 80],
+            true,
+            &[("rover", 185.0), ("husky", 240.0)],
+        );
+        let blocked =
+            |name: &str, rgb| class(name, rgb, false, &[("rover", 250.0), ("husky", 250.0)]);
         let classes = match self {
-            Self::Cornfield | Self::SimilarCornfield => vec![
-                class(
-                    "dirt",
-                    [166, 124, 82],
-                    true,
-                    &[("rover", 117.0), ("husky", 170.0)],
-                ),
-                class(
-                    "grass",
-                    [80, 200, 80],
-                    true,
-                    &[("rover", 185.0), ("husky", 240.0)],
-                ),
-                class(
-                    "corn",
-                    [255, 220, 0],
-                    false,
-                    &[("rover", 250.0), ("husky", 250.0)],
-                ),
-            ],
+            Self::Cornfield | Self::SimilarCornfield => {
+                vec![dirt, grass, blocked("corn", [255, 220, 0])]
+            }
             Self::Garden => vec![
                 class("concrete", [180, 180, 180], true, &[("husky", 160.0)]),
-                class(
-                    "dirt",
-                    [166, 124, 82],
-                    true,
-                    &[("rover", 117.0), ("husky", 170.0)],
-                ),
-                class(
-                    "grass",
-                    [80, 200, 80],
-                    true,
-                    &[("rover", 185.0), ("husky", 240.0)],
-                ),
-                class(
-                    "shrub",
-                    [0, 100, 0],
-                    false,
-                    &[("rover", 250.0), ("husky", 250.0)],
-                ),
-                class(
-                    "building",
-                    [200, 40, 40],
-                    false,
-                    &[("rover", 250.0), ("husky", 250.0)],
-                ),
+                dirt,
+                grass,
+                blocked("shrub", [0, 100, 0]),
+                blocked("building", [200, 40, 40]),
             ],
         };
         ClassTable::new(classes).expect("built-in class tables are valid")

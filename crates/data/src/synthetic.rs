@@ -291,12 +291,7 @@ pub fn write_transects_csv(path: &Path, set: &TransectSet) -> Result<()> {
         "length_px" => t.iter().map(|t| t.length as u32).collect::<Vec<_>>(),
     )
     .map_err(table_err)?;
-    write_atomic(path, |w| {
-        CsvWriter::new(w)
-            .include_header(true)
-            .finish(&mut df)
-            .map_err(table_err)
-    })
+    crate::table::write_csv(path, &mut df)
 }
 
 fn write_json(path: &Path, value: &impl Serialize) -> Result<()> {

@@ -19,12 +19,7 @@ pub fn read_table(path: &Path) -> Result<DataFrame> {
             std::io::Error::new(std::io::ErrorKind::NotFound, "no such file"),
         ));
     }
-    let ext = path
-        .extension()
-        .and_then(|e| e.to_str())
-        .unwrap_or("")
-        .to_ascii_lowercase();
-    if matches!(ext.as_str(), "parquet" | "pq") {
+    if matches!(crate::io::extension(path).as_str(), "parquet" | "pq") {
         let file = File::open(path).map_err(|e| Error::io(path, e))?;
         ParquetReader::new(file).finish().map_err(table_err)
     } else {
@@ -36,6 +31,19 @@ pub fn read_table(path: &Path) -> Result<DataFrame> {
             .finish()
             .map_err(table_err)
     }
+}
+
+/// Writes a table as CSV with a header, atomically.
+pub fn write_csv(path: &Path, df: &mut DataFrame) -> Result<()> {
+    crate::io::write_atomic(path, |w| {
+        CsvWriter::new(w)
+            .include_header(true)
+            .finish(df)
+            .map_err(|e| Error::Table {
+                path: path.to_path_buf(),
+                message: e.to_string(),
+            })
+    })
 }
 
 /// A column as `f64` values; a missing column, non-numeric text or an empty cell is an error
