@@ -260,10 +260,23 @@ impl Telemetry {
         let mut el = Grid::filled(width, height, 0.0f64);
         let mut len = Grid::filled(width, height, 0.0f64);
         let mut outside_px = 0.0;
+        // A robot cannot cross more than the whole image between two log samples: a longer
+        // jump means wrong units or gsd, and would take unbounded work to rasterise.
+        let max_jump = 2.0 * (width + height) as f64 + 16.0;
         for s in &segments {
             let e = s.e_j_per_m();
             let (dx, dy) = (s.to_px.0 - s.from_px.0, s.to_px.1 - s.from_px.1);
             let d = dx.hypot(dy);
+            if d > max_jump {
+                return Err(Error::BadRow {
+                    path: self.source.clone(),
+                    row: s.row,
+                    message: format!(
+                        "position jumps {d:.0} px to the next row, more than the {width}x{height} \
+                         image spans: check the position units and the ground sample distance"
+                    ),
+                });
+            }
             // Quarter-pixel steps: the per-pixel length is exact to a fraction of a pixel.
             let n = (d * 4.0).ceil().max(1.0) as usize;
             let step = d / n as f64;
@@ -381,6 +394,25 @@ mod tests {
         // 20 W at 0.5 m/s: 40 J/m.
         assert_eq!(segs.len(), 2);
         assert!(segs.iter().all(|s| (s.e_j_per_m() - 40.0).abs() < 1e-9));
+    }
+
+    #[test]
+    fn a_jump_across_the_world_is_an_error_not_a_hang() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = write(
+            dir.path(),
+            "j.csv",
+            "time,x,y,voltage,current\n0,0,0,10,1\n1,1e12,0,10,1\n",
+        );
+        let cfg = TelemetryConfig::default();
+        let e = Telemetry::read(&p, &cfg)
+            .unwrap()
+            .to_measurements(64, 64)
+            .unwrap_err();
+        assert!(
+            e.to_string().contains("row 1") && e.to_string().contains("units"),
+            "{e}"
+        );
     }
 
     #[test]
