@@ -8,8 +8,8 @@ use clap::{Args, ValueEnum};
 use energymap_data::io::{read_energy_map, read_rgb, write_png, write_text};
 use energymap_data::viz::colour_map;
 use energymap_planner::{
-    Algorithm, BlockedPolicy, CostMap, DEFAULT_LABEL_LIMIT, Path, PlannedPath, Untraversable,
-    savings_pct,
+    Algorithm, BlockedPolicy, CostMap, DEFAULT_LABEL_LIMIT, Path, PlanError, PlannedPath,
+    Untraversable, savings_pct,
 };
 use serde_json::json;
 
@@ -45,7 +45,8 @@ pub struct PlanArgs {
     /// Energy budget (J): plan the shortest path whose energy stays within it.
     #[arg(long)]
     budget: Option<f64>,
-    /// Budget method: exact label setting (small maps) or Lagrangian (LARAC, any size).
+    /// Budget method: exact label setting, Lagrangian (LARAC, any size), or auto (exact up to
+    /// 256x256, falling back to LARAC when the exact search grows too large).
     #[arg(long, value_enum, default_value_t = BudgetMethod::Auto)]
     budget_method: BudgetMethod,
     #[arg(long, value_enum, default_value_t = Search::Astar)]
@@ -133,13 +134,24 @@ pub fn run(a: &PlanArgs) -> Result<()> {
                 BudgetMethod::Larac => false,
                 BudgetMethod::Auto => map.width() * map.height() <= 256 * 256,
             };
-            let b = if exact {
-                map.shortest_within_budget_exact(start, goal, budget, DEFAULT_LABEL_LIMIT)?
+            let auto = matches!(a.budget_method, BudgetMethod::Auto);
+            let (b, method) = if exact {
+                match map.shortest_within_budget_exact(start, goal, budget, DEFAULT_LABEL_LIMIT) {
+                    // Auto falls back to the Lagrangian method when the exact search grows too large.
+                    Err(PlanError::LabelLimit { .. }) if auto => (
+                        map.shortest_within_budget_larac(start, goal, budget)?,
+                        "larac",
+                    ),
+                    other => (other?, "exact"),
+                }
             } else {
-                map.shortest_within_budget_larac(start, goal, budget)?
+                (
+                    map.shortest_within_budget_larac(start, goal, budget)?,
+                    "larac",
+                )
             };
             summary["budget_j"] = json!(budget);
-            summary["budget_method"] = json!(if exact { "exact" } else { "larac" });
+            summary["budget_method"] = json!(method);
             summary["lower_bound_m"] = json!(b.lower_bound_m);
             summary["optimality_gap"] = json!(b.gap);
             b.planned
