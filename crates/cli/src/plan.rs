@@ -51,7 +51,7 @@ pub struct PlanArgs {
     budget_method: BudgetMethod,
     #[arg(long, value_enum, default_value_t = Search::Astar)]
     algorithm: Search,
-    /// Path CSV to write; a PNG of both paths is written beside it.
+    /// Path CSV to write (x_m, y_m are pixel centres); a PNG of both paths is written beside it.
     #[arg(long)]
     out: PathBuf,
     /// Background image for the PNG (same size as the map); the colour map otherwise.
@@ -126,6 +126,7 @@ pub fn run(a: &PlanArgs) -> Result<()> {
     };
     let shortest = map.shortest_path(start, goal)?;
     let mut summary = json!({});
+    let mut energies = None;
     let planned: PlannedPath = match (a.budget, a.turn_cost) {
         (Some(_), Some(_)) => bail!("--budget and --turn-cost cannot be combined yet"),
         (Some(budget), None) => {
@@ -161,17 +162,22 @@ pub fn run(a: &PlanArgs) -> Result<()> {
             let with_turns = map.evaluate_with_turns(&p.path, turn)?;
             let short_turns = map.evaluate_with_turns(&shortest.path, turn)?;
             summary["turn_cost_j"] = json!(turn);
-            summary["energy_with_turns_j"] = json!(with_turns.energy_j);
-            summary["shortest_energy_with_turns_j"] = json!(short_turns.energy_j);
+            summary["turn_energy_j"] = json!(with_turns.turn_energy_j);
+            summary["shortest_turn_energy_j"] = json!(short_turns.turn_energy_j);
+            // Both paths are judged with their turns, the cost the search minimised.
+            energies = Some((with_turns.energy_j, short_turns.energy_j));
             p
         }
         (None, None) => map.energy_path(start, goal, algorithm)?,
     };
+    let (energy, shortest_energy) =
+        energies.unwrap_or((planned.stats.energy_j, shortest.stats.energy_j));
+    let savings = savings_pct(shortest_energy, energy);
     summary["length_m"] = json!(planned.stats.length_m);
-    summary["energy_j"] = json!(planned.stats.energy_j);
+    summary["energy_j"] = json!(energy);
     summary["shortest_length_m"] = json!(shortest.stats.length_m);
-    summary["shortest_energy_j"] = json!(shortest.stats.energy_j);
-    summary["savings_pct"] = json!(savings_pct(shortest.stats.energy_j, planned.stats.energy_j));
+    summary["shortest_energy_j"] = json!(shortest_energy);
+    summary["savings_pct"] = json!(savings);
     summary["path_csv"] = json!(a.out.display().to_string());
 
     write_path_csv(a, &map, &planned.path)?;
@@ -181,19 +187,25 @@ pub fn run(a: &PlanArgs) -> Result<()> {
     if a.json {
         println!("{summary}");
     } else {
+        let label = if a.budget.is_some() {
+            "within budget: "
+        } else {
+            "energy-optimal:"
+        };
+        let turns = if a.turn_cost.is_some() {
+            " (with turns)"
+        } else {
+            ""
+        };
         println!(
-            "energy-optimal: {:.2} m, {:.1} J\nshortest:       {:.2} m, {:.1} J\nsavings:        {:.1} % energy",
-            planned.stats.length_m,
-            planned.stats.energy_j,
-            shortest.stats.length_m,
-            shortest.stats.energy_j,
-            savings_pct(shortest.stats.energy_j, planned.stats.energy_j)
+            "{label} {:.2} m, {:.1} J{turns}\nshortest:       {:.2} m, {:.1} J{turns}\nsavings:        {savings:.1} % energy",
+            planned.stats.length_m, energy, shortest.stats.length_m, shortest_energy,
         );
         if let Some(gap) = summary.get("optimality_gap").and_then(|g| g.as_f64()) {
             println!(
                 "budget:         {} J ({}, gap {:.2} %)",
                 a.budget.unwrap_or(0.0),
-                summary["budget_method"],
+                summary["budget_method"].as_str().unwrap_or(""),
                 100.0 * gap
             );
         }
@@ -208,8 +220,8 @@ fn write_path_csv(a: &PlanArgs, map: &CostMap, path: &Path) -> Result<()> {
         let _ = writeln!(
             csv,
             "{x},{y},{},{},{},{}",
-            x as f64 * a.gsd,
-            y as f64 * a.gsd,
+            (x as f64 + 0.5) * a.gsd,
+            (y as f64 + 0.5) * a.gsd,
             p.e_j_per_m,
             p.cumulative_j
         );

@@ -191,7 +191,7 @@ fn plan_compares_energy_optimal_and_shortest_paths() {
     assert!((v["shortest_length_m"].as_f64().unwrap() - 5.0).abs() < 1e-9);
     let csv = std::fs::read_to_string(&out).unwrap();
     assert!(
-        csv.starts_with("x_px,y_px,x_m,y_m,e_j_per_m,cumulative_j\n11,0,5.5,0,100,0\n"),
+        csv.starts_with("x_px,y_px,x_m,y_m,e_j_per_m,cumulative_j\n11,0,5.75,0.25,100,0\n"),
         "{csv}"
     );
     let last = csv.lines().last().unwrap();

@@ -221,7 +221,8 @@ impl Measurements {
     }
 
     /// Reads a measurements CSV for a `width` x `height` image. Coordinates may be fractional
-    /// (they are floored to the pixel); errors name the row (1-based, header excluded).
+    /// (they are floored to the pixel); errors name the row (1-based, header excluded). The
+    /// format carries no driven lengths, so every row weighs one pixel in E/L sums.
     pub fn read_csv(path: &Path, width: usize, height: usize) -> Result<Self> {
         let df = crate::table::read_table(path)?;
         let cols: Vec<Vec<f64>> = MEASUREMENT_COLUMNS
@@ -276,6 +277,11 @@ pub fn simulate_transects<R: Rng + ?Sized>(
     }
     let noise = noise_distribution(noise_std)?;
     let (w, h) = (energy.width(), energy.height());
+    if let Some(d) = drives.iter().find(|d| !d.fits(w, h)) {
+        return Err(Error::invalid(format!(
+            "transect {d:?} leaves the {w}x{h} map"
+        )));
+    }
     let mut el = Grid::filled(w, h, 0.0f64);
     let mut len = Grid::filled(w, h, 0.0f64);
     let step = step as f64;
@@ -317,6 +323,12 @@ pub fn simulate_points<R: Rng + ?Sized>(
     rng: &mut R,
 ) -> Result<Measurements> {
     let noise = noise_distribution(noise_std)?;
+    let (w, h) = (energy.width(), energy.height());
+    if let Some(p) = pixels.iter().find(|p| p.0 >= w || p.1 >= h) {
+        return Err(Error::invalid(format!(
+            "pixel {p:?} lies outside the {w}x{h} map"
+        )));
+    }
     let points = pixels
         .iter()
         .map(|&(x, y)| Measurement {

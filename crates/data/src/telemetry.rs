@@ -199,7 +199,7 @@ impl Telemetry {
 
     /// Energy (trapezoidal integral of V*I) and distance of each moving segment.
     pub fn segments(&self) -> Result<(Vec<Segment>, usize)> {
-        let mut out = Vec::with_capacity(self.samples.len() - 1);
+        let mut out = Vec::with_capacity(self.samples.len().saturating_sub(1));
         let mut stationary = 0;
         for (k, pair) in self.samples.windows(2).enumerate() {
             let (a, b) = (pair[0], pair[1]);

@@ -35,6 +35,15 @@ impl Transect {
         })
     }
 
+    /// Whether it lies inside a `width` x `height` image.
+    pub fn fits(&self, width: usize, height: usize) -> bool {
+        let (end_x, end_y) = match self.orientation {
+            Orientation::Horizontal => (self.x + self.length, self.y + 1),
+            Orientation::Vertical => (self.x + 1, self.y + self.length),
+        };
+        self.length > 0 && end_x <= width && end_y <= height
+    }
+
     /// The maximal pieces of it the robot can actually drive: untraversable pixels split it,
     /// since the robot never measures where it cannot go.
     pub fn drives(&self, measurable: &Grid<bool>) -> Vec<Transect> {
@@ -126,7 +135,8 @@ impl TransectSet {
     ) -> Self {
         let (w, h) = (measurable.width(), measurable.height());
         let mut transects = Vec::new();
-        if w == 0 || h == 0 {
+        // Empty ranges (a misconfiguration) draw nothing rather than panic.
+        if w == 0 || h == 0 || config.count.is_empty() || config.length.is_empty() {
             return Self::from_transects(transects, measurable);
         }
         let count = rng.random_range(config.count.clone());
@@ -166,8 +176,9 @@ impl TransectSet {
         Self::from_transects(transects, measurable)
     }
 
-    /// Splits given transects into their drivable pieces.
-    pub fn from_transects(transects: Vec<Transect>, measurable: &Grid<bool>) -> Self {
+    /// Splits given transects into their drivable pieces; any that leave the image are dropped.
+    pub fn from_transects(mut transects: Vec<Transect>, measurable: &Grid<bool>) -> Self {
+        transects.retain(|t| t.fits(measurable.width(), measurable.height()));
         let drives = transects
             .iter()
             .flat_map(|t| t.drives(measurable))
@@ -181,7 +192,11 @@ impl TransectSet {
         let count = |ts: &[Transect]| {
             let mut hit = Grid::filled(w, h, false);
             let mut n = 0;
-            for (x, y) in ts.iter().flat_map(Transect::pixels) {
+            for (x, y) in ts
+                .iter()
+                .filter(|t| t.fits(w, h))
+                .flat_map(Transect::pixels)
+            {
                 if !*hit.get(x, y) {
                     hit.set(x, y, true);
                     n += 1;

@@ -55,6 +55,12 @@ pub fn interpolate_ground_truth(
     gsd_m: f32,
     unmeasured: Unmeasured<'_>,
 ) -> Result<GroundTruth> {
+    if !(gsd_m.is_finite() && gsd_m > 0.0) {
+        return Err(Error::InvalidValue {
+            what: "ground sample distance (m/px)".into(),
+            value: gsd_m as f64,
+        });
+    }
     if (labels.width(), labels.height()) != (measurements.width(), measurements.height()) {
         return Err(Error::SizeMismatch {
             what: "measurements vs label map".into(),

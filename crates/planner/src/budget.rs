@@ -143,6 +143,7 @@ impl CostMap {
         let mut short = self.shortest_path(start, goal)?;
         if short.stats.energy_j <= budget_j {
             let lb = short.stats.length_m;
+            short.cost = lb;
             return Ok(BudgetPath {
                 planned: short,
                 budget_j,
@@ -190,6 +191,8 @@ impl CostMap {
         }
         let len = feasible.stats.length_m;
         let lower = lower.min(len);
+        // The objective of a budget search is length.
+        feasible.cost = len;
         Ok(BudgetPath {
             gap: (len - lower) / lower.max(f64::MIN_POSITIVE),
             planned: feasible,

@@ -22,6 +22,8 @@ pub enum PlanError {
     EmptyMap,
     #[error("ground sample distance must be positive and finite, got {0} m/px")]
     InvalidGsd(f64),
+    #[error("untraversable threshold must be finite, got {0} J/m")]
+    InvalidThreshold(f32),
     #[error("pixel ({x}, {y}) has cost {value} J/m: costs must be finite and non-negative")]
     InvalidCost { x: usize, y: usize, value: f32 },
     #[error("{which} ({x}, {y}) is outside the {width}x{height} map")]

@@ -87,6 +87,9 @@ impl CostMap {
         if !(gsd_m.is_finite() && gsd_m > 0.0) {
             return Err(PlanError::InvalidGsd(gsd_m));
         }
+        if let Some(t) = untraversable.threshold.filter(|t| !t.is_finite()) {
+            return Err(PlanError::InvalidThreshold(t));
+        }
         let stride = w + 2;
         let mut e = vec![f32::INFINITY; stride * (h + 2)];
         let mut min_e = f64::INFINITY;
@@ -96,7 +99,9 @@ impl CostMap {
             let cost = if blocked {
                 match untraversable.policy {
                     BlockedPolicy::Blocked => f32::INFINITY,
-                    BlockedPolicy::HighCost(c) => c,
+                    // Never cheaper than the map says: a 1000 J/m pixel stays 1000.
+                    BlockedPolicy::HighCost(c) if v.is_nan() => c,
+                    BlockedPolicy::HighCost(c) => c.max(v),
                 }
             } else {
                 v

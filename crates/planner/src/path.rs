@@ -39,9 +39,14 @@ pub struct ProfilePoint {
     pub cumulative_j: f64,
 }
 
-/// Energy saved by `candidate` relative to `baseline`, in percent of the baseline.
+/// Energy saved by `candidate` relative to `baseline`, in percent of the baseline (0 when
+/// the baseline costs nothing, as for a start equal to the goal).
 pub fn savings_pct(baseline_j: f64, candidate_j: f64) -> f64 {
-    100.0 * (baseline_j - candidate_j) / baseline_j
+    if baseline_j > 0.0 {
+        100.0 * (baseline_j - candidate_j) / baseline_j
+    } else {
+        0.0
+    }
 }
 
 impl CostMap {

@@ -53,7 +53,9 @@ impl CostMap {
         self.finish(run, start, goal)
     }
 
-    /// The geometrically shortest path that avoids untraversable pixels: the baseline.
+    /// The geometrically shortest path that avoids untraversable pixels: the baseline. A grid
+    /// has many equally short paths; ties go to the least energy, so savings over this
+    /// baseline are never inflated by an unlucky choice among them.
     pub fn shortest_path(
         &self,
         start: (usize, usize),
@@ -61,14 +63,7 @@ impl CostMap {
     ) -> Result<PlannedPath, PlanError> {
         let s = self.endpoint(Endpoint::Start, start)?;
         let g = self.endpoint(Endpoint::Goal, goal)?;
-        let gsd = self.gsd_m;
-        let run = search(
-            self,
-            s,
-            Some(g),
-            |_, _, d| STEP_PX[d] * gsd,
-            |i| self.octile_m(self.cell(i), goal),
-        );
+        let run = shortest_search(self, s, g, |i| self.octile_m(self.cell(i), goal));
         self.finish(run, start, goal)
     }
 
@@ -216,6 +211,53 @@ pub(crate) fn search(
     }
     Run {
         dist,
+        parent,
+        heap_peak,
+        expanded,
+    }
+}
+
+/// A* on length with energy as the tie-break: a node's parent is the least-energy one among
+/// predecessors giving (to a relative 1e-12) the same shortest length.
+fn shortest_search(
+    map: &CostMap,
+    source: usize,
+    target: usize,
+    heuristic: impl Fn(usize) -> f64,
+) -> Run {
+    let n = map.cells();
+    let mut len = vec![f64::INFINITY; n];
+    let mut energy = vec![f64::INFINITY; n];
+    let mut parent = vec![NO_PARENT; n];
+    let mut heap = BinaryHeap::new();
+    let (mut heap_peak, mut expanded) = (0, 0);
+    len[source] = 0.0;
+    energy[source] = 0.0;
+    heap.push(Reverse((heuristic(source).to_bits(), source)));
+    while let Some(Reverse((key, i))) = heap.pop() {
+        if key > (len[i] + heuristic(i)).to_bits() {
+            continue; // stale entry
+        }
+        expanded += 1;
+        if i == target {
+            break;
+        }
+        for (d, step_px) in STEP_PX.iter().enumerate() {
+            let Some(j) = map.step(i, d) else { continue };
+            let l = len[i] + step_px * map.gsd_m;
+            let e = energy[i] + map.step_energy(i, j, d);
+            let tie = (l - len[j]).abs() <= 1e-12 * l;
+            if (l < len[j] && !tie) || (tie && e < energy[j]) {
+                len[j] = l.min(len[j]);
+                energy[j] = e;
+                parent[j] = d as u8;
+                heap.push(Reverse(((len[j] + heuristic(j)).to_bits(), j)));
+            }
+        }
+        heap_peak = heap_peak.max(heap.len());
+    }
+    Run {
+        dist: len,
         parent,
         heap_peak,
         expanded,

@@ -288,3 +288,39 @@ fn cost_field_matches_scikit_image() {
     }
     assert_eq!(same, 121);
 }
+
+#[test]
+fn shortest_path_breaks_length_ties_by_energy() {
+    // (0,0) -> (2,1): E then SE via (1,0), or SE then E via (1,1); same length either way.
+    for (via_top, via_bottom) in [(200.0f32, 100.0f32), (100.0, 200.0)] {
+        let g =
+            Grid::from_vec(3, 2, vec![100.0, via_top, 100.0, 100.0, via_bottom, 100.0]).unwrap();
+        let map = CostMap::new(&g, 1.0, Untraversable::default()).unwrap();
+        let s = map.shortest_path((0, 0), (2, 1)).unwrap();
+        let cheap = if via_top < via_bottom { (1, 0) } else { (1, 1) };
+        assert_eq!(s.path.cells[1], cheap, "{:?}", s.path.cells);
+    }
+}
+
+#[test]
+fn high_cost_never_makes_terrain_cheaper() {
+    let g = Grid::from_vec(3, 1, vec![100.0, 1000.0, f32::NAN]).unwrap();
+    let high = Untraversable {
+        threshold: Some(500.0),
+        policy: BlockedPolicy::HighCost(250.0),
+        ..Default::default()
+    };
+    let map = CostMap::new(&g, 1.0, high).unwrap();
+    assert_eq!(
+        (map.e_at(1, 0), map.e_at(2, 0)),
+        (Some(1000.0), Some(250.0))
+    );
+    let bad = Untraversable {
+        threshold: Some(f32::NAN),
+        ..Default::default()
+    };
+    assert!(matches!(
+        CostMap::new(&g, 1.0, bad),
+        Err(PlanError::InvalidThreshold(_))
+    ));
+}
