@@ -75,7 +75,11 @@ impl UNetConfig {
             });
         }
         let multiple = 1usize << self.depth;
-        if width == 0 || height == 0 || width % multiple != 0 || height % multiple != 0 {
+        if width == 0
+            || height == 0
+            || !width.is_multiple_of(multiple)
+            || !height.is_multiple_of(multiple)
+        {
             return Err(ConfigError::Indivisible {
                 width,
                 height,
