@@ -7,7 +7,7 @@ use clap::{Args, Subcommand, ValueEnum};
 use energymap_data::io::{read_rgb, write_png};
 use energymap_data::synthetic::{DatasetConfig, write_dataset};
 use energymap_data::telemetry::{PositionUnit, Telemetry, TelemetryColumns, TelemetryConfig};
-use energymap_data::viz::overlay_measurements;
+use energymap_data::viz::{overlay_measurements, value_range};
 use indicatif::{ProgressBar, ProgressStyle};
 
 #[derive(Subcommand)]
@@ -197,7 +197,8 @@ fn ingest(a: &IngestArgs) -> Result<()> {
     }
     measurements.write_csv(&a.out)?;
     let png = a.out.with_extension("png");
-    let (lo, hi) = value_range(&measurements);
+    // Not empty (checked above), so the range exists.
+    let (lo, hi) = value_range(measurements.points().iter().map(|p| p.e)).unwrap_or((0.0, 1.0));
     let dot = ((image.width().max(image.height()) / 256) as u32).clamp(1, 8);
     write_png(
         &png,
@@ -228,16 +229,6 @@ fn ingest(a: &IngestArgs) -> Result<()> {
         println!("wrote {} and {}", a.out.display(), png.display());
     }
     Ok(())
-}
-
-fn value_range(m: &energymap_data::Measurements) -> (f32, f32) {
-    let lo = m.points().iter().map(|p| p.e).fold(f32::INFINITY, f32::min);
-    let hi = m
-        .points()
-        .iter()
-        .map(|p| p.e)
-        .fold(f32::NEG_INFINITY, f32::max);
-    (lo, hi)
 }
 
 fn path_json(p: &Path) -> serde_json::Value {

@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
 use energymap_data::io::{read_energy_map, read_rgb, write_png, write_text};
-use energymap_data::viz::colour_map;
+use energymap_data::viz::{colour_map, value_range};
 use energymap_planner::{
     Algorithm, BlockedPolicy, CostMap, DEFAULT_LABEL_LIMIT, Path, PlanError, PlannedPath,
     Untraversable, savings_pct,
@@ -254,10 +254,7 @@ fn picture(
             img
         }
         None => {
-            let finite = grid.as_slice().iter().copied().filter(|v| v.is_finite());
-            let (lo, hi) = finite.fold((f32::INFINITY, f32::NEG_INFINITY), |(l, h), v| {
-                (l.min(v), h.max(v))
-            });
+            let (lo, hi) = value_range(grid.as_slice().iter().copied()).unwrap_or((0.0, 1.0));
             colour_map(grid, lo, hi)
         }
     };

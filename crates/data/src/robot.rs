@@ -185,14 +185,19 @@ impl RobotProfile {
         } else if !c.traversable {
             Ok(self.untraversable_cost)
         } else {
-            self.costs
-                .get(&c.name)
-                .copied()
-                .ok_or_else(|| Error::MissingCost {
-                    robot: self.name.clone(),
-                    class: c.name.clone(),
-                })
+            self.traversable_cost(&c.name)
         }
+    }
+
+    /// The robot's cost (J/m) on a traversable class; an error naming both if it has none.
+    pub fn traversable_cost(&self, class: &str) -> Result<f32> {
+        self.costs
+            .get(class)
+            .copied()
+            .ok_or_else(|| Error::MissingCost {
+                robot: self.name.clone(),
+                class: class.to_string(),
+            })
     }
 }
 

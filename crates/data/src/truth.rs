@@ -106,15 +106,7 @@ pub fn interpolate_ground_truth(
                     });
                 }
                 Unmeasured::Nan => f32::NAN,
-                Unmeasured::Robot(r) => {
-                    r.costs
-                        .get(&c.name)
-                        .copied()
-                        .ok_or_else(|| Error::MissingCost {
-                            robot: r.name.clone(),
-                            class: c.name.clone(),
-                        })?
-                }
+                Unmeasured::Robot(r) => r.traversable_cost(&c.name)?,
             }
         };
         classes.push(ClassEstimate {

@@ -14,6 +14,16 @@ pub fn viridis(v: f32, lo: f32, hi: f32) -> image::Rgb<u8> {
     image::Rgb([c.r, c.g, c.b])
 }
 
+/// Smallest and largest finite value, for a colour scale; `None` when there is none.
+pub fn value_range(values: impl IntoIterator<Item = f32>) -> Option<(f32, f32)> {
+    values
+        .into_iter()
+        .filter(|v| v.is_finite())
+        .fold(None, |r, v| {
+            Some(r.map_or((v, v), |(l, h): (f32, f32)| (l.min(v), h.max(v))))
+        })
+}
+
 /// An energy map in colour (viridis over `[lo, hi]` J/m); NaN pixels are dark grey.
 pub fn colour_map(map: &Grid<f32>, lo: f32, hi: f32) -> image::RgbImage {
     image::RgbImage::from_fn(map.width() as u32, map.height() as u32, |x, y| {

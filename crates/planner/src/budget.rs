@@ -6,7 +6,7 @@ use std::cmp::Reverse;
 use std::collections::BinaryHeap;
 
 use crate::error::{Endpoint, PlanError};
-use crate::map::{CostMap, STEP_PX};
+use crate::map::{CostMap, STEP_PX, padded_cell};
 use crate::path::{Path, PlannedPath};
 use crate::search::search;
 
@@ -231,7 +231,7 @@ fn unwind(labels: &[Label], mut id: u32, stride: usize) -> Path {
     let mut cells = Vec::new();
     while id != u32::MAX {
         let l = labels[id as usize];
-        cells.push((l.node % stride - 1, l.node / stride - 1));
+        cells.push(padded_cell(l.node, stride));
         id = l.prev;
     }
     cells.reverse();

@@ -118,8 +118,7 @@ impl CostMap {
             }
             e[(y + 1) * stride + x + 1] = cost;
         }
-        let s = stride as isize;
-        let offsets = DIRECTIONS.map(|(dx, dy)| dx as isize + dy as isize * s);
+        let offsets = move_offsets(stride);
         Ok(Self {
             width: w,
             height: h,
@@ -190,7 +189,7 @@ impl CostMap {
 
     #[inline]
     pub(crate) fn cell(&self, i: usize) -> (usize, usize) {
-        (i % self.stride - 1, i / self.stride - 1)
+        padded_cell(i, self.stride)
     }
 
     /// The neighbour reached from `i` by heading `d`, if the move is allowed: the target is
@@ -235,5 +234,26 @@ impl CostMap {
     /// Padded cells (for memory figures).
     pub(crate) fn cells(&self) -> usize {
         self.e.len()
+    }
+}
+
+/// Index offsets of the eight moves in a padded grid with row length `stride`.
+pub(crate) fn move_offsets(stride: usize) -> [isize; 8] {
+    let s = stride as isize;
+    DIRECTIONS.map(|(dx, dy)| dx as isize + dy as isize * s)
+}
+
+/// The pixel of padded index `i` (the border adds one row and column on each side).
+#[inline]
+pub(crate) fn padded_cell(i: usize, stride: usize) -> (usize, usize) {
+    (i % stride - 1, i / stride - 1)
+}
+
+/// Whether a turn cost (J per 45 degrees) is usable.
+pub(crate) fn check_turn_cost(turn_j: f64) -> Result<(), PlanError> {
+    if turn_j.is_finite() && turn_j >= 0.0 {
+        Ok(())
+    } else {
+        Err(PlanError::InvalidTurnCost(turn_j))
     }
 }

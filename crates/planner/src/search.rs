@@ -6,7 +6,7 @@ use std::collections::BinaryHeap;
 use energymap_data::Grid;
 
 use crate::error::{Endpoint, PlanError};
-use crate::map::{CostMap, STEP_PX};
+use crate::map::{CostMap, STEP_PX, move_offsets, padded_cell};
 use crate::path::{Path, PlannedPath};
 
 /// Search strategy for a start-to-goal query; both return the same optimal energy.
@@ -138,13 +138,11 @@ impl CostField {
                 to: goal,
             });
         }
-        let s = self.stride as isize;
-        let offsets = crate::map::DIRECTIONS.map(|(dx, dy)| dx as isize + dy as isize * s);
         Ok(trace(
             &self.parent,
             (goal.1 + 1) * self.stride + goal.0 + 1,
             self.stride,
-            &offsets,
+            &move_offsets(self.stride),
         ))
     }
 
@@ -269,7 +267,7 @@ pub(crate) fn trace(parent: &[u8], goal: usize, stride: usize, offsets: &[isize;
     let mut cells = Vec::new();
     let mut i = goal;
     loop {
-        cells.push((i % stride - 1, i / stride - 1));
+        cells.push(padded_cell(i, stride));
         let d = parent[i];
         if d == NO_PARENT {
             break;

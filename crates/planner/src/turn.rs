@@ -7,7 +7,7 @@ use std::collections::BinaryHeap;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Endpoint, PlanError};
-use crate::map::CostMap;
+use crate::map::{CostMap, check_turn_cost};
 use crate::path::{Path, PathStats, PlannedPath};
 
 /// A path's figures including turns.
@@ -37,9 +37,7 @@ impl CostMap {
         goal: (usize, usize),
         turn_j: f64,
     ) -> Result<PlannedPath, PlanError> {
-        if !(turn_j.is_finite() && turn_j >= 0.0) {
-            return Err(PlanError::InvalidTurnCost(turn_j));
-        }
+        check_turn_cost(turn_j)?;
         let s = self.endpoint(Endpoint::Start, start)?;
         let g = self.endpoint(Endpoint::Goal, goal)?;
         let n = self.cells() * 8;
@@ -106,9 +104,7 @@ impl CostMap {
     /// Length and energy of a path including `turn_j` joules per 45 degrees of heading change
     /// between consecutive moves.
     pub fn evaluate_with_turns(&self, path: &Path, turn_j: f64) -> Result<TurnStats, PlanError> {
-        if !(turn_j.is_finite() && turn_j >= 0.0) {
-            return Err(PlanError::InvalidTurnCost(turn_j));
-        }
+        check_turn_cost(turn_j)?;
         let PathStats { length_m, energy_j } = self.evaluate(path)?;
         let headings: Vec<usize> = path
             .cells
