@@ -1,54 +1,31 @@
 //! Gaussian-process reconstruction of an energy map from sparse measurements alone: the
-//! reference's baseline. This crate will hold exact (Cholesky) regression with marginal-
-//! likelihood fitting and a scalable approximation; for now it holds the stationary kernels.
+//! reference's baseline, and the method of choice where a site has no usable imagery.
+//!
+//! - [`ExactGp`]: Cholesky-based regression with a constant mean (the measurements' mean), a
+//!   squared-exponential or Matern 5/2 kernel and white noise; the log marginal likelihood and
+//!   its gradient agree with scikit-learn's `GaussianProcessRegressor`.
+//! - [`fit_hyperparameters`]: L-BFGS on the log marginal likelihood, in log space, within bounds.
+//! - [`SparseGp`]: inducing-point approximations (VFE, FITC) for 10^4 to 10^6 measurements.
+//! - [`reconstruct`]: measurements in, map out, choosing exact or sparse by size.
+//! - [`compare_sampling`]: the reference's comparison, 1 % uniform samples against transects.
 
-/// A stationary covariance function of the distance `r` (m) between two pixels.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Kernel {
-    /// `s2 * exp(-r^2 / (2 l^2))`.
-    SquaredExponential { variance: f64, length_scale: f64 },
-    /// `s2 * (1 + sqrt5 r/l + 5 r^2 / (3 l^2)) * exp(-sqrt5 r / l)`.
-    Matern52 { variance: f64, length_scale: f64 },
-}
+mod compare;
+mod cross;
+mod error;
+mod exact;
+mod fit;
+mod kernel;
+mod posterior;
+mod reconstruct;
+mod sparse;
 
-impl Kernel {
-    /// Covariance at distance `r`.
-    pub fn at(&self, r: f64) -> f64 {
-        match *self {
-            Self::SquaredExponential {
-                variance,
-                length_scale,
-            } => variance * (-0.5 * (r / length_scale).powi(2)).exp(),
-            Self::Matern52 {
-                variance,
-                length_scale,
-            } => {
-                let a = 5f64.sqrt() * r / length_scale;
-                variance * (1.0 + a + a * a / 3.0) * (-a).exp()
-            }
-        }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn kernels_match_their_formulas() {
-        let se = Kernel::SquaredExponential {
-            variance: 2.0,
-            length_scale: 3.0,
-        };
-        assert_eq!(se.at(0.0), 2.0);
-        assert!((se.at(3.0) - 2.0 * (-0.5f64).exp()).abs() < 1e-12);
-        let m = Kernel::Matern52 {
-            variance: 1.0,
-            length_scale: 1.0,
-        };
-        assert_eq!(m.at(0.0), 1.0);
-        let a = 5f64.sqrt();
-        assert!((m.at(1.0) - (1.0 + a + 5.0 / 3.0) * (-a).exp()).abs() < 1e-12);
-        assert!(m.at(2.0) < m.at(1.0));
-    }
-}
+pub use compare::{
+    CompareOptions, Sampling, SamplingCase, SamplingComparison, SamplingResult, compare_sampling,
+};
+pub use error::{GpError, Result};
+pub use exact::{ExactGp, LmlGradient, lml_gradient};
+pub use fit::{Bounds, FitOptions, FitReport, fit_hyperparameters};
+pub use kernel::{GpParams, GridSpec, Kernel, Observations};
+pub use posterior::{MapPrediction, Posterior, Prediction};
+pub use reconstruct::{Hyperparameters, Method, ReconstructOptions, Reconstruction, reconstruct};
+pub use sparse::{Approximation, Inducing, SparseGp};

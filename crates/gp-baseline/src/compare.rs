@@ -1,0 +1,143 @@
+//! The reference's Fig. 2 comparison: on the same maps, GP reconstruction from 1 % uniformly
+//! spread samples against reconstruction from the reference's transects.
+
+use energymap_data::measure::{simulate_points, simulate_transects};
+use energymap_data::transect::uniform_samples;
+use energymap_data::{Grid, LoggingConfig, Measurements, TransectConfig, TransectSet};
+use energymap_eval::{MapMetrics, MetricsAccumulator};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::error::Result;
+use crate::reconstruct::{ReconstructOptions, reconstruct};
+
+/// One map to sample and reconstruct.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SamplingCase {
+    /// True unit-distance energy (J/m).
+    pub truth: Grid<f32>,
+    /// Pixels a robot can drive on (samples and transects only fall there).
+    pub measurable: Grid<bool>,
+    /// Pixels the errors are taken over; `None`: every pixel with a positive truth.
+    pub evaluate: Option<Grid<bool>>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Sampling {
+    Uniform,
+    Transects,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct CompareOptions {
+    /// Fraction of the pixels sampled uniformly (the reference: 1 %).
+    pub uniform_fraction: f64,
+    pub transects: TransectConfig,
+    pub logging: LoggingConfig,
+    /// Standard deviation of the measurement noise (J/m).
+    pub noise_std: f32,
+    pub reconstruct: ReconstructOptions,
+    /// Keep every case's measurements and reconstruction (for figures).
+    pub keep_maps: bool,
+}
+
+impl Default for CompareOptions {
+    fn default() -> Self {
+        Self {
+            uniform_fraction: 0.01,
+            transects: TransectConfig::default(),
+            logging: LoggingConfig::default(),
+            noise_std: 2.0,
+            reconstruct: ReconstructOptions::default(),
+            keep_maps: false,
+        }
+    }
+}
+
+/// Errors of one sampling over all cases (pooled over pixels).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SamplingResult {
+    pub sampling: Sampling,
+    pub metrics: MapMetrics,
+    /// Mean measured pixels per map, and as a fraction of the pixels.
+    pub measured_pixels: f64,
+    pub measured_fraction: f64,
+    /// Per case, when kept: the measurements and the reconstructed map.
+    pub maps: Vec<(Measurements, Grid<f32>)>,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct SamplingComparison {
+    pub uniform: SamplingResult,
+    pub transects: SamplingResult,
+}
+
+/// Samples every case both ways (seeded per case), reconstructs, and pools the errors.
+pub fn compare_sampling(
+    cases: &[SamplingCase],
+    options: &CompareOptions,
+    seed: u64,
+) -> Result<SamplingComparison> {
+    Ok(SamplingComparison {
+        uniform: run(cases, options, seed, Sampling::Uniform)?,
+        transects: run(cases, options, seed, Sampling::Transects)?,
+    })
+}
+
+fn run(
+    cases: &[SamplingCase],
+    options: &CompareOptions,
+    seed: u64,
+    sampling: Sampling,
+) -> Result<SamplingResult> {
+    let mut acc = MetricsAccumulator::default();
+    let (mut measured, mut pixels) = (0usize, 0usize);
+    let mut maps = Vec::new();
+    for (i, case) in cases.iter().enumerate() {
+        let stream = match sampling {
+            Sampling::Uniform => 1,
+            Sampling::Transects => 2,
+        };
+        let mut rng = ChaCha8Rng::seed_from_u64(seed.wrapping_add(i as u64 * 0x9E37_79B9));
+        rng.set_stream(stream);
+        let measurements = match sampling {
+            Sampling::Uniform => {
+                let picked = uniform_samples(&case.measurable, options.uniform_fraction, &mut rng);
+                simulate_points(&case.truth, &picked, options.noise_std, &mut rng)?
+            }
+            Sampling::Transects => {
+                let set = TransectSet::sample(&case.measurable, &options.transects, &mut rng);
+                simulate_transects(
+                    &case.truth,
+                    &set.drives,
+                    options.noise_std,
+                    &options.logging,
+                    &mut rng,
+                )?
+            }
+        };
+        let mut reconstruct_options = options.reconstruct.clone();
+        reconstruct_options.seed = seed.wrapping_add(i as u64);
+        let r = reconstruct(
+            &measurements,
+            options.logging.gsd_m as f64,
+            &reconstruct_options,
+        )?;
+        acc.add(&r.map.mean, &case.truth, case.evaluate.as_ref())?;
+        measured += measurements.len();
+        pixels += case.truth.len();
+        if options.keep_maps {
+            maps.push((measurements, r.map.mean));
+        }
+    }
+    let k = cases.len().max(1) as f64;
+    Ok(SamplingResult {
+        sampling,
+        metrics: acc.finish()?,
+        measured_pixels: measured as f64 / k,
+        measured_fraction: measured as f64 / pixels.max(1) as f64,
+        maps,
+    })
+}

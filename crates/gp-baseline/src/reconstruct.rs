@@ -1,0 +1,151 @@
+//! Measurements in, energy map out: fits hyperparameters (or takes them), picks the exact GP or
+//! a sparse one by the number of measurements, and predicts every pixel.
+
+use energymap_data::Measurements;
+use rand::SeedableRng;
+use rand::seq::index;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::error::Result;
+use crate::exact::ExactGp;
+use crate::fit::{FitOptions, FitReport, fit_hyperparameters};
+use crate::kernel::{GpParams, GridSpec, Observations};
+use crate::posterior::{MapPrediction, Posterior};
+use crate::sparse::{Approximation, Inducing, SparseGp};
+
+/// Fitted or given hyperparameters.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Hyperparameters {
+    Fixed(GpParams),
+    Fit(FitOptions),
+}
+
+/// Exact or sparse regression.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Method {
+    /// Exact up to [`ReconstructOptions::exact_limit`] measurements, else VFE on k-means
+    /// inducing points.
+    Auto,
+    Exact,
+    Sparse {
+        inducing: Inducing,
+        approximation: Approximation,
+    },
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ReconstructOptions {
+    pub hyperparameters: Hyperparameters,
+    pub method: Method,
+    /// Most measurements `Method::Auto` solves exactly (3,000: about a second per Cholesky).
+    pub exact_limit: usize,
+    /// Hyperparameters are fitted on at most this many measurements, drawn at random.
+    pub fit_subsample: usize,
+    /// Inducing points `Method::Auto` uses past the exact limit.
+    pub auto_inducing: usize,
+    /// Also predict the variance (O(m^2) or O(n^2) per pixel; off for big maps).
+    pub variance: bool,
+    pub seed: u64,
+}
+
+impl Default for ReconstructOptions {
+    fn default() -> Self {
+        Self {
+            hyperparameters: Hyperparameters::Fit(FitOptions::default()),
+            method: Method::Auto,
+            exact_limit: 3000,
+            fit_subsample: 1500,
+            auto_inducing: 1024,
+            variance: false,
+            seed: 0,
+        }
+    }
+}
+
+/// A reconstructed map and how it was made.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Reconstruction {
+    pub map: MapPrediction,
+    pub params: GpParams,
+    /// `None` with fixed hyperparameters.
+    pub fit: Option<FitReport>,
+    /// `"exact"`, `"vfe"` or `"fitc"`.
+    pub method: &'static str,
+    /// Inducing points (0 for the exact GP).
+    pub inducing: usize,
+    pub measurements: usize,
+    /// Jitter added to the diagonal (0 when the matrix was positive definite).
+    pub jitter: f64,
+}
+
+/// Reconstructs a `width x height` map (the measurements' image size) at `gsd_m` m/px.
+pub fn reconstruct(
+    measurements: &Measurements,
+    gsd_m: f64,
+    options: &ReconstructOptions,
+) -> Result<Reconstruction> {
+    let grid = GridSpec::new(measurements.width(), measurements.height(), gsd_m)?;
+    let observations = Observations::from_measurements(measurements, gsd_m)?;
+    let n = observations.len();
+    let (params, fit) = match &options.hyperparameters {
+        Hyperparameters::Fixed(p) => (*p, None),
+        Hyperparameters::Fit(fit_options) => {
+            let report = if n > options.fit_subsample {
+                let mut rng = ChaCha8Rng::seed_from_u64(options.seed);
+                let picked = index::sample(&mut rng, n, options.fit_subsample).into_vec();
+                fit_hyperparameters(&observations.subset(&picked)?, fit_options)?
+            } else {
+                fit_hyperparameters(&observations, fit_options)?
+            };
+            (report.params, Some(report))
+        }
+    };
+    let sparse = match &options.method {
+        Method::Exact => None,
+        Method::Auto if n <= options.exact_limit => None,
+        Method::Auto => Some((
+            Inducing::KMeans {
+                count: options.auto_inducing,
+                iterations: 10,
+                seed: options.seed,
+            },
+            Approximation::Vfe,
+        )),
+        Method::Sparse {
+            inducing,
+            approximation,
+        } => Some((inducing.clone(), *approximation)),
+    };
+    Ok(match sparse {
+        None => {
+            let gp = ExactGp::fit(&observations, &params)?;
+            Reconstruction {
+                map: gp.predict_grid(grid, options.variance),
+                params,
+                fit,
+                method: "exact",
+                inducing: 0,
+                measurements: n,
+                jitter: gp.jitter(),
+            }
+        }
+        Some((inducing, approximation)) => {
+            let gp = SparseGp::fit(&observations, &params, &inducing, approximation)?;
+            Reconstruction {
+                map: gp.predict_grid(grid, options.variance),
+                params,
+                fit,
+                method: match approximation {
+                    Approximation::Vfe => "vfe",
+                    Approximation::Fitc => "fitc",
+                },
+                inducing: gp.inducing_points().len(),
+                measurements: n,
+                jitter: gp.jitter(),
+            }
+        }
+    })
+}

@@ -1,0 +1,339 @@
+//! Inducing-point approximations for 10^4 to 10^6 measurements: the posterior is written over
+//! `m` inducing points, so fitting costs O(n m^2) time and O(m^2) memory (the n observations
+//! stream through in blocks) and a prediction costs O(m) for the mean, O(m^2) for the variance.
+//!
+//! With `A = Lm^-1 K_mn` (`Lm` the Cholesky factor of `K_mm`) and a diagonal noise `Lambda`,
+//! `B = I + A Lambda^-1 A^T`; VFE (Titsias 2009) takes `Lambda = noise I`, FITC (Snelson and
+//! Ghahramani 2006) adds the diagonal the low-rank prior misses, `k_ii - |A_i|^2`.
+
+use faer::linalg::solvers::Llt;
+use faer::{Accum, Mat, MatMut, MatRef, Par, Side};
+use rand::seq::index;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::cross;
+use crate::error::{GpError, Result};
+use crate::exact;
+use crate::kernel::{GpParams, Observations};
+use crate::posterior::Posterior;
+
+/// Which low-rank approximation of the prior.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Approximation {
+    /// Variational free energy: the posterior of the projected process; never overestimates
+    /// what the inducing points explain.
+    #[default]
+    Vfe,
+    /// Fully independent training conditional: heteroscedastic correction on the diagonal.
+    Fitc,
+}
+
+/// Where the inducing points go.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Inducing {
+    /// A regular `nx x ny` lattice over the observations' bounding box: right for uniform samples.
+    Grid { nx: usize, ny: usize },
+    /// k-means centres of the observation positions (k-means++ start, Lloyd iterations, seeded):
+    /// right for transects, where the data lie on a few lines.
+    KMeans {
+        count: usize,
+        iterations: usize,
+        seed: u64,
+    },
+    /// Given positions (m).
+    Points(Vec<[f64; 2]>),
+}
+
+/// A sparse GP conditioned on observations through inducing points.
+#[derive(Debug, Clone)]
+pub struct SparseGp {
+    params: GpParams,
+    approximation: Approximation,
+    inducing: Vec<[f64; 2]>,
+    mean: f64,
+    lm: Mat<f64>,
+    lb: Mat<f64>,
+    weights: Vec<f64>,
+    jitter: f64,
+}
+
+impl SparseGp {
+    pub fn fit(
+        observations: &Observations,
+        params: &GpParams,
+        inducing: &Inducing,
+        approximation: Approximation,
+    ) -> Result<Self> {
+        params.validate()?;
+        let z = inducing_points(observations.points(), inducing)?;
+        let m = z.len();
+        // K_mm is noise-free; a relative jitter of 1e-8 keeps its Cholesky stable, as in GPflow.
+        let km_params = GpParams {
+            noise_variance: 1e-8 * params.signal_variance,
+            ..*params
+        };
+        let (lm, jitter) = exact::factor(&z, &km_params)?;
+        let lm = lm.L().to_owned();
+        let noise = params.noise_variance.max(1e-10 * params.signal_variance);
+        let mean = observations.mean();
+
+        let mut s = Mat::<f64>::zeros(m, m);
+        // Accumulates A Lambda^-1 (y - mean), then becomes the mean weights in place.
+        let mut w = Mat::<f64>::zeros(m, 1);
+        let chunk = (cross::BLOCK_BYTES / (8 * m)).max(1);
+        for (pts, vals) in observations
+            .points()
+            .chunks(chunk)
+            .zip(observations.values().chunks(chunk))
+        {
+            let c = pts.len();
+            let mut a = cross::points_block(params, &z, pts);
+            faer::linalg::triangular_solve::solve_lower_triangular_in_place(
+                lm.as_ref(),
+                MatMut::from_column_major_slice_mut(&mut a, m, c),
+                Par::rayon(0),
+            );
+            let yr: Vec<f64> = a
+                .par_chunks_mut(m)
+                .zip(vals.par_iter())
+                .map(|(col, &v)| {
+                    let lambda = match approximation {
+                        Approximation::Vfe => noise,
+                        Approximation::Fitc => {
+                            let q: f64 = col.iter().map(|x| x * x).sum();
+                            (params.signal_variance - q).max(0.0) + noise
+                        }
+                    };
+                    let r = 1.0 / lambda.sqrt();
+                    col.iter_mut().for_each(|x| *x *= r);
+                    (v - mean) * r
+                })
+                .collect();
+            let a_ref = MatRef::from_column_major_slice(&a, m, c);
+            faer::linalg::matmul::matmul(
+                s.as_mut(),
+                Accum::Add,
+                a_ref,
+                a_ref.transpose(),
+                1.0,
+                Par::rayon(0),
+            );
+            faer::linalg::matmul::matmul(
+                w.as_mut(),
+                Accum::Add,
+                a_ref,
+                MatRef::from_column_major_slice(&yr, c, 1),
+                1.0,
+                Par::Seq,
+            );
+        }
+        for i in 0..m {
+            s[(i, i)] += 1.0;
+        }
+        let lb = Llt::new(s.as_ref(), Side::Lower)
+            .map_err(|_| GpError::NotPositiveDefinite { n: m, jitter })?
+            .L()
+            .to_owned();
+        // w = Lm^-T LB^-T LB^-1 b.
+        let solve_lower = |l: &Mat<f64>, w: &mut Mat<f64>| {
+            faer::linalg::triangular_solve::solve_lower_triangular_in_place(
+                l.as_ref(),
+                w.as_mut(),
+                Par::Seq,
+            )
+        };
+        let solve_upper = |l: &Mat<f64>, w: &mut Mat<f64>| {
+            faer::linalg::triangular_solve::solve_upper_triangular_in_place(
+                l.as_ref().transpose(),
+                w.as_mut(),
+                Par::Seq,
+            )
+        };
+        solve_lower(&lb, &mut w);
+        solve_upper(&lb, &mut w);
+        solve_upper(&lm, &mut w);
+        Ok(Self {
+            params: *params,
+            approximation,
+            weights: (0..m).map(|i| w[(i, 0)]).collect(),
+            inducing: z,
+            mean,
+            lm,
+            lb,
+            jitter,
+        })
+    }
+
+    pub fn inducing_points(&self) -> &[[f64; 2]] {
+        &self.inducing
+    }
+
+    pub fn approximation(&self) -> Approximation {
+        self.approximation
+    }
+
+    /// Jitter added to `K_mm` beyond its fixed relative 1e-8.
+    pub fn jitter(&self) -> f64 {
+        self.jitter
+    }
+}
+
+impl Posterior for SparseGp {
+    fn params(&self) -> &GpParams {
+        &self.params
+    }
+
+    fn basis(&self) -> &[[f64; 2]] {
+        &self.inducing
+    }
+
+    fn prior_mean(&self) -> f64 {
+        self.mean
+    }
+
+    fn mean_weights(&self) -> &[f64] {
+        &self.weights
+    }
+
+    /// `var = s2 - |q|^2 + |LB^-1 q|^2` with `q = Lm^-1 k_m*`.
+    fn block_variance(&self, block: &mut [f64], columns: usize, out: &mut [f64]) {
+        let m = self.inducing.len();
+        let solve = |l: &Mat<f64>, block: &mut [f64]| {
+            faer::linalg::triangular_solve::solve_lower_triangular_in_place(
+                l.as_ref(),
+                MatMut::from_column_major_slice_mut(block, m, columns),
+                Par::rayon(0),
+            )
+        };
+        let sq = |col: &[f64]| col.iter().map(|v| v * v).sum::<f64>();
+        solve(&self.lm, block);
+        for (o, col) in out.iter_mut().zip(block.chunks(m)) {
+            *o = self.params.signal_variance - sq(col);
+        }
+        solve(&self.lb, block);
+        for (o, col) in out.iter_mut().zip(block.chunks(m)) {
+            *o = (*o + sq(col)).max(0.0);
+        }
+    }
+}
+
+/// Inducing positions for `points`.
+pub(crate) fn inducing_points(points: &[[f64; 2]], inducing: &Inducing) -> Result<Vec<[f64; 2]>> {
+    let z = match inducing {
+        Inducing::Points(z) => z.clone(),
+        Inducing::Grid { nx, ny } => {
+            if *nx == 0 || *ny == 0 {
+                return Err(GpError::InvalidParameter(format!(
+                    "an inducing grid needs at least 1x1 points, got {nx}x{ny}"
+                )));
+            }
+            let (lo, hi) = bounding_box(points);
+            let at = |k: usize, n: usize, axis: usize| {
+                lo[axis] + (hi[axis] - lo[axis]) * (k as f64 + 0.5) / n as f64
+            };
+            (0..*ny)
+                .flat_map(|j| (0..*nx).map(move |i| [at(i, *nx, 0), at(j, *ny, 1)]))
+                .collect()
+        }
+        Inducing::KMeans {
+            count,
+            iterations,
+            seed,
+        } => kmeans(points, *count, *iterations, *seed)?,
+    };
+    if z.is_empty() || z.iter().any(|p| !(p[0].is_finite() && p[1].is_finite())) {
+        return Err(GpError::InvalidParameter(
+            "inducing points must be finite and at least one".into(),
+        ));
+    }
+    Ok(z)
+}
+
+fn bounding_box(points: &[[f64; 2]]) -> ([f64; 2], [f64; 2]) {
+    points.iter().fold(
+        ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]),
+        |(lo, hi), p| {
+            (
+                [lo[0].min(p[0]), lo[1].min(p[1])],
+                [hi[0].max(p[0]), hi[1].max(p[1])],
+            )
+        },
+    )
+}
+
+/// Lloyd's k-means with a k-means++ start, on at most 20,000 of the points (plenty to place a
+/// few thousand centres).
+fn kmeans(
+    points: &[[f64; 2]],
+    count: usize,
+    iterations: usize,
+    seed: u64,
+) -> Result<Vec<[f64; 2]>> {
+    if count == 0 {
+        return Err(GpError::InvalidParameter(
+            "k-means needs at least one inducing point".into(),
+        ));
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let sample: Vec<[f64; 2]> = if points.len() > 20_000 {
+        index::sample(&mut rng, points.len(), 20_000)
+            .into_iter()
+            .map(|i| points[i])
+            .collect()
+    } else {
+        points.to_vec()
+    };
+    let k = count.min(sample.len());
+    let d2 = |a: [f64; 2], b: [f64; 2]| (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2);
+    let mut centres = vec![sample[rng.random_range(0..sample.len())]];
+    let mut nearest: Vec<f64> = sample.iter().map(|&p| d2(p, centres[0])).collect();
+    while centres.len() < k {
+        let total: f64 = nearest.iter().sum();
+        let next = if total > 0.0 {
+            let mut t = rng.random::<f64>() * total;
+            nearest
+                .iter()
+                .position(|&d| {
+                    t -= d;
+                    t <= 0.0
+                })
+                .unwrap_or(sample.len() - 1)
+        } else {
+            break; // Every point coincides with a centre already.
+        };
+        let c = sample[next];
+        centres.push(c);
+        nearest
+            .iter_mut()
+            .zip(&sample)
+            .for_each(|(d, &p)| *d = d.min(d2(p, c)));
+    }
+    for _ in 0..iterations {
+        let assign: Vec<usize> = sample
+            .par_iter()
+            .map(|&p| {
+                (0..centres.len())
+                    .min_by(|&a, &b| d2(p, centres[a]).total_cmp(&d2(p, centres[b])))
+                    .unwrap_or(0)
+            })
+            .collect();
+        let mut sums = vec![[0.0f64; 3]; centres.len()];
+        for (p, &a) in sample.iter().zip(&assign) {
+            sums[a][0] += p[0];
+            sums[a][1] += p[1];
+            sums[a][2] += 1.0;
+        }
+        // An empty cluster keeps its centre.
+        for (c, s) in centres.iter_mut().zip(&sums) {
+            if s[2] > 0.0 {
+                *c = [s[0] / s[2], s[1] / s[2]];
+            }
+        }
+    }
+    Ok(centres)
+}
