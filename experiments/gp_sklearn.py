@@ -113,10 +113,13 @@ def bench():
     est = os.path.join(ROOT, "target/criterion/gp/exact_n1000_fit_predict_256/new/estimates.json")
     with open(est) as f:
         rust_s = json.load(f)["mean"]["point_estimate"] / 1e9
+    with open(os.path.join(ROOT, "target/criterion/gp_fit_n1000.json")) as f:
+        ours = json.load(f)
     res = {"sklearn": sklearn.__version__, "n": n, "size": size,
            "sklearn_fit_s": fit_s, "sklearn_predict_s": pred_s,
            "sklearn_total_s": fit_s + pred_s, "sklearn_lml": runs[0][2],
-           "energymap_total_s": rust_s, "speedup": (fit_s + pred_s) / rust_s}
+           "energymap_total_s": rust_s, "energymap_fit_s": ours["fit_s"],
+           "energymap_predict_s": ours["predict_s"], "energymap_lml": ours["lml"], "speedup": (fit_s + pred_s) / rust_s}
     out = os.path.join(ROOT, "target/criterion/gp_vs_sklearn.json")
     with open(out, "w") as f:
         json.dump(res, f, indent=1)

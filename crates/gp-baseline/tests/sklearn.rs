@@ -1,6 +1,6 @@
-//! Agreement with scikit-learn's GaussianProcessRegressor (ConstantKernel * RBF or Matern(nu=2.5)
-//! + WhiteKernel, normalize_y=False, on values minus their mean) on a fixed case written by
-//! `experiments/gp_sklearn.py reference`.
+//! Agreement with scikit-learn's GaussianProcessRegressor on a fixed case written by
+//! `experiments/gp_sklearn.py reference`: ConstantKernel times RBF or Matern(nu=2.5), plus
+//! WhiteKernel, normalize_y=False, fitted to the values minus their mean.
 
 use energymap_gp::{
     Bounds, ExactGp, FitOptions, GpParams, Kernel, Observations, Posterior, fit_hyperparameters,
@@ -22,7 +22,11 @@ fn pairs(v: &Value) -> Vec<[f64; 2]> {
 }
 
 fn floats(v: &Value) -> Vec<f64> {
-    v.as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect()
+    v.as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect()
 }
 
 fn rel(a: f64, b: f64) -> f64 {
@@ -57,17 +61,29 @@ fn mean_variance_and_likelihood_equal_scikit_learn() {
         assert_eq!(gp.jitter(), 0.0);
         let lml = gp.log_marginal_likelihood();
         let want = c["lml"].as_f64().unwrap();
-        assert!(rel(lml, want) < 1e-6, "{:?}: lml {lml} vs {want}", params.kernel);
+        assert!(
+            rel(lml, want) < 1e-6,
+            "{:?}: lml {lml} vs {want}",
+            params.kernel
+        );
 
         let p = gp.predict(&queries, true);
         let var = p.variance.unwrap();
         for (i, (m, want)) in p.mean.iter().zip(floats(&c["mean"])).enumerate() {
-            assert!(rel(*m, want) < 1e-6, "{:?} mean {i}: {m} vs {want}", params.kernel);
+            assert!(
+                rel(*m, want) < 1e-6,
+                "{:?} mean {i}: {m} vs {want}",
+                params.kernel
+            );
         }
         // scikit-learn's std includes the white noise of a new measurement.
         for (i, (v, want)) in var.iter().zip(floats(&c["std"])).enumerate() {
             let std = (v + params.noise_variance).sqrt();
-            assert!(rel(std, want) < 1e-6, "{:?} std {i}: {std} vs {want}", params.kernel);
+            assert!(
+                rel(std, want) < 1e-6,
+                "{:?} std {i}: {std} vs {want}",
+                params.kernel
+            );
         }
     }
 }
