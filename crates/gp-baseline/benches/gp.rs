@@ -13,7 +13,7 @@ use std::time::{Duration, Instant};
 use criterion::{Criterion, criterion_group, criterion_main};
 use energymap_gp::{
     Approximation, ExactGp, FitOptions, GpParams, GridSpec, Inducing, Observations, Posterior,
-    SparseGp, fit_hyperparameters,
+    SparseGp, fit_hyperparameters, sparse_error,
 };
 use rand::SeedableRng;
 use rand::seq::index;
@@ -68,20 +68,12 @@ fn sparse_fit_predict(obs: &Observations, grid: GridSpec, inducing: &Inducing) -
     gp.predict_grid(grid, false).mean.as_slice()[0]
 }
 
-/// RMSE of sparse against exact mean maps, relative to the exact map's standard deviation.
+/// Error of sparse against exact mean maps where both run (`energymap_gp::sparse_error`).
 fn sparse_vs_exact() {
     let (n, size) = (3000, 512);
     let obs = bench_case(n, size);
     let grid = GridSpec::new(size, size, GSD).expect("grid");
     let params = fit(&subsample(&obs, 1500));
-    let exact = ExactGp::fit(&obs, &params)
-        .expect("exact")
-        .predict_grid(grid, false)
-        .mean;
-    let e = exact.as_slice();
-    let mean = e.iter().map(|&v| v as f64).sum::<f64>() / e.len() as f64;
-    let spread =
-        (e.iter().map(|&v| (v as f64 - mean).powi(2)).sum::<f64>() / e.len() as f64).sqrt();
     let mut rows = Vec::new();
     for (name, inducing) in [
         (
@@ -103,32 +95,23 @@ fn sparse_vs_exact() {
         ("grid-32x32", Inducing::Grid { nx: 32, ny: 32 }),
     ] {
         for approximation in [Approximation::Vfe, Approximation::Fitc] {
-            let t = Instant::now();
-            let gp = SparseGp::fit(&obs, &params, &inducing, approximation).expect("sparse");
-            let m = gp.predict_grid(grid, false).mean;
-            let secs = t.elapsed().as_secs_f64();
-            let rmse = (m
-                .as_slice()
-                .iter()
-                .zip(e)
-                .map(|(a, b)| ((a - b) as f64).powi(2))
-                .sum::<f64>()
-                / e.len() as f64)
-                .sqrt();
+            let e = sparse_error(&obs, &params, &inducing, approximation, grid).expect("sparse");
             println!(
-                "sparse vs exact, n={n} on {size}^2: {name} {approximation:?}: RMSE {rmse:.3} J/m \
-                 ({:.2} % of the map's spread), {secs:.2} s",
-                100.0 * rmse / spread
+                "sparse vs exact, n={n} on {size}^2: {name} {approximation:?}: RMSE {:.3} J/m \
+                 ({:.2} % of the map's spread), max {:.1} J/m",
+                e.rmse_j_per_m,
+                100.0 * e.relative_to_spread,
+                e.max_abs_j_per_m
             );
             rows.push(format!(
                 "{{\"inducing\": \"{name}\", \"approximation\": \"{approximation:?}\", \
-                 \"rmse_j_per_m\": {rmse}, \"relative_to_spread\": {}, \"seconds\": {secs}}}",
-                rmse / spread
+                 \"rmse_j_per_m\": {}, \"max_abs_j_per_m\": {}, \"relative_to_spread\": {}}}",
+                e.rmse_j_per_m, e.max_abs_j_per_m, e.relative_to_spread
             ));
         }
     }
     let json = format!(
-        "{{\"n\": {n}, \"size\": {size}, \"params\": \"{params:?}\", \"exact_spread_j_per_m\": {spread}, \"rows\": [{}]}}\n",
+        "{{\"n\": {n}, \"size\": {size}, \"params\": \"{params:?}\", \"rows\": [{}]}}\n",
         rows.join(", ")
     );
     write_report("gp_sparse_vs_exact.json", &json);

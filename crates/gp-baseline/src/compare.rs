@@ -9,7 +9,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::error::Result;
+use crate::error::{GpError, Result};
 use crate::reconstruct::{ReconstructOptions, reconstruct};
 
 /// One map to sample and reconstruct.
@@ -102,10 +102,15 @@ fn run(
         };
         let mut rng = ChaCha8Rng::seed_from_u64(seed.wrapping_add(i as u64 * 0x9E37_79B9));
         rng.set_stream(stream);
+        let case_error = |e: GpError| GpError::Case {
+            index: i,
+            source: Box::new(e),
+        };
         let measurements = match sampling {
             Sampling::Uniform => {
                 let picked = uniform_samples(&case.measurable, options.uniform_fraction, &mut rng);
-                simulate_points(&case.truth, &picked, options.noise_std, &mut rng)?
+                simulate_points(&case.truth, &picked, options.noise_std, &mut rng)
+                    .map_err(|e| case_error(e.into()))?
             }
             Sampling::Transects => {
                 let set = TransectSet::sample(&case.measurable, &options.transects, &mut rng);
@@ -115,7 +120,8 @@ fn run(
                     options.noise_std,
                     &options.logging,
                     &mut rng,
-                )?
+                )
+                .map_err(|e| case_error(e.into()))?
             }
         };
         let mut reconstruct_options = options.reconstruct.clone();
@@ -124,8 +130,10 @@ fn run(
             &measurements,
             options.logging.gsd_m as f64,
             &reconstruct_options,
-        )?;
-        acc.add(&r.map.mean, &case.truth, case.evaluate.as_ref())?;
+        )
+        .map_err(case_error)?;
+        acc.add(&r.map.mean, &case.truth, case.evaluate.as_ref())
+            .map_err(|e| case_error(e.into()))?;
         measured += measurements.len();
         pixels += case.truth.len();
         if options.keep_maps {

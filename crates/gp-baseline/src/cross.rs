@@ -43,7 +43,7 @@ impl<'a> GridBlocks<'a> {
     pub(crate) fn new(params: &'a GpParams, train: &'a [[f64; 2]], grid: GridSpec) -> Self {
         let x_factor = (params.kernel == Kernel::SquaredExponential).then(|| {
             let n = train.len();
-            let mut f = vec![0.0; n * grid.width];
+            let mut f = vec![0.0; n * grid.width()];
             f.par_chunks_mut(n.max(1)).enumerate().for_each(|(x, col)| {
                 let cx = grid.coordinate(x);
                 for (c, t) in col.iter_mut().zip(train) {
@@ -63,12 +63,12 @@ impl<'a> GridBlocks<'a> {
 
     /// Rows per block within [`BLOCK_BYTES`] (at least one).
     pub(crate) fn rows_per_block(&self) -> usize {
-        (BLOCK_BYTES / (8 * self.train.len().max(1) * self.grid.width)).max(1)
+        (BLOCK_BYTES / (8 * self.train.len().max(1) * self.grid.width())).max(1)
     }
 
     /// Column-major `n x (rows.len() * width)` block, pixels in row-major order.
     pub(crate) fn block(&self, rows: Range<usize>) -> Vec<f64> {
-        let (n, w) = (self.train.len(), self.grid.width);
+        let (n, w) = (self.train.len(), self.grid.width());
         let mut out = vec![0.0; n * w * rows.len()];
         let params = self.params;
         out.par_chunks_mut((n * w).max(1))

@@ -32,6 +32,19 @@ pub enum GpError {
         height: usize,
         gsd_m: f64,
     },
+    #[error("{what} of {size} is more than this crate handles ({limit}); {hint}")]
+    TooLarge {
+        what: &'static str,
+        size: usize,
+        limit: usize,
+        hint: &'static str,
+    },
+    #[error("map {index}: {source}")]
+    Case {
+        index: usize,
+        #[source]
+        source: Box<GpError>,
+    },
     #[error(transparent)]
     Data(#[from] energymap_data::Error),
     #[error(transparent)]

@@ -12,6 +12,12 @@ use crate::posterior::Posterior;
 /// Largest jitter tried, relative to the mean diagonal, before giving up.
 const MAX_RELATIVE_JITTER: f64 = 1e-4;
 
+/// Jitter always present when the noise variance is 0 (scikit-learn's default `alpha`).
+const ZERO_NOISE_JITTER: f64 = 1e-10;
+
+/// Most observations solved exactly: the covariance alone is 8 n^2 bytes (3.2 GB here).
+pub const MAX_EXACT: usize = 20_000;
+
 /// A GP conditioned exactly on all observations (O(n^3) fit, O(n^2) memory).
 #[derive(Debug, Clone)]
 pub struct ExactGp {
@@ -153,12 +159,28 @@ pub fn lml_gradient(observations: &Observations, params: &GpParams) -> Result<Lm
     })
 }
 
-/// Cholesky of `K + (noise + jitter) I`, retrying with growing jitter when it fails.
+/// Cholesky of `K + (noise + jitter) I`, retrying with growing jitter when it fails. A zero
+/// noise variance always gets a jitter of 1e-10 of the diagonal, so exact duplicates stay
+/// solvable.
 pub(crate) fn factor(points: &[[f64; 2]], params: &GpParams) -> Result<(Llt<f64>, f64)> {
     let n = points.len();
+    if n > MAX_EXACT {
+        return Err(GpError::TooLarge {
+            what: "an exact GP",
+            size: n,
+            limit: MAX_EXACT,
+            hint: "use the sparse GP (Method::Sparse or Method::Auto)",
+        });
+    }
     let mut k = covariance_lower(points, params);
     let diag = params.signal_variance + params.noise_variance;
     let mut jitter = 0.0;
+    if params.noise_variance == 0.0 {
+        jitter = ZERO_NOISE_JITTER * diag;
+        for i in 0..n {
+            k[i * n + i] += jitter;
+        }
+    }
     loop {
         let view = MatRef::from_column_major_slice(&k, n, n);
         if let Ok(llt) = Llt::new(view, Side::Lower) {

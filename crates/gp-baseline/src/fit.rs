@@ -42,11 +42,15 @@ pub struct FitOptions {
     pub kernel: Kernel,
     /// One length scale for both axes.
     pub isotropic: bool,
-    /// First starting point; `None` starts from the data's variance and a tenth of its extent.
+    /// First starting point; `None` starts from the data's variance, a tenth of its extent and
+    /// a noise of 1 % of the variance. Its kernel is replaced by `kernel`, an anisotropic start
+    /// takes its x length scale when `isotropic`, and a start outside the bounds is moved just
+    /// inside them.
     pub initial: Option<GpParams>,
     /// `None`: [`Bounds::for_data`].
     pub bounds: Option<Bounds>,
-    /// Further starts at other length scales; the best likelihood wins.
+    /// Further starts at 1/4, 4, 1/16 and 16 times the first length scale (at most 4); the best
+    /// likelihood wins.
     pub restarts: usize,
     pub max_iters: u64,
 }
@@ -69,7 +73,8 @@ impl Default for FitOptions {
 pub struct FitReport {
     pub params: GpParams,
     pub log_marginal_likelihood: f64,
-    /// L-BFGS iterations over all starts.
+    /// L-BFGS iterations over the starts that finished (a start whose likelihood could not be
+    /// evaluated is dropped whole).
     pub iterations: u64,
     /// Likelihood evaluations (each one Cholesky) over all starts.
     pub evaluations: usize,

@@ -67,8 +67,10 @@ impl FromStr for Kernel {
     }
 }
 
-/// Everything that defines the GP prior: `k(a, b) = s2 * corr(d2) + noise * [a == b]`, with a
-/// length scale per axis (equal for an isotropic kernel). Units: J^2/m^2 and metres.
+/// Everything that defines the GP prior: `k(x_i, x_j) = s2 * corr(d2) + noise * [i == j]`, with
+/// a length scale per axis (equal for an isotropic kernel). The noise sits on the diagonal by
+/// index, not by position, so two measurements of one pixel that disagree are explained as
+/// noise. Units: J^2/m^2 and metres.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct GpParams {
     pub kernel: Kernel,
@@ -226,6 +228,12 @@ impl Observations {
 
     /// The observations at the given indices (for subsampling large sets).
     pub fn subset(&self, indices: &[usize]) -> Result<Self> {
+        if let Some(&bad) = indices.iter().find(|&&i| i >= self.len()) {
+            return Err(GpError::InvalidParameter(format!(
+                "subset index {bad} is out of range for {} observations",
+                self.len()
+            )));
+        }
         Self::new(
             indices.iter().map(|&i| self.points[i]).collect(),
             indices.iter().map(|&i| self.values[i]).collect(),
@@ -236,14 +244,22 @@ impl Observations {
 /// Pixel grid the map is predicted on: pixel `(x, y)` sits at `((x + 0.5) gsd, (y + 0.5) gsd)`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct GridSpec {
-    pub width: usize,
-    pub height: usize,
-    pub gsd_m: f64,
+    width: usize,
+    height: usize,
+    gsd_m: f64,
 }
+
+/// Largest map side: 2^20 px (a 100 km orthophoto at 0.1 m/px).
+const MAX_SIDE: usize = 1 << 20;
 
 impl GridSpec {
     pub fn new(width: usize, height: usize, gsd_m: f64) -> Result<Self> {
-        if width == 0 || height == 0 || !(gsd_m.is_finite() && gsd_m > 0.0) {
+        if width == 0
+            || height == 0
+            || width > MAX_SIDE
+            || height > MAX_SIDE
+            || !(gsd_m.is_finite() && gsd_m > 0.0)
+        {
             return Err(GpError::InvalidGrid {
                 width,
                 height,
@@ -257,6 +273,19 @@ impl GridSpec {
         })
     }
 
+    pub fn width(&self) -> usize {
+        self.width
+    }
+
+    pub fn height(&self) -> usize {
+        self.height
+    }
+
+    pub fn gsd_m(&self) -> f64 {
+        self.gsd_m
+    }
+
+    /// Centre of pixel column (or row) `i`, in metres.
     #[inline]
     pub fn coordinate(&self, i: usize) -> f64 {
         (i as f64 + 0.5) * self.gsd_m

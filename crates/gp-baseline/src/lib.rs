@@ -23,9 +23,9 @@ pub use compare::{
     CompareOptions, Sampling, SamplingCase, SamplingComparison, SamplingResult, compare_sampling,
 };
 pub use error::{GpError, Result};
-pub use exact::{ExactGp, LmlGradient, lml_gradient};
+pub use exact::{ExactGp, LmlGradient, MAX_EXACT, lml_gradient};
 pub use fit::{Bounds, FitOptions, FitReport, fit_hyperparameters};
 pub use kernel::{GpParams, GridSpec, Kernel, Observations};
 pub use posterior::{MapPrediction, Posterior, Prediction};
 pub use reconstruct::{Hyperparameters, Method, ReconstructOptions, Reconstruction, reconstruct};
-pub use sparse::{Approximation, Inducing, SparseGp};
+pub use sparse::{Approximation, Inducing, MAX_INDUCING, SparseError, SparseGp, sparse_error};

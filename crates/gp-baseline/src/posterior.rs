@@ -39,23 +39,28 @@ pub trait Posterior {
     /// Weights `w` with `mean(q) = prior_mean + k(basis, q) . w`.
     fn mean_weights(&self) -> &[f64];
 
-    /// Turns a column-major `basis x b` cross-covariance block (overwritten) into predictive
-    /// variances, one per column.
+    /// Turns a column-major `basis x columns` cross-covariance block (overwritten) into
+    /// predictive variances, one per column; `out` has `columns` entries. An implementation
+    /// detail of `predict` and `predict_grid`.
+    #[doc(hidden)]
     fn block_variance(&self, block: &mut [f64], columns: usize, out: &mut [f64]);
 
-    /// Mean (and variance) at arbitrary points.
+    /// Mean (and variance) at arbitrary points, in blocks of about [`cross::BLOCK_BYTES`].
     fn predict(&self, queries: &[[f64; 2]], variance: bool) -> Prediction {
         let n = self.basis().len();
         let per_block = (cross::BLOCK_BYTES / (8 * n.max(1))).max(1);
         let mut mean = Vec::with_capacity(queries.len());
         let mut var = variance.then(|| vec![0.0; queries.len()]);
         for (k, chunk) in queries.chunks(per_block).enumerate() {
-            let mut block = cross::points_block(self.params(), self.basis(), chunk);
-            push_means(&block, n, self.mean_weights(), self.prior_mean(), &mut mean);
-            if let Some(v) = var.as_mut() {
-                let at = k * per_block;
-                self.block_variance(&mut block, chunk.len(), &mut v[at..at + chunk.len()]);
-            }
+            let block = cross::points_block(self.params(), self.basis(), chunk);
+            let at = k * per_block;
+            finish_block(
+                self,
+                block,
+                chunk.len(),
+                &mut mean,
+                var.as_mut().map(|v| &mut v[at..at + chunk.len()]),
+            );
         }
         Prediction {
             mean,
@@ -63,11 +68,14 @@ pub trait Posterior {
         }
     }
 
-    /// Mean (and variance) at every pixel of a grid, in row blocks of bounded memory. A mean-only
-    /// squared-exponential map is one separable matrix product per strip.
+    /// Mean (and variance) at every pixel of a grid, in blocks of about [`cross::BLOCK_BYTES`]
+    /// (whole rows where a row fits, else runs of pixels). A mean-only squared-exponential map
+    /// is one separable matrix product per strip of rows.
     fn predict_grid(&self, grid: GridSpec, variance: bool) -> MapPrediction {
-        let (w, h) = (grid.width, grid.height);
-        if !variance && self.params().kernel == Kernel::SquaredExponential {
+        let (w, h) = (grid.width(), grid.height());
+        let n = self.basis().len().max(1);
+        let row_fits = 8 * n * w <= cross::BLOCK_BYTES;
+        if !variance && row_fits && self.params().kernel == Kernel::SquaredExponential {
             return MapPrediction {
                 mean: separable_mean(
                     self.params(),
@@ -79,17 +87,27 @@ pub trait Posterior {
                 variance: None,
             };
         }
-        let n = self.basis().len();
-        let blocks = GridBlocks::new(self.params(), self.basis(), grid);
-        let rows = blocks.rows_per_block();
         let mut mean = Vec::with_capacity(w * h);
         let mut var = variance.then(|| vec![0.0f64; w * h]);
-        for y0 in (0..h).step_by(rows) {
-            let y1 = (y0 + rows).min(h);
-            let mut block = blocks.block(y0..y1);
-            push_means(&block, n, self.mean_weights(), self.prior_mean(), &mut mean);
-            if let Some(v) = var.as_mut() {
-                self.block_variance(&mut block, (y1 - y0) * w, &mut v[y0 * w..y1 * w]);
+        if row_fits {
+            let blocks = GridBlocks::new(self.params(), self.basis(), grid);
+            let rows = blocks.rows_per_block();
+            for y0 in (0..h).step_by(rows) {
+                let y1 = (y0 + rows).min(h);
+                let block = blocks.block(y0..y1);
+                let out = var.as_mut().map(|v| &mut v[y0 * w..y1 * w]);
+                finish_block(self, block, (y1 - y0) * w, &mut mean, out);
+            }
+        } else {
+            let per_block = (cross::BLOCK_BYTES / (8 * n)).max(1);
+            for start in (0..w * h).step_by(per_block) {
+                let end = (start + per_block).min(w * h);
+                let queries: Vec<[f64; 2]> = (start..end)
+                    .map(|i| [grid.coordinate(i % w), grid.coordinate(i / w)])
+                    .collect();
+                let block = cross::points_block(self.params(), self.basis(), &queries);
+                let out = var.as_mut().map(|v| &mut v[start..end]);
+                finish_block(self, block, end - start, &mut mean, out);
             }
         }
         let to_grid = |v: Vec<f64>| {
@@ -100,6 +118,26 @@ pub trait Posterior {
             mean: to_grid(mean),
             variance: var.map(to_grid),
         }
+    }
+}
+
+/// Means of a cross-covariance block appended to `mean`; variances written to `var`.
+fn finish_block<P: Posterior + ?Sized>(
+    gp: &P,
+    mut block: Vec<f64>,
+    columns: usize,
+    mean: &mut Vec<f64>,
+    var: Option<&mut [f64]>,
+) {
+    push_means(
+        &block,
+        gp.basis().len(),
+        gp.mean_weights(),
+        gp.prior_mean(),
+        mean,
+    );
+    if let Some(v) = var {
+        gp.block_variance(&mut block, columns, v);
     }
 }
 
@@ -120,7 +158,7 @@ fn separable_mean(
     prior: f64,
     grid: GridSpec,
 ) -> Grid<f32> {
-    let (w, h, n) = (grid.width, grid.height, basis.len());
+    let (w, h, n) = (grid.width(), grid.height(), basis.len());
     let factor = |len: usize, axis: usize, scale: f64| {
         Mat::from_fn(len, n, |p, i| {
             let d = (grid.coordinate(p) - basis[i][axis]) / params.length_scale[axis];

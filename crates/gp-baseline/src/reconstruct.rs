@@ -7,7 +7,7 @@ use rand::seq::index;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::error::Result;
+use crate::error::{GpError, Result};
 use crate::exact::ExactGp;
 use crate::fit::{FitOptions, FitReport, fit_hyperparameters};
 use crate::kernel::{GpParams, GridSpec, Observations};
@@ -65,6 +65,25 @@ impl Default for ReconstructOptions {
     }
 }
 
+/// The regression a reconstruction used.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum MethodUsed {
+    Exact,
+    Vfe,
+    Fitc,
+}
+
+impl MethodUsed {
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Exact => "exact",
+            Self::Vfe => "vfe",
+            Self::Fitc => "fitc",
+        }
+    }
+}
+
 /// A reconstructed map and how it was made.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Reconstruction {
@@ -72,8 +91,7 @@ pub struct Reconstruction {
     pub params: GpParams,
     /// `None` with fixed hyperparameters.
     pub fit: Option<FitReport>,
-    /// `"exact"`, `"vfe"` or `"fitc"`.
-    pub method: &'static str,
+    pub method: MethodUsed,
     /// Inducing points (0 for the exact GP).
     pub inducing: usize,
     pub measurements: usize,
@@ -87,6 +105,12 @@ pub fn reconstruct(
     gsd_m: f64,
     options: &ReconstructOptions,
 ) -> Result<Reconstruction> {
+    if options.fit_subsample < 2 || options.auto_inducing == 0 {
+        return Err(GpError::InvalidParameter(format!(
+            "fit_subsample must be at least 2 and auto_inducing at least 1, got {} and {}",
+            options.fit_subsample, options.auto_inducing
+        )));
+    }
     let grid = GridSpec::new(measurements.width(), measurements.height(), gsd_m)?;
     let observations = Observations::from_measurements(measurements, gsd_m)?;
     let n = observations.len();
@@ -126,7 +150,7 @@ pub fn reconstruct(
                 map: gp.predict_grid(grid, options.variance),
                 params,
                 fit,
-                method: "exact",
+                method: MethodUsed::Exact,
                 inducing: 0,
                 measurements: n,
                 jitter: gp.jitter(),
@@ -139,8 +163,8 @@ pub fn reconstruct(
                 params,
                 fit,
                 method: match approximation {
-                    Approximation::Vfe => "vfe",
-                    Approximation::Fitc => "fitc",
+                    Approximation::Vfe => MethodUsed::Vfe,
+                    Approximation::Fitc => MethodUsed::Fitc,
                 },
                 inducing: gp.inducing_points().len(),
                 measurements: n,

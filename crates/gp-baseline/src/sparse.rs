@@ -5,6 +5,10 @@
 //! With `A = Lm^-1 K_mn` (`Lm` the Cholesky factor of `K_mm`) and a diagonal noise `Lambda`,
 //! `B = I + A Lambda^-1 A^T`; VFE (Titsias 2009) takes `Lambda = noise I`, FITC (Snelson and
 //! Ghahramani 2006) adds the diagonal the low-rank prior misses, `k_ii - |A_i|^2`.
+//!
+//! Hyperparameters are not fitted on the sparse objective: they come from an exact GP on a
+//! subsample (see `reconstruct`), so the VFE predictive equations here are those of the
+//! projected process (DTC), which VFE shares; its trace term only matters for fitting.
 
 use faer::linalg::solvers::Llt;
 use faer::{Accum, Mat, MatMut, MatRef, Par, Side};
@@ -20,12 +24,14 @@ use crate::exact;
 use crate::kernel::{GpParams, Observations};
 use crate::posterior::Posterior;
 
+/// Most inducing points: the m x m matrices are 8 m^2 bytes each.
+pub const MAX_INDUCING: usize = 10_000;
+
 /// Which low-rank approximation of the prior.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Approximation {
-    /// Variational free energy: the posterior of the projected process; never overestimates
-    /// what the inducing points explain.
+    /// Variational free energy / projected process: homoscedastic noise.
     #[default]
     Vfe,
     /// Fully independent training conditional: heteroscedastic correction on the diagonal.
@@ -72,6 +78,14 @@ impl SparseGp {
         params.validate()?;
         let z = inducing_points(observations.points(), inducing)?;
         let m = z.len();
+        if m > MAX_INDUCING {
+            return Err(GpError::TooLarge {
+                what: "a set of inducing points",
+                size: m,
+                limit: MAX_INDUCING,
+                hint: "a few thousand inducing points suffice for a map",
+            });
+        }
         // K_mm is noise-free; a relative jitter of 1e-8 keeps its Cholesky stable, as in GPflow.
         let km_params = GpParams {
             noise_variance: 1e-8 * params.signal_variance,
@@ -136,7 +150,7 @@ impl SparseGp {
             s[(i, i)] += 1.0;
         }
         let lb = Llt::new(s.as_ref(), Side::Lower)
-            .map_err(|_| GpError::NotPositiveDefinite { n: m, jitter })?
+            .map_err(|_| GpError::NotPositiveDefinite { n: m, jitter: 0.0 })?
             .L()
             .to_owned();
         // w = Lm^-T LB^-T LB^-1 b.
@@ -222,17 +236,64 @@ impl Posterior for SparseGp {
     }
 }
 
+/// How far a sparse GP's mean map is from the exact GP's, on a grid where both run.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct SparseError {
+    /// RMSE between the two mean maps (J/m).
+    pub rmse_j_per_m: f64,
+    /// Largest absolute difference (J/m).
+    pub max_abs_j_per_m: f64,
+    /// RMSE over the standard deviation of the exact map: the share of the map's contrast lost.
+    pub relative_to_spread: f64,
+    pub inducing: usize,
+}
+
+/// Fits both GPs with the same hyperparameters and compares their mean maps.
+pub fn sparse_error(
+    observations: &Observations,
+    params: &GpParams,
+    inducing: &Inducing,
+    approximation: Approximation,
+    grid: crate::kernel::GridSpec,
+) -> Result<SparseError> {
+    let exact = exact::ExactGp::fit(observations, params)?
+        .predict_grid(grid, false)
+        .mean;
+    let sparse = SparseGp::fit(observations, params, inducing, approximation)?;
+    let approx = sparse.predict_grid(grid, false).mean;
+    let (e, a) = (exact.as_slice(), approx.as_slice());
+    let n = e.len() as f64;
+    let mean = e.iter().map(|&v| v as f64).sum::<f64>() / n;
+    let spread = (e.iter().map(|&v| (v as f64 - mean).powi(2)).sum::<f64>() / n).sqrt();
+    let (mut sq, mut max) = (0.0f64, 0.0f64);
+    for (x, y) in e.iter().zip(a) {
+        let d = (*x as f64 - *y as f64).abs();
+        sq += d * d;
+        max = max.max(d);
+    }
+    let rmse = (sq / n).sqrt();
+    Ok(SparseError {
+        rmse_j_per_m: rmse,
+        max_abs_j_per_m: max,
+        relative_to_spread: if spread > 0.0 { rmse / spread } else { 0.0 },
+        inducing: sparse.inducing_points().len(),
+    })
+}
+
 /// Inducing positions for `points`.
 pub(crate) fn inducing_points(points: &[[f64; 2]], inducing: &Inducing) -> Result<Vec<[f64; 2]>> {
     let z = match inducing {
         Inducing::Points(z) => z.clone(),
         Inducing::Grid { nx, ny } => {
-            if *nx == 0 || *ny == 0 {
+            if *nx == 0 || *ny == 0 || nx.saturating_mul(*ny) > MAX_INDUCING {
                 return Err(GpError::InvalidParameter(format!(
-                    "an inducing grid needs at least 1x1 points, got {nx}x{ny}"
+                    "an inducing grid needs 1 to {MAX_INDUCING} points, got {nx}x{ny}"
                 )));
             }
             let (lo, hi) = bounding_box(points);
+            // Along an axis the data do not span (one straight transect), one row suffices.
+            let nx = if hi[0] > lo[0] { nx } else { &1 };
+            let ny = if hi[1] > lo[1] { ny } else { &1 };
             let at = |k: usize, n: usize, axis: usize| {
                 lo[axis] + (hi[axis] - lo[axis]) * (k as f64 + 0.5) / n as f64
             };

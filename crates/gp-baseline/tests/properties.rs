@@ -4,7 +4,7 @@
 use energymap_data::{Environment, RobotProfile, Sample, SampleConfig};
 use energymap_gp::{
     Approximation, CompareOptions, ExactGp, GpError, GpParams, GridSpec, Inducing, Kernel,
-    Observations, Posterior, SamplingCase, SparseGp, compare_sampling, lml_gradient,
+    Observations, Posterior, SamplingCase, SparseGp, compare_sampling, lml_gradient, sparse_error,
 };
 use proptest::prelude::*;
 use proptest::test_runner::RngSeed;
@@ -190,9 +190,7 @@ fn sparse_approximations_track_the_exact_gp() {
         .collect();
     let obs = Observations::new(points, values).unwrap();
     let params = GpParams::isotropic(Kernel::SquaredExponential, 1600.0, 3.0, 9.0);
-    let exact = ExactGp::fit(&obs, &params).unwrap();
     let grid = GridSpec::new(40, 40, 0.5).unwrap();
-    let reference = exact.predict_grid(grid, false).mean;
     for inducing in [
         Inducing::Grid { nx: 15, ny: 15 },
         Inducing::KMeans {
@@ -202,22 +200,23 @@ fn sparse_approximations_track_the_exact_gp() {
         },
     ] {
         for approximation in [Approximation::Vfe, Approximation::Fitc] {
-            let sparse = SparseGp::fit(&obs, &params, &inducing, approximation).unwrap();
-            let m = sparse.predict_grid(grid, false).mean;
-            let rmse = (m
-                .as_slice()
-                .iter()
-                .zip(reference.as_slice())
-                .map(|(a, b)| ((a - b) as f64).powi(2))
-                .sum::<f64>()
-                / m.len() as f64)
-                .sqrt();
+            let e = sparse_error(&obs, &params, &inducing, approximation, grid).unwrap();
             assert!(
-                rmse < 1.0,
-                "{inducing:?} {approximation:?}: RMSE {rmse} J/m against exact"
+                e.rmse_j_per_m < 1.0 && e.relative_to_spread < 0.05,
+                "{inducing:?} {approximation:?}: {e:?}"
             );
         }
     }
+    // Too few inducing points for the length scale lose contrast, and the error says so.
+    let coarse = sparse_error(
+        &obs,
+        &params,
+        &Inducing::Grid { nx: 3, ny: 3 },
+        Approximation::Vfe,
+        grid,
+    )
+    .unwrap();
+    assert!(coarse.relative_to_spread > 0.2, "{coarse:?}");
 }
 
 #[test]

@@ -123,7 +123,7 @@ fn optimiser_reaches_scikit_learns_optimum() {
         let fit = fit_hyperparameters(&obs, &options).unwrap();
         let want = c["optimised_lml"].as_f64().unwrap();
         assert!(
-            fit.log_marginal_likelihood >= want - 1e-3 * want.abs(),
+            fit.log_marginal_likelihood >= want - 1e-6 * want.abs(),
             "{:?}: reached {} but scikit-learn {want}",
             params.kernel,
             fit.log_marginal_likelihood

@@ -1,0 +1,104 @@
+//! Architecture configuration shared by both fusion variants.
+
+use serde::{Deserialize, Serialize};
+
+/// Where the measurement channel meets the image.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Fusion {
+    /// RGB and measurements are stacked into four channels before the first convolution (the
+    /// reference's choice).
+    Early,
+    /// RGB and measurements have their own encoders, fused before the decoder.
+    Late,
+}
+
+impl std::str::FromStr for Fusion {
+    type Err = ConfigError;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "early" => Ok(Self::Early),
+            "late" => Ok(Self::Late),
+            other => Err(ConfigError::UnknownFusion(other.to_string())),
+        }
+    }
+}
+
+/// Architecture of the U-Net.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct UNetConfig {
+    /// Channels of the first encoder level; each level down doubles them.
+    pub base_width: usize,
+    /// Number of 2x down-samplings.
+    pub depth: usize,
+    pub fusion: Fusion,
+}
+
+impl Default for UNetConfig {
+    fn default() -> Self {
+        Self {
+            base_width: 16,
+            depth: 4,
+            fusion: Fusion::Early,
+        }
+    }
+}
+
+/// A configuration or input the network cannot take.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum ConfigError {
+    #[error("unknown fusion '{0}' (early, late)")]
+    UnknownFusion(String),
+    #[error("base width and depth must be positive, got width {width}, depth {depth}")]
+    Degenerate { width: usize, depth: usize },
+    #[error("input {width}x{height} is not divisible by 2^{depth} = {multiple}")]
+    Indivisible {
+        width: usize,
+        height: usize,
+        depth: usize,
+        multiple: usize,
+    },
+}
+
+impl UNetConfig {
+    /// Checks the network can take a `width` x `height` input: fully convolutional, so any
+    /// size divisible by 2^depth works.
+    pub fn check_input(&self, width: usize, height: usize) -> Result<(), ConfigError> {
+        if self.base_width == 0 || self.depth == 0 || self.depth > 12 {
+            return Err(ConfigError::Degenerate {
+                width: self.base_width,
+                depth: self.depth,
+            });
+        }
+        let multiple = 1usize << self.depth;
+        if width == 0
+            || height == 0
+            || !width.is_multiple_of(multiple)
+            || !height.is_multiple_of(multiple)
+        {
+            return Err(ConfigError::Indivisible {
+                width,
+                height,
+                depth: self.depth,
+                multiple,
+            });
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sizes_must_divide_by_two_to_the_depth() {
+        let c = UNetConfig::default();
+        assert!(c.check_input(256, 256).is_ok());
+        assert!(c.check_input(512, 128).is_ok());
+        let e = c.check_input(250, 256).unwrap_err();
+        assert!(e.to_string().contains("2^4 = 16"), "{e}");
+        assert_eq!("late".parse::<Fusion>().unwrap(), Fusion::Late);
+        assert!("mid".parse::<Fusion>().is_err());
+    }
+}

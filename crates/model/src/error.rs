@@ -1,0 +1,37 @@
+//! Typed errors of the model crate.
+
+use std::path::PathBuf;
+
+use crate::config::ConfigError;
+
+#[derive(Debug, thiserror::Error)]
+pub enum ModelError {
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    #[error("{what} is {got:?} but the image is {want:?} (width, height)")]
+    SizeMismatch {
+        what: &'static str,
+        got: (usize, usize),
+        want: (usize, usize),
+    },
+    #[error("the image has no measurements; the network needs at least one to set the scale")]
+    NoMeasurements,
+    #[error("the mean measured e is {0} J/m; it must be positive")]
+    InvalidScale(f32),
+    #[error("a batch needs at least one example, all of one size")]
+    BadBatch,
+    #[error("checkpoint {path}: {reason}")]
+    Checkpoint { path: PathBuf, reason: String },
+    #[error("checkpoint {path} holds a {found} network but {expected} was asked for")]
+    ArchitectureMismatch {
+        path: PathBuf,
+        found: String,
+        expected: String,
+    },
+    #[error(transparent)]
+    Data(#[from] energymap_data::Error),
+    #[error("{0}")]
+    Io(String),
+}
+
+pub type Result<T, E = ModelError> = std::result::Result<T, E>;

@@ -1,0 +1,276 @@
+//! The network with its configuration: batching examples into tensors, prediction in J/m,
+//! and checkpoints (burnpack weights with a JSON file beside them naming the architecture).
+
+use std::path::{Path, PathBuf};
+
+use burn::module::Module;
+use burn::store::{BurnpackStore, ModuleSnapshot};
+use burn::tensor::activation::sigmoid;
+use burn::tensor::{Device, Tensor, TensorData};
+use energymap_data::Grid;
+use serde::{Deserialize, Serialize};
+
+use crate::config::UNetConfig;
+use crate::error::{ModelError, Result};
+use crate::example::Example;
+use crate::unet::UNet;
+
+/// A U-Net and the configuration it was built from.
+#[derive(Debug, Clone)]
+pub struct EnergyNet {
+    config: UNetConfig,
+    net: UNet,
+}
+
+/// What a checkpoint's JSON file holds beside the weights.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CheckpointMeta {
+    /// Always "energymap-unet".
+    pub format: String,
+    pub config: UNetConfig,
+    /// Optimiser steps taken when it was written.
+    pub step: u64,
+    /// Free-form training details (data, robot, metrics).
+    #[serde(default)]
+    pub notes: serde_json::Value,
+}
+
+const FORMAT: &str = "energymap-unet";
+
+impl EnergyNet {
+    /// A freshly initialised network; the same seed gives the same weights.
+    pub fn new(config: &UNetConfig, device: &Device, seed: u64) -> Result<Self> {
+        config.check_input(1 << config.depth, 1 << config.depth)?;
+        device.seed(seed);
+        Ok(Self {
+            config: config.clone(),
+            net: UNet::new(config, device),
+        })
+    }
+
+    pub fn config(&self) -> &UNetConfig {
+        &self.config
+    }
+
+    pub fn unet(&self) -> &UNet {
+        &self.net
+    }
+
+    pub(crate) fn from_parts(config: UNetConfig, net: UNet) -> Self {
+        Self { config, net }
+    }
+
+    pub(crate) fn into_unet(self) -> UNet {
+        self.net
+    }
+
+    /// Learnable parameters.
+    pub fn num_params(&self) -> usize {
+        self.net.num_params()
+    }
+
+    /// Raw network output `[batch, 2, h, w]` for a batch of same-size examples.
+    pub fn forward(&self, examples: &[&Example], device: &Device) -> Result<Tensor<4>> {
+        let input = input_tensor(examples, device)?;
+        let (w, h) = (examples[0].width, examples[0].height);
+        self.config.check_input(w, h)?;
+        Ok(self.net.forward(input))
+    }
+
+    /// Energy maps (J/m): normalised output times each image's scale, and `untraversable_cost`
+    /// where the untraversable logit is positive.
+    pub fn predict(
+        &self,
+        examples: &[&Example],
+        untraversable_cost: f32,
+        device: &Device,
+    ) -> Result<Vec<Grid<f32>>> {
+        let out = self.forward(examples, device)?;
+        let [b, _, h, w] = out.dims();
+        let e = out.clone().slice([0..b, 0..1, 0..h, 0..w]);
+        let p = sigmoid(out.slice([0..b, 1..2, 0..h, 0..w]));
+        let e = to_vec(e)?;
+        let p = to_vec(p)?;
+        let n = w * h;
+        Ok(examples
+            .iter()
+            .enumerate()
+            .map(|(k, ex)| {
+                let data = (0..n)
+                    .map(|i| {
+                        if p[k * n + i] > 0.5 {
+                            untraversable_cost
+                        } else {
+                            (e[k * n + i] * ex.scale).max(0.0)
+                        }
+                    })
+                    .collect();
+                Grid::from_vec(w, h, data).expect("one value per pixel")
+            })
+            .collect())
+    }
+
+    /// Writes `path` (burnpack weights) and `path.json` (architecture and step), each through
+    /// a temporary file and a rename.
+    pub fn save(&self, path: &Path, step: u64, notes: serde_json::Value) -> Result<()> {
+        let meta = CheckpointMeta {
+            format: FORMAT.into(),
+            config: self.config.clone(),
+            step,
+            notes,
+        };
+        let tmp = temp_path(path);
+        let mut store = BurnpackStore::from_file(&tmp)
+            .overwrite(true)
+            .auto_extension(false)
+            .metadata(
+                "energymap_config",
+                serde_json::to_string(&meta.config).unwrap_or_default(),
+            );
+        self.net
+            .save_into(&mut store)
+            .map_err(|e| checkpoint_error(path, e.to_string()))?;
+        std::fs::rename(&tmp, path).map_err(|e| checkpoint_error(path, e.to_string()))?;
+        let json = serde_json::to_string_pretty(&meta)
+            .map_err(|e| checkpoint_error(path, e.to_string()))?;
+        energymap_data::io::write_text(&meta_path(path), &json)?;
+        Ok(())
+    }
+
+    /// Loads a checkpoint written by [`save`](Self::save). With `expected`, a checkpoint of
+    /// another architecture or fusion is an error rather than a silently different network.
+    pub fn load(
+        path: &Path,
+        expected: Option<&UNetConfig>,
+        device: &Device,
+    ) -> Result<(Self, CheckpointMeta)> {
+        let meta = read_meta(path)?;
+        if let Some(want) = expected
+            && want != &meta.config
+        {
+            return Err(ModelError::ArchitectureMismatch {
+                path: path.to_path_buf(),
+                found: describe(&meta.config),
+                expected: describe(want),
+            });
+        }
+        if !path.is_file() {
+            return Err(checkpoint_error(path, "weights file not found".into()));
+        }
+        let mut net = UNet::new(&meta.config, device);
+        let mut store = BurnpackStore::from_file(path)
+            .auto_extension(false)
+            .allow_partial(false)
+            .validate(true);
+        let applied = net
+            .load_from(&mut store)
+            .map_err(|e| checkpoint_error(path, format!("cannot read the weights ({e})")))?;
+        if !applied.missing.is_empty() || !applied.errors.is_empty() || !applied.unused.is_empty() {
+            return Err(ModelError::ArchitectureMismatch {
+                path: path.to_path_buf(),
+                found: format!(
+                    "weights that do not fit ({} missing, {} unused, {} mismatched tensors)",
+                    applied.missing.len(),
+                    applied.unused.len(),
+                    applied.errors.len()
+                ),
+                expected: describe(&meta.config),
+            });
+        }
+        Ok((
+            Self {
+                config: meta.config.clone(),
+                net,
+            },
+            meta,
+        ))
+    }
+}
+
+/// How far each encoder's first convolution moved between two versions of one network (sum of
+/// absolute weight changes): a check that training reaches both encoders of late fusion.
+/// The second figure is 0 for early fusion.
+pub fn encoder_change(before: &EnergyNet, after: &EnergyNet) -> (f32, f32) {
+    let (a0, a1) = before.net.first_convolutions();
+    let (b0, b1) = after.net.first_convolutions();
+    let dist = |a: Tensor<4>, b: Tensor<4>| -> f32 {
+        let device = b.device();
+        to_vec((a.to_device(&device) - b).abs().sum()).map_or(f32::NAN, |v| v[0])
+    };
+    let m = match (a1, b1) {
+        (Some(a), Some(b)) => dist(a, b),
+        _ => 0.0,
+    };
+    (dist(a0, b0), m)
+}
+
+/// Reads the JSON beside a checkpoint.
+pub fn read_meta(path: &Path) -> Result<CheckpointMeta> {
+    let mp = meta_path(path);
+    let text = std::fs::read_to_string(&mp)
+        .map_err(|e| checkpoint_error(path, format!("cannot read {}: {e}", mp.display())))?;
+    let meta: CheckpointMeta = serde_json::from_str(&text).map_err(|e| {
+        checkpoint_error(
+            path,
+            format!("{} is not a checkpoint description: {e}", mp.display()),
+        )
+    })?;
+    if meta.format != FORMAT {
+        return Err(checkpoint_error(
+            path,
+            format!("format is {:?}, expected {FORMAT:?}", meta.format),
+        ));
+    }
+    Ok(meta)
+}
+
+/// `model.bpk` -> `model.bpk.json`.
+pub fn meta_path(path: &Path) -> PathBuf {
+    let mut s = path.as_os_str().to_owned();
+    s.push(".json");
+    PathBuf::from(s)
+}
+
+fn temp_path(path: &Path) -> PathBuf {
+    let mut s = path.as_os_str().to_owned();
+    s.push(format!(".tmp-{}", std::process::id()));
+    PathBuf::from(s)
+}
+
+fn describe(c: &UNetConfig) -> String {
+    format!(
+        "{:?}-fusion U-Net (base width {}, depth {})",
+        c.fusion, c.base_width, c.depth
+    )
+    .to_lowercase()
+}
+
+fn checkpoint_error(path: &Path, reason: String) -> ModelError {
+    ModelError::Checkpoint {
+        path: path.to_path_buf(),
+        reason,
+    }
+}
+
+/// `[batch, 4, h, w]` from same-size examples.
+pub(crate) fn input_tensor(examples: &[&Example], device: &Device) -> Result<Tensor<4>> {
+    let first = examples.first().ok_or(ModelError::BadBatch)?;
+    let (w, h) = (first.width, first.height);
+    if examples.iter().any(|e| (e.width, e.height) != (w, h)) {
+        return Err(ModelError::BadBatch);
+    }
+    let mut data = Vec::with_capacity(examples.len() * 4 * w * h);
+    for e in examples {
+        data.extend_from_slice(&e.input);
+    }
+    Ok(Tensor::from_data(
+        TensorData::new(data, [examples.len(), 4, h, w]),
+        device,
+    ))
+}
+
+pub(crate) fn to_vec<const D: usize>(t: Tensor<D>) -> Result<Vec<f32>> {
+    t.into_data()
+        .try_into_vec::<f32>()
+        .map_err(|e| ModelError::Io(format!("cannot read a tensor back: {e:?}")))
+}

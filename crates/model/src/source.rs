@@ -1,0 +1,140 @@
+//! Where training examples come from: fresh synthetic scenes with robots whose class costs are
+//! randomised per image, so the network must read costs from the measurements rather than
+//! memorise them from appearance; and fixed labelled images with fresh transects each draw.
+
+use energymap_data::{Environment, RobotProfile, Sample, SampleConfig, Scene};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::error::{ModelError, Result};
+use crate::example::Example;
+
+/// How a robot's costs are randomised per example.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CostRandomisation {
+    /// Overall factor on every traversable cost, drawn uniformly.
+    pub scale: (f32, f32),
+    /// Independent factor per class, drawn uniformly.
+    pub per_class: (f32, f32),
+    /// Chance that every traversable class costs the same: teaches the network that uniform
+    /// measurements mean a uniform map (the reference's constant-input ablation).
+    pub uniform: f64,
+}
+
+impl Default for CostRandomisation {
+    fn default() -> Self {
+        Self {
+            scale: (0.6, 1.6),
+            per_class: (0.8, 1.25),
+            uniform: 0.1,
+        }
+    }
+}
+
+impl CostRandomisation {
+    /// No randomisation: the robot as given.
+    pub fn none() -> Self {
+        Self {
+            scale: (1.0, 1.0),
+            per_class: (1.0, 1.0),
+            uniform: 0.0,
+        }
+    }
+
+    pub fn apply<R: Rng + ?Sized>(&self, robot: &RobotProfile, rng: &mut R) -> RobotProfile {
+        let draw = |rng: &mut R, (a, b): (f32, f32)| if b > a { rng.random_range(a..b) } else { a };
+        let k = draw(rng, self.scale);
+        let uniform = self.uniform > 0.0 && rng.random_bool(self.uniform.clamp(0.0, 1.0));
+        let mean = robot.costs.values().sum::<f32>() / robot.costs.len().max(1) as f32;
+        let mut r = robot.clone();
+        for v in r.costs.values_mut() {
+            *v = if uniform {
+                mean
+            } else {
+                *v * draw(rng, self.per_class)
+            };
+        }
+        r.scaled(k)
+    }
+}
+
+/// Something that yields training examples with targets.
+pub trait ExampleSource {
+    /// `count` examples, drawn with `rng`.
+    fn draw(&mut self, count: usize, rng: &mut ChaCha8Rng) -> Result<Vec<Example>>;
+}
+
+/// Fresh procedural scenes of one environment, each measured along fresh transects by a
+/// randomised robot, randomly rotated and mirrored.
+#[derive(Debug, Clone)]
+pub struct SyntheticSource {
+    pub environment: Environment,
+    pub robot: RobotProfile,
+    pub costs: CostRandomisation,
+    pub sample: SampleConfig,
+    pub augment: bool,
+}
+
+impl ExampleSource for SyntheticSource {
+    fn draw(&mut self, count: usize, rng: &mut ChaCha8Rng) -> Result<Vec<Example>> {
+        (0..count)
+            .map(|_| {
+                // A scene whose transects all fell on untraversable ground has no measurement
+                // to set the scale: draw another.
+                let mut tries = 0;
+                loop {
+                    let robot = self.costs.apply(&self.robot, rng);
+                    let seed = rng.random::<u64>();
+                    let sample = Sample::generate(self.environment, &robot, &self.sample, seed)?;
+                    match example_of(&sample, self.augment, rng) {
+                        Err(ModelError::NoMeasurements) if tries < 20 => tries += 1,
+                        other => return other,
+                    }
+                }
+            })
+            .collect()
+    }
+}
+
+/// Fixed labelled scenes (a few images of a new site, say), re-measured along fresh transects
+/// on every draw.
+#[derive(Debug, Clone)]
+pub struct SceneSource {
+    pub scenes: Vec<Scene>,
+    pub robot: RobotProfile,
+    pub costs: CostRandomisation,
+    pub sample: SampleConfig,
+    pub augment: bool,
+}
+
+impl ExampleSource for SceneSource {
+    fn draw(&mut self, count: usize, rng: &mut ChaCha8Rng) -> Result<Vec<Example>> {
+        if self.scenes.is_empty() {
+            return Err(ModelError::BadBatch);
+        }
+        (0..count)
+            .map(|_| {
+                let scene = self.scenes[rng.random_range(0..self.scenes.len())].clone();
+                let robot = self.costs.apply(&self.robot, rng);
+                let mut sub = ChaCha8Rng::seed_from_u64(rng.random());
+                let sample = Sample::measure(scene, &robot, &self.sample, &mut sub)?;
+                example_of(&sample, self.augment, rng)
+            })
+            .collect()
+    }
+}
+
+/// The example of a measured sample, with targets, randomly transformed when `augment`.
+pub fn example_of(sample: &Sample, augment: bool, rng: &mut ChaCha8Rng) -> Result<Example> {
+    let ex = Example::new(&sample.scene.rgb, &sample.measurements)?.with_target(
+        &sample.truth.map,
+        &sample.scene.labels,
+        &sample.scene.classes,
+    )?;
+    Ok(if augment {
+        ex.transformed(rng.random_range(0..4), rng.random_bool(0.5))
+    } else {
+        ex
+    })
+}

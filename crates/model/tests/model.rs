@@ -1,0 +1,208 @@
+//! Shapes, checkpoints, training and the scale behaviour of the network, on tiny sizes.
+
+use burn::tensor::Device;
+use energymap_data::{Environment, Measurement, Measurements, RobotProfile, SampleConfig};
+use energymap_model::{
+    CostRandomisation, EnergyNet, Example, ExampleSource, Fusion, ModelError, SyntheticSource,
+    TrainConfig, Trainer, UNetConfig,
+};
+use image::RgbImage;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+fn tiny(fusion: Fusion) -> UNetConfig {
+    UNetConfig {
+        base_width: 4,
+        depth: 2,
+        fusion,
+    }
+}
+
+fn example(w: usize, h: usize, seed: u64) -> Example {
+    let rgb = RgbImage::from_fn(w as u32, h as u32, |x, y| {
+        image::Rgb([
+            (x * 7 + y) as u8,
+            (y * 5) as u8,
+            ((x ^ y) as u64 * seed) as u8,
+        ])
+    });
+    let points = (0..w)
+        .step_by(3)
+        .map(|x| Measurement {
+            x,
+            y: h / 2,
+            e: 120.0 + x as f32,
+            length_px: 1.0,
+        })
+        .collect();
+    Example::new(&rgb, &Measurements::new(w, h, points).unwrap()).unwrap()
+}
+
+#[test]
+fn both_variants_map_any_divisible_size_to_two_channels() {
+    let device = Device::flex();
+    for fusion in [Fusion::Early, Fusion::Late] {
+        let net = EnergyNet::new(&tiny(fusion), &device, 1).unwrap();
+        for (w, h) in [(32, 32), (48, 16), (16, 64)] {
+            let ex = example(w, h, 3);
+            let out = net.forward(&[&ex, &ex], &device).unwrap();
+            assert_eq!(out.dims(), [2, 2, h, w], "{fusion:?} {w}x{h}");
+        }
+        let bad = example(30, 32, 1);
+        assert!(matches!(
+            net.forward(&[&bad], &device),
+            Err(ModelError::Config(_))
+        ));
+    }
+}
+
+#[test]
+fn output_scales_exactly_with_the_measurements() {
+    let device = Device::flex();
+    let net = EnergyNet::new(&tiny(Fusion::Early), &device, 2).unwrap();
+    let ex = example(32, 32, 5);
+    let mut doubled = ex.clone();
+    doubled.scale *= 2.0;
+    let a = net.predict(&[&ex], 250.0, &device).unwrap();
+    let b = net.predict(&[&doubled], 250.0, &device).unwrap();
+    for (x, y) in a[0].as_slice().iter().zip(b[0].as_slice()) {
+        if *x != 250.0 {
+            assert!((2.0 * x - y).abs() <= 1e-4 * y.abs().max(1.0), "{x} {y}");
+        }
+    }
+}
+
+#[test]
+fn checkpoints_round_trip_and_refuse_other_architectures() {
+    let device = Device::flex();
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("m.bpk");
+    let net = EnergyNet::new(&tiny(Fusion::Late), &device, 3).unwrap();
+    net.save(&path, 7, serde_json::json!({"robot": "rover"}))
+        .unwrap();
+    let (back, meta) = EnergyNet::load(&path, Some(&tiny(Fusion::Late)), &device).unwrap();
+    assert_eq!(meta.step, 7);
+    let ex = example(32, 32, 9);
+    let a = net.predict(&[&ex], 250.0, &device).unwrap();
+    let b = back.predict(&[&ex], 250.0, &device).unwrap();
+    assert_eq!(a, b);
+
+    // Asking for another fusion variant is refused by name.
+    let e = EnergyNet::load(&path, Some(&tiny(Fusion::Early)), &device).unwrap_err();
+    assert!(matches!(e, ModelError::ArchitectureMismatch { .. }), "{e}");
+    assert!(e.to_string().contains("late"), "{e}");
+
+    // Weights of one architecture under the description of another: refused, no panic.
+    let other = dir.path().join("other.bpk");
+    EnergyNet::new(&tiny(Fusion::Early), &device, 4)
+        .unwrap()
+        .save(&other, 0, serde_json::Value::Null)
+        .unwrap();
+    std::fs::copy(
+        energymap_model::meta_path(&path),
+        energymap_model::meta_path(&other),
+    )
+    .unwrap();
+    let e = EnergyNet::load(&other, None, &device).unwrap_err();
+    assert!(
+        matches!(
+            e,
+            ModelError::ArchitectureMismatch { .. } | ModelError::Checkpoint { .. }
+        ),
+        "{e}"
+    );
+
+    // Corrupt weights and a missing description are clear errors.
+    std::fs::write(&path, b"not a checkpoint").unwrap();
+    assert!(matches!(
+        EnergyNet::load(&path, None, &device),
+        Err(ModelError::Checkpoint { .. })
+    ));
+    let e = EnergyNet::load(&dir.path().join("none.bpk"), None, &device).unwrap_err();
+    assert!(e.to_string().contains("none.bpk"), "{e}");
+}
+
+fn source() -> SyntheticSource {
+    SyntheticSource {
+        environment: Environment::Garden,
+        robot: RobotProfile::builtin("husky").unwrap(),
+        costs: CostRandomisation::default(),
+        sample: SampleConfig {
+            size: 32,
+            ..SampleConfig::default()
+        },
+        augment: true,
+    }
+}
+
+#[test]
+fn a_few_steps_reduce_the_loss_on_a_fixed_batch() {
+    let device = Device::flex();
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let batch = source().draw(2, &mut rng).unwrap();
+    let net = EnergyNet::new(&tiny(Fusion::Early), &device, 5).unwrap();
+    let mut trainer = Trainer::new(
+        net,
+        TrainConfig {
+            learning_rate: 3e-3,
+            ..TrainConfig::default()
+        },
+        &device,
+    );
+    let first = trainer.step(&batch).unwrap().total;
+    let mut last = first;
+    for _ in 0..15 {
+        last = trainer.step(&batch).unwrap().total;
+    }
+    assert!(last < 0.7 * first, "loss {first} -> {last}");
+    assert_eq!(trainer.steps(), 16);
+}
+
+#[test]
+fn late_fusion_trains_both_encoders_and_resumes() {
+    let device = Device::flex();
+    let mut rng = ChaCha8Rng::seed_from_u64(12);
+    let batch = source().draw(2, &mut rng).unwrap();
+    let net = EnergyNet::new(&tiny(Fusion::Late), &device, 6).unwrap();
+    let before = net.clone();
+    let mut trainer = Trainer::new(
+        net,
+        TrainConfig {
+            learning_rate: 1e-2,
+            ..TrainConfig::default()
+        },
+        &device,
+    );
+    trainer.step(&batch).unwrap();
+    let after = trainer.snapshot();
+    let (rgb_moved, meas_moved) = energymap_model::encoder_change(&before, &after);
+    assert!(
+        rgb_moved > 0.0 && meas_moved > 0.0,
+        "rgb {rgb_moved}, measurements {meas_moved}"
+    );
+
+    let dir = tempfile::tempdir().unwrap();
+    trainer.save(dir.path(), serde_json::Value::Null).unwrap();
+    let resumed = Trainer::resume(dir.path(), TrainConfig::default(), &device).unwrap();
+    assert_eq!(resumed.steps(), 1);
+    let ex = &batch[0];
+    assert_eq!(
+        resumed.snapshot().predict(&[ex], 250.0, &device).unwrap(),
+        after.predict(&[ex], 250.0, &device).unwrap()
+    );
+}
+
+#[test]
+fn transforms_keep_examples_consistent() {
+    let ex = example(8, 6, 2);
+    let turned = ex.transformed(1, false);
+    assert_eq!((turned.width, turned.height), (6, 8));
+    let back = turned.transformed(3, false);
+    assert_eq!(back, ex);
+    let flipped = ex.transformed(0, true).transformed(0, true);
+    assert_eq!(flipped, ex);
+    let c = ex.crop(2, 1, 4, 4).unwrap();
+    assert_eq!((c.width, c.height), (4, 4));
+    assert_eq!(c.input[0], ex.input[8 + 2]);
+    assert!(ex.crop(6, 0, 4, 4).is_none());
+}
