@@ -1,0 +1,205 @@
+//! A whole training (or fine-tuning) run: steps drawn from an example source, validation and a
+//! metrics row every epoch, checkpoints every N steps and at the end, resumable, deterministic
+//! given the seed (each step's data comes from a generator seeded by the seed and the step, so
+//! a resumed run draws what the uninterrupted one would have).
+
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use burn::tensor::Device;
+use energymap_eval::MapMetrics;
+use polars::prelude::*;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::error::{ModelError, Result};
+use crate::example::Example;
+use crate::source::ExampleSource;
+use crate::train::{Trainer, evaluate};
+
+/// How long to train and how often to look.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Schedule {
+    /// Total optimiser steps (a resumed run counts the steps already taken).
+    pub steps: u64,
+    /// Steps per epoch: validation and one metrics row after each.
+    pub steps_per_epoch: u64,
+    /// Checkpoint every this many steps (0: only at the end).
+    pub checkpoint_every: u64,
+    /// Stop early, after the current step, once this much wall time has passed.
+    pub time_limit: Option<Duration>,
+    pub seed: u64,
+}
+
+/// One row of `metrics.csv`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct EpochRecord {
+    pub epoch: u64,
+    pub step: u64,
+    /// Wall time of this run so far (s).
+    pub seconds: f64,
+    /// Mean total loss over the epoch's steps.
+    pub train_loss: f64,
+    /// Validation metrics; `None` without a validation set.
+    pub val: Option<MapMetrics>,
+}
+
+/// What a progress callback sees after every step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Progress {
+    pub step: u64,
+    pub steps: u64,
+    pub loss: f32,
+    pub last_val_mare: Option<f64>,
+}
+
+/// Trains until `schedule.steps`, the time limit, or an error. With `out_dir`, writes
+/// `model.bpk` (+ `.json`), `optimizer.bpk` and `metrics.csv` there.
+#[allow(clippy::too_many_arguments)]
+pub fn run(
+    trainer: &mut Trainer,
+    source: &mut dyn ExampleSource,
+    validation: &[Example],
+    untraversable_cost: f32,
+    schedule: &Schedule,
+    out_dir: Option<&Path>,
+    device: &Device,
+    progress: &mut dyn FnMut(Progress),
+) -> Result<Vec<EpochRecord>> {
+    let start = Instant::now();
+    let mut records = match out_dir {
+        Some(dir) if trainer.steps() > 0 => read_records(&dir.join("metrics.csv"))?,
+        _ => Vec::new(),
+    };
+    let batch = trainer.train_config().batch_size.max(1);
+    let per_epoch = schedule.steps_per_epoch.max(1);
+    let (mut loss_sum, mut loss_n) = (0.0f64, 0u64);
+    let mut last_val = records.last().and_then(|r| r.val.map(|v| v.mare));
+    while trainer.steps() < schedule.steps {
+        let step = trainer.steps();
+        let mut rng = ChaCha8Rng::seed_from_u64(step_seed(schedule.seed, step));
+        let examples = source.draw(batch, &mut rng)?;
+        let loss = trainer.step(&examples)?;
+        loss_sum += loss.total as f64;
+        loss_n += 1;
+        let done = trainer.steps();
+        progress(Progress {
+            step: done,
+            steps: schedule.steps,
+            loss: loss.total,
+            last_val_mare: last_val,
+        });
+        let out_of_time = schedule.time_limit.is_some_and(|t| start.elapsed() >= t);
+        let finished = done >= schedule.steps || out_of_time;
+        if done.is_multiple_of(per_epoch) || finished {
+            let val = if validation.is_empty() {
+                None
+            } else {
+                Some(evaluate(
+                    &trainer.snapshot(),
+                    validation,
+                    untraversable_cost,
+                    batch,
+                    device,
+                )?)
+            };
+            last_val = val.map(|v| v.mare);
+            records.push(EpochRecord {
+                epoch: done.div_ceil(per_epoch),
+                step: done,
+                seconds: start.elapsed().as_secs_f64(),
+                train_loss: loss_sum / loss_n.max(1) as f64,
+                val,
+            });
+            (loss_sum, loss_n) = (0.0, 0);
+            if let Some(dir) = out_dir {
+                write_records(&dir.join("metrics.csv"), &records)?;
+            }
+        }
+        let checkpoint =
+            schedule.checkpoint_every > 0 && done.is_multiple_of(schedule.checkpoint_every);
+        if let Some(dir) = out_dir
+            && (checkpoint || finished)
+        {
+            trainer.save(
+                dir,
+                serde_json::json!({ "seed": schedule.seed, "last": records.last() }),
+            )?;
+        }
+        if out_of_time {
+            break;
+        }
+    }
+    Ok(records)
+}
+
+fn step_seed(seed: u64, step: u64) -> u64 {
+    energymap_data::synthetic::image_seed(seed, 0x0074_7261_696e, step)
+}
+
+fn write_records(path: &Path, records: &[EpochRecord]) -> Result<()> {
+    let col = |f: &dyn Fn(&EpochRecord) -> f64| records.iter().map(f).collect::<Vec<f64>>();
+    let val = |f: fn(&MapMetrics) -> f64| {
+        records
+            .iter()
+            .map(|r| r.val.as_ref().map(f))
+            .collect::<Vec<Option<f64>>>()
+    };
+    let mut df = df!(
+        "epoch" => records.iter().map(|r| r.epoch).collect::<Vec<u64>>(),
+        "step" => records.iter().map(|r| r.step).collect::<Vec<u64>>(),
+        "seconds" => col(&|r| r.seconds),
+        "train_loss" => col(&|r| r.train_loss),
+        "val_mae_j_per_m" => val(|m| m.mae_j_per_m),
+        "val_rmse_j_per_m" => val(|m| m.rmse_j_per_m),
+        "val_mare" => val(|m| m.mare),
+    )
+    .map_err(|e| ModelError::Io(format!("{}: {e}", path.display())))?;
+    energymap_data::table::write_csv(path, &mut df)?;
+    Ok(())
+}
+
+/// Rows of an earlier run's `metrics.csv` (none if the file is absent).
+fn read_records(path: &Path) -> Result<Vec<EpochRecord>> {
+    if !path.is_file() {
+        return Ok(Vec::new());
+    }
+    let df = energymap_data::table::read_table(path)?;
+    let get = |name: &str| energymap_data::table::f64_column(&df, name, path);
+    let (epoch, step, seconds, loss) = (
+        get("epoch")?,
+        get("step")?,
+        get("seconds")?,
+        get("train_loss")?,
+    );
+    let opt = |name: &str| -> Vec<Option<f64>> {
+        df.column(name)
+            .ok()
+            .and_then(|c| c.cast(&DataType::Float64).ok())
+            .and_then(|c| c.f64().ok().map(|ca| ca.iter().collect()))
+            .unwrap_or_else(|| vec![None; df.height()])
+    };
+    let (mae, rmse, mare) = (
+        opt("val_mae_j_per_m"),
+        opt("val_rmse_j_per_m"),
+        opt("val_mare"),
+    );
+    Ok((0..df.height())
+        .map(|i| EpochRecord {
+            epoch: epoch[i] as u64,
+            step: step[i] as u64,
+            seconds: seconds[i],
+            train_loss: loss[i],
+            val: match (mae[i], rmse[i], mare[i]) {
+                (Some(a), Some(r), Some(m)) => Some(MapMetrics {
+                    mae_j_per_m: a,
+                    rmse_j_per_m: r,
+                    mare: m,
+                    pixels: 0,
+                }),
+                _ => None,
+            },
+        })
+        .collect())
+}
