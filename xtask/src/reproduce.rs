@@ -10,6 +10,7 @@ use energymap_data::synthetic::{DatasetConfig, Sample, SplitSummary, write_datas
 use energymap_data::transect::{TransectConfig, TransectSet};
 use energymap_data::viz::{colour_map, overlay_measurements, side_by_side, stacked};
 use energymap_data::{Environment, Grid, RobotProfile};
+use energymap_gp::{CompareOptions, SamplingCase, compare_sampling};
 use polars::prelude::*;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -38,7 +39,7 @@ const EXPERIMENTS: [(&str, Option<&str>); 13] = [
     ("dataset", None),
     ("transect_coverage", None),
     ("scene_samples", None),
-    ("gp_sampling", Some("gp-baseline crate (issue 4)")),
+    ("gp_sampling", None),
     ("map_building", Some("model crate (issue 5)")),
     ("heldout_transects", Some("model crate (issue 5)")),
     ("similar_area", Some("model crate (issue 5)")),
@@ -107,6 +108,12 @@ pub fn run(args: &Args) -> Result<()> {
             "scene_samples" => {
                 let paths = write_scene_samples(&out.join("figures"), args.seed, true)?;
                 println!("[scene_samples] wrote {} figures", paths.len());
+            }
+            "gp_sampling" => {
+                let maps = if args.full { 20 } else { 4 };
+                let (uniform, transects) = gp_sampling(&out, args.seed, maps)?;
+                summary.insert("gp_uniform_mare".into(), json!(uniform));
+                summary.insert("gp_transect_mare".into(), json!(transects));
             }
             _ => unreachable!("every available experiment has a stage"),
         }
@@ -178,6 +185,85 @@ fn transect_coverage(out: &Path, splits: &[SplitSummary], seed: u64, draws: usiz
     Ok(mean / 100.0)
 }
 
+/// The reference's Fig. 2: GP reconstruction of cornfield maps (Rover costs) from 1 % uniform
+/// samples and from transects, on the same maps. Errors over traversable pixels, where samples
+/// can fall. Returns the two mean absolute relative errors.
+fn gp_sampling(out: &Path, seed: u64, maps: usize) -> Result<(f64, f64)> {
+    let robot = RobotProfile::builtin("rover").context("built-in robot")?;
+    let samples: Vec<Sample> = (0..maps as u64)
+        .map(|i| {
+            let image_seed = energymap_data::synthetic::image_seed(seed, 0x6770, i);
+            Sample::generate(
+                Environment::Cornfield,
+                &robot,
+                &Default::default(),
+                image_seed,
+            )
+        })
+        .collect::<energymap_data::Result<_>>()?;
+    let cases: Vec<SamplingCase> = samples
+        .iter()
+        .map(|s| {
+            let measurable = s.scene.classes.measurable_mask(&s.scene.labels);
+            SamplingCase {
+                truth: s.truth.map.clone(),
+                evaluate: Some(measurable.clone()),
+                measurable,
+            }
+        })
+        .collect();
+    let options = CompareOptions {
+        noise_std: robot.noise_std,
+        keep_maps: true,
+        ..CompareOptions::default()
+    };
+    let r = compare_sampling(&cases, &options, seed)?;
+    let rows = [&r.uniform, &r.transects];
+    let mut df = df!(
+        "sampling" => ["1 % uniform", "transects"],
+        "maps" => [maps as u32, maps as u32],
+        "measured_pixels_per_map" => rows.map(|x| x.measured_pixels),
+        "measured_pct" => rows.map(|x| 100.0 * x.measured_fraction),
+        "rmse_j_per_m" => rows.map(|x| x.metrics.rmse_j_per_m),
+        "mae_j_per_m" => rows.map(|x| x.metrics.mae_j_per_m),
+        "mare" => rows.map(|x| x.metrics.mare),
+    )?;
+    energymap_data::table::write_csv(&out.join("tables/gp_sampling.csv"), &mut df)?;
+
+    // Figure: per map, truth | uniform samples | GP | transects | GP.
+    let (lo, hi) = (100.0, 250.0);
+    let figure_rows: Vec<_> = samples
+        .iter()
+        .zip(r.uniform.maps.iter().zip(&r.transects.maps))
+        .take(3)
+        .map(|(s, ((um, up), (tm, tp)))| {
+            side_by_side(
+                &[
+                    colour_map(&s.truth.map, lo, hi),
+                    overlay_measurements(&s.scene.rgb, um, lo, hi, 1),
+                    colour_map(up, lo, hi),
+                    overlay_measurements(&s.scene.rgb, tm, lo, hi, 1),
+                    colour_map(tp, lo, hi),
+                ],
+                6,
+            )
+        })
+        .collect();
+    write_png(
+        &out.join("figures/gp_sampling.png"),
+        &stacked(&figure_rows, 6),
+    )?;
+    println!(
+        "[gp_sampling] {maps} maps: uniform 1 % MARE {:.1} % (RMSE {:.1} J/m), transects {:.1} % \
+         (RMSE {:.1} J/m)",
+        100.0 * r.uniform.metrics.mare,
+        r.uniform.metrics.rmse_j_per_m,
+        100.0 * r.transects.metrics.mare,
+        r.transects.metrics.rmse_j_per_m
+    );
+    Ok((r.uniform.metrics.mare, r.transects.metrics.mare))
+}
+
 /// One picture per environment: image | mask | transect measurements | ground truth, and all
 /// three stacked in `scenes.png`.
 pub fn write_scene_samples(dir: &Path, seed: u64, per_environment: bool) -> Result<Vec<PathBuf>> {
@@ -227,7 +313,14 @@ fn write_report(out: &Path, profile: &str, not_available: &[serde_json::Value]) 
          [tables/transect_coverage.csv](tables/transect_coverage.csv): the share of pixels the \
          transects measure. The reference reports about 1.5 % per 256x256 image; the Monte \
          Carlo row reproduces it, and the dataset rows are lower where corn, shrubs and \
-         buildings cut transects (the robot never measures untraversable ground).\n\n",
+         buildings cut transects (the robot never measures untraversable ground).\n\n\
+         ## GP baseline: uniform samples against transects\n\n\
+         ![gp sampling](figures/gp_sampling.png)\n\n\
+         [tables/gp_sampling.csv](tables/gp_sampling.csv). Columns: ground truth, 1 % uniform \
+         samples and their GP reconstruction, transect measurements and theirs (viridis, 100 \
+         to 250 J/m; errors over traversable pixels). As in the reference's Fig. 2, the GP \
+         rebuilds the map from uniformly spread samples and fails from transects, whose \
+         samples bunch along a few lines.\n\n",
         if profile == "full" {
             " --full"
         } else {

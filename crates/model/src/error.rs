@@ -31,6 +31,8 @@ pub enum ModelError {
     #[error(transparent)]
     Data(#[from] energymap_data::Error),
     #[error("{0}")]
+    Device(String),
+    #[error("{0}")]
     Io(String),
 }
 

@@ -2,6 +2,7 @@
 //! channel, with early or late fusion, and its training, fine-tuning and checkpoints.
 
 mod config;
+mod device;
 mod error;
 mod example;
 mod net;
@@ -11,10 +12,11 @@ mod train;
 mod unet;
 
 pub use config::{ConfigError, Fusion, UNetConfig};
+pub use device::{available_devices, device};
 pub use error::{ModelError, Result};
 pub use example::{Example, RGB_MEAN, RGB_STD, Target};
 pub use net::{CheckpointMeta, EnergyNet, encoder_change, meta_path, read_meta};
-pub use run::{EpochRecord, Progress, Schedule, run};
+pub use run::{EpochRecord, FinetuneReport, Progress, Schedule, finetune, run};
 pub use source::{CostRandomisation, ExampleSource, SceneSource, SyntheticSource, example_of};
 pub use train::{StepLoss, TrainConfig, Trainer, evaluate, truth_of};
 pub use unet::{OUTPUT_CHANNELS, UNet};

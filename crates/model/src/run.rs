@@ -15,8 +15,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{ModelError, Result};
 use crate::example::Example;
+use crate::net::EnergyNet;
 use crate::source::ExampleSource;
-use crate::train::{Trainer, evaluate};
+use crate::train::{TrainConfig, Trainer, evaluate};
 
 /// How long to train and how often to look.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -132,6 +133,61 @@ pub fn run(
         }
     }
     Ok(records)
+}
+
+/// Errors before and after fine-tuning, and what it cost.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FinetuneReport {
+    pub before: MapMetrics,
+    pub after: MapMetrics,
+    /// Wall time of the fine-tuning itself (s), evaluation excluded.
+    pub seconds: f64,
+    pub steps: u64,
+    pub records: Vec<EpochRecord>,
+}
+
+/// Fine-tunes a trained network on a new site and robot (`source`, typically a
+/// [`crate::SceneSource`] of a few labelled images): evaluates on `test`, trains for
+/// `schedule`, evaluates again.
+#[allow(clippy::too_many_arguments)]
+pub fn finetune(
+    net: EnergyNet,
+    source: &mut dyn ExampleSource,
+    test: &[Example],
+    untraversable_cost: f32,
+    train: TrainConfig,
+    schedule: &Schedule,
+    out_dir: Option<&Path>,
+    device: &Device,
+    progress: &mut dyn FnMut(Progress),
+) -> Result<(EnergyNet, FinetuneReport)> {
+    let batch = train.batch_size;
+    let before = evaluate(&net, test, untraversable_cost, batch, device)?;
+    let mut trainer = Trainer::new(net, train, device);
+    let start = Instant::now();
+    let records = run(
+        &mut trainer,
+        source,
+        &[],
+        untraversable_cost,
+        schedule,
+        out_dir,
+        device,
+        progress,
+    )?;
+    let seconds = start.elapsed().as_secs_f64();
+    let tuned = trainer.snapshot();
+    let after = evaluate(&tuned, test, untraversable_cost, batch, device)?;
+    Ok((
+        tuned,
+        FinetuneReport {
+            before,
+            after,
+            seconds,
+            steps: trainer.steps(),
+            records,
+        },
+    ))
 }
 
 fn step_seed(seed: u64, step: u64) -> u64 {

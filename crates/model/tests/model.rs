@@ -206,3 +206,49 @@ fn transforms_keep_examples_consistent() {
     assert_eq!(c.input[0], ex.input[8 + 2]);
     assert!(ex.crop(6, 0, 4, 4).is_none());
 }
+
+#[test]
+fn devices_are_picked_by_name() {
+    assert!(energymap_model::device("cpu").is_ok());
+    let e = energymap_model::device("quantum").unwrap_err();
+    assert!(e.to_string().contains("cpu"), "{e}");
+    assert!(energymap_model::device("cuda:x").is_err());
+}
+
+#[test]
+fn finetuning_reports_errors_before_and_after() {
+    let device = Device::flex();
+    let mut rng = ChaCha8Rng::seed_from_u64(13);
+    let test = source().draw(2, &mut rng).unwrap();
+    let net = EnergyNet::new(&tiny(Fusion::Early), &device, 7).unwrap();
+    let schedule = energymap_model::Schedule {
+        steps: 4,
+        steps_per_epoch: 2,
+        checkpoint_every: 0,
+        time_limit: None,
+        seed: 3,
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let (_, report) = energymap_model::finetune(
+        net,
+        &mut source(),
+        &test,
+        250.0,
+        TrainConfig {
+            batch_size: 2,
+            learning_rate: 3e-3,
+            ..TrainConfig::default()
+        },
+        &schedule,
+        Some(dir.path()),
+        &device,
+        &mut |_| {},
+    )
+    .unwrap();
+    assert_eq!(report.steps, 4);
+    assert_eq!(report.records.len(), 2);
+    assert!(report.before.mare.is_finite() && report.after.mare.is_finite());
+    assert!(dir.path().join("model.bpk").is_file());
+    let csv = std::fs::read_to_string(dir.path().join("metrics.csv")).unwrap();
+    assert!(csv.starts_with("epoch,step,seconds,train_loss"), "{csv}");
+}
