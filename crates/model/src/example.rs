@@ -146,10 +146,28 @@ impl Example {
             .flat_map(|y| (0..nw).map(move |x| (x, y)))
             .map(|(x, y)| src(x, y))
             .collect();
+        self.gather(nw, nh, &map)
+    }
+
+    /// The `cw x ch` window whose top-left pixel is `(x0, y0)`, or `None` if it does not fit.
+    pub fn crop(&self, x0: usize, y0: usize, cw: usize, ch: usize) -> Option<Self> {
+        if x0 + cw > self.width || y0 + ch > self.height {
+            return None;
+        }
+        let w = self.width;
+        let map: Vec<usize> = (y0..y0 + ch)
+            .flat_map(|y| (x0..x0 + cw).map(move |x| y * w + x))
+            .collect();
+        Some(self.gather(cw, ch, &map))
+    }
+
+    /// A `nw x nh` example whose pixel `i` is this one's pixel `source[i]`, on every plane.
+    fn gather(&self, nw: usize, nh: usize, source: &[usize]) -> Self {
+        let n = self.width * self.height;
         let remap = |planes: &[f32]| -> Vec<f32> {
             planes
-                .chunks(w * h)
-                .flat_map(|p| map.iter().map(move |&i| p[i]))
+                .chunks(n)
+                .flat_map(|p| source.iter().map(move |&i| p[i]))
                 .collect()
         };
         Self {
@@ -164,33 +182,5 @@ impl Example {
                 evaluated: remap(&t.evaluated),
             }),
         }
-    }
-
-    /// A `size`-square window at `(x0, y0)`, or `None` if it does not fit.
-    pub fn crop(&self, x0: usize, y0: usize, cw: usize, ch: usize) -> Option<Self> {
-        let (w, h) = (self.width, self.height);
-        if x0 + cw > w || y0 + ch > h {
-            return None;
-        }
-        let take = |planes: &[f32]| -> Vec<f32> {
-            planes
-                .chunks(w * h)
-                .flat_map(|p| {
-                    (y0..y0 + ch).flat_map(move |y| p[y * w + x0..y * w + x0 + cw].iter().copied())
-                })
-                .collect()
-        };
-        Some(Self {
-            width: cw,
-            height: ch,
-            input: take(&self.input),
-            scale: self.scale,
-            target: self.target.as_ref().map(|t| Target {
-                e: take(&t.e),
-                e_weight: take(&t.e_weight),
-                untraversable: take(&t.untraversable),
-                evaluated: take(&t.evaluated),
-            }),
-        })
     }
 }
