@@ -50,7 +50,7 @@ fn main() -> anyhow::Result<()> {
         ..TrainConfig::default()
     };
     let mut trainer = if out.join("model.bpk").is_file() {
-        Trainer::resume(&out, train, &device)?
+        Trainer::resume(&out, Some(&config), train, &device)?
     } else {
         Trainer::new(EnergyNet::new(&config, &device, 0)?, train, &device)
     };

@@ -49,7 +49,7 @@ impl Default for UNetConfig {
 pub enum ConfigError {
     #[error("unknown fusion '{0}' (early, late)")]
     UnknownFusion(String),
-    #[error("base width and depth must be positive, got width {width}, depth {depth}")]
+    #[error("base width must be 1 to 512 and depth 1 to 12, got width {width}, depth {depth}")]
     Degenerate { width: usize, depth: usize },
     #[error("input {width}x{height} is not divisible by 2^{depth} = {multiple}")]
     Indivisible {
@@ -61,15 +61,21 @@ pub enum ConfigError {
 }
 
 impl UNetConfig {
-    /// Checks the network can take a `width` x `height` input: fully convolutional, so any
-    /// size divisible by 2^depth works.
-    pub fn check_input(&self, width: usize, height: usize) -> Result<(), ConfigError> {
-        if self.base_width == 0 || self.depth == 0 || self.depth > 12 {
+    /// Base width 1 to 512 and depth 1 to 12: beyond that the network does not fit a machine.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        if self.base_width == 0 || self.base_width > 512 || self.depth == 0 || self.depth > 12 {
             return Err(ConfigError::Degenerate {
                 width: self.base_width,
                 depth: self.depth,
             });
         }
+        Ok(())
+    }
+
+    /// Checks the network can take a `width` x `height` input: fully convolutional, so any
+    /// size divisible by 2^depth works.
+    pub fn check_input(&self, width: usize, height: usize) -> Result<(), ConfigError> {
+        self.validate()?;
         let multiple = 1usize << self.depth;
         if width == 0
             || height == 0

@@ -31,6 +31,9 @@ pub fn device(name: &str) -> Result<Device> {
         ),
         None => (name, 0),
     };
+    if kind != "cuda" && name.contains(':') {
+        return Err(unknown(name, "only cuda devices take an index"));
+    }
     match kind {
         "cpu" | "flex" => Ok(Device::flex()),
         #[cfg(feature = "ndarray")]

@@ -30,6 +30,8 @@ pub enum ModelError {
     },
     #[error(transparent)]
     Data(#[from] energymap_data::Error),
+    #[error("training diverged at step {step}: the loss is {loss}; lower the learning rate")]
+    Diverged { step: u64, loss: f32 },
     #[error("{0}")]
     Device(String),
     #[error("{0}")]

@@ -151,7 +151,8 @@ impl Example {
 
     /// The `cw x ch` window whose top-left pixel is `(x0, y0)`, or `None` if it does not fit.
     pub fn crop(&self, x0: usize, y0: usize, cw: usize, ch: usize) -> Option<Self> {
-        if x0 + cw > self.width || y0 + ch > self.height {
+        let fits = |o: usize, len: usize, max: usize| o.checked_add(len).is_some_and(|e| e <= max);
+        if cw == 0 || ch == 0 || !fits(x0, cw, self.width) || !fits(y0, ch, self.height) {
             return None;
         }
         let w = self.width;

@@ -38,9 +38,11 @@ pub struct CheckpointMeta {
 const FORMAT: &str = "energymap-unet";
 
 impl EnergyNet {
-    /// A freshly initialised network; the same seed gives the same weights.
+    /// A freshly initialised network. The seed seeds the device's random generator, which
+    /// burn shares across the device: the same seed gives the same weights when nothing else
+    /// draws from that device meanwhile.
     pub fn new(config: &UNetConfig, device: &Device, seed: u64) -> Result<Self> {
-        config.check_input(1 << config.depth, 1 << config.depth)?;
+        config.validate()?;
         device.seed(seed);
         Ok(Self {
             config: config.clone(),
@@ -77,8 +79,9 @@ impl EnergyNet {
         Ok(self.net.forward(input))
     }
 
-    /// Energy maps (J/m): normalised output times each image's scale, and `untraversable_cost`
-    /// where the untraversable logit is positive.
+    /// Energy maps (J/m): normalised output times each image's scale (negative values clamped
+    /// to 0, NaN kept so divergence shows), and `untraversable_cost` where the untraversable
+    /// logit is positive.
     pub fn predict(
         &self,
         examples: &[&Example],
@@ -101,7 +104,8 @@ impl EnergyNet {
                         if p[k * n + i] > 0.5 {
                             untraversable_cost
                         } else {
-                            (e[k * n + i] * ex.scale).max(0.0)
+                            let v = e[k * n + i] * ex.scale;
+                            if v < 0.0 { 0.0 } else { v }
                         }
                     })
                     .collect();
@@ -215,6 +219,12 @@ pub fn read_meta(path: &Path) -> Result<CheckpointMeta> {
             format!("{} is not a checkpoint description: {e}", mp.display()),
         )
     })?;
+    meta.config.validate().map_err(|e| {
+        checkpoint_error(
+            path,
+            format!("{} describes an invalid network: {e}", mp.display()),
+        )
+    })?;
     if meta.format != FORMAT {
         return Err(checkpoint_error(
             path,
@@ -254,11 +264,7 @@ fn checkpoint_error(path: &Path, reason: String) -> ModelError {
 
 /// `[batch, 4, h, w]` from same-size examples.
 pub(crate) fn input_tensor(examples: &[&Example], device: &Device) -> Result<Tensor<4>> {
-    let first = examples.first().ok_or(ModelError::BadBatch)?;
-    let (w, h) = (first.width, first.height);
-    if examples.iter().any(|e| (e.width, e.height) != (w, h)) {
-        return Err(ModelError::BadBatch);
-    }
+    let (w, h) = check_batch(examples)?;
     let mut data = Vec::with_capacity(examples.len() * 4 * w * h);
     for e in examples {
         data.extend_from_slice(&e.input);
@@ -267,6 +273,26 @@ pub(crate) fn input_tensor(examples: &[&Example], device: &Device) -> Result<Ten
         TensorData::new(data, [examples.len(), 4, h, w]),
         device,
     ))
+}
+
+/// The common size of a batch whose examples all have consistent planes.
+pub(crate) fn check_batch(examples: &[&Example]) -> Result<(usize, usize)> {
+    let first = examples.first().ok_or(ModelError::BadBatch)?;
+    let (w, h) = (first.width, first.height);
+    let n = w * h;
+    let consistent = |e: &Example| {
+        (e.width, e.height) == (w, h)
+            && e.input.len() == 4 * n
+            && e.target.as_ref().is_none_or(|t| {
+                [&t.e, &t.e_weight, &t.untraversable, &t.evaluated]
+                    .iter()
+                    .all(|p| p.len() == n)
+            })
+    };
+    if n == 0 || !examples.iter().all(|e| consistent(e)) {
+        return Err(ModelError::BadBatch);
+    }
+    Ok((w, h))
 }
 
 pub(crate) fn to_vec<const D: usize>(t: Tensor<D>) -> Result<Vec<f32>> {

@@ -38,7 +38,7 @@ pub struct Schedule {
 pub struct EpochRecord {
     pub epoch: u64,
     pub step: u64,
-    /// Wall time of this run so far (s).
+    /// Wall time of the training so far, over all resumed runs (s).
     pub seconds: f64,
     /// Mean total loss over the epoch's steps.
     pub train_loss: f64,
@@ -73,6 +73,9 @@ pub fn run(
         Some(dir) if trainer.steps() > 0 => read_records(&dir.join("metrics.csv"))?,
         _ => Vec::new(),
     };
+    // Rows written after the checkpoint a resume starts from describe steps it will redo.
+    records.retain(|r| r.step <= trainer.steps());
+    let earlier_seconds = records.last().map_or(0.0, |r| r.seconds);
     let batch = trainer.train_config().batch_size.max(1);
     let per_epoch = schedule.steps_per_epoch.max(1);
     let (mut loss_sum, mut loss_n) = (0.0f64, 0u64);
@@ -109,7 +112,7 @@ pub fn run(
             records.push(EpochRecord {
                 epoch: done.div_ceil(per_epoch),
                 step: done,
-                seconds: start.elapsed().as_secs_f64(),
+                seconds: earlier_seconds + start.elapsed().as_secs_f64(),
                 train_loss: loss_sum / loss_n.max(1) as f64,
                 val,
             });

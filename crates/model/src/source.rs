@@ -133,7 +133,13 @@ pub fn example_of(sample: &Sample, augment: bool, rng: &mut ChaCha8Rng) -> Resul
         &sample.scene.classes,
     )?;
     Ok(if augment {
-        ex.transformed(rng.random_range(0..4), rng.random_bool(0.5))
+        // Quarter turns would give non-square images another shape than their batch.
+        let turns = if ex.width == ex.height {
+            rng.random_range(0..4)
+        } else {
+            2 * rng.random_range(0..2)
+        };
+        ex.transformed(turns, rng.random_bool(0.5))
     } else {
         ex
     })

@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{ModelError, Result};
 use crate::example::Example;
-use crate::net::{EnergyNet, input_tensor, to_vec};
+use crate::net::{EnergyNet, check_batch, input_tensor, to_vec};
 use crate::unet::UNet;
 
 /// Optimisation settings.
@@ -46,7 +46,8 @@ pub struct StepLoss {
 
 /// A network being trained, on an autodiff device.
 pub struct Trainer {
-    net: UNet,
+    /// Always `Some` between steps; taken while the optimiser consumes it.
+    net: Option<UNet>,
     config: crate::config::UNetConfig,
     train: TrainConfig,
     optim: ModuleOptimizer,
@@ -60,7 +61,7 @@ impl Trainer {
         let device = device.clone().autodiff();
         let config = net.config().clone();
         Self {
-            net: net.into_unet().to_device(&device).train(),
+            net: Some(net.into_unet().to_device(&device).train()),
             config,
             train,
             optim: AdamConfig::new().init(),
@@ -81,18 +82,24 @@ impl Trainer {
     pub fn step(&mut self, batch: &[Example]) -> Result<StepLoss> {
         let refs: Vec<&Example> = batch.iter().collect();
         let (loss, parts) = self.loss(&refs)?;
-        let grads = GradientsParams::from_grads(loss.backward(), &self.net);
-        let net = std::mem::replace(&mut self.net, UNet::new(&self.config, &self.device));
-        self.net = self.optim.step(self.train.learning_rate, net, grads);
+        if !parts.total.is_finite() {
+            return Err(ModelError::Diverged {
+                step: self.step,
+                loss: parts.total,
+            });
+        }
+        let net = self.net.take().ok_or(ModelError::BadBatch)?;
+        let grads = GradientsParams::from_grads(loss.backward(), &net);
+        self.net = Some(self.optim.step(self.train.learning_rate, net, grads));
         self.step += 1;
         Ok(parts)
     }
 
     /// The loss on a batch without a step (training-mode forward).
     fn loss(&self, batch: &[&Example]) -> Result<(Tensor<1>, StepLoss)> {
-        let first = batch.first().ok_or(ModelError::BadBatch)?;
-        let (w, h) = (first.width, first.height);
+        let (w, h) = check_batch(batch)?;
         self.config.check_input(w, h)?;
+        let net = self.net.as_ref().ok_or(ModelError::BadBatch)?;
         let planes = |f: fn(&crate::example::Target) -> &Vec<f32>| -> Result<Tensor<4>> {
             let mut data = Vec::with_capacity(batch.len() * w * h);
             for e in batch {
@@ -108,7 +115,7 @@ impl Trainer {
         let e_weight = planes(|t| &t.e_weight)?;
         let untraversable = planes(|t| &t.untraversable)?;
         let evaluated = planes(|t| &t.evaluated)?;
-        let out = self.net.forward(input_tensor(batch, &self.device)?);
+        let out = net.forward(input_tensor(batch, &self.device)?);
         let b = batch.len();
         let e = out.clone().slice([0..b, 0..1, 0..h, 0..w]);
         let logit = out.slice([0..b, 1..2, 0..h, 0..w]);
@@ -133,7 +140,11 @@ impl Trainer {
     /// An inference copy of the network being trained.
     pub fn snapshot(&self) -> EnergyNet {
         let plain = self.device.clone().without_autodiff();
-        EnergyNet::from_parts(self.config.clone(), self.net.valid().to_device(&plain))
+        let net = self
+            .net
+            .as_ref()
+            .expect("the network is back after every step");
+        EnergyNet::from_parts(self.config.clone(), net.valid().to_device(&plain))
     }
 
     /// Writes `dir/model.bpk` (+ `.json`) and `dir/optimizer.bpk`, each atomically.
@@ -156,12 +167,24 @@ impl Trainer {
     }
 
     /// Continues from a directory written by [`save`](Self::save): weights, optimiser moments and
-    /// step count, so an interrupted run resumes where it stopped.
-    pub fn resume(dir: &Path, train: TrainConfig, device: &Device) -> Result<Self> {
+    /// step count, so an interrupted run resumes where it stopped. With `expected`, a checkpoint
+    /// of another architecture is an error.
+    pub fn resume(
+        dir: &Path,
+        expected: Option<&crate::config::UNetConfig>,
+        train: TrainConfig,
+        device: &Device,
+    ) -> Result<Self> {
         let plain = device.clone().without_autodiff();
-        let (net, meta) = EnergyNet::load(&dir.join("model.bpk"), None, &plain)?;
+        let (net, meta) = EnergyNet::load(&dir.join("model.bpk"), expected, &plain)?;
         let mut t = Self::new(net, train, device);
         let path = dir.join("optimizer.bpk");
+        if !path.is_file() && meta.step > 0 {
+            return Err(ModelError::Checkpoint {
+                path,
+                reason: "missing: the optimiser state of a run that took steps".into(),
+            });
+        }
         if path.is_file() {
             let optim = AdamConfig::new().init();
             t.optim = optim.load(&path).map_err(|e| ModelError::Checkpoint {

@@ -60,9 +60,23 @@ fn both_variants_map_any_divisible_size_to_two_channels() {
 fn output_scales_exactly_with_the_measurements() {
     let device = Device::flex();
     let net = EnergyNet::new(&tiny(Fusion::Early), &device, 2).unwrap();
-    let ex = example(32, 32, 5);
-    let mut doubled = ex.clone();
-    doubled.scale *= 2.0;
+    let rgb = RgbImage::from_fn(32, 32, |x, y| {
+        image::Rgb([(x * 7 + y) as u8, (y * 5) as u8, 9])
+    });
+    let points = |k: f32| {
+        (0..32)
+            .step_by(3)
+            .map(|x| Measurement {
+                x,
+                y: 16,
+                e: k * (120.0 + x as f32),
+                length_px: 1.0,
+            })
+            .collect()
+    };
+    let ex = Example::new(&rgb, &Measurements::new(32, 32, points(1.0)).unwrap()).unwrap();
+    let doubled = Example::new(&rgb, &Measurements::new(32, 32, points(2.0)).unwrap()).unwrap();
+    assert_eq!(ex.input, doubled.input);
     let a = net.predict(&[&ex], 250.0, &device).unwrap();
     let b = net.predict(&[&doubled], 250.0, &device).unwrap();
     for (x, y) in a[0].as_slice().iter().zip(b[0].as_slice()) {
@@ -183,13 +197,40 @@ fn late_fusion_trains_both_encoders_and_resumes() {
 
     let dir = tempfile::tempdir().unwrap();
     trainer.save(dir.path(), serde_json::Value::Null).unwrap();
-    let resumed = Trainer::resume(dir.path(), TrainConfig::default(), &device).unwrap();
+    let train = TrainConfig {
+        learning_rate: 1e-2,
+        ..TrainConfig::default()
+    };
+    let mut resumed =
+        Trainer::resume(dir.path(), Some(&tiny(Fusion::Late)), train, &device).unwrap();
     assert_eq!(resumed.steps(), 1);
     let ex = &batch[0];
     assert_eq!(
         resumed.snapshot().predict(&[ex], 250.0, &device).unwrap(),
         after.predict(&[ex], 250.0, &device).unwrap()
     );
+    // One more step on each: equal only if the optimiser's moments came back too.
+    trainer.step(&batch).unwrap();
+    resumed.step(&batch).unwrap();
+    let (a, b) = (
+        trainer.snapshot().predict(&[ex], 250.0, &device).unwrap(),
+        resumed.snapshot().predict(&[ex], 250.0, &device).unwrap(),
+    );
+    for (x, y) in a[0].as_slice().iter().zip(b[0].as_slice()) {
+        assert!((x - y).abs() <= 1e-3 * x.abs().max(1.0), "{x} vs {y}");
+    }
+    let e = Trainer::resume(
+        dir.path(),
+        Some(&tiny(Fusion::Early)),
+        TrainConfig::default(),
+        &device,
+    );
+    assert!(matches!(e, Err(ModelError::ArchitectureMismatch { .. })));
+    std::fs::remove_file(dir.path().join("optimizer.bpk")).unwrap();
+    assert!(matches!(
+        Trainer::resume(dir.path(), None, TrainConfig::default(), &device),
+        Err(ModelError::Checkpoint { .. })
+    ));
 }
 
 #[test]
@@ -205,6 +246,8 @@ fn transforms_keep_examples_consistent() {
     assert_eq!((c.width, c.height), (4, 4));
     assert_eq!(c.input[0], ex.input[8 + 2]);
     assert!(ex.crop(6, 0, 4, 4).is_none());
+    assert!(ex.crop(0, 0, 0, 4).is_none());
+    assert!(ex.crop(usize::MAX, 0, 4, 4).is_none());
 }
 
 #[test]
@@ -213,6 +256,7 @@ fn devices_are_picked_by_name() {
     let e = energymap_model::device("quantum").unwrap_err();
     assert!(e.to_string().contains("cpu"), "{e}");
     assert!(energymap_model::device("cuda:x").is_err());
+    assert!(energymap_model::device("cpu:3").is_err());
 }
 
 #[test]
