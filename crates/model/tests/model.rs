@@ -10,6 +10,14 @@ use image::RgbImage;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
+/// burn seeds weight initialisation through the device's shared generator, so tests that build
+/// networks take turns: each then sees exactly the weights its seed gives.
+static DEVICE_RNG: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    DEVICE_RNG.lock().unwrap_or_else(|e| e.into_inner())
+}
+
 fn tiny(fusion: Fusion) -> UNetConfig {
     UNetConfig {
         base_width: 4,
@@ -40,6 +48,7 @@ fn example(w: usize, h: usize, seed: u64) -> Example {
 
 #[test]
 fn both_variants_map_any_divisible_size_to_two_channels() {
+    let _turn = serial();
     let device = Device::flex();
     for fusion in [Fusion::Early, Fusion::Late] {
         let net = EnergyNet::new(&tiny(fusion), &device, 1).unwrap();
@@ -58,6 +67,7 @@ fn both_variants_map_any_divisible_size_to_two_channels() {
 
 #[test]
 fn output_scales_exactly_with_the_measurements() {
+    let _turn = serial();
     let device = Device::flex();
     let net = EnergyNet::new(&tiny(Fusion::Early), &device, 2).unwrap();
     let rgb = RgbImage::from_fn(32, 32, |x, y| {
@@ -88,6 +98,7 @@ fn output_scales_exactly_with_the_measurements() {
 
 #[test]
 fn checkpoints_round_trip_and_refuse_other_architectures() {
+    let _turn = serial();
     let device = Device::flex();
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("m.bpk");
@@ -151,6 +162,7 @@ fn source() -> SyntheticSource {
 
 #[test]
 fn a_few_steps_reduce_the_loss_on_a_fixed_batch() {
+    let _turn = serial();
     let device = Device::flex();
     let mut rng = ChaCha8Rng::seed_from_u64(11);
     let batch = source().draw(2, &mut rng).unwrap();
@@ -174,6 +186,7 @@ fn a_few_steps_reduce_the_loss_on_a_fixed_batch() {
 
 #[test]
 fn late_fusion_trains_both_encoders_and_resumes() {
+    let _turn = serial();
     let device = Device::flex();
     let mut rng = ChaCha8Rng::seed_from_u64(12);
     let batch = source().draw(2, &mut rng).unwrap();
@@ -261,6 +274,7 @@ fn devices_are_picked_by_name() {
 
 #[test]
 fn finetuning_reports_errors_before_and_after() {
+    let _turn = serial();
     let device = Device::flex();
     let mut rng = ChaCha8Rng::seed_from_u64(13);
     let test = source().draw(2, &mut rng).unwrap();
