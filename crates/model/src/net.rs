@@ -123,18 +123,17 @@ impl EnergyNet {
             step,
             notes,
         };
-        let tmp = temp_path(path);
-        let mut store = BurnpackStore::from_file(&tmp)
-            .overwrite(true)
-            .auto_extension(false)
-            .metadata(
-                "energymap_config",
-                serde_json::to_string(&meta.config).unwrap_or_default(),
-            );
+        let mut store = BurnpackStore::from_bytes(None).metadata(
+            "energymap_config",
+            serde_json::to_string(&meta.config).unwrap_or_default(),
+        );
         self.net
             .save_into(&mut store)
             .map_err(|e| checkpoint_error(path, e.to_string()))?;
-        std::fs::rename(&tmp, path).map_err(|e| checkpoint_error(path, e.to_string()))?;
+        let bytes = store
+            .get_bytes()
+            .map_err(|e| checkpoint_error(path, e.to_string()))?;
+        energymap_data::io::write_bytes(path, &bytes)?;
         let json = serde_json::to_string_pretty(&meta)
             .map_err(|e| checkpoint_error(path, e.to_string()))?;
         energymap_data::io::write_text(&meta_path(path), &json)?;
@@ -238,12 +237,6 @@ pub fn read_meta(path: &Path) -> Result<CheckpointMeta> {
 pub fn meta_path(path: &Path) -> PathBuf {
     let mut s = path.as_os_str().to_owned();
     s.push(".json");
-    PathBuf::from(s)
-}
-
-fn temp_path(path: &Path) -> PathBuf {
-    let mut s = path.as_os_str().to_owned();
-    s.push(format!(".tmp-{}", std::process::id()));
     PathBuf::from(s)
 }
 

@@ -147,23 +147,20 @@ impl Trainer {
         EnergyNet::from_parts(self.config.clone(), net.valid().to_device(&plain))
     }
 
-    /// Writes `dir/model.bpk` (+ `.json`) and `dir/optimizer.bpk`, each atomically.
+    /// Writes `dir/optimizer.bpk`, then `dir/model.bpk`, then its `.json` (the step), each
+    /// atomically: the JSON, written last, is what a resume trusts.
     pub fn save(&self, dir: &Path, notes: serde_json::Value) -> Result<()> {
-        std::fs::create_dir_all(dir)
-            .map_err(|e| ModelError::Io(format!("{}: {e}", dir.display())))?;
-        self.snapshot()
-            .save(&dir.join("model.bpk"), self.step, notes)?;
         let path = dir.join("optimizer.bpk");
-        let tmp = dir.join(format!("optimizer.bpk.tmp-{}", std::process::id()));
-        self.optim.save(&tmp).map_err(|e| ModelError::Checkpoint {
-            path: path.clone(),
-            reason: e.to_string(),
-        })?;
-        std::fs::rename(&tmp, &path).map_err(|e| ModelError::Checkpoint {
-            path: path.clone(),
-            reason: e.to_string(),
-        })?;
-        Ok(())
+        let bytes = self
+            .optim
+            .into_bytes()
+            .map_err(|e| ModelError::Checkpoint {
+                path: path.clone(),
+                reason: e.to_string(),
+            })?;
+        energymap_data::io::write_bytes(&path, &bytes)?;
+        self.snapshot()
+            .save(&dir.join("model.bpk"), self.step, notes)
     }
 
     /// Continues from a directory written by [`save`](Self::save): weights, optimiser moments and
