@@ -91,13 +91,26 @@ impl std::str::FromStr for Environment {
     }
 }
 
-/// One generated scene.
+/// One scene: generated, or a labelled image of a real site.
 #[derive(Debug, Clone)]
 pub struct Scene {
-    pub environment: Environment,
+    /// The generator's family; `None` for a real labelled image.
+    pub environment: Option<Environment>,
     pub rgb: image::RgbImage,
     pub labels: LabelMap,
     pub classes: ClassTable,
+}
+
+impl Scene {
+    /// A real labelled image (a crop of a labelled folder, say) as a scene to measure.
+    pub fn from_labelled(image: crate::folder::LabelledImage, classes: ClassTable) -> Self {
+        Self {
+            environment: None,
+            rgb: image.rgb,
+            labels: image.labels,
+            classes,
+        }
+    }
 }
 
 /// Generates a `width` x `height` scene; the same arguments always give the same scene.
@@ -118,7 +131,7 @@ pub fn generate(environment: Environment, width: usize, height: usize, seed: u64
     cast_shadows(&mut rgb, &height_map, &ctx);
     let image = finish(&rgb, &ctx, &mut rng);
     Scene {
-        environment,
+        environment: Some(environment),
         rgb: image,
         labels,
         classes: environment.class_table(),

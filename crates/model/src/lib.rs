@@ -8,6 +8,7 @@ mod example;
 mod net;
 mod run;
 mod source;
+mod tiled;
 mod train;
 mod unet;
 
@@ -18,5 +19,6 @@ pub use example::{Example, RGB_MEAN, RGB_STD, Target};
 pub use net::{CheckpointMeta, EnergyNet, encoder_change, meta_path, read_meta};
 pub use run::{EpochRecord, FinetuneReport, Progress, Schedule, finetune, run};
 pub use source::{CostRandomisation, ExampleSource, SceneSource, SyntheticSource, example_of};
+pub use tiled::{TileOptions, TiledPrediction, predict_tiled};
 pub use train::{StepLoss, TrainConfig, Trainer, evaluate, truth_of};
 pub use unet::{OUTPUT_CHANNELS, UNet};

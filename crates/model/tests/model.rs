@@ -310,3 +310,64 @@ fn finetuning_reports_errors_before_and_after() {
     let csv = std::fs::read_to_string(dir.path().join("metrics.csv")).unwrap();
     assert!(csv.starts_with("epoch,step,seconds,train_loss"), "{csv}");
 }
+
+#[test]
+fn tiled_prediction_matches_untiled_away_from_borders_without_seams() {
+    use energymap_model::{TileOptions, predict_tiled};
+    let _turn = serial();
+    let device = Device::flex();
+    let net = EnergyNet::new(&tiny(Fusion::Early), &device, 5).unwrap();
+    let robot = RobotProfile::builtin("rover").unwrap();
+    let config = SampleConfig {
+        size: 160,
+        ..SampleConfig::default()
+    };
+    let sample =
+        energymap_data::Sample::generate(Environment::Cornfield, &robot, &config, 3).unwrap();
+    let (rgb, m) = (&sample.scene.rgb, &sample.measurements);
+    let whole = TileOptions {
+        tile: 160,
+        ..TileOptions::default()
+    };
+    let tiled = TileOptions {
+        tile: 96,
+        overlap: 32,
+        batch_size: 3,
+        ..TileOptions::default()
+    };
+    let mut calls = Vec::new();
+    let a = predict_tiled(&net, rgb, m, &whole, &device, &mut |_, _| {}).unwrap();
+    let b = predict_tiled(&net, rgb, m, &tiled, &device, &mut |d, t| calls.push((d, t))).unwrap();
+    assert_eq!((a.tiles, b.tiles), (1, 4));
+    assert_eq!(calls.last(), Some(&(4, 4)));
+    let (a, b) = (a.map, b.map);
+    // Tiles start at 0 and 64: pixels below 64 in both axes are seen by the first tile only,
+    // at least 32 px (more than the receptive radius) from its inner edges.
+    let mut worst_inner = 0.0f32;
+    for y in 0..64 {
+        for x in 0..64 {
+            worst_inner = worst_inner.max((*a.get(x, y) - *b.get(x, y)).abs());
+        }
+    }
+    assert!(worst_inner < 1e-3, "interior differs by {worst_inner} J/m");
+    // Across the blend zone, neighbouring pixels of the tiled map differ no more than those of
+    // the untiled one (no seam), and both maps stay close.
+    let step = |g: &energymap_data::Grid<f32>, x: usize, y: usize| {
+        let (p, q) = (*g.get(x, y), *g.get(x + 1, y));
+        (p < 250.0 && q < 250.0).then(|| (p - q).abs())
+    };
+    let (mut jump_a, mut jump_b, mut diff) = (0.0f32, 0.0f32, 0.0f32);
+    for y in 0..160 {
+        for x in 56..104 {
+            if let (Some(ja), Some(jb)) = (step(&a, x, y), step(&b, x, y)) {
+                jump_a = jump_a.max(ja);
+                jump_b = jump_b.max(jb);
+            }
+            if *a.get(x, y) < 250.0 && *b.get(x, y) < 250.0 {
+                diff = diff.max((*a.get(x, y) - *b.get(x, y)).abs());
+            }
+        }
+    }
+    assert!(jump_b <= 1.5 * jump_a + 1.0, "seam: {jump_b} vs {jump_a} J/m");
+    assert!(diff < 0.2 * (*a.get(80, 80)).max(1.0), "blend zone differs by {diff} J/m");
+}
