@@ -1,0 +1,350 @@
+//! Figures for people: energy maps with a colour bar in J/m, titled panels, line charts and
+//! histograms with axes, units and legends. Drawn with plotters into memory and returned as
+//! images, so callers compose panels and write files atomically (`energymap_data::io`).
+
+use energymap_data::viz::viridis;
+use image::RgbImage;
+use plotters::coord::Shift;
+use plotters::prelude::*;
+
+/// Why a figure could not be drawn.
+#[derive(Debug, thiserror::Error)]
+pub enum PlotError {
+    #[error("drawing {what}: {message}")]
+    Draw { what: String, message: String },
+    #[error("{0}: nothing to plot")]
+    Empty(String),
+}
+
+pub type Result<T, E = PlotError> = std::result::Result<T, E>;
+
+/// One line (or set of markers) of a chart.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Series {
+    pub name: String,
+    pub points: Vec<(f64, f64)>,
+    /// Markers instead of a line.
+    pub markers: bool,
+}
+
+/// A chart of lines over shared axes.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct LineChart {
+    pub title: String,
+    pub x_label: String,
+    pub y_label: String,
+    pub series: Vec<Series>,
+    /// Dashed horizontal reference lines with their legend entries (a target error, say).
+    pub reference_lines: Vec<(f64, String)>,
+    pub log_y: bool,
+}
+
+/// `picture` with a vertical colour bar on its right: viridis over `[lo, hi]`, ticks in the
+/// unit named by `label` (e.g. "e (J/m)").
+pub fn with_colour_bar(picture: &RgbImage, lo: f32, hi: f32, label: &str) -> Result<RgbImage> {
+    let h = picture.height().max(240);
+    let font = (h / 28).clamp(12, 64);
+    let w = 5 * font + 40;
+    let (lo, hi) = if hi > lo { (lo, hi) } else { (lo, lo + 1.0) };
+    let bar = draw(w, h, "colour bar", |root| {
+        let mut chart = ChartBuilder::on(&root)
+            .margin_top(font / 2)
+            .margin_bottom(font / 2)
+            .margin_right(font / 3)
+            .y_label_area_size(4 * font)
+            .build_cartesian_2d(0f32..1f32, lo..hi)
+            .map_err(err)?;
+        chart
+            .configure_mesh()
+            .disable_x_mesh()
+            .disable_y_mesh()
+            .disable_x_axis()
+            .y_desc(label)
+            .y_labels(6)
+            .label_style(("sans-serif", font))
+            .axis_desc_style(("sans-serif", font))
+            .draw()
+            .map_err(err)?;
+        let steps = 256;
+        chart
+            .draw_series((0..steps).map(|i| {
+                let a = lo + (hi - lo) * i as f32 / steps as f32;
+                let b = lo + (hi - lo) * (i + 1) as f32 / steps as f32;
+                let c = viridis((a + b) / 2.0, lo, hi).0;
+                Rectangle::new([(0.0, a), (1.0, b)], RGBColor(c[0], c[1], c[2]).filled())
+            }))
+            .map_err(err)?;
+        Ok(())
+    })?;
+    let mut out = RgbImage::from_pixel(picture.width() + w, h, image::Rgb([255, 255, 255]));
+    image::imageops::replace(&mut out, picture, 0, ((h - picture.height()) / 2) as i64);
+    image::imageops::replace(&mut out, &bar, picture.width() as i64, 0);
+    Ok(out)
+}
+
+/// `picture` with `title` above it.
+pub fn titled(picture: &RgbImage, title: &str) -> Result<RgbImage> {
+    let font = (picture.width() / 16).clamp(12, 40);
+    let strip = font + font / 2;
+    let w = picture.width().max(8 * font);
+    let head = draw(w, strip, "title", |root| {
+        root.draw(&Text::new(
+            title.to_string(),
+            (4, (font / 4) as i32),
+            ("sans-serif", font).into_font().color(&BLACK),
+        ))
+        .map_err(err)
+    })?;
+    let mut out = RgbImage::from_pixel(w, strip + picture.height(), image::Rgb([255, 255, 255]));
+    image::imageops::replace(&mut out, &head, 0, 0);
+    image::imageops::replace(&mut out, picture, 0, strip as i64);
+    Ok(out)
+}
+
+/// A line chart of `width` x `height` px.
+pub fn line_chart(chart: &LineChart, width: u32, height: u32) -> Result<RgbImage> {
+    let all: Vec<(f64, f64)> = chart
+        .series
+        .iter()
+        .flat_map(|s| s.points.iter().copied())
+        .filter(|(x, y)| x.is_finite() && y.is_finite() && (!chart.log_y || *y > 0.0))
+        .collect();
+    if all.is_empty() {
+        return Err(PlotError::Empty(chart.title.clone()));
+    }
+    let (mut x0, mut x1, mut y0, mut y1) = all.iter().fold(
+        (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY),
+        |(a, b, c, d), &(x, y)| (a.min(x), b.max(x), c.min(y), d.max(y)),
+    );
+    for (y, _) in &chart.reference_lines {
+        (y0, y1) = (y0.min(*y), y1.max(*y));
+    }
+    if x1 <= x0 {
+        (x0, x1) = (x0 - 0.5, x1 + 0.5);
+    }
+    if chart.log_y {
+        (y0, y1) = (y0 / 1.3, y1 * 1.3);
+    } else {
+        let pad = ((y1 - y0) * 0.05).max(1e-9);
+        (y0, y1) = (y0 - pad, y1 + pad);
+    }
+    draw(width, height, &chart.title, |root| {
+        let mut b = ChartBuilder::on(&root);
+        b.caption(&chart.title, ("sans-serif", 20))
+            .margin(12)
+            .x_label_area_size(40)
+            .y_label_area_size(64);
+        if chart.log_y {
+            let mut c = b
+                .build_cartesian_2d(x0..x1, (y0..y1).log_scale())
+                .map_err(err)?;
+            c.configure_mesh()
+                .x_desc(&chart.x_label)
+                .y_desc(&chart.y_label)
+                .draw()
+                .map_err(err)?;
+            draw_series(&mut c, chart, x0, x1)
+        } else {
+            let mut c = b.build_cartesian_2d(x0..x1, y0..y1).map_err(err)?;
+            c.configure_mesh()
+                .x_desc(&chart.x_label)
+                .y_desc(&chart.y_label)
+                .draw()
+                .map_err(err)?;
+            draw_series(&mut c, chart, x0, x1)
+        }
+    })
+}
+
+/// A histogram of `values` in `bins` equal bins, with the median marked.
+pub fn histogram(
+    title: &str,
+    x_label: &str,
+    values: &[f64],
+    bins: usize,
+    width: u32,
+    height: u32,
+) -> Result<RgbImage> {
+    let v: Vec<f64> = values.iter().copied().filter(|x| x.is_finite()).collect();
+    if v.is_empty() {
+        return Err(PlotError::Empty(title.into()));
+    }
+    let (lo, hi) = v
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
+            (a.min(x), b.max(x))
+        });
+    let (lo, hi) = if hi > lo { (lo, hi) } else { (lo - 0.5, hi + 0.5) };
+    let bins = bins.max(1);
+    let bw = (hi - lo) / bins as f64;
+    let mut counts = vec![0u32; bins];
+    for x in &v {
+        counts[(((x - lo) / bw) as usize).min(bins - 1)] += 1;
+    }
+    let top = *counts.iter().max().unwrap_or(&1) as f64 * 1.1;
+    let mut sorted = v.clone();
+    sorted.sort_by(f64::total_cmp);
+    let median = sorted[sorted.len() / 2];
+    draw(width, height, title, |root| {
+        let mut c = ChartBuilder::on(&root)
+            .caption(title, ("sans-serif", 20))
+            .margin(12)
+            .x_label_area_size(40)
+            .y_label_area_size(56)
+            .build_cartesian_2d(lo..hi, 0f64..top)
+            .map_err(err)?;
+        c.configure_mesh()
+            .x_desc(x_label)
+            .y_desc("count")
+            .draw()
+            .map_err(err)?;
+        c.draw_series(counts.iter().enumerate().map(|(i, &n)| {
+            let a = lo + i as f64 * bw;
+            Rectangle::new([(a, 0.0), (a + bw, n as f64)], BLUE.mix(0.6).filled())
+        }))
+        .map_err(err)?
+        .label(format!("{} cases", v.len()))
+        .legend(|(x, y)| Rectangle::new([(x, y - 5), (x + 14, y + 5)], BLUE.mix(0.6).filled()));
+        c.draw_series(DashedLineSeries::new(
+            [(median, 0.0), (median, top)],
+            6,
+            4,
+            RED.stroke_width(2),
+        ))
+        .map_err(err)?
+        .label(format!("median {median:.2}"))
+        .legend(|(x, y)| PathElement::new([(x, y), (x + 14, y)], RED.stroke_width(2)));
+        c.configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .draw()
+            .map_err(err)
+    })
+}
+
+const PALETTE: [RGBColor; 6] = [
+    RGBColor(31, 119, 180),
+    RGBColor(255, 127, 14),
+    RGBColor(44, 160, 44),
+    RGBColor(214, 39, 40),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+];
+
+fn draw_series<'a, DB, CT>(
+    c: &mut ChartContext<'a, DB, CT>,
+    chart: &LineChart,
+    x0: f64,
+    x1: f64,
+) -> std::result::Result<(), String>
+where
+    DB: DrawingBackend + 'a,
+    CT: plotters::coord::CoordTranslate<From = (f64, f64)>,
+{
+    for (i, s) in chart.series.iter().enumerate() {
+        let colour = PALETTE[i % PALETTE.len()];
+        let pts: Vec<(f64, f64)> = s
+            .points
+            .iter()
+            .copied()
+            .filter(|(x, y)| x.is_finite() && y.is_finite() && (!chart.log_y || *y > 0.0))
+            .collect();
+        let anno = if s.markers {
+            c.draw_series(pts.iter().map(|&p| Circle::new(p, 3, colour.filled())))
+                .map_err(err)?
+        } else {
+            c.draw_series(LineSeries::new(pts, colour.stroke_width(2)))
+                .map_err(err)?
+        };
+        anno.label(&s.name)
+            .legend(move |(x, y)| PathElement::new([(x, y), (x + 16, y)], colour.stroke_width(2)));
+    }
+    for (y, name) in &chart.reference_lines {
+        c.draw_series(DashedLineSeries::new(
+            [(x0, *y), (x1, *y)],
+            8,
+            5,
+            BLACK.stroke_width(1),
+        ))
+        .map_err(err)?
+        .label(name)
+        .legend(|(x, y)| PathElement::new([(x, y), (x + 16, y)], BLACK.stroke_width(1)));
+    }
+    c.configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()
+        .map_err(err)
+}
+
+/// Runs `f` on a white `w` x `h` canvas and returns the picture.
+fn draw(
+    w: u32,
+    h: u32,
+    what: &str,
+    f: impl FnOnce(DrawingArea<BitMapBackend<'_>, Shift>) -> std::result::Result<(), String>,
+) -> Result<RgbImage> {
+    let mut buf = vec![255u8; (w * h * 3) as usize];
+    {
+        let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
+        let fail = |message: String| PlotError::Draw {
+            what: what.into(),
+            message,
+        };
+        root.fill(&WHITE).map_err(|e| fail(e.to_string()))?;
+        f(root.clone()).map_err(fail)?;
+        root.present().map_err(|e| fail(e.to_string()))?;
+    }
+    Ok(RgbImage::from_raw(w, h, buf).expect("buffer of w x h x 3"))
+}
+
+fn err<E: std::fmt::Display>(e: E) -> String {
+    e.to_string()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn colour_bar_keeps_the_picture_and_adds_a_scale() {
+        let pic = RgbImage::from_pixel(64, 300, image::Rgb([1, 2, 3]));
+        let out = with_colour_bar(&pic, 100.0, 250.0, "e (J/m)").unwrap();
+        assert_eq!(out.height(), 300);
+        assert!(out.width() > 64);
+        assert_eq!(out.get_pixel(10, 10).0, [1, 2, 3]);
+        // The bar's colours span viridis: dark at the bottom, yellow at the top.
+        let col: Vec<[u8; 3]> = (0..300)
+            .map(|y| out.get_pixel(out.width() - 10, y).0)
+            .collect();
+        assert!(col.iter().any(|c| c[0] > 200 && c[1] > 200 && c[2] < 100));
+        assert!(col.iter().any(|c| c[0] < 90 && c[1] < 40 && c[2] > 60));
+    }
+
+    #[test]
+    fn charts_draw_and_refuse_empty_data() {
+        let chart = LineChart {
+            title: "learning curve".into(),
+            x_label: "step".into(),
+            y_label: "error".into(),
+            series: vec![Series {
+                name: "val".into(),
+                points: vec![(0.0, 0.5), (10.0, 0.1), (20.0, 0.05)],
+                markers: false,
+            }],
+            reference_lines: vec![(0.02, "2 %".into())],
+            log_y: true,
+        };
+        let img = line_chart(&chart, 400, 300).unwrap();
+        assert_eq!(img.dimensions(), (400, 300));
+        assert!(img.pixels().any(|p| p.0 != [255, 255, 255]));
+        let empty = LineChart {
+            series: vec![],
+            ..chart
+        };
+        assert!(matches!(line_chart(&empty, 100, 100), Err(PlotError::Empty(_))));
+        let h = histogram("savings", "%", &[1.0, 2.0, 2.5, 9.0], 4, 300, 200).unwrap();
+        assert_eq!(h.dimensions(), (300, 200));
+        assert!(titled(&h, "a title").unwrap().height() > 200);
+    }
+}
