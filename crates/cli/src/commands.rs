@@ -22,12 +22,25 @@ pub enum Command {
     ///
     /// Example: energymap ingest --telemetry drive.csv --image ortho.png --gsd 0.05 --out m.csv
     Ingest(IngestArgs),
-    /// Train the energy-map network on labelled folders (not yet available).
-    Train(Unavailable),
-    /// Fine-tune a trained network for a new robot or site (not yet available).
-    Finetune(Unavailable),
-    /// Predict an energy map from an image and measurements (not yet available).
-    Predict(Unavailable),
+    /// Train the energy-map network on labelled folders (or fresh procedural scenes), with
+    /// validation and a metrics.csv row per epoch, periodic checkpoints and --resume.
+    ///
+    /// Example: energymap train --data datasets/synthetic/paper/cornfield-train
+    ///   --val datasets/synthetic/paper/cornfield-val --robot rover --out runs/rover --minutes 60
+    Train(crate::model::TrainArgs),
+    /// Fine-tune a trained network for a new robot or site on a few labelled images; prints
+    /// the error before and after and the wall time.
+    ///
+    /// Example: energymap finetune --model runs/rover --data garden --images 4 --robot husky
+    ///   --out runs/husky --minutes 5
+    Finetune(crate::model::FinetuneArgs),
+    /// Predict the energy map of an image of any size from its measurements: float32 TIFF
+    /// (J/m) plus a colour PNG with a colour bar. Large images go in overlapping blended tiles.
+    /// --method gp reconstructs from the measurements alone (Gaussian-process regression).
+    ///
+    /// Example: energymap predict --model runs/rover --image ortho.png --measurements m.csv
+    ///   --out energy.tif
+    Predict(crate::model::PredictArgs),
     /// Plan the energy-optimal path on an energy map and compare it with the shortest path.
     ///
     /// Writes the path as CSV (x_px,y_px,x_m,y_m,e_j_per_m,cumulative_j) and a PNG of both
@@ -35,8 +48,11 @@ pub enum Command {
     ///
     /// Example: energymap plan --map energy.tif --from 10,20 --to 240,200 --gsd 0.1 --out path.csv
     Plan(crate::plan::PlanArgs),
-    /// Evaluate a network or the GP baseline on a labelled folder (not yet available).
-    Eval(Unavailable),
+    /// Evaluate a network, or the GP baseline (--method gp), on a labelled folder, with
+    /// freshly drawn transects (seeded) as inputs: MAE, RMSE and mean relative error.
+    ///
+    /// Example: energymap eval --model runs/rover --data cornfield-val --robot rover --json
+    Eval(crate::model::EvalArgs),
 }
 
 #[derive(Args)]
@@ -99,27 +115,16 @@ pub enum Units {
     Pixels,
 }
 
-/// Arguments of a subcommand that later work brings; accepted so `--help` works.
-#[derive(Args)]
-pub struct Unavailable {
-    #[arg(trailing_var_arg = true, allow_hyphen_values = true, hide = true)]
-    args: Vec<String>,
-}
-
 pub fn run(command: Command, quiet: bool) -> Result<()> {
     match command {
         Command::Dataset(a) => dataset(&a, quiet),
         Command::Ingest(a) => ingest(&a),
-        Command::Train(_) => unavailable("train", "the model crate"),
-        Command::Finetune(_) => unavailable("finetune", "the model crate"),
-        Command::Predict(_) => unavailable("predict", "the model crate"),
+        Command::Train(a) => crate::model::train(&a, quiet),
+        Command::Finetune(a) => crate::model::finetune(&a, quiet),
+        Command::Predict(a) => crate::model::predict(&a, quiet),
         Command::Plan(a) => crate::plan::run(&a),
-        Command::Eval(_) => unavailable("eval", "the model and eval crates"),
+        Command::Eval(a) => crate::model::eval(&a, quiet),
     }
-}
-
-fn unavailable(name: &str, needs: &str) -> Result<()> {
-    bail!("`energymap {name}` is not yet available in this version: it needs {needs}")
 }
 
 fn dataset(a: &DatasetArgs, quiet: bool) -> Result<()> {

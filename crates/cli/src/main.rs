@@ -2,6 +2,7 @@
 //! A thin layer over the library crates; every failure is one line naming what is wrong.
 
 mod commands;
+mod model;
 mod plan;
 
 use std::process::ExitCode;

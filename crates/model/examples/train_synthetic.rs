@@ -60,6 +60,7 @@ fn main() -> anyhow::Result<()> {
         checkpoint_every: 200,
         time_limit: Some(Duration::from_secs_f64(minutes * 60.0)),
         seed: 1,
+        notes: serde_json::Value::Null,
     };
     let records = run(
         &mut trainer,

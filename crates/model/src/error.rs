@@ -22,7 +22,7 @@ pub enum ModelError {
     BadBatch,
     #[error("checkpoint {path}: {reason}")]
     Checkpoint { path: PathBuf, reason: String },
-    #[error("checkpoint {path} holds a {found} network but {expected} was asked for")]
+    #[error("checkpoint {path} holds {found}, but {expected} was asked for")]
     ArchitectureMismatch {
         path: PathBuf,
         found: String,

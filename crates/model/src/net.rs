@@ -172,7 +172,7 @@ impl EnergyNet {
             return Err(ModelError::ArchitectureMismatch {
                 path: path.to_path_buf(),
                 found: format!(
-                    "weights that do not fit ({} missing, {} unused, {} mismatched tensors)",
+                    "weights that do not fit the architecture its JSON names ({} missing, {} unused, {} mismatched tensors)",
                     applied.missing.len(),
                     applied.unused.len(),
                     applied.errors.len()
@@ -241,11 +241,14 @@ pub fn meta_path(path: &Path) -> PathBuf {
 }
 
 fn describe(c: &UNetConfig) -> String {
+    let fusion = match c.fusion {
+        crate::config::Fusion::Early => "an early",
+        crate::config::Fusion::Late => "a late",
+    };
     format!(
-        "{:?}-fusion U-Net (base width {}, depth {})",
-        c.fusion, c.base_width, c.depth
+        "{fusion}-fusion U-Net (base width {}, depth {})",
+        c.base_width, c.depth
     )
-    .to_lowercase()
 }
 
 fn checkpoint_error(path: &Path, reason: String) -> ModelError {

@@ -31,6 +31,9 @@ pub struct Schedule {
     /// Stop early, after the current step, once this much wall time has passed.
     pub time_limit: Option<Duration>,
     pub seed: u64,
+    /// Stored in every checkpoint's JSON under `run` (the data and robot used, say).
+    #[serde(default)]
+    pub notes: serde_json::Value,
 }
 
 /// One row of `metrics.csv`.
@@ -128,7 +131,12 @@ pub fn run(
         {
             trainer.save(
                 dir,
-                serde_json::json!({ "seed": schedule.seed, "last": records.last() }),
+                serde_json::json!({
+                    "seed": schedule.seed,
+                    "last": records.last(),
+                    "untraversable_cost": untraversable_cost,
+                    "run": schedule.notes,
+                }),
             )?;
         }
         if out_of_time {

@@ -285,6 +285,7 @@ fn finetuning_reports_errors_before_and_after() {
         checkpoint_every: 0,
         time_limit: None,
         seed: 3,
+        notes: serde_json::Value::Null,
     };
     let dir = tempfile::tempdir().unwrap();
     let (_, report) = energymap_model::finetune(

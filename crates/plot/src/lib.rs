@@ -16,6 +16,10 @@ pub enum PlotError {
     Empty(String),
 }
 
+/// The font family of every text: DejaVu Sans draws its `J` (a glyph with a negative side
+/// bearing) as nothing through plotters' rasteriser, so "J/m" would lose its J.
+const FONT: &str = "serif";
+
 pub type Result<T, E = PlotError> = std::result::Result<T, E>;
 
 /// One line (or set of markers) of a chart.
@@ -41,17 +45,33 @@ pub struct LineChart {
 
 /// `picture` with a vertical colour bar on its right: viridis over `[lo, hi]`, ticks in the
 /// unit named by `label` (e.g. "e (J/m)").
+/// Pictures under 256 px are enlarged by a whole factor (nearest neighbour) to stay legible.
 pub fn with_colour_bar(picture: &RgbImage, lo: f32, hi: f32, label: &str) -> Result<RgbImage> {
+    let side = picture.width().max(picture.height()).max(1);
+    let enlarged;
+    let picture = if side < 256 {
+        let k = 256u32.div_ceil(side);
+        enlarged = image::imageops::resize(
+            picture,
+            picture.width() * k,
+            picture.height() * k,
+            image::imageops::FilterType::Nearest,
+        );
+        &enlarged
+    } else {
+        picture
+    };
     let h = picture.height().max(240);
     let font = (h / 28).clamp(12, 64);
-    let w = 5 * font + 40;
+    let w = (5 * font + 40).max(label.chars().count() as u32 * font * 6 / 10 + 8);
     let (lo, hi) = if hi > lo { (lo, hi) } else { (lo, lo + 1.0) };
     let bar = draw(w, h, "colour bar", |root| {
         let mut chart = ChartBuilder::on(&root)
+            .caption(label, (FONT, font))
             .margin_top(font / 2)
             .margin_bottom(font / 2)
             .margin_right(font / 3)
-            .y_label_area_size(4 * font)
+            .y_label_area_size(3 * font)
             .build_cartesian_2d(0f32..1f32, lo..hi)
             .map_err(err)?;
         chart
@@ -59,10 +79,10 @@ pub fn with_colour_bar(picture: &RgbImage, lo: f32, hi: f32, label: &str) -> Res
             .disable_x_mesh()
             .disable_y_mesh()
             .disable_x_axis()
-            .y_desc(label)
             .y_labels(6)
-            .label_style(("sans-serif", font))
-            .axis_desc_style(("sans-serif", font))
+            .y_label_formatter(&|v| format!("{v:.0}"))
+            .label_style((FONT, font))
+            .axis_desc_style((FONT, font))
             .draw()
             .map_err(err)?;
         let steps = 256;
@@ -91,7 +111,7 @@ pub fn titled(picture: &RgbImage, title: &str) -> Result<RgbImage> {
         root.draw(&Text::new(
             title.to_string(),
             (4, (font / 4) as i32),
-            ("sans-serif", font).into_font().color(&BLACK),
+            (FONT, font).into_font().color(&BLACK),
         ))
         .map_err(err)
     })?;
@@ -130,7 +150,7 @@ pub fn line_chart(chart: &LineChart, width: u32, height: u32) -> Result<RgbImage
     }
     draw(width, height, &chart.title, |root| {
         let mut b = ChartBuilder::on(&root);
-        b.caption(&chart.title, ("sans-serif", 20))
+        b.caption(&chart.title, (FONT, 20))
             .margin(12)
             .x_label_area_size(40)
             .y_label_area_size(64);
@@ -187,7 +207,7 @@ pub fn histogram(
     let median = sorted[sorted.len() / 2];
     draw(width, height, title, |root| {
         let mut c = ChartBuilder::on(&root)
-            .caption(title, ("sans-serif", 20))
+            .caption(title, (FONT, 20))
             .margin(12)
             .x_label_area_size(40)
             .y_label_area_size(56)
@@ -309,6 +329,8 @@ mod tests {
     #[test]
     fn colour_bar_keeps_the_picture_and_adds_a_scale() {
         let pic = RgbImage::from_pixel(64, 300, image::Rgb([1, 2, 3]));
+        let small = with_colour_bar(&RgbImage::new(64, 32), 0.0, 1.0, "e").unwrap();
+        assert!(small.width() > 256 && small.height() >= 128);
         let out = with_colour_bar(&pic, 100.0, 250.0, "e (J/m)").unwrap();
         assert_eq!(out.height(), 300);
         assert!(out.width() > 64);

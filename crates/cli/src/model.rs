@@ -1,0 +1,812 @@
+//! `train`, `finetune`, `predict` and `eval`: the network (and the GP baseline) on labelled
+//! folders, images and measurement files.
+
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, bail};
+use clap::{Args, ValueEnum};
+use energymap_data::io::{read_rgb, write_energy_map, write_png};
+use energymap_data::viz::{colour_map, value_range};
+use energymap_data::{
+    ClassTable, Environment, Grid, LabelledFolder, Measurements, RobotProfile, Sample,
+    SampleConfig, Scene,
+};
+use energymap_eval::{MapMetrics, MetricsAccumulator};
+use energymap_gp::{ReconstructOptions, reconstruct};
+use energymap_model::{
+    CostRandomisation, EnergyNet, Example, ExampleSource, Fusion, SceneSource, Schedule,
+    SyntheticSource, TileOptions, TrainConfig, Trainer, UNetConfig, example_of, predict_tiled,
+    truth_of,
+};
+use indicatif::{ProgressBar, ProgressStyle};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde_json::json;
+
+#[derive(Args)]
+pub struct TrainArgs {
+    /// Labelled folder to train on (images/, masks/, classes.toml); repeat for several.
+    /// Images are cut into --size crops, re-measured along fresh transects at every draw.
+    #[arg(long, required_unless_present = "synthetic")]
+    data: Vec<PathBuf>,
+    /// Train on fresh procedural scenes instead: cornfield, similar-cornfield or garden.
+    #[arg(long, conflicts_with = "data")]
+    synthetic: Option<Environment>,
+    /// Labelled folder validated on after every epoch (with --synthetic: 16 fixed procedural
+    /// scenes when absent).
+    #[arg(long)]
+    val: Option<PathBuf>,
+    #[command(flatten)]
+    robot: RobotArg,
+    /// Folder for model.bpk (+ .json), optimizer.bpk and metrics.csv.
+    #[arg(long)]
+    out: PathBuf,
+    #[command(flatten)]
+    net: NetArgs,
+    #[command(flatten)]
+    sampling: SamplingArgs,
+    #[command(flatten)]
+    schedule: ScheduleArgs,
+    /// Robot costs per training image: randomised (x0.6-1.6 overall, x0.8-1.25 per class, so
+    /// the network must read costs from the measurements) or fixed as given.
+    #[arg(long, value_enum, default_value_t = Costs::Randomised)]
+    costs: Costs,
+    /// Continue the run whose checkpoint is in --out.
+    #[arg(long)]
+    resume: bool,
+    #[command(flatten)]
+    common: CommonArgs,
+}
+
+#[derive(Args)]
+pub struct FinetuneArgs {
+    /// Checkpoint to start from (model.bpk, or the folder holding it).
+    #[arg(long)]
+    model: PathBuf,
+    /// Labelled folder of the new site.
+    #[arg(long)]
+    data: PathBuf,
+    #[command(flatten)]
+    robot: RobotArg,
+    /// Labelled images used for fine-tuning: the folder's first N (sorted by name); the rest
+    /// are the test set unless --test is given.
+    #[arg(long, default_value_t = 4)]
+    images: usize,
+    /// Separate labelled test folder.
+    #[arg(long)]
+    test: Option<PathBuf>,
+    /// Folder for the fine-tuned checkpoint and its metrics.csv.
+    #[arg(long)]
+    out: PathBuf,
+    #[command(flatten)]
+    sampling: SamplingArgs,
+    #[command(flatten)]
+    schedule: ScheduleArgs,
+    #[arg(long, value_enum, default_value_t = Costs::Fixed)]
+    costs: Costs,
+    #[command(flatten)]
+    common: CommonArgs,
+}
+
+#[derive(Args)]
+pub struct PredictArgs {
+    /// Checkpoint (model.bpk or its folder); required with --method unet.
+    #[arg(long, required_if_eq("method", "unet"))]
+    model: Option<PathBuf>,
+    /// RGB image of any size (PNG, JPEG, TIFF).
+    #[arg(long)]
+    image: PathBuf,
+    /// Measurements CSV (x_px,y_px,e_j_per_m), as `energymap ingest` writes.
+    #[arg(long)]
+    measurements: PathBuf,
+    /// Energy map to write: float32 TIFF (.tif, .tiff) or .npy, J/m; a colour PNG with a
+    /// colour bar is written beside it.
+    #[arg(long)]
+    out: PathBuf,
+    /// unet: the network; gp: Gaussian-process regression from the measurements alone.
+    #[arg(long, value_enum, default_value_t = Method::Unet)]
+    method: Method,
+    /// Ground sample distance (m/px): the GP's length scales are fitted in metres.
+    #[arg(long, default_value_t = 0.1)]
+    gsd: f64,
+    /// Tile side (px) for large images.
+    #[arg(long, default_value_t = 256)]
+    tile: usize,
+    /// Pixels shared by neighbouring tiles, blended.
+    #[arg(long, default_value_t = 64)]
+    overlap: usize,
+    /// Tiles per forward pass.
+    #[arg(long, default_value_t = 4)]
+    batch: usize,
+    /// J/m of pixels the network calls untraversable (default: the checkpoint's, else 250).
+    #[arg(long)]
+    untraversable_cost: Option<f32>,
+    #[command(flatten)]
+    common: CommonArgs,
+}
+
+#[derive(Args)]
+pub struct EvalArgs {
+    /// Checkpoint (model.bpk or its folder); required with --method unet.
+    #[arg(long, required_if_eq("method", "unet"))]
+    model: Option<PathBuf>,
+    /// Labelled folder to evaluate on.
+    #[arg(long)]
+    data: PathBuf,
+    #[command(flatten)]
+    robot: RobotArg,
+    /// unet: the network; gp: the GP baseline on the same transects.
+    #[arg(long, value_enum, default_value_t = Method::Unet)]
+    method: Method,
+    #[command(flatten)]
+    sampling: SamplingArgs,
+    /// Crops per forward pass.
+    #[arg(long, default_value_t = 4)]
+    batch: usize,
+    #[command(flatten)]
+    common: CommonArgs,
+}
+
+#[derive(Args)]
+struct RobotArg {
+    /// A built-in profile (rover, husky), a profile TOML file, or a cost key of the labelled
+    /// folder's classes.toml.
+    #[arg(long)]
+    robot: String,
+}
+
+#[derive(Args)]
+struct NetArgs {
+    /// U-Net base width (channels of the first level).
+    #[arg(long, default_value_t = 16)]
+    width: usize,
+    /// U-Net depth (poolings); image sides must be multiples of 2^depth.
+    #[arg(long, default_value_t = 4)]
+    depth: usize,
+    /// early: RGB and measurements enter the first convolution together; late: separate
+    /// encoders, concatenated at every level and fused in the decoder.
+    #[arg(long, default_value = "early")]
+    fusion: Fusion,
+}
+
+#[derive(Args)]
+struct SamplingArgs {
+    /// Crop side (px) the labelled images are cut into.
+    #[arg(long, default_value_t = 256)]
+    size: usize,
+    /// Ground sample distance of the imagery (m/px).
+    #[arg(long, default_value_t = 0.1)]
+    gsd: f32,
+}
+
+#[derive(Args)]
+struct ScheduleArgs {
+    /// Optimiser steps in all (a resumed run counts the steps already taken).
+    #[arg(long, default_value_t = 2000)]
+    steps: u64,
+    /// Stop after this many minutes of wall time (after the current step).
+    #[arg(long)]
+    minutes: Option<f64>,
+    /// Steps per epoch: a validation pass and a metrics.csv row after each.
+    #[arg(long, default_value_t = 50)]
+    steps_per_epoch: u64,
+    /// Checkpoint every this many steps (0: only at the end).
+    #[arg(long, default_value_t = 200)]
+    checkpoint_every: u64,
+    /// Images per step.
+    #[arg(long, default_value_t = 4)]
+    batch: usize,
+    /// Adam step size.
+    #[arg(long, default_value_t = 1e-4)]
+    lr: f64,
+}
+
+#[derive(Args)]
+struct CommonArgs {
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// cpu (default), or a GPU backend compiled in with a cargo feature: wgpu, cuda[:N].
+    #[arg(long, default_value = "cpu")]
+    device: String,
+    /// Print the summary as one JSON object.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum Costs {
+    Randomised,
+    Fixed,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Method {
+    Unet,
+    Gp,
+}
+
+pub fn train(a: &TrainArgs, quiet: bool) -> Result<()> {
+    let device = energymap_model::device(&a.common.device)?;
+    let sample = sample_config(&a.sampling)?;
+    let config = UNetConfig {
+        base_width: a.net.width,
+        depth: a.net.depth,
+        fusion: a.net.fusion,
+    };
+    config.validate()?;
+    config.check_input(sample.size, sample.size)?;
+    let costs = match a.costs {
+        Costs::Randomised => CostRandomisation::default(),
+        Costs::Fixed => CostRandomisation::none(),
+    };
+    let (mut source, robot, classes, what): (Box<dyn ExampleSource>, _, _, String) =
+        if let Some(env) = a.synthetic {
+            let classes = env.class_table();
+            let robot = RobotProfile::resolve(&a.robot.robot, Some(&classes))?;
+            let source = SyntheticSource {
+                environment: env,
+                robot: robot.clone(),
+                costs,
+                sample: sample.clone(),
+                augment: true,
+            };
+            (Box::new(source), robot, classes, env.name().to_string())
+        } else {
+            let mut scenes = Vec::new();
+            let mut classes = None;
+            for dir in &a.data {
+                let (s, c) = folder_scenes(dir, None, sample.size)?;
+                scenes.extend(s);
+                classes.get_or_insert(c);
+            }
+            let classes = classes.context("--data names no folder")?;
+            let robot = RobotProfile::resolve(&a.robot.robot, Some(&classes))?;
+            let source = SceneSource {
+                scenes,
+                robot: robot.clone(),
+                costs,
+                sample: sample.clone(),
+                augment: true,
+            };
+            let what = a
+                .data
+                .iter()
+                .map(|d| d.display().to_string())
+                .collect::<Vec<_>>()
+                .join(", ");
+            (Box::new(source), robot, classes, what)
+        };
+    robot.validate()?;
+    robot.class_costs(&classes)?;
+    let validation = match (&a.val, a.synthetic) {
+        (Some(dir), _) => {
+            let (scenes, _) = folder_scenes(dir, None, sample.size)?;
+            measured_examples(&scenes, &robot, &sample, a.common.seed ^ 0x7661_6c)?
+        }
+        (None, Some(_)) => {
+            let mut val = SyntheticSource {
+                environment: a.synthetic.unwrap_or(Environment::Cornfield),
+                robot: robot.clone(),
+                costs: CostRandomisation::none(),
+                sample: sample.clone(),
+                augment: false,
+            };
+            val.draw(16, &mut ChaCha8Rng::seed_from_u64(a.common.seed ^ 0x7661_6c))?
+        }
+        (None, None) => Vec::new(),
+    };
+
+    let train = train_config(&a.schedule);
+    let has_checkpoint = a.out.join("model.bpk").is_file();
+    let mut trainer = match (a.resume, has_checkpoint) {
+        (true, true) => Trainer::resume(&a.out, Some(&config), train, &device)?,
+        (true, false) => bail!(
+            "--resume: {} holds no checkpoint (model.bpk) to continue from",
+            a.out.display()
+        ),
+        (false, true) => bail!(
+            "{} already holds a checkpoint: pass --resume to continue it, or choose another --out",
+            a.out.display()
+        ),
+        (false, false) => Trainer::new(
+            EnergyNet::new(&config, &device, a.common.seed)?,
+            train,
+            &device,
+        ),
+    };
+    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    let schedule = schedule(
+        &a.schedule,
+        a.common.seed,
+        json!({ "data": what, "robot": robot.name, "size": sample.size, "gsd_m": sample.logging.gsd_m }),
+    );
+    let bar = step_bar(schedule.steps, trainer.steps(), quiet);
+    let start = Instant::now();
+    let records = energymap_model::run(
+        &mut trainer,
+        source.as_mut(),
+        &validation,
+        robot.untraversable_cost,
+        &schedule,
+        Some(&a.out),
+        &device,
+        &mut |p| {
+            bar.set_position(p.step);
+            bar.set_message(match p.last_val_mare {
+                Some(m) => format!("loss {:.4}  val error {:.2} %", p.loss, 100.0 * m),
+                None => format!("loss {:.4}", p.loss),
+            });
+        },
+    )?;
+    bar.finish_and_clear();
+    let last = records.last();
+    let model = a.out.join("model.bpk");
+    if a.common.json {
+        println!(
+            "{}",
+            json!({
+                "model": model.display().to_string(),
+                "steps": trainer.steps(),
+                "seconds": start.elapsed().as_secs_f64(),
+                "train_loss": last.map(|r| r.train_loss),
+                "val": last.and_then(|r| r.val),
+                "metrics_csv": a.out.join("metrics.csv").display().to_string(),
+            })
+        );
+    } else if !quiet {
+        println!(
+            "{} steps in {:.1} s, last loss {:.4}{}",
+            trainer.steps(),
+            start.elapsed().as_secs_f64(),
+            last.map_or(f64::NAN, |r| r.train_loss),
+            last.and_then(|r| r.val)
+                .map_or(String::new(), |v| format!(", {}", describe(&v)))
+        );
+        println!("wrote {} and {}", model.display(), a.out.join("metrics.csv").display());
+    }
+    Ok(())
+}
+
+pub fn finetune(a: &FinetuneArgs, quiet: bool) -> Result<()> {
+    let device = energymap_model::device(&a.common.device)?;
+    let sample = sample_config(&a.sampling)?;
+    let model = checkpoint_path(&a.model);
+    let (net, meta) = EnergyNet::load(&model, None, &device)?;
+    let folder = LabelledFolder::open(&a.data)?;
+    if a.images == 0 {
+        bail!("--images must be at least 1");
+    }
+    if a.test.is_none() && a.images >= folder.len() {
+        bail!(
+            "{} has {} images: --images {} leaves none to test on (give --test or fewer --images)",
+            a.data.display(),
+            folder.len(),
+            a.images
+        );
+    }
+    if a.images > folder.len() {
+        bail!(
+            "--images {} but {} has only {}",
+            a.images,
+            a.data.display(),
+            folder.len()
+        );
+    }
+    let (train_scenes, classes) = folder_scenes(&a.data, Some(0..a.images), sample.size)?;
+    let robot = RobotProfile::resolve(&a.robot.robot, Some(&classes))?;
+    robot.class_costs(&classes)?;
+    let test_scenes = match &a.test {
+        Some(dir) => folder_scenes(dir, None, sample.size)?.0,
+        None => folder_scenes(&a.data, Some(a.images..folder.len()), sample.size)?.0,
+    };
+    let test = measured_examples(&test_scenes, &robot, &sample, a.common.seed ^ 0x7465_7374)?;
+    let mut source = SceneSource {
+        scenes: train_scenes,
+        robot: robot.clone(),
+        costs: match a.costs {
+            Costs::Randomised => CostRandomisation::default(),
+            Costs::Fixed => CostRandomisation::none(),
+        },
+        sample: sample.clone(),
+        augment: true,
+    };
+    if a.out.join("model.bpk").is_file() {
+        bail!(
+            "{} already holds a checkpoint; choose another --out",
+            a.out.display()
+        );
+    }
+    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    let schedule = schedule(
+        &a.schedule,
+        a.common.seed,
+        json!({
+            "finetuned_from": model.display().to_string(),
+            "from_step": meta.step,
+            "data": a.data.display().to_string(),
+            "images": a.images,
+            "robot": robot.name,
+            "size": sample.size,
+        }),
+    );
+    let bar = step_bar(schedule.steps, 0, quiet);
+    let (_, report) = energymap_model::finetune(
+        net,
+        &mut source,
+        &test,
+        robot.untraversable_cost,
+        train_config(&a.schedule),
+        &schedule,
+        Some(&a.out),
+        &device,
+        &mut |p| {
+            bar.set_position(p.step);
+            bar.set_message(format!("loss {:.4}", p.loss));
+        },
+    )?;
+    bar.finish_and_clear();
+    if a.common.json {
+        println!(
+            "{}",
+            json!({
+                "model": a.out.join("model.bpk").display().to_string(),
+                "before": report.before,
+                "after": report.after,
+                "seconds": report.seconds,
+                "steps": report.steps,
+                "images": a.images,
+                "test_crops": test.len(),
+            })
+        );
+    } else if !quiet {
+        println!("before: {}", describe(&report.before));
+        println!("after:  {}", describe(&report.after));
+        println!(
+            "fine-tuned on {} images ({} steps) in {:.1} s; tested on {} crops",
+            a.images,
+            report.steps,
+            report.seconds,
+            test.len()
+        );
+        println!("wrote {}", a.out.join("model.bpk").display());
+    }
+    Ok(())
+}
+
+pub fn predict(a: &PredictArgs, quiet: bool) -> Result<()> {
+    let rgb = read_rgb(&a.image)?;
+    let (w, h) = (rgb.width() as usize, rgb.height() as usize);
+    let measurements = Measurements::read_csv(&a.measurements, w, h)?;
+    if measurements.is_empty() {
+        bail!(
+            "{}: no measurements; a map needs at least one",
+            a.measurements.display()
+        );
+    }
+    let start = Instant::now();
+    let (map, detail) = match a.method {
+        Method::Unet => {
+            let device = energymap_model::device(&a.common.device)?;
+            let model = checkpoint_path(a.model.as_deref().context("--method unet needs --model")?);
+            let (net, meta) = EnergyNet::load(&model, None, &device)?;
+            let cost = a.untraversable_cost.unwrap_or_else(|| {
+                meta.notes["untraversable_cost"].as_f64().unwrap_or(250.0) as f32
+            });
+            let options = TileOptions {
+                tile: a.tile,
+                overlap: a.overlap,
+                batch_size: a.batch,
+                untraversable_cost: cost,
+            };
+            let bar = bar(0, quiet, "tiles");
+            let p = predict_tiled(&net, &rgb, &measurements, &options, &device, &mut |d, t| {
+                bar.set_length(t as u64);
+                bar.set_position(d as u64);
+            })?;
+            bar.finish_and_clear();
+            let detail = json!({ "tiles": p.tiles, "scale_j_per_m": p.scale });
+            (p.map, detail)
+        }
+        Method::Gp => {
+            let options = ReconstructOptions {
+                seed: a.common.seed,
+                ..ReconstructOptions::default()
+            };
+            let r = reconstruct(&measurements, a.gsd, &options)?;
+            let detail = json!({
+                "gp": r.method.name(),
+                "inducing": r.inducing,
+                "length_scale_m": r.params.length_scale,
+            });
+            (r.map.mean, detail)
+        }
+    };
+    let png = a.out.with_extension("png");
+    write_energy_map(&a.out, &map)?;
+    write_map_png(&png, &map)?;
+    let seconds = start.elapsed().as_secs_f64();
+    let (lo, hi) = value_range(map.as_slice().iter().copied()).unwrap_or((0.0, 0.0));
+    if a.common.json {
+        let mut v = json!({
+            "map": a.out.display().to_string(),
+            "png": png.display().to_string(),
+            "width": w,
+            "height": h,
+            "measurements": measurements.len(),
+            "e_min_j_per_m": lo,
+            "e_max_j_per_m": hi,
+            "seconds": seconds,
+        });
+        v["detail"] = detail;
+        println!("{v}");
+    } else if !quiet {
+        println!(
+            "{w}x{h} px map from {} measurements in {seconds:.1} s, e {lo:.1} to {hi:.1} J/m",
+            measurements.len()
+        );
+        println!("wrote {} and {}", a.out.display(), png.display());
+    }
+    Ok(())
+}
+
+pub fn eval(a: &EvalArgs, quiet: bool) -> Result<()> {
+    let sample = sample_config(&a.sampling)?;
+    let folder = LabelledFolder::open(&a.data)?;
+    let robot = RobotProfile::resolve(&a.robot.robot, Some(folder.classes()))?;
+    robot.class_costs(folder.classes())?;
+    let device = energymap_model::device(&a.common.device)?;
+    let net = match a.method {
+        Method::Unet => {
+            let model = checkpoint_path(a.model.as_deref().context("--method unet needs --model")?);
+            Some(EnergyNet::load(&model, None, &device)?.0)
+        }
+        Method::Gp => None,
+    };
+    let cost = robot.untraversable_cost;
+    let mut total = MetricsAccumulator::default();
+    let mut rows = Vec::new();
+    let mut skipped = 0usize;
+    let bar = bar(folder.len() as u64, quiet, "images");
+    for i in 0..folder.len() {
+        let (scenes, _) = folder_scenes(&a.data, Some(i..i + 1), sample.size)?;
+        let stem = folder.entries()[i].stem.clone();
+        // Transects depend on the seed and the crop only, so both methods see the same ones.
+        let mut examples = Vec::new();
+        let mut samples = Vec::new();
+        for (k, scene) in scenes.into_iter().enumerate() {
+            let seed = energymap_data::synthetic::image_seed(a.common.seed, i as u64, k as u64);
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            let s = Sample::measure(scene, &robot, &sample, &mut rng)?;
+            match example_of(&s, false, &mut rng) {
+                Ok(ex) => {
+                    examples.push(ex);
+                    samples.push(s);
+                }
+                Err(energymap_model::ModelError::NoMeasurements) => skipped += 1,
+                Err(e) => return Err(e.into()),
+            }
+        }
+        let preds: Vec<Grid<f32>> = match &net {
+            Some(net) => {
+                let mut out = Vec::new();
+                for chunk in examples.chunks(a.batch.max(1)) {
+                    let refs: Vec<&Example> = chunk.iter().collect();
+                    out.extend(net.predict(&refs, cost, &device)?);
+                }
+                out
+            }
+            None => samples
+                .iter()
+                .map(|s| {
+                    let options = ReconstructOptions {
+                        seed: a.common.seed,
+                        ..ReconstructOptions::default()
+                    };
+                    reconstruct(&s.measurements, sample.logging.gsd_m as f64, &options)
+                        .map(|r| r.map.mean)
+                })
+                .collect::<Result<_, _>>()?,
+        };
+        let mut image_acc = MetricsAccumulator::default();
+        for (ex, pred) in examples.iter().zip(&preds) {
+            let (truth, mask) = truth_of(ex, cost)?;
+            image_acc.add(pred, &truth, Some(&mask))?;
+            total.add(pred, &truth, Some(&mask))?;
+        }
+        if let Ok(m) = image_acc.finish() {
+            rows.push((stem, examples.len(), m));
+        }
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    let m = total.finish().with_context(|| {
+        format!(
+            "{}: no crop had both measurements and evaluated pixels",
+            a.data.display()
+        )
+    })?;
+    let method = match a.method {
+        Method::Unet => "unet",
+        Method::Gp => "gp",
+    };
+    if a.common.json {
+        println!(
+            "{}",
+            json!({
+                "method": method,
+                "mare": m.mare,
+                "mae_j_per_m": m.mae_j_per_m,
+                "rmse_j_per_m": m.rmse_j_per_m,
+                "pixels": m.pixels,
+                "n_images": rows.len(),
+                "n_crops": rows.iter().map(|r| r.1).sum::<usize>(),
+                "skipped_crops": skipped,
+                "per_image": rows.iter().map(|(s, n, m)| json!({
+                    "image": s, "crops": n, "mare": m.mare,
+                    "mae_j_per_m": m.mae_j_per_m, "rmse_j_per_m": m.rmse_j_per_m,
+                })).collect::<Vec<_>>(),
+            })
+        );
+    } else if !quiet {
+        println!(
+            "{:<24} {:>6} {:>10} {:>11} {:>8}",
+            "image", "crops", "MAE J/m", "RMSE J/m", "error %"
+        );
+        for (s, n, m) in &rows {
+            println!(
+                "{:<24} {:>6} {:>10.2} {:>11.2} {:>8.2}",
+                s,
+                n,
+                m.mae_j_per_m,
+                m.rmse_j_per_m,
+                100.0 * m.mare
+            );
+        }
+        println!(
+            "{:<24} {:>6} {:>10.2} {:>11.2} {:>8.2}",
+            format!("all ({method})"),
+            rows.iter().map(|r| r.1).sum::<usize>(),
+            m.mae_j_per_m,
+            m.rmse_j_per_m,
+            100.0 * m.mare
+        );
+        if skipped > 0 {
+            println!("{skipped} crops had no measurement (every transect on untraversable ground) and were skipped");
+        }
+    }
+    Ok(())
+}
+
+/// The crops of a labelled folder's images (`range` of them, all when `None`) as scenes, and the
+/// folder's classes.
+fn folder_scenes(
+    dir: &Path,
+    range: Option<std::ops::Range<usize>>,
+    size: usize,
+) -> Result<(Vec<Scene>, ClassTable)> {
+    let folder = LabelledFolder::open(dir)?;
+    let classes = folder.classes().clone();
+    let mut scenes = Vec::new();
+    for i in range.unwrap_or(0..folder.len()) {
+        let img = folder.load(i)?;
+        let (w, h) = (img.labels.width(), img.labels.height());
+        let windows = energymap_data::folder::crops(w, h, size);
+        if windows.is_empty() {
+            bail!(
+                "{}: {w}x{h} px is smaller than --size {size}",
+                folder.entries()[i].image.display()
+            );
+        }
+        for win in windows {
+            let crop = img.crop(win).context("a crop inside the image")?;
+            scenes.push(Scene::from_labelled(crop, classes.clone()));
+        }
+    }
+    Ok((scenes, classes))
+}
+
+/// Examples of fixed scenes measured by the robot as given, along transects drawn from `seed`.
+fn measured_examples(
+    scenes: &[Scene],
+    robot: &RobotProfile,
+    sample: &SampleConfig,
+    seed: u64,
+) -> Result<Vec<Example>> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut out = Vec::new();
+    for scene in scenes {
+        let s = Sample::measure(scene.clone(), robot, sample, &mut rng)?;
+        match example_of(&s, false, &mut rng) {
+            Ok(ex) => out.push(ex),
+            Err(energymap_model::ModelError::NoMeasurements) => {}
+            Err(e) => return Err(e.into()),
+        }
+    }
+    Ok(out)
+}
+
+/// The reference's transects (6-16 of 60-120 px) on `size` crops; on crops shorter than the
+/// shortest transect, lengths of a quarter to a half of the side.
+fn sample_config(a: &SamplingArgs) -> Result<SampleConfig> {
+    if a.size < 16 {
+        bail!("--size {} is too small: crops need at least 16 px", a.size);
+    }
+    if !(a.gsd.is_finite() && a.gsd > 0.0) {
+        bail!("--gsd must be a positive number of metres per pixel, got {}", a.gsd);
+    }
+    let mut s = SampleConfig {
+        size: a.size,
+        ..SampleConfig::default()
+    };
+    s.logging.gsd_m = a.gsd;
+    if *s.transects.length.start() > a.size {
+        s.transects.length = (a.size / 4).max(1)..=(a.size / 2).max(1);
+    }
+    Ok(s)
+}
+
+fn train_config(a: &ScheduleArgs) -> TrainConfig {
+    TrainConfig {
+        learning_rate: a.lr,
+        batch_size: a.batch.max(1),
+        ..TrainConfig::default()
+    }
+}
+
+fn schedule(a: &ScheduleArgs, seed: u64, notes: serde_json::Value) -> Schedule {
+    Schedule {
+        steps: a.steps,
+        steps_per_epoch: a.steps_per_epoch.max(1),
+        checkpoint_every: a.checkpoint_every,
+        time_limit: a.minutes.map(|m| Duration::from_secs_f64(m.max(0.0) * 60.0)),
+        seed,
+        notes,
+    }
+}
+
+/// `model.bpk` inside a folder, or the path itself; its JSON must exist.
+fn checkpoint_path(p: &Path) -> PathBuf {
+    if p.is_dir() {
+        p.join("model.bpk")
+    } else {
+        p.to_path_buf()
+    }
+}
+
+fn write_map_png(path: &Path, map: &Grid<f32>) -> Result<()> {
+    let (lo, hi) = value_range(map.as_slice().iter().copied()).unwrap_or((0.0, 1.0));
+    let picture = energymap_plot::with_colour_bar(&colour_map(map, lo, hi), lo, hi, "e (J/m)")?;
+    write_png(path, &picture)?;
+    Ok(())
+}
+
+fn describe(m: &MapMetrics) -> String {
+    format!(
+        "error {:.2} %, MAE {:.2} J/m, RMSE {:.2} J/m over {} px",
+        100.0 * m.mare,
+        m.mae_j_per_m,
+        m.rmse_j_per_m,
+        m.pixels
+    )
+}
+
+fn step_bar(steps: u64, done: u64, quiet: bool) -> ProgressBar {
+    let b = bar(steps, quiet, "steps");
+    b.set_position(done);
+    b
+}
+
+fn bar(total: u64, quiet: bool, unit: &str) -> ProgressBar {
+    if quiet {
+        return ProgressBar::hidden();
+    }
+    let b = ProgressBar::new(total);
+    b.set_style(
+        ProgressStyle::with_template(&format!(
+            "{{bar:40}} {{pos}}/{{len}} {unit} ({{eta}}) {{msg}}"
+        ))
+        .expect("valid template"),
+    );
+    b
+}
