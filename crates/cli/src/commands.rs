@@ -4,9 +4,12 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use clap::{Args, Subcommand, ValueEnum};
+use energymap_data::Measurements;
 use energymap_data::io::{read_rgb, write_png};
 use energymap_data::synthetic::{DatasetConfig, write_dataset};
-use energymap_data::telemetry::{PositionUnit, Telemetry, TelemetryColumns, TelemetryConfig};
+use energymap_data::telemetry::{
+    IngestReport, PositionUnit, Telemetry, TelemetryColumns, TelemetryConfig,
+};
 use energymap_data::viz::{overlay_measurements, value_range};
 use indicatif::{ProgressBar, ProgressStyle};
 
@@ -76,9 +79,10 @@ pub struct DatasetArgs {
 
 #[derive(Args)]
 pub struct IngestArgs {
-    /// Telemetry log, CSV or Parquet.
-    #[arg(long)]
-    telemetry: PathBuf,
+    /// Telemetry log, CSV or Parquet: one continuous drive. Repeat for several drives (each
+    /// its own log, so no segment joins the end of one to the start of the next).
+    #[arg(long, required = true, num_args = 1..)]
+    telemetry: Vec<PathBuf>,
     /// The image the measurements belong to (PNG, JPEG, TIFF).
     #[arg(long)]
     image: PathBuf,
@@ -187,13 +191,31 @@ fn ingest(a: &IngestArgs) -> Result<()> {
         skip_stationary: a.allow_stationary,
     };
     let image = read_rgb(&a.image)?;
-    let log = Telemetry::read(&a.telemetry, &config)?;
-    let (measurements, report) =
-        log.to_measurements(image.width() as usize, image.height() as usize)?;
+    let (w, h) = (image.width() as usize, image.height() as usize);
+    let mut points = Vec::new();
+    let mut report = IngestReport::default();
+    for path in &a.telemetry {
+        let log = Telemetry::read(path, &config)?;
+        let (m, r) = log.to_measurements(w, h)?;
+        points.extend_from_slice(m.points());
+        report.samples += r.samples;
+        report.segments += r.segments;
+        report.stationary_segments += r.stationary_segments;
+        report.distance_m += r.distance_m;
+        report.energy_j += r.energy_j;
+        report.outside_m += r.outside_m;
+    }
+    // Pixels driven twice merge into their length-weighted mean.
+    let measurements = Measurements::new(w, h, points)?;
+    report.measured_pixels = measurements.len();
     if measurements.is_empty() {
         bail!(
             "{}: no logged position falls inside {} ({}x{} px at {} m/px); check --gsd and --units",
-            a.telemetry.display(),
+            a.telemetry
+                .iter()
+                .map(|p| p.display().to_string())
+                .collect::<Vec<_>>()
+                .join(", "),
             a.image.display(),
             image.width(),
             image.height(),

@@ -100,8 +100,8 @@ pub struct PredictArgs {
     /// Measurements CSV (x_px,y_px,e_j_per_m), as `energymap ingest` writes.
     #[arg(long)]
     measurements: PathBuf,
-    /// Energy map to write: float32 TIFF (.tif, .tiff) or .npy, J/m; a colour PNG with a
-    /// colour bar is written beside it.
+    /// Energy map to write: float32 TIFF (.tif, .tiff) or .npy, J/m, NaN on untraversable
+    /// pixels; a colour PNG with a colour bar is written beside it (untraversable dark grey).
     #[arg(long)]
     out: PathBuf,
     /// unet: the network; gp: Gaussian-process regression from the measurements alone.
@@ -119,7 +119,8 @@ pub struct PredictArgs {
     /// Tiles per forward pass.
     #[arg(long, default_value_t = 4)]
     batch: usize,
-    /// J/m of pixels the network calls untraversable (default: the checkpoint's, else 250).
+    /// Write this J/m on pixels the network calls untraversable (the reference uses 250)
+    /// instead of NaN, which `energymap plan` treats as blocked.
     #[arg(long)]
     untraversable_cost: Option<f32>,
     #[command(flatten)]
@@ -282,7 +283,7 @@ pub fn train(a: &TrainArgs, quiet: bool) -> Result<()> {
     let validation = match (&a.val, a.synthetic) {
         (Some(dir), _) => {
             let (scenes, _) = folder_scenes(dir, None, sample.size)?;
-            measured_examples(&scenes, &robot, &sample, a.common.seed ^ 0x7661_6c)?
+            measured_examples(&scenes, &robot, &sample, a.common.seed ^ 0x0076_616c)?
         }
         (None, Some(_)) => {
             let mut val = SyntheticSource {
@@ -292,7 +293,10 @@ pub fn train(a: &TrainArgs, quiet: bool) -> Result<()> {
                 sample: sample.clone(),
                 augment: false,
             };
-            val.draw(16, &mut ChaCha8Rng::seed_from_u64(a.common.seed ^ 0x7661_6c))?
+            val.draw(
+                16,
+                &mut ChaCha8Rng::seed_from_u64(a.common.seed ^ 0x0076_616c),
+            )?
         }
         (None, None) => Vec::new(),
     };
@@ -363,7 +367,11 @@ pub fn train(a: &TrainArgs, quiet: bool) -> Result<()> {
             last.and_then(|r| r.val)
                 .map_or(String::new(), |v| format!(", {}", describe(&v)))
         );
-        println!("wrote {} and {}", model.display(), a.out.join("metrics.csv").display());
+        println!(
+            "wrote {} and {}",
+            model.display(),
+            a.out.join("metrics.csv").display()
+        );
     }
     Ok(())
 }
@@ -475,6 +483,13 @@ pub fn finetune(a: &FinetuneArgs, quiet: bool) -> Result<()> {
 }
 
 pub fn predict(a: &PredictArgs, quiet: bool) -> Result<()> {
+    let ext = energymap_data::io::extension(&a.out);
+    if !["tif", "tiff", "npy"].contains(&ext.as_str()) {
+        bail!(
+            "--out {}: the energy map is written as float32 TIFF (.tif, .tiff) or .npy",
+            a.out.display()
+        );
+    }
     let rgb = read_rgb(&a.image)?;
     let (w, h) = (rgb.width() as usize, rgb.height() as usize);
     let measurements = Measurements::read_csv(&a.measurements, w, h)?;
@@ -489,10 +504,8 @@ pub fn predict(a: &PredictArgs, quiet: bool) -> Result<()> {
         Method::Unet => {
             let device = energymap_model::device(&a.common.device)?;
             let model = checkpoint_path(a.model.as_deref().context("--method unet needs --model")?);
-            let (net, meta) = EnergyNet::load(&model, None, &device)?;
-            let cost = a.untraversable_cost.unwrap_or_else(|| {
-                meta.notes["untraversable_cost"].as_f64().unwrap_or(250.0) as f32
-            });
+            let (net, _) = EnergyNet::load(&model, None, &device)?;
+            let cost = a.untraversable_cost.unwrap_or(f32::NAN);
             let options = TileOptions {
                 tile: a.tile,
                 overlap: a.overlap,
@@ -672,7 +685,9 @@ pub fn eval(a: &EvalArgs, quiet: bool) -> Result<()> {
             100.0 * m.mare
         );
         if skipped > 0 {
-            println!("{skipped} crops had no measurement (every transect on untraversable ground) and were skipped");
+            println!(
+                "{skipped} crops had no measurement (every transect on untraversable ground) and were skipped"
+            );
         }
     }
     Ok(())
@@ -733,7 +748,10 @@ fn sample_config(a: &SamplingArgs) -> Result<SampleConfig> {
         bail!("--size {} is too small: crops need at least 16 px", a.size);
     }
     if !(a.gsd.is_finite() && a.gsd > 0.0) {
-        bail!("--gsd must be a positive number of metres per pixel, got {}", a.gsd);
+        bail!(
+            "--gsd must be a positive number of metres per pixel, got {}",
+            a.gsd
+        );
     }
     let mut s = SampleConfig {
         size: a.size,
@@ -759,7 +777,9 @@ fn schedule(a: &ScheduleArgs, seed: u64, notes: serde_json::Value) -> Schedule {
         steps: a.steps,
         steps_per_epoch: a.steps_per_epoch.max(1),
         checkpoint_every: a.checkpoint_every,
-        time_limit: a.minutes.map(|m| Duration::from_secs_f64(m.max(0.0) * 60.0)),
+        time_limit: a
+            .minutes
+            .map(|m| Duration::from_secs_f64(m.max(0.0) * 60.0)),
         seed,
         notes,
     }

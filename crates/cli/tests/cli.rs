@@ -19,15 +19,6 @@ fn help_lists_every_subcommand() {
 }
 
 #[test]
-fn later_subcommands_say_they_are_not_available() {
-    energymap()
-        .args(["predict", "--model", "m.mpk"])
-        .assert()
-        .failure()
-        .stderr(predicate::str::contains("not yet available"));
-}
-
-#[test]
 fn dataset_writes_the_splits() {
     let dir = tempfile::tempdir().unwrap();
     energymap()

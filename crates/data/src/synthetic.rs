@@ -216,6 +216,7 @@ pub fn write_dataset(
             let sample = Sample::generate(split.environment, &robot, &config.sample, seed)?;
             let stem = format!("{}_{i:03}", split.name);
             write_sample(&dir, &stem, &sample)?;
+            write_drive_logs(&dir, &stem, &sample, &robot, &config.sample.logging, seed)?;
             planned += sample.coverage.planned_fraction();
             measured += sample.coverage.fraction();
             with_unmeasured += usize::from(!sample.truth.unmeasured.is_empty());
@@ -257,6 +258,40 @@ pub fn write_dataset(
         },
     )?;
     Ok(summaries)
+}
+
+/// The telemetry a robot would have logged on each of the sample's drives, one CSV per drive
+/// (`telemetry/<stem>/drive_<k>.csv`, positions in metres): raw input for `energymap ingest`.
+pub fn write_drive_logs(
+    dir: &Path,
+    stem: &str,
+    sample: &Sample,
+    robot: &RobotProfile,
+    logging: &crate::measure::LoggingConfig,
+    seed: u64,
+) -> Result<()> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x1095_0000_0000_0000);
+    let mut t = 0.0;
+    for (k, drive) in sample.transects.drives.iter().enumerate() {
+        let log = crate::telemetry::simulate_drive(
+            &sample.true_energy,
+            drive,
+            robot.noise_std,
+            logging,
+            t,
+            &mut rng,
+        );
+        t = log.last().map_or(t, |s| s.time_s) + 60.0;
+        if log.len() < 2 {
+            continue;
+        }
+        let path = dir
+            .join("telemetry")
+            .join(stem)
+            .join(format!("drive_{k:02}.csv"));
+        crate::telemetry::write_log_csv(&path, &log, logging.gsd_m as f64)?;
+    }
+    Ok(())
 }
 
 /// Writes one sample's files under a split folder.

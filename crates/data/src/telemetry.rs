@@ -3,12 +3,16 @@
 
 use std::path::{Path, PathBuf};
 
+use polars::prelude::*;
+use rand::Rng;
+use rand_distr::{Distribution, Normal};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
-use crate::measure::Measurements;
+use crate::measure::{LoggingConfig, Measurements};
 use crate::raster::Grid;
 use crate::table::{f64_column, read_table};
+use crate::transect::{Orientation, Transect};
 
 /// Column names of a log.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
@@ -101,7 +105,7 @@ pub struct Telemetry {
 }
 
 /// What ingestion did with a log.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct IngestReport {
     pub samples: usize,
     pub segments: usize,
@@ -306,6 +310,68 @@ impl Telemetry {
     }
 }
 
+/// Battery voltage of simulated logs (V): a 24 V pack, as on both reference robots.
+pub const SIMULATED_PACK_V: f64 = 24.0;
+
+/// The log a robot would record driving `drive` at constant speed over `energy` (J/m): one
+/// sample per logging period, motor power e x speed with the robot's per-sample noise (J/m)
+/// on a 24 V pack. Times start at `start_s`; positions are pixel centres, in pixels.
+pub fn simulate_drive<R: Rng + ?Sized>(
+    energy: &Grid<f32>,
+    drive: &Transect,
+    noise_std: f32,
+    logging: &LoggingConfig,
+    start_s: f64,
+    rng: &mut R,
+) -> Vec<Sample> {
+    let step = logging.sample_length_px() as f64;
+    let last = drive.length.saturating_sub(1) as f64;
+    let noise = Normal::new(0.0, noise_std.max(0.0) as f64).ok();
+    let speed = logging.speed_m_per_s as f64;
+    let mut out = Vec::new();
+    let mut along = 0.0f64;
+    loop {
+        let a = along.min(last);
+        let (x, y) = match drive.orientation {
+            Orientation::Horizontal => (drive.x as f64 + a, drive.y as f64),
+            Orientation::Vertical => (drive.x as f64, drive.y as f64 + a),
+        };
+        let e =
+            *energy.get(x as usize, y as usize) as f64 + noise.map_or(0.0, |n| n.sample(&mut *rng));
+        let power = e.max(0.0) * speed;
+        out.push(Sample {
+            time_s: start_s + a * logging.gsd_m as f64 / speed,
+            x_px: x + 0.5,
+            y_px: y + 0.5,
+            voltage_v: SIMULATED_PACK_V,
+            current_a: power / SIMULATED_PACK_V,
+        });
+        if a >= last || step <= 0.0 {
+            break;
+        }
+        along += step;
+    }
+    out
+}
+
+/// Writes a log as CSV with the default columns (time s, x and y in metres at `gsd_m`,
+/// voltage V, current A), atomically.
+pub fn write_log_csv(path: &Path, samples: &[Sample], gsd_m: f64) -> Result<()> {
+    let col = |f: &dyn Fn(&Sample) -> f64| samples.iter().map(f).collect::<Vec<f64>>();
+    let mut df = df!(
+        "time" => col(&|s| s.time_s),
+        "x" => col(&|s| s.x_px * gsd_m),
+        "y" => col(&|s| s.y_px * gsd_m),
+        "voltage" => col(&|s| s.voltage_v),
+        "current" => col(&|s| s.current_a),
+    )
+    .map_err(|e| Error::Table {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    })?;
+    crate::table::write_csv(path, &mut df)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -430,5 +496,38 @@ mod tests {
         let (segs, stationary) = Telemetry::read(&p, &cfg).unwrap().segments().unwrap();
         assert_eq!((segs.len(), stationary), (1, 1));
         assert!((segs[0].e_j_per_m() - 10.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_simulated_drive_ingests_back_to_the_map_it_drove_over() {
+        use crate::transect::{Orientation, Transect};
+        let mut energy = Grid::filled(40, 10, 150.0f32);
+        for x in 20..40 {
+            *energy.get_mut(x, 4) = 230.0;
+        }
+        let drive = Transect {
+            x: 2,
+            y: 4,
+            orientation: Orientation::Horizontal,
+            length: 36,
+        };
+        let logging = LoggingConfig::default();
+        let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(1);
+        let log = simulate_drive(&energy, &drive, 0.0, &logging, 5.0, &mut rng);
+        assert_eq!(log.first().unwrap().time_s, 5.0);
+        assert!(log.windows(2).all(|w| w[1].time_s > w[0].time_s));
+        let config = TelemetryConfig::default();
+        let t = Telemetry::from_samples(Path::new("sim"), log, &config).unwrap();
+        let (m, report) = t.to_measurements(40, 10).unwrap();
+        assert!((report.distance_m - 3.5).abs() < 1e-9, "{report:?}");
+        for p in m.points() {
+            assert_eq!(p.y, 4);
+            // Away from the step, each pixel gets the e it has.
+            if p.x < 18 {
+                assert!((p.e - 150.0).abs() < 1e-3, "{p:?}");
+            } else if p.x > 22 {
+                assert!((p.e - 230.0).abs() < 1e-3, "{p:?}");
+            }
+        }
     }
 }

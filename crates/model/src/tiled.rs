@@ -108,10 +108,10 @@ pub fn predict_tiled(
         let e = to_vec(out.clone().slice([0..b, 0..1, 0..th, 0..tw]))?;
         let p = to_vec(sigmoid(out.slice([0..b, 1..2, 0..th, 0..tw])))?;
         for (k, &(x0, y0)) in chunk.iter().enumerate() {
-            for ty in 0..th.min(h - y0) {
+            for (ty, &wt_y) in wy.iter().enumerate().take(th.min(h - y0)) {
                 let row = (y0 + ty) * w + x0;
-                for tx in 0..tw.min(w - x0) {
-                    let weight = wx[tx] * wy[ty];
+                for (tx, &wt_x) in wx.iter().enumerate().take(tw.min(w - x0)) {
+                    let weight = wt_x * wt_y;
                     let i = k * n + ty * tw + tx;
                     sum_e[row + tx] += weight * (e[i] * scale).max(0.0);
                     sum_p[row + tx] += weight * p[i];

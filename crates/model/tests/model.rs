@@ -338,7 +338,10 @@ fn tiled_prediction_matches_untiled_away_from_borders_without_seams() {
     };
     let mut calls = Vec::new();
     let a = predict_tiled(&net, rgb, m, &whole, &device, &mut |_, _| {}).unwrap();
-    let b = predict_tiled(&net, rgb, m, &tiled, &device, &mut |d, t| calls.push((d, t))).unwrap();
+    let b = predict_tiled(&net, rgb, m, &tiled, &device, &mut |d, t| {
+        calls.push((d, t))
+    })
+    .unwrap();
     assert_eq!((a.tiles, b.tiles), (1, 4));
     assert_eq!(calls.last(), Some(&(4, 4)));
     let (a, b) = (a.map, b.map);
@@ -369,6 +372,12 @@ fn tiled_prediction_matches_untiled_away_from_borders_without_seams() {
             }
         }
     }
-    assert!(jump_b <= 1.5 * jump_a + 1.0, "seam: {jump_b} vs {jump_a} J/m");
-    assert!(diff < 0.2 * (*a.get(80, 80)).max(1.0), "blend zone differs by {diff} J/m");
+    assert!(
+        jump_b <= 1.5 * jump_a + 1.0,
+        "seam: {jump_b} vs {jump_a} J/m"
+    );
+    assert!(
+        diff < 0.2 * (*a.get(80, 80)).max(1.0),
+        "blend zone differs by {diff} J/m"
+    );
 }

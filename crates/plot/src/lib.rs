@@ -133,7 +133,12 @@ pub fn line_chart(chart: &LineChart, width: u32, height: u32) -> Result<RgbImage
         return Err(PlotError::Empty(chart.title.clone()));
     }
     let (mut x0, mut x1, mut y0, mut y1) = all.iter().fold(
-        (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY),
+        (
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+        ),
         |(a, b, c, d), &(x, y)| (a.min(x), b.max(x), c.min(y), d.max(y)),
     );
     for (y, _) in &chart.reference_lines {
@@ -194,7 +199,11 @@ pub fn histogram(
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
             (a.min(x), b.max(x))
         });
-    let (lo, hi) = if hi > lo { (lo, hi) } else { (lo - 0.5, hi + 0.5) };
+    let (lo, hi) = if hi > lo {
+        (lo, hi)
+    } else {
+        (lo - 0.5, hi + 0.5)
+    };
     let bins = bins.max(1);
     let bw = (hi - lo) / bins as f64;
     let mut counts = vec![0u32; bins];
@@ -364,7 +373,10 @@ mod tests {
             series: vec![],
             ..chart
         };
-        assert!(matches!(line_chart(&empty, 100, 100), Err(PlotError::Empty(_))));
+        assert!(matches!(
+            line_chart(&empty, 100, 100),
+            Err(PlotError::Empty(_))
+        ));
         let h = histogram("savings", "%", &[1.0, 2.0, 2.5, 9.0], 4, 300, 200).unwrap();
         assert_eq!(h.dimensions(), (300, 200));
         assert!(titled(&h, "a title").unwrap().height() > 200);

@@ -1,0 +1,262 @@
+//! End-to-end tests of `train`, `finetune`, `predict` and `eval` on a tiny network and a
+//! small synthetic dataset, including the bad inputs users make.
+
+use std::path::{Path, PathBuf};
+
+use assert_cmd::Command;
+
+fn energymap() -> Command {
+    Command::cargo_bin("energymap").unwrap()
+}
+
+/// A 64 px dataset: 3 cornfield training images, 2 validation, 5 garden training, 2 test.
+fn dataset(root: &Path) -> PathBuf {
+    let data = root.join("data");
+    energymap()
+        .args([
+            "-q",
+            "dataset",
+            "--size",
+            "64",
+            "--counts",
+            "3,2,1,5,2",
+            "--out",
+        ])
+        .arg(&data)
+        .assert()
+        .success();
+    data
+}
+
+fn train(data: &Path, out: &Path, extra: &[&str]) -> assert_cmd::assert::Assert {
+    energymap()
+        .args([
+            "-q", "train", "--robot", "rover", "--width", "4", "--depth", "2",
+        ])
+        .args([
+            "--size",
+            "64",
+            "--steps-per-epoch",
+            "2",
+            "--checkpoint-every",
+            "2",
+        ])
+        .args(["--lr", "1e-3", "--data"])
+        .arg(data.join("cornfield-train"))
+        .arg("--val")
+        .arg(data.join("cornfield-val"))
+        .arg("--out")
+        .arg(out)
+        .args(extra)
+        .assert()
+}
+
+fn json_of(a: &assert_cmd::assert::Assert) -> serde_json::Value {
+    serde_json::from_slice(&a.get_output().stdout).expect("one JSON object on stdout")
+}
+
+fn fails_with(cmd: &mut Command, needle: &str) {
+    let out = cmd.assert().failure();
+    let err = String::from_utf8(out.get_output().stderr.clone()).unwrap();
+    assert!(err.contains(needle), "stderr {err:?} lacks {needle:?}");
+    assert!(!err.contains("panicked"), "{err}");
+    assert_eq!(err.trim_end().lines().count(), 1, "one line: {err:?}");
+}
+
+#[test]
+fn train_resume_predict_eval_and_finetune() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dataset(dir.path());
+    let run = dir.path().join("run");
+    train(&data, &run, &["--steps", "4"]).success();
+    for f in [
+        "model.bpk",
+        "model.bpk.json",
+        "optimizer.bpk",
+        "metrics.csv",
+    ] {
+        assert!(run.join(f).is_file(), "{f} missing");
+    }
+    let rows = |p: &Path| std::fs::read_to_string(p).unwrap().lines().count() - 1;
+    assert_eq!(rows(&run.join("metrics.csv")), 2);
+    // A second run into the same folder must say --resume; with it, training continues.
+    fails_with(
+        energymap()
+            .args(["train", "--robot", "rover", "--size", "64", "--width", "4"])
+            .args(["--depth", "2", "--data"])
+            .arg(data.join("cornfield-train"))
+            .arg("--out")
+            .arg(&run),
+        "--resume",
+    );
+    let a = train(&data, &run, &["--steps", "6", "--resume", "--json"]).success();
+    let v = json_of(&a);
+    assert_eq!(v["steps"], 6);
+    assert!(v["val"]["mare"].as_f64().unwrap().is_finite());
+    assert_eq!(rows(&run.join("metrics.csv")), 3);
+    // Resuming into another architecture is refused, naming both.
+    let mut cmd = energymap();
+    cmd.args([
+        "train", "--robot", "rover", "--size", "64", "--width", "8", "--depth", "2",
+    ])
+    .args(["--steps", "8", "--resume", "--data"])
+    .arg(data.join("cornfield-train"))
+    .arg("--out")
+    .arg(&run);
+    fails_with(&mut cmd, "base width 4");
+
+    // predict: the network and the GP, each a float32 TIFF and a colour PNG.
+    let image = data.join("cornfield-val/images/cornfield-val_000.png");
+    let m = data.join("cornfield-val/measurements/cornfield-val_000.csv");
+    for method in ["unet", "gp"] {
+        let out = dir.path().join(format!("{method}.tif"));
+        let a = energymap()
+            .args(["predict", "--method", method, "--model"])
+            .arg(&run)
+            .arg("--image")
+            .arg(&image)
+            .arg("--measurements")
+            .arg(&m)
+            .arg("--out")
+            .arg(&out)
+            .args(["--tile", "32", "--overlap", "8", "--json"])
+            .args(["--untraversable-cost", "250"])
+            .assert()
+            .success();
+        let v = json_of(&a);
+        assert_eq!(
+            (v["width"].as_u64(), v["height"].as_u64()),
+            (Some(64), Some(64))
+        );
+        let map = energymap_data::io::read_f32_tiff(&out).unwrap();
+        // With a number for untraversable pixels (NaN otherwise), every pixel is a cost.
+        assert!(map.as_slice().iter().all(|e| e.is_finite() && *e >= 0.0));
+        assert!(out.with_extension("png").is_file());
+        if method == "unet" {
+            assert_eq!(v["detail"]["tiles"], 9);
+        }
+    }
+
+    // eval: the same keys for both methods, on the same transects.
+    let mut results = Vec::new();
+    for method in ["unet", "gp"] {
+        let a = energymap()
+            .args([
+                "eval", "--robot", "rover", "--size", "64", "--method", method, "--json",
+            ])
+            .arg("--model")
+            .arg(&run)
+            .arg("--data")
+            .arg(data.join("cornfield-val"))
+            .assert()
+            .success();
+        let v = json_of(&a);
+        for key in ["mare", "mae_j_per_m", "rmse_j_per_m"] {
+            assert!(v[key].as_f64().unwrap() > 0.0, "{method} {key}: {v}");
+        }
+        assert_eq!(v["n_images"], 2);
+        results.push(v);
+    }
+    assert_eq!(results[0]["pixels"], results[1]["pixels"]);
+
+    // finetune: 4 garden images with the Husky, tested on the fifth.
+    let tuned = dir.path().join("tuned");
+    let a = energymap()
+        .args([
+            "finetune", "--robot", "husky", "--size", "64", "--steps", "4", "--json",
+        ])
+        .arg("--model")
+        .arg(run.join("model.bpk"))
+        .arg("--data")
+        .arg(data.join("garden-train"))
+        .arg("--out")
+        .arg(&tuned)
+        .assert()
+        .success();
+    let v = json_of(&a);
+    assert!(v["before"]["mare"].as_f64().unwrap() > 0.0);
+    assert!(v["after"]["mare"].as_f64().unwrap() > 0.0);
+    assert!(v["seconds"].as_f64().unwrap() > 0.0);
+    assert_eq!(v["steps"], 4);
+    assert!(tuned.join("model.bpk").is_file());
+    let meta: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(tuned.join("model.bpk.json")).unwrap())
+            .unwrap();
+    assert_eq!(meta["notes"]["run"]["robot"], "husky");
+}
+
+#[test]
+fn bad_model_inputs_fail_with_one_line_naming_the_problem() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dataset(dir.path());
+    let image = data.join("cornfield-val/images/cornfield-val_000.png");
+    let m = data.join("cornfield-val/measurements/cornfield-val_000.csv");
+    let predict = |model: &Path, image: &Path, m: &Path| {
+        let mut c = energymap();
+        c.arg("predict")
+            .arg("--model")
+            .arg(model)
+            .arg("--image")
+            .arg(image)
+            .arg("--measurements")
+            .arg(m)
+            .arg("--out")
+            .arg(dir.path().join("out.tif"));
+        c
+    };
+    let missing = dir.path().join("nothing/model.bpk");
+    fails_with(&mut predict(&missing, &image, &m), "nothing/model.bpk");
+
+    // A corrupt checkpoint: valid JSON beside garbage weights.
+    let run = dir.path().join("run");
+    train(&data, &run, &["--steps", "1"]).success();
+    std::fs::write(run.join("model.bpk"), b"not a burnpack").unwrap();
+    fails_with(&mut predict(&run, &image, &m), "model.bpk");
+
+    let run = dir.path().join("run2");
+    train(&data, &run, &["--steps", "1"]).success();
+    fails_with(
+        &mut predict(&run, &dir.path().join("absent.png"), &m),
+        "absent.png",
+    );
+    let bad = dir.path().join("bad.csv");
+    std::fs::write(&bad, "x_px,y_px,e_j_per_m\n3,4,120\n5,6,NaN\n").unwrap();
+    fails_with(&mut predict(&run, &image, &bad), "bad.csv");
+    std::fs::write(&bad, "x_px,y_px,e_j_per_m\n300,4,120\n").unwrap();
+    fails_with(&mut predict(&run, &image, &bad), "bad.csv");
+    assert!(!dir.path().join("out.tif").exists(), "no output on failure");
+
+    fails_with(
+        predict(&run, &image, &m).args(["--device", "tpu"]),
+        "device \"tpu\"",
+    );
+    fails_with(
+        energymap()
+            .args(["eval", "--robot", "segway", "--data"])
+            .arg(data.join("cornfield-val"))
+            .arg("--model")
+            .arg(&run),
+        "segway",
+    );
+    fails_with(
+        energymap()
+            .args([
+                "finetune", "--robot", "husky", "--size", "64", "--images", "9",
+            ])
+            .arg("--model")
+            .arg(&run)
+            .arg("--data")
+            .arg(data.join("garden-train"))
+            .arg("--out")
+            .arg(dir.path().join("t")),
+        "--images 9",
+    );
+    fails_with(
+        energymap()
+            .args(["eval", "--robot", "rover", "--size", "128", "--data"])
+            .arg(data.join("cornfield-val"))
+            .arg("--model")
+            .arg(&run),
+        "smaller than --size 128",
+    );
+}
