@@ -16,8 +16,8 @@ use energymap_eval::{MapMetrics, MetricsAccumulator};
 use energymap_gp::{ReconstructOptions, reconstruct};
 use energymap_model::{
     CostRandomisation, EnergyNet, Example, ExampleSource, Fusion, SceneSource, Schedule,
-    SyntheticSource, TileOptions, TrainConfig, Trainer, UNetConfig, example_of, predict_tiled,
-    truth_of,
+    SyntheticSource, TileOptions, TrainConfig, Trainer, UNetConfig, example_of, measured_examples,
+    predict_tiled, truth_of,
 };
 use indicatif::{ProgressBar, ProgressStyle};
 use rand::SeedableRng;
@@ -693,52 +693,15 @@ pub fn eval(a: &EvalArgs, quiet: bool) -> Result<()> {
     Ok(())
 }
 
-/// The crops of a labelled folder's images (`range` of them, all when `None`) as scenes, and the
-/// folder's classes.
+/// The crops of a labelled folder's images (`range` of them, all when `None`) as scenes, and
+/// the folder's classes.
 fn folder_scenes(
     dir: &Path,
     range: Option<std::ops::Range<usize>>,
     size: usize,
 ) -> Result<(Vec<Scene>, ClassTable)> {
     let folder = LabelledFolder::open(dir)?;
-    let classes = folder.classes().clone();
-    let mut scenes = Vec::new();
-    for i in range.unwrap_or(0..folder.len()) {
-        let img = folder.load(i)?;
-        let (w, h) = (img.labels.width(), img.labels.height());
-        let windows = energymap_data::folder::crops(w, h, size);
-        if windows.is_empty() {
-            bail!(
-                "{}: {w}x{h} px is smaller than --size {size}",
-                folder.entries()[i].image.display()
-            );
-        }
-        for win in windows {
-            let crop = img.crop(win).context("a crop inside the image")?;
-            scenes.push(Scene::from_labelled(crop, classes.clone()));
-        }
-    }
-    Ok((scenes, classes))
-}
-
-/// Examples of fixed scenes measured by the robot as given, along transects drawn from `seed`.
-fn measured_examples(
-    scenes: &[Scene],
-    robot: &RobotProfile,
-    sample: &SampleConfig,
-    seed: u64,
-) -> Result<Vec<Example>> {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let mut out = Vec::new();
-    for scene in scenes {
-        let s = Sample::measure(scene.clone(), robot, sample, &mut rng)?;
-        match example_of(&s, false, &mut rng) {
-            Ok(ex) => out.push(ex),
-            Err(energymap_model::ModelError::NoMeasurements) => {}
-            Err(e) => return Err(e.into()),
-        }
-    }
-    Ok(out)
+    Ok((folder.scenes(range, size)?, folder.classes().clone()))
 }
 
 /// The reference's transects (6-16 of 60-120 px) on `size` crops; on crops shorter than the

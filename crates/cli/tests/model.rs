@@ -257,6 +257,6 @@ fn bad_model_inputs_fail_with_one_line_naming_the_problem() {
             .arg(data.join("cornfield-val"))
             .arg("--model")
             .arg(&run),
-        "smaller than --size 128",
+        "smaller than the 128x128 tile",
     );
 }

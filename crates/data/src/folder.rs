@@ -131,6 +131,36 @@ impl LabelledFolder {
     }
 }
 
+impl LabelledFolder {
+    /// The `size` x `size` crops of images `range` (all when `None`) as scenes to measure; an
+    /// image smaller than a crop is an error naming it.
+    pub fn scenes(
+        &self,
+        range: Option<std::ops::Range<usize>>,
+        size: usize,
+    ) -> Result<Vec<crate::scene::Scene>> {
+        let mut scenes = Vec::new();
+        for i in range.unwrap_or(0..self.len()) {
+            let img = self.load(i)?;
+            let (w, h) = (img.labels.width(), img.labels.height());
+            let windows = crops(w, h, size);
+            if windows.is_empty() {
+                return Err(Error::ImageTooSmall {
+                    path: self.entries[i].image.clone(),
+                    found: (w, h),
+                    tile: size,
+                });
+            }
+            for win in windows {
+                if let Some(crop) = img.crop(win) {
+                    scenes.push(crate::scene::Scene::from_labelled(crop, self.classes.clone()));
+                }
+            }
+        }
+        Ok(scenes)
+    }
+}
+
 impl LabelledImage {
     /// The window's image and labels.
     pub fn crop(&self, w: Window) -> Option<LabelledImage> {

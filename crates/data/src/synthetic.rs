@@ -172,6 +172,45 @@ impl DatasetConfig {
     pub fn total(&self) -> usize {
         self.splits.iter().map(|s| s.count).sum()
     }
+
+    /// Image `index` of the split named `split`, regenerated: the same sample (scene,
+    /// transects, measurements, truth) that [`write_dataset`] writes, without reading files.
+    pub fn sample(&self, split: &str, index: usize) -> Result<Sample> {
+        let (k, spec) = self
+            .splits
+            .iter()
+            .enumerate()
+            .find(|(_, s)| s.name == split)
+            .ok_or_else(|| Error::invalid(format!("no split named '{split}'")))?;
+        if index >= spec.count {
+            return Err(Error::invalid(format!(
+                "split '{split}' has {} images, asked for image {index}",
+                spec.count
+            )));
+        }
+        let robot = self.robot_of(split)?;
+        let seed = image_seed(self.seed, k as u64, index as u64);
+        Sample::generate(spec.environment, &robot, &self.sample, seed)
+    }
+
+    /// Every image of a split, regenerated.
+    pub fn samples(&self, split: &str) -> Result<Vec<Sample>> {
+        let n = self.splits.iter().find(|s| s.name == split).map_or(0, |s| s.count);
+        (0..n).map(|i| self.sample(split, i)).collect()
+    }
+
+    /// The robot of a split.
+    pub fn robot_of(&self, split: &str) -> Result<RobotProfile> {
+        let spec = self
+            .splits
+            .iter()
+            .find(|s| s.name == split)
+            .ok_or_else(|| Error::invalid(format!("no split named '{split}'")))?;
+        RobotProfile::builtin(&spec.robot).ok_or_else(|| Error::UnknownRobot {
+            name: spec.robot.clone(),
+            builtins: crate::robot::BUILTIN_ROBOTS.join(", "),
+        })
+    }
 }
 
 /// Per-split figures written to `split.json`.

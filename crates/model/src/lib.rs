@@ -18,7 +18,9 @@ pub use error::{ModelError, Result};
 pub use example::{Example, RGB_MEAN, RGB_STD, Target};
 pub use net::{CheckpointMeta, EnergyNet, encoder_change, meta_path, read_meta};
 pub use run::{EpochRecord, FinetuneReport, Progress, Schedule, finetune, run};
-pub use source::{CostRandomisation, ExampleSource, SceneSource, SyntheticSource, example_of};
+pub use source::{
+    CostRandomisation, ExampleSource, SceneSource, SyntheticSource, example_of, measured_examples,
+};
 pub use tiled::{TileOptions, TiledPrediction, predict_tiled};
 pub use train::{StepLoss, TrainConfig, Trainer, evaluate, truth_of};
 pub use unet::{OUTPUT_CHANNELS, UNet};

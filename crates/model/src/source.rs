@@ -144,3 +144,25 @@ pub fn example_of(sample: &Sample, augment: bool, rng: &mut ChaCha8Rng) -> Resul
         ex
     })
 }
+
+/// Examples of fixed scenes measured by `robot` as given, along transects drawn from `seed`
+/// (one stream for all, in order); scenes whose transects all fell on untraversable ground
+/// have nothing to set the scale and are left out.
+pub fn measured_examples(
+    scenes: &[Scene],
+    robot: &RobotProfile,
+    sample: &SampleConfig,
+    seed: u64,
+) -> Result<Vec<Example>> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut out = Vec::new();
+    for scene in scenes {
+        let s = Sample::measure(scene.clone(), robot, sample, &mut rng)?;
+        match example_of(&s, false, &mut rng) {
+            Ok(ex) => out.push(ex),
+            Err(ModelError::NoMeasurements) => {}
+            Err(e) => return Err(e),
+        }
+    }
+    Ok(out)
+}
