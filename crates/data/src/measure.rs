@@ -176,6 +176,33 @@ impl Measurements {
         })
     }
 
+    /// Every pixel set to the e of its nearest measured pixel (8-connected breadth-first
+    /// distance, ties to the first reached): the simplest map a robot's logs give, a
+    /// baseline. `None` without measurements.
+    pub fn nearest_fill(&self) -> Option<Grid<f32>> {
+        if self.points.is_empty() {
+            return None;
+        }
+        let (w, h) = (self.width, self.height);
+        let mut out = Grid::filled(w, h, f32::NAN);
+        let mut queue = std::collections::VecDeque::with_capacity(w * h);
+        for p in &self.points {
+            *out.get_mut(p.x, p.y) = p.e;
+            queue.push_back((p.x, p.y));
+        }
+        while let Some((x, y)) = queue.pop_front() {
+            let e = *out.get(x, y);
+            for (dx, dy) in [(-1i64, 0i64), (1, 0), (0, -1), (0, 1), (-1, -1), (1, -1), (-1, 1), (1, 1)] {
+                let (nx, ny) = (x as i64 + dx, y as i64 + dy);
+                if out.contains(nx, ny) && out.get(nx as usize, ny as usize).is_nan() {
+                    *out.get_mut(nx as usize, ny as usize) = e;
+                    queue.push_back((nx as usize, ny as usize));
+                }
+            }
+        }
+        Some(out)
+    }
+
     /// Every value multiplied by `k` (the reference's "inputs x2" ablation).
     pub fn scaled(&self, k: f32) -> Self {
         let mut s = self.clone();
@@ -455,5 +482,31 @@ mod tests {
         let m = Measurements::new(4, 4, pts).unwrap();
         assert_eq!(m.len(), 1);
         assert_eq!(m.points()[0].e, 175.0);
+    }
+
+    #[test]
+    fn nearest_fill_copies_the_closest_measurement() {
+        let m = Measurements::new(
+            5,
+            1,
+            vec![
+                Measurement {
+                    x: 0,
+                    y: 0,
+                    e: 100.0,
+                    length_px: 1.0,
+                },
+                Measurement {
+                    x: 4,
+                    y: 0,
+                    e: 200.0,
+                    length_px: 1.0,
+                },
+            ],
+        )
+        .unwrap();
+        let g = m.nearest_fill().unwrap();
+        assert_eq!(g.as_slice(), &[100.0, 100.0, 100.0, 200.0, 200.0]);
+        assert!(Measurements::new(2, 2, vec![]).unwrap().nearest_fill().is_none());
     }
 }

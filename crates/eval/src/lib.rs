@@ -105,6 +105,84 @@ pub fn map_metrics(
     acc.finish()
 }
 
+/// How well a map agrees with measurements it was not given: held-out transects.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct HeldoutMetrics {
+    /// Mean of |pred - measured| / measured over the held-out measured pixels (a fraction).
+    pub mean_relative_error: f64,
+    /// Mean |pred - measured| (J/m).
+    pub mean_abs_error_j_per_m: f64,
+    pub pixels: usize,
+}
+
+/// The reference's held-out transect check (its Fig. 6): the predicted e at every pixel of
+/// measurements that were not network inputs, against the measured e there. Pixels whose
+/// prediction is not finite (untraversable) or whose measurement is not positive are skipped.
+pub fn heldout_consistency(
+    pred: &Grid<f32>,
+    held_out: &energymap_data::Measurements,
+) -> Result<HeldoutMetrics, MetricsError> {
+    if (pred.width(), pred.height()) != (held_out.width(), held_out.height()) {
+        return Err(MetricsError::SizeMismatch {
+            pred: (pred.width(), pred.height()),
+            truth: (held_out.width(), held_out.height()),
+        });
+    }
+    let (mut rel, mut abs, mut n) = (0.0f64, 0.0f64, 0usize);
+    for m in held_out.points() {
+        let p = *pred.get(m.x, m.y);
+        if !p.is_finite() || m.e <= 0.0 {
+            continue;
+        }
+        let d = (p as f64 - m.e as f64).abs();
+        rel += d / m.e as f64;
+        abs += d;
+        n += 1;
+    }
+    if n == 0 {
+        return Err(MetricsError::Empty);
+    }
+    Ok(HeldoutMetrics {
+        mean_relative_error: rel / n as f64,
+        mean_abs_error_j_per_m: abs / n as f64,
+        pixels: n,
+    })
+}
+
+/// Energy a path planned on a predicted map wastes over the best possible path (planned on
+/// the true map), both judged on the true map: percent of the best (0 when it costs nothing).
+pub fn regret_pct(best_j: f64, candidate_j: f64) -> f64 {
+    if best_j > 0.0 {
+        100.0 * (candidate_j - best_j) / best_j
+    } else {
+        0.0
+    }
+}
+
+/// Energy saved by `candidate` over `baseline` (the shortest path), percent of the baseline.
+pub fn savings_pct(baseline_j: f64, candidate_j: f64) -> f64 {
+    if baseline_j > 0.0 {
+        100.0 * (baseline_j - candidate_j) / baseline_j
+    } else {
+        0.0
+    }
+}
+
+/// The median of finite values (`None` when there is none).
+pub fn median(values: &[f64]) -> Option<f64> {
+    let mut v: Vec<f64> = values.iter().copied().filter(|x| x.is_finite()).collect();
+    if v.is_empty() {
+        return None;
+    }
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    Some(if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        (v[n / 2 - 1] + v[n / 2]) / 2.0
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -138,5 +216,34 @@ mod tests {
             map_metrics(&nan, &a, None),
             Err(MetricsError::NonFinitePrediction { x: 0, y: 0, .. })
         ));
+    }
+
+    #[test]
+    fn heldout_consistency_by_hand() {
+        use energymap_data::{Measurement, Measurements};
+        let pred = Grid::from_vec(3, 1, vec![110.0f32, f32::NAN, 90.0]).unwrap();
+        let m = |x, e| Measurement {
+            x,
+            y: 0,
+            e,
+            length_px: 1.0,
+        };
+        let held = Measurements::new(3, 1, vec![m(0, 100.0), m(1, 100.0), m(2, 120.0)]).unwrap();
+        let h = heldout_consistency(&pred, &held).unwrap();
+        assert_eq!(h.pixels, 2);
+        assert!((h.mean_relative_error - (0.1 + 0.25) / 2.0).abs() < 1e-12);
+        assert!((h.mean_abs_error_j_per_m - 20.0).abs() < 1e-12);
+        let empty = Measurements::new(3, 1, vec![]).unwrap();
+        assert_eq!(heldout_consistency(&pred, &empty), Err(MetricsError::Empty));
+    }
+
+    #[test]
+    fn savings_regret_and_median_by_hand() {
+        assert!((savings_pct(200.0, 150.0) - 25.0).abs() < 1e-12);
+        assert!((regret_pct(150.0, 165.0) - 10.0).abs() < 1e-12);
+        assert_eq!(regret_pct(0.0, 5.0), 0.0);
+        assert_eq!(median(&[3.0, f64::NAN, 1.0, 2.0]), Some(2.0));
+        assert_eq!(median(&[4.0, 1.0, 2.0, 3.0]), Some(2.5));
+        assert_eq!(median(&[]), None);
     }
 }
