@@ -1,7 +1,11 @@
 //! Project tasks: `cargo xtask reproduce` (the study) and `cargo xtask samples` (README
 //! pictures). A thin layer over the library crates.
 
+mod alloc;
 mod reproduce;
+
+#[global_allocator]
+static ALLOC: alloc::Counting = alloc::Counting;
 
 use std::path::PathBuf;
 

@@ -153,7 +153,10 @@ impl LabelledFolder {
             }
             for win in windows {
                 if let Some(crop) = img.crop(win) {
-                    scenes.push(crate::scene::Scene::from_labelled(crop, self.classes.clone()));
+                    scenes.push(crate::scene::Scene::from_labelled(
+                        crop,
+                        self.classes.clone(),
+                    ));
                 }
             }
         }

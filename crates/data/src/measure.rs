@@ -192,7 +192,16 @@ impl Measurements {
         }
         while let Some((x, y)) = queue.pop_front() {
             let e = *out.get(x, y);
-            for (dx, dy) in [(-1i64, 0i64), (1, 0), (0, -1), (0, 1), (-1, -1), (1, -1), (-1, 1), (1, 1)] {
+            for (dx, dy) in [
+                (-1i64, 0i64),
+                (1, 0),
+                (0, -1),
+                (0, 1),
+                (-1, -1),
+                (1, -1),
+                (-1, 1),
+                (1, 1),
+            ] {
                 let (nx, ny) = (x as i64 + dx, y as i64 + dy);
                 if out.contains(nx, ny) && out.get(nx as usize, ny as usize).is_nan() {
                     *out.get_mut(nx as usize, ny as usize) = e;
@@ -507,6 +516,11 @@ mod tests {
         .unwrap();
         let g = m.nearest_fill().unwrap();
         assert_eq!(g.as_slice(), &[100.0, 100.0, 100.0, 200.0, 200.0]);
-        assert!(Measurements::new(2, 2, vec![]).unwrap().nearest_fill().is_none());
+        assert!(
+            Measurements::new(2, 2, vec![])
+                .unwrap()
+                .nearest_fill()
+                .is_none()
+        );
     }
 }

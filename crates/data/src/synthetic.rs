@@ -195,7 +195,11 @@ impl DatasetConfig {
 
     /// Every image of a split, regenerated.
     pub fn samples(&self, split: &str) -> Result<Vec<Sample>> {
-        let n = self.splits.iter().find(|s| s.name == split).map_or(0, |s| s.count);
+        let n = self
+            .splits
+            .iter()
+            .find(|s| s.name == split)
+            .map_or(0, |s| s.count);
         (0..n).map(|i| self.sample(split, i)).collect()
     }
 

@@ -228,7 +228,7 @@ fn write_records(path: &Path, records: &[EpochRecord]) -> Result<()> {
 }
 
 /// Rows of an earlier run's `metrics.csv` (none if the file is absent).
-fn read_records(path: &Path) -> Result<Vec<EpochRecord>> {
+pub fn read_records(path: &Path) -> Result<Vec<EpochRecord>> {
     if !path.is_file() {
         return Ok(Vec::new());
     }

@@ -1,5 +1,10 @@
-//! `cargo xtask reproduce`: runs every experiment whose crates exist, in order, into
+//! `cargo xtask reproduce`: runs every experiment of the study, in order, into
 //! `experiments/results/<profile>/`, skipping stages whose inputs are unchanged.
+
+mod network;
+mod planning;
+mod report;
+mod scaling;
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -34,30 +39,22 @@ pub struct Args {
     force: bool,
 }
 
-/// Every experiment of the study, in run order, and the issue that brings those not yet here.
-const EXPERIMENTS: [(&str, Option<&str>); 13] = [
-    ("dataset", None),
-    ("transect_coverage", None),
-    ("scene_samples", None),
-    ("gp_sampling", None),
-    ("map_building", Some("model crate (issue 5)")),
-    ("heldout_transects", Some("model crate (issue 5)")),
-    ("similar_area", Some("model crate (issue 5)")),
-    ("finetune_new_robot", Some("model crate (issue 5)")),
-    ("measurement_ablation", Some("model crate (issue 5)")),
-    ("fusion_ablation", Some("model crate (issue 5)")),
-    (
-        "baselines",
-        Some("model and gp-baseline crates (issues 4, 5)"),
-    ),
-    (
-        "path_planning",
-        Some("model crate for predicted maps (issue 5)"),
-    ),
-    (
-        "scaling",
-        Some("model crate for inference timings (issue 5)"),
-    ),
+/// Every experiment of the study, in run order.
+pub const EXPERIMENTS: [&str; 14] = [
+    "dataset",
+    "transect_coverage",
+    "scene_samples",
+    "gp_sampling",
+    "map_building",
+    "heldout_transects",
+    "similar_area",
+    "finetune_new_robot",
+    "measurement_ablation",
+    "fusion_ablation",
+    "baselines",
+    "path_planning",
+    "real_imagery",
+    "scaling",
 ];
 
 pub fn run(args: &Args) -> Result<()> {
@@ -67,9 +64,9 @@ pub fn run(args: &Args) -> Result<()> {
     let data_dir = root.join("datasets/synthetic").join(profile);
     if let Some(only) = &args.only {
         anyhow::ensure!(
-            EXPERIMENTS.iter().any(|(n, _)| n == only),
+            EXPERIMENTS.contains(&only.as_str()),
             "unknown experiment '{only}'; known: {}",
-            EXPERIMENTS.map(|(n, _)| n).join(", ")
+            EXPERIMENTS.join(", ")
         );
     }
     let config = if args.full {
@@ -79,52 +76,105 @@ pub fn run(args: &Args) -> Result<()> {
     };
     let wanted = |name: &str| args.only.as_deref().is_none_or(|o| o == name);
     let started = Instant::now();
-    let mut summary = serde_json::Map::new();
+    // Numbers of earlier runs stay when `--only` reruns one experiment.
+    let mut summary: serde_json::Map<String, serde_json::Value> =
+        std::fs::read_to_string(out.join("summary.json"))
+            .ok()
+            .and_then(|t| serde_json::from_str(&t).ok())
+            .unwrap_or_default();
     summary.insert("profile".into(), json!(profile));
     summary.insert("seed".into(), json!(args.seed));
-    let mut not_available = Vec::new();
     let mut splits: Option<Vec<SplitSummary>> = None;
+    let net_profile = if args.full {
+        network::Profile::full()
+    } else {
+        network::Profile::quick()
+    };
+    summary.insert(
+        "network_profile".into(),
+        serde_json::to_value(&net_profile)?,
+    );
+    let mut cx = network::Context::new(&out, net_profile, config.clone(), args.seed, args.force);
+    let real_dir = std::env::var_os("ENERGYMAP_DUBAI_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| root.join("../shared/data/dubai-aerial"));
 
-    for (name, missing) in EXPERIMENTS {
+    for name in EXPERIMENTS {
         // Every experiment but the scene pictures reads the dataset, so `--only` keeps it.
         let input_of_only = name == "dataset" && args.only.as_deref() != Some("scene_samples");
         if !(wanted(name) || input_of_only) {
             continue;
         }
-        if let Some(reason) = missing {
-            println!("[{name}] not available yet: needs the {reason}");
-            not_available.push(json!({ "experiment": name, "needs": reason }));
-            continue;
-        }
         let t = Instant::now();
-        match name {
-            "dataset" => splits = Some(dataset_stage(&data_dir, &config, args.force)?),
+        let numbers: network::Numbers = match name {
+            "dataset" => {
+                splits = Some(dataset_stage(&data_dir, &config, args.force)?);
+                vec![]
+            }
             "transect_coverage" => {
                 let s = splits.as_deref().context("dataset stage did not run")?;
                 let mean =
                     transect_coverage(&out, s, args.seed, if args.full { 4000 } else { 1000 })?;
-                summary.insert("transect_coverage_mean".into(), json!(mean));
+                vec![("transect_coverage_mean", json!(mean))]
             }
             "scene_samples" => {
                 let paths = write_scene_samples(&out.join("figures"), args.seed, true)?;
                 println!("[scene_samples] wrote {} figures", paths.len());
+                vec![]
             }
             "gp_sampling" => {
                 let maps = if args.full { 20 } else { 4 };
                 let (uniform, transects) = gp_sampling(&out, args.seed, maps)?;
-                summary.insert("gp_uniform_mare".into(), json!(uniform));
-                summary.insert("gp_transect_mare".into(), json!(transects));
+                vec![
+                    ("gp_uniform_mare", json!(uniform)),
+                    ("gp_transect_mare", json!(transects)),
+                ]
             }
-            _ => unreachable!("every available experiment has a stage"),
+            "map_building" => network::map_building(&mut cx)?,
+            "heldout_transects" => network::heldout_transects(&mut cx)?,
+            "similar_area" => network::similar_area(&mut cx)?,
+            "finetune_new_robot" => network::finetune_new_robot(&mut cx)?,
+            "measurement_ablation" => network::measurement_ablation(&mut cx)?,
+            "fusion_ablation" => network::fusion_ablation(&mut cx)?,
+            "baselines" => network::baselines(&mut cx)?,
+            "path_planning" => planning::path_planning(&mut cx)?,
+            "real_imagery" => match network::real_imagery(&mut cx, &real_dir)? {
+                Some(n) => n,
+                None => vec![(
+                    "real_imagery",
+                    json!(format!("skipped: {} not found", real_dir.display())),
+                )],
+            },
+            "scaling" => scaling::scaling(&mut cx)?,
+            _ => unreachable!("every experiment has a stage"),
+        };
+        for (k, v) in numbers {
+            summary.insert(k.into(), v);
         }
         println!("[{name}] done in {:.1} s", t.elapsed().as_secs_f64());
     }
-    summary.insert("not_available".into(), json!(not_available));
+    let models = |p: &str| {
+        let path = out.join(p);
+        path.is_file().then(|| path.display().to_string())
+    };
+    summary.insert(
+        "models".into(),
+        json!({
+            "pretrained": models("models/early/model.bpk"),
+            "late_fusion": models("models/late/model.bpk"),
+            "finetuned": models("models/finetuned/model.bpk"),
+            "dubai_finetuned": models("models/dubai/model.bpk"),
+        }),
+    );
     summary.insert("seconds".into(), json!(started.elapsed().as_secs_f64()));
-    let text = serde_json::to_string_pretty(&serde_json::Value::Object(summary))? + "\n";
+    let text = serde_json::to_string_pretty(&serde_json::Value::Object(summary.clone()))? + "\n";
     write_text(&out.join("summary.json"), &text)?;
-    write_report(&out, profile, &not_available)?;
-    println!("results in {}", out.display());
+    report::write_report(&out, profile, &summary)?;
+    println!(
+        "results in {} ({:.0} s)",
+        out.display(),
+        started.elapsed().as_secs_f64()
+    );
     Ok(())
 }
 
@@ -297,46 +347,4 @@ pub fn write_scene_samples(dir: &Path, seed: u64, per_environment: bool) -> Resu
     write_png(&path, &stacked(&rows, 6))?;
     paths.push(path);
     Ok(paths)
-}
-
-fn write_report(out: &Path, profile: &str, not_available: &[serde_json::Value]) -> Result<()> {
-    let mut md = format!(
-        "# energymap study ({profile} profile)\n\n\
-         Generated by `cargo xtask reproduce{}`.\n\n\
-         ## Synthetic scenes\n\n\
-         ![scenes](figures/scenes.png)\n\n\
-         Rows: cornfield, similar-area cornfield, garden. Columns: aerial image, label mask, \
-         transect measurements (viridis, 100 to 250 J/m) over the dimmed image, and the \
-         reference-style ground truth (per-class E/L). The reference's Fig. 5 shows the same \
-         four panels for its real cornfield.\n\n\
-         ## Transect coverage\n\n\
-         [tables/transect_coverage.csv](tables/transect_coverage.csv): the share of pixels the \
-         transects measure. The reference reports about 1.5 % per 256x256 image; the Monte \
-         Carlo row reproduces it, and the dataset rows are lower where corn, shrubs and \
-         buildings cut transects (the robot never measures untraversable ground).\n\n\
-         ## GP baseline: uniform samples against transects\n\n\
-         ![gp sampling](figures/gp_sampling.png)\n\n\
-         [tables/gp_sampling.csv](tables/gp_sampling.csv). Columns: ground truth, 1 % uniform \
-         samples and their GP reconstruction, transect measurements and theirs (viridis, 100 \
-         to 250 J/m; errors over traversable pixels). As in the reference's Fig. 2, the GP \
-         rebuilds the map from uniformly spread samples and fails from transects, whose \
-         samples bunch along a few lines.\n\n",
-        if profile == "full" {
-            " --full"
-        } else {
-            " --quick"
-        }
-    );
-    if !not_available.is_empty() {
-        md.push_str("## Not yet available\n\n");
-        for v in not_available {
-            md.push_str(&format!(
-                "- `{}`: needs the {}\n",
-                v["experiment"].as_str().unwrap_or(""),
-                v["needs"].as_str().unwrap_or("")
-            ));
-        }
-    }
-    write_text(&out.join("report.md"), &md)?;
-    Ok(())
 }

@@ -1,0 +1,1072 @@
+//! The experiments of the trained network: map building (and the learning curve), held-out
+//! transects, the similar area, fine-tuning for a new robot, the measurement and fusion
+//! ablations, the baselines table and real imagery.
+
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context as _, Result};
+use energymap_data::io::write_png;
+use energymap_data::measure::simulate_transects;
+use energymap_data::synthetic::{DatasetConfig, image_seed};
+use energymap_data::transect::{TransectSet, uniform_samples};
+use energymap_data::viz::{colour_map, overlay_measurements, side_by_side, stacked};
+use energymap_data::{
+    Environment, Grid, LabelledFolder, Measurement, Measurements, RobotProfile, Sample,
+    SampleConfig,
+};
+use energymap_eval::{MapMetrics, MetricsAccumulator, heldout_consistency, map_metrics};
+use energymap_gp::{ReconstructOptions, reconstruct};
+use energymap_model::{
+    CostRandomisation, Device, EnergyNet, EpochRecord, Example, Fusion, SceneSource, Schedule,
+    SyntheticSource, TrainConfig, Trainer, UNetConfig, evaluate, example_of, measured_examples,
+    read_records, truth_of,
+};
+use energymap_plot::{LineChart, Series, line_chart, titled, with_colour_bar};
+use polars::prelude::*;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
+use serde_json::json;
+
+/// The scale knobs of a profile.
+#[derive(Debug, Clone, Serialize)]
+pub struct Profile {
+    pub net: UNetConfig,
+    /// Side of the fresh synthetic training scenes (px).
+    pub train_size: usize,
+    pub train_seconds: f64,
+    pub learning_rate: f64,
+    pub batch: usize,
+    pub steps_per_epoch: u64,
+    pub finetune_seconds: f64,
+    pub finetune_learning_rate: f64,
+    /// Random start/goal pairs per scene set.
+    pub path_pairs: usize,
+    pub scaling_sizes: Vec<usize>,
+    /// Real-imagery test images (and crops per image) at most.
+    pub real_test_images: usize,
+    pub real_crops_per_image: usize,
+}
+
+impl Profile {
+    pub fn quick() -> Self {
+        Self {
+            net: UNetConfig {
+                base_width: 8,
+                depth: 4,
+                fusion: Fusion::Early,
+            },
+            train_size: 128,
+            train_seconds: 150.0,
+            learning_rate: 1e-3,
+            batch: 4,
+            steps_per_epoch: 20,
+            finetune_seconds: 45.0,
+            finetune_learning_rate: 3e-4,
+            path_pairs: 12,
+            scaling_sizes: vec![256, 512, 1024],
+            real_test_images: 4,
+            real_crops_per_image: 2,
+        }
+    }
+
+    /// The reference's regime: width 16, 256 px, Adam 1e-4, an hour; fine-tuning 5 minutes.
+    pub fn full() -> Self {
+        Self {
+            net: UNetConfig {
+                base_width: 16,
+                depth: 4,
+                fusion: Fusion::Early,
+            },
+            train_size: 256,
+            train_seconds: 3600.0,
+            learning_rate: 1e-4,
+            batch: 4,
+            steps_per_epoch: 50,
+            finetune_seconds: 300.0,
+            finetune_learning_rate: 1e-4,
+            path_pairs: 100,
+            scaling_sizes: vec![256, 512, 1024, 2048, 4096],
+            real_test_images: usize::MAX,
+            real_crops_per_image: usize::MAX,
+        }
+    }
+}
+
+/// What the network experiments share: the device, the dataset, the trained networks.
+pub struct Context {
+    pub out: PathBuf,
+    pub profile: Profile,
+    pub dataset: DatasetConfig,
+    pub seed: u64,
+    pub force: bool,
+    pub device: Device,
+    pretrained: Option<Trained>,
+    finetuned: Option<EnergyNet>,
+}
+
+/// A trained network and how its training went.
+#[derive(Clone)]
+pub struct Trained {
+    pub net: EnergyNet,
+    pub records: Vec<EpochRecord>,
+    pub seconds: f64,
+    pub steps: u64,
+}
+
+impl Context {
+    pub fn new(
+        out: &Path,
+        profile: Profile,
+        dataset: DatasetConfig,
+        seed: u64,
+        force: bool,
+    ) -> Self {
+        Self {
+            out: out.to_path_buf(),
+            profile,
+            dataset,
+            seed,
+            force,
+            device: Device::flex(),
+            pretrained: None,
+            finetuned: None,
+        }
+    }
+
+    /// The early-fusion network trained on fresh cornfield scenes (trained once, then
+    /// reused; a finished training with the same inputs is loaded instead of redone).
+    pub fn pretrained(&mut self) -> Result<Trained> {
+        if let Some(t) = &self.pretrained {
+            return Ok(t.clone());
+        }
+        let config = self.profile.net.clone();
+        let t = self.train("early", &config)?;
+        self.pretrained = Some(t.clone());
+        Ok(t)
+    }
+
+    /// The pretrained network fine-tuned on the 4 garden images (Husky), from
+    /// `finetune_new_robot`, or the pretrained one when that experiment did not run.
+    pub fn garden_net(&mut self) -> Result<EnergyNet> {
+        if let Some(n) = &self.finetuned {
+            return Ok(n.clone());
+        }
+        let saved = self.out.join("models/finetuned/model.bpk");
+        if saved.is_file() {
+            return Ok(EnergyNet::load(&saved, Some(&self.profile.net), &self.device)?.0);
+        }
+        Ok(self.pretrained()?.net)
+    }
+
+    fn rover(&self) -> Result<RobotProfile> {
+        Ok(self.dataset.robot_of("cornfield-train")?)
+    }
+
+    /// Trains a network of `config` on fresh cornfield scenes (randomised Rover costs),
+    /// validated on `cornfield-val`, into `models/<name>/`; resumes a run cut short.
+    fn train(&self, name: &str, config: &UNetConfig) -> Result<Trained> {
+        let dir = self.out.join("models").join(name);
+        let p = &self.profile;
+        let inputs = json!({
+            "config": config, "train_size": p.train_size, "seconds": p.train_seconds,
+            "lr": p.learning_rate, "batch": p.batch, "seed": self.seed,
+            "dataset": self.dataset,
+        });
+        let stage = dir.join("stage.json");
+        let same = std::fs::read_to_string(&stage)
+            .ok()
+            .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+            .is_some_and(|v| v["inputs"] == inputs);
+        if !same || self.force {
+            let _ = std::fs::remove_dir_all(&dir);
+        }
+        std::fs::create_dir_all(&dir)?;
+        let robot = self.rover()?;
+        let validation = self.examples("cornfield-val")?;
+        let train = TrainConfig {
+            learning_rate: p.learning_rate,
+            batch_size: p.batch,
+            ..TrainConfig::default()
+        };
+        let mut trainer = if dir.join("model.bpk").is_file() {
+            Trainer::resume(&dir, Some(config), train, &self.device)?
+        } else {
+            Trainer::new(
+                EnergyNet::new(config, &self.device, self.seed)?,
+                train,
+                &self.device,
+            )
+        };
+        let done_seconds = read_seconds(&dir.join("metrics.csv"));
+        let finished = same
+            && std::fs::read_to_string(&stage)
+                .ok()
+                .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+                .is_some_and(|v| v["finished"] == true);
+        let mut records = Vec::new();
+        if !finished {
+            let left = (p.train_seconds - done_seconds).max(0.0);
+            println!(
+                "[train:{name}] {} U-Net, width {}, depth {}, {:.0} s on fresh {} px cornfield scenes",
+                match config.fusion {
+                    Fusion::Early => "early-fusion",
+                    Fusion::Late => "late-fusion",
+                },
+                config.base_width,
+                config.depth,
+                left,
+                p.train_size
+            );
+            write_stage(&stage, &inputs, false)?;
+            let mut source = SyntheticSource {
+                environment: Environment::Cornfield,
+                robot: robot.clone(),
+                costs: CostRandomisation::default(),
+                sample: SampleConfig {
+                    size: p.train_size,
+                    ..SampleConfig::default()
+                },
+                augment: true,
+            };
+            let schedule = Schedule {
+                steps: u64::MAX / 2,
+                steps_per_epoch: p.steps_per_epoch,
+                checkpoint_every: p.steps_per_epoch * 5,
+                time_limit: Some(Duration::from_secs_f64(left)),
+                seed: self.seed,
+                notes: json!({ "experiment": "reproduce", "name": name }),
+            };
+            let mut last_print = Instant::now();
+            records = energymap_model::run(
+                &mut trainer,
+                &mut source,
+                &validation,
+                robot.untraversable_cost,
+                &schedule,
+                Some(&dir),
+                &self.device,
+                &mut |pr| {
+                    if last_print.elapsed().as_secs_f64() > 20.0 {
+                        last_print = Instant::now();
+                        println!(
+                            "[train:{name}] step {} loss {:.4} val error {}",
+                            pr.step,
+                            pr.loss,
+                            pr.last_val_mare
+                                .map_or("-".into(), |m| format!("{:.2} %", 100.0 * m))
+                        );
+                    }
+                },
+            )?;
+            write_stage(&stage, &inputs, true)?;
+        }
+        if records.is_empty() {
+            records = read_records(&dir.join("metrics.csv"))?;
+        }
+        let seconds = records.last().map_or(0.0, |r| r.seconds);
+        let steps = records.last().map_or(trainer.steps(), |r| r.step);
+        Ok(Trained {
+            net: trainer.snapshot(),
+            records,
+            seconds,
+            steps,
+        })
+    }
+
+    /// The examples of a dataset split: its images with the transects the dataset drew.
+    pub fn examples(&self, split: &str) -> Result<Vec<Example>> {
+        Ok(self.samples_and_examples(split)?.1)
+    }
+
+    fn samples_and_examples(&self, split: &str) -> Result<(Vec<Sample>, Vec<Example>)> {
+        let mut samples = Vec::new();
+        let mut examples = Vec::new();
+        let mut rng = ChaCha8Rng::seed_from_u64(self.seed);
+        for s in self.dataset.samples(split)? {
+            match example_of(&s, false, &mut rng) {
+                Ok(ex) => {
+                    examples.push(ex);
+                    samples.push(s);
+                }
+                Err(energymap_model::ModelError::NoMeasurements) => {}
+                Err(e) => return Err(e.into()),
+            }
+        }
+        Ok((samples, examples))
+    }
+
+    fn predict(&self, net: &EnergyNet, examples: &[Example], cost: f32) -> Result<Vec<Grid<f32>>> {
+        let mut out = Vec::new();
+        for chunk in examples.chunks(self.profile.batch) {
+            let refs: Vec<&Example> = chunk.iter().collect();
+            out.extend(net.predict(&refs, cost, &self.device)?);
+        }
+        Ok(out)
+    }
+}
+
+/// Summary numbers an experiment adds to `summary.json`.
+pub type Numbers = Vec<(&'static str, serde_json::Value)>;
+
+/// Fig. 5 and Sec. IV-D: predicted maps of validation images, the table per split, and the
+/// learning curve with the 2 % line.
+pub fn map_building(cx: &mut Context) -> Result<Numbers> {
+    let t = cx.pretrained()?;
+    let cost = cx.rover()?.untraversable_cost;
+    let mut split_col = Vec::new();
+    let mut rows: Vec<MapMetrics> = Vec::new();
+    let mut images = Vec::new();
+    for split in ["cornfield-train", "cornfield-val"] {
+        let ex = cx.examples(split)?;
+        let m = evaluate(&t.net, &ex, cost, cx.profile.batch, &cx.device)?;
+        split_col.push(split.to_string());
+        images.push(ex.len() as u32);
+        rows.push(m);
+    }
+    let mut df = df!(
+        "split" => split_col,
+        "method" => ["unet-early"; 2],
+        "images" => images,
+        "mae_j_per_m" => rows.iter().map(|m| m.mae_j_per_m).collect::<Vec<_>>(),
+        "rmse_j_per_m" => rows.iter().map(|m| m.rmse_j_per_m).collect::<Vec<_>>(),
+        "mare" => rows.iter().map(|m| m.mare).collect::<Vec<_>>(),
+    )?;
+    energymap_data::table::write_csv(&cx.out.join("tables/map_building.csv"), &mut df)?;
+    write_learning_curve(&cx.out, &[("early", &t.records)])?;
+
+    // Figure: aerial | measurements | predicted | truth | |error|.
+    let (samples, examples) = cx.samples_and_examples("cornfield-val")?;
+    let preds = cx.predict(&t.net, &examples[..examples.len().min(3)], cost)?;
+    let mut figure = Vec::new();
+    for ((s, ex), pred) in samples.iter().zip(&examples).zip(&preds) {
+        let (truth, mask) = truth_of(ex, cost)?;
+        figure.push(map_row(s, pred, &truth, &mask)?);
+    }
+    write_png(
+        &cx.out.join("figures/map_building.png"),
+        &stacked(&figure, 8),
+    )?;
+    let val = rows[1];
+    println!(
+        "[map_building] validation error {:.2} % (MAE {:.2} J/m) after {:.0} s, {} steps",
+        100.0 * val.mare,
+        val.mae_j_per_m,
+        t.seconds,
+        t.steps
+    );
+    Ok(vec![
+        ("val_mare", json!(val.mare)),
+        ("val_mae_j_per_m", json!(val.mae_j_per_m)),
+        ("train_seconds", json!(t.seconds)),
+        ("train_steps", json!(t.steps)),
+    ])
+}
+
+/// Fig. 6: predicted e along transects that were not inputs, against their simulated
+/// measurements.
+pub fn heldout_transects(cx: &mut Context) -> Result<Numbers> {
+    let t = cx.pretrained()?;
+    let robot = cx.rover()?;
+    let (samples, examples) = cx.samples_and_examples("cornfield-val")?;
+    let preds = cx.predict(&t.net, &examples, f32::NAN)?;
+    let mut rng = ChaCha8Rng::seed_from_u64(image_seed(cx.seed, 0x6865, 0));
+    let (mut names, mut pixels, mut rel, mut abs) = (vec![], vec![], vec![], vec![]);
+    let mut all = (0.0, 0usize);
+    let mut profile_series = Vec::new();
+    for (i, (s, pred)) in samples.iter().zip(&preds).enumerate() {
+        let measurable = s.scene.classes.measurable_mask(&s.scene.labels);
+        let held = TransectSet::sample(&measurable, &cx.dataset.sample.transects, &mut rng);
+        let m = simulate_transects(
+            &s.true_energy,
+            &held.drives,
+            robot.noise_std,
+            &cx.dataset.sample.logging,
+            &mut rng,
+        )?;
+        let Ok(h) = heldout_consistency(pred, &m) else {
+            continue;
+        };
+        names.push(format!("cornfield-val_{i:03}"));
+        pixels.push(h.pixels as u32);
+        rel.push(h.mean_relative_error);
+        abs.push(h.mean_abs_error_j_per_m);
+        all.0 += h.mean_relative_error * h.pixels as f64;
+        all.1 += h.pixels;
+        if i == 0 {
+            let raster = m.raster();
+            let mask = m.mask();
+            for (k, d) in held.drives.iter().take(3).enumerate() {
+                let gsd = cx.dataset.sample.logging.gsd_m as f64;
+                let (mut meas, mut pr) = (vec![], vec![]);
+                for (j, (x, y)) in d.pixels().enumerate() {
+                    if *mask.get(x, y) {
+                        meas.push((j as f64 * gsd, *raster.get(x, y) as f64));
+                    }
+                    pr.push((j as f64 * gsd, *pred.get(x, y) as f64));
+                }
+                profile_series.push(Series {
+                    name: format!("transect {k}: measured"),
+                    points: meas,
+                    markers: true,
+                });
+                profile_series.push(Series {
+                    name: format!("transect {k}: predicted"),
+                    points: pr,
+                    markers: false,
+                });
+            }
+        }
+    }
+    let mean = all.0 / all.1.max(1) as f64;
+    names.push("all".into());
+    pixels.push(all.1 as u32);
+    rel.push(mean);
+    abs.push(f64::NAN);
+    let mut df = df!(
+        "image" => names, "heldout_pixels" => pixels,
+        "mean_relative_error" => rel, "mean_abs_error_j_per_m" => abs,
+    )?;
+    energymap_data::table::write_csv(&cx.out.join("tables/heldout_transects.csv"), &mut df)?;
+    if !profile_series.is_empty() {
+        let chart = LineChart {
+            title: "held-out transects, cornfield-val_000".into(),
+            x_label: "distance along the transect (m)".into(),
+            y_label: "e (J/m)".into(),
+            series: profile_series,
+            reference_lines: vec![],
+            log_y: false,
+        };
+        write_png(
+            &cx.out.join("figures/heldout_transects.png"),
+            &line_chart(&chart, 900, 420)?,
+        )?;
+    }
+    println!(
+        "[heldout_transects] mean |pred - measured| / measured {:.2} %",
+        100.0 * mean
+    );
+    Ok(vec![("heldout_mare", json!(mean))])
+}
+
+/// Sec. IV-E, Fig. 7: the network applied unchanged to the similar-area cornfield.
+pub fn similar_area(cx: &mut Context) -> Result<Numbers> {
+    let t = cx.pretrained()?;
+    let cost = cx.rover()?.untraversable_cost;
+    let (samples, examples) = cx.samples_and_examples("similar-area")?;
+    let m = evaluate(&t.net, &examples, cost, cx.profile.batch, &cx.device)?;
+    let val = evaluate(
+        &t.net,
+        &cx.examples("cornfield-val")?,
+        cost,
+        cx.profile.batch,
+        &cx.device,
+    )?;
+    let mut df = df!(
+        "split" => ["cornfield-val", "similar-area"],
+        "images" => [cx.examples("cornfield-val")?.len() as u32, examples.len() as u32],
+        "mae_j_per_m" => [val.mae_j_per_m, m.mae_j_per_m],
+        "rmse_j_per_m" => [val.rmse_j_per_m, m.rmse_j_per_m],
+        "mare" => [val.mare, m.mare],
+    )?;
+    energymap_data::table::write_csv(&cx.out.join("tables/similar_area.csv"), &mut df)?;
+    let preds = cx.predict(&t.net, &examples[..examples.len().min(2)], cost)?;
+    let mut figure = Vec::new();
+    for ((s, ex), pred) in samples.iter().zip(&examples).zip(&preds) {
+        let (truth, mask) = truth_of(ex, cost)?;
+        figure.push(map_row(s, pred, &truth, &mask)?);
+    }
+    write_png(
+        &cx.out.join("figures/similar_area.png"),
+        &stacked(&figure, 8),
+    )?;
+    println!(
+        "[similar_area] error {:.2} % (validation {:.2} %)",
+        100.0 * m.mare,
+        100.0 * val.mare
+    );
+    Ok(vec![("similar_area_mare", json!(m.mare))])
+}
+
+/// Sec. IV-F, Fig. 9: the garden and the Husky. The pretrained network applied directly, then
+/// fine-tuned on the 4 labelled garden images; and a network trained from scratch on the same
+/// images with the same budget.
+pub fn finetune_new_robot(cx: &mut Context) -> Result<Numbers> {
+    let t = cx.pretrained()?;
+    let robot = cx.dataset.robot_of("garden-train")?;
+    let cost = robot.untraversable_cost;
+    let train_scenes: Vec<_> = cx
+        .dataset
+        .samples("garden-train")?
+        .into_iter()
+        .map(|s| s.scene)
+        .collect();
+    let n_images = train_scenes.len();
+    let (test_samples, test) = cx.samples_and_examples("garden-test")?;
+    let source = SceneSource {
+        scenes: train_scenes,
+        robot: robot.clone(),
+        costs: CostRandomisation::none(),
+        sample: cx.dataset.sample.clone(),
+        augment: true,
+    };
+    let train = TrainConfig {
+        learning_rate: cx.profile.finetune_learning_rate,
+        batch_size: cx.profile.batch,
+        ..TrainConfig::default()
+    };
+    let schedule = Schedule {
+        steps: u64::MAX / 2,
+        steps_per_epoch: 10,
+        checkpoint_every: 0,
+        time_limit: Some(Duration::from_secs_f64(cx.profile.finetune_seconds)),
+        seed: cx.seed ^ 0x6761,
+        notes: json!({ "experiment": "finetune_new_robot", "robot": robot.name }),
+    };
+    let dir = cx.out.join("models/finetuned");
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir)?;
+    println!(
+        "[finetune_new_robot] fine-tuning on {n_images} garden images for {:.0} s",
+        cx.profile.finetune_seconds
+    );
+    let (tuned, report) = energymap_model::finetune(
+        t.net.clone(),
+        &mut source.clone(),
+        &test,
+        cost,
+        train.clone(),
+        &schedule,
+        Some(&dir),
+        &cx.device,
+        &mut |_| {},
+    )?;
+    // The same images and budget from random weights (a fair learning rate for a fresh net).
+    let scratch_dir = cx.out.join("models/scratch-garden");
+    let _ = std::fs::remove_dir_all(&scratch_dir);
+    println!("[finetune_new_robot] training from scratch on the same images and budget");
+    let fresh = EnergyNet::new(&cx.profile.net, &cx.device, cx.seed ^ 0x5c)?;
+    let (_, scratch) = energymap_model::finetune(
+        fresh,
+        &mut source.clone(),
+        &test,
+        cost,
+        TrainConfig {
+            learning_rate: cx.profile.learning_rate,
+            ..train
+        },
+        &schedule,
+        None,
+        &cx.device,
+        &mut |_| {},
+    )?;
+    let rows = [
+        (
+            "pretrained (cornfield, Rover), applied directly",
+            0u32,
+            0.0,
+            0u64,
+            report.before,
+        ),
+        (
+            "fine-tuned on the garden images",
+            n_images as u32,
+            report.seconds,
+            report.steps,
+            report.after,
+        ),
+        (
+            "trained from scratch on the garden images",
+            n_images as u32,
+            scratch.seconds,
+            scratch.steps,
+            scratch.after,
+        ),
+    ];
+    let mut df = df!(
+        "condition" => rows.iter().map(|r| r.0).collect::<Vec<_>>(),
+        "images" => rows.iter().map(|r| r.1).collect::<Vec<_>>(),
+        "seconds" => rows.iter().map(|r| r.2).collect::<Vec<_>>(),
+        "steps" => rows.iter().map(|r| r.3).collect::<Vec<_>>(),
+        "mae_j_per_m" => rows.iter().map(|r| r.4.mae_j_per_m).collect::<Vec<_>>(),
+        "rmse_j_per_m" => rows.iter().map(|r| r.4.rmse_j_per_m).collect::<Vec<_>>(),
+        "mare" => rows.iter().map(|r| r.4.mare).collect::<Vec<_>>(),
+    )?;
+    energymap_data::table::write_csv(&cx.out.join("tables/finetune_new_robot.csv"), &mut df)?;
+    // Figure: image | truth | pretrained | fine-tuned.
+    let k = test.len().min(2);
+    let before = cx.predict(&t.net, &test[..k], cost)?;
+    let after = cx.predict(&tuned, &test[..k], cost)?;
+    let mut figure = Vec::new();
+    for i in 0..k {
+        let (truth, _) = truth_of(&test[i], cost)?;
+        let (lo, hi) = (100.0, 250.0);
+        figure.push(side_by_side(
+            &[
+                titled(&test_samples[i].scene.rgb, "garden image")?,
+                titled(&colour_map(&truth, lo, hi), "ground truth")?,
+                titled(&colour_map(&before[i], lo, hi), "pretrained")?,
+                titled(
+                    &with_colour_bar(&colour_map(&after[i], lo, hi), lo, hi, "e (J/m)")?,
+                    "fine-tuned",
+                )?,
+            ],
+            8,
+        ));
+    }
+    write_png(
+        &cx.out.join("figures/finetune_new_robot.png"),
+        &stacked(&figure, 8),
+    )?;
+    cx.finetuned = Some(tuned);
+    println!(
+        "[finetune_new_robot] error {:.2} % -> {:.2} % in {:.0} s ({} steps); from scratch {:.2} %",
+        100.0 * report.before.mare,
+        100.0 * report.after.mare,
+        report.seconds,
+        report.steps,
+        100.0 * scratch.after.mare
+    );
+    Ok(vec![
+        ("finetune_mare_before", json!(report.before.mare)),
+        ("finetune_mare_after", json!(report.after.mare)),
+        ("finetune_seconds", json!(report.seconds)),
+        ("finetune_scratch_mare", json!(scratch.after.mare)),
+    ])
+}
+
+/// Sec. IV-G, Fig. 10: the same weights and images with the measurements replaced by a
+/// constant 400 J/m, and multiplied by 2.
+pub fn measurement_ablation(cx: &mut Context) -> Result<Numbers> {
+    let t = cx.pretrained()?;
+    let (samples, _) = cx.samples_and_examples("cornfield-val")?;
+    let nan = f32::NAN;
+    let build = |f: &dyn Fn(f32) -> f32| -> Result<Vec<Example>> {
+        samples
+            .iter()
+            .map(|s| {
+                let pts: Vec<Measurement> = s
+                    .measurements
+                    .points()
+                    .iter()
+                    .map(|p| Measurement { e: f(p.e), ..*p })
+                    .collect();
+                let m = Measurements::new(s.measurements.width(), s.measurements.height(), pts)?;
+                Ok(Example::new(&s.scene.rgb, &m)?)
+            })
+            .collect()
+    };
+    let original = cx.predict(&t.net, &build(&|e| e)?, nan)?;
+    let constant = cx.predict(&t.net, &build(&|_| 400.0)?, nan)?;
+    let doubled = cx.predict(&t.net, &build(&|e| 2.0 * e)?, nan)?;
+    let input_mean = |f: &dyn Fn(f32) -> f32| {
+        let (s, n) = samples
+            .iter()
+            .flat_map(|s| s.measurements.points())
+            .fold((0.0f64, 0usize), |(s, n), p| (s + f(p.e) as f64, n + 1));
+        s / n.max(1) as f64
+    };
+    // Output means over the pixels every condition predicts traversable (NaN elsewhere).
+    let (mut sums, mut n, mut sq_const) = ([0.0f64; 3], 0usize, 0.0f64);
+    for ((a, b), c) in original.iter().zip(&constant).zip(&doubled) {
+        for ((x, y), z) in a.as_slice().iter().zip(b.as_slice()).zip(c.as_slice()) {
+            if x.is_finite() && y.is_finite() && z.is_finite() {
+                sums[0] += *x as f64;
+                sums[1] += *y as f64;
+                sums[2] += *z as f64;
+                sq_const += (*y as f64).powi(2);
+                n += 1;
+            }
+        }
+    }
+    let nf = n.max(1) as f64;
+    let means = sums.map(|s| s / nf);
+    let const_sd = (sq_const / nf - means[1].powi(2)).max(0.0).sqrt();
+    let ratio = means[2] / means[0];
+    let const_pass = (means[1] - 400.0).abs() / 400.0 < 0.1 && const_sd / means[1] < 0.1;
+    let x2_pass = (ratio - 2.0).abs() < 0.1;
+    let mut df = df!(
+        "condition" => ["measurements as measured", "all measurements set to 400 J/m", "measurements x 2"],
+        "input_mean_j_per_m" => [input_mean(&|e| e), 400.0, input_mean(&|e| 2.0 * e)],
+        "output_mean_j_per_m" => means.to_vec(),
+        "output_sd_j_per_m" => [f64::NAN, const_sd, f64::NAN],
+        "ratio_to_original" => [1.0, means[1] / means[0], ratio],
+        "reference_claim" => ["-", "about 400 everywhere", "outputs about double"],
+        "pass" => [true, const_pass, x2_pass],
+    )?;
+    energymap_data::table::write_csv(&cx.out.join("tables/measurement_ablation.csv"), &mut df)?;
+    // Figure: original | constant 400 | x2 for one image, one colour scale.
+    let hi = constant[0]
+        .as_slice()
+        .iter()
+        .chain(doubled[0].as_slice())
+        .copied()
+        .filter(|v| v.is_finite())
+        .fold(250.0f32, f32::max);
+    let lo = 80.0;
+    let fig = side_by_side(
+        &[
+            titled(&colour_map(&original[0], lo, hi), "measured inputs")?,
+            titled(&colour_map(&constant[0], lo, hi), "inputs = 400 J/m")?,
+            titled(
+                &with_colour_bar(&colour_map(&doubled[0], lo, hi), lo, hi, "e (J/m)")?,
+                "inputs x 2",
+            )?,
+        ],
+        8,
+    );
+    write_png(&cx.out.join("figures/measurement_ablation.png"), &fig)?;
+    println!(
+        "[measurement_ablation] constant 400 -> {:.1} J/m (sd {:.1}), x2 -> ratio {:.3}",
+        means[1], const_sd, ratio
+    );
+    Ok(vec![
+        ("ablation_const400_output_mean", json!(means[1])),
+        ("ablation_const400_output_sd", json!(const_sd)),
+        ("ablation_x2_ratio", json!(ratio)),
+    ])
+}
+
+/// Early against late fusion, same data and time budget.
+pub fn fusion_ablation(cx: &mut Context) -> Result<Numbers> {
+    let early = cx.pretrained()?;
+    let late_config = UNetConfig {
+        fusion: Fusion::Late,
+        ..cx.profile.net.clone()
+    };
+    let late = cx.train("late", &late_config)?;
+    let cost = cx.rover()?.untraversable_cost;
+    let val = cx.examples("cornfield-val")?;
+    let me = evaluate(&early.net, &val, cost, cx.profile.batch, &cx.device)?;
+    let ml = evaluate(&late.net, &val, cost, cx.profile.batch, &cx.device)?;
+    let mut df = df!(
+        "fusion" => ["early", "late"],
+        "parameters" => [early.net.num_params() as u64, late.net.num_params() as u64],
+        "train_seconds" => [early.seconds, late.seconds],
+        "steps" => [early.steps, late.steps],
+        "val_mae_j_per_m" => [me.mae_j_per_m, ml.mae_j_per_m],
+        "val_rmse_j_per_m" => [me.rmse_j_per_m, ml.rmse_j_per_m],
+        "val_mare" => [me.mare, ml.mare],
+    )?;
+    energymap_data::table::write_csv(&cx.out.join("tables/fusion_ablation.csv"), &mut df)?;
+    write_learning_curve(
+        &cx.out,
+        &[("early", &early.records), ("late", &late.records)],
+    )?;
+    println!(
+        "[fusion_ablation] early {:.2} % ({} steps), late {:.2} % ({} steps)",
+        100.0 * me.mare,
+        early.steps,
+        100.0 * ml.mare,
+        late.steps
+    );
+    Ok(vec![
+        ("fusion_early_mare", json!(me.mare)),
+        ("fusion_late_mare", json!(ml.mare)),
+    ])
+}
+
+/// One table: the U-Net against the GP (uniform 1 % and transects), per-class means from a
+/// perfect segmentation (the prior work's upper bound) and a nearest-measurement fill.
+pub fn baselines(cx: &mut Context) -> Result<Numbers> {
+    let t = cx.pretrained()?;
+    let robot = cx.rover()?;
+    let cost = robot.untraversable_cost;
+    let (samples, examples) = cx.samples_and_examples("cornfield-val")?;
+    let unet = cx.predict(&t.net, &examples, cost)?;
+    let gsd = cx.dataset.sample.logging.gsd_m as f64;
+    let gp = |m: &Measurements| -> Result<Grid<f32>> {
+        let o = ReconstructOptions {
+            seed: cx.seed,
+            ..ReconstructOptions::default()
+        };
+        Ok(reconstruct(m, gsd, &o)?.map.mean)
+    };
+    let names = [
+        "U-Net (early fusion), transects",
+        "GP, 1 % uniform samples",
+        "GP, transects",
+        "per-class means, perfect segmentation",
+        "nearest measurement, transects",
+    ];
+    // Against the reference's ground truth on every evaluated pixel (untraversable at 250),
+    // on traversable pixels only, and against the robot's true e on traversable pixels.
+    let mut acc = vec![[MetricsAccumulator::default(); 3]; names.len()];
+    let mut rng = ChaCha8Rng::seed_from_u64(image_seed(cx.seed, 0x6261, 0));
+    for (k, (s, ex)) in samples.iter().zip(&examples).enumerate() {
+        let (truth, evaluated) = truth_of(ex, cost)?;
+        let measurable = s.scene.classes.measurable_mask(&s.scene.labels);
+        let pixels = uniform_samples(&measurable, 0.01, &mut rng);
+        let uniform = energymap_data::measure::simulate_points(
+            &s.true_energy,
+            &pixels,
+            robot.noise_std,
+            &mut rng,
+        )?;
+        let nearest = s
+            .measurements
+            .nearest_fill()
+            .context("a validation image without measurements")?;
+        let preds = [
+            unet[k].clone(),
+            gp(&uniform)?,
+            gp(&s.measurements)?,
+            s.truth.map.clone(),
+            nearest,
+        ];
+        for (a, p) in acc.iter_mut().zip(&preds) {
+            a[0].add(p, &truth, Some(&evaluated))?;
+            a[1].add(p, &truth, Some(&measurable))?;
+            a[2].add(p, &s.true_energy, Some(&measurable))?;
+        }
+    }
+    let m: Vec<[MapMetrics; 3]> = acc
+        .iter()
+        .map(|a| Ok([a[0].finish()?, a[1].finish()?, a[2].finish()?]))
+        .collect::<Result<_, energymap_eval::MetricsError>>()?;
+    let col = |i: usize, f: fn(&MapMetrics) -> f64| m.iter().map(|r| f(&r[i])).collect::<Vec<_>>();
+    let mut df = df!(
+        "method" => names.to_vec(),
+        "mae_j_per_m" => col(0, |m| m.mae_j_per_m),
+        "rmse_j_per_m" => col(0, |m| m.rmse_j_per_m),
+        "mare" => col(0, |m| m.mare),
+        "mare_traversable" => col(1, |m| m.mare),
+        "mare_traversable_vs_true_e" => col(2, |m| m.mare),
+    )?;
+    energymap_data::table::write_csv(&cx.out.join("tables/baselines.csv"), &mut df)?;
+    println!(
+        "[baselines] error: U-Net {:.2} %, GP uniform {:.2} %, GP transects {:.2} %, class means {:.2} %, nearest {:.2} %",
+        100.0 * m[0][0].mare,
+        100.0 * m[1][0].mare,
+        100.0 * m[2][0].mare,
+        100.0 * m[3][0].mare,
+        100.0 * m[4][0].mare
+    );
+    Ok(vec![
+        ("baseline_unet_mare", json!(m[0][0].mare)),
+        ("baseline_gp_transect_mare", json!(m[2][0].mare)),
+        ("baseline_nearest_mare", json!(m[4][0].mare)),
+    ])
+}
+
+/// The pipeline on real imagery (`../shared/data/dubai-aerial`): fine-tune with 4 labelled
+/// images (Husky costs of its classes.toml), evaluate on the rest. `None` when absent.
+pub fn real_imagery(cx: &mut Context, dir: &Path) -> Result<Option<Numbers>> {
+    if !dir.join("classes.toml").is_file() {
+        println!(
+            "[real_imagery] skipped: {} not found (see README, Real imagery)",
+            dir.display()
+        );
+        return Ok(None);
+    }
+    let t = cx.pretrained()?;
+    let folder = LabelledFolder::open(dir)?;
+    let robot = RobotProfile::resolve("husky", Some(folder.classes()))?;
+    let size = cx.profile.train_size;
+    let train_scenes = folder.scenes(Some(0..4.min(folder.len())), size)?;
+    let mut test_scenes = Vec::new();
+    let last = folder.len().min(4 + cx.profile.real_test_images);
+    for i in 4..last {
+        let s = folder.scenes(Some(i..i + 1), size)?;
+        let step = (s.len() / cx.profile.real_crops_per_image.min(s.len()).max(1)).max(1);
+        test_scenes.extend(
+            s.into_iter()
+                .step_by(step)
+                .take(cx.profile.real_crops_per_image),
+        );
+    }
+    let sample = SampleConfig {
+        size,
+        ..cx.dataset.sample.clone()
+    };
+    let test = measured_examples(&test_scenes, &robot, &sample, cx.seed ^ 0x7265)?;
+    let mut source = SceneSource {
+        scenes: train_scenes,
+        robot: robot.clone(),
+        costs: CostRandomisation::none(),
+        sample,
+        augment: true,
+    };
+    let schedule = Schedule {
+        steps: u64::MAX / 2,
+        steps_per_epoch: 10,
+        checkpoint_every: 0,
+        time_limit: Some(Duration::from_secs_f64(cx.profile.finetune_seconds)),
+        seed: cx.seed ^ 0x6475,
+        notes: json!({ "experiment": "real_imagery" }),
+    };
+    let dir_out = cx.out.join("models/dubai");
+    let _ = std::fs::remove_dir_all(&dir_out);
+    std::fs::create_dir_all(&dir_out)?;
+    println!(
+        "[real_imagery] fine-tuning on 4 Dubai images ({} crops), testing on {} crops",
+        source.scenes.len(),
+        test.len()
+    );
+    let (_, r) = energymap_model::finetune(
+        t.net.clone(),
+        &mut source,
+        &test,
+        robot.untraversable_cost,
+        TrainConfig {
+            learning_rate: cx.profile.finetune_learning_rate,
+            batch_size: cx.profile.batch,
+            ..TrainConfig::default()
+        },
+        &schedule,
+        Some(&dir_out),
+        &cx.device,
+        &mut |_| {},
+    )?;
+    let mut df = df!(
+        "condition" => ["pretrained on synthetic cornfield", "fine-tuned on 4 Dubai images"],
+        "test_crops" => [test.len() as u32; 2],
+        "seconds" => [0.0, r.seconds],
+        "mae_j_per_m" => [r.before.mae_j_per_m, r.after.mae_j_per_m],
+        "rmse_j_per_m" => [r.before.rmse_j_per_m, r.after.rmse_j_per_m],
+        "mare" => [r.before.mare, r.after.mare],
+    )?;
+    energymap_data::table::write_csv(&cx.out.join("tables/real_imagery.csv"), &mut df)?;
+    println!(
+        "[real_imagery] error {:.2} % -> {:.2} % in {:.0} s",
+        100.0 * r.before.mare,
+        100.0 * r.after.mare,
+        r.seconds
+    );
+    Ok(Some(vec![
+        ("real_mare_before", json!(r.before.mare)),
+        ("real_mare_after", json!(r.after.mare)),
+    ]))
+}
+
+/// The predicted map of every example of a split (J/m, NaN where untraversable), for the
+/// planner.
+pub fn predicted_maps(
+    cx: &mut Context,
+    split: &str,
+    net: &EnergyNet,
+) -> Result<(Vec<Sample>, Vec<Grid<f32>>)> {
+    let (samples, examples) = cx.samples_and_examples(split)?;
+    let maps = cx.predict(net, &examples, f32::NAN)?;
+    Ok((samples, maps))
+}
+
+/// aerial | measurements | predicted | truth | |error| with titles and colour bars.
+fn map_row(
+    s: &Sample,
+    pred: &Grid<f32>,
+    truth: &Grid<f32>,
+    mask: &Grid<bool>,
+) -> Result<image::RgbImage> {
+    let (lo, hi) = (100.0, 250.0);
+    let err = Grid::from_vec(
+        pred.width(),
+        pred.height(),
+        pred.as_slice()
+            .iter()
+            .zip(truth.as_slice())
+            .zip(mask.as_slice())
+            .map(|((p, t), &m)| {
+                if m && t.is_finite() {
+                    (p - t).abs()
+                } else {
+                    f32::NAN
+                }
+            })
+            .collect(),
+    )
+    .context("one error per pixel")?;
+    let m = map_metrics(pred, truth, Some(mask))?;
+    Ok(side_by_side(
+        &[
+            titled(&s.scene.rgb, "aerial image")?,
+            titled(
+                &overlay_measurements(&s.scene.rgb, &s.measurements, lo, hi, 1),
+                "measurements",
+            )?,
+            titled(&colour_map(pred, lo, hi), "predicted")?,
+            titled(
+                &with_colour_bar(&colour_map(truth, lo, hi), lo, hi, "e (J/m)")?,
+                "ground truth",
+            )?,
+            titled(
+                &with_colour_bar(&colour_map(&err, 0.0, 60.0), 0.0, 60.0, "|error| (J/m)")?,
+                &format!("error ({:.1} %)", 100.0 * m.mare),
+            )?,
+        ],
+        8,
+    ))
+}
+
+/// `learning_curve.csv` and `.png`: training loss and validation error per epoch.
+fn write_learning_curve(out: &Path, runs: &[(&str, &Vec<EpochRecord>)]) -> Result<()> {
+    let (mut fusion, mut epoch, mut step, mut secs, mut loss, mut mare) =
+        (vec![], vec![], vec![], vec![], vec![], vec![]);
+    for (name, records) in runs {
+        for r in records.iter() {
+            fusion.push(name.to_string());
+            epoch.push(r.epoch);
+            step.push(r.step);
+            secs.push(r.seconds);
+            loss.push(r.train_loss);
+            mare.push(r.val.map(|v| v.mare));
+        }
+    }
+    let mut df = df!(
+        "fusion" => fusion, "epoch" => epoch, "step" => step, "seconds" => secs,
+        "train_loss" => loss, "val_mare" => mare,
+    )?;
+    energymap_data::table::write_csv(&out.join("tables/learning_curve.csv"), &mut df)?;
+    let series = |f: &dyn Fn(&EpochRecord) -> Option<f64>, what: &str| -> Vec<Series> {
+        runs.iter()
+            .map(|(name, rs)| Series {
+                name: format!("{name}: {what}"),
+                points: rs
+                    .iter()
+                    .filter_map(|r| f(r).map(|v| (r.step as f64, v)))
+                    .collect(),
+                markers: false,
+            })
+            .collect()
+    };
+    let err = LineChart {
+        title: "validation error".into(),
+        x_label: "optimiser step".into(),
+        y_label: "mean absolute relative error (%)".into(),
+        series: series(&|r| r.val.map(|v| 100.0 * v.mare), "validation"),
+        reference_lines: vec![(2.0, "the reference's 2 %".into())],
+        log_y: true,
+    };
+    let loss = LineChart {
+        title: "training loss".into(),
+        x_label: "optimiser step".into(),
+        y_label: "loss (normalised MSE + 0.1 BCE)".into(),
+        series: series(&|r| Some(r.train_loss), "training"),
+        reference_lines: vec![],
+        log_y: true,
+    };
+    write_png(
+        &out.join("figures/learning_curve.png"),
+        &side_by_side(
+            &[line_chart(&err, 640, 420)?, line_chart(&loss, 640, 420)?],
+            8,
+        ),
+    )?;
+    Ok(())
+}
+
+fn write_stage(path: &Path, inputs: &serde_json::Value, finished: bool) -> Result<()> {
+    energymap_data::io::write_text(
+        path,
+        &serde_json::to_string_pretty(&json!({ "inputs": inputs, "finished": finished }))?,
+    )?;
+    Ok(())
+}
+
+fn read_seconds(metrics: &Path) -> f64 {
+    read_records(metrics)
+        .ok()
+        .and_then(|r| r.last().map(|r| r.seconds))
+        .unwrap_or(0.0)
+}

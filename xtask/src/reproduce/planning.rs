@@ -1,0 +1,325 @@
+//! Sec. V, Figs. 11 and 12: energy-optimal paths planned on the predicted map against the
+//! shortest path, both judged on the true map by a traversal simulator (the robot's true e
+//! plus its noise, logged at 20 Hz, the log integrated as a real one would be), over many
+//! random start/goal pairs; and the regret against the path planned on the true map.
+
+use std::path::Path;
+
+use anyhow::{Context as _, Result};
+use energymap_data::io::write_png;
+use energymap_data::measure::LoggingConfig;
+use energymap_data::telemetry::{Telemetry, TelemetryConfig, simulate_path};
+use energymap_data::viz::side_by_side;
+use energymap_data::{Grid, RobotProfile};
+use energymap_eval::{median, regret_pct, savings_pct};
+use energymap_planner::{Algorithm, BlockedPolicy, CostMap, Path as GridPath, Untraversable};
+use energymap_plot::{LineChart, Series, histogram, line_chart, titled};
+use polars::prelude::*;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde_json::json;
+
+use super::network::{Context, Numbers, predicted_maps};
+
+/// One start/goal pair's result (energies from the traversal simulator on the true map).
+struct PairResult {
+    scene: String,
+    image: usize,
+    start: (usize, usize),
+    goal: (usize, usize),
+    optimal_length_m: f64,
+    optimal_j: f64,
+    shortest_length_m: f64,
+    shortest_j: f64,
+    best_j: f64,
+    savings_pct: f64,
+    regret_pct: f64,
+}
+
+pub fn path_planning(cx: &mut Context) -> Result<Numbers> {
+    let pretrained = cx.pretrained()?.net;
+    let garden = cx.garden_net()?;
+    let mut results = Vec::new();
+    let mut figures = Vec::new();
+    for (scene, split, net) in [
+        ("cornfield", "cornfield-val", &pretrained),
+        ("garden", "garden-test", &garden),
+    ] {
+        let robot = cx.dataset.robot_of(split)?;
+        let (samples, maps) = predicted_maps(cx, split, net)?;
+        let gsd = cx.dataset.sample.logging.gsd_m as f64;
+        let mut rng = ChaCha8Rng::seed_from_u64(cx.seed ^ 0x7061_7468 ^ scene.len() as u64);
+        let mut tries = 0;
+        let mut first = true;
+        while results
+            .iter()
+            .filter(|r: &&PairResult| r.scene == scene)
+            .count()
+            < cx.profile.path_pairs
+            && tries < 50 * cx.profile.path_pairs
+        {
+            tries += 1;
+            let k = rng.random_range(0..samples.len());
+            let s = &samples[k];
+            let Some(r) = plan_pair(
+                scene,
+                k,
+                &s.true_energy,
+                &maps[k],
+                &robot,
+                gsd,
+                &mut rng,
+                first.then_some((&s.scene.rgb, cx.out.as_path(), &mut figures)),
+            )?
+            else {
+                continue;
+            };
+            first = false;
+            results.push(r);
+        }
+    }
+    anyhow::ensure!(!results.is_empty(), "no start/goal pair could be planned");
+    let col = |f: fn(&PairResult) -> f64| results.iter().map(f).collect::<Vec<f64>>();
+    let mut df = df!(
+        "scene" => results.iter().map(|r| r.scene.clone()).collect::<Vec<_>>(),
+        "image" => results.iter().map(|r| r.image as u32).collect::<Vec<_>>(),
+        "start_x" => results.iter().map(|r| r.start.0 as u32).collect::<Vec<_>>(),
+        "start_y" => results.iter().map(|r| r.start.1 as u32).collect::<Vec<_>>(),
+        "goal_x" => results.iter().map(|r| r.goal.0 as u32).collect::<Vec<_>>(),
+        "goal_y" => results.iter().map(|r| r.goal.1 as u32).collect::<Vec<_>>(),
+        "optimal_length_m" => col(|r| r.optimal_length_m),
+        "optimal_energy_j" => col(|r| r.optimal_j),
+        "shortest_length_m" => col(|r| r.shortest_length_m),
+        "shortest_energy_j" => col(|r| r.shortest_j),
+        "true_map_optimal_energy_j" => col(|r| r.best_j),
+        "savings_pct" => col(|r| r.savings_pct),
+        "regret_pct" => col(|r| r.regret_pct),
+    )?;
+    energymap_data::table::write_csv(&cx.out.join("tables/path_planning.csv"), &mut df)?;
+    // Summary per scene.
+    let mut names = Vec::new();
+    let (mut pairs, mut sav, mut reg, mut mean_sav) = (vec![], vec![], vec![], vec![]);
+    for scene in ["cornfield", "garden", "all"] {
+        let rs: Vec<&PairResult> = results
+            .iter()
+            .filter(|r| scene == "all" || r.scene == scene)
+            .collect();
+        let s: Vec<f64> = rs.iter().map(|r| r.savings_pct).collect();
+        let g: Vec<f64> = rs.iter().map(|r| r.regret_pct).collect();
+        names.push(scene.to_string());
+        pairs.push(rs.len() as u32);
+        sav.push(median(&s).unwrap_or(f64::NAN));
+        reg.push(median(&g).unwrap_or(f64::NAN));
+        mean_sav.push(s.iter().sum::<f64>() / s.len().max(1) as f64);
+    }
+    let mut df = df!(
+        "scene" => names, "pairs" => pairs, "median_savings_pct" => sav.clone(),
+        "mean_savings_pct" => mean_sav, "median_regret_pct" => reg.clone(),
+    )?;
+    energymap_data::table::write_csv(&cx.out.join("tables/path_planning_summary.csv"), &mut df)?;
+    let all_s = col(|r| r.savings_pct);
+    let all_r = col(|r| r.regret_pct);
+    write_png(
+        &cx.out.join("figures/path_distribution.png"),
+        &side_by_side(
+            &[
+                histogram(
+                    "energy saved over the shortest path",
+                    "savings (%)",
+                    &all_s,
+                    12,
+                    560,
+                    380,
+                )?,
+                histogram(
+                    "regret against planning on the true map",
+                    "regret (%)",
+                    &all_r,
+                    12,
+                    560,
+                    380,
+                )?,
+            ],
+            8,
+        ),
+    )?;
+    for (name, img) in figures {
+        write_png(&cx.out.join(format!("figures/{name}.png")), &img)?;
+    }
+    println!(
+        "[path_planning] {} pairs: median savings {:.1} %, median regret {:.1} %",
+        results.len(),
+        sav[2],
+        reg[2]
+    );
+    Ok(vec![
+        ("path_savings_pct_median", json!(sav[2])),
+        ("path_regret_pct_median", json!(reg[2])),
+        ("path_pairs", json!(results.len())),
+    ])
+}
+
+/// Plans one random pair on `pred` (NaN untraversable), judges it on `truth`; `None` when the
+/// draw is unusable (an endpoint blocked on either map, or no path). With `figure`, draws the
+/// paths and their profiles.
+#[allow(clippy::too_many_arguments, clippy::type_complexity)]
+fn plan_pair(
+    scene: &str,
+    image: usize,
+    truth: &Grid<f32>,
+    pred: &Grid<f32>,
+    robot: &RobotProfile,
+    gsd: f64,
+    rng: &mut ChaCha8Rng,
+    figure: Option<(&image::RgbImage, &Path, &mut Vec<(String, image::RgbImage)>)>,
+) -> Result<Option<PairResult>> {
+    let (w, h) = (truth.width(), truth.height());
+    let blocked = Untraversable {
+        nan: true,
+        threshold: Some(robot.untraversable_cost),
+        policy: BlockedPolicy::Blocked,
+    };
+    let true_map = CostMap::new(truth, gsd, blocked)?;
+    let pred_map = CostMap::new(pred, gsd, blocked)?;
+    let pick = |rng: &mut ChaCha8Rng| (rng.random_range(0..w), rng.random_range(0..h));
+    let (start, goal) = (pick(rng), pick(rng));
+    let far = ((start.0 as f64 - goal.0 as f64).hypot(start.1 as f64 - goal.1 as f64))
+        >= 0.5 * w.min(h) as f64;
+    let ok = |m: &CostMap, p: (usize, usize)| m.traversable(p.0, p.1);
+    if !far
+        || !ok(&true_map, start)
+        || !ok(&true_map, goal)
+        || !ok(&pred_map, start)
+        || !ok(&pred_map, goal)
+    {
+        return Ok(None);
+    }
+    let (Ok(optimal), Ok(shortest), Ok(best)) = (
+        pred_map.energy_path(start, goal, Algorithm::AStar),
+        pred_map.shortest_path(start, goal),
+        true_map.energy_path(start, goal, Algorithm::AStar),
+    ) else {
+        return Ok(None);
+    };
+    // Judged on the true map: the robot pays 250 J/m where the prediction was wrong about
+    // untraversable ground, as the reference prices it.
+    let judge = |p: &GridPath, rng: &mut ChaCha8Rng| -> Result<(f64, f64)> {
+        traverse(truth, p, robot, gsd, rng)
+    };
+    let (ol, oj) = judge(&optimal.path, rng)?;
+    let (sl, sj) = judge(&shortest.path, rng)?;
+    let (_, bj) = judge(&best.path, rng)?;
+    if let Some((rgb, _, figures)) = figure {
+        let mut img = rgb.clone();
+        for (p, colour) in [
+            (&shortest.path, [255, 255, 255]),
+            (&best.path, [0, 200, 255]),
+            (&optimal.path, [230, 20, 20]),
+        ] {
+            for &(x, y) in &p.cells {
+                img.put_pixel(x as u32, y as u32, image::Rgb(colour));
+            }
+        }
+        let img = image::imageops::resize(
+            &img,
+            img.width() * 2,
+            img.height() * 2,
+            image::imageops::FilterType::Nearest,
+        );
+        let profile = |p: &GridPath, name: &str| -> Result<Series> {
+            let prof = true_map_profile(truth, p, gsd);
+            Ok(Series {
+                name: name.into(),
+                points: prof,
+                markers: false,
+            })
+        };
+        let chart = LineChart {
+            title: format!("true e along the paths ({scene})"),
+            x_label: "distance from the start (m)".into(),
+            y_label: "e (J/m)".into(),
+            series: vec![
+                profile(&optimal.path, "energy-optimal on the predicted map")?,
+                profile(&shortest.path, "shortest")?,
+                profile(&best.path, "energy-optimal on the true map")?,
+            ],
+            reference_lines: vec![],
+            log_y: false,
+        };
+        figures.push((
+            format!("path_planning_{scene}"),
+            side_by_side(
+                &[
+                    titled(
+                        &img,
+                        "red: planned on prediction, white: shortest, cyan: on truth",
+                    )?,
+                    line_chart(&chart, 720, img.height().max(360))?,
+                ],
+                8,
+            ),
+        ));
+    }
+    Ok(Some(PairResult {
+        scene: scene.into(),
+        image,
+        start,
+        goal,
+        optimal_length_m: ol,
+        optimal_j: oj,
+        shortest_length_m: sl,
+        shortest_j: sj,
+        best_j: bj,
+        savings_pct: savings_pct(sj, oj),
+        regret_pct: regret_pct(bj, oj),
+    }))
+}
+
+/// Drives `path` on the true map with the traversal simulator (20 Hz, the robot's noise) and
+/// integrates the log: (distance m, energy J).
+fn traverse(
+    truth: &Grid<f32>,
+    path: &GridPath,
+    robot: &RobotProfile,
+    gsd: f64,
+    rng: &mut ChaCha8Rng,
+) -> Result<(f64, f64)> {
+    let logging = LoggingConfig {
+        speed_m_per_s: 1.0,
+        rate_hz: 20.0,
+        gsd_m: gsd as f32,
+    };
+    let priced = truth.map(|&e| {
+        if e.is_finite() {
+            e
+        } else {
+            robot.untraversable_cost
+        }
+    });
+    let log = simulate_path(&priced, &path.cells, robot.noise_std, &logging, 0.0, rng);
+    let config = TelemetryConfig {
+        gsd_m: gsd,
+        ..TelemetryConfig::default()
+    };
+    let t = Telemetry::from_samples(Path::new("simulated traversal"), log, &config)
+        .context("simulated traversal")?;
+    let (segments, _) = t.segments()?;
+    Ok((
+        segments.iter().map(|s| s.length_m).sum(),
+        segments.iter().map(|s| s.energy_j).sum(),
+    ))
+}
+
+/// (distance m, true e J/m) at every visited pixel.
+fn true_map_profile(truth: &Grid<f32>, path: &GridPath, gsd: f64) -> Vec<(f64, f64)> {
+    let mut d = 0.0;
+    let mut out = Vec::new();
+    for (i, &(x, y)) in path.cells.iter().enumerate() {
+        if i > 0 {
+            let (px, py) = path.cells[i - 1];
+            d += gsd * ((x as f64 - px as f64).hypot(y as f64 - py as f64));
+        }
+        out.push((d, *truth.get(x, y) as f64));
+    }
+    out
+}
