@@ -53,15 +53,15 @@ impl Profile {
     pub fn quick() -> Self {
         Self {
             net: UNetConfig {
-                base_width: 8,
+                base_width: 16,
                 depth: 4,
                 fusion: Fusion::Early,
             },
             train_size: 128,
-            train_seconds: 150.0,
+            train_seconds: 180.0,
             learning_rate: 1e-3,
             batch: 4,
-            steps_per_epoch: 20,
+            steps_per_epoch: 25,
             finetune_seconds: 45.0,
             finetune_learning_rate: 3e-4,
             path_pairs: 12,
@@ -419,7 +419,12 @@ pub fn heldout_transects(cx: &mut Context) -> Result<Numbers> {
             }
         }
     }
-    let mean = all.0 / all.1.max(1) as f64;
+    anyhow::ensure!(
+        all.1 > 0,
+        "no held-out transect pixel has a traversable prediction: the network calls every pixel \
+         untraversable"
+    );
+    let mean = all.0 / all.1 as f64;
     names.push("all".into());
     pixels.push(all.1 as u32);
     rel.push(mean);
