@@ -45,17 +45,7 @@ impl Example {
     /// Input of one image with its measurements.
     pub fn new(rgb: &RgbImage, measurements: &Measurements) -> Result<Self> {
         let (w, h) = (rgb.width() as usize, rgb.height() as usize);
-        if (measurements.width(), measurements.height()) != (w, h) {
-            return Err(ModelError::SizeMismatch {
-                what: "measurements",
-                got: (measurements.width(), measurements.height()),
-                want: (w, h),
-            });
-        }
-        let scale = measurements.mean().ok_or(ModelError::NoMeasurements)?;
-        if !(scale.is_finite() && scale > 0.0) {
-            return Err(ModelError::InvalidScale(scale));
-        }
+        let scale = scale_of(w, h, measurements)?;
         let n = w * h;
         let mut input = vec![0.0f32; 4 * n];
         for (i, p) in rgb.pixels().enumerate() {
@@ -184,4 +174,21 @@ impl Example {
             }),
         }
     }
+}
+
+/// The normalisation scale of an image's measurements (their mean e), checking they belong
+/// to a `w` x `h` image.
+pub(crate) fn scale_of(w: usize, h: usize, measurements: &Measurements) -> Result<f32> {
+    if (measurements.width(), measurements.height()) != (w, h) {
+        return Err(ModelError::SizeMismatch {
+            what: "measurements",
+            got: (measurements.width(), measurements.height()),
+            want: (w, h),
+        });
+    }
+    let scale = measurements.mean().ok_or(ModelError::NoMeasurements)?;
+    if !(scale.is_finite() && scale > 0.0) {
+        return Err(ModelError::InvalidScale(scale));
+    }
+    Ok(scale)
 }

@@ -115,11 +115,18 @@ impl ExampleSource for SceneSource {
         }
         (0..count)
             .map(|_| {
-                let scene = self.scenes[rng.random_range(0..self.scenes.len())].clone();
-                let robot = self.costs.apply(&self.robot, rng);
-                let mut sub = ChaCha8Rng::seed_from_u64(rng.random());
-                let sample = Sample::measure(scene, &robot, &self.sample, &mut sub)?;
-                example_of(&sample, self.augment, rng)
+                // A crop all of water or buildings, say, measures nothing: draw another.
+                let mut tries = 0;
+                loop {
+                    let scene = self.scenes[rng.random_range(0..self.scenes.len())].clone();
+                    let robot = self.costs.apply(&self.robot, rng);
+                    let mut sub = ChaCha8Rng::seed_from_u64(rng.random());
+                    let sample = Sample::measure(scene, &robot, &self.sample, &mut sub)?;
+                    match example_of(&sample, self.augment, rng) {
+                        Err(ModelError::NoMeasurements) if tries < 50 => tries += 1,
+                        other => return other,
+                    }
+                }
             })
             .collect()
     }

@@ -12,7 +12,7 @@ use energymap_data::{Grid, Measurements};
 use image::RgbImage;
 use serde::{Deserialize, Serialize};
 
-use crate::error::{ModelError, Result};
+use crate::error::Result;
 use crate::example::{Example, RGB_MEAN, RGB_STD};
 use crate::net::{EnergyNet, to_vec};
 
@@ -62,17 +62,7 @@ pub fn predict_tiled(
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<TiledPrediction> {
     let (w, h) = (rgb.width() as usize, rgb.height() as usize);
-    if (measurements.width(), measurements.height()) != (w, h) {
-        return Err(ModelError::SizeMismatch {
-            what: "measurements",
-            got: (measurements.width(), measurements.height()),
-            want: (w, h),
-        });
-    }
-    let scale = measurements.mean().ok_or(ModelError::NoMeasurements)?;
-    if !(scale.is_finite() && scale > 0.0) {
-        return Err(ModelError::InvalidScale(scale));
-    }
+    let scale = crate::example::scale_of(w, h, measurements)?;
     let multiple = 1usize << net.config().depth;
     let round_up = |n: usize| n.div_ceil(multiple) * multiple;
     let (tw, th) = (options.tile.min(round_up(w)), options.tile.min(round_up(h)));

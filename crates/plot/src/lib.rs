@@ -166,6 +166,8 @@ pub fn line_chart(chart: &LineChart, width: u32, height: u32) -> Result<RgbImage
             c.configure_mesh()
                 .x_desc(&chart.x_label)
                 .y_desc(&chart.y_label)
+                .label_style((FONT, 14))
+                .axis_desc_style((FONT, 15))
                 .draw()
                 .map_err(err)?;
             draw_series(&mut c, chart, x0, x1)
@@ -174,6 +176,8 @@ pub fn line_chart(chart: &LineChart, width: u32, height: u32) -> Result<RgbImage
             c.configure_mesh()
                 .x_desc(&chart.x_label)
                 .y_desc(&chart.y_label)
+                .label_style((FONT, 14))
+                .axis_desc_style((FONT, 15))
                 .draw()
                 .map_err(err)?;
             draw_series(&mut c, chart, x0, x1)
@@ -225,6 +229,8 @@ pub fn histogram(
         c.configure_mesh()
             .x_desc(x_label)
             .y_desc("count")
+            .label_style((FONT, 14))
+            .axis_desc_style((FONT, 15))
             .draw()
             .map_err(err)?;
         c.draw_series(counts.iter().enumerate().map(|(i, &n)| {
@@ -244,6 +250,7 @@ pub fn histogram(
         .label(format!("median {median:.2}"))
         .legend(|(x, y)| PathElement::new([(x, y), (x + 14, y)], RED.stroke_width(2)));
         c.configure_series_labels()
+            .label_font((FONT, 14))
             .background_style(WHITE.mix(0.8))
             .border_style(BLACK)
             .draw()
@@ -300,6 +307,7 @@ where
         .legend(|(x, y)| PathElement::new([(x, y), (x + 16, y)], BLACK.stroke_width(1)));
     }
     c.configure_series_labels()
+        .label_font((FONT, 14))
         .background_style(WHITE.mix(0.8))
         .border_style(BLACK)
         .draw()

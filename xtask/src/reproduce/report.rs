@@ -220,9 +220,9 @@ pub fn write_report(out: &Path, profile: &str, s: &Map<String, Value>) -> Result
         "Scaling",
         &["figures/scaling.png"],
         &["tables/scaling.csv"],
-        "Wall time and peak heap of tiled inference and of planning corner to corner as the \
-         map grows; both grow linearly with the pixels (the model's activations stay those \
-         of one batch of tiles)."
+        "Wall time and peak heap of tiled inference and of planning (a full Dijkstra cost \
+         field from one corner) as the map grows: both grow about linearly with the pixels, \
+         and inference memory stays that of one batch of tiles plus three image-sized planes."
             .into(),
     );
     write_text(&out.join("report.md"), &md)?;

@@ -9,7 +9,7 @@ use energymap_data::io::write_png;
 use energymap_data::viz::side_by_side;
 use energymap_data::{Measurement, Measurements};
 use energymap_model::{TileOptions, predict_tiled};
-use energymap_planner::{Algorithm, CostMap, Untraversable};
+use energymap_planner::{CostMap, Untraversable};
 use energymap_plot::{LineChart, Series, line_chart};
 use polars::prelude::*;
 use serde_json::json;
@@ -56,28 +56,44 @@ pub fn scaling(cx: &mut Context) -> Result<Numbers> {
         let secs = t.elapsed().as_secs_f64();
         let mb = peak_since(before) as f64 / 1048576.0;
         let map = p.map;
-        let before = reset_peak();
-        let t = Instant::now();
         let cost = CostMap::new(
             &map,
             cx.dataset.sample.logging.gsd_m as f64,
             Untraversable::default(),
         )?;
-        let (s, g) = (
-            corner(&cost, false).context("no traversable pixel")?,
-            corner(&cost, true).context("no traversable pixel")?,
-        );
-        let planned = cost.energy_path(s, g, Algorithm::AStar).is_ok();
-        let psecs = t.elapsed().as_secs_f64();
-        let pmb = peak_since(before) as f64 / 1048576.0;
-        println!(
-            "[scaling] {side}x{side}: inference {secs:.2} s, {mb:.0} MiB over {} tiles; planning {psecs:.2} s, {pmb:.0} MiB{}",
-            p.tiles,
-            if planned {
-                ""
-            } else {
-                " (no path between the corners)"
+        // A full cost field (Dijkstra to every reachable pixel): the search's whole work,
+        // whatever the goal; from a start in a large connected region (corn splits fields).
+        let traversable = (0..side * side)
+            .filter(|i| cost.traversable(i % side, i / side))
+            .count();
+        let mut timed = None;
+        for k in 0..64usize {
+            let i = (k * 7919 * 4099 + side * side / 2) % (side * side);
+            let start = (i % side, i / side);
+            if !cost.traversable(start.0, start.1) {
+                continue;
             }
+            let before = reset_peak();
+            let t = Instant::now();
+            let field = cost.cost_field(start)?;
+            let secs = t.elapsed().as_secs_f64();
+            let mb = peak_since(before) as f64 / 1048576.0;
+            let reached = field
+                .to_grid()
+                .as_slice()
+                .iter()
+                .filter(|e| e.is_finite())
+                .count();
+            timed = Some((secs, mb, reached));
+            if reached * 3 >= traversable {
+                break;
+            }
+        }
+        let (psecs, pmb, reached) = timed.context("no traversable pixel")?;
+        println!(
+            "[scaling] {side}x{side}: inference {secs:.2} s, {mb:.0} MiB over {} tiles; planning \
+             (cost field, {reached} pixels reached) {psecs:.2} s, {pmb:.0} MiB",
+            p.tiles
         );
         sides.push(side as u32);
         infer_s.push(secs);
@@ -111,7 +127,7 @@ pub fn scaling(cx: &mut Context) -> Result<Numbers> {
                 markers: false,
             },
             Series {
-                name: "planning (A*, corner to corner)".into(),
+                name: "planning (Dijkstra cost field)".into(),
                 points: pts(&plan_s),
                 markers: false,
             },
@@ -149,21 +165,4 @@ pub fn scaling(cx: &mut Context) -> Result<Numbers> {
         "scaling_largest",
         json!({ "side_px": sides.last(), "inference_seconds": infer_s.last(), "inference_peak_mib": infer_mb.last() }),
     )])
-}
-
-/// The traversable pixel nearest the top-left (or bottom-right) corner.
-fn corner(map: &CostMap, far: bool) -> Option<(usize, usize)> {
-    let (w, h) = (map.width(), map.height());
-    for d in 0..(w + h) {
-        for i in 0..=d {
-            let (x, y) = (i, d - i);
-            if x < w && y < h {
-                let p = if far { (w - 1 - x, h - 1 - y) } else { (x, y) };
-                if map.traversable(p.0, p.1) {
-                    return Some(p);
-                }
-            }
-        }
-    }
-    None
 }
