@@ -104,7 +104,11 @@ pub fn with_colour_bar(picture: &RgbImage, lo: f32, hi: f32, label: &str) -> Res
 
 /// `picture` with `title` above it.
 pub fn titled(picture: &RgbImage, title: &str) -> Result<RgbImage> {
-    let font = (picture.width() / 16).clamp(12, 40);
+    // Small enough for the title to fit the picture's width (serif glyphs: about half an em).
+    let chars = title.chars().count().max(1) as u32;
+    let font = (picture.width() / 16)
+        .min(2 * picture.width() / chars)
+        .clamp(10, 40);
     let strip = font + font / 2;
     let w = picture.width().max(8 * font);
     let head = draw(w, strip, "title", |root| {

@@ -50,7 +50,8 @@ pub fn path_planning(cx: &mut Context) -> Result<Numbers> {
         let gsd = cx.dataset.sample.logging.gsd_m as f64;
         let mut rng = ChaCha8Rng::seed_from_u64(cx.seed ^ 0x7061_7468 ^ scene.len() as u64);
         let mut tries = 0;
-        let mut first = true;
+        // The figure shows the pair that saves most: where the map matters.
+        let mut best_figure: Option<(f64, image::RgbImage)> = None;
         while results
             .iter()
             .filter(|r: &&PairResult| r.scene == scene)
@@ -69,13 +70,19 @@ pub fn path_planning(cx: &mut Context) -> Result<Numbers> {
                 &robot,
                 gsd,
                 &mut rng,
-                first.then_some((&s.scene.rgb, cx.out.as_path(), &mut figures)),
+                &s.scene.rgb,
             )?
             else {
                 continue;
             };
-            first = false;
+            let (r, img) = r;
+            if best_figure.as_ref().is_none_or(|(v, _)| r.savings_pct > *v) {
+                best_figure = Some((r.savings_pct, img));
+            }
             results.push(r);
+        }
+        if let Some((_, img)) = best_figure {
+            figures.push((format!("path_planning_{scene}"), img));
         }
     }
     anyhow::ensure!(!results.is_empty(), "no start/goal pair could be planned");
@@ -160,8 +167,8 @@ pub fn path_planning(cx: &mut Context) -> Result<Numbers> {
 }
 
 /// Plans one random pair on `pred` (NaN untraversable), judges it on `truth`; `None` when the
-/// draw is unusable (an endpoint blocked on either map, or no path). With `figure`, draws the
-/// paths and their profiles.
+/// draw is unusable (an endpoint blocked on either map, or no path). Also draws the paths
+/// over `rgb` beside their profiles.
 #[allow(clippy::too_many_arguments, clippy::type_complexity)]
 fn plan_pair(
     scene: &str,
@@ -171,8 +178,8 @@ fn plan_pair(
     robot: &RobotProfile,
     gsd: f64,
     rng: &mut ChaCha8Rng,
-    figure: Option<(&image::RgbImage, &Path, &mut Vec<(String, image::RgbImage)>)>,
-) -> Result<Option<PairResult>> {
+    rgb: &image::RgbImage,
+) -> Result<Option<(PairResult, image::RgbImage)>> {
     let (w, h) = (truth.width(), truth.height());
     let blocked = Untraversable {
         nan: true,
@@ -209,7 +216,7 @@ fn plan_pair(
     let (ol, oj) = judge(&optimal.path, rng)?;
     let (sl, sj) = judge(&shortest.path, rng)?;
     let (_, bj) = judge(&best.path, rng)?;
-    if let Some((rgb, _, figures)) = figure {
+    let figure = {
         let mut img = rgb.clone();
         for (p, colour) in [
             (&shortest.path, [255, 255, 255]),
@@ -246,33 +253,30 @@ fn plan_pair(
             reference_lines: vec![],
             log_y: false,
         };
-        figures.push((
-            format!("path_planning_{scene}"),
-            side_by_side(
-                &[
-                    titled(
-                        &img,
-                        "red: planned on prediction, white: shortest, cyan: on truth",
-                    )?,
-                    line_chart(&chart, 720, img.height().max(360))?,
-                ],
-                8,
-            ),
-        ));
-    }
-    Ok(Some(PairResult {
-        scene: scene.into(),
-        image,
-        start,
-        goal,
-        optimal_length_m: ol,
-        optimal_j: oj,
-        shortest_length_m: sl,
-        shortest_j: sj,
-        best_j: bj,
-        savings_pct: savings_pct(sj, oj),
-        regret_pct: regret_pct(bj, oj),
-    }))
+        side_by_side(
+            &[
+                titled(&img, "red: on prediction, white: shortest, cyan: on truth")?,
+                line_chart(&chart, 720, img.height().max(360))?,
+            ],
+            8,
+        )
+    };
+    Ok(Some((
+        PairResult {
+            scene: scene.into(),
+            image,
+            start,
+            goal,
+            optimal_length_m: ol,
+            optimal_j: oj,
+            shortest_length_m: sl,
+            shortest_j: sj,
+            best_j: bj,
+            savings_pct: savings_pct(sj, oj),
+            regret_pct: regret_pct(bj, oj),
+        },
+        figure,
+    )))
 }
 
 /// Drives `path` on the true map with the traversal simulator (20 Hz, the robot's noise) and
