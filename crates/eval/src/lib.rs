@@ -159,14 +159,9 @@ pub fn regret_pct(best_j: f64, candidate_j: f64) -> f64 {
     }
 }
 
-/// Energy saved by `candidate` over `baseline` (the shortest path), percent of the baseline.
-pub fn savings_pct(baseline_j: f64, candidate_j: f64) -> f64 {
-    if baseline_j > 0.0 {
-        100.0 * (baseline_j - candidate_j) / baseline_j
-    } else {
-        0.0
-    }
-}
+/// Energy saved by a path over the shortest one, percent of the shortest: the planner's own
+/// definition, so the CLI and the study report the same figure.
+pub use energymap_planner::savings_pct;
 
 /// The median of finite values (`None` when there is none).
 pub fn median(values: &[f64]) -> Option<f64> {
