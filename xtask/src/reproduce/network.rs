@@ -239,6 +239,8 @@ impl Context {
                 notes: json!({ "experiment": "reproduce", "name": name }),
             };
             let mut last_print = Instant::now();
+            let bar = budget_bar(left, &format!("train:{name}"));
+            let started = Instant::now();
             records = energymap_model::run(
                 &mut trainer,
                 &mut source,
@@ -248,7 +250,16 @@ impl Context {
                 Some(&dir),
                 &self.device,
                 &mut |pr| {
-                    if last_print.elapsed().as_secs_f64() > 20.0 {
+                    bar.set_position(started.elapsed().as_secs().min(left as u64));
+                    bar.set_message(format!(
+                        "step {} loss {:.4} val error {}",
+                        pr.step,
+                        pr.loss,
+                        pr.last_val_mare
+                            .map_or("-".into(), |m| format!("{:.2} %", 100.0 * m))
+                    ));
+                    // Logs (no terminal) get a line every 20 s instead of the bar.
+                    if bar.is_hidden() && last_print.elapsed().as_secs_f64() > 20.0 {
                         last_print = Instant::now();
                         println!(
                             "[train:{name}] step {} loss {:.4} val error {}",
@@ -260,6 +271,7 @@ impl Context {
                     }
                 },
             )?;
+            bar.finish_and_clear();
             write_stage(&stage, &inputs, true)?;
         }
         if records.is_empty() {
@@ -545,7 +557,7 @@ pub fn finetune_new_robot(cx: &mut Context) -> Result<Numbers> {
         &schedule,
         Some(&dir),
         &cx.device,
-        &mut |_| {},
+        &mut budget_progress(cx.profile.finetune_seconds),
     )?;
     // The same images and budget from random weights (a fair learning rate for a fresh net).
     let scratch_dir = cx.out.join("models/scratch-garden");
@@ -564,7 +576,7 @@ pub fn finetune_new_robot(cx: &mut Context) -> Result<Numbers> {
         &schedule,
         None,
         &cx.device,
-        &mut |_| {},
+        &mut budget_progress(cx.profile.finetune_seconds),
     )?;
     let rows = [
         (
@@ -871,7 +883,9 @@ pub fn real_imagery(cx: &mut Context, dir: &Path) -> Result<Option<Numbers>> {
     let size = cx.profile.train_size;
     let train_scenes = folder.scenes(Some(0..4.min(folder.len())), size)?;
     let mut test_scenes = Vec::new();
-    let last = folder.len().min(4 + cx.profile.real_test_images);
+    let last = folder
+        .len()
+        .min(cx.profile.real_test_images.saturating_add(4));
     for i in 4..last {
         let s = folder.scenes(Some(i..i + 1), size)?;
         let step = (s.len() / cx.profile.real_crops_per_image.min(s.len()).max(1)).max(1);
@@ -922,7 +936,7 @@ pub fn real_imagery(cx: &mut Context, dir: &Path) -> Result<Option<Numbers>> {
         &schedule,
         Some(&dir_out),
         &cx.device,
-        &mut |_| {},
+        &mut budget_progress(cx.profile.finetune_seconds),
     )?;
     let mut df = df!(
         "condition" => ["pretrained on synthetic cornfield", "fine-tuned on 4 Dubai images"],
@@ -1074,4 +1088,29 @@ fn read_seconds(metrics: &Path) -> f64 {
         .ok()
         .and_then(|r| r.last().map(|r| r.seconds))
         .unwrap_or(0.0)
+}
+
+/// A progress bar over a time budget (hidden when stdout is not a terminal).
+fn budget_bar(seconds: f64, label: &str) -> indicatif::ProgressBar {
+    let bar = indicatif::ProgressBar::new(seconds.max(1.0) as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(&format!(
+            "[{label}] {{bar:30}} {{pos}}/{{len}} s {{msg}}"
+        ))
+        .expect("valid template"),
+    );
+    bar
+}
+
+/// A progress callback for fine-tuning runs: a bar over the time budget.
+fn budget_progress(seconds: f64) -> impl FnMut(energymap_model::Progress) {
+    let bar = budget_bar(seconds, "fine-tune");
+    let started = Instant::now();
+    move |p| {
+        bar.set_position(started.elapsed().as_secs().min(seconds as u64));
+        bar.set_message(format!("step {} loss {:.4}", p.step, p.loss));
+        if started.elapsed().as_secs_f64() >= seconds {
+            bar.finish_and_clear();
+        }
+    }
 }
