@@ -183,7 +183,9 @@ fn dataset_stage(dir: &Path, config: &DatasetConfig, force: bool) -> Result<Vec<
     let manifest = dir.join("dataset.json");
     if !force && let Ok(text) = std::fs::read_to_string(&manifest) {
         let old: serde_json::Value = serde_json::from_str(&text)?;
-        if old["config"] == serde_json::to_value(config)? {
+        // Compared as written: f32 fields read back from text differ from a direct conversion.
+        let now: serde_json::Value = serde_json::from_str(&serde_json::to_string(config)?)?;
+        if old["config"] == now {
             println!("[dataset] unchanged, kept {}", dir.display());
             return Ok(serde_json::from_value(old["splits"].clone())?);
         }
