@@ -107,8 +107,8 @@ pub fn write_report(out: &Path, profile: &str, s: &Map<String, Value>) -> Result
         format!(
             "Predicted e along transects the network never saw, against their simulated \
              measurements (markers): mean |pred - measured| / measured {}, which includes the \
-             robot's per-sample noise. The reference shows the same agreement along its \
-             held-out drives.",
+             robot's per-sample noise. The reference's Fig. 6 makes the same comparison \
+             along its held-out drives.",
             pct("heldout_mare")
         ),
     );
@@ -118,8 +118,8 @@ pub fn write_report(out: &Path, profile: &str, s: &Map<String, Value>) -> Result
         &["tables/similar_area.csv"],
         format!(
             "The trained network applied unchanged to a neighbouring cornfield (another season, \
-             soil and row spacing): error {} against {} on the validation set; the reference \
-             likewise found the network carries over to a similar area.",
+             soil and row spacing): error {} against {} on the validation set; the reference's \
+             Sec. IV-E tests the same transfer to a similar field.",
             pct("similar_area_mare"),
             pct("val_mare")
         ),
