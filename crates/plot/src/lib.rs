@@ -16,9 +16,9 @@ pub enum PlotError {
     Empty(String),
 }
 
-/// The font family of every text: DejaVu Sans draws its `J` (a glyph with a negative side
-/// bearing) as nothing through plotters' rasteriser, so "J/m" would lose its J.
-const FONT: &str = "serif";
+/// The font family of every text: plotters' rasteriser drops glyphs with a negative side
+/// bearing (DejaVu Sans loses "J", DejaVu Serif "j"); monospace glyphs have none.
+const FONT: &str = "monospace";
 
 pub type Result<T, E = PlotError> = std::result::Result<T, E>;
 
@@ -104,10 +104,10 @@ pub fn with_colour_bar(picture: &RgbImage, lo: f32, hi: f32, label: &str) -> Res
 
 /// `picture` with `title` above it.
 pub fn titled(picture: &RgbImage, title: &str) -> Result<RgbImage> {
-    // Small enough for the title to fit the picture's width (serif glyphs: about half an em).
+    // Small enough for the title to fit the picture's width (monospace: 0.6 em a glyph).
     let chars = title.chars().count().max(1) as u32;
     let font = (picture.width() / 16)
-        .min(2 * picture.width() / chars)
+        .min(5 * picture.width() / (3 * chars))
         .clamp(10, 40);
     let strip = font + font / 2;
     let w = picture.width().max(8 * font);
