@@ -3,7 +3,7 @@
 //! ablations, the baselines table and real imagery.
 
 use std::path::{Path, PathBuf};
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 use anyhow::{Context as _, Result};
 use energymap_data::io::write_png;
@@ -35,11 +35,13 @@ pub struct Profile {
     pub net: UNetConfig,
     /// Side of the fresh synthetic training scenes (px).
     pub train_size: usize,
-    pub train_seconds: f64,
+    /// Optimiser steps (a step budget, not a time budget, so a run is deterministic given
+    /// its seed).
+    pub train_steps: u64,
     pub learning_rate: f64,
     pub batch: usize,
     pub steps_per_epoch: u64,
-    pub finetune_seconds: f64,
+    pub finetune_steps: u64,
     pub finetune_learning_rate: f64,
     /// Random start/goal pairs per scene set.
     pub path_pairs: usize,
@@ -58,11 +60,11 @@ impl Profile {
                 fusion: Fusion::Early,
             },
             train_size: 128,
-            train_seconds: 180.0,
+            train_steps: 100,
             learning_rate: 1e-3,
             batch: 4,
             steps_per_epoch: 25,
-            finetune_seconds: 45.0,
+            finetune_steps: 8,
             finetune_learning_rate: 3e-4,
             path_pairs: 12,
             scaling_sizes: vec![256, 512, 1024],
@@ -71,7 +73,8 @@ impl Profile {
         }
     }
 
-    /// The reference's regime: width 16, 256 px, Adam 1e-4, an hour; fine-tuning 5 minutes.
+    /// The reference's regime: width 16, 256 px, Adam 1e-4, about an hour of steps here;
+    /// fine-tuning about 5 minutes.
     pub fn full() -> Self {
         Self {
             net: UNetConfig {
@@ -80,11 +83,11 @@ impl Profile {
                 fusion: Fusion::Early,
             },
             train_size: 256,
-            train_seconds: 3600.0,
+            train_steps: 600,
             learning_rate: 1e-4,
             batch: 4,
             steps_per_epoch: 50,
-            finetune_seconds: 300.0,
+            finetune_steps: 50,
             finetune_learning_rate: 1e-4,
             path_pairs: 100,
             scaling_sizes: vec![256, 512, 1024, 2048, 4096],
@@ -170,7 +173,7 @@ impl Context {
         let dir = self.out.join("models").join(name);
         let p = &self.profile;
         let inputs = json!({
-            "config": config, "train_size": p.train_size, "seconds": p.train_seconds,
+            "config": config, "train_size": p.train_size, "steps": p.train_steps,
             "lr": p.learning_rate, "batch": p.batch, "seed": self.seed,
             "dataset": self.dataset,
         });
@@ -199,7 +202,6 @@ impl Context {
                 &self.device,
             )
         };
-        let done_seconds = read_seconds(&dir.join("metrics.csv"));
         let finished = same
             && std::fs::read_to_string(&stage)
                 .ok()
@@ -207,16 +209,16 @@ impl Context {
                 .is_some_and(|v| v["finished"] == true);
         let mut records = Vec::new();
         if !finished {
-            let left = (p.train_seconds - done_seconds).max(0.0);
             println!(
-                "[train:{name}] {} U-Net, width {}, depth {}, {:.0} s on fresh {} px cornfield scenes",
+                "[train:{name}] {} U-Net, width {}, depth {}, steps {} to {} on fresh {} px cornfield scenes",
                 match config.fusion {
                     Fusion::Early => "early-fusion",
                     Fusion::Late => "late-fusion",
                 },
                 config.base_width,
                 config.depth,
-                left,
+                trainer.steps(),
+                p.train_steps,
                 p.train_size
             );
             write_stage(&stage, &inputs, false)?;
@@ -231,16 +233,15 @@ impl Context {
                 augment: true,
             };
             let schedule = Schedule {
-                steps: u64::MAX / 2,
+                steps: p.train_steps,
                 steps_per_epoch: p.steps_per_epoch,
                 checkpoint_every: p.steps_per_epoch * 5,
-                time_limit: Some(Duration::from_secs_f64(left)),
+                time_limit: None,
                 seed: self.seed,
                 notes: json!({ "experiment": "reproduce", "name": name }),
             };
             let mut last_print = Instant::now();
-            let bar = budget_bar(left, &format!("train:{name}"));
-            let started = Instant::now();
+            let bar = step_bar(p.train_steps, &format!("train:{name}"));
             records = energymap_model::run(
                 &mut trainer,
                 &mut source,
@@ -250,7 +251,7 @@ impl Context {
                 Some(&dir),
                 &self.device,
                 &mut |pr| {
-                    bar.set_position(started.elapsed().as_secs().min(left as u64));
+                    bar.set_position(pr.step);
                     bar.set_message(format!(
                         "step {} loss {:.4} val error {}",
                         pr.step,
@@ -534,10 +535,10 @@ pub fn finetune_new_robot(cx: &mut Context) -> Result<Numbers> {
         ..TrainConfig::default()
     };
     let schedule = Schedule {
-        steps: u64::MAX / 2,
+        steps: cx.profile.finetune_steps,
         steps_per_epoch: 10,
         checkpoint_every: 0,
-        time_limit: Some(Duration::from_secs_f64(cx.profile.finetune_seconds)),
+        time_limit: None,
         seed: cx.seed ^ 0x6761,
         notes: json!({ "experiment": "finetune_new_robot", "robot": robot.name }),
     };
@@ -545,8 +546,8 @@ pub fn finetune_new_robot(cx: &mut Context) -> Result<Numbers> {
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir)?;
     println!(
-        "[finetune_new_robot] fine-tuning on {n_images} garden images for {:.0} s",
-        cx.profile.finetune_seconds
+        "[finetune_new_robot] fine-tuning on {n_images} garden images, {} steps",
+        cx.profile.finetune_steps
     );
     let (tuned, report) = energymap_model::finetune(
         t.net.clone(),
@@ -557,7 +558,7 @@ pub fn finetune_new_robot(cx: &mut Context) -> Result<Numbers> {
         &schedule,
         Some(&dir),
         &cx.device,
-        &mut budget_progress(cx.profile.finetune_seconds),
+        &mut step_progress(cx.profile.finetune_steps),
     )?;
     // The same images and budget from random weights (a fair learning rate for a fresh net).
     let scratch_dir = cx.out.join("models/scratch-garden");
@@ -576,7 +577,7 @@ pub fn finetune_new_robot(cx: &mut Context) -> Result<Numbers> {
         &schedule,
         None,
         &cx.device,
-        &mut budget_progress(cx.profile.finetune_seconds),
+        &mut step_progress(cx.profile.finetune_steps),
     )?;
     let rows = [
         (
@@ -745,7 +746,7 @@ pub fn measurement_ablation(cx: &mut Context) -> Result<Numbers> {
     ])
 }
 
-/// Early against late fusion, same data and time budget.
+/// Early against late fusion, same data and step budget.
 pub fn fusion_ablation(cx: &mut Context) -> Result<Numbers> {
     let early = cx.pretrained()?;
     let late_config = UNetConfig {
@@ -908,10 +909,10 @@ pub fn real_imagery(cx: &mut Context, dir: &Path) -> Result<Option<Numbers>> {
         augment: true,
     };
     let schedule = Schedule {
-        steps: u64::MAX / 2,
+        steps: cx.profile.finetune_steps,
         steps_per_epoch: 10,
         checkpoint_every: 0,
-        time_limit: Some(Duration::from_secs_f64(cx.profile.finetune_seconds)),
+        time_limit: None,
         seed: cx.seed ^ 0x6475,
         notes: json!({ "experiment": "real_imagery" }),
     };
@@ -936,7 +937,7 @@ pub fn real_imagery(cx: &mut Context, dir: &Path) -> Result<Option<Numbers>> {
         &schedule,
         Some(&dir_out),
         &cx.device,
-        &mut budget_progress(cx.profile.finetune_seconds),
+        &mut step_progress(cx.profile.finetune_steps),
     )?;
     let mut df = df!(
         "condition" => ["pretrained on synthetic cornfield", "fine-tuned on 4 Dubai images"],
@@ -1083,33 +1084,25 @@ fn write_stage(path: &Path, inputs: &serde_json::Value, finished: bool) -> Resul
     Ok(())
 }
 
-fn read_seconds(metrics: &Path) -> f64 {
-    read_records(metrics)
-        .ok()
-        .and_then(|r| r.last().map(|r| r.seconds))
-        .unwrap_or(0.0)
-}
-
-/// A progress bar over a time budget (hidden when stdout is not a terminal).
-fn budget_bar(seconds: f64, label: &str) -> indicatif::ProgressBar {
-    let bar = indicatif::ProgressBar::new(seconds.max(1.0) as u64);
+/// A progress bar over a step budget (hidden when stdout is not a terminal).
+fn step_bar(steps: u64, label: &str) -> indicatif::ProgressBar {
+    let bar = indicatif::ProgressBar::new(steps.max(1));
     bar.set_style(
         indicatif::ProgressStyle::with_template(&format!(
-            "[{label}] {{bar:30}} {{pos}}/{{len}} s {{msg}}"
+            "[{label}] {{bar:30}} {{pos}}/{{len}} steps ({{eta}}) {{msg}}"
         ))
         .expect("valid template"),
     );
     bar
 }
 
-/// A progress callback for fine-tuning runs: a bar over the time budget.
-fn budget_progress(seconds: f64) -> impl FnMut(energymap_model::Progress) {
-    let bar = budget_bar(seconds, "fine-tune");
-    let started = Instant::now();
+/// A progress callback for fine-tuning runs: a bar over the steps.
+fn step_progress(steps: u64) -> impl FnMut(energymap_model::Progress) {
+    let bar = step_bar(steps, "fine-tune");
     move |p| {
-        bar.set_position(started.elapsed().as_secs().min(seconds as u64));
-        bar.set_message(format!("step {} loss {:.4}", p.step, p.loss));
-        if started.elapsed().as_secs_f64() >= seconds {
+        bar.set_position(p.step);
+        bar.set_message(format!("loss {:.4}", p.loss));
+        if p.step >= steps {
             bar.finish_and_clear();
         }
     }
