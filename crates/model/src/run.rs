@@ -72,16 +72,28 @@ pub fn run(
     progress: &mut dyn FnMut(Progress),
 ) -> Result<Vec<EpochRecord>> {
     let start = Instant::now();
-    let mut records = match out_dir {
-        Some(dir) if trainer.steps() > 0 => read_records(&dir.join("metrics.csv"))?,
-        _ => Vec::new(),
-    };
-    // Rows written after the checkpoint a resume starts from describe steps it will redo.
-    records.retain(|r| r.step <= trainer.steps());
-    let earlier_seconds = records.last().map_or(0.0, |r| r.seconds);
-    let batch = trainer.train_config().batch_size.max(1);
     let per_epoch = schedule.steps_per_epoch.max(1);
-    let (mut loss_sum, mut loss_n) = (0.0f64, 0u64);
+    let resumed = out_dir.filter(|_| trainer.steps() > 0);
+    let mut records = match resumed {
+        Some(dir) => read_records(&dir.join("metrics.csv"))?,
+        None => Vec::new(),
+    };
+    // Rows written after the checkpoint a resume starts from describe steps it will redo; a
+    // row of a partial epoch (a run stopped by its time limit) is continued, not repeated.
+    records.retain(|r| r.step <= trainer.steps() && r.step.is_multiple_of(per_epoch));
+    // The losses of the epoch under way at the checkpoint, so its row averages all its steps.
+    let (mut loss_sum, mut loss_n) = match resumed {
+        Some(dir) => epoch_loss_of(&dir.join("model.bpk"), trainer.steps()),
+        None => (0.0f64, 0u64),
+    };
+    let earlier_seconds = match resumed {
+        Some(dir) => crate::net::read_meta(&dir.join("model.bpk"))
+            .ok()
+            .and_then(|m| m.notes["seconds"].as_f64())
+            .unwrap_or_else(|| records.last().map_or(0.0, |r| r.seconds)),
+        None => 0.0,
+    };
+    let batch = trainer.train_config().batch_size.max(1);
     let mut last_val = records.last().and_then(|r| r.val.map(|v| v.mare));
     while trainer.steps() < schedule.steps {
         let step = trainer.steps();
@@ -119,7 +131,10 @@ pub fn run(
                 train_loss: loss_sum / loss_n.max(1) as f64,
                 val,
             });
-            (loss_sum, loss_n) = (0.0, 0);
+            // A partial epoch's row (the run stops here) keeps its sums for a resume.
+            if done.is_multiple_of(per_epoch) {
+                (loss_sum, loss_n) = (0.0, 0);
+            }
             if let Some(dir) = out_dir {
                 write_records(&dir.join("metrics.csv"), &records)?;
             }
@@ -136,6 +151,9 @@ pub fn run(
                     "last": records.last(),
                     "untraversable_cost": untraversable_cost,
                     "run": schedule.notes,
+                    "seconds": earlier_seconds + start.elapsed().as_secs_f64(),
+                    // Losses of the epoch under way (none right after a row): for a resume.
+                    "epoch_loss": { "step": done, "sum": loss_sum, "steps": loss_n },
                 }),
             )?;
         }
@@ -199,6 +217,20 @@ pub fn finetune(
             records,
         },
     ))
+}
+
+/// The epoch-loss sums a checkpoint at `step` recorded (zero when absent or of another step).
+fn epoch_loss_of(model: &Path, step: u64) -> (f64, u64) {
+    crate::net::read_meta(model)
+        .ok()
+        .map(|m| m.notes["epoch_loss"].clone())
+        .filter(|e| e["step"].as_u64() == Some(step))
+        .map_or((0.0, 0), |e| {
+            (
+                e["sum"].as_f64().unwrap_or(0.0),
+                e["steps"].as_u64().unwrap_or(0),
+            )
+        })
 }
 
 fn step_seed(seed: u64, step: u64) -> u64 {

@@ -381,3 +381,66 @@ fn tiled_prediction_matches_untiled_away_from_borders_without_seams() {
         "blend zone differs by {diff} J/m"
     );
 }
+
+#[test]
+fn a_run_stopped_mid_epoch_resumes_into_the_same_metrics_rows() {
+    let _turn = serial();
+    let device = Device::flex();
+    let train = || TrainConfig {
+        batch_size: 2,
+        learning_rate: 3e-3,
+        ..TrainConfig::default()
+    };
+    let schedule = |steps| energymap_model::Schedule {
+        steps,
+        steps_per_epoch: 2,
+        checkpoint_every: 0,
+        time_limit: None,
+        seed: 5,
+        notes: serde_json::Value::Null,
+    };
+    let go = |trainer: &mut Trainer, steps, dir: &std::path::Path| {
+        energymap_model::run(
+            trainer,
+            &mut source(),
+            &[],
+            250.0,
+            &schedule(steps),
+            Some(dir),
+            &device,
+            &mut |_| {},
+        )
+        .unwrap()
+    };
+    let whole = tempfile::tempdir().unwrap();
+    let net = EnergyNet::new(&tiny(Fusion::Early), &device, 8).unwrap();
+    let mut t = Trainer::new(net, train(), &device);
+    let straight = go(&mut t, 4, whole.path());
+
+    // Stopped after 3 steps (a partial epoch, as a time limit does), then resumed to 4.
+    let cut = tempfile::tempdir().unwrap();
+    let net = EnergyNet::new(&tiny(Fusion::Early), &device, 8).unwrap();
+    let mut t = Trainer::new(net, train(), &device);
+    let partial = go(&mut t, 3, cut.path());
+    assert_eq!(partial.last().map(|r| r.step), Some(3));
+    let mut t = Trainer::resume(cut.path(), None, train(), &device).unwrap();
+    let resumed = go(&mut t, 4, cut.path());
+    let steps = |rs: &[energymap_model::EpochRecord]| {
+        rs.iter().map(|r| (r.epoch, r.step)).collect::<Vec<_>>()
+    };
+    assert_eq!(
+        steps(&resumed),
+        vec![(1, 2), (2, 4)],
+        "no repeated partial epoch"
+    );
+    assert_eq!(steps(&resumed), steps(&straight));
+    for (a, b) in straight.iter().zip(&resumed) {
+        // The resumed epoch averages its steps before and after the cut.
+        assert!(
+            (a.train_loss - b.train_loss).abs() <= 1e-4 * a.train_loss.abs().max(1e-6),
+            "{} vs {}",
+            a.train_loss,
+            b.train_loss
+        );
+    }
+}
