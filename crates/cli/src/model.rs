@@ -401,12 +401,12 @@ pub fn finetune(a: &FinetuneArgs, quiet: bool) -> Result<()> {
             folder.len()
         );
     }
-    let (train_scenes, classes) = folder_scenes(&a.data, Some(0..a.images), sample.size)?;
-    let robot = RobotProfile::resolve(&a.robot.robot, Some(&classes))?;
-    robot.class_costs(&classes)?;
+    let train_scenes = folder.scenes(Some(0..a.images), sample.size)?;
+    let robot = RobotProfile::resolve(&a.robot.robot, Some(folder.classes()))?;
+    robot.class_costs(folder.classes())?;
     let test_scenes = match &a.test {
         Some(dir) => folder_scenes(dir, None, sample.size)?.0,
-        None => folder_scenes(&a.data, Some(a.images..folder.len()), sample.size)?.0,
+        None => folder.scenes(Some(a.images..folder.len()), sample.size)?,
     };
     let test = measured_examples(&test_scenes, &robot, &sample, a.common.seed ^ 0x7465_7374)?;
     let mut source = SceneSource {
@@ -582,7 +582,7 @@ pub fn eval(a: &EvalArgs, quiet: bool) -> Result<()> {
     let mut skipped = 0usize;
     let bar = bar(folder.len() as u64, quiet, "images");
     for i in 0..folder.len() {
-        let (scenes, _) = folder_scenes(&a.data, Some(i..i + 1), sample.size)?;
+        let scenes = folder.scenes(Some(i..i + 1), sample.size)?;
         let stem = folder.entries()[i].stem.clone();
         // Transects depend on the seed and the crop only, so both methods see the same ones.
         let mut examples = Vec::new();

@@ -178,11 +178,11 @@ impl Context {
             "dataset": self.dataset,
         });
         let stage = dir.join("stage.json");
-        let same = std::fs::read_to_string(&stage)
+        let previous = std::fs::read_to_string(&stage)
             .ok()
-            .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
-            .is_some_and(|v| v["inputs"] == inputs);
-        if !same || self.force {
+            .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok());
+        let fresh = self.force || previous.as_ref().is_none_or(|v| v["inputs"] != inputs);
+        if fresh {
             let _ = std::fs::remove_dir_all(&dir);
         }
         std::fs::create_dir_all(&dir)?;
@@ -202,11 +202,7 @@ impl Context {
                 &self.device,
             )
         };
-        let finished = same
-            && std::fs::read_to_string(&stage)
-                .ok()
-                .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
-                .is_some_and(|v| v["finished"] == true);
+        let finished = !fresh && previous.is_some_and(|v| v["finished"] == true);
         let mut records = Vec::new();
         if !finished {
             println!(
@@ -349,17 +345,15 @@ pub fn map_building(cx: &mut Context) -> Result<Numbers> {
     energymap_data::table::write_csv(&cx.out.join("tables/map_building.csv"), &mut df)?;
     write_learning_curve(&cx.out, &[("early", &t.records)])?;
 
-    // Figure: aerial | measurements | predicted | truth | |error|.
     let (samples, examples) = cx.samples_and_examples("cornfield-val")?;
-    let preds = cx.predict(&t.net, &examples[..examples.len().min(3)], cost)?;
-    let mut figure = Vec::new();
-    for ((s, ex), pred) in samples.iter().zip(&examples).zip(&preds) {
-        let (truth, mask) = truth_of(ex, cost)?;
-        figure.push(map_row(s, pred, &truth, &mask)?);
-    }
-    write_png(
-        &cx.out.join("figures/map_building.png"),
-        &stacked(&figure, 8),
+    write_map_figure(
+        cx,
+        &t.net,
+        &samples,
+        &examples,
+        3,
+        cost,
+        "figures/map_building.png",
     )?;
     let val = rows[1];
     println!(
@@ -474,30 +468,24 @@ pub fn similar_area(cx: &mut Context) -> Result<Numbers> {
     let cost = cx.rover()?.untraversable_cost;
     let (samples, examples) = cx.samples_and_examples("similar-area")?;
     let m = evaluate(&t.net, &examples, cost, cx.profile.batch, &cx.device)?;
-    let val = evaluate(
-        &t.net,
-        &cx.examples("cornfield-val")?,
-        cost,
-        cx.profile.batch,
-        &cx.device,
-    )?;
+    let val_examples = cx.examples("cornfield-val")?;
+    let val = evaluate(&t.net, &val_examples, cost, cx.profile.batch, &cx.device)?;
     let mut df = df!(
         "split" => ["cornfield-val", "similar-area"],
-        "images" => [cx.examples("cornfield-val")?.len() as u32, examples.len() as u32],
+        "images" => [val_examples.len() as u32, examples.len() as u32],
         "mae_j_per_m" => [val.mae_j_per_m, m.mae_j_per_m],
         "rmse_j_per_m" => [val.rmse_j_per_m, m.rmse_j_per_m],
         "mare" => [val.mare, m.mare],
     )?;
     energymap_data::table::write_csv(&cx.out.join("tables/similar_area.csv"), &mut df)?;
-    let preds = cx.predict(&t.net, &examples[..examples.len().min(2)], cost)?;
-    let mut figure = Vec::new();
-    for ((s, ex), pred) in samples.iter().zip(&examples).zip(&preds) {
-        let (truth, mask) = truth_of(ex, cost)?;
-        figure.push(map_row(s, pred, &truth, &mask)?);
-    }
-    write_png(
-        &cx.out.join("figures/similar_area.png"),
-        &stacked(&figure, 8),
+    write_map_figure(
+        cx,
+        &t.net,
+        &samples,
+        &examples,
+        2,
+        cost,
+        "figures/similar_area.png",
     )?;
     println!(
         "[similar_area] error {:.2} % (validation {:.2} %)",
@@ -970,6 +958,28 @@ pub fn predicted_maps(
     let (samples, examples) = cx.samples_and_examples(split)?;
     let maps = cx.predict(net, &examples, f32::NAN)?;
     Ok((samples, maps))
+}
+
+/// The first `rows` examples as rows of [`map_row`], stacked into `path` (under the output).
+#[allow(clippy::too_many_arguments)]
+fn write_map_figure(
+    cx: &Context,
+    net: &EnergyNet,
+    samples: &[Sample],
+    examples: &[Example],
+    rows: usize,
+    cost: f32,
+    path: &str,
+) -> Result<()> {
+    let k = examples.len().min(rows);
+    let preds = cx.predict(net, &examples[..k], cost)?;
+    let mut figure = Vec::new();
+    for ((s, ex), pred) in samples.iter().zip(examples).zip(&preds) {
+        let (truth, mask) = truth_of(ex, cost)?;
+        figure.push(map_row(s, pred, &truth, &mask)?);
+    }
+    write_png(&cx.out.join(path), &stacked(&figure, 8))?;
+    Ok(())
 }
 
 /// aerial | measurements | predicted | truth | |error| with titles and colour bars.

@@ -233,11 +233,23 @@ fn plan_pair(
             img.height() * 2,
             image::imageops::FilterType::Nearest,
         );
+        // The true map priced as the judge prices it, so every path has a profile.
+        let priced = CostMap::new(
+            truth,
+            gsd,
+            Untraversable {
+                policy: BlockedPolicy::HighCost(robot.untraversable_cost),
+                ..blocked
+            },
+        )?;
         let profile = |p: &GridPath, name: &str| -> Result<Series> {
-            let prof = true_map_profile(truth, p, gsd);
             Ok(Series {
                 name: name.into(),
-                points: prof,
+                points: priced
+                    .profile(p)?
+                    .iter()
+                    .map(|q| (q.distance_m, q.e_j_per_m))
+                    .collect(),
                 markers: false,
             })
         };
@@ -312,18 +324,4 @@ fn traverse(
         segments.iter().map(|s| s.length_m).sum(),
         segments.iter().map(|s| s.energy_j).sum(),
     ))
-}
-
-/// (distance m, true e J/m) at every visited pixel.
-fn true_map_profile(truth: &Grid<f32>, path: &GridPath, gsd: f64) -> Vec<(f64, f64)> {
-    let mut d = 0.0;
-    let mut out = Vec::new();
-    for (i, &(x, y)) in path.cells.iter().enumerate() {
-        if i > 0 {
-            let (px, py) = path.cells[i - 1];
-            d += gsd * ((x as f64 - px as f64).hypot(y as f64 - py as f64));
-        }
-        out.push((d, *truth.get(x, y) as f64));
-    }
-    out
 }
