@@ -111,6 +111,20 @@ impl Scene {
             classes,
         }
     }
+
+    /// The `w` x `h` window at (`x0`, `y0`); `None` when it leaves the scene. Training draws
+    /// random crops of larger labelled scenes this way, so a few images give many examples.
+    pub fn crop(&self, x0: usize, y0: usize, w: usize, h: usize) -> Option<Scene> {
+        let labels = self.labels.crop(x0, y0, w, h)?;
+        let rgb = image::imageops::crop_imm(&self.rgb, x0 as u32, y0 as u32, w as u32, h as u32)
+            .to_image();
+        Some(Scene {
+            environment: self.environment,
+            rgb,
+            labels,
+            classes: self.classes.clone(),
+        })
+    }
 }
 
 /// Generates a `width` x `height` scene; the same arguments always give the same scene.
@@ -677,6 +691,23 @@ fn garden(ctx: &Ctx, rng: &mut ChaCha8Rng) -> (LabelMap, Grid<Rgb>, Grid<f32>) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_crop_is_the_window_of_image_and_labels() {
+        let s = generate(Environment::Garden, 64, 48, 3);
+        let c = s.crop(10, 5, 32, 40).unwrap();
+        assert_eq!((c.labels.width(), c.labels.height()), (32, 40));
+        assert_eq!(c.rgb.dimensions(), (32, 40));
+        for (x, y) in [(0, 0), (31, 39), (7, 20)] {
+            assert_eq!(c.labels.get(x, y), s.labels.get(x + 10, y + 5));
+            assert_eq!(
+                c.rgb.get_pixel(x as u32, y as u32),
+                s.rgb.get_pixel(x as u32 + 10, y as u32 + 5)
+            );
+        }
+        assert_eq!(c.environment, s.environment);
+        assert!(s.crop(40, 0, 32, 32).is_none(), "leaves the scene");
+    }
 
     #[test]
     fn same_seed_same_scene_other_seed_other_layout() {

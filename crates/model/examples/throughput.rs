@@ -1,4 +1,5 @@
-//! Training and inference throughput of the U-Net on the CPU (flex backend).
+//! Training and inference throughput of the U-Net (flex backend unless `ENERGYMAP_DEVICE`
+//! names another device of the build, `libtorch` with the `tch` feature, say).
 //! `cargo run --profile dev -p energymap-model --example throughput -- [width] [batch] [size] [steps]`
 
 use std::time::Instant;
@@ -21,7 +22,8 @@ fn main() {
     let batch = args.get(1).copied().unwrap_or(4);
     let size = args.get(2).copied().unwrap_or(256);
     let steps = args.get(3).copied().unwrap_or(3);
-    let device = Device::flex();
+    let name = std::env::var("ENERGYMAP_DEVICE").unwrap_or_else(|_| "cpu".into());
+    let device: Device = energymap_model::device(&name).expect("a device of this build");
     let config = UNetConfig {
         base_width: width,
         depth: 4,

@@ -33,6 +33,12 @@ pub struct CheckpointMeta {
     /// Free-form training details (data, robot, metrics).
     #[serde(default)]
     pub notes: serde_json::Value,
+    /// CRC-32 of the weights file this description belongs to, and of the optimiser state
+    /// saved with it: the files of one checkpoint are found by these after an interrupted save.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub weights_crc32: Option<u32>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub optimizer_crc32: Option<u32>,
 }
 
 const FORMAT: &str = "energymap-unet";
@@ -114,30 +120,25 @@ impl EnergyNet {
             .collect())
     }
 
-    /// Writes `path` (burnpack weights) and `path.json` (architecture and step), each through
-    /// a temporary file and a rename.
+    /// Writes `path` (burnpack weights) and `path.json` (architecture and step) as one
+    /// checkpoint: see [`write_checkpoint`].
     pub fn save(&self, path: &Path, step: u64, notes: serde_json::Value) -> Result<()> {
-        let meta = CheckpointMeta {
-            format: FORMAT.into(),
-            config: self.config.clone(),
-            step,
-            notes,
-        };
+        write_checkpoint(path, &self.to_bytes(path)?, step, &self.config, notes, None)
+    }
+
+    /// The burnpack bytes of the weights (`path` only names them in errors).
+    pub(crate) fn to_bytes(&self, path: &Path) -> Result<Vec<u8>> {
         let mut store = BurnpackStore::from_bytes(None).metadata(
             "energymap_config",
-            serde_json::to_string(&meta.config).unwrap_or_default(),
+            serde_json::to_string(&self.config).unwrap_or_default(),
         );
         self.net
             .save_into(&mut store)
             .map_err(|e| checkpoint_error(path, e.to_string()))?;
-        let bytes = store
+        Ok(store
             .get_bytes()
-            .map_err(|e| checkpoint_error(path, e.to_string()))?;
-        energymap_data::io::write_bytes(path, &bytes)?;
-        let json = serde_json::to_string_pretty(&meta)
-            .map_err(|e| checkpoint_error(path, e.to_string()))?;
-        energymap_data::io::write_text(&meta_path(path), &json)?;
-        Ok(())
+            .map_err(|e| checkpoint_error(path, e.to_string()))?
+            .to_vec())
     }
 
     /// Loads a checkpoint written by [`save`](Self::save). With `expected`, a checkpoint of
@@ -147,7 +148,17 @@ impl EnergyNet {
         expected: Option<&UNetConfig>,
         device: &Device,
     ) -> Result<(Self, CheckpointMeta)> {
-        let meta = read_meta(path)?;
+        Self::load_set(path, resolve_checkpoint(path, None)?, expected, device)
+    }
+
+    /// Loads the files of one resolved checkpoint (`path` names it in errors).
+    pub(crate) fn load_set(
+        path: &Path,
+        set: CheckpointSet,
+        expected: Option<&UNetConfig>,
+        device: &Device,
+    ) -> Result<(Self, CheckpointMeta)> {
+        let meta = set.meta;
         if let Some(want) = expected
             && want != &meta.config
         {
@@ -157,11 +168,8 @@ impl EnergyNet {
                 expected: describe(want),
             });
         }
-        if !path.is_file() {
-            return Err(checkpoint_error(path, "weights file not found".into()));
-        }
         let mut net = UNet::new(&meta.config, device);
-        let mut store = BurnpackStore::from_file(path)
+        let mut store = BurnpackStore::from_file(&set.weights)
             .auto_extension(false)
             .allow_partial(false)
             .validate(true);
@@ -209,8 +217,145 @@ pub fn encoder_change(before: &EnergyNet, after: &EnergyNet) -> (f32, f32) {
 
 /// Reads the JSON beside a checkpoint.
 pub fn read_meta(path: &Path) -> Result<CheckpointMeta> {
-    let mp = meta_path(path);
-    let text = std::fs::read_to_string(&mp)
+    Ok(resolve_checkpoint(path, None)?.meta)
+}
+
+/// The files of one complete checkpoint, found by [`resolve_checkpoint`].
+#[derive(Debug, Clone)]
+pub(crate) struct CheckpointSet {
+    pub meta: CheckpointMeta,
+    pub json: PathBuf,
+    pub weights: PathBuf,
+    pub optimizer: Option<PathBuf>,
+}
+
+/// Writes one checkpoint: the optimiser state (when given), the weights at `path`, and last
+/// the JSON at `path.json`, which names both by checksum. The previous complete checkpoint
+/// moves to `.prev` names first and stays there until this one is whole, so a save cut short
+/// at any point leaves one complete checkpoint that [`resolve_checkpoint`] finds.
+pub(crate) fn write_checkpoint(
+    path: &Path,
+    weights: &[u8],
+    step: u64,
+    config: &UNetConfig,
+    notes: serde_json::Value,
+    optimizer: Option<(&Path, &[u8])>,
+) -> Result<()> {
+    let meta = CheckpointMeta {
+        format: FORMAT.into(),
+        config: config.clone(),
+        step,
+        notes,
+        weights_crc32: Some(crc32fast::hash(weights)),
+        optimizer_crc32: optimizer.map(|(_, b)| crc32fast::hash(b)),
+    };
+    let json =
+        serde_json::to_string_pretty(&meta).map_err(|e| checkpoint_error(path, e.to_string()))?;
+    if let Ok(old) = resolve_checkpoint(path, optimizer.map(|(p, _)| p)) {
+        for file in [Some(old.json), Some(old.weights), old.optimizer]
+            .into_iter()
+            .flatten()
+            .filter(|f| f.extension().is_none_or(|e| e != "prev"))
+        {
+            std::fs::rename(&file, prev_path(&file)).map_err(|e| {
+                checkpoint_error(path, format!("keeping the previous checkpoint: {e}"))
+            })?;
+        }
+    }
+    if let Some((p, bytes)) = optimizer {
+        energymap_data::io::write_bytes(p, bytes)?;
+    }
+    energymap_data::io::write_bytes(path, weights)?;
+    energymap_data::io::write_text(&meta_path(path), &json)?;
+    Ok(())
+}
+
+/// The complete checkpoint at `path`: its JSON (`path.json`, else `path.json.prev`) with the
+/// weights (and, when `optimizer` names a file, the optimiser state) whose checksums it names,
+/// each under its own name or its `.prev` name. A checkpoint written before checksums existed
+/// is taken as it stands.
+pub(crate) fn resolve_checkpoint(path: &Path, optimizer: Option<&Path>) -> Result<CheckpointSet> {
+    let mut first_error = None;
+    for json in [meta_path(path), prev_path(&meta_path(path))] {
+        if !json.is_file() {
+            continue;
+        }
+        let meta = match read_meta_file(&json) {
+            Ok(m) => m,
+            Err(e) => {
+                first_error.get_or_insert(e);
+                continue;
+            }
+        };
+        let find = |file: &Path, crc: Option<u32>| -> Option<PathBuf> {
+            match crc {
+                None => file.is_file().then(|| file.to_path_buf()),
+                Some(crc) => [file.to_path_buf(), prev_path(file)]
+                    .into_iter()
+                    .find(|f| std::fs::read(f).is_ok_and(|bytes| crc32fast::hash(&bytes) == crc)),
+            }
+        };
+        let Some(weights) = find(path, meta.weights_crc32) else {
+            first_error.get_or_insert(checkpoint_error(
+                path,
+                format!(
+                    "no weights file matches {} (a save was interrupted, or the file was replaced)",
+                    json.display()
+                ),
+            ));
+            continue;
+        };
+        let optimizer = match optimizer {
+            Some(o) if meta.optimizer_crc32.is_some() || o.is_file() => {
+                match find(o, meta.optimizer_crc32) {
+                    Some(f) => Some(f),
+                    None => {
+                        first_error.get_or_insert(checkpoint_error(
+                            o,
+                            format!(
+                                "does not match {} (a save was interrupted?)",
+                                json.display()
+                            ),
+                        ));
+                        continue;
+                    }
+                }
+            }
+            _ => None,
+        };
+        if json != meta_path(path) || weights != path {
+            tracing::warn!(
+                "{}: the last save did not finish; using the previous checkpoint (step {})",
+                path.display(),
+                meta.step
+            );
+        }
+        return Ok(CheckpointSet {
+            meta,
+            json,
+            weights,
+            optimizer,
+        });
+    }
+    Err(first_error.unwrap_or_else(|| {
+        checkpoint_error(
+            path,
+            format!("cannot read {}: not found", meta_path(path).display()),
+        )
+    }))
+}
+
+/// `x` -> `x.prev`.
+fn prev_path(path: &Path) -> PathBuf {
+    let mut s = path.as_os_str().to_owned();
+    s.push(".prev");
+    PathBuf::from(s)
+}
+
+fn read_meta_file(mp: &Path) -> Result<CheckpointMeta> {
+    let path = mp.with_extension("");
+    let path = path.as_path();
+    let text = std::fs::read_to_string(mp)
         .map_err(|e| checkpoint_error(path, format!("cannot read {}: {e}", mp.display())))?;
     let meta: CheckpointMeta = serde_json::from_str(&text).map_err(|e| {
         checkpoint_error(

@@ -98,7 +98,7 @@ impl ExampleSource for SyntheticSource {
 }
 
 /// Fixed labelled scenes (a few images of a new site, say), re-measured along fresh transects
-/// on every draw.
+/// on every draw; a scene larger than `sample.size` gives a random crop of that size.
 #[derive(Debug, Clone)]
 pub struct SceneSource {
     pub scenes: Vec<Scene>,
@@ -118,7 +118,11 @@ impl ExampleSource for SceneSource {
                 // A crop all of water or buildings, say, measures nothing: draw another.
                 let mut tries = 0;
                 loop {
-                    let scene = self.scenes[rng.random_range(0..self.scenes.len())].clone();
+                    let scene = random_crop(
+                        &self.scenes[rng.random_range(0..self.scenes.len())],
+                        self.sample.size,
+                        rng,
+                    );
                     let robot = self.costs.apply(&self.robot, rng);
                     let mut sub = ChaCha8Rng::seed_from_u64(rng.random());
                     let sample = Sample::measure(scene, &robot, &self.sample, &mut sub)?;
@@ -130,6 +134,19 @@ impl ExampleSource for SceneSource {
             })
             .collect()
     }
+}
+
+/// A random `size` x `size` window of `scene`, or the scene itself when it is not larger.
+fn random_crop(scene: &Scene, size: usize, rng: &mut ChaCha8Rng) -> Scene {
+    let (w, h) = (scene.labels.width(), scene.labels.height());
+    if size == 0 || (w <= size && h <= size) || w < size || h < size {
+        return scene.clone();
+    }
+    let x0 = rng.random_range(0..=w - size);
+    let y0 = rng.random_range(0..=h - size);
+    scene
+        .crop(x0, y0, size, size)
+        .unwrap_or_else(|| scene.clone())
 }
 
 /// The example of a measured sample, with targets, randomly transformed when `augment`.

@@ -147,8 +147,9 @@ impl Trainer {
         EnergyNet::from_parts(self.config.clone(), net.valid().to_device(&plain))
     }
 
-    /// Writes `dir/optimizer.bpk`, then `dir/model.bpk`, then its `.json` (the step), each
-    /// atomically: the JSON, written last, is what a resume trusts.
+    /// Writes `dir/optimizer.bpk`, `dir/model.bpk` and its `.json` (the step) as one
+    /// checkpoint: a save cut short leaves the previous one whole
+    /// ([`crate::net::write_checkpoint`]).
     pub fn save(&self, dir: &Path, notes: serde_json::Value) -> Result<()> {
         let path = dir.join("optimizer.bpk");
         let bytes = self
@@ -158,9 +159,16 @@ impl Trainer {
                 path: path.clone(),
                 reason: e.to_string(),
             })?;
-        energymap_data::io::write_bytes(&path, &bytes)?;
-        self.snapshot()
-            .save(&dir.join("model.bpk"), self.step, notes)
+        let weights = dir.join("model.bpk");
+        let net = self.snapshot();
+        crate::net::write_checkpoint(
+            &weights,
+            &net.to_bytes(&weights)?,
+            self.step,
+            &self.config,
+            notes,
+            Some((&path, &bytes)),
+        )
     }
 
     /// Continues from a directory written by [`save`](Self::save): weights, optimiser moments and
@@ -173,16 +181,20 @@ impl Trainer {
         device: &Device,
     ) -> Result<Self> {
         let plain = device.clone().without_autodiff();
-        let (net, meta) = EnergyNet::load(&dir.join("model.bpk"), expected, &plain)?;
+        let set = crate::net::resolve_checkpoint(
+            &dir.join("model.bpk"),
+            Some(&dir.join("optimizer.bpk")),
+        )?;
+        let optimizer = set.optimizer.clone();
+        let (net, meta) = EnergyNet::load_set(&dir.join("model.bpk"), set, expected, &plain)?;
         let mut t = Self::new(net, train, device);
-        let path = dir.join("optimizer.bpk");
-        if !path.is_file() && meta.step > 0 {
+        if optimizer.is_none() && meta.step > 0 {
             return Err(ModelError::Checkpoint {
-                path,
+                path: dir.join("optimizer.bpk"),
                 reason: "missing: the optimiser state of a run that took steps".into(),
             });
         }
-        if path.is_file() {
+        if let Some(path) = optimizer {
             let optim = AdamConfig::new().init();
             t.optim = optim.load(&path).map_err(|e| ModelError::Checkpoint {
                 path: path.clone(),

@@ -444,3 +444,43 @@ fn a_run_stopped_mid_epoch_resumes_into_the_same_metrics_rows() {
         );
     }
 }
+
+#[test]
+fn a_save_cut_short_leaves_the_previous_checkpoint_whole() {
+    let _turn = serial();
+    let device = Device::flex();
+    let mut rng = ChaCha8Rng::seed_from_u64(21);
+    let batch = source().draw(2, &mut rng).unwrap();
+    let net = EnergyNet::new(&tiny(Fusion::Early), &device, 3).unwrap();
+    let mut trainer = Trainer::new(net, TrainConfig::default(), &device);
+    let dir = tempfile::tempdir().unwrap();
+    trainer.step(&batch).unwrap();
+    trainer.save(dir.path(), serde_json::Value::Null).unwrap();
+    let first = trainer.snapshot();
+    trainer.step(&batch).unwrap();
+    trainer.save(dir.path(), serde_json::Value::Null).unwrap();
+    let resume = || Trainer::resume(dir.path(), None, TrainConfig::default(), &device);
+    assert_eq!(resume().unwrap().steps(), 2);
+
+    // The new optimiser state was written, the weights and description not yet: the
+    // checkpoint of step 1 (kept under `.prev` names) is the one that is whole.
+    std::fs::write(dir.path().join("optimizer.bpk"), b"half a file").unwrap();
+    let resumed = resume().unwrap();
+    assert_eq!(resumed.steps(), 1);
+    let ex = &batch[0];
+    assert_eq!(
+        resumed.snapshot().predict(&[ex], 250.0, &device).unwrap(),
+        first.predict(&[ex], 250.0, &device).unwrap()
+    );
+    // Saving again from there gives a whole checkpoint at the usual names.
+    resumed.save(dir.path(), serde_json::Value::Null).unwrap();
+    assert_eq!(resume().unwrap().steps(), 1);
+    let (_, meta) = EnergyNet::load(&dir.path().join("model.bpk"), None, &device).unwrap();
+    assert_eq!(meta.step, 1);
+
+    // Nothing whole left: a named error, not a panic.
+    for f in ["model.bpk.json", "model.bpk.json.prev"] {
+        std::fs::write(dir.path().join(f), b"{").unwrap();
+    }
+    assert!(matches!(resume(), Err(ModelError::Checkpoint { .. })));
+}

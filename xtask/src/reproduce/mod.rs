@@ -106,6 +106,20 @@ pub fn run(args: &Args) -> Result<()> {
             continue;
         }
         let t = Instant::now();
+        let stage = (name != "dataset").then(|| {
+            let inputs = stage_inputs(name, &out, &cx.profile, &config, args.seed);
+            (out.join("stages").join(format!("{name}.json")), inputs)
+        });
+        if !args.force
+            && let Some((path, inputs)) = &stage
+            && let Some(numbers) = finished_stage(path, inputs)
+        {
+            for (k, v) in numbers {
+                summary.insert(k, v);
+            }
+            println!("[{name}] inputs unchanged since its last run: kept (--force reruns)");
+            continue;
+        }
         let numbers: network::Numbers = match name {
             "dataset" => {
                 splits = Some(dataset_stage(&data_dir, &config, args.force)?);
@@ -148,6 +162,18 @@ pub fn run(args: &Args) -> Result<()> {
             "scaling" => scaling::scaling(&mut cx)?,
             _ => unreachable!("every experiment has a stage"),
         };
+        if let Some((path, _)) = &stage {
+            // Inputs as they stand after the run: a network this experiment trained is one.
+            let inputs = stage_inputs(name, &out, &cx.profile, &config, args.seed);
+            let numbers: serde_json::Map<_, _> = numbers
+                .iter()
+                .map(|(k, v)| (k.to_string(), v.clone()))
+                .collect();
+            write_text(
+                path,
+                &serde_json::to_string_pretty(&json!({ "inputs": inputs, "numbers": numbers }))?,
+            )?;
+        }
         for (k, v) in numbers {
             summary.insert(k.into(), v);
         }
@@ -176,6 +202,62 @@ pub fn run(args: &Args) -> Result<()> {
         started.elapsed().as_secs_f64()
     );
     Ok(())
+}
+
+/// What an experiment's results depend on: the profile, the dataset, the seed, this build of
+/// the code (a rebuilt xtask reruns experiments; trainings keep their own, code-independent
+/// stages), and the checkpoints of the networks it reads.
+fn stage_inputs(
+    name: &str,
+    out: &Path,
+    profile: &network::Profile,
+    dataset: &DatasetConfig,
+    seed: u64,
+) -> serde_json::Value {
+    let models: &[&str] = match name {
+        "transect_coverage" | "scene_samples" | "gp_sampling" => &[],
+        "fusion_ablation" => &["early", "late"],
+        "path_planning" => &["early", "finetuned"],
+        _ => &["early"],
+    };
+    let file_id = |p: &Path| {
+        std::fs::metadata(p).ok().map(|m| {
+            let modified = m
+                .modified()
+                .ok()
+                .and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok())
+                .map_or(0, |d| d.as_nanos());
+            format!("{} bytes, modified {modified}", m.len())
+        })
+    };
+    let build = std::env::current_exe().ok().and_then(|p| file_id(&p));
+    let models: serde_json::Map<_, _> = models
+        .iter()
+        .map(|m| {
+            let id = file_id(&out.join("models").join(m).join("model.bpk"));
+            (m.to_string(), json!(id))
+        })
+        .collect();
+    let inputs = json!({
+        "profile": profile, "dataset": dataset, "seed": seed, "build": build, "models": models,
+    });
+    // Compared as written: f32 fields read back from text differ from a direct conversion.
+    serde_json::to_string(&inputs)
+        .ok()
+        .and_then(|t| serde_json::from_str(&t).ok())
+        .unwrap_or(inputs)
+}
+
+/// The numbers of a finished run of a stage with these inputs, if there is one.
+fn finished_stage(
+    path: &Path,
+    inputs: &serde_json::Value,
+) -> Option<serde_json::Map<String, serde_json::Value>> {
+    let text = std::fs::read_to_string(path).ok()?;
+    let old: serde_json::Value = serde_json::from_str(&text).ok()?;
+    (old["inputs"] == *inputs)
+        .then(|| old["numbers"].as_object().cloned())
+        .flatten()
 }
 
 /// Writes the synthetic dataset unless one with the same configuration is already there.

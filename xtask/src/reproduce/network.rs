@@ -12,15 +12,14 @@ use energymap_data::synthetic::{DatasetConfig, image_seed};
 use energymap_data::transect::{TransectSet, uniform_samples};
 use energymap_data::viz::{colour_map, overlay_measurements, side_by_side, stacked};
 use energymap_data::{
-    Environment, Grid, LabelledFolder, Measurement, Measurements, RobotProfile, Sample,
-    SampleConfig,
+    Grid, LabelledFolder, Measurement, Measurements, RobotProfile, Sample, SampleConfig,
 };
 use energymap_eval::{MapMetrics, MetricsAccumulator, heldout_consistency, map_metrics};
 use energymap_gp::{ReconstructOptions, reconstruct};
 use energymap_model::{
     CostRandomisation, Device, EnergyNet, EpochRecord, Example, Fusion, SceneSource, Schedule,
-    SyntheticSource, TrainConfig, Trainer, UNetConfig, evaluate, example_of, measured_examples,
-    read_records, truth_of,
+    TrainConfig, Trainer, UNetConfig, evaluate, example_of, measured_examples, read_records,
+    truth_of,
 };
 use energymap_plot::{LineChart, Series, line_chart, titled, with_colour_bar};
 use polars::prelude::*;
@@ -33,7 +32,7 @@ use serde_json::json;
 #[derive(Debug, Clone, Serialize)]
 pub struct Profile {
     pub net: UNetConfig,
-    /// Side of the fresh synthetic training scenes (px).
+    /// Side of the random training crops of the labelled cornfield-train images (px).
     pub train_size: usize,
     /// Optimiser steps (a step budget, not a time budget, so a run is deterministic given
     /// its seed).
@@ -138,7 +137,7 @@ impl Context {
         }
     }
 
-    /// The early-fusion network trained on fresh cornfield scenes (trained once, then
+    /// The early-fusion network trained on the cornfield-train split (trained once, then
     /// reused; a finished training with the same inputs is loaded instead of redone).
     pub fn pretrained(&mut self) -> Result<Trained> {
         if let Some(t) = &self.pretrained {
@@ -167,7 +166,7 @@ impl Context {
         Ok(self.dataset.robot_of("cornfield-train")?)
     }
 
-    /// Trains a network of `config` on fresh cornfield scenes (randomised Rover costs),
+    /// Trains a network of `config` on the cornfield-train split (randomised Rover costs),
     /// validated on `cornfield-val`, into `models/<name>/`; resumes a run cut short.
     fn train(&self, name: &str, config: &UNetConfig) -> Result<Trained> {
         let dir = self.out.join("models").join(name);
@@ -175,7 +174,7 @@ impl Context {
         let inputs = json!({
             "config": config, "train_size": p.train_size, "steps": p.train_steps,
             "lr": p.learning_rate, "batch": p.batch, "seed": self.seed,
-            "dataset": self.dataset,
+            "dataset": self.dataset, "train_on": "cornfield-train",
         });
         let stage = dir.join("stage.json");
         let previous = std::fs::read_to_string(&stage)
@@ -205,8 +204,17 @@ impl Context {
         let finished = !fresh && previous.is_some_and(|v| v["finished"] == true);
         let mut records = Vec::new();
         if !finished {
+            // The labelled training split, as the reference trains (79 labelled images, half
+            // for validation, at full scale), re-measured along fresh transects with randomised
+            // class costs on every draw, so the values must be read from the measurements.
+            let scenes: Vec<_> = self
+                .dataset
+                .samples("cornfield-train")?
+                .into_iter()
+                .map(|s| s.scene)
+                .collect();
             println!(
-                "[train:{name}] {} U-Net, width {}, depth {}, steps {} to {} on fresh {} px cornfield scenes",
+                "[train:{name}] {} U-Net, width {}, depth {}, steps {} to {} on random {} px crops of the {} cornfield-train images",
                 match config.fusion {
                     Fusion::Early => "early-fusion",
                     Fusion::Late => "late-fusion",
@@ -215,11 +223,12 @@ impl Context {
                 config.depth,
                 trainer.steps(),
                 p.train_steps,
-                p.train_size
+                p.train_size,
+                scenes.len(),
             );
             write_stage(&stage, &inputs, false)?;
-            let mut source = SyntheticSource {
-                environment: Environment::Cornfield,
+            let mut source = SceneSource {
+                scenes,
                 robot: robot.clone(),
                 costs: CostRandomisation::default(),
                 sample: SampleConfig {

@@ -26,8 +26,9 @@ pub fn write_report(out: &Path, profile: &str, s: &Map<String, Value>) -> Result
         s.get("seed").cloned().unwrap_or(Value::Null),
         s.get("network_profile")
             .map(|p| format!(
-                "U-Net base width {}, depth {}, trained {} steps on fresh {} px synthetic \
-                 cornfield scenes (Adam {})",
+                "U-Net base width {}, depth {}, trained {} steps on random {} px crops of the \
+                 labelled cornfield-train images, re-measured along fresh transects with \
+                 randomised robot costs every draw (Adam {})",
                 p["net"]["base_width"],
                 p["net"]["depth"],
                 p["train_steps"],
