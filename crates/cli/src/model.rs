@@ -15,7 +15,7 @@ use energymap_data::{
 use energymap_eval::{MapMetrics, MetricsAccumulator};
 use energymap_gp::{ReconstructOptions, reconstruct};
 use energymap_model::{
-    CostRandomisation, EnergyNet, Example, ExampleSource, Fusion, SceneSource, Schedule,
+    CostRandomisation, EnergyNet, Example, ExampleSource, Fusion, LrDecay, SceneSource, Schedule,
     SyntheticSource, TileOptions, TrainConfig, Trainer, UNetConfig, example_of, measured_examples,
     predict_tiled, truth_of,
 };
@@ -201,6 +201,16 @@ struct ScheduleArgs {
     /// Adam step size.
     #[arg(long, default_value_t = 1e-4)]
     lr: f64,
+    /// Step-size schedule over --steps: `cosine` decays it to a twentieth by the last step
+    /// (a run stopped early by --minutes stops partway down), `constant` keeps it.
+    #[arg(long, value_enum, default_value_t = Decay::Cosine)]
+    lr_decay: Decay,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum Decay {
+    Cosine,
+    Constant,
 }
 
 #[derive(Args)]
@@ -745,6 +755,10 @@ fn schedule(a: &ScheduleArgs, seed: u64, notes: serde_json::Value) -> Schedule {
             .map(|m| Duration::from_secs_f64(m.max(0.0) * 60.0)),
         seed,
         notes,
+        decay: match a.lr_decay {
+            Decay::Cosine => LrDecay::Cosine { floor: 0.05 },
+            Decay::Constant => LrDecay::Constant,
+        },
     }
 }
 

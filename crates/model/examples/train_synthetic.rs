@@ -61,6 +61,7 @@ fn main() -> anyhow::Result<()> {
         time_limit: Some(Duration::from_secs_f64(minutes * 60.0)),
         seed: 1,
         notes: serde_json::Value::Null,
+        decay: energymap_model::LrDecay::Constant,
     };
     let records = run(
         &mut trainer,

@@ -17,16 +17,11 @@ pub fn available_devices() -> Vec<&'static str> {
     if cfg!(feature = "cuda") {
         v.push("cuda[:N]");
     }
-    if cfg!(feature = "tch") {
-        v.push("libtorch");
-        v.push("libtorch-cuda[:N]");
-    }
     v
 }
 
 /// `cpu` (burn's flex backend), `ndarray` (feature `ndarray`), `wgpu` (feature `wgpu`, the
-/// default adapter), `cuda` / `cuda:N` (feature `cuda`), or `libtorch` / `libtorch-cuda:N`
-/// (feature `tch`: PyTorch's own kernels through libtorch).
+/// default adapter) or `cuda` / `cuda:N` (feature `cuda`).
 pub fn device(name: &str) -> Result<Device> {
     let (kind, index) = match name.split_once(':') {
         Some((k, i)) => (
@@ -36,7 +31,7 @@ pub fn device(name: &str) -> Result<Device> {
         ),
         None => (name, 0),
     };
-    if !kind.ends_with("cuda") && name.contains(':') {
+    if kind != "cuda" && name.contains(':') {
         return Err(unknown(name, "only cuda devices take an index"));
     }
     match kind {
@@ -51,10 +46,6 @@ pub fn device(name: &str) -> Result<Device> {
         "wgpu" => Ok(Device::wgpu(burn::tensor::DeviceKind::DefaultDevice)),
         #[cfg(feature = "cuda")]
         "cuda" => Ok(Device::cuda(index)),
-        #[cfg(feature = "tch")]
-        "libtorch" => Ok(Device::libtorch()),
-        #[cfg(feature = "tch")]
-        "libtorch-cuda" => Ok(Device::libtorch_cuda(index)),
         _ => {
             let _ = index;
             Err(unknown(name, "not a device of this build"))
@@ -64,8 +55,8 @@ pub fn device(name: &str) -> Result<Device> {
 
 fn unknown(name: &str, why: &str) -> ModelError {
     ModelError::Device(format!(
-        "device {name:?}: {why}; this build offers {} (other backends need the crate's `wgpu`, \
-         `cuda` or `tch` feature)",
+        "device {name:?}: {why}; this build offers {} (GPU backends need the crate's `wgpu` or \
+         `cuda` feature)",
         available_devices().join(", ")
     ))
 }

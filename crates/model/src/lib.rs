@@ -19,7 +19,9 @@ pub use device::{available_devices, device};
 pub use error::{ModelError, Result};
 pub use example::{Example, RGB_MEAN, RGB_STD, Target};
 pub use net::{CheckpointMeta, EnergyNet, encoder_change, meta_path, read_meta};
-pub use run::{EpochRecord, FinetuneReport, Progress, Schedule, finetune, read_records, run};
+pub use run::{
+    EpochRecord, FinetuneReport, LrDecay, Progress, Schedule, finetune, read_records, run,
+};
 pub use source::{
     CostRandomisation, ExampleSource, SceneSource, SyntheticSource, example_of, measured_examples,
 };

@@ -34,6 +34,40 @@ pub struct Schedule {
     /// Stored in every checkpoint's JSON under `run` (the data and robot used, say).
     #[serde(default)]
     pub notes: serde_json::Value,
+    /// How the step size changes over `steps`.
+    #[serde(default)]
+    pub decay: LrDecay,
+}
+
+/// How the step size changes over a run.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum LrDecay {
+    /// The configured step size throughout.
+    #[default]
+    Constant,
+    /// Half a cosine from the configured step size down to `floor` times it at the last step,
+    /// so a run ends on settled weights rather than wherever its last large step left them
+    /// (measured: at a constant 1e-3 the validation error of one quick run went 5.3 % -> 10.9 %
+    /// over its last epoch).
+    Cosine { floor: f64 },
+}
+
+impl LrDecay {
+    /// The step-size multiplier for step `step` (0-based) of `steps`.
+    pub fn factor(&self, step: u64, steps: u64) -> f64 {
+        match *self {
+            LrDecay::Constant => 1.0,
+            LrDecay::Cosine { floor } => {
+                let t = if steps <= 1 {
+                    0.0
+                } else {
+                    (step.min(steps - 1) as f64) / (steps - 1) as f64
+                };
+                floor + (1.0 - floor) * 0.5 * (1.0 + (std::f64::consts::PI * t).cos())
+            }
+        }
+    }
 }
 
 /// One row of `metrics.csv`.
@@ -94,12 +128,16 @@ pub fn run(
         None => 0.0,
     };
     let batch = trainer.train_config().batch_size.max(1);
+    let base_lr = trainer.train_config().learning_rate;
     let mut last_val = records.last().and_then(|r| r.val.map(|v| v.mare));
     while trainer.steps() < schedule.steps {
         let step = trainer.steps();
         let mut rng = ChaCha8Rng::seed_from_u64(step_seed(schedule.seed, step));
         let examples = source.draw(batch, &mut rng)?;
-        let loss = trainer.step(&examples)?;
+        trainer.set_learning_rate(base_lr * schedule.decay.factor(step, schedule.steps));
+        let loss = trainer.step(&examples);
+        trainer.set_learning_rate(base_lr);
+        let loss = loss?;
         loss_sum += loss.total as f64;
         loss_n += 1;
         let done = trainer.steps();

@@ -74,6 +74,11 @@ impl Trainer {
         self.step
     }
 
+    /// Sets the step size of the following steps (a schedule's decay, say).
+    pub fn set_learning_rate(&mut self, learning_rate: f64) {
+        self.train.learning_rate = learning_rate;
+    }
+
     pub fn train_config(&self) -> &TrainConfig {
         &self.train
     }

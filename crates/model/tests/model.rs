@@ -286,6 +286,7 @@ fn finetuning_reports_errors_before_and_after() {
         time_limit: None,
         seed: 3,
         notes: serde_json::Value::Null,
+        decay: energymap_model::LrDecay::Cosine { floor: 0.05 },
     };
     let dir = tempfile::tempdir().unwrap();
     let (_, report) = energymap_model::finetune(
@@ -398,6 +399,7 @@ fn a_run_stopped_mid_epoch_resumes_into_the_same_metrics_rows() {
         time_limit: None,
         seed: 5,
         notes: serde_json::Value::Null,
+        decay: energymap_model::LrDecay::Constant,
     };
     let go = |trainer: &mut Trainer, steps, dir: &std::path::Path| {
         energymap_model::run(
@@ -483,4 +485,76 @@ fn a_save_cut_short_leaves_the_previous_checkpoint_whole() {
         std::fs::write(dir.path().join(f), b"{").unwrap();
     }
     assert!(matches!(resume(), Err(ModelError::Checkpoint { .. })));
+}
+
+/// The workspace patches burn-flex's choice of convolution path for weight gradients
+/// (vendor/README.md): the patched path must give the textbook gradient.
+#[test]
+fn convolution_weight_gradient_matches_a_direct_sum() {
+    use burn::tensor::module::conv2d_weight_backward;
+    use burn::tensor::ops::ConvOptions;
+    use burn::tensor::{Tensor, TensorData};
+    let device = Device::flex();
+    let (b, ci, co, s) = (2usize, 3usize, 5usize, 12usize);
+    let xs: Vec<f32> = (0..b * ci * s * s)
+        .map(|i| ((i * 37 % 101) as f32 - 50.0) / 50.0)
+        .collect();
+    let gs: Vec<f32> = (0..b * co * s * s)
+        .map(|i| ((i * 53 % 97) as f32 - 48.0) / 48.0)
+        .collect();
+    let x = Tensor::<4>::from_data(TensorData::new(xs.clone(), [b, ci, s, s]), &device);
+    let g = Tensor::<4>::from_data(TensorData::new(gs.clone(), [b, co, s, s]), &device);
+    let w = Tensor::<4>::zeros([co, ci, 3, 3], &device);
+    let got: Vec<f32> =
+        conv2d_weight_backward(x, w, g, ConvOptions::new([1, 1], [1, 1], [1, 1], 1))
+            .into_data()
+            .try_to_vec::<f32>()
+            .unwrap();
+    for o in 0..co {
+        for i in 0..ci {
+            for ky in 0..3 {
+                for kx in 0..3 {
+                    let mut sum = 0.0f64;
+                    for n in 0..b {
+                        for y in 0..s {
+                            for xx in 0..s {
+                                let (iy, ix) = (y + ky, xx + kx);
+                                if iy < 1 || ix < 1 || iy > s || ix > s {
+                                    continue;
+                                }
+                                let xv = xs[((n * ci + i) * s + iy - 1) * s + ix - 1];
+                                let gv = gs[((n * co + o) * s + y) * s + xx];
+                                sum += f64::from(xv) * f64::from(gv);
+                            }
+                        }
+                    }
+                    let v = got[((o * ci + i) * 3 + ky) * 3 + kx];
+                    assert!(
+                        (f64::from(v) - sum).abs() < 1e-3,
+                        "{o} {i} {ky} {kx}: {v} vs {sum}"
+                    );
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn cosine_decay_runs_from_the_step_size_to_its_floor() {
+    let d = energymap_model::LrDecay::Cosine { floor: 0.05 };
+    assert_eq!(d.factor(0, 100), 1.0);
+    assert!((d.factor(99, 100) - 0.05).abs() < 1e-12);
+    assert!(
+        (d.factor(49, 99) - 0.525).abs() < 1e-12,
+        "half way: the mean of 1 and the floor"
+    );
+    let f: Vec<f64> = (0..100).map(|s| d.factor(s, 100)).collect();
+    assert!(f.windows(2).all(|w| w[1] <= w[0]), "never rises");
+    assert_eq!(
+        d.factor(500, 100),
+        d.factor(99, 100),
+        "past the end stays at the floor"
+    );
+    assert_eq!(d.factor(0, 1), 1.0, "a one-step run takes the configured step");
+    assert_eq!(energymap_model::LrDecay::Constant.factor(7, 10), 1.0);
 }

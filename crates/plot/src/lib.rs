@@ -170,6 +170,9 @@ pub fn line_chart(chart: &LineChart, width: u32, height: u32) -> Result<RgbImage
             c.configure_mesh()
                 .x_desc(&chart.x_label)
                 .y_desc(&chart.y_label)
+                .x_label_formatter(&|v| tick(*v))
+                .y_label_formatter(&|v| tick(*v))
+                .light_line_style(RGBColor(238, 238, 238))
                 .label_style((FONT, 14))
                 .axis_desc_style((FONT, 15))
                 .draw()
@@ -180,6 +183,9 @@ pub fn line_chart(chart: &LineChart, width: u32, height: u32) -> Result<RgbImage
             c.configure_mesh()
                 .x_desc(&chart.x_label)
                 .y_desc(&chart.y_label)
+                .x_label_formatter(&|v| tick(*v))
+                .y_label_formatter(&|v| tick(*v))
+                .light_line_style(RGBColor(238, 238, 238))
                 .label_style((FONT, 14))
                 .axis_desc_style((FONT, 15))
                 .draw()
@@ -187,6 +193,21 @@ pub fn line_chart(chart: &LineChart, width: u32, height: u32) -> Result<RgbImage
             draw_series(&mut c, chart, x0, x1)
         }
     })
+}
+
+/// An axis label: three significant digits without trailing zeros (log axes pick values like
+/// 0.30000000000000004).
+fn tick(v: f64) -> String {
+    if v == 0.0 || !v.is_finite() {
+        return format!("{v}");
+    }
+    let decimals = (2 - v.abs().log10().floor() as i32).max(0) as usize;
+    let s = format!("{v:.decimals$}");
+    if s.contains('.') {
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    } else {
+        s
+    }
 }
 
 /// A histogram of `values` in `bins` equal bins, with the median marked.
@@ -346,6 +367,16 @@ fn err<E: std::fmt::Display>(e: E) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn ticks_are_short() {
+        assert_eq!(tick(0.30000000000000004), "0.3");
+        assert_eq!(tick(30.0), "30");
+        assert_eq!(tick(1234.4), "1234");
+        assert_eq!(tick(0.0125), "0.0125");
+        assert_eq!(tick(-2.5), "-2.5");
+        assert_eq!(tick(0.0), "0");
+    }
 
     #[test]
     fn colour_bar_keeps_the_picture_and_adds_a_scale() {

@@ -37,6 +37,10 @@ pub struct Args {
     /// Rerun stages even when their inputs are unchanged.
     #[arg(long)]
     force: bool,
+    /// Where the networks run: `cpu` (burn's flex backend), or a device of a backend
+    /// compiled in with a feature (`--features cuda` or `wgpu`).
+    #[arg(long, default_value = "cpu")]
+    device: String,
 }
 
 /// Every experiment of the study, in run order.
@@ -94,7 +98,16 @@ pub fn run(args: &Args) -> Result<()> {
         "network_profile".into(),
         serde_json::to_value(&net_profile)?,
     );
-    let mut cx = network::Context::new(&out, net_profile, config.clone(), args.seed, args.force);
+    summary.insert("device".into(), json!(args.device));
+    let device = energymap_model::device(&args.device)?;
+    let mut cx = network::Context::new(
+        &out,
+        net_profile,
+        config.clone(),
+        args.seed,
+        args.force,
+        device,
+    );
     let real_dir = std::env::var_os("ENERGYMAP_DUBAI_DIR")
         .map(PathBuf::from)
         .unwrap_or_else(|| root.join("../shared/data/dubai-aerial"));

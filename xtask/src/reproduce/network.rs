@@ -17,9 +17,9 @@ use energymap_data::{
 use energymap_eval::{MapMetrics, MetricsAccumulator, heldout_consistency, map_metrics};
 use energymap_gp::{ReconstructOptions, reconstruct};
 use energymap_model::{
-    CostRandomisation, Device, EnergyNet, EpochRecord, Example, Fusion, SceneSource, Schedule,
-    TrainConfig, Trainer, UNetConfig, evaluate, example_of, measured_examples, read_records,
-    truth_of,
+    CostRandomisation, Device, EnergyNet, EpochRecord, Example, Fusion, LrDecay, SceneSource,
+    Schedule, TrainConfig, Trainer, UNetConfig, evaluate, example_of, measured_examples,
+    read_records, truth_of,
 };
 use energymap_plot::{LineChart, Series, line_chart, titled, with_colour_bar};
 use polars::prelude::*;
@@ -124,6 +124,7 @@ impl Context {
         dataset: DatasetConfig,
         seed: u64,
         force: bool,
+        device: Device,
     ) -> Self {
         Self {
             out: out.to_path_buf(),
@@ -131,7 +132,7 @@ impl Context {
             dataset,
             seed,
             force,
-            device: Device::flex(),
+            device,
             pretrained: None,
             finetuned: None,
         }
@@ -244,6 +245,7 @@ impl Context {
                 time_limit: None,
                 seed: self.seed,
                 notes: json!({ "experiment": "reproduce", "name": name }),
+                decay: LrDecay::Cosine { floor: 0.05 },
             };
             let mut last_print = Instant::now();
             let bar = step_bar(p.train_steps, &format!("train:{name}"));
@@ -538,6 +540,7 @@ pub fn finetune_new_robot(cx: &mut Context) -> Result<Numbers> {
         time_limit: None,
         seed: cx.seed ^ 0x6761,
         notes: json!({ "experiment": "finetune_new_robot", "robot": robot.name }),
+        decay: LrDecay::Cosine { floor: 0.05 },
     };
     let dir = cx.out.join("models/finetuned");
     let _ = std::fs::remove_dir_all(&dir);
@@ -912,6 +915,7 @@ pub fn real_imagery(cx: &mut Context, dir: &Path) -> Result<Option<Numbers>> {
         time_limit: None,
         seed: cx.seed ^ 0x6475,
         notes: json!({ "experiment": "real_imagery" }),
+        decay: LrDecay::Cosine { floor: 0.05 },
     };
     let dir_out = cx.out.join("models/dubai");
     let _ = std::fs::remove_dir_all(&dir_out);

@@ -33,6 +33,8 @@ struct PairResult {
     shortest_j: f64,
     best_j: f64,
     savings_pct: f64,
+    /// What planning on the true map saves over the shortest path: the most any map can.
+    possible_pct: f64,
     regret_pct: f64,
 }
 
@@ -100,12 +102,14 @@ pub fn path_planning(cx: &mut Context) -> Result<Numbers> {
         "shortest_energy_j" => col(|r| r.shortest_j),
         "true_map_optimal_energy_j" => col(|r| r.best_j),
         "savings_pct" => col(|r| r.savings_pct),
+        "true_map_savings_pct" => col(|r| r.possible_pct),
         "regret_pct" => col(|r| r.regret_pct),
     )?;
     energymap_data::table::write_csv(&cx.out.join("tables/path_planning.csv"), &mut df)?;
     // Summary per scene.
     let mut names = Vec::new();
     let (mut pairs, mut sav, mut reg, mut mean_sav) = (vec![], vec![], vec![], vec![]);
+    let mut possible = vec![];
     for scene in ["cornfield", "garden", "all"] {
         let rs: Vec<&PairResult> = results
             .iter()
@@ -118,10 +122,13 @@ pub fn path_planning(cx: &mut Context) -> Result<Numbers> {
         sav.push(median(&s).unwrap_or(f64::NAN));
         reg.push(median(&g).unwrap_or(f64::NAN));
         mean_sav.push(s.iter().sum::<f64>() / s.len().max(1) as f64);
+        let p: Vec<f64> = rs.iter().map(|r| r.possible_pct).collect();
+        possible.push(median(&p).unwrap_or(f64::NAN));
     }
     let mut df = df!(
         "scene" => names, "pairs" => pairs, "median_savings_pct" => sav.clone(),
-        "mean_savings_pct" => mean_sav, "median_regret_pct" => reg.clone(),
+        "mean_savings_pct" => mean_sav, "median_true_map_savings_pct" => possible.clone(),
+        "median_regret_pct" => reg.clone(),
     )?;
     energymap_data::table::write_csv(&cx.out.join("tables/path_planning_summary.csv"), &mut df)?;
     let all_s = col(|r| r.savings_pct);
@@ -154,14 +161,16 @@ pub fn path_planning(cx: &mut Context) -> Result<Numbers> {
         write_png(&cx.out.join(format!("figures/{name}.png")), &img)?;
     }
     println!(
-        "[path_planning] {} pairs: median savings {:.1} %, median regret {:.1} %",
+        "[path_planning] {} pairs: median savings {:.1} % (planning on the true map: {:.1} %), median regret {:.1} %",
         results.len(),
         sav[2],
+        possible[2],
         reg[2]
     );
     Ok(vec![
         ("path_savings_pct_median", json!(sav[2])),
         ("path_regret_pct_median", json!(reg[2])),
+        ("path_true_map_savings_pct_median", json!(possible[2])),
         ("path_pairs", json!(results.len())),
     ])
 }
@@ -285,6 +294,7 @@ fn plan_pair(
             shortest_j: sj,
             best_j: bj,
             savings_pct: savings_pct(sj, oj),
+            possible_pct: savings_pct(sj, bj),
             regret_pct: regret_pct(bj, oj),
         },
         figure,

@@ -201,11 +201,13 @@ pub fn write_report(out: &Path, profile: &str, s: &Map<String, Value>) -> Result
              (white) and the path planned on the true map (cyan), all driven on the true map by \
              the traversal simulator (true e plus noise, logged at 20 Hz, integrated like a real \
              log), with the true e along each path. Over {} random start/goal pairs the median \
-             saving is {} % and the median regret {} %; the reference's two field runs saved \
-             12.4 % and 16.3 %.",
+             saving is {} % and the median regret {} %; planning on the true map itself would \
+             save a median {} %, the most any map can on these pairs. The reference's two field \
+             runs, routes chosen to cross costly terrain, saved 12.4 % and 16.3 %.",
             num("path_pairs", 0),
             num("path_savings_pct_median", 1),
-            num("path_regret_pct_median", 1)
+            num("path_regret_pct_median", 1),
+            num("path_true_map_savings_pct_median", 1)
         ),
     );
     section(
