@@ -555,6 +555,10 @@ fn cosine_decay_runs_from_the_step_size_to_its_floor() {
         d.factor(99, 100),
         "past the end stays at the floor"
     );
-    assert_eq!(d.factor(0, 1), 1.0, "a one-step run takes the configured step");
+    assert_eq!(
+        d.factor(0, 1),
+        1.0,
+        "a one-step run takes the configured step"
+    );
     assert_eq!(energymap_model::LrDecay::Constant.factor(7, 10), 1.0);
 }

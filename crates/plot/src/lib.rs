@@ -106,7 +106,8 @@ pub fn with_colour_bar(picture: &RgbImage, lo: f32, hi: f32, label: &str) -> Res
 pub fn titled(picture: &RgbImage, title: &str) -> Result<RgbImage> {
     // Small enough for the title to fit the picture's width (monospace: 0.6 em a glyph).
     let chars = title.chars().count().max(1) as u32;
-    let font = (picture.width() / 16)
+    // From the height, so panels of one row (one with a colour bar, wider) get one size.
+    let font = (picture.height().min(picture.width()) / 16)
         .min(5 * picture.width() / (3 * chars))
         .clamp(10, 40);
     let strip = font + font / 2;
@@ -242,7 +243,12 @@ pub fn histogram(
     let top = *counts.iter().max().unwrap_or(&1) as f64 * 1.1;
     let mut sorted = v.clone();
     sorted.sort_by(f64::total_cmp);
-    let median = sorted[sorted.len() / 2];
+    let n = sorted.len();
+    let median = if n % 2 == 1 {
+        sorted[n / 2]
+    } else {
+        (sorted[n / 2 - 1] + sorted[n / 2]) / 2.0
+    };
     draw(width, height, title, |root| {
         let mut c = ChartBuilder::on(&root)
             .caption(title, (FONT, 20))
@@ -254,6 +260,9 @@ pub fn histogram(
         c.configure_mesh()
             .x_desc(x_label)
             .y_desc("count")
+            .x_label_formatter(&|v| tick(*v))
+            .y_label_formatter(&|v| tick(*v))
+            .light_line_style(RGBColor(238, 238, 238))
             .label_style((FONT, 14))
             .axis_desc_style((FONT, 15))
             .draw()

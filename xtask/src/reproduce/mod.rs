@@ -16,6 +16,7 @@ use energymap_data::transect::{TransectConfig, TransectSet};
 use energymap_data::viz::{colour_map, overlay_measurements, side_by_side, stacked};
 use energymap_data::{Environment, Grid, RobotProfile};
 use energymap_gp::{CompareOptions, SamplingCase, compare_sampling};
+use energymap_plot::{titled, with_colour_bar};
 use polars::prelude::*;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -383,19 +384,28 @@ fn gp_sampling(out: &Path, seed: u64, maps: usize) -> Result<(f64, f64)> {
         .iter()
         .zip(r.uniform.maps.iter().zip(&r.transects.maps))
         .take(3)
-        .map(|(s, ((um, up), (tm, tp)))| {
-            side_by_side(
+        .map(|(s, ((um, up), (tm, tp)))| -> Result<_> {
+            Ok(side_by_side(
                 &[
-                    colour_map(&s.truth.map, lo, hi),
-                    overlay_measurements(&s.scene.rgb, um, lo, hi, 1),
-                    colour_map(up, lo, hi),
-                    overlay_measurements(&s.scene.rgb, tm, lo, hi, 1),
-                    colour_map(tp, lo, hi),
+                    titled(&colour_map(&s.truth.map, lo, hi), "ground truth")?,
+                    titled(
+                        &overlay_measurements(&s.scene.rgb, um, lo, hi, 1),
+                        "1 % uniform samples",
+                    )?,
+                    titled(&colour_map(up, lo, hi), "GP from the samples")?,
+                    titled(
+                        &overlay_measurements(&s.scene.rgb, tm, lo, hi, 1),
+                        "transects",
+                    )?,
+                    titled(
+                        &with_colour_bar(&colour_map(tp, lo, hi), lo, hi, "e (J/m)")?,
+                        "GP from the transects",
+                    )?,
                 ],
                 6,
-            )
+            ))
         })
-        .collect();
+        .collect::<Result<_>>()?;
     write_png(
         &out.join("figures/gp_sampling.png"),
         &stacked(&figure_rows, 6),
@@ -426,10 +436,16 @@ pub fn write_scene_samples(dir: &Path, seed: u64, per_environment: bool) -> Resu
         let (lo, hi) = (100.0, 250.0);
         let row = side_by_side(
             &[
-                s.scene.rgb.clone(),
-                s.scene.classes.colourise(&s.scene.labels),
-                overlay_measurements(&s.scene.rgb, &s.measurements, lo, hi, 2),
-                colour_map(&s.truth.map, lo, hi),
+                titled(&s.scene.rgb, &format!("{} image", env.name()))?,
+                titled(&s.scene.classes.colourise(&s.scene.labels), "labels")?,
+                titled(
+                    &overlay_measurements(&s.scene.rgb, &s.measurements, lo, hi, 2),
+                    "transect measurements",
+                )?,
+                titled(
+                    &with_colour_bar(&colour_map(&s.truth.map, lo, hi), lo, hi, "e (J/m)")?,
+                    "ground truth (class E/L)",
+                )?,
             ],
             6,
         );

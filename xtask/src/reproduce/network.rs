@@ -72,8 +72,10 @@ impl Profile {
         }
     }
 
-    /// The reference's regime: width 16, 256 px, Adam 1e-4, about an hour of steps here;
-    /// fine-tuning about 5 minutes.
+    /// The reference's scale: width 16, 256 px, about an hour of training here (700 steps of
+    /// 4 images at about 0.8 images/s; Adam 1e-3 with cosine decay as in the quick profile,
+    /// not the reference's 1e-4, since this budget is a small fraction of the reference's GPU
+    /// hour), fine-tuning within 5 minutes (60 steps).
     pub fn full() -> Self {
         Self {
             net: UNetConfig {
@@ -82,12 +84,12 @@ impl Profile {
                 fusion: Fusion::Early,
             },
             train_size: 256,
-            train_steps: 600,
-            learning_rate: 1e-4,
+            train_steps: 700,
+            learning_rate: 1e-3,
             batch: 4,
             steps_per_epoch: 50,
-            finetune_steps: 50,
-            finetune_learning_rate: 1e-4,
+            finetune_steps: 60,
+            finetune_learning_rate: 3e-4,
             path_pairs: 100,
             scaling_sizes: vec![256, 512, 1024, 2048, 4096],
             real_test_images: usize::MAX,
@@ -540,7 +542,9 @@ pub fn finetune_new_robot(cx: &mut Context) -> Result<Numbers> {
         time_limit: None,
         seed: cx.seed ^ 0x6761,
         notes: json!({ "experiment": "finetune_new_robot", "robot": robot.name }),
-        decay: LrDecay::Cosine { floor: 0.05 },
+        // A few steps at an already small step size: nothing to settle (the pretraining's
+        // decay is for its long run at 1e-3).
+        decay: LrDecay::Constant,
     };
     let dir = cx.out.join("models/finetuned");
     let _ = std::fs::remove_dir_all(&dir);
@@ -915,7 +919,7 @@ pub fn real_imagery(cx: &mut Context, dir: &Path) -> Result<Option<Numbers>> {
         time_limit: None,
         seed: cx.seed ^ 0x6475,
         notes: json!({ "experiment": "real_imagery" }),
-        decay: LrDecay::Cosine { floor: 0.05 },
+        decay: LrDecay::Constant,
     };
     let dir_out = cx.out.join("models/dubai");
     let _ = std::fs::remove_dir_all(&dir_out);

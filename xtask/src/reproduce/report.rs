@@ -28,7 +28,7 @@ pub fn write_report(out: &Path, profile: &str, s: &Map<String, Value>) -> Result
             .map(|p| format!(
                 "U-Net base width {}, depth {}, trained {} steps on random {} px crops of the \
                  labelled cornfield-train images, re-measured along fresh transects with \
-                 randomised robot costs every draw (Adam {})",
+                 randomised robot costs every draw (Adam, step size {} with cosine decay)",
                 p["net"]["base_width"],
                 p["net"]["depth"],
                 p["train_steps"],
