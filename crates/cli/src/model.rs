@@ -312,7 +312,8 @@ pub fn train(a: &TrainArgs, quiet: bool) -> Result<()> {
     };
 
     let train = train_config(&a.schedule);
-    let has_checkpoint = a.out.join("model.bpk").is_file();
+    let has_checkpoint = a.out.join("model.bpk").is_file()
+        || energymap_model::checkpoint_exists(&a.out.join("model.bpk"));
     let mut trainer = match (a.resume, has_checkpoint) {
         (true, true) => Trainer::resume(&a.out, Some(&config), train, &device)?,
         (true, false) => bail!(
@@ -429,7 +430,8 @@ pub fn finetune(a: &FinetuneArgs, quiet: bool) -> Result<()> {
         sample: sample.clone(),
         augment: true,
     };
-    if a.out.join("model.bpk").is_file() {
+    let out = a.out.join("model.bpk");
+    if out.is_file() || energymap_model::checkpoint_exists(&out) {
         bail!(
             "{} already holds a checkpoint; choose another --out",
             a.out.display()

@@ -18,7 +18,7 @@ pub use config::{ConfigError, Fusion, UNetConfig};
 pub use device::{available_devices, device};
 pub use error::{ModelError, Result};
 pub use example::{Example, RGB_MEAN, RGB_STD, Target};
-pub use net::{CheckpointMeta, EnergyNet, encoder_change, meta_path, read_meta};
+pub use net::{CheckpointMeta, EnergyNet, checkpoint_exists, encoder_change, meta_path, read_meta};
 pub use run::{
     EpochRecord, FinetuneReport, LrDecay, Progress, Schedule, finetune, read_records, run,
 };

@@ -252,10 +252,15 @@ pub(crate) fn write_checkpoint(
     let json =
         serde_json::to_string_pretty(&meta).map_err(|e| checkpoint_error(path, e.to_string()))?;
     if let Ok(old) = resolve_checkpoint(path, optimizer.map(|(p, _)| p)) {
+        let current = [
+            Some(meta_path(path)),
+            Some(path.to_path_buf()),
+            optimizer.map(|(p, _)| p.to_path_buf()),
+        ];
         for file in [Some(old.json), Some(old.weights), old.optimizer]
             .into_iter()
             .flatten()
-            .filter(|f| f.extension().is_none_or(|e| e != "prev"))
+            .filter(|f| current.iter().flatten().any(|c| c == f))
         {
             std::fs::rename(&file, prev_path(&file)).map_err(|e| {
                 checkpoint_error(path, format!("keeping the previous checkpoint: {e}"))
@@ -287,9 +292,18 @@ pub(crate) fn resolve_checkpoint(path: &Path, optimizer: Option<&Path>) -> Resul
                 continue;
             }
         };
+        let from_prev = json != meta_path(path);
         let find = |file: &Path, crc: Option<u32>| -> Option<PathBuf> {
             match crc {
-                None => file.is_file().then(|| file.to_path_buf()),
+                // Written before checksums: the file beside the JSON, under the same naming.
+                None => {
+                    let f = if from_prev {
+                        prev_path(file)
+                    } else {
+                        file.to_path_buf()
+                    };
+                    f.is_file().then_some(f)
+                }
                 Some(crc) => [file.to_path_buf(), prev_path(file)]
                     .into_iter()
                     .find(|f| std::fs::read(f).is_ok_and(|bytes| crc32fast::hash(&bytes) == crc)),
@@ -343,6 +357,12 @@ pub(crate) fn resolve_checkpoint(path: &Path, optimizer: Option<&Path>) -> Resul
             format!("cannot read {}: not found", meta_path(path).display()),
         )
     }))
+}
+
+/// Whether `path` (weights) has a complete checkpoint, under its own or its `.prev` names: a
+/// save cut short after moving the old one aside leaves no `model.bpk` but a whole `.prev` set.
+pub fn checkpoint_exists(path: &Path) -> bool {
+    resolve_checkpoint(path, None).is_ok()
 }
 
 /// `x` -> `x.prev`.

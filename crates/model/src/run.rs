@@ -59,6 +59,11 @@ impl LrDecay {
         match *self {
             LrDecay::Constant => 1.0,
             LrDecay::Cosine { floor } => {
+                let floor = if floor.is_finite() {
+                    floor.clamp(0.0, 1.0)
+                } else {
+                    1.0
+                };
                 let t = if steps <= 1 {
                     0.0
                 } else {
@@ -120,15 +125,28 @@ pub fn run(
         Some(dir) => epoch_loss_of(&dir.join("model.bpk"), trainer.steps()),
         None => (0.0f64, 0u64),
     };
+    let earlier = resumed.and_then(|dir| crate::net::read_meta(&dir.join("model.bpk")).ok());
     let earlier_seconds = match resumed {
-        Some(dir) => crate::net::read_meta(&dir.join("model.bpk"))
-            .ok()
+        Some(_) => earlier
+            .as_ref()
             .and_then(|m| m.notes["seconds"].as_f64())
             .unwrap_or_else(|| records.last().map_or(0.0, |r| r.seconds)),
         None => 0.0,
     };
     let batch = trainer.train_config().batch_size.max(1);
     let base_lr = trainer.train_config().learning_rate;
+    // The step sizes of a resumed run follow from these: say so when they changed.
+    let step_sizes = serde_json::json!({
+        "learning_rate": base_lr, "decay": schedule.decay, "steps": schedule.steps,
+    });
+    if let Some(before) = earlier.as_ref().map(|m| &m.notes["step_sizes"])
+        && !before.is_null()
+        && *before != step_sizes
+    {
+        tracing::warn!(
+            "resuming with other step sizes than the run so far ({before} before, {step_sizes} now)"
+        );
+    }
     let mut last_val = records.last().and_then(|r| r.val.map(|v| v.mare));
     while trainer.steps() < schedule.steps {
         let step = trainer.steps();
@@ -189,6 +207,7 @@ pub fn run(
                     "last": records.last(),
                     "untraversable_cost": untraversable_cost,
                     "run": schedule.notes,
+                    "step_sizes": step_sizes,
                     "seconds": earlier_seconds + start.elapsed().as_secs_f64(),
                     // Losses of the epoch under way (none right after a row): for a resume.
                     "epoch_loss": { "step": done, "sum": loss_sum, "steps": loss_n },

@@ -139,7 +139,7 @@ impl ExampleSource for SceneSource {
 /// A random `size` x `size` window of `scene`, or the scene itself when it is not larger.
 fn random_crop(scene: &Scene, size: usize, rng: &mut ChaCha8Rng) -> Scene {
     let (w, h) = (scene.labels.width(), scene.labels.height());
-    if size == 0 || (w <= size && h <= size) || w < size || h < size {
+    if size == 0 || w < size || h < size || (w == size && h == size) {
         return scene.clone();
     }
     let x0 = rng.random_range(0..=w - size);

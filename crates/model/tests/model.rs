@@ -480,6 +480,36 @@ fn a_save_cut_short_leaves_the_previous_checkpoint_whole() {
     let (_, meta) = EnergyNet::load(&dir.path().join("model.bpk"), None, &device).unwrap();
     assert_eq!(meta.step, 1);
 
+    // Cut short right after the current set moved aside: only `.prev` names are left.
+    for f in ["model.bpk", "model.bpk.json", "optimizer.bpk"] {
+        let p = dir.path().join(f);
+        std::fs::rename(&p, dir.path().join(format!("{f}.prev"))).unwrap();
+    }
+    assert!(energymap_model::checkpoint_exists(
+        &dir.path().join("model.bpk")
+    ));
+    assert_eq!(resume().unwrap().steps(), 1);
+
+    // A checkpoint written before checksums existed loads, and a save over it cut short after
+    // moving it aside still finds it.
+    let legacy = tempfile::tempdir().unwrap();
+    first
+        .save(&legacy.path().join("model.bpk"), 1, serde_json::Value::Null)
+        .unwrap();
+    let json = legacy.path().join("model.bpk.json");
+    let mut meta: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    meta.as_object_mut().unwrap().remove("weights_crc32");
+    std::fs::write(&json, meta.to_string()).unwrap();
+    let load = || EnergyNet::load(&legacy.path().join("model.bpk"), None, &device);
+    assert_eq!(load().unwrap().1.step, 1);
+    for f in ["model.bpk", "model.bpk.json"] {
+        let p = legacy.path().join(f);
+        std::fs::rename(&p, legacy.path().join(format!("{f}.prev"))).unwrap();
+    }
+    std::fs::write(legacy.path().join("model.bpk"), b"new weights, no JSON yet").unwrap();
+    assert_eq!(load().unwrap().1.step, 1);
+
     // Nothing whole left: a named error, not a panic.
     for f in ["model.bpk.json", "model.bpk.json.prev"] {
         std::fs::write(dir.path().join(f), b"{").unwrap();

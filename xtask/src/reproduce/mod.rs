@@ -113,6 +113,16 @@ pub fn run(args: &Args) -> Result<()> {
         .map(PathBuf::from)
         .unwrap_or_else(|| root.join("../shared/data/dubai-aerial"));
 
+    // Inputs beyond the profile: the device (timings depend on it) and the real imagery.
+    let extra = json!({
+        "device": args.device,
+        "real_imagery": real_dir.display().to_string(),
+        "real_classes": std::fs::metadata(real_dir.join("classes.toml"))
+            .ok()
+            .and_then(|m| m.modified().ok())
+            .and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok())
+            .map(|d| d.as_nanos().to_string()),
+    });
     for name in EXPERIMENTS {
         // Every experiment but the scene pictures reads the dataset, so `--only` keeps it.
         let input_of_only = name == "dataset" && args.only.as_deref() != Some("scene_samples");
@@ -121,7 +131,7 @@ pub fn run(args: &Args) -> Result<()> {
         }
         let t = Instant::now();
         let stage = (name != "dataset").then(|| {
-            let inputs = stage_inputs(name, &out, &cx.profile, &config, args.seed);
+            let inputs = stage_inputs(name, &out, &cx.profile, &config, args.seed, &extra);
             (out.join("stages").join(format!("{name}.json")), inputs)
         });
         if !args.force
@@ -178,7 +188,7 @@ pub fn run(args: &Args) -> Result<()> {
         };
         if let Some((path, _)) = &stage {
             // Inputs as they stand after the run: a network this experiment trained is one.
-            let inputs = stage_inputs(name, &out, &cx.profile, &config, args.seed);
+            let inputs = stage_inputs(name, &out, &cx.profile, &config, args.seed, &extra);
             let numbers: serde_json::Map<_, _> = numbers
                 .iter()
                 .map(|(k, v)| (k.to_string(), v.clone()))
@@ -220,13 +230,14 @@ pub fn run(args: &Args) -> Result<()> {
 
 /// What an experiment's results depend on: the profile, the dataset, the seed, this build of
 /// the code (a rebuilt xtask reruns experiments; trainings keep their own, code-independent
-/// stages), and the checkpoints of the networks it reads.
+/// stages), the checkpoints of the networks it reads, the device and the real-imagery folder.
 fn stage_inputs(
     name: &str,
     out: &Path,
     profile: &network::Profile,
     dataset: &DatasetConfig,
     seed: u64,
+    extra: &serde_json::Value,
 ) -> serde_json::Value {
     let models: &[&str] = match name {
         "transect_coverage" | "scene_samples" | "gp_sampling" => &[],
@@ -254,6 +265,7 @@ fn stage_inputs(
         .collect();
     let inputs = json!({
         "profile": profile, "dataset": dataset, "seed": seed, "build": build, "models": models,
+        "extra": extra,
     });
     // Compared as written: f32 fields read back from text differ from a direct conversion.
     serde_json::to_string(&inputs)

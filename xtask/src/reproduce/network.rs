@@ -98,6 +98,9 @@ impl Profile {
     }
 }
 
+/// The step-size schedule of the trainings (part of their stage inputs).
+const TRAIN_DECAY: LrDecay = LrDecay::Cosine { floor: 0.05 };
+
 /// What the network experiments share: the device, the dataset, the trained networks.
 pub struct Context {
     pub out: PathBuf,
@@ -159,7 +162,7 @@ impl Context {
             return Ok(n.clone());
         }
         let saved = self.out.join("models/finetuned/model.bpk");
-        if saved.is_file() {
+        if energymap_model::checkpoint_exists(&saved) {
             return Ok(EnergyNet::load(&saved, Some(&self.profile.net), &self.device)?.0);
         }
         Ok(self.pretrained()?.net)
@@ -177,7 +180,7 @@ impl Context {
         let inputs = json!({
             "config": config, "train_size": p.train_size, "steps": p.train_steps,
             "lr": p.learning_rate, "batch": p.batch, "seed": self.seed,
-            "dataset": self.dataset, "train_on": "cornfield-train",
+            "dataset": self.dataset, "train_on": "cornfield-train", "decay": TRAIN_DECAY,
         });
         let stage = dir.join("stage.json");
         let previous = std::fs::read_to_string(&stage)
@@ -195,7 +198,7 @@ impl Context {
             batch_size: p.batch,
             ..TrainConfig::default()
         };
-        let mut trainer = if dir.join("model.bpk").is_file() {
+        let mut trainer = if energymap_model::checkpoint_exists(&dir.join("model.bpk")) {
             Trainer::resume(&dir, Some(config), train, &self.device)?
         } else {
             Trainer::new(
@@ -247,7 +250,7 @@ impl Context {
                 time_limit: None,
                 seed: self.seed,
                 notes: json!({ "experiment": "reproduce", "name": name }),
-                decay: LrDecay::Cosine { floor: 0.05 },
+                decay: TRAIN_DECAY,
             };
             let mut last_print = Instant::now();
             let bar = step_bar(p.train_steps, &format!("train:{name}"));
