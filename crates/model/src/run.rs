@@ -120,12 +120,12 @@ pub fn run(
     // Rows written after the checkpoint a resume starts from describe steps it will redo; a
     // row of a partial epoch (a run stopped by its time limit) is continued, not repeated.
     records.retain(|r| r.step <= trainer.steps() && r.step.is_multiple_of(per_epoch));
-    // The losses of the epoch under way at the checkpoint, so its row averages all its steps.
-    let (mut loss_sum, mut loss_n) = match resumed {
-        Some(dir) => epoch_loss_of(&dir.join("model.bpk"), trainer.steps()),
-        None => (0.0f64, 0u64),
-    };
+    // The checkpoint's description, read once (resolving it checksums the weights).
     let earlier = resumed.and_then(|dir| crate::net::read_meta(&dir.join("model.bpk")).ok());
+    // The losses of the epoch under way at the checkpoint, so its row averages all its steps.
+    let (mut loss_sum, mut loss_n) = earlier
+        .as_ref()
+        .map_or((0.0f64, 0u64), |m| epoch_loss_of(m, trainer.steps()));
     let earlier_seconds = match resumed {
         Some(_) => earlier
             .as_ref()
@@ -277,10 +277,8 @@ pub fn finetune(
 }
 
 /// The epoch-loss sums a checkpoint at `step` recorded (zero when absent or of another step).
-fn epoch_loss_of(model: &Path, step: u64) -> (f64, u64) {
-    crate::net::read_meta(model)
-        .ok()
-        .map(|m| m.notes["epoch_loss"].clone())
+fn epoch_loss_of(meta: &crate::net::CheckpointMeta, step: u64) -> (f64, u64) {
+    Some(&meta.notes["epoch_loss"])
         .filter(|e| e["step"].as_u64() == Some(step))
         .map_or((0.0, 0), |e| {
             (
