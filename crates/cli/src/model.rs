@@ -15,9 +15,9 @@ use energymap_data::{
 use energymap_eval::{MapMetrics, MetricsAccumulator};
 use energymap_gp::{ReconstructOptions, reconstruct};
 use energymap_model::{
-    CostRandomisation, EnergyNet, Example, ExampleSource, Fusion, LrDecay, SceneSource, Schedule,
-    SyntheticSource, TileOptions, TrainConfig, Trainer, UNetConfig, example_of, measured_examples,
-    predict_tiled, truth_of,
+    CostRandomisation, EnergyNet, Example, ExampleSource, Fusion, Head, LrDecay, SceneSource,
+    Schedule, SyntheticSource, TileOptions, TrainConfig, Trainer, UNetConfig, example_of,
+    measured_examples, predict_tiled, truth_of,
 };
 use indicatif::{ProgressBar, ProgressStyle};
 use rand::SeedableRng;
@@ -169,6 +169,12 @@ struct NetArgs {
     /// encoders, concatenated at every level and fused in the decoder.
     #[arg(long, default_value = "early")]
     fusion: Fusion,
+    /// pooled: soft segments, each taking the mean of the measurements on it, the direct
+    /// value where nothing on a segment was measured (lower error than direct after the same
+    /// training: `cargo xtask reproduce` measures both); direct: e per pixel from a 1x1
+    /// convolution (the reference).
+    #[arg(long, default_value = "pooled")]
+    head: Head,
 }
 
 #[derive(Args)]
@@ -218,6 +224,7 @@ struct CommonArgs {
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// cpu (default), or a GPU backend compiled in with a cargo feature: wgpu, cuda[:N].
+    /// `train` takes several, comma-separated (cuda:0,cuda:1), and splits each batch over them.
     #[arg(long, default_value = "cpu")]
     device: String,
     /// Print the summary as one JSON object.
@@ -238,12 +245,14 @@ pub enum Method {
 }
 
 pub fn train(a: &TrainArgs, quiet: bool) -> Result<()> {
-    let device = energymap_model::device(&a.common.device)?;
+    let devices = energymap_model::devices(&a.common.device)?;
+    let device = devices[0].clone();
     let sample = sample_config(&a.sampling)?;
     let config = UNetConfig {
         base_width: a.net.width,
         depth: a.net.depth,
         fusion: a.net.fusion,
+        head: a.net.head,
     };
     config.validate()?;
     config.check_input(sample.size, sample.size)?;
@@ -329,7 +338,8 @@ pub fn train(a: &TrainArgs, quiet: bool) -> Result<()> {
             train,
             &device,
         ),
-    };
+    }
+    .with_data_parallel(&devices);
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
     let schedule = schedule(
         &a.schedule,

@@ -105,6 +105,25 @@ pub fn map_metrics(
     acc.finish()
 }
 
+/// Pixels within `radius` (in the max-norm) of a pixel of another class. A class boundary
+/// is a step in the ground truth, and a network's map is smooth across it, so this is where
+/// the errors of a good map concentrate: metrics on and off this mask tell a boundary error
+/// from a wrong class value.
+pub fn boundary_mask(labels: &Grid<u8>, radius: usize) -> Grid<bool> {
+    let (w, h) = (labels.width(), labels.height());
+    let l = labels.as_slice();
+    let r = radius as i64;
+    Grid::from_fn(w, h, |x, y| {
+        let here = l[y * w + x];
+        (-r..=r).any(|dy| {
+            (-r..=r).any(|dx| {
+                let (xx, yy) = (x as i64 + dx, y as i64 + dy);
+                labels.contains(xx, yy) && l[yy as usize * w + xx as usize] != here
+            })
+        })
+    })
+}
+
 /// How well a map agrees with measurements it was not given: held-out transects.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct HeldoutMetrics {
@@ -181,6 +200,23 @@ pub fn median(values: &[f64]) -> Option<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn boundary_mask_marks_both_sides_of_a_class_edge() {
+        // Two classes split at x = 3 of a 6 x 2 map.
+        let labels = Grid::from_fn(6, 2, |x, _| u8::from(x >= 3));
+        let edge = boundary_mask(&labels, 1);
+        let row: Vec<bool> = (0..6).map(|x| edge.as_slice()[x]).collect();
+        assert_eq!(row, [false, false, true, true, false, false]);
+        let wide = boundary_mask(&labels, 2);
+        assert_eq!(wide.as_slice().iter().filter(|&&b| b).count(), 8);
+        assert!(
+            !boundary_mask(&Grid::filled(4, 4, 7u8), 3)
+                .as_slice()
+                .iter()
+                .any(|&b| b)
+        );
+    }
 
     #[test]
     fn hand_computed_case() {

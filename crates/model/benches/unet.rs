@@ -42,6 +42,7 @@ fn benches(c: &mut Criterion) {
             base_width: width,
             depth: 4,
             fusion: Fusion::Early,
+            ..UNetConfig::default()
         };
         let net = EnergyNet::new(&config, &device, 0).expect("net");
         group.bench_with_input(BenchmarkId::new("infer", width), &width, |b, _| {

@@ -28,6 +28,7 @@ fn main() {
         base_width: width,
         depth: 4,
         fusion: Fusion::Early,
+        ..UNetConfig::default()
     };
     let mut source = SyntheticSource {
         environment: Environment::Cornfield,

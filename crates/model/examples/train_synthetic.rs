@@ -1,6 +1,6 @@
 //! A training run on fresh synthetic cornfield scenes with randomised Rover costs, validated on
 //! a fixed set. `cargo run --profile dev -p energymap-model --example train_synthetic --
-//! [minutes] [width] [size] [learning_rate] [out_dir]`
+//! [minutes] [width] [size] [learning_rate] [out_dir] [direct|pooled]`
 
 use std::time::Duration;
 
@@ -43,6 +43,7 @@ fn main() -> anyhow::Result<()> {
         base_width: width,
         depth: 4,
         fusion: Fusion::Early,
+        head: arg(5, "direct").parse()?,
     };
     let train = TrainConfig {
         learning_rate: lr,

@@ -24,6 +24,31 @@ impl std::str::FromStr for Fusion {
     }
 }
 
+/// What turns the decoder's features into the e map.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Head {
+    /// A 1x1 convolution predicts e per pixel (the reference's U-Net).
+    #[default]
+    Direct,
+    /// The network segments the image softly into [`crate::unet::SEGMENTS`] parts and each
+    /// part takes the mean of the measurements that fall on it: the reference's own ground
+    /// truth (per class, E over L) built into the output, so measured classes need no value
+    /// regression; parts nothing measured fall back to the direct prediction.
+    Pooled,
+}
+
+impl std::str::FromStr for Head {
+    type Err = ConfigError;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "direct" => Ok(Self::Direct),
+            "pooled" => Ok(Self::Pooled),
+            other => Err(ConfigError::UnknownHead(other.to_string())),
+        }
+    }
+}
+
 /// Architecture of the U-Net.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct UNetConfig {
@@ -32,6 +57,9 @@ pub struct UNetConfig {
     /// Number of 2x down-samplings.
     pub depth: usize,
     pub fusion: Fusion,
+    /// Checkpoints from before the field read as [`Head::Direct`], which they are.
+    #[serde(default)]
+    pub head: Head,
 }
 
 impl Default for UNetConfig {
@@ -40,6 +68,7 @@ impl Default for UNetConfig {
             base_width: 16,
             depth: 4,
             fusion: Fusion::Early,
+            head: Head::Direct,
         }
     }
 }
@@ -49,6 +78,8 @@ impl Default for UNetConfig {
 pub enum ConfigError {
     #[error("unknown fusion '{0}' (early, late)")]
     UnknownFusion(String),
+    #[error("unknown head '{0}' (direct, pooled)")]
+    UnknownHead(String),
     #[error("base width must be 1 to 512 and depth 1 to 12, got width {width}, depth {depth}")]
     Degenerate { width: usize, depth: usize },
     #[error("input {width}x{height} is not divisible by 2^{depth} = {multiple}")]
@@ -106,5 +137,7 @@ mod tests {
         assert!(e.to_string().contains("2^4 = 16"), "{e}");
         assert_eq!("late".parse::<Fusion>().unwrap(), Fusion::Late);
         assert!("mid".parse::<Fusion>().is_err());
+        assert_eq!("pooled".parse::<Head>().unwrap(), Head::Pooled);
+        assert!("mean".parse::<Head>().is_err());
     }
 }

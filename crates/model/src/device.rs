@@ -23,6 +23,12 @@ pub fn available_devices() -> Vec<&'static str> {
 /// `cpu` (burn's flex backend), `ndarray` (feature `ndarray`), `wgpu` (feature `wgpu`, the
 /// default adapter) or `cuda` / `cuda:N` (feature `cuda`).
 pub fn device(name: &str) -> Result<Device> {
+    if name.contains(',') {
+        return Err(unknown(
+            name,
+            "several devices only train (`energymap train --device cuda:0,cuda:1`)",
+        ));
+    }
     let (kind, index) = match name.split_once(':') {
         Some((k, i)) => (
             k,
@@ -53,10 +59,31 @@ pub fn device(name: &str) -> Result<Device> {
     }
 }
 
+/// Devices to train on, comma-separated (`cuda:0,cuda:1`): each takes a shard of every batch
+/// ([`crate::Trainer::with_data_parallel`]); the first holds the weights and the optimiser.
+pub fn devices(names: &str) -> Result<Vec<Device>> {
+    names.split(',').map(|n| device(n.trim())).collect()
+}
+
 fn unknown(name: &str, why: &str) -> ModelError {
     ModelError::Device(format!(
         "device {name:?}: {why}; this build offers {} (GPU backends need the crate's `wgpu` or \
          `cuda` feature)",
         available_devices().join(", ")
     ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn device_lists_name_each_device_and_refuse_unknown_ones() {
+        assert_eq!(devices("cpu").unwrap().len(), 1);
+        assert_eq!(devices("cpu, cpu").unwrap().len(), 2);
+        let e = devices("cpu,tpu").unwrap_err().to_string();
+        assert!(e.contains("\"tpu\"") && e.contains("cpu"), "{e}");
+        let e = device("cpu,cpu").unwrap_err().to_string();
+        assert!(e.contains("several devices only train"), "{e}");
+    }
 }

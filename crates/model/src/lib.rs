@@ -14,8 +14,8 @@ mod unet;
 
 /// The burn device type every function here takes (from [`device`]).
 pub use burn::tensor::Device;
-pub use config::{ConfigError, Fusion, UNetConfig};
-pub use device::{available_devices, device};
+pub use config::{ConfigError, Fusion, Head, UNetConfig};
+pub use device::{available_devices, device, devices};
 pub use error::{ModelError, Result};
 pub use example::{Example, RGB_MEAN, RGB_STD, Target};
 pub use net::{CheckpointMeta, EnergyNet, checkpoint_exists, encoder_change, meta_path, read_meta};
@@ -27,4 +27,4 @@ pub use source::{
 };
 pub use tiled::{TileOptions, TiledPrediction, predict_tiled};
 pub use train::{StepLoss, TrainConfig, Trainer, evaluate, truth_of};
-pub use unet::{OUTPUT_CHANNELS, UNet};
+pub use unet::{OUTPUT_CHANNELS, SEGMENTS, UNet};

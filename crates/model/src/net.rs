@@ -410,8 +410,12 @@ fn describe(c: &UNetConfig) -> String {
         crate::config::Fusion::Early => "an early",
         crate::config::Fusion::Late => "a late",
     };
+    let head = match c.head {
+        crate::config::Head::Direct => "",
+        crate::config::Head::Pooled => ", pooled head",
+    };
     format!(
-        "{fusion}-fusion U-Net (base width {}, depth {})",
+        "{fusion}-fusion U-Net (base width {}, depth {}{head})",
         c.base_width, c.depth
     )
 }

@@ -1,10 +1,12 @@
 //! Training: MSE on the normalised e over evaluated traversable pixels plus a weighted
 //! binary cross-entropy on the untraversable logit, Adam, checkpoints with optimiser state.
+//! On several devices, each takes a shard of every batch (burn's data parallelism: the
+//! weights forked to each device, the gradients moved back and summed, one optimiser step).
 
 use std::path::Path;
 
 use burn::module::Module;
-use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
+use burn::optim::{AdamConfig, GradientsAccumulator, GradientsParams, ModuleOptimizer};
 use burn::tensor::activation::relu;
 use burn::tensor::{Device, Tensor, TensorData};
 use energymap_eval::{MapMetrics, MetricsAccumulator};
@@ -52,6 +54,9 @@ pub struct Trainer {
     train: TrainConfig,
     optim: ModuleOptimizer,
     device: Device,
+    /// Data parallelism: the devices the shards of a batch run on (autodiff); empty for the
+    /// main device alone.
+    shards: Vec<Device>,
     step: u64,
 }
 
@@ -66,8 +71,28 @@ impl Trainer {
             train,
             optim: AdamConfig::new().init(),
             device,
+            shards: Vec::new(),
             step: 0,
         }
+    }
+
+    /// Splits every batch over `devices`, a shard of consecutive examples each, in parallel
+    /// threads: burn's data parallelism (as its multi-device learner does it), the weights
+    /// forked to each device, the gradients moved to this trainer's device and summed, one
+    /// Adam step there. Batch norm normalises each shard by its own statistics. One device
+    /// (or none) trains on the main device alone.
+    pub fn with_data_parallel(mut self, devices: &[Device]) -> Self {
+        self.shards = if devices.len() > 1 {
+            devices.iter().map(|d| d.clone().autodiff()).collect()
+        } else {
+            Vec::new()
+        };
+        self
+    }
+
+    /// The devices a batch is split over (one: no data parallelism).
+    pub fn devices(&self) -> usize {
+        self.shards.len().max(1)
     }
 
     pub fn steps(&self) -> u64 {
@@ -86,60 +111,23 @@ impl Trainer {
     /// One Adam step on a batch of same-size examples with targets.
     pub fn step(&mut self, batch: &[Example]) -> Result<StepLoss> {
         let refs: Vec<&Example> = batch.iter().collect();
-        let (loss, parts) = self.loss(&refs)?;
-        if !parts.total.is_finite() {
-            return Err(ModelError::Diverged {
-                step: self.step,
-                loss: parts.total,
-            });
-        }
+        let (w, h) = check_batch(&refs)?;
+        self.config.check_input(w, h)?;
+        let weight = self.train.untraversable_weight;
+        let (grads, parts) = {
+            let net = self.net.as_ref().ok_or(ModelError::BadBatch)?;
+            if self.shards.is_empty() {
+                let (loss, parts) = batch_loss(net, &refs, &self.device, weight)?;
+                check_finite(parts, self.step)?;
+                (GradientsParams::from_grads(loss.backward(), net), parts)
+            } else {
+                sharded_gradients(net, &refs, &self.shards, &self.device, weight, self.step)?
+            }
+        };
         let net = self.net.take().ok_or(ModelError::BadBatch)?;
-        let grads = GradientsParams::from_grads(loss.backward(), &net);
         self.net = Some(self.optim.step(self.train.learning_rate, net, grads));
         self.step += 1;
         Ok(parts)
-    }
-
-    /// The loss on a batch without a step (training-mode forward).
-    fn loss(&self, batch: &[&Example]) -> Result<(Tensor<1>, StepLoss)> {
-        let (w, h) = check_batch(batch)?;
-        self.config.check_input(w, h)?;
-        let net = self.net.as_ref().ok_or(ModelError::BadBatch)?;
-        let planes = |f: fn(&crate::example::Target) -> &Vec<f32>| -> Result<Tensor<4>> {
-            let mut data = Vec::with_capacity(batch.len() * w * h);
-            for e in batch {
-                let t = e.target.as_ref().ok_or(ModelError::BadBatch)?;
-                data.extend_from_slice(f(t));
-            }
-            Ok(Tensor::from_data(
-                TensorData::new(data, [batch.len(), 1, h, w]),
-                &self.device,
-            ))
-        };
-        let target = planes(|t| &t.e)?;
-        let e_weight = planes(|t| &t.e_weight)?;
-        let untraversable = planes(|t| &t.untraversable)?;
-        let evaluated = planes(|t| &t.evaluated)?;
-        let out = net.forward(input_tensor(batch, &self.device)?);
-        let b = batch.len();
-        let e = out.clone().slice([0..b, 0..1, 0..h, 0..w]);
-        let logit = out.slice([0..b, 1..2, 0..h, 0..w]);
-
-        let e_count = e_weight.clone().sum().clamp_min(1.0);
-        let e_mse = (e - target).powi_scalar(2).mul(e_weight).sum().div(e_count);
-        // Numerically stable BCE with logits: max(x, 0) - x z + ln(1 + exp(-|x|)).
-        let bce = relu(logit.clone()) - logit.clone().mul(untraversable)
-            + logit.abs().neg().exp().log1p();
-        let n_eval = evaluated.clone().sum().clamp_min(1.0);
-        let bce = bce.mul(evaluated).sum().div(n_eval);
-        let total = e_mse.clone() + bce.clone().mul_scalar(self.train.untraversable_weight);
-        let scalar = |t: &Tensor<1>| -> Result<f32> { Ok(to_vec(t.clone())?[0]) };
-        let parts = StepLoss {
-            total: scalar(&total)?,
-            e_mse: scalar(&e_mse)?,
-            untraversable_bce: scalar(&bce)?,
-        };
-        Ok((total, parts))
     }
 
     /// An inference copy of the network being trained.
@@ -257,4 +245,115 @@ pub fn truth_of(
         g(truth),
         energymap_data::Grid::from_vec(ex.width, ex.height, mask).expect("one per pixel"),
     ))
+}
+
+/// The loss of `net` on a batch (training-mode forward) on `device`.
+fn batch_loss(
+    net: &UNet,
+    batch: &[&Example],
+    device: &Device,
+    untraversable_weight: f32,
+) -> Result<(Tensor<1>, StepLoss)> {
+    let (w, h) = check_batch(batch)?;
+    let planes = |f: fn(&crate::example::Target) -> &Vec<f32>| -> Result<Tensor<4>> {
+        let mut data = Vec::with_capacity(batch.len() * w * h);
+        for e in batch {
+            let t = e.target.as_ref().ok_or(ModelError::BadBatch)?;
+            data.extend_from_slice(f(t));
+        }
+        Ok(Tensor::from_data(
+            TensorData::new(data, [batch.len(), 1, h, w]),
+            device,
+        ))
+    };
+    let target = planes(|t| &t.e)?;
+    let e_weight = planes(|t| &t.e_weight)?;
+    let untraversable = planes(|t| &t.untraversable)?;
+    let evaluated = planes(|t| &t.evaluated)?;
+    let out = net.forward(input_tensor(batch, device)?);
+    let b = batch.len();
+    let e = out.clone().slice([0..b, 0..1, 0..h, 0..w]);
+    let logit = out.slice([0..b, 1..2, 0..h, 0..w]);
+
+    let e_count = e_weight.clone().sum().clamp_min(1.0);
+    let e_mse = (e - target).powi_scalar(2).mul(e_weight).sum().div(e_count);
+    // Numerically stable BCE with logits: max(x, 0) - x z + ln(1 + exp(-|x|)).
+    let bce =
+        relu(logit.clone()) - logit.clone().mul(untraversable) + logit.abs().neg().exp().log1p();
+    let n_eval = evaluated.clone().sum().clamp_min(1.0);
+    let bce = bce.mul(evaluated).sum().div(n_eval);
+    let total = e_mse.clone() + bce.clone().mul_scalar(untraversable_weight);
+    let scalar = |t: &Tensor<1>| -> Result<f32> { Ok(to_vec(t.clone())?[0]) };
+    let parts = StepLoss {
+        total: scalar(&total)?,
+        e_mse: scalar(&e_mse)?,
+        untraversable_bce: scalar(&bce)?,
+    };
+    Ok((total, parts))
+}
+
+/// The summed gradients of `net` over shards of `batch`, one per device of `shards`, each
+/// weighted by its share of the batch, on `main`; and the batch's losses, averaged likewise.
+fn sharded_gradients(
+    net: &UNet,
+    batch: &[&Example],
+    shards: &[Device],
+    main: &Device,
+    untraversable_weight: f32,
+    step: u64,
+) -> Result<(GradientsParams, StepLoss)> {
+    let per = batch.len().div_ceil(shards.len());
+    let results: Vec<Result<(GradientsParams, StepLoss, f32)>> = std::thread::scope(|s| {
+        let workers: Vec<_> = batch
+            .chunks(per)
+            .zip(shards)
+            .map(|(shard, device)| {
+                let model = net.clone();
+                s.spawn(move || {
+                    let model = model.fork(device);
+                    let (loss, parts) = batch_loss(&model, shard, device, untraversable_weight)?;
+                    check_finite(parts, step)?;
+                    let share = shard.len() as f32 / batch.len() as f32;
+                    let grads =
+                        GradientsParams::from_grads(loss.mul_scalar(share).backward(), &model);
+                    Ok((grads.to_device(main, &model), parts, share))
+                })
+            })
+            .collect();
+        workers
+            .into_iter()
+            .map(|w| {
+                w.join().unwrap_or_else(|_| {
+                    Err(ModelError::Device(
+                        "a data-parallel training worker panicked".into(),
+                    ))
+                })
+            })
+            .collect()
+    });
+    let mut sum = GradientsAccumulator::<UNet>::new();
+    let mut parts = StepLoss {
+        total: 0.0,
+        e_mse: 0.0,
+        untraversable_bce: 0.0,
+    };
+    for r in results {
+        let (grads, p, share) = r?;
+        sum.accumulate(net, grads);
+        parts.total += share * p.total;
+        parts.e_mse += share * p.e_mse;
+        parts.untraversable_bce += share * p.untraversable_bce;
+    }
+    Ok((sum.grads(), parts))
+}
+
+fn check_finite(parts: StepLoss, step: u64) -> Result<()> {
+    if parts.total.is_finite() {
+        Ok(())
+    } else {
+        Err(ModelError::Diverged {
+            step,
+            loss: parts.total,
+        })
+    }
 }

@@ -5,15 +5,18 @@
 //! encoder and a measurement encoder of the same widths run side by side; at every level their
 //! features are concatenated, so the decoder's skips and bottleneck see both, and the decoder
 //! is where they fuse.
+//!
+//! Head: a 1x1 convolution to e and the untraversable logit ([`Head::Direct`]), or with
+//! [`Head::Pooled`] also to soft segments, each taking the mean measurement on it.
 
 use burn::module::Module;
 use burn::nn::conv::{Conv2d, Conv2dConfig, ConvTranspose2d, ConvTranspose2dConfig};
 use burn::nn::pool::{MaxPool2d, MaxPool2dConfig};
 use burn::nn::{BatchNorm, BatchNormConfig, PaddingConfig2d};
-use burn::tensor::activation::relu;
+use burn::tensor::activation::{relu, softmax};
 use burn::tensor::{Device, Tensor};
 
-use crate::config::{Fusion, UNetConfig};
+use crate::config::{Fusion, Head, UNetConfig};
 
 /// Two 3x3 convolutions, each followed by batch norm and ReLU.
 #[derive(Module, Debug)]
@@ -98,15 +101,27 @@ pub struct UNet {
     /// Late fusion only: the measurement encoder.
     measurement_encoder: Option<Encoder>,
     ups: Vec<Up>,
+    /// Direct: e and logit; pooled: also one logit per segment.
     head: Conv2d,
+    pooled: bool,
 }
 
 /// Output channels: normalised e and the untraversable logit.
 pub const OUTPUT_CHANNELS: usize = 2;
 
+/// Soft segments of the pooled head: more than the classes of any one scene, so that one
+/// class need not share a segment with another of a different cost.
+pub const SEGMENTS: usize = 8;
+
+/// Measured pixels (soft count) at which a segment's pooled value gets half the weight and
+/// the direct prediction the other half: a segment touched by a pixel or two of a transect's
+/// edge leans on the direct prediction.
+const POOL_CONFIDENCE_PX: f32 = 4.0;
+
 impl UNet {
     pub fn new(config: &UNetConfig, device: &Device) -> Self {
         let (base, depth) = (config.base_width, config.depth);
+        let pooled = usize::from(config.head == Head::Pooled);
         let (encoder, measurement_encoder, fused) = match config.fusion {
             Fusion::Early => (Encoder::new(4, base, depth, device), None, 1),
             Fusion::Late => (
@@ -138,7 +153,9 @@ impl UNet {
             encoder,
             measurement_encoder,
             ups,
-            head: Conv2dConfig::new([base, OUTPUT_CHANNELS], [1, 1]).init(device),
+            head: Conv2dConfig::new([base, OUTPUT_CHANNELS + pooled * SEGMENTS], [1, 1])
+                .init(device),
+            pooled: pooled == 1,
         }
     }
 
@@ -155,10 +172,13 @@ impl UNet {
 
     /// `input`: `[batch, 4, h, w]` (normalised RGB, then the normalised measurement channel).
     pub fn forward(&self, input: Tensor<4>) -> Tensor<4> {
+        let [b, _, h, w] = input.dims();
+        let measured = self
+            .pooled
+            .then(|| input.clone().slice([0..b, 3..4, 0..h, 0..w]));
         let mut skips = match &self.measurement_encoder {
             None => self.encoder.forward(input),
             Some(m) => {
-                let [b, _, h, w] = input.dims();
                 let rgb = input.clone().slice([0..b, 0..3, 0..h, 0..w]);
                 let meas = input.slice([0..b, 3..4, 0..h, 0..w]);
                 self.encoder
@@ -175,6 +195,32 @@ impl UNet {
             x = up.up.forward(x);
             x = up.conv.forward(Tensor::cat(vec![x, skip], 1));
         }
-        self.head.forward(x)
+        let out = self.head.forward(x);
+        match measured {
+            None => out,
+            Some(m) => pooled_output(out, m),
+        }
     }
+}
+
+/// The pooled head's output from the head convolution's `[b, 2 + SEGMENTS, h, w]` and the
+/// measurement channel `[b, 1, h, w]` (e / scale, 0 where unmeasured): per segment the
+/// assignment-weighted mean of the measurements, blended per pixel with the direct e by how
+/// much of the segment was measured.
+fn pooled_output(out: Tensor<4>, measured: Tensor<4>) -> Tensor<4> {
+    let [b, _, h, w] = out.dims();
+    let direct = out.clone().slice([0..b, 0..1, 0..h, 0..w]);
+    let logit = out.clone().slice([0..b, 1..2, 0..h, 0..w]);
+    let assign = softmax(out.slice([0..b, 2..2 + SEGMENTS, 0..h, 0..w]), 1);
+    let mask = measured.clone().greater_elem(0.0).float();
+    let pool = |t: Tensor<4>| t.sum_dim(3).sum_dim(2);
+    // [b, SEGMENTS, 1, 1]: measured pixels and measured e per segment.
+    let count = pool(assign.clone() * mask);
+    let total = pool(assign.clone() * measured);
+    let value = total / count.clone().add_scalar(1e-6);
+    let confidence = count.clone() / count.add_scalar(POOL_CONFIDENCE_PX);
+    let weight = (assign.clone() * confidence.clone()).sum_dim(1);
+    let pooled = (assign * (confidence * value)).sum_dim(1);
+    let e = pooled + (weight.neg().add_scalar(1.0)) * direct;
+    Tensor::cat(vec![e, logit], 1)
 }

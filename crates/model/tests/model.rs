@@ -3,8 +3,8 @@
 use burn::tensor::Device;
 use energymap_data::{Environment, Measurement, Measurements, RobotProfile, SampleConfig};
 use energymap_model::{
-    CostRandomisation, EnergyNet, Example, ExampleSource, Fusion, ModelError, SyntheticSource,
-    TrainConfig, Trainer, UNetConfig,
+    CostRandomisation, EnergyNet, Example, ExampleSource, Fusion, Head, ModelError,
+    SyntheticSource, TrainConfig, Trainer, UNetConfig,
 };
 use image::RgbImage;
 use rand::SeedableRng;
@@ -19,12 +19,24 @@ fn serial() -> std::sync::MutexGuard<'static, ()> {
 }
 
 fn tiny(fusion: Fusion) -> UNetConfig {
+    tiny_with(fusion, Head::Direct)
+}
+
+fn tiny_with(fusion: Fusion, head: Head) -> UNetConfig {
     UNetConfig {
         base_width: 4,
         depth: 2,
         fusion,
+        head,
     }
 }
+
+const VARIANTS: [(Fusion, Head); 4] = [
+    (Fusion::Early, Head::Direct),
+    (Fusion::Late, Head::Direct),
+    (Fusion::Early, Head::Pooled),
+    (Fusion::Late, Head::Pooled),
+];
 
 fn example(w: usize, h: usize, seed: u64) -> Example {
     let rgb = RgbImage::from_fn(w as u32, h as u32, |x, y| {
@@ -50,12 +62,14 @@ fn example(w: usize, h: usize, seed: u64) -> Example {
 fn both_variants_map_any_divisible_size_to_two_channels() {
     let _turn = serial();
     let device = Device::flex();
-    for fusion in [Fusion::Early, Fusion::Late] {
-        let net = EnergyNet::new(&tiny(fusion), &device, 1).unwrap();
+    for (fusion, head) in VARIANTS {
+        let net = EnergyNet::new(&tiny_with(fusion, head), &device, 1).unwrap();
         for (w, h) in [(32, 32), (48, 16), (16, 64)] {
             let ex = example(w, h, 3);
             let out = net.forward(&[&ex, &ex], &device).unwrap();
-            assert_eq!(out.dims(), [2, 2, h, w], "{fusion:?} {w}x{h}");
+            assert_eq!(out.dims(), [2, 2, h, w], "{fusion:?} {head:?} {w}x{h}");
+            let e = out.to_data().to_vec::<f32>().unwrap();
+            assert!(e.iter().all(|v| v.is_finite()), "{fusion:?} {head:?}");
         }
         let bad = example(30, 32, 1);
         assert!(matches!(
@@ -69,7 +83,6 @@ fn both_variants_map_any_divisible_size_to_two_channels() {
 fn output_scales_exactly_with_the_measurements() {
     let _turn = serial();
     let device = Device::flex();
-    let net = EnergyNet::new(&tiny(Fusion::Early), &device, 2).unwrap();
     let rgb = RgbImage::from_fn(32, 32, |x, y| {
         image::Rgb([(x * 7 + y) as u8, (y * 5) as u8, 9])
     });
@@ -87,11 +100,50 @@ fn output_scales_exactly_with_the_measurements() {
     let ex = Example::new(&rgb, &Measurements::new(32, 32, points(1.0)).unwrap()).unwrap();
     let doubled = Example::new(&rgb, &Measurements::new(32, 32, points(2.0)).unwrap()).unwrap();
     assert_eq!(ex.input, doubled.input);
-    let a = net.predict(&[&ex], 250.0, &device).unwrap();
-    let b = net.predict(&[&doubled], 250.0, &device).unwrap();
-    for (x, y) in a[0].as_slice().iter().zip(b[0].as_slice()) {
-        if *x != 250.0 {
-            assert!((2.0 * x - y).abs() <= 1e-4 * y.abs().max(1.0), "{x} {y}");
+    for (fusion, head) in VARIANTS {
+        let net = EnergyNet::new(&tiny_with(fusion, head), &device, 2).unwrap();
+        let a = net.predict(&[&ex], 250.0, &device).unwrap();
+        let b = net.predict(&[&doubled], 250.0, &device).unwrap();
+        for (x, y) in a[0].as_slice().iter().zip(b[0].as_slice()) {
+            if *x != 250.0 {
+                assert!((2.0 * x - y).abs() <= 1e-4 * y.abs().max(1.0), "{x} {y}");
+            }
+        }
+    }
+}
+
+/// The pooled head's segments take the mean of the measurements on them: with every pixel
+/// measured at one value, any segmentation, even an untrained one, gives that value back.
+#[test]
+fn the_pooled_head_returns_the_measured_value_of_a_uniform_image() {
+    let _turn = serial();
+    let device = Device::flex();
+    let rgb = RgbImage::from_fn(32, 32, |x, y| {
+        image::Rgb([(x * 8) as u8, (y * 8) as u8, 40])
+    });
+    let points = (0..32 * 32)
+        .map(|i| Measurement {
+            x: i % 32,
+            y: i / 32,
+            e: 173.0,
+            length_px: 1.0,
+        })
+        .collect();
+    let ex = Example::new(&rgb, &Measurements::new(32, 32, points).unwrap()).unwrap();
+    for fusion in [Fusion::Early, Fusion::Late] {
+        let out = EnergyNet::new(&tiny_with(fusion, Head::Pooled), &device, 8)
+            .unwrap()
+            .forward(&[&ex], &device)
+            .unwrap();
+        let e = out
+            .slice([0..1, 0..1, 0..32, 0..32])
+            .to_data()
+            .to_vec::<f32>()
+            .unwrap();
+        // Normalised units: the scale is 173, and a segment of n measured pixels trusts its
+        // mean by n / (n + 4), the rest is the (untrained) direct value.
+        for v in e {
+            assert!((v - 1.0).abs() < 0.1, "{v}");
         }
     }
 }
@@ -116,6 +168,10 @@ fn checkpoints_round_trip_and_refuse_other_architectures() {
     let e = EnergyNet::load(&path, Some(&tiny(Fusion::Early)), &device).unwrap_err();
     assert!(matches!(e, ModelError::ArchitectureMismatch { .. }), "{e}");
     assert!(e.to_string().contains("late"), "{e}");
+    // And another head.
+    let e =
+        EnergyNet::load(&path, Some(&tiny_with(Fusion::Late, Head::Pooled)), &device).unwrap_err();
+    assert!(e.to_string().contains("pooled head"), "{e}");
 
     // Weights of one architecture under the description of another: refused, no panic.
     let other = dir.path().join("other.bpk");
@@ -166,22 +222,27 @@ fn a_few_steps_reduce_the_loss_on_a_fixed_batch() {
     let device = Device::flex();
     let mut rng = ChaCha8Rng::seed_from_u64(11);
     let batch = source().draw(2, &mut rng).unwrap();
-    let net = EnergyNet::new(&tiny(Fusion::Early), &device, 5).unwrap();
-    let mut trainer = Trainer::new(
-        net,
-        TrainConfig {
-            learning_rate: 3e-3,
-            ..TrainConfig::default()
-        },
-        &device,
-    );
-    let first = trainer.step(&batch).unwrap().total;
-    let mut last = first;
-    for _ in 0..15 {
-        last = trainer.step(&batch).unwrap().total;
+    for head in [Head::Direct, Head::Pooled] {
+        let net = EnergyNet::new(&tiny_with(Fusion::Early, head), &device, 5).unwrap();
+        let mut trainer = Trainer::new(
+            net,
+            TrainConfig {
+                learning_rate: 3e-3,
+                ..TrainConfig::default()
+            },
+            &device,
+        );
+        let first = trainer.step(&batch).unwrap().total;
+        let mut last = first;
+        for _ in 0..29 {
+            last = trainer.step(&batch).unwrap().total;
+        }
+        // The pooled head starts from the measured values (a tenth of the direct head's
+        // first loss here), so it has less left to gain.
+        let bar = if head == Head::Pooled { 0.8 } else { 0.7 };
+        assert!(last < bar * first, "{head:?}: loss {first} -> {last}");
+        assert_eq!(trainer.steps(), 30);
     }
-    assert!(last < 0.7 * first, "loss {first} -> {last}");
-    assert_eq!(trainer.steps(), 16);
 }
 
 #[test]
@@ -591,4 +652,36 @@ fn cosine_decay_runs_from_the_step_size_to_its_floor() {
         "a one-step run takes the configured step"
     );
     assert_eq!(energymap_model::LrDecay::Constant.factor(7, 10), 1.0);
+}
+
+/// Data parallelism: with a batch of two identical examples, each of two shards sees the
+/// batch's own batch-norm statistics, so a step over two devices is the single-device step,
+/// running statistics included (the inference outputs agree too).
+#[test]
+fn a_data_parallel_step_is_the_single_device_step() {
+    let _turn = serial();
+    let device = Device::flex();
+    let mut rng = ChaCha8Rng::seed_from_u64(13);
+    let one = source().draw(1, &mut rng).unwrap().remove(0);
+    let batch = vec![one.clone(), one];
+    let net = EnergyNet::new(&tiny_with(Fusion::Early, Head::Pooled), &device, 7).unwrap();
+    let train = TrainConfig {
+        learning_rate: 1e-2,
+        ..TrainConfig::default()
+    };
+    let mut single = Trainer::new(net.clone(), train.clone(), &device);
+    let mut parallel =
+        Trainer::new(net, train, &device).with_data_parallel(&[device.clone(), device.clone()]);
+    assert_eq!((single.devices(), parallel.devices()), (1, 2));
+    for _ in 0..3 {
+        let a = single.step(&batch).unwrap().total;
+        let b = parallel.step(&batch).unwrap().total;
+        assert!((a - b).abs() <= 1e-4 * a.abs().max(1e-3), "loss {a} vs {b}");
+    }
+    let ex = example(32, 32, 4);
+    let a = single.snapshot().predict(&[&ex], 250.0, &device).unwrap();
+    let b = parallel.snapshot().predict(&[&ex], 250.0, &device).unwrap();
+    for (x, y) in a[0].as_slice().iter().zip(b[0].as_slice()) {
+        assert!((x - y).abs() <= 1e-3 * x.abs().max(1.0), "{x} vs {y}");
+    }
 }

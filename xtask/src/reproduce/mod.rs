@@ -42,10 +42,14 @@ pub struct Args {
     /// compiled in with a feature (`--features cuda` or `wgpu`).
     #[arg(long, default_value = "cpu")]
     device: String,
+    /// The networks' head, instead of the profile's: `direct` (the reference's U-Net) or
+    /// `pooled` (soft segments taking the mean measurement on them).
+    #[arg(long)]
+    head: Option<energymap_model::Head>,
 }
 
 /// Every experiment of the study, in run order.
-pub const EXPERIMENTS: [&str; 14] = [
+pub const EXPERIMENTS: [&str; 15] = [
     "dataset",
     "transect_coverage",
     "scene_samples",
@@ -56,6 +60,7 @@ pub const EXPERIMENTS: [&str; 14] = [
     "finetune_new_robot",
     "measurement_ablation",
     "fusion_ablation",
+    "head_ablation",
     "baselines",
     "path_planning",
     "real_imagery",
@@ -90,11 +95,14 @@ pub fn run(args: &Args) -> Result<()> {
     summary.insert("profile".into(), json!(profile));
     summary.insert("seed".into(), json!(args.seed));
     let mut splits: Option<Vec<SplitSummary>> = None;
-    let net_profile = if args.full {
+    let mut net_profile = if args.full {
         network::Profile::full()
     } else {
         network::Profile::quick()
     };
+    if let Some(head) = args.head {
+        net_profile.net.head = head;
+    }
     summary.insert(
         "network_profile".into(),
         serde_json::to_value(&net_profile)?,
@@ -174,6 +182,7 @@ pub fn run(args: &Args) -> Result<()> {
             "finetune_new_robot" => network::finetune_new_robot(&mut cx)?,
             "measurement_ablation" => network::measurement_ablation(&mut cx)?,
             "fusion_ablation" => network::fusion_ablation(&mut cx)?,
+            "head_ablation" => network::head_ablation(&mut cx)?,
             "baselines" => network::baselines(&mut cx)?,
             "path_planning" => planning::path_planning(&mut cx)?,
             "real_imagery" => match network::real_imagery(&mut cx, &real_dir)? {
@@ -242,6 +251,7 @@ fn stage_inputs(
     let models: &[&str] = match name {
         "transect_coverage" | "scene_samples" | "gp_sampling" => &[],
         "fusion_ablation" => &["early", "late"],
+        "head_ablation" => &["early", "direct"],
         "path_planning" => &["early", "finetuned"],
         _ => &["early"],
     };

@@ -17,7 +17,7 @@ use energymap_data::{
 use energymap_eval::{MapMetrics, MetricsAccumulator, heldout_consistency, map_metrics};
 use energymap_gp::{ReconstructOptions, reconstruct};
 use energymap_model::{
-    CostRandomisation, Device, EnergyNet, EpochRecord, Example, Fusion, LrDecay, SceneSource,
+    CostRandomisation, Device, EnergyNet, EpochRecord, Example, Fusion, Head, LrDecay, SceneSource,
     Schedule, TrainConfig, Trainer, UNetConfig, evaluate, example_of, measured_examples,
     read_records, truth_of,
 };
@@ -57,6 +57,7 @@ impl Profile {
                 base_width: 16,
                 depth: 4,
                 fusion: Fusion::Early,
+                head: Head::Pooled,
             },
             train_size: 128,
             train_steps: 100,
@@ -82,6 +83,7 @@ impl Profile {
                 base_width: 16,
                 depth: 4,
                 fusion: Fusion::Early,
+                head: Head::Pooled,
             },
             train_size: 256,
             train_steps: 700,
@@ -789,6 +791,72 @@ pub fn fusion_ablation(cx: &mut Context) -> Result<Numbers> {
     Ok(vec![
         ("fusion_early_mare", json!(me.mare)),
         ("fusion_late_mare", json!(ml.mare)),
+    ])
+}
+
+/// The pooled head against the reference's direct head, same data and step budget, with the
+/// validation error split into class-boundary pixels (within 1 px of another class) and the
+/// rest: the pooled head's gain is in the class values, what is left is mostly boundaries.
+pub fn head_ablation(cx: &mut Context) -> Result<Numbers> {
+    let pooled = cx.pretrained()?;
+    let direct_config = UNetConfig {
+        head: Head::Direct,
+        ..cx.profile.net.clone()
+    };
+    let direct = cx.train("direct", &direct_config)?;
+    let cost = cx.rover()?.untraversable_cost;
+    let (samples, examples) = cx.samples_and_examples("cornfield-val")?;
+    let mut rows = Vec::new();
+    for t in [&pooled, &direct] {
+        let preds = cx.predict(&t.net, &examples, cost)?;
+        let mut acc = [MetricsAccumulator::default(); 3];
+        for ((pred, ex), s) in preds.iter().zip(&examples).zip(&samples) {
+            let (truth, evaluated) = truth_of(ex, cost)?;
+            let edge = energymap_eval::boundary_mask(&s.scene.labels, 1);
+            let pick = |on_edge: Option<bool>| {
+                Grid::from_fn(ex.width, ex.height, |x, y| {
+                    let i = y * ex.width + x;
+                    evaluated.as_slice()[i] && on_edge.is_none_or(|e| edge.as_slice()[i] == e)
+                })
+            };
+            for (a, which) in acc.iter_mut().zip([None, Some(true), Some(false)]) {
+                a.add(pred, &truth, Some(&pick(which)))?;
+            }
+        }
+        let [all, edge, interior] = acc.map(|a| a.finish());
+        rows.push((t, all?, edge?, interior?));
+    }
+    let mut df = df!(
+        "head" => ["pooled", "direct"],
+        "parameters" => rows.iter().map(|r| r.0.net.num_params() as u64).collect::<Vec<_>>(),
+        "train_seconds" => rows.iter().map(|r| r.0.seconds).collect::<Vec<_>>(),
+        "steps" => rows.iter().map(|r| r.0.steps).collect::<Vec<_>>(),
+        "val_mae_j_per_m" => rows.iter().map(|r| r.1.mae_j_per_m).collect::<Vec<_>>(),
+        "val_mare" => rows.iter().map(|r| r.1.mare).collect::<Vec<_>>(),
+        "val_mare_boundary" => rows.iter().map(|r| r.2.mare).collect::<Vec<_>>(),
+        "val_mare_interior" => rows.iter().map(|r| r.3.mare).collect::<Vec<_>>(),
+        "boundary_pixel_share" => rows
+            .iter()
+            .map(|r| r.2.pixels as f64 / r.1.pixels as f64)
+            .collect::<Vec<_>>(),
+    )?;
+    energymap_data::table::write_csv(&cx.out.join("tables/head_ablation.csv"), &mut df)?;
+    println!(
+        "[head_ablation] pooled {:.2} % (boundary {:.2} %, interior {:.2} %), direct {:.2} % (boundary {:.2} %, interior {:.2} %)",
+        100.0 * rows[0].1.mare,
+        100.0 * rows[0].2.mare,
+        100.0 * rows[0].3.mare,
+        100.0 * rows[1].1.mare,
+        100.0 * rows[1].2.mare,
+        100.0 * rows[1].3.mare,
+    );
+    Ok(vec![
+        ("head_pooled_mare", json!(rows[0].1.mare)),
+        ("head_pooled_mare_boundary", json!(rows[0].2.mare)),
+        ("head_pooled_mare_interior", json!(rows[0].3.mare)),
+        ("head_direct_mare", json!(rows[1].1.mare)),
+        ("head_direct_mare_boundary", json!(rows[1].2.mare)),
+        ("head_direct_mare_interior", json!(rows[1].3.mare)),
     ])
 }
 

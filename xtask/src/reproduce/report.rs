@@ -26,11 +26,12 @@ pub fn write_report(out: &Path, profile: &str, s: &Map<String, Value>) -> Result
         s.get("seed").cloned().unwrap_or(Value::Null),
         s.get("network_profile")
             .map(|p| format!(
-                "U-Net base width {}, depth {}, trained {} steps on random {} px crops of the \
-                 labelled cornfield-train images, re-measured along fresh transects with \
-                 randomised robot costs every draw (Adam, step size {} with cosine decay)",
+                "U-Net base width {}, depth {}, {} head, trained {} steps on random {} px crops \
+                 of the labelled cornfield-train images, re-measured along fresh transects \
+                 with randomised robot costs every draw (Adam, step size {} with cosine decay)",
                 p["net"]["base_width"],
                 p["net"]["depth"],
+                p["net"]["head"].as_str().unwrap_or("direct"),
                 p["train_steps"],
                 p["train_size"],
                 p["learning_rate"]
@@ -151,8 +152,9 @@ pub fn write_report(out: &Path, profile: &str, s: &Map<String, Value>) -> Result
              {} J/m (spatial sd {} J/m), and doubled measurements multiply the output by {}. \
              The reference's claims are about 400 everywhere and about double. The doubling is \
              exact by design (inputs and outputs are divided and multiplied by the image's mean \
-             measurement); the constant-input result is learned (a tenth of the training robots \
-             cost the same on every class).",
+             measurement); the constant input comes back wherever a segment of the pooled head \
+             is measured, and is learned elsewhere (a tenth of the training robots cost the \
+             same on every class).",
             num("ablation_const400_output_mean", 1),
             num("ablation_const400_output_sd", 1),
             num("ablation_x2_ratio", 3)
@@ -168,6 +170,23 @@ pub fn write_report(out: &Path, profile: &str, s: &Map<String, Value>) -> Result
              reference chose early fusion.",
             pct("fusion_early_mare"),
             pct("fusion_late_mare")
+        ),
+    );
+    section(
+        "Pooled head against the direct head",
+        &[],
+        &["tables/head_ablation.csv"],
+        format!(
+            "The same data and number of steps: the pooled head (soft segments, each taking \
+             the mean measurement on it) {} against the reference's direct head {} validation \
+             error. On class-boundary pixels (within 1 px of another class) the pooled head \
+             errs by {} (direct {}), elsewhere by {} (direct {}).",
+            pct("head_pooled_mare"),
+            pct("head_direct_mare"),
+            pct("head_pooled_mare_boundary"),
+            pct("head_direct_mare_boundary"),
+            pct("head_pooled_mare_interior"),
+            pct("head_direct_mare_interior")
         ),
     );
     section(
