@@ -68,7 +68,7 @@ fn both_variants_map_any_divisible_size_to_two_channels() {
             let ex = example(w, h, 3);
             let out = net.forward(&[&ex, &ex], &device).unwrap();
             assert_eq!(out.dims(), [2, 2, h, w], "{fusion:?} {head:?} {w}x{h}");
-            let e = out.to_data().to_vec::<f32>().unwrap();
+            let e = out.to_data().try_to_vec::<f32>().unwrap();
             assert!(e.iter().all(|v| v.is_finite()), "{fusion:?} {head:?}");
         }
         let bad = example(30, 32, 1);
@@ -138,7 +138,7 @@ fn the_pooled_head_returns_the_measured_value_of_a_uniform_image() {
         let e = out
             .slice([0..1, 0..1, 0..32, 0..32])
             .to_data()
-            .to_vec::<f32>()
+            .try_to_vec::<f32>()
             .unwrap();
         // Normalised units: the scale is 173, and a segment of n measured pixels trusts its
         // mean by n / (n + 4), the rest is the (untrained) direct value.
