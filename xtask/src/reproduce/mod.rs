@@ -30,9 +30,9 @@ pub struct Args {
     /// The reference's scale; may take hours.
     #[arg(long)]
     full: bool,
-    /// Run one experiment only (see the list printed by a normal run).
-    #[arg(long)]
-    only: Option<String>,
+    /// Run only these experiments, comma-separated (see the list printed by a normal run).
+    #[arg(long, value_delimiter = ',')]
+    only: Vec<String>,
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// Rerun stages even when their inputs are unchanged.
@@ -72,7 +72,7 @@ pub fn run(args: &Args) -> Result<()> {
     let root = crate::workspace_root();
     let out = root.join("experiments/results").join(profile);
     let data_dir = root.join("datasets/synthetic").join(profile);
-    if let Some(only) = &args.only {
+    for only in &args.only {
         anyhow::ensure!(
             EXPERIMENTS.contains(&only.as_str()),
             "unknown experiment '{only}'; known: {}",
@@ -84,7 +84,7 @@ pub fn run(args: &Args) -> Result<()> {
     } else {
         DatasetConfig::quick(args.seed)
     };
-    let wanted = |name: &str| args.only.as_deref().is_none_or(|o| o == name);
+    let wanted = |name: &str| args.only.is_empty() || args.only.iter().any(|o| o == name);
     let started = Instant::now();
     // Numbers of earlier runs stay when `--only` reruns one experiment.
     let mut summary: serde_json::Map<String, serde_json::Value> =
@@ -133,7 +133,7 @@ pub fn run(args: &Args) -> Result<()> {
     });
     for name in EXPERIMENTS {
         // Every experiment but the scene pictures reads the dataset, so `--only` keeps it.
-        let input_of_only = name == "dataset" && args.only.as_deref() != Some("scene_samples");
+        let input_of_only = name == "dataset" && args.only.iter().any(|o| o != "scene_samples");
         if !(wanted(name) || input_of_only) {
             continue;
         }
