@@ -528,6 +528,10 @@ pub fn finetune_new_robot(cx: &mut Context) -> Result<Numbers> {
         .collect();
     let n_images = train_scenes.len();
     let (test_samples, test) = cx.samples_and_examples("garden-test")?;
+    // The new robot's own costs. Measured on the full run: the pretrained pooled network
+    // applied directly erred by 1.64 % on the garden, fine-tuned 60 steps at 3e-4 by 3.97 %,
+    // and with costs randomised as in pretraining, 55 steps at 1e-4, by 5.07 % (not
+    // understood yet: see the model crate's README section).
     let source = SceneSource {
         scenes: train_scenes,
         robot: robot.clone(),
