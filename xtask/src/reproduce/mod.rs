@@ -251,7 +251,7 @@ fn stage_inputs(
     let models: &[&str] = match name {
         "transect_coverage" | "scene_samples" | "gp_sampling" => &[],
         "fusion_ablation" => &["early", "late"],
-        "head_ablation" => &["early", "direct"],
+        "head_ablation" => &["early", "direct", "pooled"],
         "path_planning" => &["early", "finetuned"],
         _ => &["early"],
     };

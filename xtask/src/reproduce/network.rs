@@ -802,12 +802,20 @@ pub fn fusion_ablation(cx: &mut Context) -> Result<Numbers> {
 /// validation error split into class-boundary pixels (within 1 px of another class) and the
 /// rest: the pooled head's gain is in the class values, what is left is mostly boundaries.
 pub fn head_ablation(cx: &mut Context) -> Result<Numbers> {
-    let pooled = cx.pretrained()?;
-    let direct_config = UNetConfig {
-        head: Head::Direct,
-        ..cx.profile.net.clone()
+    // The profile's network is one of the two (pooled unless `--head direct`).
+    let mut of_head = |head: Head, name: &str| {
+        if cx.profile.net.head == head {
+            cx.pretrained()
+        } else {
+            let config = UNetConfig {
+                head,
+                ..cx.profile.net.clone()
+            };
+            cx.train(name, &config)
+        }
     };
-    let direct = cx.train("direct", &direct_config)?;
+    let pooled = of_head(Head::Pooled, "pooled")?;
+    let direct = of_head(Head::Direct, "direct")?;
     let cost = cx.rover()?.untraversable_cost;
     let (samples, examples) = cx.samples_and_examples("cornfield-val")?;
     let mut rows = Vec::new();
