@@ -37,6 +37,10 @@ fn main() -> anyhow::Result<()> {
         let (w, h) = (ex.width, ex.height);
         let labels = &s.scene.labels;
         let lab = |x: usize, y: usize| labels.as_slice()[y * w + x];
+        // Pixels within 1, 2 and 3 px of another class.
+        let edges: Vec<_> = (1..=3)
+            .map(|r| energymap_eval::boundary_mask(labels, r))
+            .collect();
         let measured: Vec<String> = s
             .truth
             .classes
@@ -54,21 +58,10 @@ fn main() -> anyhow::Result<()> {
                 let p = pred.as_slice()[y * w + x];
                 let rel = ((p - t).abs() / t) as f64;
                 let l = lab(x, y);
-                let mut dist = 99;
-                'd: for r in 1..=3usize {
-                    for dy in -(r as i64)..=(r as i64) {
-                        for dx in -(r as i64)..=(r as i64) {
-                            let (xx, yy) = (x as i64 + dx, y as i64 + dy);
-                            if xx < 0 || yy < 0 || xx >= w as i64 || yy >= h as i64 {
-                                continue;
-                            }
-                            if lab(xx as usize, yy as usize) != l {
-                                dist = r;
-                                break 'd;
-                            }
-                        }
-                    }
-                }
+                let dist = edges
+                    .iter()
+                    .position(|e| e.as_slice()[y * w + x])
+                    .map_or(99, |i| i + 1);
                 let info = s.scene.classes.get(l).expect("label in table");
                 let kind = if !info.traversable {
                     "untraversable".to_string()
