@@ -2,15 +2,15 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Result, bail};
 use clap::{Args, Subcommand, ValueEnum};
-use energymap_data::Measurements;
-use energymap_data::io::{read_rgb, write_png};
+use energymap_data::io::{OutputSet, read_rgb};
 use energymap_data::synthetic::{DatasetConfig, write_dataset};
 use energymap_data::telemetry::{
     IngestReport, PositionUnit, Telemetry, TelemetryColumns, TelemetryConfig,
 };
 use energymap_data::viz::{overlay_measurements, value_range};
+use energymap_data::{Measurements, TimeUnit};
 use indicatif::{ProgressBar, ProgressStyle};
 
 #[derive(Subcommand)]
@@ -60,20 +60,25 @@ pub enum Command {
 
 #[derive(Args)]
 pub struct DatasetArgs {
-    /// Folder to write the splits into.
+    /// Folder to write the splits into: new or empty (see --replace). The dataset is built
+    /// in a temporary folder beside it and appears under this name only once complete.
     #[arg(long)]
     out: PathBuf,
+    /// Replace the contents of a non-empty --out (swapped out only once the new dataset is
+    /// complete), instead of refusing to mix a new dataset with an old one.
+    #[arg(long)]
+    replace: bool,
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// A small dataset (34 images) instead of the paper-shaped one (123 images).
     #[arg(long)]
     quick: bool,
-    /// Image side in pixels.
-    #[arg(long, default_value_t = 256)]
+    /// Image side in pixels (16 to 8192).
+    #[arg(long, default_value_t = 256, allow_negative_numbers = true, value_parser = crate::flags::int_in(16..=8192))]
     size: usize,
     /// Images per split: cornfield-train, cornfield-val, similar-area, garden-train, garden-test
-    /// (overrides --quick).
-    #[arg(long, value_delimiter = ',', value_name = "N,N,N,N,N")]
+    /// (overrides --quick; 0 to 100000 each).
+    #[arg(long, value_delimiter = ',', value_name = "N,N,N,N,N", allow_negative_numbers = true, value_parser = crate::flags::int_in(0..=100_000))]
     counts: Option<Vec<usize>>,
 }
 
@@ -87,12 +92,17 @@ pub struct IngestArgs {
     #[arg(long)]
     image: PathBuf,
     /// Ground sample distance of the image (m/px).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true, value_parser = crate::flags::positive_f64)]
     gsd: f64,
     /// Unit of the logged positions (image frame: x right, y down, origin top-left).
     #[arg(long, value_enum, default_value_t = Units::Metres)]
     units: Units,
-    /// Measurements CSV to write; a PNG with the same stem is written beside it.
+    /// Unit of the time column; a log whose samples then lie implausibly far apart (more
+    /// than a minute) or close (under 10 us) is refused as having the wrong unit.
+    #[arg(long, value_enum, default_value_t = TimeUnitArg::S)]
+    time_unit: TimeUnitArg,
+    /// Measurements CSV to write; a PNG with the same stem is written beside it (both or
+    /// neither).
     #[arg(long)]
     out: PathBuf,
     #[arg(long, default_value = "time")]
@@ -117,6 +127,14 @@ pub struct IngestArgs {
 pub enum Units {
     Metres,
     Pixels,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+pub enum TimeUnitArg {
+    S,
+    Ms,
+    Us,
+    Ns,
 }
 
 pub fn run(command: Command, quiet: bool) -> Result<()> {
@@ -144,10 +162,10 @@ fn dataset(a: &DatasetArgs, quiet: bool) -> Result<()> {
                 c.len()
             );
         }
+        if c.iter().all(|&n| n == 0) {
+            bail!("--counts: every split is empty; ask for at least one image");
+        }
         config = DatasetConfig::with_counts(a.seed, a.size, [c[0], c[1], c[2], c[3], c[4]]);
-    }
-    if a.size < 16 {
-        bail!("--size {} is too small: scenes need at least 16 px", a.size);
     }
     config.sample.size = a.size;
     if config.sample.transects.length.start() > &a.size {
@@ -155,8 +173,17 @@ fn dataset(a: &DatasetArgs, quiet: bool) -> Result<()> {
         config.sample.transects.length = (hi / 4).max(1)..=(hi / 2).max(1);
     }
     let bar = progress(config.total() as u64, quiet, "images");
-    let summaries = write_dataset(&a.out, &config, |done, _| bar.set_position(done as u64))
-        .with_context(|| format!("writing the dataset to {}", a.out.display()))?;
+    let summaries = energymap_data::io::write_dir_atomic(&a.out, a.replace, |dir| {
+        write_dataset(dir, &config, |done, _| bar.set_position(done as u64))
+    })
+    .map_err(|e| match e {
+        energymap_data::Error::Folder { path, message } if path == a.out => {
+            anyhow::anyhow!("--out {}: {message} (--replace)", path.display())
+        }
+        other => {
+            anyhow::Error::new(other).context(format!("writing the dataset to {}", a.out.display()))
+        }
+    })?;
     bar.finish_and_clear();
     if !quiet {
         for s in &summaries {
@@ -187,9 +214,23 @@ fn ingest(a: &IngestArgs) -> Result<()> {
             Units::Metres => PositionUnit::Metres,
             Units::Pixels => PositionUnit::Pixels,
         },
+        time_unit: match a.time_unit {
+            TimeUnitArg::S => TimeUnit::S,
+            TimeUnitArg::Ms => TimeUnit::Ms,
+            TimeUnitArg::Us => TimeUnit::Us,
+            TimeUnitArg::Ns => TimeUnit::Ns,
+        },
         gsd_m: a.gsd,
         skip_stationary: a.allow_stationary,
     };
+    let png = a.out.with_extension("png");
+    if png == a.out {
+        bail!(
+            "--out {}: the measurements CSV would be overwritten by its PNG picture; give a .csv name",
+            a.out.display()
+        );
+    }
+    OutputSet::check(&[&a.out, &png])?;
     let image = read_rgb(&a.image)?;
     let (w, h) = (image.width() as usize, image.height() as usize);
     let mut points = Vec::new();
@@ -222,15 +263,16 @@ fn ingest(a: &IngestArgs) -> Result<()> {
             a.gsd
         );
     }
-    measurements.write_csv(&a.out)?;
-    let png = a.out.with_extension("png");
     // Not empty (checked above), so the range exists.
     let (lo, hi) = value_range(measurements.points().iter().map(|p| p.e)).unwrap_or((0.0, 1.0));
     let dot = ((image.width().max(image.height()) / 256) as u32).clamp(1, 8);
-    write_png(
+    let mut outputs = OutputSet::new();
+    outputs.add(&a.out, |w| measurements.write_csv_to(w, &a.out))?;
+    outputs.add_png(
         &png,
         &overlay_measurements(&image, &measurements, lo, hi, dot),
     )?;
+    outputs.commit()?;
     if a.json {
         let mut v = serde_json::to_value(report)?;
         v["measurements_csv"] = path_json(&a.out);

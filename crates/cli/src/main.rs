@@ -2,6 +2,7 @@
 //! A thin layer over the library crates; every failure is one line naming what is wrong.
 
 mod commands;
+mod flags;
 mod model;
 mod plan;
 
@@ -32,7 +33,10 @@ struct Cli {
 }
 
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) => return usage_error(e),
+    };
     let level = match (cli.quiet, cli.verbose) {
         (true, _) => "error",
         (_, 0) => "warn",
@@ -56,6 +60,36 @@ fn main() -> ExitCode {
     }
 }
 
+/// Help and version go to stdout (exit 0); a bad command line is one line naming the flag
+/// (exit 1, like every other failure).
+fn usage_error(e: clap::Error) -> ExitCode {
+    use clap::error::ErrorKind;
+    if matches!(
+        e.kind(),
+        ErrorKind::DisplayHelp
+            | ErrorKind::DisplayVersion
+            | ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand
+    ) {
+        let _ = e.print();
+        return if e.kind() == ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand {
+            ExitCode::FAILURE
+        } else {
+            ExitCode::SUCCESS
+        };
+    }
+    let text = e.render().to_string();
+    let message: Vec<&str> = text
+        .lines()
+        .map(str::trim)
+        .take_while(|l| !l.starts_with("Usage:"))
+        .filter(|l| !l.is_empty() && !l.starts_with("tip:"))
+        .collect();
+    let message = message.join(" ");
+    let message = message.strip_prefix("error: ").unwrap_or(&message);
+    eprintln!("error: {message} (see --help)");
+    ExitCode::FAILURE
+}
+
 /// The error and its causes on one line, without repeating a cause already in the message.
 fn one_line(e: &anyhow::Error) -> String {
     let mut out = e.to_string();
@@ -66,5 +100,6 @@ fn one_line(e: &anyhow::Error) -> String {
             out.push_str(&c);
         }
     }
-    out
+    // Whatever a library put in its message, the promise is one line.
+    energymap_data::table::one_line(&out)
 }

@@ -2,11 +2,12 @@
 //! folders, images and measurement files.
 
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
-use energymap_data::io::{read_rgb, write_energy_map, write_png};
+use energymap_data::io::{OutputSet, read_rgb};
 use energymap_data::viz::{colour_map, value_range};
 use energymap_data::{
     ClassTable, Environment, Grid, LabelledFolder, Measurements, RobotProfile, Sample,
@@ -16,7 +17,7 @@ use energymap_eval::{MapMetrics, MetricsAccumulator};
 use energymap_gp::{ReconstructOptions, reconstruct};
 use energymap_model::{
     CostRandomisation, EnergyNet, Example, ExampleSource, Fusion, Head, LrDecay, SceneSource,
-    Schedule, SyntheticSource, TileOptions, TrainConfig, Trainer, UNetConfig, example_of,
+    Schedule, StopFlag, SyntheticSource, TileOptions, TrainConfig, Trainer, UNetConfig, example_of,
     measured_examples, predict_tiled, truth_of,
 };
 use indicatif::{ProgressBar, ProgressStyle};
@@ -71,7 +72,7 @@ pub struct FinetuneArgs {
     robot: RobotArg,
     /// Labelled images used for fine-tuning: the folder's first N (sorted by name); the rest
     /// are the test set unless --test is given.
-    #[arg(long, default_value_t = 4)]
+    #[arg(long, default_value_t = 4, allow_negative_numbers = true, value_parser = crate::flags::int_in(1..=1_000_000))]
     images: usize,
     /// Separate labelled test folder.
     #[arg(long)]
@@ -85,6 +86,9 @@ pub struct FinetuneArgs {
     schedule: ScheduleArgs,
     #[arg(long, value_enum, default_value_t = Costs::Fixed)]
     costs: Costs,
+    /// Continue the interrupted fine-tuning whose checkpoint is in --out.
+    #[arg(long)]
+    resume: bool,
     #[command(flatten)]
     common: CommonArgs,
 }
@@ -108,20 +112,20 @@ pub struct PredictArgs {
     #[arg(long, value_enum, default_value_t = Method::Unet)]
     method: Method,
     /// Ground sample distance (m/px): the GP's length scales are fitted in metres.
-    #[arg(long, default_value_t = 0.1)]
+    #[arg(long, default_value_t = 0.1, allow_negative_numbers = true, value_parser = crate::flags::positive_f64)]
     gsd: f64,
-    /// Tile side (px) for large images.
-    #[arg(long, default_value_t = 256)]
+    /// Tile side (px) for large images (16 to 8192).
+    #[arg(long, default_value_t = 256, allow_negative_numbers = true, value_parser = crate::flags::int_in(16..=8192))]
     tile: usize,
-    /// Pixels shared by neighbouring tiles, blended.
-    #[arg(long, default_value_t = 64)]
+    /// Pixels shared by neighbouring tiles, blended (less than --tile).
+    #[arg(long, default_value_t = 64, allow_negative_numbers = true, value_parser = crate::flags::int_in(0..=8191))]
     overlap: usize,
-    /// Tiles per forward pass.
-    #[arg(long, default_value_t = 4)]
+    /// Tiles per forward pass (1 to 1024).
+    #[arg(long, default_value_t = 4, allow_negative_numbers = true, value_parser = crate::flags::int_in(1..=1024))]
     batch: usize,
-    /// Write this J/m on pixels the network calls untraversable (the reference uses 250)
-    /// instead of NaN, which `energymap plan` treats as blocked.
-    #[arg(long)]
+    /// Write this J/m (finite, non-negative) on pixels the network calls untraversable (the
+    /// reference uses 250) instead of NaN, which `energymap plan` treats as blocked.
+    #[arg(long, allow_negative_numbers = true, value_parser = crate::flags::non_negative_f32)]
     untraversable_cost: Option<f32>,
     #[command(flatten)]
     common: CommonArgs,
@@ -142,8 +146,8 @@ pub struct EvalArgs {
     method: Method,
     #[command(flatten)]
     sampling: SamplingArgs,
-    /// Crops per forward pass.
-    #[arg(long, default_value_t = 4)]
+    /// Crops per forward pass (1 to 1024).
+    #[arg(long, default_value_t = 4, allow_negative_numbers = true, value_parser = crate::flags::int_in(1..=1024))]
     batch: usize,
     #[command(flatten)]
     common: CommonArgs,
@@ -159,11 +163,11 @@ struct RobotArg {
 
 #[derive(Args)]
 struct NetArgs {
-    /// U-Net base width (channels of the first level).
-    #[arg(long, default_value_t = 16)]
+    /// U-Net base width (channels of the first level, 1 to 512).
+    #[arg(long, default_value_t = 16, allow_negative_numbers = true, value_parser = crate::flags::int_in(1..=512))]
     width: usize,
-    /// U-Net depth (poolings); image sides must be multiples of 2^depth.
-    #[arg(long, default_value_t = 4)]
+    /// U-Net depth (poolings, 1 to 10); image sides must be multiples of 2^depth.
+    #[arg(long, default_value_t = 4, allow_negative_numbers = true, value_parser = crate::flags::int_in(1..=10))]
     depth: usize,
     /// early: RGB and measurements enter the first convolution together; late: separate
     /// encoders, concatenated at every level and fused in the decoder.
@@ -179,33 +183,33 @@ struct NetArgs {
 
 #[derive(Args)]
 struct SamplingArgs {
-    /// Crop side (px) the labelled images are cut into.
-    #[arg(long, default_value_t = 256)]
+    /// Crop side (px) the labelled images are cut into (16 to 8192).
+    #[arg(long, default_value_t = 256, allow_negative_numbers = true, value_parser = crate::flags::int_in(16..=8192))]
     size: usize,
     /// Ground sample distance of the imagery (m/px).
-    #[arg(long, default_value_t = 0.1)]
+    #[arg(long, default_value_t = 0.1, allow_negative_numbers = true, value_parser = crate::flags::positive_f32)]
     gsd: f32,
 }
 
 #[derive(Args)]
 struct ScheduleArgs {
     /// Optimiser steps in all (a resumed run counts the steps already taken).
-    #[arg(long, default_value_t = 2000)]
+    #[arg(long, default_value_t = 2000, allow_negative_numbers = true, value_parser = crate::flags::u64_at_least(1))]
     steps: u64,
-    /// Stop after this many minutes of wall time (after the current step).
-    #[arg(long)]
+    /// Stop after this many minutes of wall time (after the current step, with a checkpoint).
+    #[arg(long, allow_negative_numbers = true, value_parser = crate::flags::positive_f64)]
     minutes: Option<f64>,
     /// Steps per epoch: a validation pass and a metrics.csv row after each.
-    #[arg(long, default_value_t = 50)]
+    #[arg(long, default_value_t = 50, allow_negative_numbers = true, value_parser = crate::flags::u64_at_least(1))]
     steps_per_epoch: u64,
-    /// Checkpoint every this many steps (0: only at the end).
-    #[arg(long, default_value_t = 200)]
+    /// Checkpoint every this many steps (0: only at the end, on Ctrl-C and on --minutes).
+    #[arg(long, default_value_t = 200, allow_negative_numbers = true, value_parser = crate::flags::u64_at_least(0))]
     checkpoint_every: u64,
-    /// Images per step.
-    #[arg(long, default_value_t = 4)]
+    /// Images per step (1 to 1024).
+    #[arg(long, default_value_t = 4, allow_negative_numbers = true, value_parser = crate::flags::int_in(1..=1024))]
     batch: usize,
-    /// Adam step size.
-    #[arg(long, default_value_t = 1e-4)]
+    /// Adam step size (a positive number).
+    #[arg(long, default_value_t = 1e-4, allow_negative_numbers = true, value_parser = crate::flags::positive_f64)]
     lr: f64,
     /// Step-size schedule over --steps: `cosine` decays it to a twentieth by the last step
     /// (a run stopped early by --minutes stops partway down), `constant` keeps it.
@@ -341,11 +345,12 @@ pub fn train(a: &TrainArgs, quiet: bool) -> Result<()> {
     }
     .with_data_parallel(&devices);
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
-    let schedule = schedule(
+    let mut schedule = schedule(
         &a.schedule,
         a.common.seed,
         json!({ "data": what, "robot": robot.name, "size": sample.size, "gsd_m": sample.logging.gsd_m }),
     );
+    schedule.stop = stop_on_signals()?;
     let bar = step_bar(schedule.steps, trainer.steps(), quiet);
     let start = Instant::now();
     let records = energymap_model::run(
@@ -365,6 +370,7 @@ pub fn train(a: &TrainArgs, quiet: bool) -> Result<()> {
         },
     )?;
     bar.finish_and_clear();
+    interrupted(&schedule, trainer.steps(), &a.out)?;
     let last = records.last();
     let model = a.out.join("model.bpk");
     if a.common.json {
@@ -441,14 +447,34 @@ pub fn finetune(a: &FinetuneArgs, quiet: bool) -> Result<()> {
         augment: true,
     };
     let out = a.out.join("model.bpk");
-    if out.is_file() || energymap_model::checkpoint_exists(&out) {
-        bail!(
-            "{} already holds a checkpoint; choose another --out",
+    let has_checkpoint = out.is_file() || energymap_model::checkpoint_exists(&out);
+    match (a.resume, has_checkpoint) {
+        (false, true) => bail!(
+            "{} already holds a checkpoint: pass --resume to continue that fine-tuning, or choose another --out",
             a.out.display()
-        );
+        ),
+        (true, false) => bail!(
+            "--resume: {} holds no checkpoint (model.bpk) to continue from",
+            a.out.display()
+        ),
+        _ => {}
     }
+    let train = train_config(&a.schedule);
+    // The pretrained network's error is the bar fine-tuning is judged against, resumed or not.
+    let before = energymap_model::evaluate(
+        &net,
+        &test,
+        robot.untraversable_cost,
+        train.batch_size,
+        &device,
+    )?;
+    let trainer = if a.resume {
+        Trainer::resume(&a.out, Some(net.config()), train, &device)?
+    } else {
+        Trainer::new(net, train, &device)
+    };
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
-    let schedule = schedule(
+    let mut schedule = schedule(
         &a.schedule,
         a.common.seed,
         json!({
@@ -460,13 +486,14 @@ pub fn finetune(a: &FinetuneArgs, quiet: bool) -> Result<()> {
             "size": sample.size,
         }),
     );
-    let bar = step_bar(schedule.steps, 0, quiet);
-    let (_, report) = energymap_model::finetune(
-        net,
+    schedule.stop = stop_on_signals()?;
+    let bar = step_bar(schedule.steps, trainer.steps(), quiet);
+    let (_, report) = energymap_model::finetune_from(
+        before,
+        trainer,
         &mut source,
         &test,
         robot.untraversable_cost,
-        train_config(&a.schedule),
         &schedule,
         Some(&a.out),
         &device,
@@ -476,6 +503,7 @@ pub fn finetune(a: &FinetuneArgs, quiet: bool) -> Result<()> {
         },
     )?;
     bar.finish_and_clear();
+    interrupted(&schedule, report.steps, &a.out)?;
     if a.common.json {
         println!(
             "{}",
@@ -510,6 +538,14 @@ pub fn predict(a: &PredictArgs, quiet: bool) -> Result<()> {
         bail!(
             "--out {}: the energy map is written as float32 TIFF (.tif, .tiff) or .npy",
             a.out.display()
+        );
+    }
+    OutputSet::check(&[&a.out, &a.out.with_extension("png")])?;
+    if a.overlap >= a.tile {
+        bail!(
+            "--overlap {} must be less than --tile {}",
+            a.overlap,
+            a.tile
         );
     }
     let rgb = read_rgb(&a.image)?;
@@ -558,8 +594,10 @@ pub fn predict(a: &PredictArgs, quiet: bool) -> Result<()> {
         }
     };
     let png = a.out.with_extension("png");
-    write_energy_map(&a.out, &map)?;
-    write_map_png(&png, &map)?;
+    let mut outputs = OutputSet::new();
+    outputs.add_energy_map(&a.out, &map)?;
+    outputs.add_png(&png, &map_picture(&map)?)?;
+    outputs.commit()?;
     let seconds = start.elapsed().as_secs_f64();
     let (lo, hi) = value_range(map.as_slice().iter().copied()).unwrap_or((0.0, 0.0));
     if a.common.json {
@@ -764,13 +802,14 @@ fn schedule(a: &ScheduleArgs, seed: u64, notes: serde_json::Value) -> Schedule {
         checkpoint_every: a.checkpoint_every,
         time_limit: a
             .minutes
-            .map(|m| Duration::from_secs_f64(m.max(0.0) * 60.0)),
+            .map(|m| Duration::try_from_secs_f64(m * 60.0).unwrap_or(Duration::MAX)),
         seed,
         notes,
         decay: match a.lr_decay {
             Decay::Cosine => LrDecay::Cosine { floor: 0.05 },
             Decay::Constant => LrDecay::Constant,
         },
+        stop: StopFlag::default(),
     }
 }
 
@@ -783,10 +822,41 @@ fn checkpoint_path(p: &Path) -> PathBuf {
     }
 }
 
-fn write_map_png(path: &Path, map: &Grid<f32>) -> Result<()> {
+/// The map in colour with a colour bar.
+fn map_picture(map: &Grid<f32>) -> Result<image::RgbImage> {
     let (lo, hi) = value_range(map.as_slice().iter().copied()).unwrap_or((0.0, 1.0));
-    let picture = energymap_plot::with_colour_bar(&colour_map(map, lo, hi), lo, hi, "e (J/m)")?;
-    write_png(path, &picture)?;
+    Ok(energymap_plot::with_colour_bar(
+        &colour_map(map, lo, hi),
+        lo,
+        hi,
+        "e (J/m)",
+    )?)
+}
+
+/// Ctrl-C (SIGINT), SIGTERM and SIGQUIT end a training after its current step, with a
+/// checkpoint; a second one ends the process at once.
+fn stop_on_signals() -> Result<StopFlag> {
+    let stop = StopFlag::default();
+    let flag = stop.as_atomic();
+    for &signal in signal_hook::consts::TERM_SIGNALS {
+        // Registered first, so it sees the flag as the previous signal left it.
+        signal_hook::flag::register_conditional_shutdown(signal, 1, Arc::clone(&flag))
+            .context("installing the Ctrl-C handler")?;
+        signal_hook::flag::register(signal, Arc::clone(&flag))
+            .context("installing the Ctrl-C handler")?;
+    }
+    Ok(stop)
+}
+
+/// The error of a run a signal stopped: where its checkpoint is and how to go on.
+fn interrupted(schedule: &Schedule, step: u64, out: &Path) -> Result<()> {
+    if schedule.stop.is_requested() && step < schedule.steps {
+        bail!(
+            "interrupted at step {step} of {}: checkpoint written to {}; run the same command with --resume to continue",
+            schedule.steps,
+            out.display()
+        );
+    }
     Ok(())
 }
 

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
-use energymap_data::io::{read_energy_map, read_rgb, write_png, write_text};
+use energymap_data::io::{OutputSet, read_energy_map, read_rgb};
 use energymap_data::viz::{colour_map, value_range};
 use energymap_planner::{
     Algorithm, BlockedPolicy, CostMap, DEFAULT_LABEL_LIMIT, Path, PlanError, PlannedPath,
@@ -19,31 +19,31 @@ pub struct PlanArgs {
     #[arg(long)]
     map: PathBuf,
     /// Start as X,Y (x = column, y = row; pixels, or metres with --metres).
-    #[arg(long, value_parser = parse_point)]
+    #[arg(long, allow_hyphen_values = true, value_parser = parse_point)]
     from: (f64, f64),
     /// Goal as X,Y.
-    #[arg(long, value_parser = parse_point)]
+    #[arg(long, allow_hyphen_values = true, value_parser = parse_point)]
     to: (f64, f64),
     /// --from and --to are in metres (divided by --gsd).
     #[arg(long)]
     metres: bool,
     /// Ground sample distance (m/px).
-    #[arg(long, default_value_t = 1.0)]
+    #[arg(long, default_value_t = 1.0, allow_negative_numbers = true, value_parser = crate::flags::positive_f64)]
     gsd: f64,
     /// Values at or above this (J/m) are untraversable too.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true, value_parser = crate::flags::positive_f32)]
     threshold: Option<f32>,
     /// How untraversable pixels are treated.
     #[arg(long, value_enum, default_value_t = Blocked::Blocked)]
     untraversable: Blocked,
     /// Cost of untraversable pixels under --untraversable high-cost (J/m).
-    #[arg(long, default_value_t = 250.0)]
+    #[arg(long, default_value_t = 250.0, allow_negative_numbers = true, value_parser = crate::flags::positive_f32)]
     high_cost: f32,
     /// Energy per 45 degrees of heading change (J); plans over (pixel, heading) states.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true, value_parser = crate::flags::non_negative_f64)]
     turn_cost: Option<f64>,
     /// Energy budget (J): plan the shortest path whose energy stays within it.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true, value_parser = crate::flags::positive_f64)]
     budget: Option<f64>,
     /// Budget method: exact label setting, Lagrangian (LARAC, any size), or auto (exact up to
     /// 256x256, falling back to LARAC when the exact search grows too large).
@@ -51,7 +51,8 @@ pub struct PlanArgs {
     budget_method: BudgetMethod,
     #[arg(long, value_enum, default_value_t = Search::Astar)]
     algorithm: Search,
-    /// Path CSV to write (x_m, y_m are pixel centres); a PNG of both paths is written beside it.
+    /// Path CSV to write (x_m, y_m are pixel centres); a PNG of both paths is written beside it
+    /// (both or neither).
     #[arg(long)]
     out: PathBuf,
     /// Background image for the PNG (same size as the map); the colour map otherwise.
@@ -81,6 +82,15 @@ enum Search {
     Dijkstra,
 }
 
+/// A number as a person would write it back: 1e30, not thirty-one digits.
+fn short(v: f64) -> String {
+    if v != 0.0 && !(1e-4..1e7).contains(&v.abs()) {
+        format!("{v:e}")
+    } else {
+        v.to_string()
+    }
+}
+
 fn parse_point(s: &str) -> Result<(f64, f64), String> {
     let (x, y) = s
         .split_once(',')
@@ -94,7 +104,24 @@ fn parse_point(s: &str) -> Result<(f64, f64), String> {
 }
 
 pub fn run(a: &PlanArgs) -> Result<()> {
+    let png = a.out.with_extension("png");
+    if png == a.out {
+        bail!(
+            "--out {}: the path CSV would be overwritten by its PNG picture; give a .csv name",
+            a.out.display()
+        );
+    }
+    OutputSet::check(&[&a.out, &png])?;
+    if a.budget.is_some() && a.turn_cost.is_some() {
+        bail!("--budget and --turn-cost cannot be combined yet");
+    }
     let grid = read_energy_map(&a.map)?;
+    // Every input is checked before the search, and the search before anything is written.
+    let background = a
+        .image
+        .as_deref()
+        .map(|p| background(p, &grid))
+        .transpose()?;
     let untraversable = Untraversable {
         nan: true,
         threshold: a.threshold,
@@ -105,21 +132,28 @@ pub fn run(a: &PlanArgs) -> Result<()> {
     };
     let map =
         CostMap::new(&grid, a.gsd, untraversable).with_context(|| a.map.display().to_string())?;
-    let to_px = |p: (f64, f64), name: &str| -> Result<(usize, usize)> {
+    let to_px = |p: (f64, f64), flag: &str| -> Result<(usize, usize)> {
         let k = if a.metres { 1.0 / a.gsd } else { 1.0 };
         let (x, y) = (p.0 * k, p.1 * k);
-        if !(x.is_finite() && y.is_finite() && x >= 0.0 && y >= 0.0) {
+        let (w, h) = (map.width() as f64, map.height() as f64);
+        if !(x.is_finite() && y.is_finite() && (0.0..w).contains(&x) && (0.0..h).contains(&y)) {
+            let unit = if a.metres { " m" } else { "" };
             bail!(
-                "{name} ({}, {}) is outside the {}x{} map",
-                p.0,
-                p.1,
+                "{flag} {},{}{unit} is outside the {}x{} px map{}",
+                short(p.0),
+                short(p.1),
                 map.width(),
-                map.height()
+                map.height(),
+                if a.metres {
+                    format!(" ({:.1} x {:.1} m at {} m/px)", w * a.gsd, h * a.gsd, a.gsd)
+                } else {
+                    String::new()
+                }
             );
         }
         Ok((x.floor() as usize, y.floor() as usize))
     };
-    let (start, goal) = (to_px(a.from, "start")?, to_px(a.to, "goal")?);
+    let (start, goal) = (to_px(a.from, "--from")?, to_px(a.to, "--to")?);
     let algorithm = match a.algorithm {
         Search::Astar => Algorithm::AStar,
         Search::Dijkstra => Algorithm::Dijkstra,
@@ -128,8 +162,7 @@ pub fn run(a: &PlanArgs) -> Result<()> {
     let mut summary = json!({});
     let mut energies = None;
     let planned: PlannedPath = match (a.budget, a.turn_cost) {
-        (Some(_), Some(_)) => bail!("--budget and --turn-cost cannot be combined yet"),
-        (Some(budget), None) => {
+        (Some(budget), _) => {
             let exact = match a.budget_method {
                 BudgetMethod::Exact => true,
                 BudgetMethod::Larac => false,
@@ -180,9 +213,11 @@ pub fn run(a: &PlanArgs) -> Result<()> {
     summary["savings_pct"] = json!(savings);
     summary["path_csv"] = json!(a.out.display().to_string());
 
-    write_path_csv(a, &map, &planned.path)?;
-    let png = a.out.with_extension("png");
-    write_png(&png, &picture(a, &grid, &shortest.path, &planned.path)?)?;
+    let mut outputs = OutputSet::new();
+    outputs.add_text(&a.out, &path_csv(a, &map, &planned.path)?)?;
+    let img = picture(background, &grid, &shortest.path, &planned.path);
+    outputs.add_png(&png, &img)?;
+    outputs.commit()?;
     summary["picture_png"] = json!(png.display().to_string());
     if a.json {
         println!("{summary}");
@@ -214,7 +249,7 @@ pub fn run(a: &PlanArgs) -> Result<()> {
     Ok(())
 }
 
-fn write_path_csv(a: &PlanArgs, map: &CostMap, path: &Path) -> Result<()> {
+fn path_csv(a: &PlanArgs, map: &CostMap, path: &Path) -> Result<String> {
     let mut csv = String::from("x_px,y_px,x_m,y_m,e_j_per_m,cumulative_j\n");
     for (&(x, y), p) in path.cells.iter().zip(map.profile(path)?) {
         let _ = writeln!(
@@ -226,33 +261,35 @@ fn write_path_csv(a: &PlanArgs, map: &CostMap, path: &Path) -> Result<()> {
             p.cumulative_j
         );
     }
-    write_text(&a.out, &csv)?;
-    Ok(())
+    Ok(csv)
+}
+
+/// The `--image` the paths are drawn over; it must have the map's size.
+fn background(p: &std::path::Path, grid: &energymap_data::Grid<f32>) -> Result<image::RgbImage> {
+    let img = read_rgb(p)?;
+    if (img.width() as usize, img.height() as usize) != (grid.width(), grid.height()) {
+        bail!(
+            "--image {}: image is {}x{} but the map is {}x{}",
+            p.display(),
+            img.width(),
+            img.height(),
+            grid.width(),
+            grid.height()
+        );
+    }
+    Ok(img)
 }
 
 /// Both paths over the colour map (or the given image): shortest in white, energy-optimal in
 /// red.
 fn picture(
-    a: &PlanArgs,
+    background: Option<image::RgbImage>,
     grid: &energymap_data::Grid<f32>,
     shortest: &Path,
     planned: &Path,
-) -> Result<image::RgbImage> {
-    let mut img = match &a.image {
-        Some(p) => {
-            let img = read_rgb(p)?;
-            if (img.width() as usize, img.height() as usize) != (grid.width(), grid.height()) {
-                bail!(
-                    "{}: image is {}x{} but the map is {}x{}",
-                    p.display(),
-                    img.width(),
-                    img.height(),
-                    grid.width(),
-                    grid.height()
-                );
-            }
-            img
-        }
+) -> image::RgbImage {
+    let mut img = match background {
+        Some(img) => img,
         None => {
             let (lo, hi) = value_range(grid.as_slice().iter().copied()).unwrap_or((0.0, 1.0));
             colour_map(grid, lo, hi)
@@ -272,5 +309,5 @@ fn picture(
             }
         }
     }
-    Ok(img)
+    img
 }

@@ -238,7 +238,7 @@ fn plan_rejects_bad_endpoints_and_maps() {
         String::from_utf8(r.get_output().stderr.clone()).unwrap()
     };
     assert!(fail("2,2", "4,4", &map_path).contains("start (2, 2) is on an untraversable pixel"));
-    assert!(fail("0,0", "9,4", &map_path).contains("goal (9, 4) is outside the 5x5 map"));
+    assert!(fail("0,0", "9,4", &map_path).contains("--to 9,4 is outside the 5x5 px map"));
     let corrupt = dir.path().join("bad.tif");
     std::fs::write(&corrupt, b"not a tiff").unwrap();
     assert!(fail("0,0", "4,4", &corrupt).contains("bad.tif"));

@@ -92,7 +92,13 @@ impl ClassTable {
 
     /// Parses the text of a `classes.toml`.
     pub fn from_toml_str(text: &str) -> Result<Self> {
-        let table: toml::Table = toml::from_str(text).map_err(|e| Error::invalid(e.to_string()))?;
+        let table: toml::Table =
+            toml::from_str(text).map_err(|e| Error::invalid(toml_message(text, &e)))?;
+        if let Some(key) = table.keys().find(|k| k.as_str() != "class") {
+            return Err(Error::invalid(format!(
+                "unknown top-level key '{key}' (only [[class]] tables belong here)"
+            )));
+        }
         let entries = table
             .get("class")
             .and_then(|v| v.as_array())
@@ -223,6 +229,20 @@ impl ClassTable {
             labels.push(class);
         }
         Ok(Grid::from_vec(w, h, labels).expect("one label per mask pixel"))
+    }
+}
+
+/// A TOML error as one line: where it is (line and column) and what is wrong, without the
+/// snippet of the file the `toml` crate draws below it.
+pub(crate) fn toml_message(text: &str, e: &toml::de::Error) -> String {
+    let what = crate::table::one_line(e.message());
+    match e.span().and_then(|span| text.get(..span.start)) {
+        Some(before) => {
+            let line = before.matches('\n').count() + 1;
+            let column = before.len() - before.rfind('\n').map_or(0, |i| i + 1) + 1;
+            format!("line {line}, column {column}: {what}")
+        }
+        None => what,
     }
 }
 

@@ -2,38 +2,195 @@
 
 use std::fs::File;
 use std::io::{BufReader, BufWriter, Write};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use crate::error::{Error, Result};
 use crate::raster::Grid;
 
-/// Writes `path` through a temporary file in the same folder and renames it into place, so an
-/// interrupted run never leaves a half-written file. Creates missing parent folders.
+/// Writes `path` through a temporary file in the same folder, synced to disk, and renames it
+/// into place, so an interrupted run or a power cut never leaves a half-written (or empty)
+/// file under the final name. Creates missing parent folders.
 pub fn write_atomic(
     path: &Path,
     write: impl FnOnce(&mut BufWriter<&mut File>) -> Result<()>,
 ) -> Result<()> {
-    let dir = match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d,
-        _ => Path::new("."),
+    let mut set = OutputSet::new();
+    set.add(path, write)?;
+    set.commit()
+}
+
+/// Several output files written as one: each goes to a temporary file beside its final
+/// path, and only when every one of them is complete and synced are they renamed into place.
+/// A failure before [`commit`](Self::commit) (or dropping the set) removes the temporary
+/// files and leaves every final path as it was.
+#[derive(Default)]
+pub struct OutputSet {
+    pending: Vec<(PathBuf, tempfile::NamedTempFile)>,
+}
+
+impl OutputSet {
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Checks, before any work, that files can be written under `paths`: none is a folder and
+    /// no two name the same file. [`add`](Self::add) checks the same again.
+    pub fn check(paths: &[&Path]) -> Result<()> {
+        for (i, path) in paths.iter().enumerate() {
+            if path.is_dir() {
+                return Err(Error::Folder {
+                    path: path.to_path_buf(),
+                    message: "is a folder, so no file can be written under this name".into(),
+                });
+            }
+            if paths[..i].iter().any(|p| same_path(p, path)) {
+                return Err(Error::invalid(format!(
+                    "{}: two outputs of one command would have this name",
+                    path.display()
+                )));
+            }
+        }
+        Ok(())
+    }
+
+    /// Writes one member to its temporary file. Two members with the same path are an error
+    /// (an `--out` whose picture would overwrite it, say).
+    pub fn add(
+        &mut self,
+        path: &Path,
+        write: impl FnOnce(&mut BufWriter<&mut File>) -> Result<()>,
+    ) -> Result<()> {
+        let mut paths: Vec<&Path> = self.paths().collect();
+        paths.push(path);
+        Self::check(&paths)?;
+        let dir = parent_dir(path);
+        std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+        let mut builder = tempfile::Builder::new();
+        builder.prefix(".energymap-").suffix(".tmp");
+        // Temporary files are private (0600); outputs are ordinary files others may read.
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::PermissionsExt;
+            builder.permissions(std::fs::Permissions::from_mode(0o644));
+        }
+        let mut tmp = builder.tempfile_in(dir).map_err(|e| Error::io(dir, e))?;
+        {
+            let mut w = BufWriter::new(tmp.as_file_mut());
+            write(&mut w)?;
+            w.flush().map_err(|e| Error::io(path, e))?;
+        }
+        tmp.as_file().sync_all().map_err(|e| Error::io(path, e))?;
+        self.pending.push((path.to_path_buf(), tmp));
+        Ok(())
+    }
+
+    /// Adds bytes.
+    pub fn add_bytes(&mut self, path: &Path, bytes: &[u8]) -> Result<()> {
+        self.add(path, |w| w.write_all(bytes).map_err(|e| Error::io(path, e)))
+    }
+
+    /// Adds text.
+    pub fn add_text(&mut self, path: &Path, text: &str) -> Result<()> {
+        self.add_bytes(path, text.as_bytes())
+    }
+
+    /// Adds an RGB image as PNG.
+    pub fn add_png(&mut self, path: &Path, img: &image::RgbImage) -> Result<()> {
+        self.add(path, |w| encode_png(w, path, img))
+    }
+
+    /// Adds an energy map by extension (`.tif`/`.tiff` or `.npy`).
+    pub fn add_energy_map(&mut self, path: &Path, map: &Grid<f32>) -> Result<()> {
+        match MapFormat::of(path)? {
+            MapFormat::Tiff => self.add(path, |w| encode_f32_tiff(w, path, map)),
+            MapFormat::Npy => self.add(path, |w| encode_npy(w, path, map)),
+        }
+    }
+
+    /// The final paths of the members so far.
+    pub fn paths(&self) -> impl Iterator<Item = &Path> {
+        self.pending.iter().map(|(p, _)| p.as_path())
+    }
+
+    /// Renames every member into place and syncs their folders.
+    pub fn commit(self) -> Result<()> {
+        let mut dirs: Vec<PathBuf> = Vec::new();
+        for (path, tmp) in self.pending {
+            tmp.persist(&path).map_err(|e| Error::io(&path, e.error))?;
+            let dir = parent_dir(&path).to_path_buf();
+            if !dirs.contains(&dir) {
+                dirs.push(dir);
+            }
+        }
+        // The renames themselves reach the disk only with their folder.
+        #[cfg(unix)]
+        for dir in dirs {
+            File::open(&dir)
+                .and_then(|d| d.sync_all())
+                .map_err(|e| Error::io(&dir, e))?;
+        }
+        Ok(())
+    }
+}
+
+/// Fills a new folder `out` through `write`, which writes into a temporary folder beside it;
+/// the folder appears under its name only once complete. An existing non-empty `out` is an
+/// error unless `replace`, and is then swapped out for the new one only at the end.
+pub fn write_dir_atomic<T>(
+    out: &Path,
+    replace: bool,
+    write: impl FnOnce(&Path) -> Result<T>,
+) -> Result<T> {
+    let occupied = match std::fs::read_dir(out) {
+        Ok(mut entries) => entries.next().is_some(),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => false,
+        Err(e) => return Err(Error::io(out, e)),
     };
-    std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
-    let mut builder = tempfile::Builder::new();
-    builder.prefix(".energymap-").suffix(".tmp");
-    // Temporary files are private (0600); outputs are ordinary files others may read.
+    if occupied && !replace {
+        return Err(Error::Folder {
+            path: out.to_path_buf(),
+            message: "exists and is not empty; choose another folder, or replace it".into(),
+        });
+    }
+    let parent = parent_dir(out);
+    std::fs::create_dir_all(parent).map_err(|e| Error::io(parent, e))?;
+    let tmp = tempfile::Builder::new()
+        .prefix(".energymap-")
+        .tempdir_in(parent)
+        .map_err(|e| Error::io(parent, e))?;
+    // Temporary folders are private (0700); the dataset is an ordinary folder.
     #[cfg(unix)]
     {
         use std::os::unix::fs::PermissionsExt;
-        builder.permissions(std::fs::Permissions::from_mode(0o644));
+        std::fs::set_permissions(tmp.path(), std::fs::Permissions::from_mode(0o755))
+            .map_err(|e| Error::io(tmp.path(), e))?;
     }
-    let mut tmp = builder.tempfile_in(dir).map_err(|e| Error::io(dir, e))?;
-    {
-        let mut w = BufWriter::new(tmp.as_file_mut());
-        write(&mut w)?;
-        w.flush().map_err(|e| Error::io(path, e))?;
+    let value = write(tmp.path())?;
+    let staged = tmp.keep();
+    let old = if out.exists() {
+        let aside = parent.join(format!(
+            ".energymap-old-{}",
+            staged
+                .file_name()
+                .map(|n| n.to_string_lossy().into_owned())
+                .unwrap_or_default()
+        ));
+        std::fs::rename(out, &aside).map_err(|e| Error::io(out, e))?;
+        Some(aside)
+    } else {
+        None
+    };
+    if let Err(e) = std::fs::rename(&staged, out) {
+        if let Some(aside) = &old {
+            let _ = std::fs::rename(aside, out);
+        }
+        let _ = std::fs::remove_dir_all(&staged);
+        return Err(Error::io(out, e));
     }
-    tmp.persist(path).map_err(|e| Error::io(path, e.error))?;
-    Ok(())
+    if let Some(aside) = old {
+        std::fs::remove_dir_all(&aside).map_err(|e| Error::io(&aside, e))?;
+    }
+    Ok(value)
 }
 
 /// Writes bytes atomically.
@@ -48,13 +205,7 @@ pub fn write_text(path: &Path, text: &str) -> Result<()> {
 
 /// Saves an RGB image as PNG, atomically.
 pub fn write_png(path: &Path, img: &image::RgbImage) -> Result<()> {
-    write_atomic(path, |w| {
-        img.write_to(w, image::ImageFormat::Png)
-            .map_err(|source| Error::Image {
-                path: path.to_path_buf(),
-                source,
-            })
-    })
+    write_atomic(path, |w| encode_png(w, path, img))
 }
 
 /// Reads any RGB image the `image` crate decodes (PNG, JPEG, TIFF; palette PNGs expanded).
@@ -73,26 +224,14 @@ pub fn read_rgb(path: &Path) -> Result<image::RgbImage> {
 /// Writes an energy map (J/m) as a single-band float32 TIFF, readable by GDAL, QGIS, rasterio
 /// and tifffile; NaN marks pixels without a value.
 pub fn write_f32_tiff(path: &Path, map: &Grid<f32>) -> Result<()> {
-    let tiff_err = |e: tiff::TiffError| Error::Tiff {
-        path: path.to_path_buf(),
-        message: e.to_string(),
-    };
-    write_atomic(path, |w| {
-        let mut enc = tiff::encoder::TiffEncoder::new(w).map_err(tiff_err)?;
-        enc.write_image::<tiff::encoder::colortype::Gray32Float>(
-            map.width() as u32,
-            map.height() as u32,
-            map.as_slice(),
-        )
-        .map_err(tiff_err)
-    })
+    write_atomic(path, |w| encode_f32_tiff(w, path, map))
 }
 
 /// Reads a single-band float32 TIFF written by [`write_f32_tiff`] or a GIS tool.
 pub fn read_f32_tiff(path: &Path) -> Result<Grid<f32>> {
     let tiff_err = |message: String| Error::Tiff {
         path: path.to_path_buf(),
-        message,
+        message: crate::table::one_line(&message),
     };
     let file = File::open(path).map_err(|e| Error::io(path, e))?;
     let mut dec = tiff::decoder::Decoder::new(BufReader::new(file))
@@ -170,10 +309,9 @@ pub fn read_energy_map(path: &Path) -> Result<Grid<f32>> {
 
 /// Writes an energy map by extension (`.tif`/`.tiff` or `.npy`), atomically.
 pub fn write_energy_map(path: &Path, map: &Grid<f32>) -> Result<()> {
-    match MapFormat::of(path)? {
-        MapFormat::Tiff => write_f32_tiff(path, map),
-        MapFormat::Npy => write_npy(path, map),
-    }
+    let mut set = OutputSet::new();
+    set.add_energy_map(path, map)?;
+    set.commit()
 }
 
 /// The lower-cased extension of a path ("" when it has none).
@@ -206,9 +344,21 @@ impl MapFormat {
 pub fn read_npy(path: &Path) -> Result<Grid<f32>> {
     let npy_err = |message: String| Error::Npy {
         path: path.to_path_buf(),
-        message,
+        message: crate::table::one_line(&message),
     };
     let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    // npyz multiplies the header's dimensions unchecked: vet them before it sees the file.
+    let declared = npy_header_shape(&bytes).map_err(|m| npy_err(format!("not a .npy map: {m}")))?;
+    let elements = declared
+        .iter()
+        .try_fold(1u64, |n, &d| n.checked_mul(d))
+        .filter(|&n| n.saturating_mul(4) <= bytes.len() as u64);
+    if elements.is_none() {
+        return Err(npy_err(format!(
+            "shape {declared:?} needs more data than the file's {} bytes",
+            bytes.len()
+        )));
+    }
     let npy =
         npyz::NpyFile::new(&bytes[..]).map_err(|e| npy_err(format!("not a .npy file: {e}")))?;
     let shape = npy.shape().to_vec();
@@ -220,7 +370,31 @@ pub fn read_npy(path: &Path) -> Result<Grid<f32>> {
     if npy.order() != npyz::Order::C {
         return Err(npy_err("expected C (row-major) order".into()));
     }
-    let (h, w) = (shape[0] as usize, shape[1] as usize);
+    // The header is the file's word only: a shape whose pixel count overflows, or exceeds
+    // what the file holds, is refused before anything is allocated.
+    let (h, w) = match (usize::try_from(shape[0]), usize::try_from(shape[1])) {
+        (Ok(h), Ok(w)) => (h, w),
+        _ => return Err(npy_err(format!("shape {shape:?} is too large"))),
+    };
+    let item = match npy.dtype() {
+        npyz::DType::Plain(t) if t.to_string().ends_with("f4") => 4,
+        npyz::DType::Plain(t) if t.to_string().ends_with("f8") => 8,
+        other => {
+            return Err(npy_err(format!(
+                "expected float32 or float64, found {other:?}"
+            )));
+        }
+    };
+    let fits = w
+        .checked_mul(h)
+        .and_then(|n| n.checked_mul(item))
+        .is_some_and(|bytes_needed| bytes_needed <= bytes.len());
+    if !fits {
+        return Err(npy_err(format!(
+            "shape {shape:?} needs more data than the file's {} bytes",
+            bytes.len()
+        )));
+    }
     let data: Vec<f32> = match npy.dtype() {
         npyz::DType::Plain(t) if t.to_string().ends_with("f4") => {
             npy.into_vec::<f32>().map_err(|e| npy_err(e.to_string()))?
@@ -240,21 +414,53 @@ pub fn read_npy(path: &Path) -> Result<Grid<f32>> {
     Grid::from_vec(w, h, data).ok_or_else(|| npy_err("data does not match its shape".into()))
 }
 
+/// The shape a `.npy` header declares, read by hand; a structured dtype (whose fields may carry
+/// shapes of their own) is refused here too.
+fn npy_header_shape(bytes: &[u8]) -> std::result::Result<Vec<u64>, String> {
+    if bytes.len() < 10 || &bytes[..6] != b"\x93NUMPY" {
+        return Err("no .npy magic string".into());
+    }
+    let (len, start) = match bytes[6] {
+        1 => (u16::from_le_bytes([bytes[8], bytes[9]]) as usize, 10usize),
+        2 | 3 => {
+            let b = bytes.get(8..12).ok_or("header cut short")?;
+            (u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as usize, 12)
+        }
+        v => return Err(format!("unknown .npy version {v}")),
+    };
+    let header = start
+        .checked_add(len)
+        .and_then(|end| bytes.get(start..end))
+        .ok_or("header cut short")?;
+    let text = std::str::from_utf8(header).map_err(|_| "header is not text".to_string())?;
+    let value_of = |key: &str| {
+        text.find(&format!("'{key}'"))
+            .map(|at| text[at + key.len() + 2..].trim_start_matches([' ', ':']))
+    };
+    if value_of("descr").is_some_and(|v| v.starts_with('[')) {
+        return Err("a structured dtype is not an energy map".into());
+    }
+    let rest = value_of("shape").ok_or("the header declares no shape")?;
+    let inner = rest
+        .strip_prefix('(')
+        .and_then(|r| r.split_once(')'))
+        .map(|(inner, _)| inner)
+        .ok_or("the header's shape is not a tuple")?;
+    inner
+        .split(',')
+        .map(str::trim)
+        .filter(|d| !d.is_empty())
+        .map(|d| {
+            d.trim_end_matches('L')
+                .parse::<u64>()
+                .map_err(|_| format!("shape entry '{d}' is not a size"))
+        })
+        .collect()
+}
+
 /// Writes a map as a 2-D float32 `.npy` array, atomically.
 pub fn write_npy(path: &Path, map: &Grid<f32>) -> Result<()> {
-    write_atomic(path, |w| {
-        use npyz::WriterBuilder;
-        let mut writer = npyz::WriteOptions::<f32>::new()
-            .default_dtype()
-            .shape(&[map.height() as u64, map.width() as u64])
-            .writer(w)
-            .begin_nd()
-            .map_err(|e| Error::io(path, e))?;
-        writer
-            .extend(map.as_slice().iter().copied())
-            .map_err(|e| Error::io(path, e))?;
-        writer.finish().map_err(|e| Error::io(path, e))
-    })
+    write_atomic(path, |w| encode_npy(w, path, map))
 }
 
 #[cfg(test)]
@@ -292,4 +498,69 @@ mod map_file_tests {
                 .contains("bad.npy")
         );
     }
+}
+
+/// Encodes a PNG into `w` (`path` names it in errors).
+pub fn encode_png(w: &mut impl std::io::Write, path: &Path, img: &image::RgbImage) -> Result<()> {
+    let mut bytes = std::io::Cursor::new(Vec::new());
+    img.write_to(&mut bytes, image::ImageFormat::Png)
+        .map_err(|source| Error::Image {
+            path: path.to_path_buf(),
+            source,
+        })?;
+    w.write_all(bytes.get_ref()).map_err(|e| Error::io(path, e))
+}
+
+/// Encodes a single-band float32 TIFF into `w`.
+fn encode_f32_tiff(
+    w: &mut (impl std::io::Write + std::io::Seek),
+    path: &Path,
+    map: &Grid<f32>,
+) -> Result<()> {
+    let tiff_err = |e: tiff::TiffError| Error::Tiff {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    };
+    let mut enc = tiff::encoder::TiffEncoder::new(w).map_err(tiff_err)?;
+    enc.write_image::<tiff::encoder::colortype::Gray32Float>(
+        map.width() as u32,
+        map.height() as u32,
+        map.as_slice(),
+    )
+    .map_err(tiff_err)
+}
+
+/// Encodes a 2-D float32 `.npy` array into `w`.
+fn encode_npy(w: &mut impl std::io::Write, path: &Path, map: &Grid<f32>) -> Result<()> {
+    use npyz::WriterBuilder;
+    let mut writer = npyz::WriteOptions::<f32>::new()
+        .default_dtype()
+        .shape(&[map.height() as u64, map.width() as u64])
+        .writer(w)
+        .begin_nd()
+        .map_err(|e| Error::io(path, e))?;
+    writer
+        .extend(map.as_slice().iter().copied())
+        .map_err(|e| Error::io(path, e))?;
+    writer.finish().map_err(|e| Error::io(path, e))
+}
+
+fn parent_dir(path: &Path) -> &Path {
+    match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    }
+}
+
+/// Whether two paths name one file (compared as written, and by their canonical folders).
+fn same_path(a: &Path, b: &Path) -> bool {
+    if a == b {
+        return true;
+    }
+    let canonical = |p: &Path| {
+        std::fs::canonicalize(parent_dir(p))
+            .ok()
+            .zip(p.file_name().map(|n| n.to_os_string()))
+    };
+    matches!((canonical(a), canonical(b)), (Some(x), Some(y)) if x == y)
 }

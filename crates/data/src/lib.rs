@@ -26,6 +26,6 @@ pub use raster::Grid;
 pub use robot::RobotProfile;
 pub use scene::{Environment, Scene};
 pub use synthetic::{DatasetConfig, Sample, SampleConfig};
-pub use telemetry::{PositionUnit, Telemetry, TelemetryColumns, TelemetryConfig};
+pub use telemetry::{PositionUnit, Telemetry, TelemetryColumns, TelemetryConfig, TimeUnit};
 pub use transect::{Coverage, Orientation, Transect, TransectConfig, TransectSet};
 pub use truth::{GroundTruth, Unmeasured, interpolate_ground_truth};

@@ -240,6 +240,12 @@ impl Measurements {
 
     /// Writes `x_px,y_px,e_j_per_m`, one row per measured pixel, atomically.
     pub fn write_csv(&self, path: &Path) -> Result<()> {
+        crate::io::write_atomic(path, |w| self.write_csv_to(w, path))
+    }
+
+    /// The CSV of [`write_csv`](Self::write_csv) into `w` (`path` names it in errors), for an
+    /// [`crate::io::OutputSet`].
+    pub fn write_csv_to(&self, w: &mut impl std::io::Write, path: &Path) -> Result<()> {
         let table_err = |e: PolarsError| Error::Table {
             path: path.to_path_buf(),
             message: e.to_string(),
@@ -253,7 +259,7 @@ impl Measurements {
             MEASUREMENT_COLUMNS[2] => es,
         )
         .map_err(table_err)?;
-        crate::table::write_csv(path, &mut df)
+        crate::table::encode_csv(w, path, &mut df)
     }
 
     /// Reads a measurements CSV for a `width` x `height` image. Coordinates may be fractional
@@ -278,9 +284,11 @@ impl Measurements {
                     "pixel ({x}, {y}) lies outside the {width}x{height} image"
                 )));
             }
-            if !(e.is_finite() && e >= 0.0) {
+            // Stored as f32: a value past f32's range would become infinite there.
+            if !(e.is_finite() && e >= 0.0 && (e as f32).is_finite()) {
                 return Err(bad(format!(
-                    "e_j_per_m = {e} must be finite and non-negative"
+                    "e_j_per_m = {e} must be a finite, non-negative number of J/m (at most {:e})",
+                    f32::MAX
                 )));
             }
             points.push(Measurement {

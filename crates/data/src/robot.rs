@@ -20,6 +20,7 @@ pub const BUILTIN_ROBOTS: [&str; 2] = ["rover", "husky"];
 
 /// What one robot spends per metre on each terrain class, and how noisy its logs are.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct RobotProfile {
     pub name: String,
     /// Unit-distance energy (J/m) by class name.
@@ -66,7 +67,7 @@ impl RobotProfile {
         let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
         let profile: Self = toml::from_str(&text).map_err(|e| Error::RobotToml {
             path: path.to_path_buf(),
-            message: e.to_string(),
+            message: crate::classes::toml_message(&text, &e),
         })?;
         profile.validate().map_err(|e| Error::RobotToml {
             path: path.to_path_buf(),

@@ -7,11 +7,14 @@ use polars::prelude::*;
 
 use crate::error::{Error, Result};
 
-/// Reads a CSV (with header) or, by extension `.parquet`/`.pq`, a Parquet file.
+/// Reads a CSV (with header) or, by extension `.parquet`/`.pq`, a Parquet file. CSV cells are
+/// read as text and parsed by [`f64_column`], so a bad cell anywhere in the file is reported
+/// with its row and column rather than as a clash with a schema polars inferred from the
+/// first rows.
 pub fn read_table(path: &Path) -> Result<DataFrame> {
     let table_err = |e: PolarsError| Error::Table {
         path: path.to_path_buf(),
-        message: e.to_string(),
+        message: one_line(&e.to_string()),
     };
     if !path.is_file() {
         return Err(Error::io(
@@ -25,7 +28,7 @@ pub fn read_table(path: &Path) -> Result<DataFrame> {
     } else {
         CsvReadOptions::default()
             .with_has_header(true)
-            .with_infer_schema_length(Some(10_000))
+            .with_infer_schema_length(Some(0))
             .try_into_reader_with_file_path(Some(path.to_path_buf()))
             .map_err(table_err)?
             .finish()
@@ -35,15 +38,18 @@ pub fn read_table(path: &Path) -> Result<DataFrame> {
 
 /// Writes a table as CSV with a header, atomically.
 pub fn write_csv(path: &Path, df: &mut DataFrame) -> Result<()> {
-    crate::io::write_atomic(path, |w| {
-        CsvWriter::new(w)
-            .include_header(true)
-            .finish(df)
-            .map_err(|e| Error::Table {
-                path: path.to_path_buf(),
-                message: e.to_string(),
-            })
-    })
+    crate::io::write_atomic(path, |w| encode_csv(w, path, df))
+}
+
+/// Encodes a table as CSV with a header into `w` (`path` names it in errors).
+pub fn encode_csv(w: &mut impl std::io::Write, path: &Path, df: &mut DataFrame) -> Result<()> {
+    CsvWriter::new(w)
+        .include_header(true)
+        .finish(df)
+        .map_err(|e| Error::Table {
+            path: path.to_path_buf(),
+            message: one_line(&e.to_string()),
+        })
 }
 
 /// A column as `f64` values; a missing column, non-numeric text or an empty cell is an error
@@ -55,17 +61,39 @@ pub fn f64_column(df: &DataFrame, name: &str, path: &Path) -> Result<Vec<f64>> {
         present: df
             .get_column_names()
             .iter()
-            .map(|s| s.as_str())
+            .map(|s| format!("{:?}", s.as_str()))
             .collect::<Vec<_>>()
             .join(", "),
     })?;
+    if let Ok(text) = col.str() {
+        return text
+            .iter()
+            .enumerate()
+            .map(|(row, cell)| {
+                let bad = |message: String| Error::BadRow {
+                    path: path.to_path_buf(),
+                    row: row + 1,
+                    message,
+                };
+                match cell.map(str::trim) {
+                    None | Some("") => Err(bad(format!("column '{name}' is empty"))),
+                    Some(v) => v.parse::<f64>().map_err(|_| {
+                        bad(format!(
+                            "column '{name}' is {:?}, not a number",
+                            v.chars().take(40).collect::<String>()
+                        ))
+                    }),
+                }
+            })
+            .collect();
+    }
     let cast = col.cast(&DataType::Float64).map_err(|e| Error::Table {
         path: path.to_path_buf(),
-        message: format!("column '{name}' is not numeric: {e}"),
+        message: one_line(&format!("column '{name}' is not numeric: {e}")),
     })?;
     let ca = cast.f64().map_err(|e| Error::Table {
         path: path.to_path_buf(),
-        message: format!("column '{name}': {e}"),
+        message: one_line(&format!("column '{name}': {e}")),
     })?;
     let original_nulls = col.null_count();
     ca.iter()
@@ -82,4 +110,14 @@ pub fn f64_column(df: &DataFrame, name: &str, path: &Path) -> Result<Vec<f64>> {
             })
         })
         .collect()
+}
+
+/// A library's multi-line message as one line: its lines joined, blank ones and hints dropped.
+pub fn one_line(message: &str) -> String {
+    message
+        .lines()
+        .map(str::trim)
+        .filter(|l| !l.is_empty() && !l.starts_with("Hint:") && !l.starts_with("hint:"))
+        .collect::<Vec<_>>()
+        .join("; ")
 }

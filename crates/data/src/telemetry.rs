@@ -44,11 +44,43 @@ pub enum PositionUnit {
     Pixels,
 }
 
+/// Unit of the logged time stamps.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum TimeUnit {
+    #[default]
+    S,
+    Ms,
+    Us,
+    Ns,
+}
+
+impl TimeUnit {
+    /// Seconds per unit.
+    pub fn seconds(self) -> f64 {
+        match self {
+            TimeUnit::S => 1.0,
+            TimeUnit::Ms => 1e-3,
+            TimeUnit::Us => 1e-6,
+            TimeUnit::Ns => 1e-9,
+        }
+    }
+}
+
+/// The sample rates a robot's power logger plausibly runs at: the median interval between
+/// samples must lie within these (s). Outside, the time unit is almost surely wrong (a
+/// nanosecond log read as seconds logs once every few years) and every J/m would be off by
+/// factors of a thousand.
+pub const PLAUSIBLE_INTERVAL_S: (f64, f64) = (1e-5, 60.0);
+
 /// How to read a log.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TelemetryConfig {
     pub columns: TelemetryColumns,
     pub unit: PositionUnit,
+    /// Unit of the time column.
+    #[serde(default)]
+    pub time_unit: TimeUnit,
     /// Ground sample distance of the image (m/px).
     pub gsd_m: f64,
     /// Drop segments where the robot did not move (their energy is not per metre of anything)
@@ -61,6 +93,7 @@ impl Default for TelemetryConfig {
         Self {
             columns: TelemetryColumns::default(),
             unit: PositionUnit::Metres,
+            time_unit: TimeUnit::S,
             gsd_m: 0.1,
             skip_stationary: false,
         }
@@ -142,7 +175,7 @@ impl Telemetry {
         };
         let samples = (0..t.len())
             .map(|k| Sample {
-                time_s: t[k],
+                time_s: t[k] * config.time_unit.seconds(),
                 x_px: x[k] * to_px,
                 y_px: y[k] * to_px,
                 voltage_v: v[k],
@@ -193,6 +226,7 @@ impl Telemetry {
                 ));
             }
         }
+        check_sample_rate(source, &samples)?;
         Ok(Self {
             source: source.to_path_buf(),
             samples,
@@ -308,6 +342,28 @@ impl Telemetry {
         };
         Ok((m, report))
     }
+}
+
+/// Refuses a log whose median sample interval lies outside [`PLAUSIBLE_INTERVAL_S`].
+fn check_sample_rate(source: &Path, samples: &[Sample]) -> Result<()> {
+    let mut dt: Vec<f64> = samples
+        .windows(2)
+        .map(|w| w[1].time_s - w[0].time_s)
+        .collect();
+    dt.sort_by(f64::total_cmp);
+    let median = dt[dt.len() / 2];
+    let (lo, hi) = PLAUSIBLE_INTERVAL_S;
+    if (lo..=hi).contains(&median) {
+        return Ok(());
+    }
+    Err(Error::Table {
+        path: source.to_path_buf(),
+        message: format!(
+            "samples are a median {median:.3e} s apart ({:.3e} Hz), outside the plausible \
+             {lo:e} to {hi} s of a power logger: check the time unit (s, ms, us or ns)",
+            1.0 / median
+        ),
+    })
 }
 
 /// Battery voltage of simulated logs (V): a 24 V pack, as on both reference robots.

@@ -63,6 +63,7 @@ fn main() -> anyhow::Result<()> {
         seed: 1,
         notes: serde_json::Value::Null,
         decay: energymap_model::LrDecay::Constant,
+        stop: Default::default(),
     };
     let records = run(
         &mut trainer,

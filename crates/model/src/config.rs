@@ -80,7 +80,9 @@ pub enum ConfigError {
     UnknownFusion(String),
     #[error("unknown head '{0}' (direct, pooled)")]
     UnknownHead(String),
-    #[error("base width must be 1 to 512 and depth 1 to 12, got width {width}, depth {depth}")]
+    #[error(
+        "base width must be 1 to 512, depth 1 to 10 and the bottleneck (width x 2^depth) at most {MAX_BOTTLENECK} channels, got width {width}, depth {depth}"
+    )]
     Degenerate { width: usize, depth: usize },
     #[error("input {width}x{height} is not divisible by 2^{depth} = {multiple}")]
     Indivisible {
@@ -91,10 +93,21 @@ pub enum ConfigError {
     },
 }
 
+/// The most channels the deepest level may have (about 300 M weights there).
+pub const MAX_BOTTLENECK: usize = 4096;
+
 impl UNetConfig {
-    /// Base width 1 to 512 and depth 1 to 12: beyond that the network does not fit a machine.
+    /// Base width 1 to 512, depth 1 to 10, at most [`MAX_BOTTLENECK`] channels at the bottom:
+    /// beyond that the network does not fit a machine (and a checkpoint's JSON asking for more
+    /// is refused before anything is allocated).
     pub fn validate(&self) -> Result<(), ConfigError> {
-        if self.base_width == 0 || self.base_width > 512 || self.depth == 0 || self.depth > 12 {
+        let bottleneck = self.base_width.checked_shl(self.depth as u32);
+        if self.base_width == 0
+            || self.base_width > 512
+            || self.depth == 0
+            || self.depth > 10
+            || bottleneck.is_none_or(|c| c > MAX_BOTTLENECK)
+        {
             return Err(ConfigError::Degenerate {
                 width: self.base_width,
                 depth: self.depth,

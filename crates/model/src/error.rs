@@ -32,6 +32,12 @@ pub enum ModelError {
     Data(#[from] energymap_data::Error),
     #[error("training diverged at step {step}: the loss is {loss}; lower the learning rate")]
     Diverged { step: u64, loss: f32 },
+    #[error(
+        "training diverged by step {step}: the weights are no longer finite (nothing saved); lower the learning rate"
+    )]
+    NonFiniteWeights { step: u64 },
+    #[error("invalid training settings: {0}")]
+    InvalidTraining(String),
     #[error("{0}")]
     Device(String),
     #[error("{0}")]

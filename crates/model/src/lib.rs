@@ -20,7 +20,8 @@ pub use error::{ModelError, Result};
 pub use example::{Example, RGB_MEAN, RGB_STD, Target};
 pub use net::{CheckpointMeta, EnergyNet, checkpoint_exists, encoder_change, meta_path, read_meta};
 pub use run::{
-    EpochRecord, FinetuneReport, LrDecay, Progress, Schedule, finetune, read_records, run,
+    EpochRecord, FinetuneReport, LrDecay, Progress, Schedule, StopFlag, finetune, finetune_from,
+    read_records, run,
 };
 pub use source::{
     CostRandomisation, ExampleSource, SceneSource, SyntheticSource, example_of, measured_examples,

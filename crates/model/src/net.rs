@@ -120,6 +120,21 @@ impl EnergyNet {
             .collect())
     }
 
+    /// Whether every weight is a finite number.
+    pub fn all_finite(&self) -> bool {
+        struct Finite(bool);
+        impl burn::module::ModuleVisitor for Finite {
+            fn visit_float<const D: usize>(&mut self, param: &burn::module::Param<Tensor<D>>) {
+                // A sum is finite only if every element is (weights are far from overflow).
+                let sum = to_vec(param.val().sum()).map_or(f32::NAN, |v| v[0]);
+                self.0 &= sum.is_finite();
+            }
+        }
+        let mut check = Finite(true);
+        self.net.visit(&mut check);
+        check.0
+    }
+
     /// Writes `path` (burnpack weights) and `path.json` (architecture and step) as one
     /// checkpoint: see [`write_checkpoint`].
     pub fn save(&self, path: &Path, step: u64, notes: serde_json::Value) -> Result<()> {

@@ -4,6 +4,8 @@
 //! a resumed run draws what the uninterrupted one would have).
 
 use std::path::Path;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use burn::tensor::Device;
@@ -37,6 +39,37 @@ pub struct Schedule {
     /// How the step size changes over `steps`.
     #[serde(default)]
     pub decay: LrDecay,
+    /// Set from elsewhere (a Ctrl-C handler) to end the run after its current step, with a
+    /// checkpoint; not part of the configuration.
+    #[serde(skip)]
+    pub stop: StopFlag,
+}
+
+/// A request to end a [`run`] after its current step. Clones share one flag, so a signal
+/// handler can hold one while the run checks another.
+#[derive(Debug, Clone, Default)]
+pub struct StopFlag(Arc<AtomicBool>);
+
+impl StopFlag {
+    pub fn request(&self) {
+        self.0.store(true, Ordering::SeqCst);
+    }
+
+    pub fn is_requested(&self) -> bool {
+        self.0.load(Ordering::SeqCst)
+    }
+
+    /// The shared flag itself, for signal handlers that set an `AtomicBool`.
+    pub fn as_atomic(&self) -> Arc<AtomicBool> {
+        Arc::clone(&self.0)
+    }
+}
+
+/// A stop request is not configuration: two schedules compare equal whatever their flags.
+impl PartialEq for StopFlag {
+    fn eq(&self, _: &Self) -> bool {
+        true
+    }
 }
 
 /// How the step size changes over a run.
@@ -97,8 +130,9 @@ pub struct Progress {
     pub last_val_mare: Option<f64>,
 }
 
-/// Trains until `schedule.steps`, the time limit, or an error. With `out_dir`, writes
-/// `model.bpk` (+ `.json`), `optimizer.bpk` and `metrics.csv` there.
+/// Trains until `schedule.steps`, the time limit, a stop request (`schedule.stop`, checked
+/// after every step), or an error. With `out_dir`, writes `model.bpk` (+ `.json`),
+/// `optimizer.bpk` and `metrics.csv` there, and always a checkpoint where the run ends.
 #[allow(clippy::too_many_arguments)]
 pub fn run(
     trainer: &mut Trainer,
@@ -110,6 +144,7 @@ pub fn run(
     device: &Device,
     progress: &mut dyn FnMut(Progress),
 ) -> Result<Vec<EpochRecord>> {
+    trainer.train_config().validate()?;
     let start = Instant::now();
     let per_epoch = schedule.steps_per_epoch.max(1);
     let resumed = out_dir.filter(|_| trainer.steps() > 0);
@@ -165,7 +200,8 @@ pub fn run(
             loss: loss.total,
             last_val_mare: last_val,
         });
-        let out_of_time = schedule.time_limit.is_some_and(|t| start.elapsed() >= t);
+        let out_of_time = schedule.time_limit.is_some_and(|t| start.elapsed() >= t)
+            || schedule.stop.is_requested();
         let finished = done >= schedule.steps || out_of_time;
         if done.is_multiple_of(per_epoch) || finished {
             let val = if validation.is_empty() {
@@ -247,9 +283,36 @@ pub fn finetune(
     device: &Device,
     progress: &mut dyn FnMut(Progress),
 ) -> Result<(EnergyNet, FinetuneReport)> {
-    let batch = train.batch_size;
-    let before = evaluate(&net, test, untraversable_cost, batch, device)?;
-    let mut trainer = Trainer::new(net, train, device);
+    let before = evaluate(&net, test, untraversable_cost, train.batch_size, device)?;
+    let trainer = Trainer::new(net, train, device);
+    finetune_from(
+        before,
+        trainer,
+        source,
+        test,
+        untraversable_cost,
+        schedule,
+        out_dir,
+        device,
+        progress,
+    )
+}
+
+/// Fine-tuning continued from a trainer (one resumed from an interrupted fine-tuning's
+/// checkpoint, say); `before` is the pretrained network's error on `test`.
+#[allow(clippy::too_many_arguments)]
+pub fn finetune_from(
+    before: MapMetrics,
+    mut trainer: Trainer,
+    source: &mut dyn ExampleSource,
+    test: &[Example],
+    untraversable_cost: f32,
+    schedule: &Schedule,
+    out_dir: Option<&Path>,
+    device: &Device,
+    progress: &mut dyn FnMut(Progress),
+) -> Result<(EnergyNet, FinetuneReport)> {
+    let batch = trainer.train_config().batch_size;
     let start = Instant::now();
     let records = run(
         &mut trainer,

@@ -37,6 +37,30 @@ impl Default for TrainConfig {
     }
 }
 
+impl TrainConfig {
+    /// Checks the numbers before any step is taken (a NaN step size would write NaN weights).
+    pub fn validate(&self) -> Result<()> {
+        if !(self.learning_rate.is_finite() && self.learning_rate > 0.0) {
+            return Err(ModelError::InvalidTraining(format!(
+                "the step size must be a positive number, got {}",
+                self.learning_rate
+            )));
+        }
+        if self.batch_size == 0 {
+            return Err(ModelError::InvalidTraining(
+                "a batch needs at least one image".into(),
+            ));
+        }
+        if !(self.untraversable_weight.is_finite() && self.untraversable_weight >= 0.0) {
+            return Err(ModelError::InvalidTraining(format!(
+                "the untraversable loss weight must be finite and non-negative, got {}",
+                self.untraversable_weight
+            )));
+        }
+        Ok(())
+    }
+}
+
 /// Losses of one step.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct StepLoss {
@@ -110,6 +134,14 @@ impl Trainer {
 
     /// One Adam step on a batch of same-size examples with targets.
     pub fn step(&mut self, batch: &[Example]) -> Result<StepLoss> {
+        // Zero is a schedule's end, not an error; NaN or a negative step size would write
+        // garbage into the weights.
+        let lr = self.train.learning_rate;
+        if !(lr.is_finite() && lr >= 0.0) {
+            return Err(ModelError::InvalidTraining(format!(
+                "the step size must be a non-negative number, got {lr}"
+            )));
+        }
         let refs: Vec<&Example> = batch.iter().collect();
         let (w, h) = check_batch(&refs)?;
         self.config.check_input(w, h)?;
@@ -154,6 +186,10 @@ impl Trainer {
             })?;
         let weights = dir.join("model.bpk");
         let net = self.snapshot();
+        // Weights gone NaN or infinite are a diverged run, not a checkpoint worth keeping.
+        if !net.all_finite() {
+            return Err(ModelError::NonFiniteWeights { step: self.step });
+        }
         crate::net::write_checkpoint(
             &weights,
             &net.to_bytes(&weights)?,

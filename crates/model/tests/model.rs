@@ -348,6 +348,7 @@ fn finetuning_reports_errors_before_and_after() {
         seed: 3,
         notes: serde_json::Value::Null,
         decay: energymap_model::LrDecay::Cosine { floor: 0.05 },
+        stop: Default::default(),
     };
     let dir = tempfile::tempdir().unwrap();
     let (_, report) = energymap_model::finetune(
@@ -461,6 +462,7 @@ fn a_run_stopped_mid_epoch_resumes_into_the_same_metrics_rows() {
         seed: 5,
         notes: serde_json::Value::Null,
         decay: energymap_model::LrDecay::Constant,
+        stop: Default::default(),
     };
     let go = |trainer: &mut Trainer, steps, dir: &std::path::Path| {
         energymap_model::run(
@@ -684,4 +686,149 @@ fn a_data_parallel_step_is_the_single_device_step() {
     for (x, y) in a[0].as_slice().iter().zip(b[0].as_slice()) {
         assert!((x - y).abs() <= 1e-3 * x.abs().max(1.0), "{x} vs {y}");
     }
+}
+
+#[test]
+fn a_bad_step_size_or_diverged_weights_write_no_checkpoint() {
+    let _turn = serial();
+    let device = Device::flex();
+    let schedule = energymap_model::Schedule {
+        steps: 1,
+        steps_per_epoch: 1,
+        checkpoint_every: 1,
+        time_limit: None,
+        seed: 0,
+        notes: serde_json::Value::Null,
+        decay: energymap_model::LrDecay::Constant,
+        stop: Default::default(),
+    };
+    for (lr, needle) in [(f64::NAN, "step size"), (1e38, "no longer finite")] {
+        let dir = tempfile::tempdir().unwrap();
+        let net = EnergyNet::new(&tiny(Fusion::Early), &device, 1).unwrap();
+        let mut trainer = Trainer::new(
+            net,
+            TrainConfig {
+                learning_rate: lr,
+                ..TrainConfig::default()
+            },
+            &device,
+        );
+        let e = energymap_model::run(
+            &mut trainer,
+            &mut source(),
+            &[],
+            250.0,
+            &schedule,
+            Some(dir.path()),
+            &device,
+            &mut |_| {},
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains(needle), "lr {lr}: {e}");
+        assert!(
+            !dir.path().join("model.bpk").exists() && !dir.path().join("model.bpk.json").exists(),
+            "lr {lr}: a checkpoint was written"
+        );
+    }
+}
+
+#[test]
+fn a_stop_request_ends_the_run_after_the_step_with_a_checkpoint() {
+    let _turn = serial();
+    let device = Device::flex();
+    let stop = energymap_model::StopFlag::default();
+    let schedule = energymap_model::Schedule {
+        steps: 50,
+        steps_per_epoch: 10,
+        checkpoint_every: 0,
+        time_limit: None,
+        seed: 0,
+        notes: serde_json::Value::Null,
+        decay: energymap_model::LrDecay::Constant,
+        stop: stop.clone(),
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let net = EnergyNet::new(&tiny(Fusion::Early), &device, 1).unwrap();
+    let mut trainer = Trainer::new(net, TrainConfig::default(), &device);
+    energymap_model::run(
+        &mut trainer,
+        &mut source(),
+        &[],
+        250.0,
+        &schedule,
+        Some(dir.path()),
+        &device,
+        &mut |p| {
+            if p.step == 3 {
+                stop.request();
+            }
+        },
+    )
+    .unwrap();
+    assert_eq!(trainer.steps(), 3);
+    let meta = energymap_model::read_meta(&dir.path().join("model.bpk")).unwrap();
+    assert_eq!(meta.step, 3);
+}
+
+/// Whatever a checkpoint's JSON or weights hold, loading is a value or an error naming the
+/// checkpoint, never a panic (and never an allocation the JSON alone asks for).
+#[test]
+fn corrupt_checkpoints_are_errors_not_panics() {
+    use proptest::prelude::*;
+    let _turn = serial();
+    let device = Device::flex();
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("model.bpk");
+    EnergyNet::new(&tiny(Fusion::Early), &device, 1)
+        .unwrap()
+        .save(&path, 3, serde_json::Value::Null)
+        .unwrap();
+    let json = std::fs::read(energymap_model::meta_path(&path)).unwrap();
+    let weights = std::fs::read(&path).unwrap();
+    let cases = std::env::var("PROPTEST_CASES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(96);
+    let mut runner = proptest::test_runner::TestRunner::new(ProptestConfig {
+        cases,
+        failure_persistence: None,
+        ..ProptestConfig::default()
+    });
+    let edits = |n: usize| prop::collection::vec((0..n, any::<u8>()), 0..8);
+    let strategy = (
+        edits(json.len()),
+        edits(weights.len()),
+        0..=weights.len(),
+        any::<bool>(),
+    );
+    runner
+        .run(&strategy, |(json_edits, weight_edits, cut, fix_crc)| {
+            let case = tempfile::tempdir().unwrap();
+            let p = case.path().join("model.bpk");
+            let mut w = weights.clone();
+            for (i, v) in weight_edits {
+                w[i] = v;
+            }
+            w.truncate(cut);
+            let mut j = json.clone();
+            if fix_crc {
+                // Weights garbled behind a description that vouches for them.
+                let mut meta: serde_json::Value = serde_json::from_slice(&json).unwrap();
+                meta["weights_crc32"] = crc32fast::hash(&w).into();
+                j = serde_json::to_vec(&meta).unwrap();
+            } else {
+                for (i, v) in json_edits {
+                    j[i] = v;
+                }
+            }
+            std::fs::write(&p, &w).unwrap();
+            std::fs::write(energymap_model::meta_path(&p), &j).unwrap();
+            if let Err(e) = EnergyNet::load(&p, None, &device) {
+                let msg = e.to_string();
+                prop_assert!(msg.contains("model.bpk"), "{msg}");
+            }
+            Ok(())
+        })
+        .unwrap();
 }

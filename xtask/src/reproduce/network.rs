@@ -253,6 +253,7 @@ impl Context {
                 seed: self.seed,
                 notes: json!({ "experiment": "reproduce", "name": name }),
                 decay: TRAIN_DECAY,
+                stop: Default::default(),
             };
             let mut last_print = Instant::now();
             let bar = step_bar(p.train_steps, &format!("train:{name}"));
@@ -554,6 +555,7 @@ pub fn finetune_new_robot(cx: &mut Context) -> Result<Numbers> {
         // A few steps at an already small step size: nothing to settle (the pretraining's
         // decay is for its long run at 1e-3).
         decay: LrDecay::Constant,
+        stop: Default::default(),
     };
     let dir = cx.out.join("models/finetuned");
     let _ = std::fs::remove_dir_all(&dir);
@@ -1003,6 +1005,7 @@ pub fn real_imagery(cx: &mut Context, dir: &Path) -> Result<Option<Numbers>> {
         seed: cx.seed ^ 0x6475,
         notes: json!({ "experiment": "real_imagery" }),
         decay: LrDecay::Constant,
+        stop: Default::default(),
     };
     let dir_out = cx.out.join("models/dubai");
     let _ = std::fs::remove_dir_all(&dir_out);

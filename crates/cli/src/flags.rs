@@ -1,0 +1,93 @@
+//! Range-checked parsers for numeric flags: a bad value is refused while the command line is
+//! read, with the flag's name, before anything is opened or written.
+
+use std::ops::RangeInclusive;
+
+/// A finite number greater than zero (a ground sample distance, a step size, a tile budget).
+pub fn positive_f64(s: &str) -> Result<f64, String> {
+    let v = number(s)?;
+    if v > 0.0 {
+        Ok(v)
+    } else {
+        Err(format!("{v} is not a positive number"))
+    }
+}
+
+/// [`positive_f64`] as f32, refusing values beyond f32's range.
+pub fn positive_f32(s: &str) -> Result<f32, String> {
+    positive_f64(s).and_then(to_f32)
+}
+
+/// A finite number at or above zero (a cost in J/m, a turn energy).
+pub fn non_negative_f64(s: &str) -> Result<f64, String> {
+    let v = number(s)?;
+    if v >= 0.0 {
+        Ok(v)
+    } else {
+        Err(format!("{v} is negative"))
+    }
+}
+
+/// [`non_negative_f64`] as f32.
+pub fn non_negative_f32(s: &str) -> Result<f32, String> {
+    non_negative_f64(s).and_then(to_f32)
+}
+
+/// An integer within `range`, as a clap parser.
+pub fn int_in(
+    range: RangeInclusive<u64>,
+) -> impl Fn(&str) -> Result<usize, String> + Clone + Send + Sync + 'static {
+    move |s| {
+        let v: u64 = s
+            .trim()
+            .parse()
+            .map_err(|_| format!("'{s}' is not a whole number"))?;
+        if range.contains(&v) {
+            usize::try_from(v).map_err(|_| format!("{v} is too large"))
+        } else {
+            Err(format!(
+                "{v} is outside {} to {}",
+                range.start(),
+                range.end()
+            ))
+        }
+    }
+}
+
+/// A `u64` of at least `min`.
+pub fn u64_at_least(
+    min: u64,
+) -> impl Fn(&str) -> Result<u64, String> + Clone + Send + Sync + 'static {
+    move |s| {
+        let v: u64 = s
+            .trim()
+            .parse()
+            .map_err(|_| format!("'{s}' is not a whole number"))?;
+        if v >= min {
+            Ok(v)
+        } else {
+            Err(format!("{v} is less than {min}"))
+        }
+    }
+}
+
+fn number(s: &str) -> Result<f64, String> {
+    let v: f64 = s
+        .trim()
+        .parse()
+        .map_err(|_| format!("'{s}' is not a number"))?;
+    if v.is_finite() {
+        Ok(v)
+    } else {
+        Err(format!("{v} is not a finite number"))
+    }
+}
+
+fn to_f32(v: f64) -> Result<f32, String> {
+    let f = v as f32;
+    if f.is_finite() {
+        Ok(f)
+    } else {
+        Err(format!("{v} is beyond single precision"))
+    }
+}
