@@ -584,7 +584,8 @@ pub fn predict(a: &PredictArgs, quiet: bool) -> Result<()> {
                 seed: a.common.seed,
                 ..ReconstructOptions::default()
             };
-            let r = reconstruct(&measurements, a.gsd, &options)?;
+            let r = reconstruct(&measurements, a.gsd, &options)
+                .with_context(|| format!("the GP from {}", a.measurements.display()))?;
             let detail = json!({
                 "gp": r.method.name(),
                 "inducing": r.inducing,

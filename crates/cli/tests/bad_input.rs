@@ -41,10 +41,13 @@ enum Fixture {
     Log {
         seconds_per_unit: f64,
     },
-    /// A labelled folder: one 32x32 image, its mask, and `classes.toml` text.
+    /// A labelled folder: one 32x32 image, its `mask` px square mask, and `classes.toml` text.
     Labelled {
         classes: &'static str,
+        mask: u32,
     },
+    /// A 40x30 RGB TIFF (an image where an energy map belongs).
+    RgbTiff,
     /// `rows` valid measurement rows, then `bad` as the last row.
     ManyRows {
         rows: usize,
@@ -465,7 +468,7 @@ const CASES: &[Case] = &[
             "--out",
             "@/m.csv",
         ],
-        names: &["log.csv"],
+        names: &["log.csv", "row 2", "7 fields"],
     },
     Case {
         name: "telemetry text where a number belongs",
@@ -781,7 +784,13 @@ const CASES: &[Case] = &[
     // --- train, finetune, eval: robots, classes, numeric flags
     Case {
         name: "NaN step size",
-        files: &[("data", Fixture::Labelled { classes: CLASSES })],
+        files: &[(
+            "data",
+            Fixture::Labelled {
+                classes: CLASSES,
+                mask: 32,
+            },
+        )],
         args: &[
             "train", "--data", "@/data", "--robot", "rover", "--size", "32", "--depth", "2",
             "--lr", "NaN", "--out", "@/run",
@@ -790,7 +799,13 @@ const CASES: &[Case] = &[
     },
     Case {
         name: "zero batch",
-        files: &[("data", Fixture::Labelled { classes: CLASSES })],
+        files: &[(
+            "data",
+            Fixture::Labelled {
+                classes: CLASSES,
+                mask: 32,
+            },
+        )],
         args: &[
             "train", "--data", "@/data", "--robot", "rover", "--size", "32", "--depth", "2",
             "--batch", "0", "--out", "@/run",
@@ -799,7 +814,13 @@ const CASES: &[Case] = &[
     },
     Case {
         name: "zero steps",
-        files: &[("data", Fixture::Labelled { classes: CLASSES })],
+        files: &[(
+            "data",
+            Fixture::Labelled {
+                classes: CLASSES,
+                mask: 32,
+            },
+        )],
         args: &[
             "train", "--data", "@/data", "--robot", "rover", "--size", "32", "--depth", "2",
             "--steps", "0", "--out", "@/run",
@@ -809,7 +830,13 @@ const CASES: &[Case] = &[
     Case {
         name: "misspelt key in a robot profile",
         files: &[
-            ("data", Fixture::Labelled { classes: CLASSES }),
+            (
+                "data",
+                Fixture::Labelled {
+                    classes: CLASSES,
+                    mask: 32,
+                },
+            ),
             (
                 "bot.toml",
                 Fixture::Text("name = \"bot\"\nnois_std = 3.0\n[costs]\ndirt = 100.0\n"),
@@ -833,7 +860,13 @@ const CASES: &[Case] = &[
     Case {
         name: "robot profile that is not TOML",
         files: &[
-            ("data", Fixture::Labelled { classes: CLASSES }),
+            (
+                "data",
+                Fixture::Labelled {
+                    classes: CLASSES,
+                    mask: 32,
+                },
+            ),
             (
                 "bot.toml",
                 Fixture::Text("name = \"bot\"\n[costs\ndirt = 100.0\n"),
@@ -857,7 +890,13 @@ const CASES: &[Case] = &[
     Case {
         name: "robot profile with a negative cost",
         files: &[
-            ("data", Fixture::Labelled { classes: CLASSES }),
+            (
+                "data",
+                Fixture::Labelled {
+                    classes: CLASSES,
+                    mask: 32,
+                },
+            ),
             (
                 "bot.toml",
                 Fixture::Text("name = \"bot\"\n[costs]\ndirt = -100.0\n"),
@@ -883,6 +922,7 @@ const CASES: &[Case] = &[
         files: &[(
             "data",
             Fixture::Labelled {
+                mask: 32,
                 classes: "colour_space = \"srgb\"\n[[class]]\nname = \"dirt\"\nrgb = [10, 20, 30]\ntraversable = true\nrover = 117.0\n",
             },
         )],
@@ -897,6 +937,7 @@ const CASES: &[Case] = &[
         files: &[(
             "data",
             Fixture::Labelled {
+                mask: 32,
                 classes: "[[class]]\nname = \"dirt\"\nrgb = [10, 20, 30]\ntraversible = true\nrover = 117.0\n",
             },
         )],
@@ -911,6 +952,7 @@ const CASES: &[Case] = &[
         files: &[(
             "data",
             Fixture::Labelled {
+                mask: 32,
                 classes: "[[class]\nname = \"dirt\"\n",
             },
         )],
@@ -931,7 +973,13 @@ const CASES: &[Case] = &[
     },
     Case {
         name: "unknown robot",
-        files: &[("data", Fixture::Labelled { classes: CLASSES })],
+        files: &[(
+            "data",
+            Fixture::Labelled {
+                classes: CLASSES,
+                mask: 32,
+            },
+        )],
         args: &[
             "eval", "--method", "gp", "--data", "@/data", "--robot", "segway", "--size", "32",
         ],
@@ -939,7 +987,13 @@ const CASES: &[Case] = &[
     },
     Case {
         name: "finetune from a missing checkpoint",
-        files: &[("data", Fixture::Labelled { classes: CLASSES })],
+        files: &[(
+            "data",
+            Fixture::Labelled {
+                classes: CLASSES,
+                mask: 32,
+            },
+        )],
         args: &[
             "finetune", "--model", "@/none", "--data", "@/data", "--robot", "rover", "--size",
             "32", "--images", "1", "--out", "@/ft",
@@ -948,11 +1002,165 @@ const CASES: &[Case] = &[
     },
     Case {
         name: "width beyond the range",
-        files: &[("data", Fixture::Labelled { classes: CLASSES })],
+        files: &[(
+            "data",
+            Fixture::Labelled {
+                classes: CLASSES,
+                mask: 32,
+            },
+        )],
         args: &[
             "train", "--data", "@/data", "--robot", "rover", "--width", "100000", "--out", "@/run",
         ],
         names: &["--width"],
+    },
+    Case {
+        name: "an RGB image where the energy map belongs",
+        files: &[("rgb.tif", Fixture::RgbTiff)],
+        args: &[
+            "plan",
+            "--map",
+            "@/rgb.tif",
+            "--from",
+            "0,0",
+            "--to",
+            "1,1",
+            "--out",
+            "@/p.csv",
+        ],
+        names: &["rgb.tif", "single-band float32"],
+    },
+    Case {
+        name: "telemetry Parquet that is not Parquet",
+        files: &[
+            ("img.png", Fixture::Image),
+            ("log.parquet", Fixture::Text("time,x\n1,2\n")),
+        ],
+        args: &[
+            "ingest",
+            "--telemetry",
+            "@/log.parquet",
+            "--image",
+            "@/img.png",
+            "--gsd",
+            "0.1",
+            "--out",
+            "@/m.csv",
+        ],
+        names: &["log.parquet"],
+    },
+    Case {
+        name: "empty measurements file",
+        files: &[("img.png", Fixture::Image), ("m.csv", Fixture::Text(""))],
+        args: &[
+            "predict",
+            "--method",
+            "gp",
+            "--image",
+            "@/img.png",
+            "--measurements",
+            "@/m.csv",
+            "--out",
+            "@/map.tif",
+        ],
+        names: &["m.csv"],
+    },
+    Case {
+        name: "a GP from one measurement",
+        files: &[
+            ("img.png", Fixture::Image),
+            ("m.csv", Fixture::Text("x_px,y_px,e_j_per_m\n1,1,120\n")),
+        ],
+        args: &[
+            "predict",
+            "--method",
+            "gp",
+            "--image",
+            "@/img.png",
+            "--measurements",
+            "@/m.csv",
+            "--out",
+            "@/map.tif",
+        ],
+        names: &["m.csv", "at least 2"],
+    },
+    Case {
+        name: "a model folder without a checkpoint",
+        files: &[
+            ("img.png", Fixture::Image),
+            ("m.csv", Fixture::Text("x_px,y_px,e_j_per_m\n1,1,120\n")),
+            ("run", Fixture::Dir),
+        ],
+        args: &[
+            "predict",
+            "--model",
+            "@/run",
+            "--image",
+            "@/img.png",
+            "--measurements",
+            "@/m.csv",
+            "--out",
+            "@/map.tif",
+        ],
+        names: &["model.bpk.json", "not found"],
+    },
+    Case {
+        name: "a mask of another size than its image",
+        files: &[(
+            "data",
+            Fixture::Labelled {
+                classes: CLASSES,
+                mask: 16,
+            },
+        )],
+        args: &[
+            "train", "--data", "@/data", "--robot", "rover", "--size", "32", "--depth", "2",
+            "--out", "@/run",
+        ],
+        names: &["masks/a.png", "(16, 16)"],
+    },
+    Case {
+        name: "a validation folder that does not exist",
+        files: &[(
+            "data",
+            Fixture::Labelled {
+                classes: CLASSES,
+                mask: 32,
+            },
+        )],
+        args: &[
+            "train", "--data", "@/data", "--val", "@/nope", "--robot", "rover", "--size", "32",
+            "--depth", "2", "--out", "@/run",
+        ],
+        names: &["nope"],
+    },
+    Case {
+        name: "an empty robot name",
+        files: &[(
+            "data",
+            Fixture::Labelled {
+                classes: CLASSES,
+                mask: 32,
+            },
+        )],
+        args: &[
+            "eval", "--method", "gp", "--data", "@/data", "--robot", "", "--size", "32",
+        ],
+        names: &["unknown robot ''"],
+    },
+    Case {
+        name: "dataset --out naming a file",
+        files: &[("afile", Fixture::Text("not a folder"))],
+        args: &[
+            "dataset",
+            "--size",
+            "32",
+            "--counts",
+            "1,0,0,0,0",
+            "--out",
+            "@/afile",
+        ],
+        names: &["afile"],
     },
     // --- dataset
     Case {
@@ -1097,13 +1305,14 @@ fn lay_out(path: &Path, fixture: Fixture) {
             }
             std::fs::write(path, csv).unwrap();
         }
-        Fixture::Labelled { classes } => {
+        Fixture::RgbTiff => image_40x30().save(path).unwrap(),
+        Fixture::Labelled { classes, mask } => {
             std::fs::create_dir_all(path.join("images")).unwrap();
             std::fs::create_dir_all(path.join("masks")).unwrap();
             image::RgbImage::from_pixel(32, 32, image::Rgb([90, 120, 60]))
                 .save(path.join("images/a.png"))
                 .unwrap();
-            image::RgbImage::from_pixel(32, 32, image::Rgb([10, 20, 30]))
+            image::RgbImage::from_pixel(mask, mask, image::Rgb([10, 20, 30]))
                 .save(path.join("masks/a.png"))
                 .unwrap();
             std::fs::write(path.join("classes.toml"), classes).unwrap();

@@ -32,8 +32,38 @@ pub fn read_table(path: &Path) -> Result<DataFrame> {
             .try_into_reader_with_file_path(Some(path.to_path_buf()))
             .map_err(table_err)?
             .finish()
-            .map_err(table_err)
+            .map_err(|e| ragged_row(path).unwrap_or_else(|| table_err(e)))
     }
+}
+
+/// The first row with more fields than the header, as an error naming it (polars reports
+/// only that some row has them).
+fn ragged_row(path: &Path) -> Option<Error> {
+    let text = std::fs::read_to_string(path).ok()?;
+    let mut lines = text.lines();
+    let header = fields(lines.next()?);
+    lines.enumerate().find_map(|(row, line)| {
+        let n = fields(line);
+        (n > header).then(|| Error::BadRow {
+            path: path.to_path_buf(),
+            row: row + 1,
+            message: format!("{n} fields, but the header has {header}"),
+        })
+    })
+}
+
+/// Fields of one CSV line (commas outside double quotes, plus one).
+fn fields(line: &str) -> usize {
+    let mut quoted = false;
+    1 + line
+        .chars()
+        .filter(|&c| {
+            if c == '"' {
+                quoted = !quoted;
+            }
+            c == ',' && !quoted
+        })
+        .count()
 }
 
 /// Writes a table as CSV with a header, atomically.
