@@ -288,6 +288,76 @@ mod tests {
     }
 
     #[test]
+    fn a_set_is_written_whole_or_not_at_all() {
+        let dir = tempfile::tempdir().unwrap();
+        let (a, b) = (dir.path().join("a.csv"), dir.path().join("a.png"));
+        write_text(&a, "old").unwrap();
+        let mut set = OutputSet::new();
+        set.add_text(&a, "new").unwrap();
+        assert!(set.add(&b, |_| Err(Error::invalid("boom"))).is_err());
+        drop(set);
+        assert_eq!(std::fs::read_to_string(&a).unwrap(), "old");
+        assert!(!b.exists());
+        assert_eq!(
+            std::fs::read_dir(dir.path()).unwrap().count(),
+            1,
+            "no temporary left"
+        );
+
+        let mut set = OutputSet::new();
+        set.add_text(&a, "new").unwrap();
+        let e = set.add_text(&dir.path().join("./a.csv"), "x").unwrap_err();
+        assert!(e.to_string().contains("two outputs"), "{e}");
+        std::fs::create_dir(&b).unwrap();
+        let e = set.add_text(&b, "x").unwrap_err();
+        assert!(e.to_string().contains("is a folder"), "{e}");
+        set.commit().unwrap();
+        assert_eq!(std::fs::read_to_string(&a).unwrap(), "new");
+    }
+
+    #[test]
+    fn a_folder_appears_whole_and_replaces_only_when_asked() {
+        let root = tempfile::tempdir().unwrap();
+        let out = root.path().join("ds");
+        write_dir_atomic(&out, false, |d| write_text(&d.join("one.txt"), "1")).unwrap();
+        assert!(out.join("one.txt").is_file());
+        let e = write_dir_atomic(&out, false, |_| Ok(())).unwrap_err();
+        assert!(e.to_string().contains("not empty"), "{e}");
+        // A failed replacement leaves the old folder as it was.
+        let r = write_dir_atomic(&out, true, |d| {
+            write_text(&d.join("two.txt"), "2")?;
+            Err::<(), _>(Error::invalid("boom"))
+        });
+        assert!(r.is_err());
+        assert!(out.join("one.txt").is_file() && !out.join("two.txt").exists());
+        write_dir_atomic(&out, true, |d| write_text(&d.join("two.txt"), "2")).unwrap();
+        assert!(out.join("two.txt").is_file() && !out.join("one.txt").exists());
+        let names: Vec<_> = std::fs::read_dir(root.path()).unwrap().collect();
+        assert_eq!(names.len(), 1, "no staging folder left: {names:?}");
+    }
+
+    #[test]
+    fn an_npy_header_cannot_ask_for_more_than_the_file_holds() {
+        let dir = tempfile::tempdir().unwrap();
+        for shape in ["(18446744073709551615, 3)", "(100000, 100000)", "(2, x)"] {
+            let mut header =
+                format!("{{'descr': '<f4', 'fortran_order': False, 'shape': {shape}, }}");
+            while (10 + header.len() + 1) % 64 != 0 {
+                header.push(' ');
+            }
+            header.push('\n');
+            let mut bytes = b"\x93NUMPY\x01\x00".to_vec();
+            bytes.extend_from_slice(&(header.len() as u16).to_le_bytes());
+            bytes.extend_from_slice(header.as_bytes());
+            bytes.extend_from_slice(&[0; 24]);
+            let p = dir.path().join("m.npy");
+            std::fs::write(&p, bytes).unwrap();
+            let e = read_npy(&p).unwrap_err().to_string();
+            assert!(e.contains("m.npy") && e.contains("shape"), "{shape}: {e}");
+        }
+    }
+
+    #[test]
     fn failed_write_keeps_the_old_file() {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("a.txt");

@@ -235,6 +235,14 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("bot.toml") && e.contains("dirt"), "{e}");
+        std::fs::write(&p, "name = \"bot\"\nnoise = 2.0\n[costs]\ndirt = 1.0\n").unwrap();
+        let e = RobotProfile::resolve(p.to_str().unwrap(), None)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("line 2, column 1") && e.contains("noise") && !e.contains('\n'),
+            "{e}"
+        );
         let e = RobotProfile::resolve("nope", None).unwrap_err().to_string();
         assert!(e.contains("nope") && e.contains("rover"), "{e}");
     }

@@ -571,6 +571,28 @@ mod tests {
     }
 
     #[test]
+    fn time_units_convert_and_implausible_rates_are_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        // 5 Hz logged in nanoseconds.
+        let p = write(
+            dir.path(),
+            "ns.csv",
+            "time,x,y,voltage,current\n0,0,0,10,1\n200000000,0.1,0,10,1\n400000000,0.2,0,10,1\n",
+        );
+        let e = Telemetry::read(&p, &TelemetryConfig::default())
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("ns.csv") && e.contains("time unit"), "{e}");
+        let cfg = TelemetryConfig {
+            time_unit: TimeUnit::Ns,
+            ..Default::default()
+        };
+        let (segs, _) = Telemetry::read(&p, &cfg).unwrap().segments().unwrap();
+        // 10 W over 0.2 s and 0.1 m: 20 J/m.
+        assert!(segs.iter().all(|s| (s.e_j_per_m() - 20.0).abs() < 1e-9));
+    }
+
+    #[test]
     fn stationary_segments_can_be_dropped() {
         let dir = tempfile::tempdir().unwrap();
         let p = write(
