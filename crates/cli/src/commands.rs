@@ -223,14 +223,7 @@ fn ingest(a: &IngestArgs) -> Result<()> {
         gsd_m: a.gsd,
         skip_stationary: a.allow_stationary,
     };
-    let png = a.out.with_extension("png");
-    if png == a.out {
-        bail!(
-            "--out {}: the measurements CSV would be overwritten by its PNG picture; give a .csv name",
-            a.out.display()
-        );
-    }
-    OutputSet::check(&[&a.out, &png])?;
+    let png = picture_beside(&a.out, "measurements CSV")?;
     let image = read_rgb(&a.image)?;
     let (w, h) = (image.width() as usize, image.height() as usize);
     let mut points = Vec::new();
@@ -298,6 +291,20 @@ fn ingest(a: &IngestArgs) -> Result<()> {
         println!("wrote {} and {}", a.out.display(), png.display());
     }
     Ok(())
+}
+
+/// The PNG written beside `--out`, checked with it before any work: they must be two files
+/// (a `--out` ending in .png would be overwritten by its own picture), neither a folder.
+pub fn picture_beside(out: &Path, what: &str) -> Result<PathBuf> {
+    let png = out.with_extension("png");
+    if png == out {
+        bail!(
+            "--out {}: the {what} would be overwritten by its PNG picture; give it another extension",
+            out.display()
+        );
+    }
+    OutputSet::check(&[out, &png])?;
+    Ok(png)
 }
 
 fn path_json(p: &Path) -> serde_json::Value {

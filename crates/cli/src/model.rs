@@ -540,7 +540,7 @@ pub fn predict(a: &PredictArgs, quiet: bool) -> Result<()> {
             a.out.display()
         );
     }
-    OutputSet::check(&[&a.out, &a.out.with_extension("png")])?;
+    let png = crate::commands::picture_beside(&a.out, "energy map")?;
     if a.overlap >= a.tile {
         bail!(
             "--overlap {} must be less than --tile {}",
@@ -594,7 +594,6 @@ pub fn predict(a: &PredictArgs, quiet: bool) -> Result<()> {
             (r.map.mean, detail)
         }
     };
-    let png = a.out.with_extension("png");
     let mut outputs = OutputSet::new();
     outputs.add_energy_map(&a.out, &map)?;
     outputs.add_png(&png, &map_picture(&map)?)?;

@@ -104,14 +104,7 @@ fn parse_point(s: &str) -> Result<(f64, f64), String> {
 }
 
 pub fn run(a: &PlanArgs) -> Result<()> {
-    let png = a.out.with_extension("png");
-    if png == a.out {
-        bail!(
-            "--out {}: the path CSV would be overwritten by its PNG picture; give a .csv name",
-            a.out.display()
-        );
-    }
-    OutputSet::check(&[&a.out, &png])?;
+    let png = crate::commands::picture_beside(&a.out, "path CSV")?;
     if a.budget.is_some() && a.turn_cost.is_some() {
         bail!("--budget and --turn-cost cannot be combined yet");
     }

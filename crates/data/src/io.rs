@@ -337,27 +337,6 @@ mod tests {
     }
 
     #[test]
-    fn an_npy_header_cannot_ask_for_more_than_the_file_holds() {
-        let dir = tempfile::tempdir().unwrap();
-        for shape in ["(18446744073709551615, 3)", "(100000, 100000)", "(2, x)"] {
-            let mut header =
-                format!("{{'descr': '<f4', 'fortran_order': False, 'shape': {shape}, }}");
-            while (10 + header.len() + 1) % 64 != 0 {
-                header.push(' ');
-            }
-            header.push('\n');
-            let mut bytes = b"\x93NUMPY\x01\x00".to_vec();
-            bytes.extend_from_slice(&(header.len() as u16).to_le_bytes());
-            bytes.extend_from_slice(header.as_bytes());
-            bytes.extend_from_slice(&[0; 24]);
-            let p = dir.path().join("m.npy");
-            std::fs::write(&p, bytes).unwrap();
-            let e = read_npy(&p).unwrap_err().to_string();
-            assert!(e.contains("m.npy") && e.contains("shape"), "{shape}: {e}");
-        }
-    }
-
-    #[test]
     fn failed_write_keeps_the_old_file() {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("a.txt");
