@@ -325,23 +325,14 @@ pub fn train(a: &TrainArgs, quiet: bool) -> Result<()> {
     };
 
     let train = train_config(&a.schedule);
-    let has_checkpoint = a.out.join("model.bpk").is_file()
-        || energymap_model::checkpoint_exists(&a.out.join("model.bpk"));
-    let mut trainer = match (a.resume, has_checkpoint) {
-        (true, true) => Trainer::resume(&a.out, Some(&config), train, &device)?,
-        (true, false) => bail!(
-            "--resume: {} holds no checkpoint (model.bpk) to continue from",
-            a.out.display()
-        ),
-        (false, true) => bail!(
-            "{} already holds a checkpoint: pass --resume to continue it, or choose another --out",
-            a.out.display()
-        ),
-        (false, false) => Trainer::new(
+    let mut trainer = if resuming(&a.out, a.resume)? {
+        Trainer::resume(&a.out, Some(&config), train, &device)?
+    } else {
+        Trainer::new(
             EnergyNet::new(&config, &device, a.common.seed)?,
             train,
             &device,
-        ),
+        )
     }
     .with_data_parallel(&devices);
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
@@ -446,19 +437,7 @@ pub fn finetune(a: &FinetuneArgs, quiet: bool) -> Result<()> {
         sample: sample.clone(),
         augment: true,
     };
-    let out = a.out.join("model.bpk");
-    let has_checkpoint = out.is_file() || energymap_model::checkpoint_exists(&out);
-    match (a.resume, has_checkpoint) {
-        (false, true) => bail!(
-            "{} already holds a checkpoint: pass --resume to continue that fine-tuning, or choose another --out",
-            a.out.display()
-        ),
-        (true, false) => bail!(
-            "--resume: {} holds no checkpoint (model.bpk) to continue from",
-            a.out.display()
-        ),
-        _ => {}
-    }
+    let resume = resuming(&a.out, a.resume)?;
     let train = train_config(&a.schedule);
     // The pretrained network's error is the bar fine-tuning is judged against, resumed or not.
     let before = energymap_model::evaluate(
@@ -468,7 +447,7 @@ pub fn finetune(a: &FinetuneArgs, quiet: bool) -> Result<()> {
         train.batch_size,
         &device,
     )?;
-    let trainer = if a.resume {
+    let trainer = if resume {
         Trainer::resume(&a.out, Some(net.config()), train, &device)?
     } else {
         Trainer::new(net, train, &device)
@@ -831,6 +810,24 @@ fn map_picture(map: &Grid<f32>) -> Result<image::RgbImage> {
         hi,
         "e (J/m)",
     )?)
+}
+
+/// Whether a run continues the checkpoint in `out`: `--resume` needs one there, and without
+/// it an existing one is never overwritten.
+fn resuming(out: &Path, resume: bool) -> Result<bool> {
+    let weights = out.join("model.bpk");
+    let has_checkpoint = weights.is_file() || energymap_model::checkpoint_exists(&weights);
+    match (resume, has_checkpoint) {
+        (true, false) => bail!(
+            "--resume: {} holds no checkpoint (model.bpk) to continue from",
+            out.display()
+        ),
+        (false, true) => bail!(
+            "{} already holds a checkpoint: pass --resume to continue it, or choose another --out",
+            out.display()
+        ),
+        _ => Ok(resume),
+    }
 }
 
 /// Ctrl-C (SIGINT), SIGTERM and SIGQUIT end a training after its current step, with a
