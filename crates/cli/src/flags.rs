@@ -38,19 +38,15 @@ pub fn int_in(
     range: RangeInclusive<u64>,
 ) -> impl Fn(&str) -> Result<usize, String> + Clone + Send + Sync + 'static {
     move |s| {
-        let v: u64 = s
-            .trim()
-            .parse()
-            .map_err(|_| format!("'{s}' is not a whole number"))?;
-        if range.contains(&v) {
-            usize::try_from(v).map_err(|_| format!("{v} is too large"))
-        } else {
-            Err(format!(
+        let v = whole(s)?;
+        if !range.contains(&v) {
+            return Err(format!(
                 "{v} is outside {} to {}",
                 range.start(),
                 range.end()
-            ))
+            ));
         }
+        usize::try_from(v).map_err(|_| format!("{v} is too large"))
     }
 }
 
@@ -59,16 +55,18 @@ pub fn u64_at_least(
     min: u64,
 ) -> impl Fn(&str) -> Result<u64, String> + Clone + Send + Sync + 'static {
     move |s| {
-        let v: u64 = s
-            .trim()
-            .parse()
-            .map_err(|_| format!("'{s}' is not a whole number"))?;
-        if v >= min {
-            Ok(v)
-        } else {
-            Err(format!("{v} is less than {min}"))
+        let v = whole(s)?;
+        if v < min {
+            return Err(format!("{v} is less than {min}"));
         }
+        Ok(v)
     }
+}
+
+fn whole(s: &str) -> Result<u64, String> {
+    s.trim()
+        .parse()
+        .map_err(|_| format!("'{s}' is not a whole number"))
 }
 
 fn number(s: &str) -> Result<f64, String> {
