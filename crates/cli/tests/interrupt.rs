@@ -3,7 +3,7 @@
 #![cfg(unix)]
 
 use std::path::Path;
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 fn bin() -> Command {
@@ -20,9 +20,14 @@ fn run_ok(cmd: &mut Command) -> serde_json::Value {
     serde_json::from_slice(&out.stdout).unwrap_or(serde_json::Value::Null)
 }
 
-/// Waits for `file` (the first metrics row: a step was taken), then sends `signal`; returns
-/// the exit code and stderr.
-fn interrupt_when(child: Child, file: &Path, signal: &str) -> (Option<i32>, String) {
+/// Starts `cmd`, waits for `file` (the first metrics row: a step was taken), then sends
+/// `signal`; returns the exit code and stderr.
+fn interrupt_when(mut cmd: Command, file: &Path, signal: &str) -> (Option<i32>, String) {
+    let child = cmd
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
     let start = Instant::now();
     while !file.is_file() {
         assert!(
@@ -88,12 +93,7 @@ fn a_signal_checkpoints_the_run_and_resume_continues_it() {
 
     // SIGINT during train.
     let run = dir.path().join("run");
-    let child = train(&run, "100000")
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let (code, stderr) = interrupt_when(child, &run.join("metrics.csv"), "-INT");
+    let (code, stderr) = interrupt_when(train(&run, "100000"), &run.join("metrics.csv"), "-INT");
     assert_eq!(code, Some(1), "{stderr}");
     assert!(
         stderr.contains("interrupted at step") && stderr.contains("--resume"),
@@ -130,12 +130,7 @@ fn a_signal_checkpoints_the_run_and_resume_continues_it() {
         .arg(&tuned);
         c
     };
-    let child = finetune("100000")
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let (code, stderr) = interrupt_when(child, &tuned.join("metrics.csv"), "-TERM");
+    let (code, stderr) = interrupt_when(finetune("100000"), &tuned.join("metrics.csv"), "-TERM");
     assert_eq!(code, Some(1), "{stderr}");
     assert!(stderr.contains("--resume"), "{stderr}");
     let stopped = step_of(&tuned);

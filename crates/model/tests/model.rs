@@ -688,20 +688,30 @@ fn a_data_parallel_step_is_the_single_device_step() {
     }
 }
 
-#[test]
-fn a_bad_step_size_or_diverged_weights_write_no_checkpoint() {
-    let _turn = serial();
-    let device = Device::flex();
-    let schedule = energymap_model::Schedule {
-        steps: 1,
-        steps_per_epoch: 1,
-        checkpoint_every: 1,
+/// `steps` at a constant step size, seed 0, without a time limit.
+fn constant_schedule(
+    steps: u64,
+    steps_per_epoch: u64,
+    checkpoint_every: u64,
+    stop: energymap_model::StopFlag,
+) -> energymap_model::Schedule {
+    energymap_model::Schedule {
+        steps,
+        steps_per_epoch,
+        checkpoint_every,
         time_limit: None,
         seed: 0,
         notes: serde_json::Value::Null,
         decay: energymap_model::LrDecay::Constant,
-        stop: Default::default(),
-    };
+        stop,
+    }
+}
+
+#[test]
+fn a_bad_step_size_or_diverged_weights_write_no_checkpoint() {
+    let _turn = serial();
+    let device = Device::flex();
+    let schedule = constant_schedule(1, 1, 1, Default::default());
     for (lr, needle) in [(f64::NAN, "step size"), (1e38, "no longer finite")] {
         let dir = tempfile::tempdir().unwrap();
         let net = EnergyNet::new(&tiny(Fusion::Early), &device, 1).unwrap();
@@ -738,16 +748,7 @@ fn a_stop_request_ends_the_run_after_the_step_with_a_checkpoint() {
     let _turn = serial();
     let device = Device::flex();
     let stop = energymap_model::StopFlag::default();
-    let schedule = energymap_model::Schedule {
-        steps: 50,
-        steps_per_epoch: 10,
-        checkpoint_every: 0,
-        time_limit: None,
-        seed: 0,
-        notes: serde_json::Value::Null,
-        decay: energymap_model::LrDecay::Constant,
-        stop: stop.clone(),
-    };
+    let schedule = constant_schedule(50, 10, 0, stop.clone());
     let dir = tempfile::tempdir().unwrap();
     let net = EnergyNet::new(&tiny(Fusion::Early), &device, 1).unwrap();
     let mut trainer = Trainer::new(net, TrainConfig::default(), &device);
