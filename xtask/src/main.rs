@@ -1,8 +1,10 @@
-//! Project tasks: `cargo xtask reproduce` (the study) and `cargo xtask samples` (README
-//! pictures). A thin layer over the library crates.
+//! Project tasks: `cargo xtask reproduce` (the study), `cargo xtask samples` (README
+//! pictures) and `cargo xtask vendor` (the patched burn-flex). A thin layer over the library
+//! crates.
 
 mod alloc;
 mod reproduce;
+mod vendor;
 
 #[global_allocator]
 static ALLOC: alloc::Counting = alloc::Counting;
@@ -30,6 +32,18 @@ enum Command {
         #[arg(long, default_value_t = 3)]
         seed: u64,
     },
+    /// Rebuild vendor/burn-flex from its crates.io release and vendor/patches; with `--check`,
+    /// only verify that the committed copy equals them; with `--new NAME`, write the edits made
+    /// in vendor/burn-flex as the next patch.
+    Vendor {
+        #[arg(long, conflicts_with = "new")]
+        check: bool,
+        #[arg(long, value_name = "NAME", requires = "subject")]
+        new: Option<String>,
+        /// The new patch's one-line subject.
+        #[arg(long)]
+        subject: Option<String>,
+    },
 }
 
 fn main() -> Result<()> {
@@ -42,6 +56,35 @@ fn main() -> Result<()> {
             for p in paths {
                 println!("wrote {}", p.display());
             }
+            Ok(())
+        }
+        Command::Vendor {
+            new: Some(name),
+            subject,
+            ..
+        } => {
+            let file = vendor::new_patch(&workspace_root(), &name, &subject.unwrap_or_default())?;
+            println!(
+                "wrote {}: explain it below its subject line",
+                file.display()
+            );
+            Ok(())
+        }
+        Command::Vendor { check, .. } => {
+            let root = workspace_root();
+            let patches = if check {
+                vendor::check(&root)?
+            } else {
+                vendor::apply(&root)?
+            };
+            let verb = if check { "is" } else { "rebuilt as" };
+            println!(
+                "vendor/{} {verb} {} {} + {} patches",
+                vendor::CRATE,
+                vendor::CRATE,
+                vendor::VERSION,
+                patches.len()
+            );
             Ok(())
         }
     }

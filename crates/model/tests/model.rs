@@ -580,58 +580,6 @@ fn a_save_cut_short_leaves_the_previous_checkpoint_whole() {
     assert!(matches!(resume(), Err(ModelError::Checkpoint { .. })));
 }
 
-/// The workspace patches burn-flex's choice of convolution path for weight gradients
-/// (vendor/README.md): the patched path must give the textbook gradient.
-#[test]
-fn convolution_weight_gradient_matches_a_direct_sum() {
-    use burn::tensor::module::conv2d_weight_backward;
-    use burn::tensor::ops::ConvOptions;
-    use burn::tensor::{Tensor, TensorData};
-    let device = Device::flex();
-    let (b, ci, co, s) = (2usize, 3usize, 5usize, 12usize);
-    let xs: Vec<f32> = (0..b * ci * s * s)
-        .map(|i| ((i * 37 % 101) as f32 - 50.0) / 50.0)
-        .collect();
-    let gs: Vec<f32> = (0..b * co * s * s)
-        .map(|i| ((i * 53 % 97) as f32 - 48.0) / 48.0)
-        .collect();
-    let x = Tensor::<4>::from_data(TensorData::new(xs.clone(), [b, ci, s, s]), &device);
-    let g = Tensor::<4>::from_data(TensorData::new(gs.clone(), [b, co, s, s]), &device);
-    let w = Tensor::<4>::zeros([co, ci, 3, 3], &device);
-    let got: Vec<f32> =
-        conv2d_weight_backward(x, w, g, ConvOptions::new([1, 1], [1, 1], [1, 1], 1))
-            .into_data()
-            .try_to_vec::<f32>()
-            .unwrap();
-    for o in 0..co {
-        for i in 0..ci {
-            for ky in 0..3 {
-                for kx in 0..3 {
-                    let mut sum = 0.0f64;
-                    for n in 0..b {
-                        for y in 0..s {
-                            for xx in 0..s {
-                                let (iy, ix) = (y + ky, xx + kx);
-                                if iy < 1 || ix < 1 || iy > s || ix > s {
-                                    continue;
-                                }
-                                let xv = xs[((n * ci + i) * s + iy - 1) * s + ix - 1];
-                                let gv = gs[((n * co + o) * s + y) * s + xx];
-                                sum += f64::from(xv) * f64::from(gv);
-                            }
-                        }
-                    }
-                    let v = got[((o * ci + i) * 3 + ky) * 3 + kx];
-                    assert!(
-                        (f64::from(v) - sum).abs() < 1e-3,
-                        "{o} {i} {ky} {kx}: {v} vs {sum}"
-                    );
-                }
-            }
-        }
-    }
-}
-
 #[test]
 fn cosine_decay_runs_from_the_step_size_to_its_floor() {
     let d = energymap_model::LrDecay::Cosine { floor: 0.05 };

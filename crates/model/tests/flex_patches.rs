@@ -1,0 +1,294 @@
+//! The operations that vendor/patches changes in burn-flex, each against a plain reference
+//! written out here in f64, gradients included (vendor/README.md lists the patches).
+
+use burn::tensor::module::{batch_norm, batch_norm_train};
+use burn::tensor::{Device, Tensor, TensorData};
+
+const EPSILON: f64 = 1e-5;
+
+/// Values in [-scale, scale] + offset from a cheap deterministic sequence.
+fn values(n: usize, seed: usize, scale: f32, offset: f32) -> Vec<f32> {
+    (0..n)
+        .map(|i| {
+            let v = ((i * 7919 + seed * 104_729) % 1009) as f32 / 504.5 - 1.0;
+            v * scale + offset
+        })
+        .collect()
+}
+
+fn to_vec<const D: usize>(t: Tensor<D>) -> Vec<f32> {
+    t.into_data().try_to_vec::<f32>().unwrap()
+}
+
+fn close(got: &[f32], want: &[f64], tolerance: f64, what: &str) {
+    assert_eq!(got.len(), want.len(), "{what}: length");
+    for (i, (&g, &w)) in got.iter().zip(want).enumerate() {
+        let err = (f64::from(g) - w).abs();
+        assert!(
+            err <= tolerance * (1.0 + w.abs()),
+            "{what}[{i}]: {g} vs reference {w}"
+        );
+    }
+}
+
+/// Reference batch norm over `[n, c, plane]`: output, mean, biased variance.
+fn reference_forward(
+    x: &[f32],
+    (n, c, plane): (usize, usize, usize),
+    gamma: &[f32],
+    beta: &[f32],
+) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+    let at = |b: usize, ch: usize, i: usize| (b * c + ch) * plane + i;
+    let count = (n * plane) as f64;
+    let mut mean = vec![0.0; c];
+    let mut var = vec![0.0; c];
+    for ch in 0..c {
+        let all = (0..n).flat_map(|b| (0..plane).map(move |i| (b, i)));
+        mean[ch] = all
+            .clone()
+            .map(|(b, i)| f64::from(x[at(b, ch, i)]))
+            .sum::<f64>()
+            / count;
+        var[ch] = all
+            .map(|(b, i)| (f64::from(x[at(b, ch, i)]) - mean[ch]).powi(2))
+            .sum::<f64>()
+            / count;
+    }
+    let mut out = vec![0.0; x.len()];
+    for b in 0..n {
+        for ch in 0..c {
+            for i in 0..plane {
+                let xhat = (f64::from(x[at(b, ch, i)]) - mean[ch]) / (var[ch] + EPSILON).sqrt();
+                out[at(b, ch, i)] = xhat * f64::from(gamma[ch]) + f64::from(beta[ch]);
+            }
+        }
+    }
+    (out, mean, var)
+}
+
+/// Reference gradients of `sum(r * batch_norm_train(x))` for x, gamma and beta, from the
+/// textbook formula.
+fn reference_backward(
+    x: &[f32],
+    dims: (usize, usize, usize),
+    gamma: &[f32],
+    r: &[f32],
+) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+    let (n, c, plane) = dims;
+    let zeros = vec![0.0; c];
+    let (_, mean, var) = reference_forward(x, dims, gamma, &zeros);
+    let at = |b: usize, ch: usize, i: usize| (b * c + ch) * plane + i;
+    let count = (n * plane) as f64;
+    let mut dx = vec![0.0; x.len()];
+    let (mut dgamma, mut dbeta) = (vec![0.0; c], vec![0.0; c]);
+    for ch in 0..c {
+        let inv = 1.0 / (var[ch] + EPSILON).sqrt();
+        let xhat = |b, i| (f64::from(x[at(b, ch, i)]) - mean[ch]) * inv;
+        let (mut sg, mut sgx) = (0.0, 0.0);
+        for b in 0..n {
+            for i in 0..plane {
+                sg += f64::from(r[at(b, ch, i)]);
+                sgx += f64::from(r[at(b, ch, i)]) * xhat(b, i);
+            }
+        }
+        dgamma[ch] = sgx;
+        dbeta[ch] = sg;
+        for b in 0..n {
+            for i in 0..plane {
+                let g = f64::from(r[at(b, ch, i)]);
+                dx[at(b, ch, i)] =
+                    f64::from(gamma[ch]) * inv * (g - sg / count - xhat(b, i) * sgx / count);
+            }
+        }
+    }
+    (dx, dgamma, dbeta)
+}
+
+/// Shapes: a plane shorter than the patch's summation chunk, one spanning several chunks,
+/// and a rank-3 input.
+const SHAPES: [&[usize]; 3] = [&[3, 5, 7, 9], &[2, 3, 33, 35], &[4, 6, 50]];
+
+fn split(shape: &[usize]) -> (usize, usize, usize) {
+    (shape[0], shape[1], shape[2..].iter().product())
+}
+
+#[test]
+fn batch_norm_train_forward_matches_the_reference() {
+    let device = Device::flex();
+    for (k, shape) in SHAPES.iter().enumerate() {
+        let dims = split(shape);
+        let x = values(shape.iter().product(), k, 3.0, 2.0);
+        let gamma = values(dims.1, k + 10, 0.5, 1.0);
+        let beta = values(dims.1, k + 20, 0.5, 0.0);
+        let (want, mean, var) = reference_forward(&x, dims, &gamma, &beta);
+        let t = |v: &[f32], s: &[usize]| {
+            Tensor::<1>::from_data(TensorData::new(v.to_vec(), s.to_vec()), &device)
+        };
+        let out = batch_norm_train(
+            Tensor::<3>::from_data(
+                TensorData::new(x.clone(), [dims.0, dims.1, dims.2]),
+                &device,
+            ),
+            t(&gamma, &[dims.1]),
+            t(&beta, &[dims.1]),
+            EPSILON,
+        );
+        close(&to_vec(out.output), &want, 1e-4, "output");
+        close(&to_vec(out.mean), &mean, 1e-5, "mean");
+        close(&to_vec(out.variance), &var, 1e-5, "variance");
+    }
+}
+
+#[test]
+fn batch_norm_inference_matches_the_reference_on_a_strided_input() {
+    let device = Device::flex();
+    let (n, c, h, w) = (2, 4, 6, 5);
+    let x = values(n * c * h * w, 3, 2.0, -1.0);
+    let gamma = values(c, 4, 0.5, 1.0);
+    let beta = values(c, 5, 0.5, 0.0);
+    let mean = values(c, 6, 1.0, -1.0);
+    let var: Vec<f32> = values(c, 7, 0.4, 0.6);
+    // Built as [n, h, w, c] and permuted: the kernel must honour strides.
+    let mut nhwc = vec![0.0f32; x.len()];
+    for b in 0..n {
+        for ch in 0..c {
+            for i in 0..h * w {
+                nhwc[(b * h * w + i) * c + ch] = x[(b * c + ch) * h * w + i];
+            }
+        }
+    }
+    let input =
+        Tensor::<4>::from_data(TensorData::new(nhwc, [n, h, w, c]), &device).permute([0, 3, 1, 2]);
+    let t = |v: &[f32]| Tensor::<1>::from_data(TensorData::new(v.to_vec(), [c]), &device);
+    let got = to_vec(batch_norm(
+        input,
+        t(&gamma),
+        t(&beta),
+        t(&mean),
+        t(&var),
+        EPSILON,
+    ));
+    let mut want = vec![0.0f64; x.len()];
+    for b in 0..n {
+        for ch in 0..c {
+            for i in 0..h * w {
+                let j = (b * c + ch) * h * w + i;
+                let s = f64::from(gamma[ch]) / (f64::from(var[ch]) + EPSILON).sqrt();
+                want[j] = (f64::from(x[j]) - f64::from(mean[ch])) * s + f64::from(beta[ch]);
+            }
+        }
+    }
+    close(&got, &want, 1e-5, "inference output");
+}
+
+#[test]
+fn batch_norm_train_gradients_match_the_reference() {
+    let device = Device::flex().autodiff();
+    for (k, shape) in SHAPES.iter().enumerate() {
+        let dims = split(shape);
+        let x = values(shape.iter().product(), k + 30, 2.0, 1.0);
+        let r = values(x.len(), k + 40, 1.0, 0.2);
+        let gamma = values(dims.1, k + 50, 0.5, 1.0);
+        let beta = values(dims.1, k + 60, 0.5, 0.0);
+        let shape3 = [dims.0, dims.1, dims.2];
+        let xt = Tensor::<3>::from_data(TensorData::new(x.clone(), shape3), &device).require_grad();
+        let gt = Tensor::<1>::from_data(TensorData::new(gamma.clone(), [dims.1]), &device)
+            .require_grad();
+        let bt = Tensor::<1>::from_data(TensorData::new(beta, [dims.1]), &device).require_grad();
+        let rt = Tensor::<3>::from_data(TensorData::new(r.clone(), shape3), &device);
+        let out = batch_norm_train(xt.clone(), gt.clone(), bt.clone(), EPSILON).output;
+        let grads = (out * rt).sum().backward();
+        let (dx, dgamma, dbeta) = reference_backward(&x, dims, &gamma, &r);
+        close(&to_vec(xt.grad(&grads).unwrap()), &dx, 1e-4, "x gradient");
+        close(
+            &to_vec(gt.grad(&grads).unwrap()),
+            &dgamma,
+            1e-4,
+            "gamma gradient",
+        );
+        close(
+            &to_vec(bt.grad(&grads).unwrap()),
+            &dbeta,
+            1e-4,
+            "beta gradient",
+        );
+    }
+}
+
+/// The reference gradient itself, against central finite differences of the reference
+/// forward, so that the comparison above does not share a mistake with the kernel.
+#[test]
+fn the_reference_gradient_agrees_with_finite_differences() {
+    let dims = (2, 2, 5);
+    let x = values(20, 1, 2.0, 0.5);
+    let r = values(20, 2, 1.0, 0.3);
+    let gamma = [0.7f32, 1.3];
+    let beta = [0.0f32, 0.0];
+    let (dx, _, _) = reference_backward(&x, dims, &gamma, &r);
+    let loss = |x: &[f32]| -> f64 {
+        let (out, _, _) = reference_forward(x, dims, &gamma, &beta);
+        out.iter().zip(&r).map(|(o, &ri)| o * f64::from(ri)).sum()
+    };
+    for i in 0..x.len() {
+        let h = 1e-3f32;
+        let (mut up, mut down) = (x.clone(), x.clone());
+        up[i] += h;
+        down[i] -= h;
+        let numeric = (loss(&up) - loss(&down)) / (2.0 * f64::from(h));
+        assert!(
+            (numeric - dx[i]).abs() < 1e-3,
+            "x[{i}]: {numeric} vs {}",
+            dx[i]
+        );
+    }
+}
+
+/// Patch 0001 changes the path a weight gradient takes: it must give the textbook gradient.
+#[test]
+fn convolution_weight_gradient_matches_a_direct_sum() {
+    use burn::tensor::module::conv2d_weight_backward;
+    use burn::tensor::ops::ConvOptions;
+    let device = Device::flex();
+    let (b, ci, co, s) = (2usize, 3usize, 5usize, 12usize);
+    let xs: Vec<f32> = (0..b * ci * s * s)
+        .map(|i| ((i * 37 % 101) as f32 - 50.0) / 50.0)
+        .collect();
+    let gs: Vec<f32> = (0..b * co * s * s)
+        .map(|i| ((i * 53 % 97) as f32 - 48.0) / 48.0)
+        .collect();
+    let x = Tensor::<4>::from_data(TensorData::new(xs.clone(), [b, ci, s, s]), &device);
+    let g = Tensor::<4>::from_data(TensorData::new(gs.clone(), [b, co, s, s]), &device);
+    let w = Tensor::<4>::zeros([co, ci, 3, 3], &device);
+    let got: Vec<f32> =
+        conv2d_weight_backward(x, w, g, ConvOptions::new([1, 1], [1, 1], [1, 1], 1))
+            .into_data()
+            .try_to_vec::<f32>()
+            .unwrap();
+    for o in 0..co {
+        for i in 0..ci {
+            for ky in 0..3 {
+                for kx in 0..3 {
+                    let mut sum = 0.0f64;
+                    for n in 0..b {
+                        for y in 0..s {
+                            for xx in 0..s {
+                                let (iy, ix) = (y + ky, xx + kx);
+                                if iy < 1 || ix < 1 || iy > s || ix > s {
+                                    continue;
+                                }
+                                let xv = xs[((n * ci + i) * s + iy - 1) * s + ix - 1];
+                                let gv = gs[((n * co + o) * s + y) * s + xx];
+                                sum += f64::from(xv) * f64::from(gv);
+                            }
+                        }
+                    }
+                    let v = got[((o * ci + i) * 3 + ky) * 3 + kx];
+                    assert!(
+                        (f64::from(v) - sum).abs() < 1e-3,
+                        "{o} {i} {ky} {kx}: {v} vs {sum}"
+                    );
+                }
+            }
+        }
+    }
+}
