@@ -243,52 +243,226 @@ fn the_reference_gradient_agrees_with_finite_differences() {
     }
 }
 
-/// Patch 0001 changes the path a weight gradient takes: it must give the textbook gradient.
-#[test]
-fn convolution_weight_gradient_matches_a_direct_sum() {
-    use burn::tensor::module::conv2d_weight_backward;
-    use burn::tensor::ops::ConvOptions;
-    let device = Device::flex();
-    let (b, ci, co, s) = (2usize, 3usize, 5usize, 12usize);
-    let xs: Vec<f32> = (0..b * ci * s * s)
-        .map(|i| ((i * 37 % 101) as f32 - 50.0) / 50.0)
-        .collect();
-    let gs: Vec<f32> = (0..b * co * s * s)
-        .map(|i| ((i * 53 % 97) as f32 - 48.0) / 48.0)
-        .collect();
-    let x = Tensor::<4>::from_data(TensorData::new(xs.clone(), [b, ci, s, s]), &device);
-    let g = Tensor::<4>::from_data(TensorData::new(gs.clone(), [b, co, s, s]), &device);
-    let w = Tensor::<4>::zeros([co, ci, 3, 3], &device);
-    let got: Vec<f32> =
-        conv2d_weight_backward(x, w, g, ConvOptions::new([1, 1], [1, 1], [1, 1], 1))
-            .into_data()
-            .try_to_vec::<f32>()
-            .unwrap();
-    for o in 0..co {
-        for i in 0..ci {
-            for ky in 0..3 {
-                for kx in 0..3 {
-                    let mut sum = 0.0f64;
-                    for n in 0..b {
-                        for y in 0..s {
-                            for xx in 0..s {
-                                let (iy, ix) = (y + ky, xx + kx);
-                                if iy < 1 || ix < 1 || iy > s || ix > s {
-                                    continue;
+/// One convolution's shapes and options for the weight-gradient cases.
+struct ConvCase {
+    batch: usize,
+    c_in: usize,
+    c_out: usize,
+    size: [usize; 2],
+    kernel: [usize; 2],
+    stride: [usize; 2],
+    padding: [(usize, usize); 2],
+    dilation: [usize; 2],
+    groups: usize,
+}
+
+impl ConvCase {
+    fn output(&self) -> [usize; 2] {
+        let out = |d: usize| {
+            let span = self.dilation[d] * (self.kernel[d] - 1) + 1;
+            (self.size[d] + self.padding[d].0 + self.padding[d].1 - span) / self.stride[d] + 1
+        };
+        [out(0), out(1)]
+    }
+
+    /// dW by the definition (sum over images and output pixels of dY x the input under the
+    /// tap), and for each entry the sum of the terms' magnitudes, which bounds f32 rounding.
+    fn reference(&self, xs: &[f32], gs: &[f32]) -> (Vec<f64>, Vec<f64>) {
+        let [h, w] = self.size;
+        let [ho, wo] = self.output();
+        let (ci_g, co_g) = (self.c_in / self.groups, self.c_out / self.groups);
+        let [kh, kw] = self.kernel;
+        let mut dw = vec![0.0f64; self.c_out * ci_g * kh * kw];
+        let mut magnitude = dw.clone();
+        for o in 0..self.c_out {
+            let group = o / co_g;
+            for i in 0..ci_g {
+                let channel = group * ci_g + i;
+                for ky in 0..kh {
+                    for kx in 0..kw {
+                        let (mut sum, mut size) = (0.0f64, 0.0f64);
+                        for n in 0..self.batch {
+                            for y in 0..ho {
+                                for x in 0..wo {
+                                    let iy = (y * self.stride[0] + ky * self.dilation[0]) as isize
+                                        - self.padding[0].0 as isize;
+                                    let ix = (x * self.stride[1] + kx * self.dilation[1]) as isize
+                                        - self.padding[1].0 as isize;
+                                    if iy < 0 || ix < 0 || iy >= h as isize || ix >= w as isize {
+                                        continue;
+                                    }
+                                    let xv = xs[((n * self.c_in + channel) * h + iy as usize) * w
+                                        + ix as usize];
+                                    let gv = gs[((n * self.c_out + o) * ho + y) * wo + x];
+                                    sum += f64::from(xv) * f64::from(gv);
+                                    size += f64::from(xv * gv).abs();
                                 }
-                                let xv = xs[((n * ci + i) * s + iy - 1) * s + ix - 1];
-                                let gv = gs[((n * co + o) * s + y) * s + xx];
-                                sum += f64::from(xv) * f64::from(gv);
                             }
                         }
+                        dw[((o * ci_g + i) * kh + ky) * kw + kx] = sum;
+                        magnitude[((o * ci_g + i) * kh + ky) * kw + kx] = size;
                     }
-                    let v = got[((o * ci + i) * 3 + ky) * 3 + kx];
-                    assert!(
-                        (f64::from(v) - sum).abs() < 1e-3,
-                        "{o} {i} {ky} {kx}: {v} vs {sum}"
-                    );
                 }
             }
         }
+        (dw, magnitude)
     }
+
+    /// `got` within f32 rounding of the reference.
+    fn check(&self, got: &[f32], xs: &[f32], gs: &[f32], what: &str) {
+        let (want, magnitude) = self.reference(xs, gs);
+        assert_eq!(got.len(), want.len(), "{what}: length");
+        for (i, ((&g, &w), &m)) in got.iter().zip(&want).zip(&magnitude).enumerate() {
+            assert!(
+                (f64::from(g) - w).abs() <= 1e-5 * m + 1e-6,
+                "{what}[{i}]: {g} vs reference {w} (terms of total size {m})"
+            );
+        }
+    }
+}
+
+/// Patches 0001 and 0003 change how a weight gradient is computed: against the definition,
+/// over the U-Net's 3x3 convolutions, a batch larger than the thread count, a tile boundary
+/// inside the image, strides, dilation, asymmetric padding and groups.
+#[test]
+fn convolution_weight_gradient_matches_the_definition() {
+    use burn::tensor::module::conv2d_weight_backward;
+    use burn::tensor::ops::ConvOptions;
+    let device = Device::flex();
+    let case = |batch, c_in, c_out, size, kernel, stride, padding, dilation, groups| ConvCase {
+        batch,
+        c_in,
+        c_out,
+        size,
+        kernel,
+        stride,
+        padding,
+        dilation,
+        groups,
+    };
+    let cases = [
+        case(
+            2,
+            3,
+            5,
+            [12, 12],
+            [3, 3],
+            [1, 1],
+            [(1, 1), (1, 1)],
+            [1, 1],
+            1,
+        ),
+        case(
+            5,
+            4,
+            6,
+            [9, 11],
+            [3, 3],
+            [1, 1],
+            [(1, 1), (1, 1)],
+            [1, 1],
+            1,
+        ),
+        // 32 channels x 9 taps x 1,100 columns: several bands of rows per image.
+        case(
+            2,
+            32,
+            3,
+            [40, 1100],
+            [3, 3],
+            [1, 1],
+            [(1, 1), (1, 1)],
+            [1, 1],
+            1,
+        ),
+        case(
+            3,
+            2,
+            4,
+            [13, 10],
+            [3, 2],
+            [2, 3],
+            [(1, 0), (2, 1)],
+            [1, 1],
+            1,
+        ),
+        case(
+            2,
+            3,
+            2,
+            [15, 14],
+            [3, 3],
+            [1, 2],
+            [(2, 2), (0, 3)],
+            [2, 3],
+            1,
+        ),
+        case(2, 4, 6, [8, 9], [3, 3], [1, 1], [(1, 1), (1, 1)], [1, 1], 2),
+        case(1, 2, 3, [6, 6], [1, 1], [1, 1], [(0, 0), (0, 0)], [1, 1], 1),
+    ];
+    for (k, c) in cases.iter().enumerate() {
+        let [ho, wo] = c.output();
+        let xs = values(c.batch * c.c_in * c.size[0] * c.size[1], k, 1.0, 0.0);
+        let gs = values(c.batch * c.c_out * ho * wo, k + 100, 1.0, 0.1);
+        let x = Tensor::<4>::from_data(
+            TensorData::new(xs.clone(), [c.batch, c.c_in, c.size[0], c.size[1]]),
+            &device,
+        );
+        let g = Tensor::<4>::from_data(
+            TensorData::new(gs.clone(), [c.batch, c.c_out, ho, wo]),
+            &device,
+        );
+        let w = Tensor::<4>::zeros(
+            [c.c_out, c.c_in / c.groups, c.kernel[0], c.kernel[1]],
+            &device,
+        );
+        let options = ConvOptions {
+            stride: c.stride,
+            padding: c.padding,
+            dilation: c.dilation,
+            groups: c.groups,
+        };
+        let got = to_vec(conv2d_weight_backward(x, w, g, options));
+        c.check(&got, &xs, &gs, &format!("case {k}"));
+    }
+}
+
+/// Through autodiff, as training uses it: the convolution's weight gradient is the
+/// definition's, and the same on every run.
+#[test]
+fn autodiff_weight_gradient_is_the_definition_and_repeatable() {
+    use burn::tensor::module::conv2d;
+    use burn::tensor::ops::ConvOptions;
+    let device = Device::flex().autodiff();
+    let c = ConvCase {
+        batch: 4,
+        c_in: 4,
+        c_out: 8,
+        size: [34, 30],
+        kernel: [3, 3],
+        stride: [1, 1],
+        padding: [(1, 1), (1, 1)],
+        dilation: [1, 1],
+        groups: 1,
+    };
+    let xs = values(4 * 4 * 34 * 30, 7, 1.0, 0.0);
+    let rs = values(4 * 8 * 34 * 30, 8, 1.0, 0.0);
+    let ws = values(8 * 4 * 9, 9, 0.3, 0.0);
+    let run = || {
+        let x = Tensor::<4>::from_data(TensorData::new(xs.clone(), [4, 4, 34, 30]), &device);
+        let w = Tensor::<4>::from_data(TensorData::new(ws.clone(), [8, 4, 3, 3]), &device)
+            .require_grad();
+        let r = Tensor::<4>::from_data(TensorData::new(rs.clone(), [4, 8, 34, 30]), &device);
+        let y = conv2d(
+            x,
+            w.clone(),
+            None,
+            ConvOptions::new([1, 1], [1, 1], [1, 1], 1),
+        );
+        let grads = (y * r).sum().backward();
+        to_vec(w.grad(&grads).unwrap())
+    };
+    let first = run();
+    c.check(&first, &xs, &rs, "autodiff weight gradient");
+    assert_eq!(first, run(), "two runs gave different weight gradients");
 }
