@@ -466,3 +466,241 @@ fn autodiff_weight_gradient_is_the_definition_and_repeatable() {
     c.check(&first, &xs, &rs, "autodiff weight gradient");
     assert_eq!(first, run(), "two runs gave different weight gradients");
 }
+
+impl ConvCase {
+    /// y = conv2d(x, w) + bias by the definition.
+    fn forward_reference(&self, xs: &[f32], ws: &[f32], bias: &[f32]) -> Vec<f64> {
+        let [h, w] = self.size;
+        let [ho, wo] = self.output();
+        let (ci_g, co_g) = (self.c_in / self.groups, self.c_out / self.groups);
+        let [kh, kw] = self.kernel;
+        let mut y = vec![0.0f64; self.batch * self.c_out * ho * wo];
+        for n in 0..self.batch {
+            for o in 0..self.c_out {
+                let group = o / co_g;
+                for oy in 0..ho {
+                    for ox in 0..wo {
+                        let mut sum = f64::from(bias[o]);
+                        for i in 0..ci_g {
+                            for ky in 0..kh {
+                                for kx in 0..kw {
+                                    let iy = (oy * self.stride[0] + ky * self.dilation[0]) as isize
+                                        - self.padding[0].0 as isize;
+                                    let ix = (ox * self.stride[1] + kx * self.dilation[1]) as isize
+                                        - self.padding[1].0 as isize;
+                                    if iy < 0 || ix < 0 || iy >= h as isize || ix >= w as isize {
+                                        continue;
+                                    }
+                                    let c = group * ci_g + i;
+                                    let xv = xs
+                                        [((n * self.c_in + c) * h + iy as usize) * w + ix as usize];
+                                    let wv = ws[((o * ci_g + i) * kh + ky) * kw + kx];
+                                    sum += f64::from(xv) * f64::from(wv);
+                                }
+                            }
+                        }
+                        y[((n * self.c_out + o) * ho + oy) * wo + ox] = sum;
+                    }
+                }
+            }
+        }
+        y
+    }
+}
+
+/// Patch 0004's forward convolution, against the definition, bias included, over the same
+/// range of shapes and options as the weight gradient.
+#[test]
+fn convolution_forward_matches_the_definition() {
+    use burn::tensor::module::conv2d;
+    use burn::tensor::ops::ConvOptions;
+    let device = Device::flex();
+    let case = |batch, c_in, c_out, size, kernel, stride, padding, dilation, groups| ConvCase {
+        batch,
+        c_in,
+        c_out,
+        size,
+        kernel,
+        stride,
+        padding,
+        dilation,
+        groups,
+    };
+    let cases = [
+        case(
+            2,
+            3,
+            5,
+            [12, 12],
+            [3, 3],
+            [1, 1],
+            [(1, 1), (1, 1)],
+            [1, 1],
+            1,
+        ),
+        case(
+            2,
+            32,
+            3,
+            [40, 300],
+            [3, 3],
+            [1, 1],
+            [(1, 1), (1, 1)],
+            [1, 1],
+            1,
+        ),
+        case(
+            3,
+            2,
+            4,
+            [13, 10],
+            [3, 2],
+            [2, 3],
+            [(1, 0), (2, 1)],
+            [1, 1],
+            1,
+        ),
+        case(
+            2,
+            3,
+            2,
+            [15, 14],
+            [3, 3],
+            [1, 2],
+            [(2, 2), (0, 3)],
+            [2, 3],
+            1,
+        ),
+        case(2, 4, 6, [8, 9], [3, 3], [1, 1], [(1, 1), (1, 1)], [1, 1], 2),
+        case(1, 2, 3, [6, 6], [1, 1], [1, 1], [(0, 0), (0, 0)], [1, 1], 1),
+    ];
+    for (k, c) in cases.iter().enumerate() {
+        let [ho, wo] = c.output();
+        let xs = values(c.batch * c.c_in * c.size[0] * c.size[1], k + 200, 1.0, 0.0);
+        let ws = values(
+            c.c_out * c.c_in / c.groups * c.kernel[0] * c.kernel[1],
+            k + 300,
+            0.5,
+            0.0,
+        );
+        let bias = values(c.c_out, k + 400, 0.5, 0.0);
+        let x = Tensor::<4>::from_data(
+            TensorData::new(xs.clone(), [c.batch, c.c_in, c.size[0], c.size[1]]),
+            &device,
+        );
+        let w = Tensor::<4>::from_data(
+            TensorData::new(
+                ws.clone(),
+                [c.c_out, c.c_in / c.groups, c.kernel[0], c.kernel[1]],
+            ),
+            &device,
+        );
+        let b = Tensor::<1>::from_data(TensorData::new(bias.clone(), [c.c_out]), &device);
+        let options = ConvOptions {
+            stride: c.stride,
+            padding: c.padding,
+            dilation: c.dilation,
+            groups: c.groups,
+        };
+        let got = to_vec(conv2d(x, w, Some(b), options));
+        assert_eq!(got.len(), c.batch * c.c_out * ho * wo);
+        close(
+            &got,
+            &c.forward_reference(&xs, &ws, &bias),
+            1e-4,
+            &format!("case {k}"),
+        );
+    }
+}
+
+/// Patch 0004 routes unit-stride transposed convolutions (every 3x3 layer's input gradient)
+/// through the forward convolution with a flipped kernel: against the definition of the
+/// transposed convolution, and as the input gradient through autodiff.
+#[test]
+fn unit_stride_transposed_convolution_and_input_gradient_match_the_definition() {
+    use burn::tensor::module::{conv_transpose2d, conv2d};
+    use burn::tensor::ops::{ConvOptions, ConvTransposeOptions};
+    let (n, ci, co, h, w, k) = (2usize, 5usize, 3usize, 11usize, 9usize, 3usize);
+    for pad in [0usize, 1, 2] {
+        let xs = values(n * ci * h * w, pad + 500, 1.0, 0.0);
+        let ws = values(ci * co * k * k, pad + 600, 0.5, 0.0);
+        let bias = values(co, pad + 700, 0.5, 0.0);
+        let (ho, wo) = (h + k - 1 - 2 * pad, w + k - 1 - 2 * pad);
+        // y[n, j, oy, ox] = bias[j] + sum over i, ky, kx with oy = iy + ky - pad.
+        let mut want = vec![0.0f64; n * co * ho * wo];
+        for b in 0..n {
+            for j in 0..co {
+                for oy in 0..ho {
+                    for ox in 0..wo {
+                        let mut sum = f64::from(bias[j]);
+                        for i in 0..ci {
+                            for ky in 0..k {
+                                for kx in 0..k {
+                                    let iy = oy as isize + pad as isize - ky as isize;
+                                    let ix = ox as isize + pad as isize - kx as isize;
+                                    if iy < 0 || ix < 0 || iy >= h as isize || ix >= w as isize {
+                                        continue;
+                                    }
+                                    let xv = xs[((b * ci + i) * h + iy as usize) * w + ix as usize];
+                                    sum += f64::from(xv)
+                                        * f64::from(ws[((i * co + j) * k + ky) * k + kx]);
+                                }
+                            }
+                        }
+                        want[((b * co + j) * ho + oy) * wo + ox] = sum;
+                    }
+                }
+            }
+        }
+        let device = Device::flex();
+        let got = to_vec(conv_transpose2d(
+            Tensor::<4>::from_data(TensorData::new(xs.clone(), [n, ci, h, w]), &device),
+            Tensor::<4>::from_data(TensorData::new(ws.clone(), [ci, co, k, k]), &device),
+            Some(Tensor::<1>::from_data(
+                TensorData::new(bias.clone(), [co]),
+                &device,
+            )),
+            ConvTransposeOptions::new([1, 1], [pad, pad], [0, 0], [1, 1], 1),
+        ));
+        close(&got, &want, 1e-4, &format!("transposed, padding {pad}"));
+    }
+    // The input gradient of a 3x3 convolution: dx = sum over taps of w x dy, by definition.
+    let device = Device::flex().autodiff();
+    let (n, ci, co, h, w) = (2usize, 3usize, 4usize, 10usize, 7usize);
+    let xs = values(n * ci * h * w, 800, 1.0, 0.0);
+    let ws = values(co * ci * 9, 801, 0.5, 0.0);
+    let rs = values(n * co * h * w, 802, 1.0, 0.0);
+    let x = Tensor::<4>::from_data(TensorData::new(xs, [n, ci, h, w]), &device).require_grad();
+    let y = conv2d(
+        x.clone(),
+        Tensor::<4>::from_data(TensorData::new(ws.clone(), [co, ci, 3, 3]), &device),
+        None,
+        ConvOptions::new([1, 1], [1, 1], [1, 1], 1),
+    );
+    let r = Tensor::<4>::from_data(TensorData::new(rs.clone(), [n, co, h, w]), &device);
+    let grads = (y * r).sum().backward();
+    let got = to_vec(x.grad(&grads).unwrap());
+    let mut want = vec![0.0f64; n * ci * h * w];
+    for b in 0..n {
+        for o in 0..co {
+            for oy in 0..h {
+                for ox in 0..w {
+                    let g = f64::from(rs[((b * co + o) * h + oy) * w + ox]);
+                    for i in 0..ci {
+                        for ky in 0..3 {
+                            for kx in 0..3 {
+                                let (iy, ix) = (oy + ky, ox + kx);
+                                if iy < 1 || ix < 1 || iy > h || ix > w {
+                                    continue;
+                                }
+                                let wv = f64::from(ws[((o * ci + i) * 3 + ky) * 3 + kx]);
+                                want[((b * ci + i) * h + iy - 1) * w + ix - 1] += g * wv;
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+    close(&got, &want, 1e-4, "input gradient");
+}
