@@ -5,8 +5,8 @@ outputs), timed for training (forward + backward + Adam step) and inference on t
 
   pip install torch && python3 experiments/unet_torch.py [width ...]
 
-Writes target/criterion/unet_torch.json. Run it right after (or before) the Rust figures,
-`cargo run --profile dev -p energymap-model --example throughput`, so both share one quiet run.
+Writes target/criterion/unet_torch.json (or the path in UNET_TORCH_OUT). `cargo xtask bench`
+runs it and then the burn figures in one run, and writes the table side by side.
 """
 import json
 import os
@@ -84,7 +84,7 @@ if __name__ == "__main__":
         print(f"PyTorch {torch.__version__}, {torch.get_num_threads()} threads, width {r['width']} "
               f"({r['params']} params): train {r['train_images_per_s']:.3f} images/s, "
               f"infer {r['infer_images_per_s']:.3f} images/s")
-    out = os.path.join(ROOT, "target/criterion/unet_torch.json")
+    out = os.environ.get("UNET_TORCH_OUT") or os.path.join(ROOT, "target/criterion/unet_torch.json")
     os.makedirs(os.path.dirname(out), exist_ok=True)
     with open(out, "w") as f:
         json.dump({"torch": torch.__version__, "threads": torch.get_num_threads(), "rows": rows}, f,

@@ -1,8 +1,10 @@
-//! Project tasks: `cargo xtask reproduce` (the study), `cargo xtask samples` (README
-//! pictures) and `cargo xtask vendor` (the patched burn-flex). A thin layer over the library
+//! Project tasks: `cargo xtask reproduce` (the study), `cargo xtask bench` (speed beside
+//! PyTorch), `cargo xtask samples` (README pictures) and `cargo xtask vendor` (the patched
+//! burn-flex). A thin layer over the library
 //! crates.
 
 mod alloc;
+mod bench;
 mod reproduce;
 mod vendor;
 
@@ -25,6 +27,9 @@ struct Cli {
 enum Command {
     /// Regenerate the study's tables and figures into experiments/results/<profile>/.
     Reproduce(reproduce::Args),
+    /// Time training and inference of the U-Net beside PyTorch's, in one run; writes
+    /// experiments/results/speed.{md,json} and README's speed table.
+    Bench(bench::Args),
     /// Regenerate the README's sample scene pictures.
     Samples {
         #[arg(long, default_value = "docs/images")]
@@ -50,6 +55,7 @@ fn main() -> Result<()> {
     let cli = Cli::parse();
     match cli.command {
         Command::Reproduce(args) => reproduce::run(&args),
+        Command::Bench(args) => bench::run(&args, &workspace_root()),
         Command::Samples { out, seed } => {
             let root = workspace_root();
             let paths = reproduce::write_scene_samples(&root.join(out), seed, false)?;

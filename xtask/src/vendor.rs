@@ -180,10 +180,10 @@ fn sha256(file: &Path) -> Result<String> {
 /// Same files, same bytes; the first difference is the error.
 fn compare_trees(a: &Path, b: &Path) -> Result<()> {
     let (fa, fb) = (files(a)?, files(b)?);
-    for rel in fa.iter().filter(|p| !fb.contains(p)) {
+    if let Some(rel) = fa.iter().find(|p| !fb.contains(p)) {
         bail!("{} is missing", rel.display());
     }
-    for rel in fb.iter().filter(|p| !fa.contains(p)) {
+    if let Some(rel) = fb.iter().find(|p| !fa.contains(p)) {
         bail!("{} is not in the release or a patch", rel.display());
     }
     for rel in &fa {

@@ -8,6 +8,7 @@ mod example;
 mod net;
 mod run;
 mod source;
+mod speed;
 mod tiled;
 mod train;
 mod unet;
@@ -26,6 +27,7 @@ pub use run::{
 pub use source::{
     CostRandomisation, ExampleSource, SceneSource, SyntheticSource, example_of, measured_examples,
 };
+pub use speed::{Throughput, measure_throughput};
 pub use tiled::{TileOptions, TiledPrediction, predict_tiled};
 pub use train::{StepLoss, TrainConfig, Trainer, evaluate, truth_of};
 pub use unet::{OUTPUT_CHANNELS, SEGMENTS, UNet};

@@ -1,0 +1,323 @@
+//! `cargo xtask bench`: the U-Net's training and inference speed beside PyTorch's, in one run
+//! on this machine. PyTorch runs first (`experiments/unet_torch.py`, the same architecture),
+//! installed from PyPI into a virtual environment under the target folder when the machine's
+//! Python lacks it; then burn. Writes `experiments/results/speed.{md,json}` and the table in
+//! README's speed section.
+
+use std::fs;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use anyhow::{Context, Result, bail};
+use energymap_model::{Throughput, UNetConfig, measure_throughput};
+use serde::{Deserialize, Serialize};
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// U-Net widths (channels of the first level).
+    #[arg(long, value_delimiter = ',', default_value = "16,32")]
+    widths: Vec<usize>,
+    /// Timed steps per measurement, after one warm-up.
+    #[arg(long, default_value_t = 3)]
+    steps: usize,
+    /// Python with PyTorch; by default `python3`, or a virtual environment made for it.
+    #[arg(long)]
+    python: Option<PathBuf>,
+    /// Leave README.md as it is.
+    #[arg(long)]
+    no_readme: bool,
+}
+
+/// Markers around the generated table in README.md.
+const BEGIN: &str = "<!-- speed table: cargo xtask bench -->";
+const END: &str = "<!-- end of speed table -->";
+const BATCH: usize = 4;
+const SIZE: usize = 256;
+
+pub fn run(args: &Args, root: &Path) -> Result<()> {
+    if args.widths.is_empty() || args.widths.iter().any(|&w| w == 0 || w > 256) {
+        bail!("--widths takes widths from 1 to 256");
+    }
+    let python = torch_python(args.python.as_deref(), root)?;
+    let torch = run_torch(&python, root, &args.widths)?;
+    let device = energymap_model::device("cpu")?;
+    let mut rows = Vec::new();
+    for &width in &args.widths {
+        let config = UNetConfig {
+            base_width: width,
+            ..UNetConfig::default()
+        };
+        eprintln!("burn, width {width}");
+        let burn = measure_throughput(&config, BATCH, SIZE, args.steps, &device)?;
+        let peer = torch
+            .rows
+            .iter()
+            .find(|r| r.width == width)
+            .with_context(|| format!("PyTorch gave no row for width {width}"))?;
+        rows.push(Row {
+            forward_gflop: config.forward_flop(SIZE) / 1e9,
+            torch: peer.clone(),
+            burn,
+        });
+    }
+    let machine = Machine::detect();
+    let report = Report {
+        torch_version: torch.torch,
+        threads: torch.threads,
+        machine,
+        rows,
+    };
+    let table = report.markdown();
+    let dir = root.join("experiments/results");
+    energymap_data::io::write_text(&dir.join("speed.md"), &table)?;
+    energymap_data::io::write_text(
+        &dir.join("speed.json"),
+        &serde_json::to_string_pretty(&report)?,
+    )?;
+    println!("{table}");
+    if !args.no_readme {
+        update_readme(&root.join("README.md"), &table)?;
+        println!("README.md: speed table replaced");
+    }
+    Ok(())
+}
+
+#[derive(Serialize)]
+struct Report {
+    torch_version: String,
+    threads: usize,
+    machine: Machine,
+    rows: Vec<Row>,
+}
+
+#[derive(Serialize)]
+struct Row {
+    forward_gflop: f64,
+    torch: TorchRow,
+    burn: Throughput,
+}
+
+/// What `unet_torch.py` writes.
+#[derive(Deserialize)]
+struct TorchReport {
+    torch: String,
+    threads: usize,
+    rows: Vec<TorchRow>,
+}
+
+#[derive(Clone, Serialize, Deserialize)]
+struct TorchRow {
+    width: usize,
+    params: usize,
+    train_images_per_s: f64,
+    infer_images_per_s: f64,
+}
+
+/// The fp32 peak as cores x 2 FMA units x vector lanes x 2 flop x clock. Two FMA units per
+/// core is an assumption (true of the server cores with AVX-512 this project runs on); the
+/// clock is the highest the kernel reports now.
+#[derive(Serialize)]
+struct Machine {
+    model: String,
+    cores: usize,
+    lanes: usize,
+    ghz: f64,
+    peak_gflops: f64,
+}
+
+impl Machine {
+    fn detect() -> Self {
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        let lanes = if avx512() { 16 } else { 8 };
+        let info = fs::read_to_string("/proc/cpuinfo").unwrap_or_default();
+        let field = |name: &str| {
+            info.lines()
+                .filter(|l| l.starts_with(name))
+                .filter_map(|l| l.split(':').nth(1).map(|v| v.trim().to_owned()))
+                .collect::<Vec<_>>()
+        };
+        let ghz = field("cpu MHz")
+            .iter()
+            .filter_map(|v| v.parse::<f64>().ok())
+            .fold(0.0, f64::max)
+            / 1e3;
+        let model = field("model name").into_iter().next().unwrap_or_default();
+        Self {
+            model,
+            cores,
+            lanes,
+            ghz,
+            peak_gflops: (cores * 2 * lanes * 2) as f64 * ghz,
+        }
+    }
+}
+
+fn avx512() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx512f")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+impl Report {
+    fn markdown(&self) -> String {
+        let m = &self.machine;
+        let mut s = format!(
+            "{} ({} cores, {}-lane fp32 FMA, {:.2} GHz now: peak about {:.0} GFLOP/s), \
+             256x256, batch 4; PyTorch {} with {} threads, then burn flex (patched), in one \
+             run of `cargo xtask bench`. A training step is counted as 3x the forward pass.\n\n",
+            m.model, m.cores, m.lanes, m.ghz, m.peak_gflops, self.torch_version, self.threads
+        );
+        s.push_str(
+            "| width | PyTorch train / infer | burn train / infer | ratio train / infer | \
+             GFLOP/s PyTorch | GFLOP/s burn | share of peak PyTorch / burn |\n\
+             |---|---|---|---|---|---|---|\n",
+        );
+        for r in &self.rows {
+            let (tt, ti) = (r.torch.train_images_per_s, r.torch.infer_images_per_s);
+            let (bt, bi) = (r.burn.train_images_per_s, r.burn.infer_images_per_s);
+            let gflops =
+                |train: f64, infer: f64| (3.0 * r.forward_gflop * train, r.forward_gflop * infer);
+            let (gtt, gti) = gflops(tt, ti);
+            let (gbt, gbi) = gflops(bt, bi);
+            let share = |g: f64| 100.0 * g / m.peak_gflops.max(1e-9);
+            s.push_str(&format!(
+                "| {} ({:.2} M params, {:.1} GFLOP forward) | {tt:.2} / {ti:.2} images/s | \
+                 {bt:.2} / {bi:.2} images/s | **{:.2}x / {:.2}x** | {gtt:.0} / {gti:.0} | \
+                 {gbt:.0} / {gbi:.0} | {:.0} / {:.0} % train, {:.0} / {:.0} % infer |\n",
+                r.burn.width,
+                r.burn.params as f64 / 1e6,
+                r.forward_gflop,
+                bt / tt,
+                bi / ti,
+                share(gtt),
+                share(gbt),
+                share(gti),
+                share(gbi),
+            ));
+        }
+        s
+    }
+}
+
+/// A Python that imports torch: the one given, else `python3`, else a virtual environment
+/// under the target folder with PyTorch installed from PyPI (CPU wheels first).
+fn torch_python(given: Option<&Path>, root: &Path) -> Result<PathBuf> {
+    if let Some(p) = given {
+        if has_torch(p) {
+            return Ok(p.to_path_buf());
+        }
+        bail!("{} cannot import torch", p.display());
+    }
+    let system = PathBuf::from("python3");
+    if has_torch(&system) {
+        return Ok(system);
+    }
+    let target = std::env::var_os("CARGO_TARGET_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| root.join("target"));
+    let venv = target.join("torch-venv");
+    let python = venv.join("bin").join("python");
+    if has_torch(&python) {
+        return Ok(python);
+    }
+    eprintln!("PyTorch missing: installing it into {}", venv.display());
+    status(Command::new("python3").arg("-m").arg("venv").arg(&venv))?;
+    let pip = |extra: &[&str]| {
+        status(
+            Command::new(&python)
+                .args(["-m", "pip", "install", "--quiet", "torch"])
+                .args(extra),
+        )
+    };
+    if pip(&["--index-url", "https://download.pytorch.org/whl/cpu"]).is_err() {
+        eprintln!("PyTorch's CPU index unreachable: installing torch from PyPI");
+        pip(&[])?;
+    }
+    if !has_torch(&python) {
+        bail!(
+            "installed torch into {}, but it does not import",
+            venv.display()
+        );
+    }
+    Ok(python)
+}
+
+fn has_torch(python: &Path) -> bool {
+    Command::new(python)
+        .args(["-c", "import torch"])
+        .output()
+        .is_ok_and(|o| o.status.success())
+}
+
+fn run_torch(python: &Path, root: &Path, widths: &[usize]) -> Result<TorchReport> {
+    let out = std::env::temp_dir().join(format!("unet_torch-{}.json", std::process::id()));
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    eprintln!("PyTorch ({}), widths {widths:?}", python.display());
+    status(
+        Command::new(python)
+            .arg(root.join("experiments/unet_torch.py"))
+            .args(widths.iter().map(|w| w.to_string()))
+            .env("THREADS", threads.to_string())
+            .env("UNET_TORCH_OUT", &out),
+    )?;
+    let text = fs::read_to_string(&out).with_context(|| format!("reading {}", out.display()))?;
+    fs::remove_file(&out).ok();
+    serde_json::from_str(&text).context("reading unet_torch.py's figures")
+}
+
+fn status(cmd: &mut Command) -> Result<()> {
+    let s = cmd
+        .status()
+        .with_context(|| format!("running {:?}", cmd.get_program()))?;
+    if !s.success() {
+        bail!("{:?} failed ({s})", cmd.get_program());
+    }
+    Ok(())
+}
+
+/// Replaces the text between the markers; fails, changing nothing, if they are missing.
+fn update_readme(path: &Path, table: &str) -> Result<()> {
+    let text = fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let (Some(a), Some(b)) = (text.find(BEGIN), text.find(END)) else {
+        bail!("{} has no '{BEGIN}' ... '{END}' markers", path.display());
+    };
+    if b < a {
+        bail!(
+            "{}: the speed table's markers are out of order",
+            path.display()
+        );
+    }
+    let updated = format!("{}{BEGIN}\n{table}{}", &text[..a], &text[b..]);
+    energymap_data::io::write_text(path, &updated)?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_readme_table_is_replaced_between_its_markers_only() {
+        let dir = tempfile_dir();
+        let path = dir.join("README.md");
+        fs::write(&path, format!("intro\n{BEGIN}\nold table\n{END}\nrest\n")).unwrap();
+        update_readme(&path, "| new |\n").unwrap();
+        let text = fs::read_to_string(&path).unwrap();
+        assert_eq!(text, format!("intro\n{BEGIN}\n| new |\n{END}\nrest\n"));
+        fs::write(&path, "no markers\n").unwrap();
+        assert!(update_readme(&path, "| new |\n").is_err());
+        assert_eq!(fs::read_to_string(&path).unwrap(), "no markers\n");
+        fs::remove_dir_all(dir).ok();
+    }
+
+    fn tempfile_dir() -> PathBuf {
+        let d = std::env::temp_dir().join(format!("xtask-bench-{}", std::process::id()));
+        fs::create_dir_all(&d).unwrap();
+        d
+    }
+}
