@@ -14,6 +14,8 @@ use burn::nn::conv::{Conv2d, Conv2dConfig, ConvTranspose2d, ConvTranspose2dConfi
 use burn::nn::pool::{MaxPool2d, MaxPool2dConfig};
 use burn::nn::{BatchNorm, BatchNormConfig, PaddingConfig2d};
 use burn::tensor::activation::{relu, softmax};
+use burn::tensor::module::conv2d;
+use burn::tensor::ops::ConvOptions;
 use burn::tensor::{Device, Tensor};
 
 use crate::config::{Fusion, Head, UNetConfig};
@@ -44,9 +46,35 @@ impl DoubleConv {
     }
 
     fn forward(&self, x: Tensor<4>) -> Tensor<4> {
-        let x = relu(self.norm1.forward(self.conv1.forward(x)));
-        relu(self.norm2.forward(self.conv2.forward(x)))
+        if x.device().is_autodiff() {
+            let x = relu(self.norm1.forward(self.conv1.forward(x)));
+            return relu(self.norm2.forward(self.conv2.forward(x)));
+        }
+        // Inference: batch norm with running statistics is an affine map per channel, folded
+        // into the convolution's weights and a bias, which saves a pass over every
+        // activation (the same result up to rounding).
+        let x = relu(folded(&self.conv1, &self.norm1, x));
+        relu(folded(&self.conv2, &self.norm2, x))
     }
+}
+
+/// `norm(conv(x))` with the norm's running statistics folded into the convolution: weights
+/// scaled per output channel by gamma / sqrt(var + eps), bias beta - mean x that scale.
+fn folded(conv: &Conv2d, norm: &BatchNorm, x: Tensor<4>) -> Tensor<4> {
+    let device = x.device();
+    let scale = norm.gamma.val()
+        / norm
+            .running_var
+            .value()
+            .to_device(&device)
+            .add_scalar(norm.epsilon)
+            .sqrt();
+    let bias = norm.beta.val() - norm.running_mean.value().to_device(&device) * scale.clone();
+    let c_out = scale.dims()[0];
+    let weight = conv.weight.val() * scale.reshape([c_out, 1, 1, 1]);
+    // DoubleConv's convolutions are 3x3 with one pixel of padding (`DoubleConv::new`).
+    let options = ConvOptions::new(conv.stride, [1, 1], conv.dilation, conv.groups);
+    conv2d(x, weight, Some(bias), options)
 }
 
 /// One encoder: a double convolution per level, the last one below `depth` poolings.
@@ -223,4 +251,40 @@ fn pooled_output(out: Tensor<4>, measured: Tensor<4>) -> Tensor<4> {
     let pooled = (assign * (confidence * value)).sum_dim(1);
     let e = pooled + (weight.neg().add_scalar(1.0)) * direct;
     Tensor::cat(vec![e, logit], 1)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use burn::tensor::Distribution;
+
+    /// Folding batch norm into the convolution gives the unfolded layers' output.
+    #[test]
+    fn folded_inference_equals_convolution_then_batch_norm() {
+        let train = Device::flex().autodiff();
+        let mut layer = DoubleConv::new(3, 8, &train);
+        // A few training-mode passes move the running statistics away from 0 and 1.
+        for i in 0..3 {
+            let x =
+                Tensor::<4>::random([2, 3, 12, 10], Distribution::Normal(i as f64, 2.0), &train);
+            layer.forward(x);
+        }
+        layer.norm1.gamma = layer.norm1.gamma.map(|g| g.mul_scalar(1.7));
+        layer.norm2.beta = layer.norm2.beta.map(|b| b.add_scalar(0.3));
+        let plain = Device::flex();
+        let layer = layer.valid().to_device(&plain);
+        let x = Tensor::<4>::random([2, 3, 12, 10], Distribution::Normal(1.0, 2.0), &plain);
+        let unfolded = {
+            let y = relu(layer.norm1.forward(layer.conv1.forward(x.clone())));
+            relu(layer.norm2.forward(layer.conv2.forward(y)))
+        };
+        let folded = layer.forward(x);
+        let to_vec = |t: Tensor<4>| t.into_data().try_to_vec::<f32>().unwrap();
+        let (a, b) = (to_vec(unfolded), to_vec(folded));
+        let scale = a.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+        assert!(scale > 0.1, "a degenerate test: outputs all near zero");
+        for (i, (x, y)) in a.iter().zip(&b).enumerate() {
+            assert!((x - y).abs() <= 1e-4 * scale, "{i}: {x} vs {y}");
+        }
+    }
 }
