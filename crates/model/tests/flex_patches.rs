@@ -256,7 +256,67 @@ struct ConvCase {
     groups: usize,
 }
 
+/// The U-Net's 3x3 convolutions, a batch larger than the thread count, an image `wide`
+/// columns wide with 32 channels (several bands of rows per image), strides, dilation,
+/// asymmetric padding, groups and a 1x1 kernel.
+fn conv_cases(wide: usize) -> Vec<ConvCase> {
+    #[rustfmt::skip]
+    type Row = (usize, usize, usize, [usize; 2], [usize; 2], [usize; 2], [(usize, usize); 2], [usize; 2], usize);
+    #[rustfmt::skip]
+    let rows: [Row; 7] = [
+        (2, 3, 5, [12, 12], [3, 3], [1, 1], [(1, 1), (1, 1)], [1, 1], 1),
+        (5, 4, 6, [9, 11], [3, 3], [1, 1], [(1, 1), (1, 1)], [1, 1], 1),
+        (2, 32, 3, [40, wide], [3, 3], [1, 1], [(1, 1), (1, 1)], [1, 1], 1),
+        (3, 2, 4, [13, 10], [3, 2], [2, 3], [(1, 0), (2, 1)], [1, 1], 1),
+        (2, 3, 2, [15, 14], [3, 3], [1, 2], [(2, 2), (0, 3)], [2, 3], 1),
+        (2, 4, 6, [8, 9], [3, 3], [1, 1], [(1, 1), (1, 1)], [1, 1], 2),
+        (1, 2, 3, [6, 6], [1, 1], [1, 1], [(0, 0), (0, 0)], [1, 1], 1),
+    ];
+    rows.into_iter()
+        .map(
+            |(batch, c_in, c_out, size, kernel, stride, padding, dilation, groups)| ConvCase {
+                batch,
+                c_in,
+                c_out,
+                size,
+                kernel,
+                stride,
+                padding,
+                dilation,
+                groups,
+            },
+        )
+        .collect()
+}
+
 impl ConvCase {
+    fn options(&self) -> burn::tensor::ops::ConvOptions<2> {
+        burn::tensor::ops::ConvOptions {
+            stride: self.stride,
+            padding: self.padding,
+            dilation: self.dilation,
+            groups: self.groups,
+        }
+    }
+
+    fn x_dims(&self) -> [usize; 4] {
+        [self.batch, self.c_in, self.size[0], self.size[1]]
+    }
+
+    fn w_dims(&self) -> [usize; 4] {
+        [
+            self.c_out,
+            self.c_in / self.groups,
+            self.kernel[0],
+            self.kernel[1],
+        ]
+    }
+
+    fn y_dims(&self) -> [usize; 4] {
+        let [ho, wo] = self.output();
+        [self.batch, self.c_out, ho, wo]
+    }
+
     fn output(&self) -> [usize; 2] {
         let out = |d: usize| {
             let span = self.dilation[d] * (self.kernel[d] - 1) + 1;
@@ -321,108 +381,18 @@ impl ConvCase {
     }
 }
 
-/// Patches 0001 and 0003 change how a weight gradient is computed: against the definition,
-/// over the U-Net's 3x3 convolutions, a batch larger than the thread count, a tile boundary
-/// inside the image, strides, dilation, asymmetric padding and groups.
+/// Patch 0003 computes 2D weight gradients: against the definition over `conv_cases`.
 #[test]
 fn convolution_weight_gradient_matches_the_definition() {
     use burn::tensor::module::conv2d_weight_backward;
-    use burn::tensor::ops::ConvOptions;
     let device = Device::flex();
-    let case = |batch, c_in, c_out, size, kernel, stride, padding, dilation, groups| ConvCase {
-        batch,
-        c_in,
-        c_out,
-        size,
-        kernel,
-        stride,
-        padding,
-        dilation,
-        groups,
-    };
-    let cases = [
-        case(
-            2,
-            3,
-            5,
-            [12, 12],
-            [3, 3],
-            [1, 1],
-            [(1, 1), (1, 1)],
-            [1, 1],
-            1,
-        ),
-        case(
-            5,
-            4,
-            6,
-            [9, 11],
-            [3, 3],
-            [1, 1],
-            [(1, 1), (1, 1)],
-            [1, 1],
-            1,
-        ),
-        // 32 channels x 9 taps x 1,100 columns: several bands of rows per image.
-        case(
-            2,
-            32,
-            3,
-            [40, 1100],
-            [3, 3],
-            [1, 1],
-            [(1, 1), (1, 1)],
-            [1, 1],
-            1,
-        ),
-        case(
-            3,
-            2,
-            4,
-            [13, 10],
-            [3, 2],
-            [2, 3],
-            [(1, 0), (2, 1)],
-            [1, 1],
-            1,
-        ),
-        case(
-            2,
-            3,
-            2,
-            [15, 14],
-            [3, 3],
-            [1, 2],
-            [(2, 2), (0, 3)],
-            [2, 3],
-            1,
-        ),
-        case(2, 4, 6, [8, 9], [3, 3], [1, 1], [(1, 1), (1, 1)], [1, 1], 2),
-        case(1, 2, 3, [6, 6], [1, 1], [1, 1], [(0, 0), (0, 0)], [1, 1], 1),
-    ];
-    for (k, c) in cases.iter().enumerate() {
-        let [ho, wo] = c.output();
-        let xs = values(c.batch * c.c_in * c.size[0] * c.size[1], k, 1.0, 0.0);
-        let gs = values(c.batch * c.c_out * ho * wo, k + 100, 1.0, 0.1);
-        let x = Tensor::<4>::from_data(
-            TensorData::new(xs.clone(), [c.batch, c.c_in, c.size[0], c.size[1]]),
-            &device,
-        );
-        let g = Tensor::<4>::from_data(
-            TensorData::new(gs.clone(), [c.batch, c.c_out, ho, wo]),
-            &device,
-        );
-        let w = Tensor::<4>::zeros(
-            [c.c_out, c.c_in / c.groups, c.kernel[0], c.kernel[1]],
-            &device,
-        );
-        let options = ConvOptions {
-            stride: c.stride,
-            padding: c.padding,
-            dilation: c.dilation,
-            groups: c.groups,
-        };
-        let got = to_vec(conv2d_weight_backward(x, w, g, options));
+    for (k, c) in conv_cases(1100).iter().enumerate() {
+        let xs = values(c.x_dims().iter().product(), k, 1.0, 0.0);
+        let gs = values(c.y_dims().iter().product(), k + 100, 1.0, 0.1);
+        let x = Tensor::<4>::from_data(TensorData::new(xs.clone(), c.x_dims()), &device);
+        let g = Tensor::<4>::from_data(TensorData::new(gs.clone(), c.y_dims()), &device);
+        let w = Tensor::<4>::zeros(c.w_dims(), &device);
+        let got = to_vec(conv2d_weight_backward(x, w, g, c.options()));
         c.check(&got, &xs, &gs, &format!("case {k}"));
     }
 }
@@ -508,108 +478,23 @@ impl ConvCase {
     }
 }
 
-/// Patch 0004's forward convolution, against the definition, bias included, over the same
-/// range of shapes and options as the weight gradient.
+/// Patch 0004's forward convolution, against the definition, bias included, over
+/// `conv_cases`.
 #[test]
 fn convolution_forward_matches_the_definition() {
     use burn::tensor::module::conv2d;
-    use burn::tensor::ops::ConvOptions;
     let device = Device::flex();
-    let case = |batch, c_in, c_out, size, kernel, stride, padding, dilation, groups| ConvCase {
-        batch,
-        c_in,
-        c_out,
-        size,
-        kernel,
-        stride,
-        padding,
-        dilation,
-        groups,
-    };
-    let cases = [
-        case(
-            2,
-            3,
-            5,
-            [12, 12],
-            [3, 3],
-            [1, 1],
-            [(1, 1), (1, 1)],
-            [1, 1],
-            1,
-        ),
-        case(
-            2,
-            32,
-            3,
-            [40, 300],
-            [3, 3],
-            [1, 1],
-            [(1, 1), (1, 1)],
-            [1, 1],
-            1,
-        ),
-        case(
-            3,
-            2,
-            4,
-            [13, 10],
-            [3, 2],
-            [2, 3],
-            [(1, 0), (2, 1)],
-            [1, 1],
-            1,
-        ),
-        case(
-            2,
-            3,
-            2,
-            [15, 14],
-            [3, 3],
-            [1, 2],
-            [(2, 2), (0, 3)],
-            [2, 3],
-            1,
-        ),
-        case(2, 4, 6, [8, 9], [3, 3], [1, 1], [(1, 1), (1, 1)], [1, 1], 2),
-        case(1, 2, 3, [6, 6], [1, 1], [1, 1], [(0, 0), (0, 0)], [1, 1], 1),
-    ];
-    for (k, c) in cases.iter().enumerate() {
-        let [ho, wo] = c.output();
-        let xs = values(c.batch * c.c_in * c.size[0] * c.size[1], k + 200, 1.0, 0.0);
-        let ws = values(
-            c.c_out * c.c_in / c.groups * c.kernel[0] * c.kernel[1],
-            k + 300,
-            0.5,
-            0.0,
-        );
+    for (k, c) in conv_cases(300).iter().enumerate() {
+        let xs = values(c.x_dims().iter().product(), k + 200, 1.0, 0.0);
+        let ws = values(c.w_dims().iter().product(), k + 300, 0.5, 0.0);
         let bias = values(c.c_out, k + 400, 0.5, 0.0);
-        let x = Tensor::<4>::from_data(
-            TensorData::new(xs.clone(), [c.batch, c.c_in, c.size[0], c.size[1]]),
-            &device,
-        );
-        let w = Tensor::<4>::from_data(
-            TensorData::new(
-                ws.clone(),
-                [c.c_out, c.c_in / c.groups, c.kernel[0], c.kernel[1]],
-            ),
-            &device,
-        );
+        let x = Tensor::<4>::from_data(TensorData::new(xs.clone(), c.x_dims()), &device);
+        let w = Tensor::<4>::from_data(TensorData::new(ws.clone(), c.w_dims()), &device);
         let b = Tensor::<1>::from_data(TensorData::new(bias.clone(), [c.c_out]), &device);
-        let options = ConvOptions {
-            stride: c.stride,
-            padding: c.padding,
-            dilation: c.dilation,
-            groups: c.groups,
-        };
-        let got = to_vec(conv2d(x, w, Some(b), options));
-        assert_eq!(got.len(), c.batch * c.c_out * ho * wo);
-        close(
-            &got,
-            &c.forward_reference(&xs, &ws, &bias),
-            1e-4,
-            &format!("case {k}"),
-        );
+        let got = to_vec(conv2d(x, w, Some(b), c.options()));
+        assert_eq!(got.len(), c.y_dims().iter().product::<usize>());
+        let want = c.forward_reference(&xs, &ws, &bias);
+        close(&got, &want, 1e-4, &format!("case {k}"));
     }
 }
 
@@ -703,4 +588,44 @@ fn unit_stride_transposed_convolution_and_input_gradient_match_the_definition() 
         }
     }
     close(&got, &want, 1e-4, "input gradient");
+}
+
+/// Patch 0001 still decides the path of 1D and 3D weight gradients (burn computes them as a
+/// convolution whose kernel is the output gradient): a 1D one through autodiff, against the
+/// definition.
+#[test]
+fn one_dimensional_weight_gradient_matches_the_definition() {
+    use burn::tensor::module::conv1d;
+    use burn::tensor::ops::ConvOptions;
+    let device = Device::flex().autodiff();
+    let (n, ci, co, len) = (2usize, 3usize, 4usize, 300usize);
+    let xs = values(n * ci * len, 900, 1.0, 0.0);
+    let rs = values(n * co * len, 901, 1.0, 0.0);
+    let ws = values(co * ci * 3, 902, 0.5, 0.0);
+    let x = Tensor::<3>::from_data(TensorData::new(xs.clone(), [n, ci, len]), &device);
+    let w = Tensor::<3>::from_data(TensorData::new(ws, [co, ci, 3]), &device).require_grad();
+    let r = Tensor::<3>::from_data(TensorData::new(rs.clone(), [n, co, len]), &device);
+    let y = conv1d(x, w.clone(), None, ConvOptions::new([1], [1], [1], 1));
+    let grads = (y * r).sum().backward();
+    let got = to_vec(w.grad(&grads).unwrap());
+    let mut want = vec![0.0f64; co * ci * 3];
+    for o in 0..co {
+        for i in 0..ci {
+            for k in 0..3 {
+                let mut sum = 0.0f64;
+                for b in 0..n {
+                    for t in 0..len {
+                        let at = t + k;
+                        if at < 1 || at > len {
+                            continue;
+                        }
+                        sum += f64::from(xs[(b * ci + i) * len + at - 1])
+                            * f64::from(rs[(b * co + o) * len + t]);
+                    }
+                }
+                want[(o * ci + i) * 3 + k] = sum;
+            }
+        }
+    }
+    close(&got, &want, 1e-3, "1D weight gradient");
 }

@@ -781,3 +781,28 @@ fn corrupt_checkpoints_are_errors_not_panics() {
         })
         .unwrap();
 }
+
+/// Deterministic given a seed: two trainings from the same seed on the same batches take
+/// the same losses and end at the same predictions, bit for bit. The patched kernels sum in
+/// a fixed order whatever the thread count (vendor/README.md).
+#[test]
+fn training_repeats_exactly_from_a_seed() {
+    let _serial = serial();
+    let device = Device::flex();
+    let mut rng = ChaCha8Rng::seed_from_u64(21);
+    let batch = source().draw(3, &mut rng).unwrap();
+    let run = || {
+        let net = EnergyNet::new(&tiny_with(Fusion::Early, Head::Pooled), &device, 7).unwrap();
+        let mut trainer = Trainer::new(net, TrainConfig::default(), &device);
+        let losses: Vec<f32> = (0..3)
+            .map(|_| trainer.step(&batch).unwrap().total)
+            .collect();
+        let refs: Vec<&Example> = batch.iter().collect();
+        let maps = trainer.snapshot().predict(&refs, 250.0, &device).unwrap();
+        (losses, maps)
+    };
+    let (first, second) = (run(), run());
+    assert!(first.0.iter().all(|l| l.is_finite()));
+    assert_eq!(first.0, second.0, "losses differ between two runs");
+    assert_eq!(first.1, second.1, "predictions differ between two runs");
+}

@@ -1,0 +1,1 @@
+//! Feature unification for the workspace's binaries; no code. See `Cargo.toml`.

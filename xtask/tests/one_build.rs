@@ -1,0 +1,62 @@
+//! README's two commands, `cargo xtask reproduce` and `cargo test --workspace`, and `cargo run -p
+//! energymap-cli` must share one build of the dependencies. Cargo rebuilds a dependency whenever
+//! the features it is compiled with differ between two commands, and everything above it with it
+//! (burn and polars sit above `log` and `either`), so this test compares, crate by crate, the
+//! feature sets each command resolves. A failure names the crate: add the missing features to
+//! `crates/workspace-hack/Cargo.toml`.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::Path;
+use std::process::Command;
+
+/// Packages with the feature lists they are built with, from `cargo tree` over `args`.
+fn resolved_features(args: &[&str]) -> BTreeMap<String, BTreeSet<String>> {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let output = Command::new(env!("CARGO"))
+        .current_dir(&root)
+        .args(["tree", "--offline", "--prefix", "none", "-f", "{p} [{f}]"])
+        .args(args)
+        .output()
+        .expect("cargo runs");
+    assert!(
+        output.status.success(),
+        "cargo tree {args:?} failed: {}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let mut packages: BTreeMap<String, BTreeSet<String>> = BTreeMap::new();
+    for line in String::from_utf8_lossy(&output.stdout).lines() {
+        let line = line.trim_end_matches(" (*)");
+        if let Some((package, features)) = line.rsplit_once(" [") {
+            packages
+                .entry(package.to_string())
+                .or_default()
+                .insert(features.trim_end_matches(']').to_string());
+        }
+    }
+    packages
+}
+
+#[test]
+fn binaries_and_tests_build_dependencies_with_the_same_features() {
+    let workspace = resolved_features(&["--workspace", "-e", "normal,build,dev"]);
+    assert!(
+        workspace.keys().any(|p| p.starts_with("burn ")),
+        "cargo tree listed no burn: {workspace:?}"
+    );
+    let mut drift = Vec::new();
+    for binary in ["xtask", "energymap-cli"] {
+        for (package, feature_sets) in resolved_features(&["-p", binary, "-e", "normal,build"]) {
+            let in_tests = workspace.get(&package).cloned().unwrap_or_default();
+            for features in feature_sets.difference(&in_tests) {
+                drift.push(format!(
+                    "{binary} builds {package} with [{features}], the tests with {in_tests:?}"
+                ));
+            }
+        }
+    }
+    assert!(
+        drift.is_empty(),
+        "feature sets drift apart:\n{}",
+        drift.join("\n")
+    );
+}
