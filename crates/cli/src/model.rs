@@ -16,9 +16,9 @@ use energymap_data::{
 use energymap_eval::{MapMetrics, MetricsAccumulator};
 use energymap_gp::{ReconstructOptions, reconstruct};
 use energymap_model::{
-    CostRandomisation, EnergyNet, Example, ExampleSource, Fusion, Head, LrDecay, SceneSource,
-    Schedule, StopFlag, SyntheticSource, TileOptions, TrainConfig, Trainer, UNetConfig, example_of,
-    measured_examples, predict_tiled, truth_of,
+    CostRandomisation, EnergyNet, Example, ExampleSource, FinetunePlan, Fusion, Head, LrDecay,
+    SceneSource, Schedule, StopFlag, SyntheticSource, TileOptions, TrainConfig, Trainable, Trainer,
+    UNetConfig, example_of, measured_examples, predict_tiled, truth_of,
 };
 use indicatif::{ProgressBar, ProgressStyle};
 use rand::SeedableRng;
@@ -83,10 +83,11 @@ pub struct FinetuneArgs {
     #[command(flatten)]
     sampling: SamplingArgs,
     #[command(flatten)]
-    schedule: ScheduleArgs,
+    schedule: FinetuneScheduleArgs,
     #[arg(long, value_enum, default_value_t = Costs::Fixed)]
     costs: Costs,
-    /// Continue the interrupted fine-tuning whose checkpoint is in --out.
+    /// Continue the interrupted fine-tuning whose checkpoint is in --out (to the step count
+    /// its held-out check chose).
     #[arg(long)]
     resume: bool,
     #[command(flatten)]
@@ -215,6 +216,94 @@ struct ScheduleArgs {
     /// (a run stopped early by --minutes stops partway down), `constant` keeps it.
     #[arg(long, value_enum, default_value_t = Decay::Cosine)]
     lr_decay: Decay,
+}
+
+/// Fine-tuning's schedule: the defaults are the best setting measured by `cargo xtask
+/// reproduce`'s `finetune_options` (README, "Fine-tuning"), sized to finish within 5 minutes on
+/// 2 CPU cores at 256 px.
+#[derive(Args)]
+struct FinetuneScheduleArgs {
+    /// The most optimiser steps on all images (the held-out check may choose fewer, or none).
+    #[arg(long, default_value_t = 60, allow_negative_numbers = true, value_parser = crate::flags::u64_at_least(1))]
+    steps: u64,
+    /// Held-out check: fold f fine-tunes on all images but every --folds-th (from f) and
+    /// measures those along fresh transects every --check-every steps; the step count with the
+    /// lowest mean error is then taken on all images, and none when no step beats the
+    /// pretrained network. 0 skips the check and takes --steps.
+    #[arg(long, default_value_t = 2, allow_negative_numbers = true, value_parser = crate::flags::int_in(0..=64))]
+    folds: usize,
+    /// Steps between two looks of the held-out check.
+    #[arg(long, default_value_t = 15, allow_negative_numbers = true, value_parser = crate::flags::u64_at_least(1))]
+    check_every: u64,
+    /// Transect draws over each held-out crop.
+    #[arg(long, default_value_t = 2, allow_negative_numbers = true, value_parser = crate::flags::int_in(1..=64))]
+    holdout_draws: usize,
+    /// Batch norm: `frozen` normalises by the pretrained running statistics (its scale and
+    /// shift still learn); `trained` normalises by each batch of the few images and moves the
+    /// running statistics toward them, which made fine-tuned maps worse.
+    #[arg(long, value_enum, default_value_t = BatchNormMode::Frozen)]
+    batch_norm: BatchNormMode,
+    /// What learns: all, decoder (and head), head.
+    #[arg(long, value_enum, default_value_t = TrainableArg::All)]
+    trainable: TrainableArg,
+    /// Pull toward the pretrained weights after every step (a fraction, 0 to 1; L2-SP).
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true, value_parser = crate::flags::non_negative_f64)]
+    pull: f64,
+    /// Stop after this many minutes of wall time (after the current step, with a checkpoint).
+    #[arg(long, allow_negative_numbers = true, value_parser = crate::flags::positive_f64)]
+    minutes: Option<f64>,
+    /// Steps per epoch: a metrics.csv row after each.
+    #[arg(long, default_value_t = 10, allow_negative_numbers = true, value_parser = crate::flags::u64_at_least(1))]
+    steps_per_epoch: u64,
+    /// Checkpoint every this many steps (0: only at the end, on Ctrl-C and on --minutes).
+    #[arg(long, default_value_t = 0, allow_negative_numbers = true, value_parser = crate::flags::u64_at_least(0))]
+    checkpoint_every: u64,
+    /// Images per step (1 to 1024).
+    #[arg(long, default_value_t = 4, allow_negative_numbers = true, value_parser = crate::flags::int_in(1..=1024))]
+    batch: usize,
+    /// Adam step size (a positive number).
+    #[arg(long, default_value_t = 3e-4, allow_negative_numbers = true, value_parser = crate::flags::positive_f64)]
+    lr: f64,
+}
+
+impl FinetuneScheduleArgs {
+    fn schedule_args(&self) -> ScheduleArgs {
+        ScheduleArgs {
+            steps: self.steps,
+            minutes: self.minutes,
+            steps_per_epoch: self.steps_per_epoch,
+            checkpoint_every: self.checkpoint_every,
+            batch: self.batch,
+            lr: self.lr,
+            lr_decay: Decay::Constant,
+        }
+    }
+
+    fn train_config(&self) -> TrainConfig {
+        TrainConfig {
+            freeze_batch_norm: self.batch_norm == BatchNormMode::Frozen,
+            trainable: match self.trainable {
+                TrainableArg::All => Trainable::All,
+                TrainableArg::Decoder => Trainable::Decoder,
+                TrainableArg::Head => Trainable::Head,
+            },
+            pull_to_start: self.pull,
+            ..train_config(&self.schedule_args())
+        }
+    }
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum BatchNormMode {
+    Frozen,
+    Trained,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum TrainableArg {
+    All,
+    Decoder,
+    Head,
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -419,7 +508,10 @@ pub fn finetune(a: &FinetuneArgs, quiet: bool) -> Result<()> {
             folder.len()
         );
     }
-    let train_scenes = folder.scenes(Some(0..a.images), sample.size)?;
+    // One group of crops per image: the held-out check holds out whole images.
+    let images = (0..a.images)
+        .map(|i| folder.scenes(Some(i..i + 1), sample.size))
+        .collect::<energymap_data::Result<Vec<_>>>()?;
     let robot = RobotProfile::resolve(&a.robot.robot, Some(folder.classes()))?;
     robot.class_costs(folder.classes())?;
     let test_scenes = match &a.test {
@@ -427,62 +519,125 @@ pub fn finetune(a: &FinetuneArgs, quiet: bool) -> Result<()> {
         None => folder.scenes(Some(a.images..folder.len()), sample.size)?,
     };
     let test = measured_examples(&test_scenes, &robot, &sample, a.common.seed ^ 0x7465_7374)?;
-    let mut source = SceneSource {
-        scenes: train_scenes,
-        robot: robot.clone(),
-        costs: match a.costs {
-            Costs::Randomised => CostRandomisation::default(),
-            Costs::Fixed => CostRandomisation::none(),
-        },
-        sample: sample.clone(),
-        augment: true,
+    let costs = match a.costs {
+        Costs::Randomised => CostRandomisation::default(),
+        Costs::Fixed => CostRandomisation::none(),
     };
+    if a.schedule.folds > 0 && a.images < 2 && !a.resume {
+        bail!(
+            "the held-out check needs at least 2 labelled --images to hold some out, got {}; \
+             pass --folds 0 to fine-tune without it",
+            a.images
+        );
+    }
     let resume = resuming(&a.out, a.resume)?;
-    let train = train_config(&a.schedule);
+    let stop = stop_on_signals()?;
+    let plan = FinetunePlan {
+        train: a.schedule.train_config(),
+        max_steps: a.schedule.steps,
+        check_every: a.schedule.check_every,
+        folds: a.schedule.folds,
+        holdout_draws: a.schedule.holdout_draws,
+        costs: costs.clone(),
+        seed: a.common.seed,
+        stop: stop.clone(),
+    };
     // The pretrained network's error is the bar fine-tuning is judged against, resumed or not.
     let before = energymap_model::evaluate(
         &net,
         &test,
         robot.untraversable_cost,
-        train.batch_size,
+        plan.train.batch_size,
         &device,
     )?;
-    let trainer = if resume {
-        Trainer::resume(&a.out, Some(net.config()), train, &device)?
-    } else {
-        Trainer::new(net, train, &device)
-    };
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
-    let mut schedule = schedule(
-        &a.schedule,
-        a.common.seed,
-        json!({
-            "finetuned_from": model.display().to_string(),
-            "from_step": meta.step,
-            "data": a.data.display().to_string(),
-            "images": a.images,
-            "robot": robot.name,
-            "size": sample.size,
-        }),
-    );
-    schedule.stop = stop_on_signals()?;
-    let bar = step_bar(schedule.steps, trainer.steps(), quiet);
-    let (_, report) = energymap_model::finetune_from(
-        before,
-        trainer,
-        &mut source,
-        &test,
-        robot.untraversable_cost,
-        &schedule,
-        Some(&a.out),
-        &device,
-        &mut |p| {
-            bar.set_position(p.step);
-            bar.set_message(format!("loss {:.4}", p.loss));
-        },
-    )?;
-    bar.finish_and_clear();
-    interrupted(&schedule, report.steps, &a.out)?;
+    // How many steps: what the interrupted run's check chose, or this run's check.
+    let (steps, check) = if resume {
+        let meta = energymap_model::read_meta(&a.out.join("model.bpk"))?;
+        let chosen = meta.notes["run"]["check"]["steps"].as_u64();
+        (chosen.unwrap_or(plan.max_steps), None)
+    } else if plan.folds == 0 {
+        (plan.max_steps, None)
+    } else {
+        let total = plan.max_steps * plan.folds.min(images.len()) as u64;
+        let bar = step_bar(total, 0, quiet);
+        bar.set_message("held-out check");
+        let choice = energymap_model::choose_steps(
+            &net,
+            &images,
+            &robot,
+            &sample,
+            &plan,
+            &device,
+            &mut |_| bar.inc(1),
+        );
+        bar.finish_and_clear();
+        let choice = choice.map_err(|e| match e {
+            energymap_model::ModelError::Interrupted(_) => {
+                anyhow::anyhow!("interrupted during the held-out check: nothing written")
+            }
+            e => e.into(),
+        })?;
+        (choice.steps, Some(choice))
+    };
+    let notes = json!({
+        "finetuned_from": model.display().to_string(),
+        "from_step": meta.step,
+        "data": a.data.display().to_string(),
+        "images": a.images,
+        "robot": robot.name,
+        "size": sample.size,
+        "check": check,
+    });
+    let (report, kept) = if steps == 0 {
+        // No step beat the pretrained network on held-out images: its weights are the result.
+        net.save(&a.out.join("model.bpk"), meta.step, json!({ "run": notes }))?;
+        let report = energymap_model::FinetuneReport {
+            before,
+            after: before,
+            seconds: 0.0,
+            steps: 0,
+            records: Vec::new(),
+        };
+        (report, true)
+    } else {
+        let trainer = if resume {
+            let mut t = Trainer::resume(&a.out, Some(net.config()), plan.train.clone(), &device)?;
+            t.anchor_to(&net)?;
+            t
+        } else {
+            Trainer::new(net, plan.train.clone(), &device)
+        };
+        let mut schedule = schedule(&a.schedule.schedule_args(), a.common.seed, notes);
+        schedule.steps = steps;
+        schedule.stop = stop;
+        let mut source = SceneSource {
+            scenes: images.into_iter().flatten().collect(),
+            robot: robot.clone(),
+            costs,
+            sample: sample.clone(),
+            augment: true,
+        };
+        let bar = step_bar(schedule.steps, trainer.steps(), quiet);
+        let (_, report) = energymap_model::finetune_from(
+            before,
+            trainer,
+            &mut source,
+            &test,
+            robot.untraversable_cost,
+            &schedule,
+            Some(&a.out),
+            &device,
+            &mut |p| {
+                bar.set_position(p.step);
+                bar.set_message(format!("loss {:.4}", p.loss));
+            },
+        )?;
+        bar.finish_and_clear();
+        interrupted(&schedule, report.steps, &a.out)?;
+        (report, false)
+    };
+    let seconds = report.seconds + check.as_ref().map_or(0.0, |c| c.seconds);
     if a.common.json {
         println!(
             "{}",
@@ -490,22 +645,38 @@ pub fn finetune(a: &FinetuneArgs, quiet: bool) -> Result<()> {
                 "model": a.out.join("model.bpk").display().to_string(),
                 "before": report.before,
                 "after": report.after,
-                "seconds": report.seconds,
+                "seconds": seconds,
                 "steps": report.steps,
+                "kept_pretrained": kept,
+                "check": check,
                 "images": a.images,
                 "test_crops": test.len(),
             })
         );
     } else if !quiet {
+        if let Some(c) = &check {
+            let curve: Vec<String> = c
+                .curve
+                .iter()
+                .map(|(s, e)| format!("{s}: {:.2} %", 100.0 * e))
+                .collect();
+            println!("held-out check, error by step: {}", curve.join(", "));
+        }
         println!("before: {}", describe(&report.before));
         println!("after:  {}", describe(&report.after));
-        println!(
-            "fine-tuned on {} images ({} steps) in {:.1} s; tested on {} crops",
-            a.images,
-            report.steps,
-            report.seconds,
-            test.len()
-        );
+        if kept {
+            println!(
+                "no fine-tuning step beat the pretrained network on held-out images: kept its weights"
+            );
+        } else {
+            println!(
+                "fine-tuned on {} images ({} steps) in {:.1} s; tested on {} crops",
+                a.images,
+                report.steps,
+                seconds,
+                test.len()
+            );
+        }
         println!("wrote {}", a.out.join("model.bpk").display());
     }
     Ok(())

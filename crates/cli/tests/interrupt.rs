@@ -120,6 +120,8 @@ fn a_signal_checkpoints_the_run_and_resume_continues_it() {
             "1",
             "--checkpoint-every",
             "0",
+            "--folds",
+            "0",
             "--json",
         ])
         .args(["--steps", steps, "--model"])

@@ -36,6 +36,8 @@ pub enum ModelError {
         "training diverged by step {step}: the weights are no longer finite (nothing saved); lower the learning rate"
     )]
     NonFiniteWeights { step: u64 },
+    #[error("interrupted {0}")]
+    Interrupted(&'static str),
     #[error("invalid training settings: {0}")]
     InvalidTraining(String),
     #[error("{0}")]

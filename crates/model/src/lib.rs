@@ -1,6 +1,7 @@
 //! The energy-map network: a U-Net (burn) over normalised RGB plus the sparse measurement
 //! channel, with early or late fusion, and its training, fine-tuning and checkpoints.
 
+mod adapt;
 mod config;
 mod device;
 mod error;
@@ -14,6 +15,7 @@ mod train;
 mod unet;
 
 /// The burn device type every function here takes (from [`device`]).
+pub use adapt::{Adapted, FinetunePlan, StepChoice, choose_steps, finetune_checked};
 pub use burn::tensor::Device;
 pub use config::{ConfigError, Fusion, Head, UNetConfig};
 pub use device::{available_devices, device, devices};
@@ -29,5 +31,5 @@ pub use source::{
 };
 pub use speed::{Throughput, measure_throughput};
 pub use tiled::{TileOptions, TiledPrediction, predict_tiled};
-pub use train::{StepLoss, TrainConfig, Trainer, evaluate, truth_of};
+pub use train::{StepLoss, TrainConfig, Trainable, Trainer, evaluate, truth_of};
 pub use unet::{OUTPUT_CHANNELS, SEGMENTS, UNet};

@@ -3,9 +3,10 @@
 //! On several devices, each takes a shard of every batch (burn's data parallelism: the
 //! weights forked to each device, the gradients moved back and summed, one optimiser step).
 
+use std::collections::HashMap;
 use std::path::Path;
 
-use burn::module::Module;
+use burn::module::{Module, ModuleMapper, ModuleVisitor, Param};
 use burn::optim::{AdamConfig, GradientsAccumulator, GradientsParams, ModuleOptimizer};
 use burn::tensor::activation::relu;
 use burn::tensor::{Device, Tensor, TensorData};
@@ -25,6 +26,32 @@ pub struct TrainConfig {
     pub batch_size: usize,
     /// Weight of the untraversable cross-entropy against the e loss.
     pub untraversable_weight: f32,
+    /// Batch norm normalises by its running statistics and leaves them as they are (its scale
+    /// and shift still learn). For fine-tuning on a few images: in training mode batch norm
+    /// would normalise by those images' statistics and move the running ones toward them.
+    #[serde(default)]
+    pub freeze_batch_norm: bool,
+    /// The parts of the network that learn; the rest keeps its weights.
+    #[serde(default)]
+    pub trainable: Trainable,
+    /// After every step each learning weight moves this fraction of its distance back toward
+    /// its value when the trainer started (a decoupled L2-SP: a pull toward the pretrained
+    /// weights, which bounds how far a few images can take them: about step size / pull).
+    #[serde(default)]
+    pub pull_to_start: f64,
+}
+
+/// Which parts of the network a training run updates.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Trainable {
+    /// Every weight.
+    #[default]
+    All,
+    /// The decoder and the head; the encoder (both encoders with late fusion) keeps its weights.
+    Decoder,
+    /// The 1x1 head alone.
+    Head,
 }
 
 impl Default for TrainConfig {
@@ -33,6 +60,9 @@ impl Default for TrainConfig {
             learning_rate: 1e-4,
             batch_size: 4,
             untraversable_weight: 0.1,
+            freeze_batch_norm: false,
+            trainable: Trainable::All,
+            pull_to_start: 0.0,
         }
     }
 }
@@ -55,6 +85,12 @@ impl TrainConfig {
             return Err(ModelError::InvalidTraining(format!(
                 "the untraversable loss weight must be finite and non-negative, got {}",
                 self.untraversable_weight
+            )));
+        }
+        if !(self.pull_to_start.is_finite() && (0.0..=1.0).contains(&self.pull_to_start)) {
+            return Err(ModelError::InvalidTraining(format!(
+                "the pull toward the starting weights is a fraction from 0 to 1, got {}",
+                self.pull_to_start
             )));
         }
         Ok(())
@@ -82,22 +118,53 @@ pub struct Trainer {
     /// main device alone.
     shards: Vec<Device>,
     step: u64,
+    /// The weights [`TrainConfig::pull_to_start`] pulls toward, by parameter, flattened.
+    anchor: HashMap<String, Tensor<1>>,
 }
 
 impl Trainer {
     /// Starts training `net` on `device` (autodiff is enabled on it).
+    /// What learns follows `train` ([`TrainConfig::trainable`], [`TrainConfig::freeze_batch_norm`]),
+    /// whatever the network was trained with before.
     pub fn new(net: EnergyNet, train: TrainConfig, device: &Device) -> Self {
         let device = device.clone().autodiff();
         let config = net.config().clone();
+        let unet = net
+            .into_unet()
+            .to_device(&device)
+            .unfreeze()
+            .train()
+            .restricted(train.trainable, train.freeze_batch_norm);
+        let anchor = if train.pull_to_start > 0.0 {
+            anchor_of(&unet)
+        } else {
+            HashMap::new()
+        };
         Self {
-            net: Some(net.into_unet().to_device(&device).train()),
+            net: Some(unet),
             config,
             train,
             optim: AdamConfig::new().init(),
             device,
             shards: Vec::new(),
             step: 0,
+            anchor,
         }
+    }
+
+    /// Pulls toward `net`'s weights ([`TrainConfig::pull_to_start`]) instead of those the
+    /// trainer started from: a resumed fine-tuning keeps its pretrained anchor.
+    pub fn anchor_to(&mut self, net: &EnergyNet) -> Result<()> {
+        if net.config() != &self.config {
+            return Err(ModelError::InvalidTraining(
+                "the anchor network has another architecture than the one trained".into(),
+            ));
+        }
+        if self.train.pull_to_start > 0.0 {
+            let unet = net.unet().clone().to_device(&self.device);
+            self.anchor = anchor_of(&unet);
+        }
+        Ok(())
     }
 
     /// Splits every batch over `devices`, a shard of consecutive examples each, in parallel
@@ -157,7 +224,15 @@ impl Trainer {
             }
         };
         let net = self.net.take().ok_or(ModelError::BadBatch)?;
-        self.net = Some(self.optim.step(self.train.learning_rate, net, grads));
+        let mut net = self.optim.step(self.train.learning_rate, net, grads);
+        if self.train.pull_to_start > 0.0 && !self.anchor.is_empty() {
+            net = net.map(&mut PullToAnchor {
+                anchor: &self.anchor,
+                fraction: self.train.pull_to_start,
+                path: Vec::new(),
+            });
+        }
+        self.net = Some(net);
         self.step += 1;
         Ok(parts)
     }
@@ -381,6 +456,71 @@ fn sharded_gradients(
         parts.untraversable_bce += share * p.untraversable_bce;
     }
     Ok((sum.grads(), parts))
+}
+
+/// Every float parameter's value, flattened, by its path in the module tree (ids need not
+/// survive a checkpoint): what [`PullToAnchor`] pulls toward.
+fn anchor_of(net: &UNet) -> HashMap<String, Tensor<1>> {
+    struct Collect {
+        path: Vec<String>,
+        values: HashMap<String, Tensor<1>>,
+    }
+    impl ModuleVisitor for Collect {
+        fn enter_module(&mut self, name: &str, _: &str) {
+            self.path.push(name.to_string());
+        }
+        fn exit_module(&mut self, _: &str, _: &str) {
+            self.path.pop();
+        }
+        fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+            let value = param.val().inner();
+            let n = value.shape().num_elements();
+            self.values.insert(self.path.join("."), value.reshape([n]));
+        }
+    }
+    let mut collect = Collect {
+        path: Vec::new(),
+        values: HashMap::new(),
+    };
+    net.visit(&mut collect);
+    collect.values
+}
+
+/// Moves every learning parameter `fraction` of the way back to its anchor.
+struct PullToAnchor<'a> {
+    anchor: &'a HashMap<String, Tensor<1>>,
+    fraction: f64,
+    path: Vec<String>,
+}
+
+impl ModuleMapper for PullToAnchor<'_> {
+    fn enter_module(&mut self, name: &str, _: &str) {
+        self.path.push(name.to_string());
+    }
+
+    fn exit_module(&mut self, _: &str, _: &str) {
+        self.path.pop();
+    }
+
+    fn map_float<const D: usize>(&mut self, param: Param<Tensor<D>>) -> Param<Tensor<D>> {
+        let Some(anchor) = self.anchor.get(&self.path.join(".")) else {
+            return param;
+        };
+        if !param.is_require_grad() || anchor.dims()[0] != param.val().shape().num_elements() {
+            return param;
+        }
+        let anchor = anchor.clone();
+        let fraction = self.fraction;
+        param.map(|t| {
+            // On the inner backend, outside the graph, as the optimiser writes its steps.
+            let dims = t.dims();
+            let t = t.inner();
+            let device = t.device();
+            let pulled = t.mul_scalar(1.0 - fraction)
+                + anchor.to_device(&device).reshape(dims).mul_scalar(fraction);
+            Tensor::from_inner(pulled).require_grad()
+        })
+    }
 }
 
 fn check_finite(parts: StepLoss, step: u64) -> Result<()> {

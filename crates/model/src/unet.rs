@@ -9,7 +9,7 @@
 //! Head: a 1x1 convolution to e and the untraversable logit ([`Head::Direct`]), or with
 //! [`Head::Pooled`] also to soft segments, each taking the mean measurement on it.
 
-use burn::module::Module;
+use burn::module::{Flag, Module, ModuleMapper, Param};
 use burn::nn::conv::{Conv2d, Conv2dConfig, ConvTranspose2d, ConvTranspose2dConfig};
 use burn::nn::pool::{MaxPool2d, MaxPool2dConfig};
 use burn::nn::{BatchNorm, BatchNormConfig, PaddingConfig2d};
@@ -19,6 +19,7 @@ use burn::tensor::ops::ConvOptions;
 use burn::tensor::{Device, Tensor};
 
 use crate::config::{Fusion, Head, UNetConfig};
+use crate::train::Trainable;
 
 /// Two 3x3 convolutions, each followed by batch norm and ReLU.
 #[derive(Module, Debug)]
@@ -46,7 +47,10 @@ impl DoubleConv {
     }
 
     fn forward(&self, x: Tensor<4>) -> Tensor<4> {
-        if x.device().is_autodiff() {
+        // Batch statistics only where they are wanted: in training, unless the layer's batch
+        // norm was frozen (fine-tuning), which normalises by the running statistics and still
+        // passes gradients to the convolution, gamma and beta through the folded form.
+        if x.device().is_autodiff() && self.norm1.training.is_enabled() {
             let x = relu(self.norm1.forward(self.conv1.forward(x)));
             return relu(self.norm2.forward(self.conv2.forward(x)));
         }
@@ -187,6 +191,28 @@ impl UNet {
         }
     }
 
+    /// The same network with only `trainable` learning, and with `freeze_batch_norm` every
+    /// batch norm normalising by its running statistics without updating them.
+    pub(crate) fn restricted(mut self, trainable: Trainable, freeze_batch_norm: bool) -> Self {
+        if freeze_batch_norm {
+            self = self.map(&mut FreezeBatchNorm);
+        }
+        match trainable {
+            Trainable::All => self,
+            Trainable::Decoder => Self {
+                encoder: self.encoder.no_grad(),
+                measurement_encoder: self.measurement_encoder.map(Module::no_grad),
+                ..self
+            },
+            Trainable::Head => Self {
+                encoder: self.encoder.no_grad(),
+                measurement_encoder: self.measurement_encoder.map(Module::no_grad),
+                ups: self.ups.no_grad(),
+                ..self
+            },
+        }
+    }
+
     /// Weights of the first convolution of the image (or early-fusion) encoder and of the
     /// measurement encoder (late fusion).
     pub fn first_convolutions(&self) -> (Tensor<4>, Option<Tensor<4>>) {
@@ -228,6 +254,15 @@ impl UNet {
             None => out,
             Some(m) => pooled_output(out, m),
         }
+    }
+}
+
+/// Turns off every training flag (the network's only ones are its batch norms').
+struct FreezeBatchNorm;
+
+impl ModuleMapper for FreezeBatchNorm {
+    fn map_flag(&mut self, flag: Param<Flag>) -> Param<Flag> {
+        flag.with_value(false)
     }
 }
 

@@ -806,3 +806,253 @@ fn training_repeats_exactly_from_a_seed() {
     assert_eq!(first.0, second.0, "losses differ between two runs");
     assert_eq!(first.1, second.1, "predictions differ between two runs");
 }
+
+/// The network's raw output on a batch, flattened (a tiny untrained network may call every
+/// pixel untraversable, so the maps alone would hide changes).
+fn predictions(net: &EnergyNet, batch: &[Example], device: &Device) -> Vec<f32> {
+    let refs: Vec<&Example> = batch.iter().collect();
+    net.forward(&refs, device)
+        .unwrap()
+        .into_data()
+        .try_to_vec::<f32>()
+        .unwrap()
+}
+
+/// At step size 0 the weights stay put, so what changes the predictions is batch norm's
+/// running statistics: a training-mode step moves them, a frozen one leaves them.
+#[test]
+fn frozen_batch_norm_keeps_the_running_statistics() {
+    let _turn = serial();
+    let device = Device::flex();
+    let mut rng = ChaCha8Rng::seed_from_u64(23);
+    let batch = source().draw(2, &mut rng).unwrap();
+    let net = EnergyNet::new(&tiny_with(Fusion::Early, Head::Pooled), &device, 9).unwrap();
+    let start = predictions(&net, &batch, &device);
+    for freeze in [false, true] {
+        let train = TrainConfig {
+            learning_rate: 0.0,
+            freeze_batch_norm: freeze,
+            ..TrainConfig::default()
+        };
+        let mut trainer = Trainer::new(net.clone(), train, &device);
+        let loss = trainer.step(&batch).unwrap();
+        assert!(loss.total.is_finite());
+        let after = predictions(&trainer.snapshot(), &batch, &device);
+        if freeze {
+            assert_eq!(after, start, "a frozen step moved the running statistics");
+        } else {
+            assert_ne!(after, start, "a training-mode step left the statistics");
+        }
+    }
+    // Frozen batch norm still learns through its scale and shift, and the convolutions.
+    let train = TrainConfig {
+        learning_rate: 1e-2,
+        freeze_batch_norm: true,
+        ..TrainConfig::default()
+    };
+    let mut trainer = Trainer::new(net.clone(), train, &device);
+    trainer.step(&batch).unwrap();
+    assert_ne!(predictions(&trainer.snapshot(), &batch, &device), start);
+}
+
+/// `Trainable::Decoder` and `Head` leave the encoders as they were; `All` moves them.
+#[test]
+fn restricted_training_leaves_the_frozen_parts() {
+    use energymap_model::{Trainable, encoder_change};
+    let _turn = serial();
+    let device = Device::flex();
+    let mut rng = ChaCha8Rng::seed_from_u64(29);
+    let batch = source().draw(2, &mut rng).unwrap();
+    for fusion in [Fusion::Early, Fusion::Late] {
+        let net = EnergyNet::new(&tiny_with(fusion, Head::Pooled), &device, 3).unwrap();
+        let start = predictions(&net, &batch, &device);
+        for trainable in [Trainable::All, Trainable::Decoder, Trainable::Head] {
+            let train = TrainConfig {
+                learning_rate: 1e-2,
+                freeze_batch_norm: true,
+                trainable,
+                ..TrainConfig::default()
+            };
+            let mut trainer = Trainer::new(net.clone(), train, &device);
+            trainer.step(&batch).unwrap();
+            trainer.step(&batch).unwrap();
+            let tuned = trainer.snapshot();
+            let (image, measurement) = encoder_change(&net, &tuned);
+            if trainable == Trainable::All {
+                assert!(image > 0.0, "{fusion:?} {trainable:?}");
+                assert_eq!(measurement > 0.0, fusion == Fusion::Late, "{fusion:?}");
+            } else {
+                assert_eq!((image, measurement), (0.0, 0.0), "{fusion:?} {trainable:?}");
+            }
+            assert_ne!(predictions(&tuned, &batch, &device), start, "{trainable:?}");
+        }
+    }
+    // A trainer after a restricted one trains everything again.
+    let net = EnergyNet::new(&tiny(Fusion::Early), &device, 3).unwrap();
+    let head_only = TrainConfig {
+        trainable: energymap_model::Trainable::Head,
+        ..TrainConfig::default()
+    };
+    let restricted = Trainer::new(net.clone(), head_only, &device).snapshot();
+    let mut trainer = Trainer::new(restricted, TrainConfig::default(), &device);
+    trainer.step(&batch).unwrap();
+    assert!(encoder_change(&net, &trainer.snapshot()).0 > 0.0);
+}
+
+/// A full pull toward the starting weights undoes every step; a partial one keeps the weights
+/// closer to them than no pull; out of range is an error.
+#[test]
+fn the_pull_toward_the_starting_weights_bounds_the_drift() {
+    use energymap_model::encoder_change;
+    let _turn = serial();
+    let device = Device::flex();
+    let mut rng = ChaCha8Rng::seed_from_u64(31);
+    let batch = source().draw(2, &mut rng).unwrap();
+    let net = EnergyNet::new(&tiny_with(Fusion::Early, Head::Pooled), &device, 4).unwrap();
+    let drift = |pull: f64| {
+        let train = TrainConfig {
+            learning_rate: 1e-2,
+            freeze_batch_norm: true,
+            pull_to_start: pull,
+            ..TrainConfig::default()
+        };
+        let mut trainer = Trainer::new(net.clone(), train, &device);
+        for _ in 0..3 {
+            trainer.step(&batch).unwrap();
+        }
+        let tuned = trainer.snapshot();
+        (
+            encoder_change(&net, &tuned).0,
+            predictions(&tuned, &batch, &device),
+        )
+    };
+    let (free, _) = drift(0.0);
+    let (half, _) = drift(0.5);
+    let (full, full_predictions) = drift(1.0);
+    assert!(free > 0.0 && half > 0.0 && half < free, "{free} {half}");
+    assert_eq!(full, 0.0);
+    assert_eq!(full_predictions, predictions(&net, &batch, &device));
+    let bad = TrainConfig {
+        pull_to_start: 1.5,
+        ..TrainConfig::default()
+    };
+    assert!(matches!(
+        bad.validate(),
+        Err(ModelError::InvalidTraining(m)) if m.contains("pull")
+    ));
+}
+
+/// The held-out check: a step size that wrecks the network is caught and the pretrained
+/// weights are kept (the test error unchanged); without folds it takes every step; fewer than
+/// two images are an error.
+#[test]
+fn the_held_out_check_keeps_the_pretrained_network_when_no_step_helps() {
+    use energymap_model::{FinetunePlan, choose_steps, finetune_checked};
+    let _turn = serial();
+    let device = Device::flex();
+    let robot = RobotProfile::builtin("husky").unwrap();
+    let sample = SampleConfig {
+        size: 32,
+        ..SampleConfig::default()
+    };
+    let images: Vec<Vec<energymap_data::Scene>> = (0..3)
+        .map(|i| {
+            vec![energymap_data::scene::generate(
+                Environment::Garden,
+                32,
+                32,
+                40 + i,
+            )]
+        })
+        .collect();
+    let mut rng = ChaCha8Rng::seed_from_u64(37);
+    let test = source().draw(2, &mut rng).unwrap();
+    // Pretrained a little on the garden, so that it is worth keeping.
+    let mut trainer = Trainer::new(
+        EnergyNet::new(&tiny_with(Fusion::Early, Head::Pooled), &device, 6).unwrap(),
+        TrainConfig {
+            learning_rate: 3e-3,
+            ..TrainConfig::default()
+        },
+        &device,
+    );
+    for _ in 0..10 {
+        let batch = source().draw(2, &mut rng).unwrap();
+        trainer.step(&batch).unwrap();
+    }
+    let net = trainer.snapshot();
+    let plan = FinetunePlan {
+        train: TrainConfig {
+            learning_rate: 1.0,
+            batch_size: 2,
+            freeze_batch_norm: true,
+            ..TrainConfig::default()
+        },
+        max_steps: 4,
+        check_every: 2,
+        folds: 3,
+        holdout_draws: 1,
+        costs: CostRandomisation::none(),
+        seed: 5,
+        stop: Default::default(),
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let adapted = finetune_checked(
+        net.clone(),
+        &images,
+        &robot,
+        &sample,
+        &plan,
+        &test,
+        Some(dir.path()),
+        &device,
+        &mut |_| {},
+    )
+    .unwrap();
+    let steps: Vec<u64> = adapted.choice.curve.iter().map(|c| c.0).collect();
+    assert_eq!(steps, [0, 2, 4]);
+    assert!(adapted.choice.curve.iter().all(|c| c.1.is_finite()));
+    let best = adapted
+        .choice
+        .curve
+        .iter()
+        .map(|c| c.1)
+        .fold(f64::INFINITY, f64::min);
+    assert_eq!(best, adapted.choice.curve[0].1, "{:?}", adapted.choice);
+    assert!(adapted.choice.kept_pretrained());
+    assert_eq!(adapted.report.after, adapted.report.before);
+    assert_eq!(
+        predictions(&adapted.net, &test, &device),
+        predictions(&net, &test, &device)
+    );
+    let (kept, _) = EnergyNet::load(&dir.path().join("model.bpk"), None, &device).unwrap();
+    assert_eq!(
+        predictions(&kept, &test, &device),
+        predictions(&net, &test, &device)
+    );
+    // No folds: no check, every step.
+    let unchecked = FinetunePlan {
+        folds: 0,
+        ..plan.clone()
+    };
+    let choice = choose_steps(
+        &net,
+        &images,
+        &robot,
+        &sample,
+        &unchecked,
+        &device,
+        &mut |_| {},
+    );
+    assert_eq!(choice.unwrap().steps, 4);
+    let one = choose_steps(
+        &net,
+        &images[..1],
+        &robot,
+        &sample,
+        &plan,
+        &device,
+        &mut |_| {},
+    );
+    assert!(matches!(one, Err(ModelError::InvalidTraining(m)) if m.contains("two")));
+}

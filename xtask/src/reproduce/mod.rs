@@ -1,6 +1,7 @@
 //! `cargo xtask reproduce`: runs every experiment of the study, in order, into
 //! `experiments/results/<profile>/`, skipping stages whose inputs are unchanged.
 
+mod adaptation;
 mod network;
 mod planning;
 mod report;
@@ -49,7 +50,7 @@ pub struct Args {
 }
 
 /// Every experiment of the study, in run order.
-pub const EXPERIMENTS: [&str; 15] = [
+pub const EXPERIMENTS: [&str; 16] = [
     "dataset",
     "transect_coverage",
     "scene_samples",
@@ -58,6 +59,7 @@ pub const EXPERIMENTS: [&str; 15] = [
     "heldout_transects",
     "similar_area",
     "finetune_new_robot",
+    "finetune_options",
     "measurement_ablation",
     "fusion_ablation",
     "head_ablation",
@@ -180,6 +182,7 @@ pub fn run(args: &Args) -> Result<()> {
             "heldout_transects" => network::heldout_transects(&mut cx)?,
             "similar_area" => network::similar_area(&mut cx)?,
             "finetune_new_robot" => network::finetune_new_robot(&mut cx)?,
+            "finetune_options" => adaptation::finetune_options(&mut cx, &real_dir)?,
             "measurement_ablation" => network::measurement_ablation(&mut cx)?,
             "fusion_ablation" => network::fusion_ablation(&mut cx)?,
             "head_ablation" => network::head_ablation(&mut cx)?,

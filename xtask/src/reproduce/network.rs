@@ -11,15 +11,12 @@ use energymap_data::measure::simulate_transects;
 use energymap_data::synthetic::{DatasetConfig, image_seed};
 use energymap_data::transect::{TransectSet, uniform_samples};
 use energymap_data::viz::{colour_map, overlay_measurements, side_by_side, stacked};
-use energymap_data::{
-    Grid, LabelledFolder, Measurement, Measurements, RobotProfile, Sample, SampleConfig,
-};
+use energymap_data::{Grid, Measurement, Measurements, RobotProfile, Sample, SampleConfig};
 use energymap_eval::{MapMetrics, MetricsAccumulator, heldout_consistency, map_metrics};
 use energymap_gp::{ReconstructOptions, reconstruct};
 use energymap_model::{
     CostRandomisation, Device, EnergyNet, EpochRecord, Example, Fusion, Head, LrDecay, SceneSource,
-    Schedule, TrainConfig, Trainer, UNetConfig, evaluate, example_of, measured_examples,
-    read_records, truth_of,
+    Schedule, TrainConfig, Trainer, UNetConfig, evaluate, example_of, read_records, truth_of,
 };
 use energymap_plot::{LineChart, Series, line_chart, titled, with_colour_bar};
 use polars::prelude::*;
@@ -519,31 +516,48 @@ pub fn similar_area(cx: &mut Context) -> Result<Numbers> {
 /// images with the same budget.
 pub fn finetune_new_robot(cx: &mut Context) -> Result<Numbers> {
     let t = cx.pretrained()?;
-    let robot = cx.dataset.robot_of("garden-train")?;
-    let cost = robot.untraversable_cost;
-    let train_scenes: Vec<_> = cx
-        .dataset
-        .samples("garden-train")?
-        .into_iter()
-        .map(|s| s.scene)
-        .collect();
-    let n_images = train_scenes.len();
+    let site = super::adaptation::garden(cx)?;
+    let (robot, cost, n_images) = (
+        site.robot.clone(),
+        site.robot.untraversable_cost,
+        site.images.len(),
+    );
     let (test_samples, test) = cx.samples_and_examples("garden-test")?;
-    // The new robot's own costs. Measured on the full run: the pretrained pooled network
-    // applied directly erred by 1.64 % on the garden, fine-tuned 60 steps at 3e-4 by 3.97 %,
-    // and with costs randomised as in pretraining, 55 steps at 1e-4, by 5.07 % (not
-    // understood yet: see the model crate's README section).
+    let test = &test;
+    // The new robot's own costs, batch norm frozen, steps chosen on held-out garden images
+    // (see `finetune_options` for the options measured side by side).
+    let plan = super::adaptation::plan(cx, cx.seed ^ 0x6761);
+    let dir = cx.out.join("models/finetuned");
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir)?;
+    println!(
+        "[finetune_new_robot] fine-tuning on {n_images} garden images, up to {} steps \
+         (chosen on held-out images, {} folds)",
+        plan.max_steps, plan.folds
+    );
+    let adapted = energymap_model::finetune_checked(
+        t.net.clone(),
+        &site.images,
+        &robot,
+        &site.sample,
+        &plan,
+        test,
+        Some(&dir),
+        &cx.device,
+        &mut step_progress(plan.max_steps),
+    )?;
+    let (tuned, report) = (adapted.net, adapted.report);
+    if adapted.choice.kept_pretrained() {
+        println!(
+            "[finetune_new_robot] no step beat the pretrained network on held-out images: kept it"
+        );
+    }
     let source = SceneSource {
-        scenes: train_scenes,
+        scenes: site.images.iter().flatten().cloned().collect(),
         robot: robot.clone(),
         costs: CostRandomisation::none(),
-        sample: cx.dataset.sample.clone(),
+        sample: site.sample.clone(),
         augment: true,
-    };
-    let train = TrainConfig {
-        learning_rate: cx.profile.finetune_learning_rate,
-        batch_size: cx.profile.batch,
-        ..TrainConfig::default()
     };
     let schedule = Schedule {
         steps: cx.profile.finetune_steps,
@@ -552,42 +566,21 @@ pub fn finetune_new_robot(cx: &mut Context) -> Result<Numbers> {
         time_limit: None,
         seed: cx.seed ^ 0x6761,
         notes: json!({ "experiment": "finetune_new_robot", "robot": robot.name }),
-        // A few steps at an already small step size: nothing to settle (the pretraining's
-        // decay is for its long run at 1e-3).
         decay: LrDecay::Constant,
         stop: Default::default(),
     };
-    let dir = cx.out.join("models/finetuned");
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir)?;
-    println!(
-        "[finetune_new_robot] fine-tuning on {n_images} garden images, {} steps",
-        cx.profile.finetune_steps
-    );
-    let (tuned, report) = energymap_model::finetune(
-        t.net.clone(),
-        &mut source.clone(),
-        &test,
-        cost,
-        train.clone(),
-        &schedule,
-        Some(&dir),
-        &cx.device,
-        &mut step_progress(cx.profile.finetune_steps),
-    )?;
     // The same images and budget from random weights (a fair learning rate for a fresh net).
-    let scratch_dir = cx.out.join("models/scratch-garden");
-    let _ = std::fs::remove_dir_all(&scratch_dir);
     println!("[finetune_new_robot] training from scratch on the same images and budget");
     let fresh = EnergyNet::new(&cx.profile.net, &cx.device, cx.seed ^ 0x5c)?;
     let (_, scratch) = energymap_model::finetune(
         fresh,
         &mut source.clone(),
-        &test,
+        test,
         cost,
         TrainConfig {
             learning_rate: cx.profile.learning_rate,
-            ..train
+            batch_size: cx.profile.batch,
+            ..TrainConfig::default()
         },
         &schedule,
         None,
@@ -664,7 +657,11 @@ pub fn finetune_new_robot(cx: &mut Context) -> Result<Numbers> {
     Ok(vec![
         ("finetune_mare_before", json!(report.before.mare)),
         ("finetune_mare_after", json!(report.after.mare)),
-        ("finetune_seconds", json!(report.seconds)),
+        (
+            "finetune_seconds",
+            json!(report.seconds + adapted.choice.seconds),
+        ),
+        ("finetune_steps", json!(report.steps)),
         ("finetune_scratch_mare", json!(scratch.after.mare)),
     ])
 }
@@ -960,80 +957,44 @@ pub fn baselines(cx: &mut Context) -> Result<Numbers> {
 /// The pipeline on real imagery (`../shared/data/dubai-aerial`): fine-tune with 4 labelled
 /// images (Husky costs of its classes.toml), evaluate on the rest. `None` when absent.
 pub fn real_imagery(cx: &mut Context, dir: &Path) -> Result<Option<Numbers>> {
-    if !dir.join("classes.toml").is_file() {
+    let Some(site) = super::adaptation::dubai(cx, dir)? else {
         println!(
             "[real_imagery] skipped: {} not found (see README, Real imagery)",
             dir.display()
         );
         return Ok(None);
-    }
+    };
     let t = cx.pretrained()?;
-    let folder = LabelledFolder::open(dir)?;
-    let robot = RobotProfile::resolve("husky", Some(folder.classes()))?;
-    let size = cx.profile.train_size;
-    let train_scenes = folder.scenes(Some(0..4.min(folder.len())), size)?;
-    let mut test_scenes = Vec::new();
-    let last = folder
-        .len()
-        .min(cx.profile.real_test_images.saturating_add(4));
-    for i in 4..last {
-        let s = folder.scenes(Some(i..i + 1), size)?;
-        let step = (s.len() / cx.profile.real_crops_per_image.min(s.len()).max(1)).max(1);
-        test_scenes.extend(
-            s.into_iter()
-                .step_by(step)
-                .take(cx.profile.real_crops_per_image),
-        );
-    }
-    let sample = SampleConfig {
-        size,
-        ..cx.dataset.sample.clone()
-    };
-    let test = measured_examples(&test_scenes, &robot, &sample, cx.seed ^ 0x7265)?;
-    let mut source = SceneSource {
-        scenes: train_scenes,
-        robot: robot.clone(),
-        costs: CostRandomisation::none(),
-        sample,
-        augment: true,
-    };
-    let schedule = Schedule {
-        steps: cx.profile.finetune_steps,
-        steps_per_epoch: 10,
-        checkpoint_every: 0,
-        time_limit: None,
-        seed: cx.seed ^ 0x6475,
-        notes: json!({ "experiment": "real_imagery" }),
-        decay: LrDecay::Constant,
-        stop: Default::default(),
-    };
+    let test = &site.test;
+    let plan = super::adaptation::plan(cx, cx.seed ^ 0x6475);
     let dir_out = cx.out.join("models/dubai");
     let _ = std::fs::remove_dir_all(&dir_out);
     std::fs::create_dir_all(&dir_out)?;
     println!(
         "[real_imagery] fine-tuning on 4 Dubai images ({} crops), testing on {} crops",
-        source.scenes.len(),
+        site.images.iter().map(Vec::len).sum::<usize>(),
         test.len()
     );
-    let (_, r) = energymap_model::finetune(
+    let adapted = energymap_model::finetune_checked(
         t.net.clone(),
-        &mut source,
-        &test,
-        robot.untraversable_cost,
-        TrainConfig {
-            learning_rate: cx.profile.finetune_learning_rate,
-            batch_size: cx.profile.batch,
-            ..TrainConfig::default()
-        },
-        &schedule,
+        &site.images,
+        &site.robot,
+        &site.sample,
+        &plan,
+        test,
         Some(&dir_out),
         &cx.device,
-        &mut step_progress(cx.profile.finetune_steps),
+        &mut step_progress(plan.max_steps),
     )?;
+    let r = adapted.report;
+    if adapted.choice.kept_pretrained() {
+        println!("[real_imagery] no step beat the pretrained network on held-out images: kept it");
+    }
     let mut df = df!(
         "condition" => ["pretrained on synthetic cornfield", "fine-tuned on 4 Dubai images"],
         "test_crops" => [test.len() as u32; 2],
-        "seconds" => [0.0, r.seconds],
+        "steps" => [0, r.steps],
+        "seconds" => [0.0, r.seconds + adapted.choice.seconds],
         "mae_j_per_m" => [r.before.mae_j_per_m, r.after.mae_j_per_m],
         "rmse_j_per_m" => [r.before.rmse_j_per_m, r.after.rmse_j_per_m],
         "mare" => [r.before.mare, r.after.mare],

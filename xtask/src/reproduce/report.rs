@@ -144,6 +144,26 @@ pub fn write_report(out: &Path, profile: &str, s: &Map<String, Value>) -> Result
         ),
     );
     section(
+        "Fine-tuning options, side by side",
+        &["figures/finetune_options.png"],
+        &["tables/finetune_options.csv"],
+        format!(
+            "Every option from the same pretrained network with the same images, steps and \
+             seeds; the curves show the test error every few steps (a diagnostic: the held-out \
+             check chooses its steps on the adaptation images alone). Garden: applied directly \
+             {}, fine-tuned as before {}, with the held-out check {} ({} steps). Dubai: applied \
+             directly {}, as before {}, with the check {} ({} steps).",
+            pct("finetune_options_garden_before"),
+            pct("finetune_options_garden_as_before"),
+            pct("finetune_options_garden_checked"),
+            num("finetune_options_garden_checked_steps", 0),
+            pct("finetune_options_dubai_before"),
+            pct("finetune_options_dubai_as_before"),
+            pct("finetune_options_dubai_checked"),
+            num("finetune_options_dubai_checked_steps", 0),
+        ),
+    );
+    section(
         "Measurement ablation (Sec. IV-G, Fig. 10)",
         &["figures/measurement_ablation.png"],
         &["tables/measurement_ablation.csv"],

@@ -1,0 +1,285 @@
+//! Fine-tuning that checks itself. A few labelled images of a new site or robot are all a field
+//! team has, so they also have to say how long to fine-tune and whether to at all: each fold
+//! fine-tunes on some of the images and measures the others along fresh transects every few
+//! steps; the step count with the lowest mean held-out error is then taken on all images, and
+//! when no step beats the pretrained network, the pretrained weights are kept.
+
+use std::path::Path;
+use std::time::Instant;
+
+use burn::tensor::Device;
+use energymap_data::{RobotProfile, SampleConfig, Scene};
+use serde::{Deserialize, Serialize};
+
+use crate::error::{ModelError, Result};
+use crate::example::Example;
+use crate::net::EnergyNet;
+use crate::run::{FinetuneReport, LrDecay, Progress, Schedule, StopFlag, finetune, run};
+use crate::source::{CostRandomisation, SceneSource, measured_examples};
+use crate::train::{TrainConfig, Trainer, evaluate};
+
+/// How to fine-tune a pretrained network on a few labelled images.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FinetunePlan {
+    pub train: TrainConfig,
+    /// The most steps taken on all images.
+    pub max_steps: u64,
+    /// The held-out check looks every this many steps.
+    pub check_every: u64,
+    /// Folds of the check: fold f holds out the images i with i % folds == f and fine-tunes on
+    /// the rest (one image per fold when there are as many folds as images). 0 skips the check
+    /// and takes `max_steps`.
+    pub folds: usize,
+    /// Transect draws over each held-out crop (one draw is noisy on a few crops).
+    pub holdout_draws: usize,
+    /// The robot's costs while fine-tuning (the held-out check measures with them as given).
+    pub costs: CostRandomisation,
+    pub seed: u64,
+    /// Ends the check after the current step (a Ctrl-C handler's flag), as an
+    /// [`ModelError::Interrupted`] error.
+    #[serde(skip)]
+    pub stop: StopFlag,
+}
+
+/// What the held-out check found.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StepChoice {
+    /// Steps to take on all images; 0 when none beat the pretrained network.
+    pub steps: u64,
+    /// Mean held-out error (mean absolute relative error) at every checked step, the
+    /// pretrained network (step 0) first.
+    pub curve: Vec<(u64, f64)>,
+    /// Wall time of the check (s).
+    pub seconds: f64,
+}
+
+impl StepChoice {
+    pub fn kept_pretrained(&self) -> bool {
+        self.steps == 0
+    }
+}
+
+/// A network adapted by [`finetune_checked`]: what the check chose and how it did on the test.
+#[derive(Debug, Clone)]
+pub struct Adapted {
+    pub net: EnergyNet,
+    pub choice: StepChoice,
+    /// Before and after on the test examples; `after` equals `before` when the pretrained
+    /// weights were kept.
+    pub report: FinetuneReport,
+}
+
+/// Chooses the number of fine-tuning steps on `images` (each the crops of one labelled image)
+/// by the held-out check of `plan`. Fewer than two images leave nothing to hold out: an error.
+pub fn choose_steps(
+    net: &EnergyNet,
+    images: &[Vec<Scene>],
+    robot: &RobotProfile,
+    sample: &SampleConfig,
+    plan: &FinetunePlan,
+    device: &Device,
+    progress: &mut dyn FnMut(Progress),
+) -> Result<StepChoice> {
+    let start = Instant::now();
+    let folds = plan.folds.min(images.len());
+    if folds < 2 && plan.folds > 0 {
+        return Err(ModelError::InvalidTraining(format!(
+            "the held-out check needs at least two labelled images, got {}",
+            images.len()
+        )));
+    }
+    if plan.folds == 0 {
+        return Ok(StepChoice {
+            steps: plan.max_steps,
+            curve: Vec::new(),
+            seconds: 0.0,
+        });
+    }
+    let every = plan.check_every.clamp(1, plan.max_steps.max(1));
+    let cost = robot.untraversable_cost;
+    let mut sums: Vec<(u64, f64)> = Vec::new();
+    for fold in 0..folds {
+        let (held, train): (Vec<_>, Vec<_>) = images
+            .iter()
+            .enumerate()
+            .partition(|(i, _)| i % folds == fold);
+        let held_scenes: Vec<Scene> = held
+            .iter()
+            .flat_map(|(_, scenes)| scenes.iter().flat_map(|s| tiles(s, sample.size)))
+            .collect();
+        let mut holdout = Vec::new();
+        for draw in 0..plan.holdout_draws.max(1) as u64 {
+            let seed = plan.seed ^ (0x686f_6c64 + 97 * fold as u64 + draw);
+            holdout.extend(measured_examples(&held_scenes, robot, sample, seed)?);
+        }
+        if holdout.is_empty() {
+            return Err(ModelError::NoMeasurements);
+        }
+        let mut source = SceneSource {
+            scenes: train.into_iter().flat_map(|(_, s)| s.clone()).collect(),
+            robot: robot.clone(),
+            costs: plan.costs.clone(),
+            sample: sample.clone(),
+            augment: true,
+        };
+        let before = evaluate(net, &holdout, cost, plan.train.batch_size, device)?;
+        let mut trainer = Trainer::new(net.clone(), plan.train.clone(), device);
+        let mut curve = vec![(0, finite_or_worst(before.mare))];
+        // One run per look, each continuing the last; a run that diverges makes every later
+        // look the worst, rather than ending the check.
+        let mut diverged = false;
+        for look in (every..=plan.max_steps)
+            .step_by(every as usize)
+            .chain((!plan.max_steps.is_multiple_of(every)).then_some(plan.max_steps))
+        {
+            if diverged {
+                curve.push((look, f64::INFINITY));
+                continue;
+            }
+            let schedule = Schedule {
+                steps: look,
+                steps_per_epoch: every,
+                checkpoint_every: 0,
+                time_limit: None,
+                seed: plan.seed ^ fold as u64,
+                notes: serde_json::Value::Null,
+                decay: LrDecay::Constant,
+                stop: plan.stop.clone(),
+            };
+            match run(
+                &mut trainer,
+                &mut source,
+                &[],
+                cost,
+                &schedule,
+                None,
+                device,
+                progress,
+            ) {
+                Ok(_) => {}
+                Err(ModelError::Diverged { .. } | ModelError::NonFiniteWeights { .. }) => {
+                    diverged = true;
+                    curve.push((look, f64::INFINITY));
+                    continue;
+                }
+                Err(e) => return Err(e),
+            }
+            if plan.stop.is_requested() {
+                return Err(ModelError::Interrupted("during the held-out check"));
+            }
+            let e = evaluate(
+                &trainer.snapshot(),
+                &holdout,
+                cost,
+                plan.train.batch_size,
+                device,
+            )?;
+            curve.push((look, finite_or_worst(e.mare)));
+        }
+        if sums.is_empty() {
+            sums = curve.iter().map(|&(s, _)| (s, 0.0)).collect();
+        }
+        for (sum, (step, e)) in sums.iter_mut().zip(curve) {
+            debug_assert_eq!(sum.0, step);
+            sum.1 += e / folds as f64;
+        }
+    }
+    // The fewest steps with the lowest error: a tie keeps the network closer to pretrained.
+    let best = sums
+        .iter()
+        .copied()
+        .fold(None::<(u64, f64)>, |best, (s, e)| match best {
+            Some((_, b)) if b <= e => best,
+            _ => Some((s, e)),
+        })
+        .map_or(0, |(s, _)| s);
+    Ok(StepChoice {
+        steps: best,
+        curve: sums,
+        seconds: start.elapsed().as_secs_f64(),
+    })
+}
+
+/// Fine-tunes `net` on `images` for as many steps as the held-out check chooses (or keeps it),
+/// and reports the errors on `test` before and after. With `out_dir`, the network it returns
+/// is written there as `model.bpk`, fine-tuned or kept.
+#[allow(clippy::too_many_arguments)]
+pub fn finetune_checked(
+    net: EnergyNet,
+    images: &[Vec<Scene>],
+    robot: &RobotProfile,
+    sample: &SampleConfig,
+    plan: &FinetunePlan,
+    test: &[Example],
+    out_dir: Option<&Path>,
+    device: &Device,
+    progress: &mut dyn FnMut(Progress),
+) -> Result<Adapted> {
+    let choice = choose_steps(&net, images, robot, sample, plan, device, progress)?;
+    let cost = robot.untraversable_cost;
+    if choice.kept_pretrained() {
+        let before = evaluate(&net, test, cost, plan.train.batch_size, device)?;
+        if let Some(dir) = out_dir {
+            let notes = serde_json::json!({ "kept_pretrained": true, "check": choice });
+            net.save(&dir.join("model.bpk"), 0, notes)?;
+        }
+        return Ok(Adapted {
+            net,
+            report: FinetuneReport {
+                before,
+                after: before,
+                seconds: 0.0,
+                steps: 0,
+                records: Vec::new(),
+            },
+            choice,
+        });
+    }
+    let mut source = SceneSource {
+        scenes: images.iter().flatten().cloned().collect(),
+        robot: robot.clone(),
+        costs: plan.costs.clone(),
+        sample: sample.clone(),
+        augment: true,
+    };
+    let schedule = Schedule {
+        steps: choice.steps,
+        steps_per_epoch: choice.steps,
+        checkpoint_every: 0,
+        time_limit: None,
+        seed: plan.seed,
+        notes: serde_json::json!({ "check": choice }),
+        decay: LrDecay::Constant,
+        stop: plan.stop.clone(),
+    };
+    let (tuned, report) = finetune(
+        net,
+        &mut source,
+        test,
+        cost,
+        plan.train.clone(),
+        &schedule,
+        out_dir,
+        device,
+        progress,
+    )?;
+    Ok(Adapted {
+        net: tuned,
+        choice,
+        report,
+    })
+}
+
+/// A NaN error (weights gone bad) as the worst there is.
+fn finite_or_worst(e: f64) -> f64 {
+    if e.is_nan() { f64::INFINITY } else { e }
+}
+
+/// The `size` x `size` tiles of a scene, as many as fit (the scene itself when it is that size).
+fn tiles(scene: &Scene, size: usize) -> Vec<Scene> {
+    let (w, h) = (scene.labels.width(), scene.labels.height());
+    energymap_data::folder::crops(w, h, size)
+        .into_iter()
+        .filter_map(|win| scene.crop(win.x, win.y, win.width, win.height))
+        .collect()
+}

@@ -1,0 +1,360 @@
+//! `finetune_options`: why fine-tuning on 4 labelled images made the maps worse, measured. The
+//! options side by side on the garden (Husky) and on the real Dubai imagery, every one from the
+//! same pretrained network with the same images, steps and seeds; the test error every few
+//! steps (a diagnostic curve: the study's own fine-tuning chooses its steps on held-out
+//! images, never on the test); and the held-out check's choice.
+
+use std::path::Path;
+use std::time::Instant;
+
+use anyhow::Result;
+use energymap_data::io::write_png;
+use energymap_data::{LabelledFolder, RobotProfile, SampleConfig, Scene};
+use energymap_model::{
+    CostRandomisation, Example, FinetunePlan, LrDecay, SceneSource, Schedule, TrainConfig,
+    Trainable, Trainer, choose_steps, evaluate, measured_examples, run,
+};
+use energymap_plot::{LineChart, Series, line_chart};
+use polars::prelude::*;
+use serde_json::json;
+
+use super::network::{Context, Numbers};
+
+/// A new site and robot to adapt to: a few labelled images (the crops of each) and a test set.
+pub struct Site {
+    pub name: &'static str,
+    /// `garden` or `dubai`, for the summary's keys.
+    pub key: &'static str,
+    pub images: Vec<Vec<Scene>>,
+    pub robot: RobotProfile,
+    pub sample: SampleConfig,
+    pub test: Vec<Example>,
+}
+
+/// One way of fine-tuning, as compared here.
+pub struct Option_ {
+    pub name: &'static str,
+    pub train: TrainConfig,
+}
+
+/// The options compared, at the profile's fine-tuning step size and batch.
+pub fn options(cx: &Context) -> Vec<Option_> {
+    let base = TrainConfig {
+        learning_rate: cx.profile.finetune_learning_rate,
+        batch_size: cx.profile.batch,
+        ..TrainConfig::default()
+    };
+    let frozen = TrainConfig {
+        freeze_batch_norm: true,
+        ..base.clone()
+    };
+    vec![
+        Option_ {
+            name: "as before (batch statistics, all weights)",
+            train: base.clone(),
+        },
+        Option_ {
+            name: "batch norm frozen",
+            train: frozen.clone(),
+        },
+        Option_ {
+            name: "batch norm frozen, decoder and head only",
+            train: TrainConfig {
+                trainable: Trainable::Decoder,
+                ..frozen.clone()
+            },
+        },
+        Option_ {
+            name: "batch norm frozen, head only",
+            train: TrainConfig {
+                trainable: Trainable::Head,
+                ..frozen.clone()
+            },
+        },
+        Option_ {
+            name: "batch norm frozen, pull 0.1 toward pretrained (L2-SP)",
+            train: TrainConfig {
+                pull_to_start: 0.1,
+                ..frozen.clone()
+            },
+        },
+        Option_ {
+            name: "batch norm frozen, step size / 3",
+            train: TrainConfig {
+                learning_rate: base.learning_rate / 3.0,
+                ..frozen.clone()
+            },
+        },
+    ]
+}
+
+/// The plan the study fine-tunes with: the held-out check over the best option measured.
+pub fn plan(cx: &Context, seed: u64) -> FinetunePlan {
+    FinetunePlan {
+        train: TrainConfig {
+            learning_rate: cx.profile.finetune_learning_rate,
+            batch_size: cx.profile.batch,
+            freeze_batch_norm: true,
+            ..TrainConfig::default()
+        },
+        max_steps: cx.profile.finetune_steps,
+        check_every: (cx.profile.finetune_steps / 4).max(1),
+        folds: 2,
+        holdout_draws: 2,
+        costs: CostRandomisation::none(),
+        seed,
+        stop: Default::default(),
+    }
+}
+
+/// The garden with the Husky: the garden-train images and the garden-test split.
+pub fn garden(cx: &Context) -> Result<Site> {
+    let robot = cx.dataset.robot_of("garden-train")?;
+    let images = cx
+        .dataset
+        .samples("garden-train")?
+        .into_iter()
+        .map(|s| vec![s.scene])
+        .collect();
+    Ok(Site {
+        name: "garden (Husky)",
+        key: "garden",
+        images,
+        robot,
+        sample: cx.dataset.sample.clone(),
+        test: cx.examples("garden-test")?,
+    })
+}
+
+/// The real Dubai orthophotos with Husky costs: the folder's first 4 images to adapt on,
+/// crops of the following ones to test on. `None` when the folder is absent.
+pub fn dubai(cx: &Context, dir: &Path) -> Result<Option<Site>> {
+    if !dir.join("classes.toml").is_file() {
+        return Ok(None);
+    }
+    let folder = LabelledFolder::open(dir)?;
+    let robot = RobotProfile::resolve("husky", Some(folder.classes()))?;
+    let size = cx.profile.train_size;
+    let adapt = 4.min(folder.len());
+    let images = (0..adapt)
+        .map(|i| folder.scenes(Some(i..i + 1), size))
+        .collect::<energymap_data::Result<Vec<_>>>()?;
+    let mut test_scenes = Vec::new();
+    let last = folder
+        .len()
+        .min(cx.profile.real_test_images.saturating_add(adapt));
+    for i in adapt..last {
+        let s = folder.scenes(Some(i..i + 1), size)?;
+        let step = (s.len() / cx.profile.real_crops_per_image.min(s.len()).max(1)).max(1);
+        test_scenes.extend(
+            s.into_iter()
+                .step_by(step)
+                .take(cx.profile.real_crops_per_image),
+        );
+    }
+    let sample = SampleConfig {
+        size,
+        ..cx.dataset.sample.clone()
+    };
+    let test = measured_examples(&test_scenes, &robot, &sample, cx.seed ^ 0x7265)?;
+    Ok(Some(Site {
+        name: "Dubai orthophotos (Husky)",
+        key: "dubai",
+        images,
+        robot,
+        sample,
+        test,
+    }))
+}
+
+/// The options on every site, one table (`tables/finetune_options.csv`) and one figure of
+/// test error over the steps per site (`figures/finetune_options.png`).
+pub fn finetune_options(cx: &mut Context, real_dir: &Path) -> Result<Numbers> {
+    let pretrained = cx.pretrained()?.net;
+    let mut sites = vec![garden(cx)?];
+    sites.extend(dubai(cx, real_dir)?);
+    let steps = cx.profile.finetune_steps;
+    let every = (steps / 4).max(1);
+    let mut rows = Vec::new();
+    let mut charts = Vec::new();
+    let mut numbers: Numbers = Vec::new();
+    for site in &sites {
+        // The curve's test set: at most 96 crops, so that looking every few steps stays cheap.
+        let stride = site.test.len().div_ceil(96).max(1);
+        let test: Vec<Example> = site.test.iter().step_by(stride).cloned().collect();
+        let cost = site.robot.untraversable_cost;
+        let before = evaluate(&pretrained, &test, cost, cx.profile.batch, &cx.device)?;
+        let mut series = Vec::new();
+        for (k, option) in options(cx).into_iter().enumerate() {
+            let t = Instant::now();
+            let mut trainer = Trainer::new(pretrained.clone(), option.train.clone(), &cx.device);
+            let mut source = SceneSource {
+                scenes: site.images.iter().flatten().cloned().collect(),
+                robot: site.robot.clone(),
+                costs: CostRandomisation::none(),
+                sample: site.sample.clone(),
+                augment: true,
+            };
+            let schedule = Schedule {
+                steps,
+                steps_per_epoch: every,
+                checkpoint_every: 0,
+                time_limit: None,
+                seed: cx.seed ^ 0x6f70,
+                notes: json!({}),
+                decay: LrDecay::Constant,
+                stop: Default::default(),
+            };
+            let records = run(
+                &mut trainer,
+                &mut source,
+                &test,
+                cost,
+                &schedule,
+                None,
+                &cx.device,
+                &mut |_| {},
+            )?;
+            let seconds = t.elapsed().as_secs_f64();
+            let curve: Vec<(f64, f64)> = std::iter::once((0.0, 100.0 * before.mare))
+                .chain(
+                    records
+                        .iter()
+                        .filter_map(|r| r.val.map(|v| (r.step as f64, 100.0 * v.mare))),
+                )
+                .collect();
+            let after = curve.last().map_or(f64::NAN, |p| p.1 / 100.0);
+            let best = curve.iter().map(|p| p.1).fold(f64::INFINITY, f64::min) / 100.0;
+            println!(
+                "[finetune_options] {}: {} -> {:.2} % after {steps} steps (best {:.2} %), {:.0} s",
+                site.name,
+                option.name,
+                100.0 * after,
+                100.0 * best,
+                seconds
+            );
+            rows.push(Row {
+                site: site.name,
+                option: option.name.to_string(),
+                steps,
+                seconds,
+                before: before.mare,
+                after,
+                best,
+            });
+            if k == 0 {
+                numbers.push((key(site, "as_before"), json!(after)));
+            }
+            series.push(Series {
+                name: option.name.to_string(),
+                points: curve,
+                markers: false,
+            });
+        }
+        // The held-out check, as the study's fine-tuning runs it.
+        let t = Instant::now();
+        let plan = plan(cx, cx.seed ^ 0x636b);
+        let choice = choose_steps(
+            &pretrained,
+            &site.images,
+            &site.robot,
+            &site.sample,
+            &plan,
+            &cx.device,
+            &mut |_| {},
+        )?;
+        // The test error of the plan's own option at the chosen step (same images and steps;
+        // the check itself never sees the test).
+        let planned = options(cx).iter().position(|o| o.train == plan.train);
+        let chosen = planned
+            .and_then(|i| series.get(i))
+            .and_then(|s| s.points.iter().find(|p| p.0 as u64 == choice.steps))
+            .map_or(f64::NAN, |p| p.1 / 100.0);
+        println!(
+            "[finetune_options] {}: the held-out check ({} folds) chose {} steps ({}), test {:.2} %, in {:.0} s",
+            site.name,
+            plan.folds,
+            choice.steps,
+            if choice.kept_pretrained() {
+                "kept the pretrained network"
+            } else {
+                "fine-tunes"
+            },
+            100.0 * chosen,
+            t.elapsed().as_secs_f64()
+        );
+        rows.push(Row {
+            site: site.name,
+            option: format!(
+                "held-out check ({} folds) over \"{}\"",
+                plan.folds,
+                planned.map_or("?", |i| options(cx)[i].name)
+            ),
+            steps: choice.steps,
+            seconds: t.elapsed().as_secs_f64(),
+            before: before.mare,
+            after: chosen,
+            best: chosen,
+        });
+        numbers.push((key(site, "checked"), json!(chosen)));
+        numbers.push((key(site, "checked_steps"), json!(choice.steps)));
+        numbers.push((key(site, "before"), json!(before.mare)));
+        charts.push(line_chart(
+            &LineChart {
+                title: format!("{}: test error while fine-tuning", site.name),
+                x_label: "fine-tuning step".into(),
+                y_label: "mean absolute relative error (%)".into(),
+                series,
+                reference_lines: vec![(100.0 * before.mare, "pretrained, applied directly".into())],
+                log_y: false,
+            },
+            720,
+            440,
+        )?);
+    }
+    let mut df = frame(&rows)?;
+    energymap_data::table::write_csv(&cx.out.join("tables/finetune_options.csv"), &mut df)?;
+    write_png(
+        &cx.out.join("figures/finetune_options.png"),
+        &energymap_data::viz::side_by_side(&charts, 8),
+    )?;
+    Ok(numbers)
+}
+
+/// The summary's keys, per site.
+fn key(site: &Site, what: &str) -> &'static str {
+    match (site.key, what) {
+        ("garden", "as_before") => "finetune_options_garden_as_before",
+        ("garden", "checked") => "finetune_options_garden_checked",
+        ("garden", "checked_steps") => "finetune_options_garden_checked_steps",
+        ("garden", _) => "finetune_options_garden_before",
+        (_, "as_before") => "finetune_options_dubai_as_before",
+        (_, "checked") => "finetune_options_dubai_checked",
+        (_, "checked_steps") => "finetune_options_dubai_checked_steps",
+        _ => "finetune_options_dubai_before",
+    }
+}
+
+/// One row of `tables/finetune_options.csv`.
+struct Row {
+    site: &'static str,
+    option: String,
+    steps: u64,
+    seconds: f64,
+    before: f64,
+    after: f64,
+    best: f64,
+}
+
+fn frame(rows: &[Row]) -> Result<DataFrame> {
+    let col = |f: fn(&Row) -> f64| rows.iter().map(f).collect::<Vec<f64>>();
+    Ok(df!(
+        "site" => rows.iter().map(|r| r.site).collect::<Vec<_>>(),
+        "option" => rows.iter().map(|r| r.option.as_str()).collect::<Vec<_>>(),
+        "steps" => rows.iter().map(|r| r.steps).collect::<Vec<_>>(),
+        "seconds" => col(|r| r.seconds),
+        "mare_before" => col(|r| r.before),
+        "mare_after" => col(|r| r.after),
+        "mare_best_on_the_way" => col(|r| r.best),
+    )?)
+}
