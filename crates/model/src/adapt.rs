@@ -41,6 +41,10 @@ pub struct FinetunePlan {
     pub stop: StopFlag,
 }
 
+/// Held-out tiles measured per image at most, spread over it: a large orthophoto gives
+/// dozens, and every look of the check measures them all.
+pub const HELD_OUT_TILES_PER_IMAGE: usize = 16;
+
 /// What the held-out check found.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct StepChoice {
@@ -105,7 +109,11 @@ pub fn choose_steps(
             .partition(|(i, _)| i % folds == fold);
         let held_scenes: Vec<Scene> = held
             .iter()
-            .flat_map(|(_, scenes)| scenes.iter().flat_map(|s| tiles(s, sample.size)))
+            .flat_map(|(_, scenes)| {
+                let tiles: Vec<Scene> = scenes.iter().flat_map(|s| tiles(s, sample.size)).collect();
+                let stride = tiles.len().div_ceil(HELD_OUT_TILES_PER_IMAGE).max(1);
+                tiles.into_iter().step_by(stride)
+            })
             .collect();
         let mut holdout = Vec::new();
         for draw in 0..plan.holdout_draws.max(1) as u64 {

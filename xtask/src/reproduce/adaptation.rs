@@ -121,7 +121,12 @@ pub fn garden(cx: &Context) -> Result<Site> {
         key: "garden",
         images,
         robot,
-        sample: cx.dataset.sample.clone(),
+        // Random crops of the pretraining's size: the quick profile's 128 px cost a quarter of
+        // its 256 px images per step.
+        sample: SampleConfig {
+            size: cx.profile.train_size,
+            ..cx.dataset.sample.clone()
+        },
         test: cx.examples("garden-test")?,
     })
 }
