@@ -538,7 +538,7 @@ pub fn finetune(a: &FinetuneArgs, quiet: bool) -> Result<()> {
         check_every: a.schedule.check_every,
         folds: a.schedule.folds,
         holdout_draws: a.schedule.holdout_draws,
-        costs: costs.clone(),
+        costs,
         seed: a.common.seed,
         stop: stop.clone(),
     };
@@ -592,14 +592,7 @@ pub fn finetune(a: &FinetuneArgs, quiet: bool) -> Result<()> {
     let (report, kept) = if steps == 0 {
         // No step beat the pretrained network on held-out images: its weights are the result.
         net.save(&a.out.join("model.bpk"), meta.step, json!({ "run": notes }))?;
-        let report = energymap_model::FinetuneReport {
-            before,
-            after: before,
-            seconds: 0.0,
-            steps: 0,
-            records: Vec::new(),
-        };
-        (report, true)
+        (energymap_model::FinetuneReport::unchanged(before), true)
     } else {
         let trainer = if resume {
             let mut t = Trainer::resume(&a.out, Some(net.config()), plan.train.clone(), &device)?;
@@ -611,13 +604,7 @@ pub fn finetune(a: &FinetuneArgs, quiet: bool) -> Result<()> {
         let mut schedule = schedule(&a.schedule.schedule_args(), a.common.seed, notes);
         schedule.steps = steps;
         schedule.stop = stop;
-        let mut source = SceneSource {
-            scenes: images.into_iter().flatten().collect(),
-            robot: robot.clone(),
-            costs,
-            sample: sample.clone(),
-            augment: true,
-        };
+        let mut source = plan.source(images.into_iter().flatten().collect(), &robot, &sample);
         let bar = step_bar(schedule.steps, trainer.steps(), quiet);
         let (_, report) = energymap_model::finetune_from(
             before,

@@ -57,6 +57,25 @@ pub struct StepChoice {
     pub seconds: f64,
 }
 
+impl FinetunePlan {
+    /// The examples fine-tuning draws from `scenes`: fresh transects and the plan's costs on
+    /// every draw, randomly turned and mirrored.
+    pub fn source(
+        &self,
+        scenes: Vec<Scene>,
+        robot: &RobotProfile,
+        sample: &SampleConfig,
+    ) -> SceneSource {
+        SceneSource {
+            scenes,
+            robot: robot.clone(),
+            costs: self.costs.clone(),
+            sample: sample.clone(),
+            augment: true,
+        }
+    }
+}
+
 impl StepChoice {
     pub fn kept_pretrained(&self) -> bool {
         self.steps == 0
@@ -123,13 +142,8 @@ pub fn choose_steps(
         if holdout.is_empty() {
             return Err(ModelError::NoMeasurements);
         }
-        let mut source = SceneSource {
-            scenes: train.into_iter().flat_map(|(_, s)| s.clone()).collect(),
-            robot: robot.clone(),
-            costs: plan.costs.clone(),
-            sample: sample.clone(),
-            augment: true,
-        };
+        let scenes = train.into_iter().flat_map(|(_, s)| s.clone()).collect();
+        let mut source = plan.source(scenes, robot, sample);
         let before = evaluate(net, &holdout, cost, plan.train.batch_size, device)?;
         let mut trainer = Trainer::new(net.clone(), plan.train.clone(), device);
         let mut curve = vec![(0, finite_or_worst(before.mare))];
@@ -233,23 +247,11 @@ pub fn finetune_checked(
         }
         return Ok(Adapted {
             net,
-            report: FinetuneReport {
-                before,
-                after: before,
-                seconds: 0.0,
-                steps: 0,
-                records: Vec::new(),
-            },
+            report: FinetuneReport::unchanged(before),
             choice,
         });
     }
-    let mut source = SceneSource {
-        scenes: images.iter().flatten().cloned().collect(),
-        robot: robot.clone(),
-        costs: plan.costs.clone(),
-        sample: sample.clone(),
-        augment: true,
-    };
+    let mut source = plan.source(images.iter().flatten().cloned().collect(), robot, sample);
     let schedule = Schedule {
         steps: choice.steps,
         steps_per_epoch: choice.steps,

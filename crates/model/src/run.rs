@@ -268,6 +268,19 @@ pub struct FinetuneReport {
     pub records: Vec<EpochRecord>,
 }
 
+impl FinetuneReport {
+    /// No fine-tuning took place: the network's error before is its error after.
+    pub fn unchanged(before: MapMetrics) -> Self {
+        Self {
+            before,
+            after: before,
+            seconds: 0.0,
+            steps: 0,
+            records: Vec::new(),
+        }
+    }
+}
+
 /// Fine-tunes a trained network on a new site and robot (`source`, typically a
 /// [`crate::SceneSource`] of a few labelled images): evaluates on `test`, trains for
 /// `schedule`, evaluates again.

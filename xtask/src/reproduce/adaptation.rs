@@ -31,6 +31,19 @@ pub struct Site {
     pub test: Vec<Example>,
 }
 
+impl Site {
+    /// Fine-tuning's examples: the site's images, re-measured by its robot as given.
+    pub fn source(&self) -> SceneSource {
+        SceneSource {
+            scenes: self.images.iter().flatten().cloned().collect(),
+            robot: self.robot.clone(),
+            costs: CostRandomisation::none(),
+            sample: self.sample.clone(),
+            augment: true,
+        }
+    }
+}
+
 /// One way of fine-tuning, as compared here.
 pub struct Option_ {
     pub name: &'static str,
@@ -180,6 +193,7 @@ pub fn finetune_options(cx: &mut Context, real_dir: &Path) -> Result<Numbers> {
     sites.extend(dubai(cx, real_dir)?);
     let steps = cx.profile.finetune_steps;
     let every = (steps / 4).max(1);
+    let compared = options(cx);
     let mut rows = Vec::new();
     let mut charts = Vec::new();
     let mut numbers: Numbers = Vec::new();
@@ -190,16 +204,11 @@ pub fn finetune_options(cx: &mut Context, real_dir: &Path) -> Result<Numbers> {
         let cost = site.robot.untraversable_cost;
         let before = evaluate(&pretrained, &test, cost, cx.profile.batch, &cx.device)?;
         let mut series = Vec::new();
-        for (k, option) in options(cx).into_iter().enumerate() {
+        let source = site.source();
+        for (k, option) in compared.iter().enumerate() {
             let t = Instant::now();
             let mut trainer = Trainer::new(pretrained.clone(), option.train.clone(), &cx.device);
-            let mut source = SceneSource {
-                scenes: site.images.iter().flatten().cloned().collect(),
-                robot: site.robot.clone(),
-                costs: CostRandomisation::none(),
-                sample: site.sample.clone(),
-                augment: true,
-            };
+            let mut source = source.clone();
             let schedule = Schedule {
                 steps,
                 steps_per_epoch: every,
@@ -270,7 +279,7 @@ pub fn finetune_options(cx: &mut Context, real_dir: &Path) -> Result<Numbers> {
         )?;
         // The test error of the plan's own option at the chosen step (same images and steps;
         // the check itself never sees the test).
-        let planned = options(cx).iter().position(|o| o.train == plan.train);
+        let planned = compared.iter().position(|o| o.train == plan.train);
         let chosen = planned
             .and_then(|i| series.get(i))
             .and_then(|s| s.points.iter().find(|p| p.0 as u64 == choice.steps))
@@ -293,7 +302,7 @@ pub fn finetune_options(cx: &mut Context, real_dir: &Path) -> Result<Numbers> {
             option: format!(
                 "held-out check ({} folds) over \"{}\"",
                 plan.folds,
-                planned.map_or("?", |i| options(cx)[i].name)
+                planned.map_or("?", |i| compared[i].name)
             ),
             steps: choice.steps,
             seconds: t.elapsed().as_secs_f64(),

@@ -552,13 +552,7 @@ pub fn finetune_new_robot(cx: &mut Context) -> Result<Numbers> {
             "[finetune_new_robot] no step beat the pretrained network on held-out images: kept it"
         );
     }
-    let source = SceneSource {
-        scenes: site.images.iter().flatten().cloned().collect(),
-        robot: robot.clone(),
-        costs: CostRandomisation::none(),
-        sample: site.sample.clone(),
-        augment: true,
-    };
+    let source = site.source();
     let schedule = Schedule {
         steps: cx.profile.finetune_steps,
         steps_per_epoch: 10,
