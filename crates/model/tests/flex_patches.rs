@@ -325,6 +325,13 @@ impl ConvCase {
         [out(0), out(1)]
     }
 
+    /// The input pixel under tap (`ky`, `kx`) of output pixel (`y`, `x`); `None` in the padding.
+    fn tap(&self, y: usize, x: usize, ky: usize, kx: usize) -> Option<(usize, usize)> {
+        let iy = (y * self.stride[0] + ky * self.dilation[0]).checked_sub(self.padding[0].0)?;
+        let ix = (x * self.stride[1] + kx * self.dilation[1]).checked_sub(self.padding[1].0)?;
+        (iy < self.size[0] && ix < self.size[1]).then_some((iy, ix))
+    }
+
     /// dW by the definition (sum over images and output pixels of dY x the input under the
     /// tap), and for each entry the sum of the terms' magnitudes, which bounds f32 rounding.
     fn reference(&self, xs: &[f32], gs: &[f32]) -> (Vec<f64>, Vec<f64>) {
@@ -344,15 +351,10 @@ impl ConvCase {
                         for n in 0..self.batch {
                             for y in 0..ho {
                                 for x in 0..wo {
-                                    let iy = (y * self.stride[0] + ky * self.dilation[0]) as isize
-                                        - self.padding[0].0 as isize;
-                                    let ix = (x * self.stride[1] + kx * self.dilation[1]) as isize
-                                        - self.padding[1].0 as isize;
-                                    if iy < 0 || ix < 0 || iy >= h as isize || ix >= w as isize {
+                                    let Some((iy, ix)) = self.tap(y, x, ky, kx) else {
                                         continue;
-                                    }
-                                    let xv = xs[((n * self.c_in + channel) * h + iy as usize) * w
-                                        + ix as usize];
+                                    };
+                                    let xv = xs[((n * self.c_in + channel) * h + iy) * w + ix];
                                     let gv = gs[((n * self.c_out + o) * ho + y) * wo + x];
                                     sum += f64::from(xv) * f64::from(gv);
                                     size += f64::from(xv * gv).abs();
@@ -454,16 +456,11 @@ impl ConvCase {
                         for i in 0..ci_g {
                             for ky in 0..kh {
                                 for kx in 0..kw {
-                                    let iy = (oy * self.stride[0] + ky * self.dilation[0]) as isize
-                                        - self.padding[0].0 as isize;
-                                    let ix = (ox * self.stride[1] + kx * self.dilation[1]) as isize
-                                        - self.padding[1].0 as isize;
-                                    if iy < 0 || ix < 0 || iy >= h as isize || ix >= w as isize {
+                                    let Some((iy, ix)) = self.tap(oy, ox, ky, kx) else {
                                         continue;
-                                    }
+                                    };
                                     let c = group * ci_g + i;
-                                    let xv = xs
-                                        [((n * self.c_in + c) * h + iy as usize) * w + ix as usize];
+                                    let xv = xs[((n * self.c_in + c) * h + iy) * w + ix];
                                     let wv = ws[((o * ci_g + i) * kh + ky) * kw + kx];
                                     sum += f64::from(xv) * f64::from(wv);
                                 }
