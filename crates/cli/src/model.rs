@@ -53,6 +53,11 @@ pub struct TrainArgs {
     /// the network must read costs from the measurements) or fixed as given.
     #[arg(long, value_enum, default_value_t = Costs::Randomised)]
     costs: Costs,
+    /// How crops of --data images are varied: `real` (turns, mirroring, GSD 0.7-1.4x, colour,
+    /// exposure, blur and JPEG artefacts: what other flights and cameras change), `turns`
+    /// (turns and mirroring only) or `none`. Synthetic scenes are always turned and mirrored.
+    #[arg(long, value_enum, default_value_t = Augmentation::Real)]
+    augment: Augmentation,
     /// Continue the run whose checkpoint is in --out.
     #[arg(long)]
     resume: bool,
@@ -332,6 +337,23 @@ enum Costs {
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum Augmentation {
+    Real,
+    Turns,
+    None,
+}
+
+impl From<Augmentation> for energymap_model::Augment {
+    fn from(a: Augmentation) -> Self {
+        match a {
+            Augmentation::Real => Self::real_imagery(),
+            Augmentation::Turns => Self::geometric(),
+            Augmentation::None => Self::none(),
+        }
+    }
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum Method {
     Unet,
     Gp,
@@ -380,7 +402,7 @@ pub fn train(a: &TrainArgs, quiet: bool) -> Result<()> {
                 robot: robot.clone(),
                 costs,
                 sample: sample.clone(),
-                augment: true,
+                augment: a.augment.into(),
             };
             let what = a
                 .data

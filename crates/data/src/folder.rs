@@ -131,7 +131,64 @@ impl LabelledFolder {
     }
 }
 
+impl Entry {
+    /// The tile (or flight, or area) the image was cut from: its stem up to the first `_`
+    /// (`tile5_part003` is in `tile5`). Real imagery is split by group, so that no area lies
+    /// on both sides of a train/test split.
+    pub fn group(&self) -> &str {
+        self.stem.split('_').next().unwrap_or(&self.stem)
+    }
+}
+
 impl LabelledFolder {
+    /// The indices of the images whose group is one of `groups`, in folder order.
+    pub fn indices_in(&self, groups: &[&str]) -> Vec<usize> {
+        (0..self.len())
+            .filter(|&i| groups.contains(&self.entries[i].group()))
+            .collect()
+    }
+
+    /// The groups of the folder, sorted, each once.
+    pub fn groups(&self) -> Vec<&str> {
+        let mut g: Vec<&str> = self.entries.iter().map(Entry::group).collect();
+        g.sort_unstable();
+        g.dedup();
+        g
+    }
+
+    /// Image `i` whole, as a scene to measure (training draws random crops of it).
+    pub fn scene(&self, i: usize) -> Result<crate::scene::Scene> {
+        Ok(crate::scene::Scene::from_labelled(
+            self.load(i)?,
+            self.classes.clone(),
+        ))
+    }
+
+    /// Windows of `size` x `size` over image `i` overlapping by `overlap`, at most `most`
+    /// of them spread evenly over the image, as scenes to measure: the test crops of a
+    /// held-out image.
+    pub fn tiled_scenes(
+        &self,
+        i: usize,
+        size: usize,
+        overlap: usize,
+        most: usize,
+    ) -> Result<Vec<crate::scene::Scene>> {
+        let img = self.load(i)?;
+        let windows = tiles(
+            img.labels.width(),
+            img.labels.height(),
+            size,
+            overlap,
+            &self.entries[i].image,
+        )?;
+        Ok(spread(&windows, most)
+            .into_iter()
+            .filter_map(|w| img.crop(w))
+            .map(|c| crate::scene::Scene::from_labelled(c, self.classes.clone()))
+            .collect())
+    }
+
     /// The `size` x `size` crops of images `range` (all when `None`) as scenes to measure; an
     /// image smaller than a crop is an error naming it.
     pub fn scenes(
@@ -231,6 +288,40 @@ pub fn tiles(
         .collect())
 }
 
+/// At most `most` of a grid of windows (as [`tiles`] gives them), an evenly spaced sub-grid
+/// that keeps the first and last row and column, so the whole image is still sampled.
+pub fn spread(windows: &[Window], most: usize) -> Vec<Window> {
+    if windows.len() <= most {
+        return windows.to_vec();
+    }
+    let axis = |f: fn(&Window) -> usize| {
+        let mut v: Vec<usize> = windows.iter().map(f).collect();
+        v.sort_unstable();
+        v.dedup();
+        v
+    };
+    let (xs, ys) = (axis(|w| w.x), axis(|w| w.y));
+    let f = (most as f64 / (xs.len() * ys.len()) as f64).sqrt();
+    let pick = |v: &[usize]| -> Vec<usize> {
+        let k = ((v.len() as f64 * f).floor() as usize).clamp(1, v.len());
+        (0..k)
+            .map(|j| {
+                v[if k == 1 {
+                    0
+                } else {
+                    j * (v.len() - 1) / (k - 1)
+                }]
+            })
+            .collect()
+    };
+    let (xs, ys) = (pick(&xs), pick(&ys));
+    windows
+        .iter()
+        .filter(|w| xs.contains(&w.x) && ys.contains(&w.y))
+        .copied()
+        .collect()
+}
+
 /// Non-overlapping `tile` x `tile` crops, as many as fit, centred in the image.
 pub fn crops(width: usize, height: usize, tile: usize) -> Vec<Window> {
     if tile == 0 {
@@ -269,6 +360,30 @@ mod tests {
                 .to_string()
                 .contains("small.png")
         );
+    }
+
+    #[test]
+    fn group_is_the_stem_up_to_the_first_underscore() {
+        let entry = |stem: &str| Entry {
+            stem: stem.into(),
+            image: PathBuf::new(),
+            mask: PathBuf::new(),
+        };
+        assert_eq!(entry("tile5_part003").group(), "tile5");
+        assert_eq!(entry("a_b_c").group(), "a");
+        assert_eq!(entry("plain").group(), "plain");
+    }
+
+    #[test]
+    fn spread_keeps_a_sub_grid_with_the_edges() {
+        let t = tiles(1126, 1058, 256, 128, Path::new("x")).unwrap();
+        assert_eq!(t.len(), 64);
+        let s = spread(&t, 16);
+        assert_eq!(s.len(), 16);
+        assert!(s.iter().any(|w| w.x == 0) && s.iter().any(|w| w.x + 256 == 1126));
+        assert!(s.iter().any(|w| w.y == 0) && s.iter().any(|w| w.y + 256 == 1058));
+        assert_eq!(spread(&t, 1000), t);
+        assert_eq!(spread(&t, 1).len(), 1);
     }
 
     #[test]

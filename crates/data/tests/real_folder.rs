@@ -1,6 +1,5 @@
-//! Tests on the real labelled imagery in `../shared/data/dubai-aerial` (CC0). Set
-//! `ENERGYMAP_DUBAI_DIR` to use another copy. Outside CI a missing folder skips these tests
-//! with a message; under CI (`CI` set) it fails them.
+//! Tests on the real labelled imagery committed in `datasets/dubai-aerial` (CC0). Set
+//! `ENERGYMAP_DUBAI_DIR` to use another copy.
 
 use std::path::PathBuf;
 
@@ -9,30 +8,38 @@ use energymap_data::{RobotProfile, TransectConfig, TransectSet};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-fn dubai() -> Option<LabelledFolder> {
+fn dubai() -> LabelledFolder {
     let dir = std::env::var_os("ENERGYMAP_DUBAI_DIR")
         .map(PathBuf::from)
         .unwrap_or_else(|| {
-            PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/dubai-aerial")
+            PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../datasets/dubai-aerial")
         });
-    if !dir.join("classes.toml").is_file() {
-        assert!(
-            std::env::var_os("CI").is_none(),
-            "{} is missing under CI",
-            dir.display()
-        );
-        eprintln!(
-            "skipped: {} not found (see README: real imagery)",
-            dir.display()
-        );
-        return None;
-    }
-    Some(LabelledFolder::open(&dir).expect("the Dubai folder opens"))
+    LabelledFolder::open(&dir).expect("the Dubai folder opens")
+}
+
+#[test]
+fn the_folder_splits_by_tile() {
+    let folder = dubai();
+    assert_eq!(
+        folder.groups(),
+        ["tile1", "tile2", "tile3", "tile4", "tile5", "tile6"]
+    );
+    let held = folder.indices_in(&["tile5", "tile6"]);
+    assert_eq!(held.len(), 18);
+    assert!(
+        held.iter()
+            .all(|&i| folder.entries()[i].stem.starts_with("tile5_")
+                || folder.entries()[i].stem.starts_with("tile6_"))
+    );
+    // tile5 images are 1126 x 1058: half-overlapping 256 px windows, at most 16, all inside.
+    let crops = folder.tiled_scenes(held[0], 256, 128, 16).unwrap();
+    assert_eq!(crops.len(), 16);
+    assert!(crops.iter().all(|c| c.rgb.dimensions() == (256, 256)));
 }
 
 #[test]
 fn classes_and_robots_from_the_real_table() {
-    let Some(folder) = dubai() else { return };
+    let folder = dubai();
     assert_eq!(folder.len(), 54);
     let t = folder.classes();
     assert_eq!(t.len(), 7);
@@ -51,7 +58,7 @@ fn classes_and_robots_from_the_real_table() {
 
 #[test]
 fn rgb_and_palette_masks_decode_to_known_classes() {
-    let Some(folder) = dubai() else { return };
+    let folder = dubai();
     // tile1 masks are RGB PNGs, tile2 masks palette PNGs: both must map every pixel.
     for stem in ["tile1_part001", "tile2_part001"] {
         let i = folder
@@ -77,7 +84,7 @@ fn rgb_and_palette_masks_decode_to_known_classes() {
 
 #[test]
 fn crops_tiles_and_transects_on_a_real_image() {
-    let Some(folder) = dubai() else { return };
+    let folder = dubai();
     let img = folder.load(0).unwrap();
     let (w, h) = (img.labels.width(), img.labels.height());
     let windows = tiles(w, h, 256, 32, &folder.entries()[0].image).unwrap();

@@ -124,6 +124,124 @@ pub fn boundary_mask(labels: &Grid<u8>, radius: usize) -> Grid<bool> {
     })
 }
 
+/// Where a map's error lies: the four disjoint kinds of evaluated pixel, so the next
+/// improvement is chosen from numbers (a network that calls lawn a wall needs another fix than
+/// one that blurs class edges).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ErrorBreakdown {
+    /// Mean absolute relative error over every evaluated pixel, untraversable ones at their
+    /// fixed cost (the study's MARE).
+    pub mare: f64,
+    /// Truly untraversable pixels the map calls traversable.
+    pub missed_untraversable: ErrorPart,
+    /// Truly traversable pixels the map calls untraversable.
+    pub false_untraversable: ErrorPart,
+    /// Traversability right, within the boundary radius of another class.
+    pub boundary: ErrorPart,
+    /// Traversability right, away from class boundaries.
+    pub interior: ErrorPart,
+}
+
+/// One kind of pixel of an [`ErrorBreakdown`].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ErrorPart {
+    /// Share of the evaluated pixels.
+    pub pixel_share: f64,
+    /// Share of the summed relative error: the parts' shares add up to 1.
+    pub error_share: f64,
+    /// Mean relative error on these pixels (0 when there are none).
+    pub mare: f64,
+}
+
+/// Accumulates an [`ErrorBreakdown`] over many maps.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct BreakdownAccumulator {
+    /// Pixels and summed relative error of: missed, false, boundary, interior.
+    parts: [(usize, f64); 4],
+}
+
+impl BreakdownAccumulator {
+    /// Adds the `evaluated` pixels of one map. `pred` and `truth` are NaN where untraversable
+    /// (as the planner reads them), `untraversable_cost` their value for the relative error,
+    /// and `boundary` marks the class-boundary pixels ([`boundary_mask`]).
+    pub fn add(
+        &mut self,
+        pred: &Grid<f32>,
+        truth: &Grid<f32>,
+        evaluated: &Grid<bool>,
+        boundary: &Grid<bool>,
+        untraversable_cost: f32,
+    ) -> Result<(), MetricsError> {
+        let ts = (truth.width(), truth.height());
+        for other in [
+            (pred.width(), pred.height()),
+            (evaluated.width(), evaluated.height()),
+            (boundary.width(), boundary.height()),
+        ] {
+            if other != ts {
+                return Err(MetricsError::SizeMismatch {
+                    pred: other,
+                    truth: ts,
+                });
+            }
+        }
+        let c = untraversable_cost as f64;
+        for i in 0..pred.as_slice().len() {
+            if !evaluated.as_slice()[i] {
+                continue;
+            }
+            let (p, t) = (pred.as_slice()[i], truth.as_slice()[i]);
+            let (p_blocked, t_blocked) = (p.is_nan(), t.is_nan());
+            let (pv, tv) = (
+                if p_blocked { c } else { p as f64 },
+                if t_blocked { c } else { t as f64 },
+            );
+            if !(pv.is_finite() && tv.is_finite() && tv > 0.0) {
+                if pv.is_finite() {
+                    continue; // a truth without a value: nothing to compare with
+                }
+                return Err(MetricsError::NonFinitePrediction {
+                    x: i % pred.width(),
+                    y: i / pred.width(),
+                    value: p,
+                });
+            }
+            let part = match (t_blocked, p_blocked) {
+                (true, false) => 0,
+                (false, true) => 1,
+                _ if boundary.as_slice()[i] => 2,
+                _ => 3,
+            };
+            self.parts[part].0 += 1;
+            self.parts[part].1 += (pv - tv).abs() / tv;
+        }
+        Ok(())
+    }
+
+    pub fn finish(&self) -> Result<ErrorBreakdown, MetricsError> {
+        let n: usize = self.parts.iter().map(|p| p.0).sum();
+        if n == 0 {
+            return Err(MetricsError::Empty);
+        }
+        let total: f64 = self.parts.iter().map(|p| p.1).sum();
+        let part = |k: usize| {
+            let (m, e) = self.parts[k];
+            ErrorPart {
+                pixel_share: m as f64 / n as f64,
+                error_share: if total > 0.0 { e / total } else { 0.0 },
+                mare: if m > 0 { e / m as f64 } else { 0.0 },
+            }
+        };
+        Ok(ErrorBreakdown {
+            mare: total / n as f64,
+            missed_untraversable: part(0),
+            false_untraversable: part(1),
+            boundary: part(2),
+            interior: part(3),
+        })
+    }
+}
+
 /// How well a map agrees with measurements it was not given: held-out transects.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct HeldoutMetrics {
@@ -215,6 +333,42 @@ mod tests {
                 .as_slice()
                 .iter()
                 .any(|&b| b)
+        );
+    }
+
+    #[test]
+    fn breakdown_sorts_pixels_into_four_parts() {
+        let nan = f32::NAN;
+        // A wall called lawn, lawn called a wall, a boundary pixel and two interior ones.
+        let truth = Grid::from_vec(5, 1, vec![nan, 200.0, 100.0, 100.0, 100.0]).unwrap();
+        let pred = Grid::from_vec(5, 1, vec![200.0, nan, 150.0, 110.0, 100.0]).unwrap();
+        let boundary = Grid::from_vec(5, 1, vec![false, false, true, false, false]).unwrap();
+        let all = Grid::filled(5, 1, true);
+        let mut acc = BreakdownAccumulator::default();
+        acc.add(&pred, &truth, &all, &boundary, 250.0).unwrap();
+        let b = acc.finish().unwrap();
+        let (missed, false_, edge, inner) = (0.2, 0.25, 0.5, 0.1);
+        let total = missed + false_ + edge + inner;
+        assert!((b.mare - total / 5.0).abs() < 1e-9);
+        assert!((b.missed_untraversable.mare - missed).abs() < 1e-9);
+        assert!((b.false_untraversable.error_share - false_ / total).abs() < 1e-9);
+        assert!((b.boundary.pixel_share - 0.2).abs() < 1e-12);
+        assert!((b.interior.pixel_share - 0.4).abs() < 1e-12);
+        assert!((b.interior.mare - 0.05).abs() < 1e-9);
+        let shares = [
+            b.missed_untraversable,
+            b.false_untraversable,
+            b.boundary,
+            b.interior,
+        ];
+        assert!((shares.iter().map(|p| p.error_share).sum::<f64>() - 1.0).abs() < 1e-12);
+        // The same map against itself has no error, and nothing evaluated is an error.
+        let mut same = BreakdownAccumulator::default();
+        same.add(&truth, &truth, &all, &boundary, 250.0).unwrap();
+        assert_eq!(same.finish().unwrap().mare, 0.0);
+        assert_eq!(
+            BreakdownAccumulator::default().finish(),
+            Err(MetricsError::Empty)
         );
     }
 

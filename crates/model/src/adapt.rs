@@ -15,7 +15,7 @@ use crate::error::{ModelError, Result};
 use crate::example::Example;
 use crate::net::EnergyNet;
 use crate::run::{FinetuneReport, LrDecay, Progress, Schedule, StopFlag, finetune, run};
-use crate::source::{CostRandomisation, SceneSource, measured_examples};
+use crate::source::{Augment, CostRandomisation, SceneSource, measured_examples};
 use crate::train::{TrainConfig, Trainer, evaluate};
 
 /// How to fine-tune a pretrained network on a few labelled images.
@@ -71,7 +71,7 @@ impl FinetunePlan {
             robot: robot.clone(),
             costs: self.costs.clone(),
             sample: sample.clone(),
-            augment: true,
+            augment: Augment::geometric(),
         }
     }
 }

@@ -27,7 +27,8 @@ pub use run::{
     read_records, run,
 };
 pub use source::{
-    CostRandomisation, ExampleSource, SceneSource, SyntheticSource, example_of, measured_examples,
+    Augment, CostRandomisation, ExampleSource, Mixture, Photometric, SceneSource, SyntheticSource,
+    example_of, measured_examples, measured_samples,
 };
 pub use speed::{Throughput, measure_throughput};
 pub use tiled::{TileOptions, TiledPrediction, predict_tiled};

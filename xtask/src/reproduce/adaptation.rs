@@ -4,15 +4,14 @@
 //! steps (a diagnostic curve: the study's own fine-tuning chooses its steps on held-out
 //! images, never on the test); and the held-out check's choice.
 
-use std::path::Path;
 use std::time::Instant;
 
 use anyhow::Result;
 use energymap_data::io::write_png;
-use energymap_data::{LabelledFolder, RobotProfile, SampleConfig, Scene};
+use energymap_data::{RobotProfile, Sample, SampleConfig, Scene};
 use energymap_model::{
-    CostRandomisation, Example, FinetunePlan, LrDecay, SceneSource, Schedule, TrainConfig,
-    Trainable, Trainer, choose_steps, evaluate, measured_examples, run,
+    Augment, CostRandomisation, Example, FinetunePlan, LrDecay, SceneSource, Schedule, TrainConfig,
+    Trainable, Trainer, choose_steps, evaluate, measured_samples, run,
 };
 use energymap_plot::{LineChart, Series, line_chart};
 use polars::prelude::*;
@@ -29,6 +28,8 @@ pub struct Site {
     pub robot: RobotProfile,
     pub sample: SampleConfig,
     pub test: Vec<Example>,
+    /// The measured samples of `test`, in the same order (truth, labels, transects).
+    pub samples: Vec<Sample>,
 }
 
 impl Site {
@@ -39,7 +40,7 @@ impl Site {
             robot: self.robot.clone(),
             costs: CostRandomisation::none(),
             sample: self.sample.clone(),
-            augment: true,
+            augment: Augment::geometric(),
         }
     }
 }
@@ -123,6 +124,7 @@ pub fn plan(cx: &Context, seed: u64) -> FinetunePlan {
 /// The garden with the Husky: the garden-train images and the garden-test split.
 pub fn garden(cx: &Context) -> Result<Site> {
     let robot = cx.dataset.robot_of("garden-train")?;
+    let (samples, test) = cx.samples_and_examples("garden-test")?;
     let images = cx
         .dataset
         .samples("garden-train")?
@@ -140,57 +142,58 @@ pub fn garden(cx: &Context) -> Result<Site> {
             size: cx.profile.train_size,
             ..cx.dataset.sample.clone()
         },
-        test: cx.examples("garden-test")?,
+        test,
+        samples,
     })
 }
 
-/// The real Dubai orthophotos with Husky costs: the folder's first 4 images to adapt on,
-/// crops of the following ones to test on. `None` when the folder is absent.
-pub fn dubai(cx: &Context, dir: &Path) -> Result<Option<Site>> {
-    if !dir.join("classes.toml").is_file() {
+/// The real site held out from pretraining (tiles 5 and 6 of the Dubai imagery) with Husky
+/// costs: 4 of its images to adapt on, the others' crops to test on. `None` without the
+/// real imagery.
+pub fn dubai(cx: &Context) -> Result<Option<Site>> {
+    let Some(real) = &cx.real else {
         return Ok(None);
-    }
-    let folder = LabelledFolder::open(dir)?;
-    let robot = RobotProfile::resolve("husky", Some(folder.classes()))?;
+    };
+    let robot = RobotProfile::resolve("husky", Some(real.folder.classes()))?;
     let size = cx.profile.train_size;
-    let adapt = 4.min(folder.len());
-    let images = (0..adapt)
-        .map(|i| folder.scenes(Some(i..i + 1), size))
-        .collect::<energymap_data::Result<Vec<_>>>()?;
+    let (adapt, test_images) = real.held_out();
+    let images = adapt
+        .iter()
+        .map(|&i| Ok(vec![real.folder.scene(i)?]))
+        .collect::<Result<Vec<_>>>()?;
     let mut test_scenes = Vec::new();
-    let last = folder
-        .len()
-        .min(cx.profile.real_test_images.saturating_add(adapt));
-    for i in adapt..last {
-        let s = folder.scenes(Some(i..i + 1), size)?;
-        let step = (s.len() / cx.profile.real_crops_per_image.min(s.len()).max(1)).max(1);
-        test_scenes.extend(
-            s.into_iter()
-                .step_by(step)
-                .take(cx.profile.real_crops_per_image),
-        );
+    for &i in &test_images {
+        test_scenes.extend(real.folder.tiled_scenes(
+            i,
+            size,
+            0,
+            cx.profile.real_crops_per_image,
+        )?);
     }
     let sample = SampleConfig {
         size,
         ..cx.dataset.sample.clone()
     };
-    let test = measured_examples(&test_scenes, &robot, &sample, cx.seed ^ 0x7265)?;
+    let (samples, test) = measured_samples(&test_scenes, &robot, &sample, cx.seed ^ 0x7265)?
+        .into_iter()
+        .unzip();
     Ok(Some(Site {
-        name: "Dubai orthophotos (Husky)",
+        name: "Dubai held-out tiles 5-6 (Husky)",
         key: "dubai",
         images,
         robot,
         sample,
         test,
+        samples,
     }))
 }
 
 /// The options on every site, one table (`tables/finetune_options.csv`) and one figure of
 /// test error over the steps per site (`figures/finetune_options.png`).
-pub fn finetune_options(cx: &mut Context, real_dir: &Path) -> Result<Numbers> {
+pub fn finetune_options(cx: &mut Context) -> Result<Numbers> {
     let pretrained = cx.pretrained()?.net;
     let mut sites = vec![garden(cx)?];
-    sites.extend(dubai(cx, real_dir)?);
+    sites.extend(dubai(cx)?);
     let steps = cx.profile.finetune_steps;
     let every = (steps / 4).max(1);
     let compared = options(cx);

@@ -4,6 +4,7 @@
 mod adaptation;
 mod network;
 mod planning;
+mod real;
 mod report;
 mod scaling;
 
@@ -64,8 +65,8 @@ pub const EXPERIMENTS: [&str; 16] = [
     "fusion_ablation",
     "head_ablation",
     "baselines",
-    "path_planning",
     "real_imagery",
+    "path_planning",
     "scaling",
 ];
 
@@ -111,6 +112,16 @@ pub fn run(args: &Args) -> Result<()> {
     );
     summary.insert("device".into(), json!(args.device));
     let device = energymap_model::device(&args.device)?;
+    let real_dir = std::env::var_os("ENERGYMAP_DUBAI_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| root.join("datasets/dubai-aerial"));
+    let real = real::RealImagery::open(&real_dir)?;
+    if real.is_none() {
+        println!(
+            "[real imagery] {} not found: pretraining on synthetic scenes alone, real-imagery experiments skipped",
+            real_dir.display()
+        );
+    }
     let mut cx = network::Context::new(
         &out,
         net_profile,
@@ -118,10 +129,8 @@ pub fn run(args: &Args) -> Result<()> {
         args.seed,
         args.force,
         device,
+        real,
     );
-    let real_dir = std::env::var_os("ENERGYMAP_DUBAI_DIR")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| root.join("../shared/data/dubai-aerial"));
 
     // Inputs beyond the profile: the device (timings depend on it) and the real imagery.
     let extra = json!({
@@ -182,13 +191,13 @@ pub fn run(args: &Args) -> Result<()> {
             "heldout_transects" => network::heldout_transects(&mut cx)?,
             "similar_area" => network::similar_area(&mut cx)?,
             "finetune_new_robot" => network::finetune_new_robot(&mut cx)?,
-            "finetune_options" => adaptation::finetune_options(&mut cx, &real_dir)?,
+            "finetune_options" => adaptation::finetune_options(&mut cx)?,
             "measurement_ablation" => network::measurement_ablation(&mut cx)?,
             "fusion_ablation" => network::fusion_ablation(&mut cx)?,
             "head_ablation" => network::head_ablation(&mut cx)?,
             "baselines" => network::baselines(&mut cx)?,
             "path_planning" => planning::path_planning(&mut cx)?,
-            "real_imagery" => match network::real_imagery(&mut cx, &real_dir)? {
+            "real_imagery" => match network::real_imagery(&mut cx)? {
                 Some(n) => n,
                 None => vec![(
                     "real_imagery",
@@ -255,7 +264,7 @@ fn stage_inputs(
         "transect_coverage" | "scene_samples" | "gp_sampling" => &[],
         "fusion_ablation" => &["early", "late"],
         "head_ablation" => &["early", "direct", "pooled"],
-        "path_planning" => &["early", "finetuned"],
+        "path_planning" => &["early", "finetuned", "dubai"],
         _ => &["early"],
     };
     let file_id = |p: &Path| {

@@ -12,11 +12,15 @@ use energymap_data::synthetic::{DatasetConfig, image_seed};
 use energymap_data::transect::{TransectSet, uniform_samples};
 use energymap_data::viz::{colour_map, overlay_measurements, side_by_side, stacked};
 use energymap_data::{Grid, Measurement, Measurements, RobotProfile, Sample, SampleConfig};
-use energymap_eval::{MapMetrics, MetricsAccumulator, heldout_consistency, map_metrics};
+use energymap_eval::{
+    BreakdownAccumulator, ErrorBreakdown, MapMetrics, MetricsAccumulator, heldout_consistency,
+    map_metrics,
+};
 use energymap_gp::{ReconstructOptions, reconstruct};
 use energymap_model::{
-    CostRandomisation, Device, EnergyNet, EpochRecord, Example, Fusion, Head, LrDecay, SceneSource,
-    Schedule, TrainConfig, Trainer, UNetConfig, evaluate, example_of, read_records, truth_of,
+    Augment, CostRandomisation, Device, EnergyNet, EpochRecord, Example, ExampleSource, Fusion,
+    Head, LrDecay, Mixture, SceneSource, Schedule, TrainConfig, Trainer, UNetConfig, evaluate,
+    example_of, read_records, truth_of,
 };
 use energymap_plot::{LineChart, Series, line_chart, titled, with_colour_bar};
 use polars::prelude::*;
@@ -42,8 +46,9 @@ pub struct Profile {
     /// Random start/goal pairs per scene set.
     pub path_pairs: usize,
     pub scaling_sizes: Vec<usize>,
-    /// Real-imagery test images (and crops per image) at most.
-    pub real_test_images: usize,
+    /// Share of the pretraining examples drawn from the real tiles (the rest synthetic).
+    pub real_share: f64,
+    /// Test crops per held-out real image at most (of those tiling it).
     pub real_crops_per_image: usize,
 }
 
@@ -65,8 +70,8 @@ impl Profile {
             finetune_learning_rate: 3e-4,
             path_pairs: 12,
             scaling_sizes: vec![256, 512, 1024],
-            real_test_images: 4,
-            real_crops_per_image: 2,
+            real_share: 0.5,
+            real_crops_per_image: 12,
         }
     }
 
@@ -91,7 +96,7 @@ impl Profile {
             finetune_learning_rate: 3e-4,
             path_pairs: 100,
             scaling_sizes: vec![256, 512, 1024, 2048, 4096],
-            real_test_images: usize::MAX,
+            real_share: 0.5,
             real_crops_per_image: usize::MAX,
         }
     }
@@ -108,6 +113,8 @@ pub struct Context {
     pub seed: u64,
     pub force: bool,
     pub device: Device,
+    /// The real labelled imagery, when its folder is there.
+    pub real: Option<super::real::RealImagery>,
     pretrained: Option<Trained>,
     finetuned: Option<EnergyNet>,
 }
@@ -129,6 +136,7 @@ impl Context {
         seed: u64,
         force: bool,
         device: Device,
+        real: Option<super::real::RealImagery>,
     ) -> Self {
         Self {
             out: out.to_path_buf(),
@@ -137,12 +145,14 @@ impl Context {
             seed,
             force,
             device,
+            real,
             pretrained: None,
             finetuned: None,
         }
     }
 
-    /// The early-fusion network trained on the cornfield-train split (trained once, then
+    /// The early-fusion network pretrained on the cornfield-train split and the real
+    /// pretraining tiles (trained once, then
     /// reused; a finished training with the same inputs is loaded instead of redone).
     pub fn pretrained(&mut self) -> Result<Trained> {
         if let Some(t) = &self.pretrained {
@@ -171,8 +181,9 @@ impl Context {
         Ok(self.dataset.robot_of("cornfield-train")?)
     }
 
-    /// Trains a network of `config` on the cornfield-train split (randomised Rover costs),
-    /// validated on `cornfield-val`, into `models/<name>/`; resumes a run cut short.
+    /// Trains a network of `config` on the cornfield-train split mixed with the real
+    /// pretraining tiles (randomised Rover costs on both), validated on `cornfield-val`, into
+    /// `models/<name>/`; resumes a run cut short.
     fn train(&self, name: &str, config: &UNetConfig) -> Result<Trained> {
         let dir = self.out.join("models").join(name);
         let p = &self.profile;
@@ -180,6 +191,7 @@ impl Context {
             "config": config, "train_size": p.train_size, "steps": p.train_steps,
             "lr": p.learning_rate, "batch": p.batch, "seed": self.seed,
             "dataset": self.dataset, "train_on": "cornfield-train", "decay": TRAIN_DECAY,
+            "real": self.real.as_ref().map(|r| r.pretraining_inputs(p.real_share)),
         });
         let stage = dir.join("stage.json");
         let previous = std::fs::read_to_string(&stage)
@@ -218,8 +230,38 @@ impl Context {
                 .into_iter()
                 .map(|s| s.scene)
                 .collect();
+            let synthetic = SceneSource {
+                scenes,
+                robot: robot.clone(),
+                costs: CostRandomisation::default(),
+                sample: SampleConfig {
+                    size: p.train_size,
+                    ..SampleConfig::default()
+                },
+                augment: Augment::geometric(),
+            };
+            let n_synthetic = synthetic.scenes.len();
+            let (mut source, real_part): (Box<dyn ExampleSource>, String) = match &self.real {
+                Some(real) if p.real_share > 0.0 => {
+                    let r = real.pretraining_source(p.train_size)?;
+                    let what = format!(
+                        " and of {} real images ({}; {:.0} % of the examples)",
+                        r.scenes.len(),
+                        super::real::PRETRAIN_TILES.join(", "),
+                        100.0 * p.real_share
+                    );
+                    let mix = Mixture {
+                        parts: vec![
+                            (1.0 - p.real_share, Box::new(synthetic)),
+                            (p.real_share, Box::new(r)),
+                        ],
+                    };
+                    (Box::new(mix), what)
+                }
+                _ => (Box::new(synthetic), String::new()),
+            };
             println!(
-                "[train:{name}] {} U-Net, width {}, depth {}, steps {} to {} on random {} px crops of the {} cornfield-train images",
+                "[train:{name}] {} U-Net, width {}, depth {}, steps {} to {} on random {} px crops of the {} cornfield-train images{real_part}",
                 match config.fusion {
                     Fusion::Early => "early-fusion",
                     Fusion::Late => "late-fusion",
@@ -229,19 +271,9 @@ impl Context {
                 trainer.steps(),
                 p.train_steps,
                 p.train_size,
-                scenes.len(),
+                n_synthetic,
             );
             write_stage(&stage, &inputs, false)?;
-            let mut source = SceneSource {
-                scenes,
-                robot: robot.clone(),
-                costs: CostRandomisation::default(),
-                sample: SampleConfig {
-                    size: p.train_size,
-                    ..SampleConfig::default()
-                },
-                augment: true,
-            };
             let schedule = Schedule {
                 steps: p.train_steps,
                 steps_per_epoch: p.steps_per_epoch,
@@ -256,7 +288,7 @@ impl Context {
             let bar = step_bar(p.train_steps, &format!("train:{name}"));
             records = energymap_model::run(
                 &mut trainer,
-                &mut source,
+                source.as_mut(),
                 &validation,
                 robot.untraversable_cost,
                 &schedule,
@@ -305,7 +337,7 @@ impl Context {
         Ok(self.samples_and_examples(split)?.1)
     }
 
-    fn samples_and_examples(&self, split: &str) -> Result<(Vec<Sample>, Vec<Example>)> {
+    pub fn samples_and_examples(&self, split: &str) -> Result<(Vec<Sample>, Vec<Example>)> {
         let mut samples = Vec::new();
         let mut examples = Vec::new();
         let mut rng = ChaCha8Rng::seed_from_u64(self.seed);
@@ -774,6 +806,25 @@ pub fn fusion_ablation(cx: &mut Context) -> Result<Numbers> {
         "val_mare" => [me.mare, ml.mare],
     )?;
     energymap_data::table::write_csv(&cx.out.join("tables/fusion_ablation.csv"), &mut df)?;
+    let (samples, examples) = cx.samples_and_examples("cornfield-val")?;
+    let shown = &examples[..examples.len().min(3)];
+    let (pe, pl) = (
+        cx.predict(&early.net, shown, cost)?,
+        cx.predict(&late.net, shown, cost)?,
+    );
+    let mut figure = Vec::new();
+    for (k, ex) in shown.iter().enumerate() {
+        let (truth, mask) = truth_of(ex, cost)?;
+        let maps = [
+            ("early fusion", pe[k].clone()),
+            ("late fusion", pl[k].clone()),
+        ];
+        figure.push(comparison_row(&samples[k], &maps, &truth, &mask)?);
+    }
+    write_png(
+        &cx.out.join("figures/fusion_ablation.png"),
+        &stacked(&figure, 8),
+    )?;
     write_learning_curve(
         &cx.out,
         &[("early", &early.records), ("late", &late.records)],
@@ -891,6 +942,14 @@ pub fn baselines(cx: &mut Context) -> Result<Numbers> {
     // Against the reference's ground truth on every evaluated pixel (untraversable at 250),
     // on traversable pixels only, and against the robot's true e on traversable pixels.
     let mut acc = vec![[MetricsAccumulator::default(); 3]; names.len()];
+    let short = [
+        "U-Net",
+        "GP, 1 % uniform",
+        "GP, transects",
+        "class means",
+        "nearest",
+    ];
+    let mut figure = Vec::new();
     let mut rng = ChaCha8Rng::seed_from_u64(image_seed(cx.seed, 0x6261, 0));
     for (k, (s, ex)) in samples.iter().zip(&examples).enumerate() {
         let (truth, evaluated) = truth_of(ex, cost)?;
@@ -918,7 +977,12 @@ pub fn baselines(cx: &mut Context) -> Result<Numbers> {
             a[1].add(p, &truth, Some(&measurable))?;
             a[2].add(p, &s.true_energy, Some(&measurable))?;
         }
+        if k < 3 {
+            let maps: Vec<(&str, Grid<f32>)> = short.iter().copied().zip(preds).collect();
+            figure.push(comparison_row(s, &maps, &truth, &evaluated)?);
+        }
     }
+    write_png(&cx.out.join("figures/baselines.png"), &stacked(&figure, 8))?;
     let m: Vec<[MapMetrics; 3]> = acc
         .iter()
         .map(|a| Ok([a[0].finish()?, a[1].finish()?, a[2].finish()?]))
@@ -948,14 +1012,13 @@ pub fn baselines(cx: &mut Context) -> Result<Numbers> {
     ])
 }
 
-/// The pipeline on real imagery (`../shared/data/dubai-aerial`): fine-tune with 4 labelled
-/// images (Husky costs of its classes.toml), evaluate on the rest. `None` when absent.
-pub fn real_imagery(cx: &mut Context, dir: &Path) -> Result<Option<Numbers>> {
-    let Some(site) = super::adaptation::dubai(cx, dir)? else {
-        println!(
-            "[real_imagery] skipped: {} not found (see README, Real imagery)",
-            dir.display()
-        );
+/// The pipeline on the real site held out from pretraining (tiles 5 and 6): the pretrained
+/// network applied directly, fine-tuned on 4 of the site's images (Husky costs of its
+/// classes.toml) by the held-out check, and the GP from the same transects, on the crops of
+/// the site's other 14 images; where each one's error lies; a figure of a few crops. `None`
+/// without the real imagery.
+pub fn real_imagery(cx: &mut Context) -> Result<Option<Numbers>> {
+    let Some(site) = super::adaptation::dubai(cx)? else {
         return Ok(None);
     };
     let t = cx.pretrained()?;
@@ -965,9 +1028,11 @@ pub fn real_imagery(cx: &mut Context, dir: &Path) -> Result<Option<Numbers>> {
     let _ = std::fs::remove_dir_all(&dir_out);
     std::fs::create_dir_all(&dir_out)?;
     println!(
-        "[real_imagery] fine-tuning on 4 Dubai images ({} crops), testing on {} crops",
-        site.images.iter().map(Vec::len).sum::<usize>(),
-        test.len()
+        "[real_imagery] {}: fine-tuning on {} images, testing on {} crops of {} px",
+        site.name,
+        site.images.len(),
+        test.len(),
+        site.sample.size
     );
     let adapted = energymap_model::finetune_checked(
         t.net.clone(),
@@ -980,30 +1045,206 @@ pub fn real_imagery(cx: &mut Context, dir: &Path) -> Result<Option<Numbers>> {
         &cx.device,
         &mut step_progress(plan.max_steps),
     )?;
-    let r = adapted.report;
     if adapted.choice.kept_pretrained() {
         println!("[real_imagery] no step beat the pretrained network on held-out images: kept it");
     }
+    let cost = site.robot.untraversable_cost;
+    let started = Instant::now();
+    let direct = cx.predict(&t.net, test, f32::NAN)?;
+    let direct_seconds = started.elapsed().as_secs_f64();
+    let finetuned = cx.predict(&adapted.net, test, f32::NAN)?;
+    let started = Instant::now();
+    let gsd = site.sample.logging.gsd_m as f64;
+    let gp = site
+        .samples
+        .iter()
+        .map(|s| {
+            let o = ReconstructOptions {
+                seed: cx.seed,
+                ..ReconstructOptions::default()
+            };
+            Ok(reconstruct(&s.measurements, gsd, &o)?.map.mean)
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let gp_seconds = started.elapsed().as_secs_f64();
+    let r = &adapted.report;
+    let methods: [(&str, &[Grid<f32>], u64, f64); 3] = [
+        ("pretrained, applied directly", &direct, 0, direct_seconds),
+        (
+            "fine-tuned on 4 images of the site",
+            &finetuned,
+            r.steps,
+            r.seconds + adapted.choice.seconds,
+        ),
+        ("GP from the same transects", &gp, 0, gp_seconds),
+    ];
+    let mut scores = Vec::new();
+    for (_, maps, _, _) in &methods {
+        scores.push(real_scores(&site, maps, cost)?);
+    }
+    let col = |f: fn(&RealScores) -> f64| scores.iter().map(f).collect::<Vec<_>>();
     let mut df = df!(
-        "condition" => ["pretrained on synthetic cornfield", "fine-tuned on 4 Dubai images"],
-        "test_crops" => [test.len() as u32; 2],
-        "steps" => [0, r.steps],
-        "seconds" => [0.0, r.seconds + adapted.choice.seconds],
-        "mae_j_per_m" => [r.before.mae_j_per_m, r.after.mae_j_per_m],
-        "rmse_j_per_m" => [r.before.rmse_j_per_m, r.after.rmse_j_per_m],
-        "mare" => [r.before.mare, r.after.mare],
+        "method" => methods.iter().map(|m| m.0).collect::<Vec<_>>(),
+        "test_crops" => vec![test.len() as u32; methods.len()],
+        "steps" => methods.iter().map(|m| m.2).collect::<Vec<_>>(),
+        "seconds" => methods.iter().map(|m| m.3).collect::<Vec<_>>(),
+        "mae_j_per_m" => col(|s| s.all.mae_j_per_m),
+        "rmse_j_per_m" => col(|s| s.all.rmse_j_per_m),
+        "mare" => col(|s| s.all.mare),
+        "mare_traversable" => col(|s| s.traversable.mare),
     )?;
     energymap_data::table::write_csv(&cx.out.join("tables/real_imagery.csv"), &mut df)?;
+    write_breakdown(
+        &cx.out.join("tables/real_imagery_breakdown.csv"),
+        &methods.iter().map(|m| m.0).collect::<Vec<_>>(),
+        &scores.iter().map(|s| s.parts).collect::<Vec<_>>(),
+    )?;
+    // A few crops spread over the test set, the three maps side by side.
+    let rows: Vec<usize> = (0..3).map(|k| k * test.len() / 3).collect();
+    let mut figure = Vec::new();
+    for &k in rows.iter().filter(|&&k| k < test.len()) {
+        let (truth, mask) = truth_of(&test[k], cost)?;
+        let maps: Vec<(&str, Grid<f32>)> = [
+            ("applied directly", &direct[k]),
+            ("fine-tuned", &finetuned[k]),
+            ("GP, same transects", &gp[k]),
+        ]
+        .into_iter()
+        .map(|(name, m)| (name, m.map(|&v| if v.is_nan() { cost } else { v })))
+        .collect();
+        figure.push(comparison_row(&site.samples[k], &maps, &truth, &mask)?);
+    }
+    write_png(
+        &cx.out.join("figures/real_imagery.png"),
+        &stacked(&figure, 8),
+    )?;
+    let [d, f, g] = [&scores[0], &scores[1], &scores[2]];
     println!(
-        "[real_imagery] error {:.2} % -> {:.2} % in {:.0} s",
-        100.0 * r.before.mare,
-        100.0 * r.after.mare,
-        r.seconds
+        "[real_imagery] error: applied directly {:.2} %, fine-tuned {:.2} % ({} steps, {:.0} s), GP {:.2} %; traversability wrong on {:.1} % / {:.1} % of pixels",
+        100.0 * d.all.mare,
+        100.0 * f.all.mare,
+        r.steps,
+        r.seconds + adapted.choice.seconds,
+        100.0 * g.all.mare,
+        100.0 * d.parts.missed_untraversable.pixel_share
+            + 100.0 * d.parts.false_untraversable.pixel_share,
+        100.0 * f.parts.missed_untraversable.pixel_share
+            + 100.0 * f.parts.false_untraversable.pixel_share,
     );
+    let wrong = |s: &RealScores| {
+        s.parts.missed_untraversable.error_share + s.parts.false_untraversable.error_share
+    };
     Ok(Some(vec![
-        ("real_mare_before", json!(r.before.mare)),
-        ("real_mare_after", json!(r.after.mare)),
+        ("real_test_crops", json!(test.len())),
+        ("real_mare_before", json!(d.all.mare)),
+        ("real_mare_after", json!(f.all.mare)),
+        ("real_mare_gp", json!(g.all.mare)),
+        ("real_mare_traversable_before", json!(d.traversable.mare)),
+        ("real_mare_traversable_after", json!(f.traversable.mare)),
+        ("real_mare_traversable_gp", json!(g.traversable.mare)),
+        ("real_finetune_steps", json!(r.steps)),
+        (
+            "real_finetune_seconds",
+            json!(r.seconds + adapted.choice.seconds),
+        ),
+        ("real_error_share_traversability_before", json!(wrong(d))),
+        ("real_error_share_traversability_after", json!(wrong(f))),
+        (
+            "real_error_share_boundary_after",
+            json!(f.parts.boundary.error_share),
+        ),
+        (
+            "real_error_share_interior_after",
+            json!(f.parts.interior.error_share),
+        ),
     ]))
+}
+
+/// One method's errors on the real test crops: every evaluated pixel (untraversable at the
+/// fixed cost), traversable pixels only, and where the error lies.
+struct RealScores {
+    all: MapMetrics,
+    traversable: MapMetrics,
+    parts: ErrorBreakdown,
+}
+
+/// `maps` are NaN where the method calls the ground untraversable (the GP never does).
+fn real_scores(
+    site: &super::adaptation::Site,
+    maps: &[Grid<f32>],
+    cost: f32,
+) -> Result<RealScores> {
+    let mut all = MetricsAccumulator::default();
+    let mut traversable = MetricsAccumulator::default();
+    let mut parts = BreakdownAccumulator::default();
+    for ((ex, s), pred) in site.test.iter().zip(&site.samples).zip(maps) {
+        let (truth, evaluated) = truth_of(ex, cost)?;
+        let measurable = s.scene.classes.measurable_mask(&s.scene.labels);
+        let priced = pred.map(|&v| if v.is_nan() { cost } else { v });
+        all.add(&priced, &truth, Some(&evaluated))?;
+        traversable.add(&priced, &truth, Some(&measurable))?;
+        let blocked_truth = Grid::from_fn(truth.width(), truth.height(), |x, y| {
+            if *measurable.get(x, y) {
+                *truth.get(x, y)
+            } else {
+                f32::NAN
+            }
+        });
+        // A traversable class the transects never crossed has no truth: not evaluated.
+        let known = Grid::from_fn(truth.width(), truth.height(), |x, y| {
+            *evaluated.get(x, y) && truth.get(x, y).is_finite()
+        });
+        let edge = energymap_eval::boundary_mask(&s.scene.labels, 1);
+        parts.add(pred, &blocked_truth, &known, &edge, cost)?;
+    }
+    Ok(RealScores {
+        all: all.finish()?,
+        traversable: traversable.finish()?,
+        parts: parts.finish()?,
+    })
+}
+
+/// `tables/<name>_breakdown.csv`: per method, the four kinds of pixel of its error.
+fn write_breakdown(path: &Path, methods: &[&str], parts: &[ErrorBreakdown]) -> Result<()> {
+    let (mut method, mut part, mut pixels, mut error, mut mare) =
+        (vec![], vec![], vec![], vec![], vec![]);
+    for (m, b) in methods.iter().zip(parts) {
+        for (name, p) in [
+            ("untraversable called traversable", b.missed_untraversable),
+            ("traversable called untraversable", b.false_untraversable),
+            ("class boundary (traversability right)", b.boundary),
+            ("interior (traversability right)", b.interior),
+        ] {
+            method.push(m.to_string());
+            part.push(name);
+            pixels.push(p.pixel_share);
+            error.push(p.error_share);
+            mare.push(p.mare);
+        }
+    }
+    let mut df = df!(
+        "method" => method, "pixels" => part, "pixel_share" => pixels,
+        "error_share" => error, "mare" => mare,
+    )?;
+    energymap_data::table::write_csv(path, &mut df)?;
+    Ok(())
+}
+
+/// The real held-out site's test crops with the maps the network fine-tuned on it by
+/// `real_imagery` predicts (the pretrained network's when that did not run), and its robot;
+/// `None` without the real imagery.
+pub fn real_maps(cx: &mut Context) -> Result<Option<(Vec<Sample>, Vec<Grid<f32>>, RobotProfile)>> {
+    let Some(site) = super::adaptation::dubai(cx)? else {
+        return Ok(None);
+    };
+    let saved = cx.out.join("models/dubai/model.bpk");
+    let net = if energymap_model::checkpoint_exists(&saved) {
+        EnergyNet::load(&saved, Some(&cx.profile.net), &cx.device)?.0
+    } else {
+        cx.pretrained()?.net
+    };
+    let maps = cx.predict(&net, &site.test, f32::NAN)?;
+    Ok(Some((site.samples, maps, site.robot)))
 }
 
 /// The predicted map of every example of a split (J/m, NaN where untraversable), for the
@@ -1085,6 +1326,36 @@ fn map_row(
         ],
         8,
     ))
+}
+
+/// aerial | measurements | each map, titled with its error | truth, on one colour scale: how
+/// methods compare on one image. Untraversable pixels of the maps carry the fixed cost.
+fn comparison_row(
+    s: &Sample,
+    maps: &[(&str, Grid<f32>)],
+    truth: &Grid<f32>,
+    mask: &Grid<bool>,
+) -> Result<image::RgbImage> {
+    let (lo, hi) = (100.0, 250.0);
+    let mut panels = vec![
+        titled(&s.scene.rgb, "aerial image")?,
+        titled(
+            &overlay_measurements(&s.scene.rgb, &s.measurements, lo, hi, 1),
+            "measurements",
+        )?,
+    ];
+    for (name, map) in maps {
+        let m = map_metrics(map, truth, Some(mask))?;
+        panels.push(titled(
+            &colour_map(map, lo, hi),
+            &format!("{name} ({:.1} %)", 100.0 * m.mare),
+        )?);
+    }
+    panels.push(titled(
+        &with_colour_bar(&colour_map(truth, lo, hi), lo, hi, "e (J/m)")?,
+        "ground truth",
+    )?);
+    Ok(side_by_side(&panels, 8))
 }
 
 /// `learning_curve.csv` and `.png`: training loss and validation error per epoch.

@@ -19,7 +19,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde_json::json;
 
-use super::network::{Context, Numbers, predicted_maps};
+use super::network::{Context, Numbers, predicted_maps, real_maps};
 
 /// One start/goal pair's result (energies from the traversal simulator on the true map).
 struct PairResult {
@@ -43,12 +43,20 @@ pub fn path_planning(cx: &mut Context) -> Result<Numbers> {
     let garden = cx.garden_net()?;
     let mut results = Vec::new();
     let mut figures = Vec::new();
+    let mut sets = Vec::new();
     for (scene, split, net) in [
         ("cornfield", "cornfield-val", &pretrained),
         ("garden", "garden-test", &garden),
     ] {
-        let robot = cx.dataset.robot_of(split)?;
         let (samples, maps) = predicted_maps(cx, split, net)?;
+        sets.push((scene, samples, maps, cx.dataset.robot_of(split)?));
+    }
+    if let Some((samples, maps, robot)) = real_maps(cx)? {
+        sets.push(("real", samples, maps, robot));
+    }
+    let scenes: Vec<&str> = sets.iter().map(|s| s.0).collect();
+    for (scene, samples, maps, robot) in &sets {
+        let scene = *scene;
         let gsd = cx.dataset.sample.logging.gsd_m as f64;
         let mut rng = ChaCha8Rng::seed_from_u64(cx.seed ^ 0x7061_7468 ^ scene.len() as u64);
         let mut tries = 0;
@@ -69,7 +77,7 @@ pub fn path_planning(cx: &mut Context) -> Result<Numbers> {
                 k,
                 &s.true_energy,
                 &maps[k],
-                &robot,
+                robot,
                 gsd,
                 &mut rng,
                 &s.scene.rgb,
@@ -110,7 +118,7 @@ pub fn path_planning(cx: &mut Context) -> Result<Numbers> {
     let mut names = Vec::new();
     let (mut pairs, mut sav, mut reg, mut mean_sav) = (vec![], vec![], vec![], vec![]);
     let mut possible = vec![];
-    for scene in ["cornfield", "garden", "all"] {
+    for scene in scenes.iter().copied().chain(["all"]) {
         let rs: Vec<&PairResult> = results
             .iter()
             .filter(|r| scene == "all" || r.scene == scene)
@@ -163,16 +171,22 @@ pub fn path_planning(cx: &mut Context) -> Result<Numbers> {
     println!(
         "[path_planning] {} pairs: median savings {:.1} % (planning on the true map: {:.1} %), median regret {:.1} %",
         results.len(),
-        sav[2],
-        possible[2],
-        reg[2]
+        sav[scenes.len()],
+        possible[scenes.len()],
+        reg[scenes.len()]
     );
-    Ok(vec![
-        ("path_savings_pct_median", json!(sav[2])),
-        ("path_regret_pct_median", json!(reg[2])),
-        ("path_true_map_savings_pct_median", json!(possible[2])),
+    let all = scenes.len();
+    let mut numbers = vec![
+        ("path_savings_pct_median", json!(sav[all])),
+        ("path_regret_pct_median", json!(reg[all])),
+        ("path_true_map_savings_pct_median", json!(possible[all])),
         ("path_pairs", json!(results.len())),
-    ])
+    ];
+    if let Some(i) = scenes.iter().position(|&s| s == "real") {
+        numbers.push(("path_regret_pct_median_real", json!(reg[i])));
+        numbers.push(("path_savings_pct_median_real", json!(sav[i])));
+    }
+    Ok(numbers)
 }
 
 /// Plans one random pair on `pred` (NaN untraversable), judges it on `truth`; `None` when the

@@ -27,13 +27,15 @@ pub fn write_report(out: &Path, profile: &str, s: &Map<String, Value>) -> Result
         s.get("network_profile")
             .map(|p| format!(
                 "U-Net base width {}, depth {}, {} head, trained {} steps on random {} px crops \
-                 of the labelled cornfield-train images, re-measured along fresh transects \
-                 with randomised robot costs every draw (Adam, step size {} with cosine decay)",
+                 of the labelled cornfield-train images and ({} % of the examples) of the real \
+                 Dubai tiles 1 to 4, re-measured along fresh transects with randomised robot \
+                 costs every draw (Adam, step size {} with cosine decay)",
                 p["net"]["base_width"],
                 p["net"]["depth"],
                 p["net"]["head"].as_str().unwrap_or("direct"),
                 p["train_steps"],
                 p["train_size"],
+                p["real_share"].as_f64().map_or(0.0, |v| 100.0 * v),
                 p["learning_rate"]
             ))
             .unwrap_or_default()
@@ -182,12 +184,13 @@ pub fn write_report(out: &Path, profile: &str, s: &Map<String, Value>) -> Result
     );
     section(
         "Early against late fusion",
-        &[],
+        &["figures/fusion_ablation.png"],
         &["tables/fusion_ablation.csv"],
         format!(
             "The same data and number of steps: early fusion {} against late fusion {} \
              validation error (late fusion has two encoders and costs more time per step). The \
-             reference chose early fusion.",
+             reference chose early fusion. Figure: validation images, both networks' maps with \
+             their errors.",
             pct("fusion_early_mare"),
             pct("fusion_late_mare")
         ),
@@ -211,14 +214,15 @@ pub fn write_report(out: &Path, profile: &str, s: &Map<String, Value>) -> Result
     );
     section(
         "Baselines",
-        &[],
+        &["figures/baselines.png"],
         &["tables/baselines.csv"],
         format!(
             "On the validation images: the U-Net {}, the GP from the same transects {}, a \
              nearest-measurement fill {}. Per-class means from a perfect segmentation are the \
              reference's ground truth by construction (error 0 against it; their error against \
              the robot's true e is the measurement noise): the prior work's upper bound, which \
-             needs labels the U-Net does without.",
+             needs labels the U-Net does without. Figure: validation images, every method's \
+             map with its error.",
             pct("baseline_unet_mare"),
             pct("baseline_gp_transect_mare"),
             pct("baseline_nearest_mare")
@@ -229,6 +233,7 @@ pub fn write_report(out: &Path, profile: &str, s: &Map<String, Value>) -> Result
         &[
             "figures/path_planning_cornfield.png",
             "figures/path_planning_garden.png",
+            "figures/path_planning_real.png",
             "figures/path_distribution.png",
         ],
         &[
@@ -242,22 +247,45 @@ pub fn write_report(out: &Path, profile: &str, s: &Map<String, Value>) -> Result
              log), with the true e along each path. Over {} random start/goal pairs the median \
              saving is {} % and the median regret {} %; planning on the true map itself would \
              save a median {} %, the most any map can on these pairs. The reference's two field \
-             runs, routes chosen to cross costly terrain, saved 12.4 % and 16.3 %.",
+             runs, routes chosen to cross costly terrain, saved 12.4 % and 16.3 %. On the real \
+             held-out site (maps of the network fine-tuned there) the median regret is {} % and \
+             the median saving {} %.",
             num("path_pairs", 0),
             num("path_savings_pct_median", 1),
             num("path_regret_pct_median", 1),
-            num("path_true_map_savings_pct_median", 1)
+            num("path_true_map_savings_pct_median", 1),
+            num("path_regret_pct_median_real", 1),
+            num("path_savings_pct_median_real", 1)
         ),
     );
     section(
-        "Real imagery (Dubai aerial, CC0)",
-        &[],
-        &["tables/real_imagery.csv"],
+        "Real imagery: the held-out Dubai tiles (CC0)",
+        &["figures/real_imagery.png"],
+        &[
+            "tables/real_imagery.csv",
+            "tables/real_imagery_breakdown.csv",
+        ],
         format!(
-            "The same pipeline on real labelled orthophotos with the Husky costs of its \
-             classes.toml: error {} before and {} after fine-tuning on 4 images.",
+            "The Dubai imagery is split by whole tiles: tiles 1 to 4 join the pretraining, \
+             tiles 5 and 6 are a site the networks never saw, with the Husky costs of its \
+             classes.toml. On {} crops of its 14 test images: applied directly {}, fine-tuned \
+             on its 4 other images ({} steps chosen by the held-out check, {} s) {}, the GP from \
+             the same transects {}. On traversable pixels only: {}, {} and {}. Wrong \
+             traversability (a wall called ground, or ground a wall) makes {} of the \
+             fine-tuned map's error, class boundaries {} and interiors {} (the breakdown table, \
+             per method). Figure: test crops, the three maps with their errors.",
+            num("real_test_crops", 0),
             pct("real_mare_before"),
-            pct("real_mare_after")
+            num("real_finetune_steps", 0),
+            num("real_finetune_seconds", 0),
+            pct("real_mare_after"),
+            pct("real_mare_gp"),
+            pct("real_mare_traversable_before"),
+            pct("real_mare_traversable_after"),
+            pct("real_mare_traversable_gp"),
+            pct("real_error_share_traversability_after"),
+            pct("real_error_share_boundary_after"),
+            pct("real_error_share_interior_after"),
         ),
     );
     section(
