@@ -301,9 +301,22 @@ pub fn spread(windows: &[Window], most: usize) -> Vec<Window> {
         v
     };
     let (xs, ys) = (axis(|w| w.x), axis(|w| w.y));
-    let f = (most as f64 / (xs.len() * ys.len()) as f64).sqrt();
-    let pick = |v: &[usize]| -> Vec<usize> {
-        let k = ((v.len() as f64 * f).floor() as usize).clamp(1, v.len());
+    // Grow the sub-grid one row or column at a time, the axis sampled more sparsely first,
+    // while it fits in `most`.
+    let (nx, ny) = (xs.len(), ys.len());
+    let (mut kx, mut ky) = (1, 1);
+    loop {
+        let grow_x = kx < nx && (kx + 1) * ky <= most;
+        let grow_y = ky < ny && kx * (ky + 1) <= most;
+        match (grow_x, grow_y) {
+            (true, true) if kx * ny <= ky * nx => kx += 1,
+            (true, true) => ky += 1,
+            (true, false) => kx += 1,
+            (false, true) => ky += 1,
+            (false, false) => break,
+        }
+    }
+    let pick = |v: &[usize], k: usize| -> Vec<usize> {
         (0..k)
             .map(|j| {
                 v[if k == 1 {
@@ -314,7 +327,7 @@ pub fn spread(windows: &[Window], most: usize) -> Vec<Window> {
             })
             .collect()
     };
-    let (xs, ys) = (pick(&xs), pick(&ys));
+    let (xs, ys) = (pick(&xs, kx), pick(&ys, ky));
     windows
         .iter()
         .filter(|w| xs.contains(&w.x) && ys.contains(&w.y))
@@ -384,6 +397,7 @@ mod tests {
         assert!(s.iter().any(|w| w.y == 0) && s.iter().any(|w| w.y + 256 == 1058));
         assert_eq!(spread(&t, 1000), t);
         assert_eq!(spread(&t, 1).len(), 1);
+        assert_eq!(spread(&t, 12).len(), 12);
     }
 
     #[test]

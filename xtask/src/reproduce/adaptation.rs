@@ -201,8 +201,12 @@ pub fn finetune_options(cx: &mut Context) -> Result<Numbers> {
     let mut charts = Vec::new();
     let mut numbers: Numbers = Vec::new();
     for site in &sites {
-        // The curve's test set: at most 96 crops, so that looking every few steps stays cheap.
-        let stride = site.test.len().div_ceil(96).max(1);
+        // The curve's test set: a few dozen crops, so that looking every few steps stays cheap.
+        let stride = site
+            .test
+            .len()
+            .div_ceil(cx.profile.options_test_crops)
+            .max(1);
         let test: Vec<Example> = site.test.iter().step_by(stride).cloned().collect();
         let cost = site.robot.untraversable_cost;
         let before = evaluate(&pretrained, &test, cost, cx.profile.batch, &cx.device)?;

@@ -50,6 +50,10 @@ pub struct Profile {
     pub real_share: f64,
     /// Test crops per held-out real image at most (of those tiling it).
     pub real_crops_per_image: usize,
+    /// Test crops of each site in `finetune_options`' curves at most.
+    pub options_test_crops: usize,
+    /// Real test crops the GP reconstructs at most (an even spread).
+    pub gp_test_crops: usize,
 }
 
 impl Profile {
@@ -71,7 +75,9 @@ impl Profile {
             path_pairs: 12,
             scaling_sizes: vec![256, 512, 1024],
             real_share: 0.5,
-            real_crops_per_image: 12,
+            real_crops_per_image: 16,
+            options_test_crops: 32,
+            gp_test_crops: 48,
         }
     }
 
@@ -98,6 +104,8 @@ impl Profile {
             scaling_sizes: vec![256, 512, 1024, 2048, 4096],
             real_share: 0.5,
             real_crops_per_image: usize::MAX,
+            options_test_crops: 96,
+            gp_test_crops: 96,
         }
     }
 }
@@ -1053,61 +1061,120 @@ pub fn real_imagery(cx: &mut Context) -> Result<Option<Numbers>> {
     let direct = cx.predict(&t.net, test, f32::NAN)?;
     let direct_seconds = started.elapsed().as_secs_f64();
     let finetuned = cx.predict(&adapted.net, test, f32::NAN)?;
+    // The GP fits its hyperparameters per crop (about a second each here): it runs on an
+    // even spread of the crops, and the networks are scored on those too, like for like.
+    let every = test.len().div_ceil(cx.profile.gp_test_crops.max(1)).max(1);
+    let gp_crops: Vec<usize> = (0..test.len()).step_by(every).collect();
+    let all_crops: Vec<usize> = (0..test.len()).collect();
     let started = Instant::now();
     let gsd = site.sample.logging.gsd_m as f64;
-    let gp = site
-        .samples
+    let gp = gp_crops
         .iter()
-        .map(|s| {
+        .map(|&k| {
+            let s = &site.samples[k];
             let o = ReconstructOptions {
                 seed: cx.seed,
                 ..ReconstructOptions::default()
             };
-            Ok(reconstruct(&s.measurements, gsd, &o)?.map.mean)
+            match reconstruct(&s.measurements, gsd, &o) {
+                Ok(r) => Ok(r.map.mean),
+                // A crop the transects cross on a single pixel: a GP's constant-mean answer.
+                Err(energymap_gp::GpError::TooFewMeasurements(_)) => {
+                    let m = s
+                        .measurements
+                        .mean()
+                        .context("a test crop without measurements")?;
+                    Ok(Grid::filled(
+                        s.measurements.width(),
+                        s.measurements.height(),
+                        m,
+                    ))
+                }
+                Err(e) => Err(e.into()),
+            }
         })
         .collect::<Result<Vec<_>>>()?;
     let gp_seconds = started.elapsed().as_secs_f64();
     let r = &adapted.report;
-    let methods: [(&str, &[Grid<f32>], u64, f64); 3] = [
-        ("pretrained, applied directly", &direct, 0, direct_seconds),
+    let tuned_seconds = r.seconds + adapted.choice.seconds;
+    let on = |maps: &[Grid<f32>], crops: &[usize]| -> Vec<Grid<f32>> {
+        crops.iter().map(|&k| maps[k].clone()).collect()
+    };
+    let tuned = "fine-tuned on 4 images of the site";
+    let rows: [(&str, &str, Vec<Grid<f32>>, &[usize], u64, f64); 5] = [
         (
-            "fine-tuned on 4 images of the site",
-            &finetuned,
-            r.steps,
-            r.seconds + adapted.choice.seconds,
+            "pretrained, applied directly",
+            "all",
+            direct.clone(),
+            &all_crops,
+            0,
+            direct_seconds,
         ),
-        ("GP from the same transects", &gp, 0, gp_seconds),
+        (
+            tuned,
+            "all",
+            finetuned.clone(),
+            &all_crops,
+            r.steps,
+            tuned_seconds,
+        ),
+        (
+            "pretrained, applied directly",
+            "the GP's",
+            on(&direct, &gp_crops),
+            &gp_crops,
+            0,
+            direct_seconds,
+        ),
+        (
+            tuned,
+            "the GP's",
+            on(&finetuned, &gp_crops),
+            &gp_crops,
+            r.steps,
+            tuned_seconds,
+        ),
+        (
+            "GP from the same transects",
+            "the GP's",
+            gp.clone(),
+            &gp_crops,
+            0,
+            gp_seconds,
+        ),
     ];
     let mut scores = Vec::new();
-    for (_, maps, _, _) in &methods {
-        scores.push(real_scores(&site, maps, cost)?);
+    for (_, _, maps, crops, _, _) in &rows {
+        scores.push(real_scores(&site, maps, crops, cost)?);
     }
     let col = |f: fn(&RealScores) -> f64| scores.iter().map(f).collect::<Vec<_>>();
     let mut df = df!(
-        "method" => methods.iter().map(|m| m.0).collect::<Vec<_>>(),
-        "test_crops" => vec![test.len() as u32; methods.len()],
-        "steps" => methods.iter().map(|m| m.2).collect::<Vec<_>>(),
-        "seconds" => methods.iter().map(|m| m.3).collect::<Vec<_>>(),
+        "method" => rows.iter().map(|m| m.0).collect::<Vec<_>>(),
+        "crops" => rows.iter().map(|m| m.1).collect::<Vec<_>>(),
+        "test_crops" => rows.iter().map(|m| m.3.len() as u32).collect::<Vec<_>>(),
+        "steps" => rows.iter().map(|m| m.4).collect::<Vec<_>>(),
+        "seconds" => rows.iter().map(|m| m.5).collect::<Vec<_>>(),
         "mae_j_per_m" => col(|s| s.all.mae_j_per_m),
         "rmse_j_per_m" => col(|s| s.all.rmse_j_per_m),
         "mare" => col(|s| s.all.mare),
         "mare_traversable" => col(|s| s.traversable.mare),
     )?;
     energymap_data::table::write_csv(&cx.out.join("tables/real_imagery.csv"), &mut df)?;
+    let broken_down = [0, 1, 4];
     write_breakdown(
         &cx.out.join("tables/real_imagery_breakdown.csv"),
-        &methods.iter().map(|m| m.0).collect::<Vec<_>>(),
-        &scores.iter().map(|s| s.parts).collect::<Vec<_>>(),
+        &broken_down.map(|i| format!("{} ({} crops)", rows[i].0, rows[i].1)),
+        &broken_down.map(|i| scores[i].parts),
     )?;
-    // A few crops spread over the test set, the three maps side by side.
-    let rows: Vec<usize> = (0..3).map(|k| k * test.len() / 3).collect();
+    // A few of the GP's crops, the three maps side by side.
     let mut figure = Vec::new();
-    for &k in rows.iter().filter(|&&k| k < test.len()) {
+    for j in (0..3).map(|i| i * gp_crops.len() / 3) {
+        let k = gp_crops[j];
         let (truth, mask) = truth_of(&test[k], cost)?;
         let maps: Vec<(&str, Grid<f32>)> = [
             ("applied directly", &direct[k]),
             ("fine-tuned", &finetuned[k]),
-            ("GP, same transects", &gp[k]),
+            ("GP, same transects", &gp[j]),
         ]
         .into_iter()
         .map(|(name, m)| (name, m.map(|&v| if v.is_nan() { cost } else { v })))
@@ -1118,14 +1185,19 @@ pub fn real_imagery(cx: &mut Context) -> Result<Option<Numbers>> {
         &cx.out.join("figures/real_imagery.png"),
         &stacked(&figure, 8),
     )?;
-    let [d, f, g] = [&scores[0], &scores[1], &scores[2]];
+    let [d, f, dg, fg, g] = [&scores[0], &scores[1], &scores[2], &scores[3], &scores[4]];
     println!(
-        "[real_imagery] error: applied directly {:.2} %, fine-tuned {:.2} % ({} steps, {:.0} s), GP {:.2} %; traversability wrong on {:.1} % / {:.1} % of pixels",
+        "[real_imagery] error on {} crops: applied directly {:.2} %, fine-tuned {:.2} % ({} steps, {:.0} s); on the GP's {}: {:.2} %, {:.2} %, GP {:.2} % ({:.0} s); traversability wrong on {:.1} % / {:.1} % of pixels",
+        test.len(),
         100.0 * d.all.mare,
         100.0 * f.all.mare,
         r.steps,
-        r.seconds + adapted.choice.seconds,
+        tuned_seconds,
+        gp_crops.len(),
+        100.0 * dg.all.mare,
+        100.0 * fg.all.mare,
         100.0 * g.all.mare,
+        gp_seconds,
         100.0 * d.parts.missed_untraversable.pixel_share
             + 100.0 * d.parts.false_untraversable.pixel_share,
         100.0 * f.parts.missed_untraversable.pixel_share
@@ -1136,17 +1208,21 @@ pub fn real_imagery(cx: &mut Context) -> Result<Option<Numbers>> {
     };
     Ok(Some(vec![
         ("real_test_crops", json!(test.len())),
+        ("real_gp_crops", json!(gp_crops.len())),
         ("real_mare_before", json!(d.all.mare)),
         ("real_mare_after", json!(f.all.mare)),
+        ("real_mare_before_gp_crops", json!(dg.all.mare)),
+        ("real_mare_after_gp_crops", json!(fg.all.mare)),
         ("real_mare_gp", json!(g.all.mare)),
         ("real_mare_traversable_before", json!(d.traversable.mare)),
         ("real_mare_traversable_after", json!(f.traversable.mare)),
+        (
+            "real_mare_traversable_after_gp_crops",
+            json!(fg.traversable.mare),
+        ),
         ("real_mare_traversable_gp", json!(g.traversable.mare)),
         ("real_finetune_steps", json!(r.steps)),
-        (
-            "real_finetune_seconds",
-            json!(r.seconds + adapted.choice.seconds),
-        ),
+        ("real_finetune_seconds", json!(tuned_seconds)),
         ("real_error_share_traversability_before", json!(wrong(d))),
         ("real_error_share_traversability_after", json!(wrong(f))),
         (
@@ -1169,15 +1245,18 @@ struct RealScores {
 }
 
 /// `maps` are NaN where the method calls the ground untraversable (the GP never does).
+/// `maps[j]` is the map of test crop `crops[j]`.
 fn real_scores(
     site: &super::adaptation::Site,
     maps: &[Grid<f32>],
+    crops: &[usize],
     cost: f32,
 ) -> Result<RealScores> {
     let mut all = MetricsAccumulator::default();
     let mut traversable = MetricsAccumulator::default();
     let mut parts = BreakdownAccumulator::default();
-    for ((ex, s), pred) in site.test.iter().zip(&site.samples).zip(maps) {
+    for (&k, pred) in crops.iter().zip(maps) {
+        let (ex, s) = (&site.test[k], &site.samples[k]);
         let (truth, evaluated) = truth_of(ex, cost)?;
         let measurable = s.scene.classes.measurable_mask(&s.scene.labels);
         let priced = pred.map(|&v| if v.is_nan() { cost } else { v });
@@ -1205,7 +1284,7 @@ fn real_scores(
 }
 
 /// `tables/<name>_breakdown.csv`: per method, the four kinds of pixel of its error.
-fn write_breakdown(path: &Path, methods: &[&str], parts: &[ErrorBreakdown]) -> Result<()> {
+fn write_breakdown(path: &Path, methods: &[String], parts: &[ErrorBreakdown]) -> Result<()> {
     let (mut method, mut part, mut pixels, mut error, mut mare) =
         (vec![], vec![], vec![], vec![], vec![]);
     for (m, b) in methods.iter().zip(parts) {
@@ -1337,22 +1416,38 @@ fn comparison_row(
     mask: &Grid<bool>,
 ) -> Result<image::RgbImage> {
     let (lo, hi) = (100.0, 250.0);
+    // Small crops are enlarged (nearest neighbour) to the colour bar's height.
+    let k = (256 / s.scene.rgb.width().max(1)).max(1);
+    let big = |img: &image::RgbImage| {
+        image::imageops::resize(
+            img,
+            img.width() * k,
+            img.height() * k,
+            image::imageops::FilterType::Nearest,
+        )
+    };
     let mut panels = vec![
-        titled(&s.scene.rgb, "aerial image")?,
+        titled(&big(&s.scene.rgb), "aerial image")?,
         titled(
-            &overlay_measurements(&s.scene.rgb, &s.measurements, lo, hi, 1),
+            &big(&overlay_measurements(
+                &s.scene.rgb,
+                &s.measurements,
+                lo,
+                hi,
+                1,
+            )),
             "measurements",
         )?,
     ];
     for (name, map) in maps {
         let m = map_metrics(map, truth, Some(mask))?;
         panels.push(titled(
-            &colour_map(map, lo, hi),
+            &big(&colour_map(map, lo, hi)),
             &format!("{name} ({:.1} %)", 100.0 * m.mare),
         )?);
     }
     panels.push(titled(
-        &with_colour_bar(&colour_map(truth, lo, hi), lo, hi, "e (J/m)")?,
+        &with_colour_bar(&big(&colour_map(truth, lo, hi)), lo, hi, "e (J/m)")?,
         "ground truth",
     )?);
     Ok(side_by_side(&panels, 8))

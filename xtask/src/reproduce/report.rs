@@ -269,19 +269,23 @@ pub fn write_report(out: &Path, profile: &str, s: &Map<String, Value>) -> Result
             "The Dubai imagery is split by whole tiles: tiles 1 to 4 join the pretraining, \
              tiles 5 and 6 are a site the networks never saw, with the Husky costs of its \
              classes.toml. On {} crops of its 14 test images: applied directly {}, fine-tuned \
-             on its 4 other images ({} steps chosen by the held-out check, {} s) {}, the GP from \
-             the same transects {}. On traversable pixels only: {}, {} and {}. Wrong \
-             traversability (a wall called ground, or ground a wall) makes {} of the \
-             fine-tuned map's error, class boundaries {} and interiors {} (the breakdown table, \
-             per method). Figure: test crops, the three maps with their errors.",
+             on its 4 other images ({} steps chosen by the held-out check, {} s) {}. On the {} \
+             of those crops the GP reconstructs (it fits its hyperparameters per crop): applied \
+             directly {}, fine-tuned {}, the GP from the same transects {}; on their traversable \
+             pixels only, fine-tuned {} against the GP's {}. Wrong traversability (a wall \
+             called ground, or ground a wall) makes {} of the fine-tuned map's error, class \
+             boundaries {} and interiors {} (the breakdown table, per method). Figure: test \
+             crops, the three maps with their errors.",
             num("real_test_crops", 0),
             pct("real_mare_before"),
             num("real_finetune_steps", 0),
             num("real_finetune_seconds", 0),
             pct("real_mare_after"),
+            num("real_gp_crops", 0),
+            pct("real_mare_before_gp_crops"),
+            pct("real_mare_after_gp_crops"),
             pct("real_mare_gp"),
-            pct("real_mare_traversable_before"),
-            pct("real_mare_traversable_after"),
+            pct("real_mare_traversable_after_gp_crops"),
             pct("real_mare_traversable_gp"),
             pct("real_error_share_traversability_after"),
             pct("real_error_share_boundary_after"),
