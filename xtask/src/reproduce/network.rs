@@ -1101,7 +1101,7 @@ pub fn real_imagery(cx: &mut Context) -> Result<Option<Numbers>> {
         crops.iter().map(|&k| maps[k].clone()).collect()
     };
     let tuned = "fine-tuned on 4 images of the site";
-    let rows: [(&str, &str, Vec<Grid<f32>>, &[usize], u64, f64); 5] = [
+    let rows: [ScoredMaps; 5] = [
         (
             "pretrained, applied directly",
             "all",
@@ -1236,6 +1236,20 @@ pub fn real_imagery(cx: &mut Context) -> Result<Option<Numbers>> {
     ]))
 }
 
+/// One row of `real_imagery`: a method, the crops it was scored on (by name and index),
+/// its maps of them, its steps and seconds.
+type ScoredMaps<'a> = (
+    &'static str,
+    &'static str,
+    Vec<Grid<f32>>,
+    &'a [usize],
+    u64,
+    f64,
+);
+
+/// A site's test crops, their maps and the robot measuring them.
+pub type SiteMaps = (Vec<Sample>, Vec<Grid<f32>>, RobotProfile);
+
 /// One method's errors on the real test crops: every evaluated pixel (untraversable at the
 /// fixed cost), traversable pixels only, and where the error lies.
 struct RealScores {
@@ -1312,7 +1326,7 @@ fn write_breakdown(path: &Path, methods: &[String], parts: &[ErrorBreakdown]) ->
 /// The real held-out site's test crops with the maps the network fine-tuned on it by
 /// `real_imagery` predicts (the pretrained network's when that did not run), and its robot;
 /// `None` without the real imagery.
-pub fn real_maps(cx: &mut Context) -> Result<Option<(Vec<Sample>, Vec<Grid<f32>>, RobotProfile)>> {
+pub fn real_maps(cx: &mut Context) -> Result<Option<SiteMaps>> {
     let Some(site) = super::adaptation::dubai(cx)? else {
         return Ok(None);
     };
