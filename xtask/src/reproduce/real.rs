@@ -94,3 +94,40 @@ impl RealImagery {
         })
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_split_is_by_whole_tiles() {
+        let dir = crate::workspace_root().join("datasets/dubai-aerial");
+        let real = RealImagery::open(&dir)
+            .unwrap()
+            .expect("the committed real imagery");
+        let tile = |i: usize| real.folder.entries()[i].group().to_string();
+        let pretraining = real.pretraining_images();
+        let (adapt, test) = real.held_out();
+        assert_eq!((pretraining.len(), adapt.len(), test.len()), (36, 4, 14));
+        assert!(
+            pretraining
+                .iter()
+                .all(|&i| PRETRAIN_TILES.contains(&tile(i).as_str()))
+        );
+        for &i in adapt.iter().chain(&test) {
+            assert!(HELD_OUT_TILES.contains(&tile(i).as_str()));
+            assert!(!pretraining.contains(&i));
+        }
+        assert!(adapt.iter().all(|i| !test.contains(i)));
+        for t in HELD_OUT_TILES {
+            assert_eq!(
+                adapt.iter().filter(|&&i| tile(i) == t).count(),
+                ADAPT_PER_TILE
+            );
+        }
+        // What a training's stage records names every pretraining image.
+        let inputs = real.pretraining_inputs(0.5);
+        assert_eq!(inputs["images"].as_array().map(Vec::len), Some(36));
+        assert!(RealImagery::open(&dir.join("missing")).unwrap().is_none());
+    }
+}
