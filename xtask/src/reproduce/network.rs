@@ -1158,6 +1158,7 @@ pub fn real_imagery(cx: &mut Context) -> Result<Option<Numbers>> {
         "rmse_j_per_m" => col(|s| s.all.rmse_j_per_m),
         "mare" => col(|s| s.all.mare),
         "mare_traversable" => col(|s| s.traversable.mare),
+        "measured_pixels_called_untraversable" => col(|s| s.measured_blocked),
     )?;
     energymap_data::table::write_csv(&cx.out.join("tables/real_imagery.csv"), &mut df)?;
     let broken_down = [0, 1, 4];
@@ -1187,7 +1188,7 @@ pub fn real_imagery(cx: &mut Context) -> Result<Option<Numbers>> {
     )?;
     let [d, f, dg, fg, g] = [&scores[0], &scores[1], &scores[2], &scores[3], &scores[4]];
     println!(
-        "[real_imagery] error on {} crops: applied directly {:.2} %, fine-tuned {:.2} % ({} steps, {:.0} s); on the GP's {}: {:.2} %, {:.2} %, GP {:.2} % ({:.0} s); traversability wrong on {:.1} % / {:.1} % of pixels",
+        "[real_imagery] error on {} crops: applied directly {:.2} %, fine-tuned {:.2} % ({} steps, {:.0} s); on the GP's {}: {:.2} %, {:.2} %, GP {:.2} % ({:.0} s); traversability wrong on {:.1} % / {:.1} % of pixels, {:.1} % / {:.1} % of the measured ones called untraversable",
         test.len(),
         100.0 * d.all.mare,
         100.0 * f.all.mare,
@@ -1202,6 +1203,8 @@ pub fn real_imagery(cx: &mut Context) -> Result<Option<Numbers>> {
             + 100.0 * d.parts.false_untraversable.pixel_share,
         100.0 * f.parts.missed_untraversable.pixel_share
             + 100.0 * f.parts.false_untraversable.pixel_share,
+        100.0 * d.measured_blocked,
+        100.0 * f.measured_blocked,
     );
     let wrong = |s: &RealScores| {
         s.parts.missed_untraversable.error_share + s.parts.false_untraversable.error_share
@@ -1233,6 +1236,8 @@ pub fn real_imagery(cx: &mut Context) -> Result<Option<Numbers>> {
             "real_error_share_interior_after",
             json!(f.parts.interior.error_share),
         ),
+        ("real_measured_blocked_before", json!(d.measured_blocked)),
+        ("real_measured_blocked_after", json!(f.measured_blocked)),
     ]))
 }
 
@@ -1256,6 +1261,8 @@ struct RealScores {
     all: MapMetrics,
     traversable: MapMetrics,
     parts: ErrorBreakdown,
+    /// Share of the measured pixels the map calls untraversable, though the robot drove them.
+    measured_blocked: f64,
 }
 
 /// `maps` are NaN where the method calls the ground untraversable (the GP never does).
@@ -1269,6 +1276,7 @@ fn real_scores(
     let mut all = MetricsAccumulator::default();
     let mut traversable = MetricsAccumulator::default();
     let mut parts = BreakdownAccumulator::default();
+    let mut measured = (0usize, 0usize);
     for (&k, pred) in crops.iter().zip(maps) {
         let (ex, s) = (&site.test[k], &site.samples[k]);
         let (truth, evaluated) = truth_of(ex, cost)?;
@@ -1289,11 +1297,16 @@ fn real_scores(
         });
         let edge = energymap_eval::boundary_mask(&s.scene.labels, 1);
         parts.add(pred, &blocked_truth, &known, &edge, cost)?;
+        for m in s.measurements.points() {
+            measured.0 += usize::from(pred.get(m.x, m.y).is_nan());
+            measured.1 += 1;
+        }
     }
     Ok(RealScores {
         all: all.finish()?,
         traversable: traversable.finish()?,
         parts: parts.finish()?,
+        measured_blocked: measured.0 as f64 / measured.1.max(1) as f64,
     })
 }
 
