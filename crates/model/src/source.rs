@@ -45,8 +45,7 @@ impl CostRandomisation {
     }
 
     pub fn apply<R: Rng + ?Sized>(&self, robot: &RobotProfile, rng: &mut R) -> RobotProfile {
-        let draw = |rng: &mut R, (a, b): (f32, f32)| if b > a { rng.random_range(a..b) } else { a };
-        let k = draw(rng, self.scale);
+        let k = uniform_in(rng, self.scale);
         let uniform = self.uniform > 0.0 && rng.random_bool(self.uniform.clamp(0.0, 1.0));
         let mean = robot.costs.values().sum::<f32>() / robot.costs.len().max(1) as f32;
         let mut r = robot.clone();
@@ -54,7 +53,7 @@ impl CostRandomisation {
             *v = if uniform {
                 mean
             } else {
-                *v * draw(rng, self.per_class)
+                *v * uniform_in(rng, self.per_class)
             };
         }
         r.scaled(k)
@@ -189,14 +188,13 @@ impl Default for Photometric {
 impl Photometric {
     /// `rgb` as another camera on another day might have taken it.
     pub fn apply<R: Rng + ?Sized>(&self, rgb: &RgbImage, rng: &mut R) -> RgbImage {
-        let draw = |rng: &mut R, (a, b): (f32, f32)| if b > a { rng.random_range(a..b) } else { a };
         let (bright, contrast, sat) = (
-            draw(rng, self.brightness),
-            draw(rng, self.contrast),
-            draw(rng, self.saturation),
+            uniform_in(rng, self.brightness),
+            uniform_in(rng, self.contrast),
+            uniform_in(rng, self.saturation),
         );
         let g = self.channel_gain.abs();
-        let gain: [f32; 3] = std::array::from_fn(|_| draw(rng, (1.0 - g, 1.0 + g)));
+        let gain: [f32; 3] = std::array::from_fn(|_| uniform_in(rng, (1.0 - g, 1.0 + g)));
         let grey = |p: &[u8; 3]| 0.299 * p[0] as f32 + 0.587 * p[1] as f32 + 0.114 * p[2] as f32;
         let n = (rgb.width() as usize * rgb.height() as usize).max(1);
         let mean = rgb.pixels().map(|p| grey(&p.0)).sum::<f32>() / n as f32;
@@ -210,7 +208,7 @@ impl Photometric {
             }
         }
         if rng.random_bool(self.blur_chance.clamp(0.0, 1.0)) {
-            out = image::imageops::blur(&out, draw(rng, self.blur_sigma));
+            out = image::imageops::blur(&out, uniform_in(rng, self.blur_sigma));
         }
         if rng.random_bool(self.jpeg_chance.clamp(0.0, 1.0)) {
             let (a, b) = self.jpeg_quality;
@@ -323,6 +321,11 @@ fn resized(scene: &Scene, size: usize) -> Option<Scene> {
         labels: Grid::from_vec(size, size, labels.into_raw())?,
         classes: scene.classes.clone(),
     })
+}
+
+/// A uniform draw from `[a, b)`, or `a` when the range is empty (a fixed factor).
+fn uniform_in<R: Rng + ?Sized>(rng: &mut R, (a, b): (f32, f32)) -> f32 {
+    if b > a { rng.random_range(a..b) } else { a }
 }
 
 fn jpeg_round_trip(rgb: &RgbImage, quality: u8) -> Option<RgbImage> {

@@ -933,13 +933,7 @@ pub fn baselines(cx: &mut Context) -> Result<Numbers> {
     let (samples, examples) = cx.samples_and_examples("cornfield-val")?;
     let unet = cx.predict(&t.net, &examples, cost)?;
     let gsd = cx.dataset.sample.logging.gsd_m as f64;
-    let gp = |m: &Measurements| -> Result<Grid<f32>> {
-        let o = ReconstructOptions {
-            seed: cx.seed,
-            ..ReconstructOptions::default()
-        };
-        Ok(reconstruct(m, gsd, &o)?.map.mean)
-    };
+    let gp = |m: &Measurements| gp_map(m, gsd, cx.seed);
     let names = [
         "U-Net (early fusion), transects",
         "GP, 1 % uniform samples",
@@ -1070,42 +1064,20 @@ pub fn real_imagery(cx: &mut Context) -> Result<Option<Numbers>> {
     let gsd = site.sample.logging.gsd_m as f64;
     let gp = gp_crops
         .iter()
-        .map(|&k| {
-            let s = &site.samples[k];
-            let o = ReconstructOptions {
-                seed: cx.seed,
-                ..ReconstructOptions::default()
-            };
-            match reconstruct(&s.measurements, gsd, &o) {
-                Ok(r) => Ok(r.map.mean),
-                // A crop the transects cross on a single pixel: a GP's constant-mean answer.
-                Err(energymap_gp::GpError::TooFewMeasurements(_)) => {
-                    let m = s
-                        .measurements
-                        .mean()
-                        .context("a test crop without measurements")?;
-                    Ok(Grid::filled(
-                        s.measurements.width(),
-                        s.measurements.height(),
-                        m,
-                    ))
-                }
-                Err(e) => Err(e.into()),
-            }
-        })
+        .map(|&k| gp_map(&site.samples[k].measurements, gsd, cx.seed))
         .collect::<Result<Vec<_>>>()?;
     let gp_seconds = started.elapsed().as_secs_f64();
     let r = &adapted.report;
     let tuned_seconds = r.seconds + adapted.choice.seconds;
-    let on = |maps: &[Grid<f32>], crops: &[usize]| -> Vec<Grid<f32>> {
-        crops.iter().map(|&k| maps[k].clone()).collect()
-    };
+    fn on<'a>(maps: &'a [Grid<f32>], crops: &[usize]) -> Vec<&'a Grid<f32>> {
+        crops.iter().map(|&k| &maps[k]).collect()
+    }
     let tuned = "fine-tuned on 4 images of the site";
     let rows: [ScoredMaps; 5] = [
         (
             "pretrained, applied directly",
             "all",
-            direct.clone(),
+            direct.iter().collect(),
             &all_crops,
             0,
             direct_seconds,
@@ -1113,7 +1085,7 @@ pub fn real_imagery(cx: &mut Context) -> Result<Option<Numbers>> {
         (
             tuned,
             "all",
-            finetuned.clone(),
+            finetuned.iter().collect(),
             &all_crops,
             r.steps,
             tuned_seconds,
@@ -1137,7 +1109,7 @@ pub fn real_imagery(cx: &mut Context) -> Result<Option<Numbers>> {
         (
             "GP from the same transects",
             "the GP's",
-            gp.clone(),
+            gp.iter().collect(),
             &gp_crops,
             0,
             gp_seconds,
@@ -1178,7 +1150,7 @@ pub fn real_imagery(cx: &mut Context) -> Result<Option<Numbers>> {
             ("GP, same transects", &gp[j]),
         ]
         .into_iter()
-        .map(|(name, m)| (name, m.map(|&v| if v.is_nan() { cost } else { v })))
+        .map(|(name, m)| (name, priced(m, cost)))
         .collect();
         figure.push(comparison_row(&site.samples[k], &maps, &truth, &mask)?);
     }
@@ -1241,12 +1213,35 @@ pub fn real_imagery(cx: &mut Context) -> Result<Option<Numbers>> {
     ]))
 }
 
+/// The GP baseline's map from `m`: the posterior mean with hyperparameters fitted to `m`. A
+/// crop the transects cross on a single pixel gets a constant-mean GP's answer there, the
+/// measurement itself.
+fn gp_map(m: &Measurements, gsd: f64, seed: u64) -> Result<Grid<f32>> {
+    let o = ReconstructOptions {
+        seed,
+        ..ReconstructOptions::default()
+    };
+    match reconstruct(m, gsd, &o) {
+        Ok(r) => Ok(r.map.mean),
+        Err(energymap_gp::GpError::TooFewMeasurements(_)) => {
+            let mean = m.mean().context("a map without measurements")?;
+            Ok(Grid::filled(m.width(), m.height(), mean))
+        }
+        Err(e) => Err(e.into()),
+    }
+}
+
+/// The map with its untraversable (NaN) pixels at the fixed cost, as the metrics price them.
+fn priced(map: &Grid<f32>, cost: f32) -> Grid<f32> {
+    map.map(|&v| if v.is_nan() { cost } else { v })
+}
+
 /// One row of `real_imagery`: a method, the crops it was scored on (by name and index),
 /// its maps of them, its steps and seconds.
 type ScoredMaps<'a> = (
     &'static str,
     &'static str,
-    Vec<Grid<f32>>,
+    Vec<&'a Grid<f32>>,
     &'a [usize],
     u64,
     f64,
@@ -1269,7 +1264,7 @@ struct RealScores {
 /// `maps[j]` is the map of test crop `crops[j]`.
 fn real_scores(
     site: &super::adaptation::Site,
-    maps: &[Grid<f32>],
+    maps: &[&Grid<f32>],
     crops: &[usize],
     cost: f32,
 ) -> Result<RealScores> {
@@ -1281,9 +1276,9 @@ fn real_scores(
         let (ex, s) = (&site.test[k], &site.samples[k]);
         let (truth, evaluated) = truth_of(ex, cost)?;
         let measurable = s.scene.classes.measurable_mask(&s.scene.labels);
-        let priced = pred.map(|&v| if v.is_nan() { cost } else { v });
-        all.add(&priced, &truth, Some(&evaluated))?;
-        traversable.add(&priced, &truth, Some(&measurable))?;
+        let pred_priced = priced(pred, cost);
+        all.add(&pred_priced, &truth, Some(&evaluated))?;
+        traversable.add(&pred_priced, &truth, Some(&measurable))?;
         let blocked_truth = Grid::from_fn(truth.width(), truth.height(), |x, y| {
             if *measurable.get(x, y) {
                 *truth.get(x, y)
