@@ -178,7 +178,13 @@ impl Context {
         if let Some(n) = &self.finetuned {
             return Ok(n.clone());
         }
-        let saved = self.out.join("models/finetuned/model.bpk");
+        self.saved_or_pretrained("models/finetuned/model.bpk")
+    }
+
+    /// The network an earlier experiment saved at `relative` (under the output), or the
+    /// pretrained one when that experiment did not run.
+    pub fn saved_or_pretrained(&mut self, relative: &str) -> Result<EnergyNet> {
+        let saved = self.out.join(relative);
         if energymap_model::checkpoint_exists(&saved) {
             return Ok(EnergyNet::load(&saved, Some(&self.profile.net), &self.device)?.0);
         }
@@ -1338,12 +1344,7 @@ pub fn real_maps(cx: &mut Context) -> Result<Option<SiteMaps>> {
     let Some(site) = super::adaptation::dubai(cx)? else {
         return Ok(None);
     };
-    let saved = cx.out.join("models/dubai/model.bpk");
-    let net = if energymap_model::checkpoint_exists(&saved) {
-        EnergyNet::load(&saved, Some(&cx.profile.net), &cx.device)?.0
-    } else {
-        cx.pretrained()?.net
-    };
+    let net = cx.saved_or_pretrained("models/dubai/model.bpk")?;
     let maps = cx.predict(&net, &site.test, f32::NAN)?;
     Ok(Some((site.samples, maps, site.robot)))
 }
