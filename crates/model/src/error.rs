@@ -44,6 +44,9 @@ pub enum ModelError {
     Device(String),
     #[error("{0}")]
     Io(String),
+    /// The image source of a streaming prediction failed (a window could not be read).
+    #[error("{0}")]
+    Source(Box<dyn std::error::Error + Send + Sync>),
 }
 
 pub type Result<T, E = ModelError> = std::result::Result<T, E>;

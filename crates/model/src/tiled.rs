@@ -1,7 +1,8 @@
 //! Prediction on images of any size: overlapping tiles, blended with weights that fall towards
-//! zero at tile edges (where the convolutions see padding), so the map has no seams. Memory
-//! grows with the image only by three float planes (weighted sums); the network's activations
-//! stay those of one batch of tiles.
+//! zero at tile edges (where the convolutions see padding), so the map has no seams. The map is
+//! made band by band ([`TilePredictor`]): memory holds one band of image rows and three float
+//! planes about two tiles high, whatever the image's height, and the network's activations of one
+//! batch of tiles.
 //!
 //! Every tile is normalised by one scale, the mean of all the image's measurements, so tiles
 //! without a measurement still predict on the image's scale and neighbours agree.
@@ -12,7 +13,7 @@ use energymap_data::{Grid, Measurements};
 use image::RgbImage;
 use serde::{Deserialize, Serialize};
 
-use crate::error::Result;
+use crate::error::{ModelError, Result};
 use crate::example::{Example, RGB_MEAN, RGB_STD};
 use crate::net::{EnergyNet, to_vec};
 
@@ -51,81 +52,227 @@ pub struct TiledPrediction {
     pub scale: f32,
 }
 
+/// Where a streaming prediction reads its image: any band of it, on demand, so an orthophoto
+/// larger than memory is never held whole.
+pub trait ImageWindows {
+    /// (width, height) in pixels.
+    fn size(&self) -> (usize, usize);
+    /// Pixels `x0..x0 + w` by `y0..y0 + h`, all inside the image.
+    fn window(
+        &mut self,
+        x0: usize,
+        y0: usize,
+        w: usize,
+        h: usize,
+    ) -> std::result::Result<RgbImage, Box<dyn std::error::Error + Send + Sync>>;
+}
+
+impl ImageWindows for &RgbImage {
+    fn size(&self) -> (usize, usize) {
+        (self.width() as usize, self.height() as usize)
+    }
+
+    fn window(
+        &mut self,
+        x0: usize,
+        y0: usize,
+        w: usize,
+        h: usize,
+    ) -> std::result::Result<RgbImage, Box<dyn std::error::Error + Send + Sync>> {
+        Ok(image::imageops::crop_imm(*self, x0 as u32, y0 as u32, w as u32, h as u32).to_image())
+    }
+}
+
 /// Predicts the energy map of `rgb` (any size) from its `measurements`, calling
 /// `progress(done, total)` after each batch of tiles.
 pub fn predict_tiled(
     net: &EnergyNet,
-    rgb: &RgbImage,
+    mut rgb: &RgbImage,
     measurements: &Measurements,
     options: &TileOptions,
     device: &Device,
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<TiledPrediction> {
-    let (w, h) = (rgb.width() as usize, rgb.height() as usize);
-    let scale = crate::example::scale_of(w, h, measurements)?;
-    let multiple = 1usize << net.config().depth;
-    let round_up = |n: usize| n.div_ceil(multiple) * multiple;
-    let (tw, th) = (options.tile.min(round_up(w)), options.tile.min(round_up(h)));
-    net.config().check_input(tw, th)?;
-    let overlap = options.overlap.min(tw.min(th) / 2);
-    let windows: Vec<(usize, usize)> = starts(h, th, overlap)
-        .into_iter()
-        .flat_map(|y| starts(w, tw, overlap).into_iter().map(move |x| (x, y)))
-        .collect();
+    let (w, h) = rgb.size();
+    let mut predictor = TilePredictor::new(net, (w, h), measurements, options, device)?;
+    let mut map = vec![0.0f32; w * h];
+    predictor.rows(&mut rgb, 0, &mut map, progress)?;
+    Ok(TiledPrediction {
+        map: Grid::from_vec(w, h, map).expect("one value per pixel"),
+        tiles: predictor.tiles(),
+        scale: predictor.scale(),
+    })
+}
 
-    // Measurements by row, so each tile finds its own with a binary search.
-    let mut points: Vec<(usize, usize, f32)> = measurements
-        .points()
-        .iter()
-        .map(|m| (m.y, m.x, m.e))
-        .collect();
-    points.sort_by_key(|&(y, x, _)| (y, x));
+/// A prediction made band by band: [`rows`](Self::rows) hands out finished map rows in order,
+/// running only the tile rows they need. Memory: the image band and three float planes of
+/// about two tile heights, whatever the image's height.
+pub struct TilePredictor<'a> {
+    net: &'a EnergyNet,
+    device: &'a Device,
+    untraversable_cost: f32,
+    batch: usize,
+    size: (usize, usize),
+    tile: (usize, usize),
+    xs: Vec<usize>,
+    ys: Vec<usize>,
+    next_row: usize,
+    /// Measurements by row, so each tile finds its own with a binary search.
+    points: Vec<(usize, usize, f32)>,
+    scale: f32,
+    ramps: (Vec<f32>, Vec<f32>),
+    /// Weighted sums for rows `acc_y0..`: e, untraversable probability, weight.
+    acc_y0: usize,
+    sums: [Vec<f32>; 3],
+    tiles_done: usize,
+}
 
-    let (wx, wy) = (ramp(tw, overlap), ramp(th, overlap));
-    let mut sum_e = vec![0.0f32; w * h];
-    let mut sum_p = vec![0.0f32; w * h];
-    let mut sum_w = vec![0.0f32; w * h];
-    let batch = options.batch_size.max(1);
-    let n = tw * th;
-    for (done, chunk) in windows.chunks(batch).enumerate() {
-        let examples: Vec<Example> = chunk
+impl<'a> TilePredictor<'a> {
+    /// Plans the tiles of a `size` (width, height) image.
+    pub fn new(
+        net: &'a EnergyNet,
+        size: (usize, usize),
+        measurements: &Measurements,
+        options: &TileOptions,
+        device: &'a Device,
+    ) -> Result<Self> {
+        let (w, h) = size;
+        let scale = crate::example::scale_of(w, h, measurements)?;
+        let multiple = 1usize << net.config().depth;
+        let round_up = |n: usize| n.div_ceil(multiple) * multiple;
+        let (tw, th) = (options.tile.min(round_up(w)), options.tile.min(round_up(h)));
+        net.config().check_input(tw, th)?;
+        let overlap = options.overlap.min(tw.min(th) / 2);
+        let mut points: Vec<(usize, usize, f32)> = measurements
+            .points()
             .iter()
-            .map(|&(x0, y0)| tile_example(rgb, &points, (x0, y0), (tw, th), scale))
+            .map(|m| (m.y, m.x, m.e))
             .collect();
-        let refs: Vec<&Example> = examples.iter().collect();
-        let out = net.forward(&refs, device)?;
-        let b = chunk.len();
-        let e = to_vec(out.clone().slice([0..b, 0..1, 0..th, 0..tw]))?;
-        let p = to_vec(sigmoid(out.slice([0..b, 1..2, 0..th, 0..tw])))?;
-        for (k, &(x0, y0)) in chunk.iter().enumerate() {
-            for (ty, &wt_y) in wy.iter().enumerate().take(th.min(h - y0)) {
-                let row = (y0 + ty) * w + x0;
-                for (tx, &wt_x) in wx.iter().enumerate().take(tw.min(w - x0)) {
-                    let weight = wt_x * wt_y;
-                    let i = k * n + ty * tw + tx;
-                    sum_e[row + tx] += weight * (e[i] * scale).max(0.0);
-                    sum_p[row + tx] += weight * p[i];
-                    sum_w[row + tx] += weight;
-                }
+        points.sort_by_key(|&(y, x, _)| (y, x));
+        Ok(Self {
+            net,
+            device,
+            untraversable_cost: options.untraversable_cost,
+            batch: options.batch_size.max(1),
+            size,
+            tile: (tw, th),
+            xs: starts(w, tw, overlap),
+            ys: starts(h, th, overlap),
+            next_row: 0,
+            points,
+            scale,
+            ramps: (ramp(tw, overlap), ramp(th, overlap)),
+            acc_y0: 0,
+            sums: [Vec::new(), Vec::new(), Vec::new()],
+            tiles_done: 0,
+        })
+    }
+
+    /// Tiles in the whole image.
+    pub fn tiles(&self) -> usize {
+        self.xs.len() * self.ys.len()
+    }
+
+    /// The normalisation scale: the mean measured e (J/m).
+    pub fn scale(&self) -> f32 {
+        self.scale
+    }
+
+    /// Fills `out` with whole map rows from `y0` on (its length a multiple of the width).
+    /// Calls must ask for rows in order, each starting where the last ended.
+    pub fn rows(
+        &mut self,
+        image: &mut dyn ImageWindows,
+        y0: usize,
+        out: &mut [f32],
+        progress: &mut dyn FnMut(usize, usize),
+    ) -> Result<()> {
+        let (w, h) = self.size;
+        if image.size() != self.size {
+            return Err(ModelError::SizeMismatch {
+                what: "the image read",
+                got: image.size(),
+                want: self.size,
+            });
+        }
+        let n = out.len() / w;
+        if y0 != self.acc_y0 || out.len() != n * w || y0 + n > h {
+            return Err(ModelError::Io(format!(
+                "map rows {y0}..{} asked for out of order (next row {})",
+                y0 + n,
+                self.acc_y0
+            )));
+        }
+        // Rows above the next tile row's start get nothing more: run tile rows until the
+        // last row asked for is among them.
+        while self.next_row < self.ys.len() && self.ys[self.next_row] < y0 + n {
+            self.run_tile_row(image, progress)?;
+        }
+        let [e, p, wt] = &mut self.sums;
+        for (i, o) in out.iter_mut().enumerate() {
+            *o = if p[i] / wt[i] > 0.5 {
+                self.untraversable_cost
+            } else {
+                e[i] / wt[i]
+            };
+        }
+        for s in &mut self.sums {
+            s.drain(..(n * w).min(s.len()));
+        }
+        self.acc_y0 = y0 + n;
+        Ok(())
+    }
+
+    fn run_tile_row(
+        &mut self,
+        image: &mut dyn ImageWindows,
+        progress: &mut dyn FnMut(usize, usize),
+    ) -> Result<()> {
+        let (w, h) = self.size;
+        let (tw, th) = self.tile;
+        let y0 = self.ys[self.next_row];
+        self.next_row += 1;
+        let rows = th.min(h - y0);
+        let band = image
+            .window(0, y0, w, rows)
+            .map_err(ModelError::Source)?;
+        let needed = (y0 + rows - self.acc_y0) * w;
+        for s in &mut self.sums {
+            if s.len() < needed {
+                s.resize(needed, 0.0);
             }
         }
-        progress(((done + 1) * batch).min(windows.len()), windows.len());
+        let n = tw * th;
+        let total = self.tiles();
+        for chunk in self.xs.chunks(self.batch) {
+            let examples: Vec<Example> = chunk
+                .iter()
+                .map(|&x0| tile_example(&band, &self.points, (x0, y0), (tw, th), self.scale))
+                .collect();
+            let refs: Vec<&Example> = examples.iter().collect();
+            let out = self.net.forward(&refs, self.device)?;
+            let b = chunk.len();
+            let e = to_vec(out.clone().slice([0..b, 0..1, 0..th, 0..tw]))?;
+            let p = to_vec(sigmoid(out.slice([0..b, 1..2, 0..th, 0..tw])))?;
+            let (wx, wy) = &self.ramps;
+            let [sum_e, sum_p, sum_w] = &mut self.sums;
+            for (k, &x0) in chunk.iter().enumerate() {
+                for (ty, &wt_y) in wy.iter().enumerate().take(rows) {
+                    let row = (y0 + ty - self.acc_y0) * w + x0;
+                    for (tx, &wt_x) in wx.iter().enumerate().take(tw.min(w - x0)) {
+                        let weight = wt_x * wt_y;
+                        let i = k * n + ty * tw + tx;
+                        sum_e[row + tx] += weight * (e[i] * self.scale).max(0.0);
+                        sum_p[row + tx] += weight * p[i];
+                        sum_w[row + tx] += weight;
+                    }
+                }
+            }
+            self.tiles_done += b;
+            progress(self.tiles_done, total);
+        }
+        Ok(())
     }
-    for ((e, p), wt) in sum_e.iter_mut().zip(&sum_p).zip(&sum_w) {
-        *e = if p / wt > 0.5 {
-            options.untraversable_cost
-        } else {
-            *e / wt
-        };
-    }
-    drop(sum_p);
-    drop(sum_w);
-    let map = Grid::from_vec(w, h, sum_e).expect("one value per pixel");
-    Ok(TiledPrediction {
-        map,
-        tiles: windows.len(),
-        scale,
-    })
 }
 
 /// Tile origins along one axis: evenly spread, the last flush with the end, neighbours sharing
@@ -148,23 +295,23 @@ fn ramp(len: usize, overlap: usize) -> Vec<f32> {
         .collect()
 }
 
-/// The network input of one tile; pixels past the image repeat its edge and have no
-/// measurement.
+/// The network input of one tile from the band of image rows starting at `y0`; pixels past the
+/// image repeat its edge and have no measurement.
 fn tile_example(
-    rgb: &RgbImage,
+    band: &RgbImage,
     points: &[(usize, usize, f32)],
     (x0, y0): (usize, usize),
     (tw, th): (usize, usize),
     scale: f32,
 ) -> Example {
-    let (w, h) = (rgb.width() as usize, rgb.height() as usize);
+    let (w, h) = (band.width() as usize, band.height() as usize);
     let n = tw * th;
     let mut input = vec![0.0f32; 4 * n];
     for ty in 0..th {
-        let y = (y0 + ty).min(h - 1);
+        let y = ty.min(h - 1);
         for tx in 0..tw {
             let x = (x0 + tx).min(w - 1);
-            let px = rgb.get_pixel(x as u32, y as u32).0;
+            let px = band.get_pixel(x as u32, y as u32).0;
             for c in 0..3 {
                 input[c * n + ty * tw + tx] = (px[c] as f32 / 255.0 - RGB_MEAN) / RGB_STD;
             }
