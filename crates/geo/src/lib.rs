@@ -39,6 +39,10 @@ impl MemoryCap {
         Self(mib << 20)
     }
 
+    pub fn from_bytes(bytes: u64) -> Self {
+        Self(bytes)
+    }
+
     pub fn bytes(self) -> u64 {
         self.0
     }
@@ -52,7 +56,7 @@ impl MemoryCap {
             path: path.to_path_buf(),
             what: what.into(),
             needed_mib: needed.div_ceil(1 << 20),
-            cap_mib: self.0 >> 20,
+            cap_mib: self.0.div_ceil(1 << 20),
             hint: hint.into(),
         })
     }
