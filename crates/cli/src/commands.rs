@@ -43,7 +43,7 @@ pub enum Command {
     ///
     /// Example: energymap predict --model runs/rover --image ortho.png --measurements m.csv
     ///   --out energy.tif
-    Predict(crate::model::PredictArgs),
+    Predict(crate::predict::PredictArgs),
     /// Plan the energy-optimal path on an energy map and compare it with the shortest path.
     ///
     /// Writes the path as CSV (x_px,y_px,x_m,y_m,e_j_per_m,cumulative_j) and a PNG of both
@@ -143,7 +143,7 @@ pub fn run(command: Command, quiet: bool) -> Result<()> {
         Command::Ingest(a) => ingest(&a),
         Command::Train(a) => crate::model::train(&a, quiet),
         Command::Finetune(a) => crate::model::finetune(&a, quiet),
-        Command::Predict(a) => crate::model::predict(&a, quiet),
+        Command::Predict(a) => crate::predict::run(&a, quiet),
         Command::Plan(a) => crate::plan::run(&a),
         Command::Eval(a) => crate::model::eval(&a, quiet),
     }

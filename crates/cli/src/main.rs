@@ -3,8 +3,10 @@
 
 mod commands;
 mod flags;
+mod maps;
 mod model;
 mod plan;
+mod predict;
 
 use std::process::ExitCode;
 

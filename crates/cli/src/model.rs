@@ -7,18 +7,16 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
-use energymap_data::io::{OutputSet, read_rgb};
-use energymap_data::viz::{colour_map, value_range};
 use energymap_data::{
-    ClassTable, Environment, Grid, LabelledFolder, Measurements, RobotProfile, Sample,
+    ClassTable, Environment, Grid, LabelledFolder, RobotProfile, Sample,
     SampleConfig, Scene,
 };
 use energymap_eval::{MapMetrics, MetricsAccumulator};
 use energymap_gp::{ReconstructOptions, reconstruct};
 use energymap_model::{
     CostRandomisation, EnergyNet, Example, ExampleSource, FinetunePlan, Fusion, Head, LrDecay,
-    SceneSource, Schedule, StopFlag, SyntheticSource, TileOptions, TrainConfig, Trainable, Trainer,
-    UNetConfig, example_of, measured_examples, predict_tiled, truth_of,
+    SceneSource, Schedule, StopFlag, SyntheticSource, TrainConfig, Trainable, Trainer,
+    UNetConfig, example_of, measured_examples, truth_of,
 };
 use indicatif::{ProgressBar, ProgressStyle};
 use rand::SeedableRng;
@@ -95,44 +93,6 @@ pub struct FinetuneArgs {
     /// its held-out check chose).
     #[arg(long)]
     resume: bool,
-    #[command(flatten)]
-    common: CommonArgs,
-}
-
-#[derive(Args)]
-pub struct PredictArgs {
-    /// Checkpoint (model.bpk or its folder); required with --method unet.
-    #[arg(long, required_if_eq("method", "unet"))]
-    model: Option<PathBuf>,
-    /// RGB image of any size (PNG, JPEG, TIFF).
-    #[arg(long)]
-    image: PathBuf,
-    /// Measurements CSV (x_px,y_px,e_j_per_m), as `energymap ingest` writes.
-    #[arg(long)]
-    measurements: PathBuf,
-    /// Energy map to write: float32 TIFF (.tif, .tiff) or .npy, J/m, NaN on untraversable
-    /// pixels; a colour PNG with a colour bar is written beside it (untraversable dark grey).
-    #[arg(long)]
-    out: PathBuf,
-    /// unet: the network; gp: Gaussian-process regression from the measurements alone.
-    #[arg(long, value_enum, default_value_t = Method::Unet)]
-    method: Method,
-    /// Ground sample distance (m/px): the GP's length scales are fitted in metres.
-    #[arg(long, default_value_t = 0.1, allow_negative_numbers = true, value_parser = crate::flags::positive_f64)]
-    gsd: f64,
-    /// Tile side (px) for large images (16 to 8192).
-    #[arg(long, default_value_t = 256, allow_negative_numbers = true, value_parser = crate::flags::int_in(16..=8192))]
-    tile: usize,
-    /// Pixels shared by neighbouring tiles, blended (less than --tile).
-    #[arg(long, default_value_t = 64, allow_negative_numbers = true, value_parser = crate::flags::int_in(0..=8191))]
-    overlap: usize,
-    /// Tiles per forward pass (1 to 1024).
-    #[arg(long, default_value_t = 4, allow_negative_numbers = true, value_parser = crate::flags::int_in(1..=1024))]
-    batch: usize,
-    /// Write this J/m (finite, non-negative) on pixels the network calls untraversable (the
-    /// reference uses 250) instead of NaN, which `energymap plan` treats as blocked.
-    #[arg(long, allow_negative_numbers = true, value_parser = crate::flags::non_negative_f32)]
-    untraversable_cost: Option<f32>,
     #[command(flatten)]
     common: CommonArgs,
 }
@@ -318,16 +278,16 @@ enum Decay {
 }
 
 #[derive(Args)]
-struct CommonArgs {
+pub struct CommonArgs {
     #[arg(long, default_value_t = 0)]
-    seed: u64,
+    pub seed: u64,
     /// cpu (default), or a GPU backend compiled in with a cargo feature: wgpu, cuda[:N].
     /// `train` takes several, comma-separated (cuda:0,cuda:1), and splits each batch over them.
     #[arg(long, default_value = "cpu")]
-    device: String,
+    pub device: String,
     /// Print the summary as one JSON object.
     #[arg(long)]
-    json: bool,
+    pub json: bool,
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -691,97 +651,6 @@ pub fn finetune(a: &FinetuneArgs, quiet: bool) -> Result<()> {
     Ok(())
 }
 
-pub fn predict(a: &PredictArgs, quiet: bool) -> Result<()> {
-    let ext = energymap_data::io::extension(&a.out);
-    if !["tif", "tiff", "npy"].contains(&ext.as_str()) {
-        bail!(
-            "--out {}: the energy map is written as float32 TIFF (.tif, .tiff) or .npy",
-            a.out.display()
-        );
-    }
-    let png = crate::commands::picture_beside(&a.out, "energy map")?;
-    if a.overlap >= a.tile {
-        bail!(
-            "--overlap {} must be less than --tile {}",
-            a.overlap,
-            a.tile
-        );
-    }
-    let rgb = read_rgb(&a.image)?;
-    let (w, h) = (rgb.width() as usize, rgb.height() as usize);
-    let measurements = Measurements::read_csv(&a.measurements, w, h)?;
-    if measurements.is_empty() {
-        bail!(
-            "{}: no measurements; a map needs at least one",
-            a.measurements.display()
-        );
-    }
-    let start = Instant::now();
-    let (map, detail) = match a.method {
-        Method::Unet => {
-            let device = energymap_model::device(&a.common.device)?;
-            let model = checkpoint_path(a.model.as_deref().context("--method unet needs --model")?);
-            let (net, _) = EnergyNet::load(&model, None, &device)?;
-            let cost = a.untraversable_cost.unwrap_or(f32::NAN);
-            let options = TileOptions {
-                tile: a.tile,
-                overlap: a.overlap,
-                batch_size: a.batch,
-                untraversable_cost: cost,
-            };
-            let bar = bar(0, quiet, "tiles");
-            let p = predict_tiled(&net, &rgb, &measurements, &options, &device, &mut |d, t| {
-                bar.set_length(t as u64);
-                bar.set_position(d as u64);
-            })?;
-            bar.finish_and_clear();
-            let detail = json!({ "tiles": p.tiles, "scale_j_per_m": p.scale });
-            (p.map, detail)
-        }
-        Method::Gp => {
-            let options = ReconstructOptions {
-                seed: a.common.seed,
-                ..ReconstructOptions::default()
-            };
-            let r = reconstruct(&measurements, a.gsd, &options)
-                .with_context(|| format!("the GP from {}", a.measurements.display()))?;
-            let detail = json!({
-                "gp": r.method.name(),
-                "inducing": r.inducing,
-                "length_scale_m": r.params.length_scale,
-            });
-            (r.map.mean, detail)
-        }
-    };
-    let mut outputs = OutputSet::new();
-    outputs.add_energy_map(&a.out, &map)?;
-    outputs.add_png(&png, &map_picture(&map)?)?;
-    outputs.commit()?;
-    let seconds = start.elapsed().as_secs_f64();
-    let (lo, hi) = value_range(map.as_slice().iter().copied()).unwrap_or((0.0, 0.0));
-    if a.common.json {
-        let mut v = json!({
-            "map": a.out.display().to_string(),
-            "png": png.display().to_string(),
-            "width": w,
-            "height": h,
-            "measurements": measurements.len(),
-            "e_min_j_per_m": lo,
-            "e_max_j_per_m": hi,
-            "seconds": seconds,
-        });
-        v["detail"] = detail;
-        println!("{v}");
-    } else if !quiet {
-        println!(
-            "{w}x{h} px map from {} measurements in {seconds:.1} s, e {lo:.1} to {hi:.1} J/m",
-            measurements.len()
-        );
-        println!("wrote {} and {}", a.out.display(), png.display());
-    }
-    Ok(())
-}
-
 pub fn eval(a: &EvalArgs, quiet: bool) -> Result<()> {
     let sample = sample_config(&a.sampling)?;
     let folder = LabelledFolder::open(&a.data)?;
@@ -973,7 +842,7 @@ fn schedule(a: &ScheduleArgs, seed: u64, notes: serde_json::Value) -> Schedule {
 }
 
 /// `model.bpk` inside a folder, or the path itself; its JSON must exist.
-fn checkpoint_path(p: &Path) -> PathBuf {
+pub fn checkpoint_path(p: &Path) -> PathBuf {
     if p.is_dir() {
         p.join("model.bpk")
     } else {
@@ -982,16 +851,6 @@ fn checkpoint_path(p: &Path) -> PathBuf {
 }
 
 /// The map in colour with a colour bar.
-fn map_picture(map: &Grid<f32>) -> Result<image::RgbImage> {
-    let (lo, hi) = value_range(map.as_slice().iter().copied()).unwrap_or((0.0, 1.0));
-    Ok(energymap_plot::with_colour_bar(
-        &colour_map(map, lo, hi),
-        lo,
-        hi,
-        "e (J/m)",
-    )?)
-}
-
 /// Whether a run continues the checkpoint in `out`: `--resume` needs one there, and without
 /// it an existing one is never overwritten.
 fn resuming(out: &Path, resume: bool) -> Result<bool> {
@@ -1053,7 +912,7 @@ fn step_bar(steps: u64, done: u64, quiet: bool) -> ProgressBar {
     b
 }
 
-fn bar(total: u64, quiet: bool, unit: &str) -> ProgressBar {
+pub fn bar(total: u64, quiet: bool, unit: &str) -> ProgressBar {
     if quiet {
         return ProgressBar::hidden();
     }

@@ -5,7 +5,9 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
-use energymap_data::io::{OutputSet, read_energy_map, read_rgb};
+use energymap_data::io::{OutputSet, read_rgb};
+use energymap_geo::geojson::{LineFeature, feature_collection};
+use energymap_geo::{Georef, MemoryCap};
 use energymap_data::viz::{colour_map, value_range};
 use energymap_planner::{
     Algorithm, BlockedPolicy, CostMap, DEFAULT_LABEL_LIMIT, Path, PlanError, PlannedPath,
@@ -15,21 +17,32 @@ use serde_json::json;
 
 #[derive(Args)]
 pub struct PlanArgs {
-    /// Energy map: single-band float32 TIFF or .npy, J/m; NaN marks untraversable pixels.
+    /// Energy map: single-band float GeoTIFF/TIFF or .npy, J/m; NaN (or the file's nodata
+    /// value) marks untraversable pixels.
     #[arg(long)]
     map: PathBuf,
-    /// Start as X,Y (x = column, y = row; pixels, or metres with --metres).
+    /// Start as X,Y: on a georeferenced map, easting,northing in its CRS; otherwise x =
+    /// column, y = row in pixels (see --pixels, --metres).
     #[arg(long, allow_hyphen_values = true, value_parser = parse_point)]
     from: (f64, f64),
-    /// Goal as X,Y.
+    /// Goal as X,Y, like --from.
     #[arg(long, allow_hyphen_values = true, value_parser = parse_point)]
     to: (f64, f64),
-    /// --from and --to are in metres (divided by --gsd).
-    #[arg(long)]
+    /// --from and --to are in metres from the top-left corner (divided by the GSD).
+    #[arg(long, conflicts_with = "pixels")]
     metres: bool,
-    /// Ground sample distance (m/px).
-    #[arg(long, default_value_t = 1.0, allow_negative_numbers = true, value_parser = crate::flags::positive_f64)]
-    gsd: f64,
+    /// --from and --to are pixels (column, row), even on a georeferenced map.
+    #[arg(long)]
+    pixels: bool,
+    /// Ground sample distance (m/px) of a map without georeferencing (default 1); a
+    /// georeferenced map states its own.
+    #[arg(long, allow_negative_numbers = true, value_parser = crate::flags::positive_f64)]
+    gsd: Option<f64>,
+    /// Waypoints are the fewest path vertices that keep the path within this distance (m) of
+    /// the straight legs between them, no leg crossing an untraversable pixel; written to
+    /// <out stem>.waypoints.csv (and the GeoJSON).
+    #[arg(long, default_value_t = 0.5, allow_negative_numbers = true, value_parser = crate::flags::non_negative_f64)]
+    waypoint_tolerance: f64,
     /// Values at or above this (J/m) are untraversable too.
     #[arg(long, allow_negative_numbers = true, value_parser = crate::flags::positive_f32)]
     threshold: Option<f32>,
@@ -51,8 +64,9 @@ pub struct PlanArgs {
     budget_method: BudgetMethod,
     #[arg(long, value_enum, default_value_t = Search::Astar)]
     algorithm: Search,
-    /// Path CSV to write (x_m, y_m are pixel centres); a PNG of both paths is written beside it
-    /// (both or neither).
+    /// Path CSV to write (x_m, y_m are pixel centres; x_map, y_map too on a georeferenced map);
+    /// a PNG of both paths, the waypoints CSV and, on a georeferenced map, a GeoJSON of the
+    /// paths and waypoints in its CRS are written beside it (all or none).
     #[arg(long)]
     out: PathBuf,
     /// Background image for the PNG (same size as the map); the colour map otherwise.
@@ -105,10 +119,24 @@ fn parse_point(s: &str) -> Result<(f64, f64), String> {
 
 pub fn run(a: &PlanArgs) -> Result<()> {
     let png = crate::commands::picture_beside(&a.out, "path CSV")?;
+    let waypoints_csv = a.out.with_extension("waypoints.csv");
+    let geojson = a.out.with_extension("geojson");
+    OutputSet::check(&[&a.out, &png, &waypoints_csv, &geojson])?;
     if a.budget.is_some() && a.turn_cost.is_some() {
         bail!("--budget and --turn-cost cannot be combined yet");
     }
-    let grid = read_energy_map(&a.map)?;
+    let placed = crate::maps::read(&a.map, MemoryCap::default())?;
+    let (grid, georef) = (placed.map, placed.georef);
+    // A plain map without --gsd is planned in pixels (1 m/px), as before georeferencing.
+    let gsd = match (&georef, a.gsd) {
+        (None, None) => 1.0,
+        _ => crate::predict::ground_sample_distance(
+            a.gsd,
+            georef.as_ref(),
+            &a.map,
+            (grid.width(), grid.height()),
+        )?,
+    };
     // Every input is checked before the search, and the search before anything is written.
     let background = a
         .image
@@ -124,11 +152,24 @@ pub fn run(a: &PlanArgs) -> Result<()> {
         },
     };
     let map =
-        CostMap::new(&grid, a.gsd, untraversable).with_context(|| a.map.display().to_string())?;
+        CostMap::new(&grid, gsd, untraversable).with_context(|| a.map.display().to_string())?;
+    let in_map = georef.as_ref().filter(|_| !a.pixels && !a.metres);
     let to_px = |p: (f64, f64), flag: &str| -> Result<(usize, usize)> {
-        let k = if a.metres { 1.0 / a.gsd } else { 1.0 };
-        let (x, y) = (p.0 * k, p.1 * k);
         let (w, h) = (map.width() as f64, map.height() as f64);
+        if let Some(g) = in_map {
+            return g.pixel_of(p.0, p.1, map.width(), map.height()).ok_or_else(|| {
+                let (x0, y0, x1, y1) = g.extent(map.width(), map.height());
+                anyhow::anyhow!(
+                    "{flag} {},{} is outside the map, which spans {x0:.2}..{x1:.2} by \
+                     {y0:.2}..{y1:.2} in {}; for pixel coordinates add --pixels",
+                    short(p.0),
+                    short(p.1),
+                    g.crs.name()
+                )
+            });
+        }
+        let k = if a.metres { 1.0 / gsd } else { 1.0 };
+        let (x, y) = (p.0 * k, p.1 * k);
         if !(x.is_finite() && y.is_finite() && (0.0..w).contains(&x) && (0.0..h).contains(&y)) {
             let unit = if a.metres { " m" } else { "" };
             bail!(
@@ -138,7 +179,7 @@ pub fn run(a: &PlanArgs) -> Result<()> {
                 map.width(),
                 map.height(),
                 if a.metres {
-                    format!(" ({:.1} x {:.1} m at {} m/px)", w * a.gsd, h * a.gsd, a.gsd)
+                    format!(" ({:.1} x {:.1} m at {} m/px)", w * gsd, h * gsd, gsd)
                 } else {
                     String::new()
                 }
@@ -205,9 +246,61 @@ pub fn run(a: &PlanArgs) -> Result<()> {
     summary["shortest_energy_j"] = json!(shortest_energy);
     summary["savings_pct"] = json!(savings);
     summary["path_csv"] = json!(a.out.display().to_string());
+    let frame = Frame {
+        gsd,
+        georef: georef.as_ref(),
+    };
+    let waypoints: Vec<(usize, usize)> = map
+        .waypoints(&planned.path, a.waypoint_tolerance)
+        .into_iter()
+        .map(|i| planned.path.cells[i])
+        .collect();
+    summary["waypoints"] = json!(waypoints.len());
+    summary["waypoints_csv"] = json!(waypoints_csv.display().to_string());
 
     let mut outputs = OutputSet::new();
-    outputs.add_text(&a.out, &path_csv(a, &map, &planned.path)?)?;
+    outputs.add_text(&a.out, &path_csv(&frame, &map, &planned.path)?)?;
+    outputs.add_text(&waypoints_csv, &waypoint_csv(&frame, &waypoints))?;
+    if let Some(g) = frame.georef {
+        let centres = |cells: &[(usize, usize)]| -> Vec<(f64, f64)> {
+            cells.iter().map(|&(x, y)| g.centre_of(x, y)).collect()
+        };
+        let (planned_xy, shortest_xy, waypoint_xy) = (
+            centres(&planned.path.cells),
+            centres(&shortest.path.cells),
+            centres(&waypoints),
+        );
+        let fc = feature_collection(
+            &g.crs,
+            &[
+                LineFeature {
+                    name: "energy-optimal",
+                    points: &planned_xy,
+                    properties: json!({
+                        "length_m": planned.stats.length_m,
+                        "energy_j": energy,
+                        "savings_pct": savings,
+                    }),
+                },
+                LineFeature {
+                    name: "shortest",
+                    points: &shortest_xy,
+                    properties: json!({
+                        "length_m": shortest.stats.length_m,
+                        "energy_j": shortest_energy,
+                    }),
+                },
+            ],
+            &[LineFeature {
+                name: "waypoints",
+                points: &waypoint_xy,
+                properties: json!({ "tolerance_m": a.waypoint_tolerance }),
+            }],
+        );
+        outputs.add_text(&geojson, &format!("{fc:#}\n"))?;
+        summary["geojson"] = json!(geojson.display().to_string());
+        summary["crs"] = json!(g.crs.name());
+    }
     let img = picture(background, &grid, &shortest.path, &planned.path);
     outputs.add_png(&png, &img)?;
     outputs.commit()?;
@@ -242,19 +335,56 @@ pub fn run(a: &PlanArgs) -> Result<()> {
     Ok(())
 }
 
-fn path_csv(a: &PlanArgs, map: &CostMap, path: &Path) -> Result<String> {
-    let mut csv = String::from("x_px,y_px,x_m,y_m,e_j_per_m,cumulative_j\n");
-    for (&(x, y), p) in path.cells.iter().zip(map.profile(path)?) {
+/// Where path cells lie: metres from the top-left corner, and map coordinates when placed.
+struct Frame<'a> {
+    gsd: f64,
+    georef: Option<&'a Georef>,
+}
+
+impl Frame<'_> {
+    fn header(&self) -> &'static str {
+        if self.georef.is_some() {
+            ",x_map,y_map"
+        } else {
+            ""
+        }
+    }
+
+    /// `x_px,y_px,x_m,y_m[,x_map,y_map]` of a cell's centre.
+    fn columns(&self, (x, y): (usize, usize)) -> String {
+        let mut s = format!(
+            "{x},{y},{},{}",
+            (x as f64 + 0.5) * self.gsd,
+            (y as f64 + 0.5) * self.gsd
+        );
+        if let Some(g) = self.georef {
+            let (mx, my) = g.centre_of(x, y);
+            let _ = write!(s, ",{mx:.3},{my:.3}");
+        }
+        s
+    }
+}
+
+fn path_csv(frame: &Frame, map: &CostMap, path: &Path) -> Result<String> {
+    let mut csv = format!("x_px,y_px,x_m,y_m{},e_j_per_m,cumulative_j\n", frame.header());
+    for (&cell, p) in path.cells.iter().zip(map.profile(path)?) {
         let _ = writeln!(
             csv,
-            "{x},{y},{},{},{},{}",
-            (x as f64 + 0.5) * a.gsd,
-            (y as f64 + 0.5) * a.gsd,
+            "{},{},{}",
+            frame.columns(cell),
             p.e_j_per_m,
             p.cumulative_j
         );
     }
     Ok(csv)
+}
+
+fn waypoint_csv(frame: &Frame, waypoints: &[(usize, usize)]) -> String {
+    let mut csv = format!("index,x_px,y_px,x_m,y_m{}\n", frame.header());
+    for (i, &cell) in waypoints.iter().enumerate() {
+        let _ = writeln!(csv, "{i},{}", frame.columns(cell));
+    }
+    csv
 }
 
 /// The `--image` the paths are drawn over; it must have the map's size.

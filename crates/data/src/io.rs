@@ -60,6 +60,15 @@ impl OutputSet {
         path: &Path,
         write: impl FnOnce(&mut BufWriter<&mut File>) -> Result<()>,
     ) -> Result<()> {
+        self.add_with(path, write)
+    }
+
+    /// [`add`](Self::add) for a writer with an error type of its own (another crate's format).
+    pub fn add_with<E: From<Error>>(
+        &mut self,
+        path: &Path,
+        write: impl FnOnce(&mut BufWriter<&mut File>) -> std::result::Result<(), E>,
+    ) -> std::result::Result<(), E> {
         let mut paths: Vec<&Path> = self.paths().collect();
         paths.push(path);
         Self::check(&paths)?;

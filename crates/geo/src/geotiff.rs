@@ -60,27 +60,29 @@ impl MapLayout {
 
 /// Writes a `width` x `height` float32 map into `w`, asking `fill(y0, rows)` for each band of
 /// whole rows in order (as many as a tile is high; fewer at the bottom). `path` names it in
-/// errors.
-pub fn write_map<W: Write + Seek>(
+/// errors; `fill`'s errors pass through as they are.
+pub fn write_map<W: Write + Seek, E: From<Error>>(
     w: W,
     path: &Path,
     (width, height): (usize, usize),
     layout: &MapLayout,
-    fill: &mut dyn FnMut(usize, &mut [f32]) -> Result<()>,
-) -> Result<()> {
+    fill: &mut dyn FnMut(usize, &mut [f32]) -> Result<(), E>,
+) -> Result<(), E> {
     if width == 0 || height == 0 || width > u32::MAX as usize || height > u32::MAX as usize {
         return Err(Error::Invalid(format!(
             "{}: a {width}x{height} map cannot be written",
             path.display()
-        )));
+        ))
+        .into());
     }
     if layout.tile == 0 || layout.tile % 16 != 0 {
         return Err(Error::Invalid(format!(
             "tile side {} is not a positive multiple of 16",
             layout.tile
-        )));
+        ))
+        .into());
     }
-    let tiff_err = |e: tiff::TiffError| Error::tiff(path, e);
+    let tiff_err = |e: tiff::TiffError| E::from(Error::tiff(path, e));
     if layout.is_big(width, height) {
         let enc = TiffEncoder::new_big(w).map_err(tiff_err)?;
         encode(enc, path, (width, height), layout, fill)
@@ -98,7 +100,7 @@ pub fn write_grid<W: Write + Seek>(
     layout: &MapLayout,
 ) -> Result<()> {
     let width = map.width();
-    write_map(w, path, (width, map.height()), layout, &mut |y0, rows| {
+    write_map(w, path, (width, map.height()), layout, &mut |y0, rows: &mut [f32]| {
         rows.copy_from_slice(&map.as_slice()[y0 * width..y0 * width + rows.len()]);
         Ok(())
     })
@@ -125,7 +127,7 @@ pub fn read_map(path: &Path, cap: MemoryCap) -> Result<PlacedMap> {
         other => {
             return Err(Error::tiff(
                 path,
-                format!("expected a single-band float map, found colour type {other:?}"),
+                format!("expected a single-band float32 (or float64) map, found colour type {other:?}"),
             ));
         }
     };
@@ -295,14 +297,14 @@ fn world_file_of(image: &Path) -> Option<PathBuf> {
         .find(|p| p.is_file())
 }
 
-fn encode<W: Write + Seek, K: TiffKind>(
+fn encode<W: Write + Seek, K: TiffKind, E: From<Error>>(
     mut enc: TiffEncoder<W, K>,
     path: &Path,
     (width, height): (usize, usize),
     layout: &MapLayout,
-    fill: &mut dyn FnMut(usize, &mut [f32]) -> Result<()>,
-) -> Result<()> {
-    let tiff_err = |e: tiff::TiffError| Error::tiff(path, e);
+    fill: &mut dyn FnMut(usize, &mut [f32]) -> Result<(), E>,
+) -> Result<(), E> {
+    let tiff_err = |e: tiff::TiffError| E::from(Error::tiff(path, e));
     let t = layout.tile as usize;
     let across = width.div_ceil(t);
     let pad = layout.nodata.unwrap_or(0.0);
@@ -318,7 +320,7 @@ fn encode<W: Write + Seek, K: TiffKind>(
             .into_par_iter()
             .map(|i| compress_tile(&band, width, rows, i * t, t, pad))
             .collect::<std::io::Result<_>>()
-            .map_err(|e| Error::io(path, e))?;
+            .map_err(|e| E::from(Error::io(path, e)))?;
         for tile in &tiles {
             offsets.push(dir.write_data(tile.as_slice()).map_err(tiff_err)?);
             counts.push(tile.len() as u64);
@@ -339,11 +341,11 @@ fn encode<W: Write + Seek, K: TiffKind>(
         dir.write_tag(Tag::TileOffsets, offsets.as_slice()).map_err(tiff_err)?;
         dir.write_tag(Tag::TileByteCounts, counts.as_slice()).map_err(tiff_err)?;
     } else {
-        let small = |v: &[u64]| -> Result<Vec<u32>> {
+        let small = |v: &[u64]| -> Result<Vec<u32>, E> {
             v.iter()
                 .map(|&x| {
                     u32::try_from(x).map_err(|_| {
-                        Error::tiff(path, "the map passed 4 GiB; write it as BigTIFF")
+                        E::from(Error::tiff(path, "the map passed 4 GiB; write it as BigTIFF"))
                     })
                 })
                 .collect()

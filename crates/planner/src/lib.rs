@@ -12,6 +12,7 @@ mod map;
 mod path;
 mod search;
 mod turn;
+mod waypoints;
 
 pub use budget::{BudgetPath, DEFAULT_LABEL_LIMIT};
 pub use error::{Endpoint, PlanError};

@@ -1,0 +1,139 @@
+//! Energy-map files for `predict` and `plan`: GeoTIFF (placed like the orthophoto, written band
+//! by band) or .npy, each with a colour PNG preview.
+
+use std::path::Path;
+
+use anyhow::{Result, bail};
+use energymap_data::Grid;
+use energymap_data::io::{OutputSet, extension};
+use energymap_data::viz::{colour_map, value_range};
+use energymap_geo::{Georef, MapLayout, MemoryCap, PlacedMap};
+
+/// The longest side of a preview PNG: a 32,768 px map previews at 4,096 px.
+const PREVIEW_SIDE: usize = 4096;
+
+/// Reads an energy map (.tif/.tiff with its georeferencing, or .npy), NaN on untraversable or
+/// nodata pixels.
+pub fn read(path: &Path, cap: MemoryCap) -> Result<PlacedMap> {
+    match extension(path).as_str() {
+        "tif" | "tiff" => Ok(energymap_geo::read_map(path, cap)?),
+        "npy" => Ok(PlacedMap {
+            map: energymap_data::io::read_npy(path)?,
+            georef: None,
+        }),
+        other => bail!(
+            "{}: unknown energy-map format '.{other}' (use .tif or .npy)",
+            path.display()
+        ),
+    }
+}
+
+/// Checks an energy-map output name before any work.
+pub fn check_out(out: &Path) -> Result<()> {
+    if !["tif", "tiff", "npy"].contains(&extension(out).as_str()) {
+        bail!(
+            "--out {}: the energy map is written as float32 GeoTIFF (.tif, .tiff) or .npy",
+            out.display()
+        );
+    }
+    Ok(())
+}
+
+/// What a written map held: its value range, for the report.
+pub struct Written {
+    pub range: Option<(f32, f32)>,
+}
+
+/// Writes the map `fill` produces band by band (rows in order) to `out`, and its preview to
+/// `png`, as one set: both or neither. A .tif streams; a .npy is gathered first, within `cap`.
+pub fn write(
+    out: &Path,
+    png: &Path,
+    size: (usize, usize),
+    georef: Option<Georef>,
+    cap: MemoryCap,
+    fill: &mut dyn FnMut(usize, &mut [f32]) -> Result<()>,
+) -> Result<Written> {
+    let (w, h) = size;
+    let mut preview = Preview::new(w, h);
+    let mut outputs = OutputSet::new();
+    match extension(out).as_str() {
+        "npy" => {
+            cap.check(out, "a .npy map", (w * h * 4) as u64, "write a .tif, which streams")?;
+            let mut data = vec![0.0f32; w * h];
+            for y0 in (0..h).step_by(256) {
+                let rows = &mut data[y0 * w..(y0 + 256).min(h) * w];
+                fill(y0, rows)?;
+                preview.add(y0, rows);
+            }
+            let grid = Grid::from_vec(w, h, data).expect("one value per pixel");
+            outputs.add_energy_map(out, &grid)?;
+        }
+        _ => {
+            let layout = MapLayout::placed(georef);
+            outputs.add_with(out, |file| -> Result<()> {
+                energymap_geo::write_map(file, out, size, &layout, &mut |y0, rows| {
+                    fill(y0, rows)?;
+                    preview.add(y0, rows);
+                    Ok(())
+                })
+            })?;
+        }
+    }
+    let range = preview.range();
+    outputs.add_png(png, &preview.picture()?)?;
+    outputs.commit()?;
+    Ok(Written { range })
+}
+
+/// A map's preview gathered while it streams past: every k-th pixel of every k-th row, so the
+/// longest side stays within [`PREVIEW_SIDE`], and the value range over every pixel.
+struct Preview {
+    width: usize,
+    step: usize,
+    grid: Grid<f32>,
+    range: Option<(f32, f32)>,
+}
+
+impl Preview {
+    fn new(width: usize, height: usize) -> Self {
+        let step = width.max(height).div_ceil(PREVIEW_SIDE).max(1);
+        Self {
+            width,
+            step,
+            grid: Grid::filled(width.div_ceil(step), height.div_ceil(step), f32::NAN),
+            range: None,
+        }
+    }
+
+    fn add(&mut self, y0: usize, rows: &[f32]) {
+        if let Some((lo, hi)) = value_range(rows.iter().copied()) {
+            self.range = Some(match self.range {
+                Some((a, b)) => (a.min(lo), b.max(hi)),
+                None => (lo, hi),
+            });
+        }
+        for (dy, row) in rows.chunks(self.width).enumerate() {
+            let y = y0 + dy;
+            if y % self.step == 0 {
+                for (px, &v) in row.iter().step_by(self.step).enumerate() {
+                    self.grid.set(px, y / self.step, v);
+                }
+            }
+        }
+    }
+
+    fn range(&self) -> Option<(f32, f32)> {
+        self.range
+    }
+
+    fn picture(&self) -> Result<image::RgbImage> {
+        let (lo, hi) = self.range.unwrap_or((0.0, 1.0));
+        Ok(energymap_plot::with_colour_bar(
+            &colour_map(&self.grid, lo, hi),
+            lo,
+            hi,
+            "e (J/m)",
+        )?)
+    }
+}

@@ -1,0 +1,355 @@
+//! `energymap predict`: an energy map from an image and its measurements, by the network
+//! (streamed tile row by tile row, so an orthophoto of any size fits in memory) or the GP.
+//! Georeferenced images give georeferenced maps; a folder of images gives a map each.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use clap::Args;
+use energymap_data::Measurements;
+use energymap_geo::{Georef, MemoryCap, Orthophoto};
+use energymap_gp::{ReconstructOptions, reconstruct};
+use energymap_model::{EnergyNet, ImageWindows, TileOptions, TilePredictor};
+use serde_json::{Value, json};
+
+use crate::model::{CommonArgs, Method, bar, checkpoint_path};
+
+#[derive(Args)]
+pub struct PredictArgs {
+    /// Checkpoint (model.bpk or its folder); required with --method unet.
+    #[arg(long, required_if_eq("method", "unet"))]
+    model: Option<PathBuf>,
+    /// RGB image of any size (GeoTIFF, TIFF, PNG, JPEG; a world file and .prj beside it place
+    /// it too), or a folder of them for one map each.
+    #[arg(long)]
+    image: PathBuf,
+    /// Measurements CSV (x_px,y_px,e_j_per_m), as `energymap ingest` writes; with a folder of
+    /// images, a folder holding <image stem>.csv for each.
+    #[arg(long)]
+    measurements: PathBuf,
+    /// Energy map to write: float32 GeoTIFF (.tif, .tiff; tiled, Deflate, placed like the
+    /// image, nodata NaN) or .npy, J/m, NaN on untraversable pixels; a colour PNG with a colour
+    /// bar is written beside it. With a folder of images, a folder for <stem>.tif and .png.
+    #[arg(long)]
+    out: PathBuf,
+    /// unet: the network; gp: Gaussian-process regression from the measurements alone.
+    #[arg(long, value_enum, default_value_t = Method::Unet)]
+    method: Method,
+    /// Ground sample distance (m/px) of a plain image (the GP's length scales are in metres;
+    /// default 0.1); a georeferenced image states its own.
+    #[arg(long, allow_negative_numbers = true, value_parser = crate::flags::positive_f64)]
+    gsd: Option<f64>,
+    /// Tile side (px) for large images (16 to 8192).
+    #[arg(long, default_value_t = 256, allow_negative_numbers = true, value_parser = crate::flags::int_in(16..=8192))]
+    tile: usize,
+    /// Pixels shared by neighbouring tiles, blended (less than --tile).
+    #[arg(long, default_value_t = 64, allow_negative_numbers = true, value_parser = crate::flags::int_in(0..=8191))]
+    overlap: usize,
+    /// Tiles per forward pass (1 to 1024).
+    #[arg(long, default_value_t = 4, allow_negative_numbers = true, value_parser = crate::flags::int_in(1..=1024))]
+    batch: usize,
+    /// Write this J/m (finite, non-negative) on pixels the network calls untraversable (the
+    /// reference uses 250) instead of NaN, which `energymap plan` treats as blocked.
+    #[arg(long, allow_negative_numbers = true, value_parser = crate::flags::non_negative_f32)]
+    untraversable_cost: Option<f32>,
+    /// The most memory one decoding may take (MiB): an image that cannot be read by windows
+    /// (PNG, JPEG, a TIFF in one huge strip), a .npy map, or the GP's whole map. Tiled and
+    /// striped TIFFs stream past it.
+    #[arg(long, default_value_t = 2048, value_parser = clap::value_parser!(u64).range(1..))]
+    max_memory_mib: u64,
+    #[command(flatten)]
+    common: CommonArgs,
+}
+
+/// Image extensions a folder of images is read for.
+const IMAGE_EXTENSIONS: [&str; 5] = ["tif", "tiff", "png", "jpg", "jpeg"];
+
+pub fn run(a: &PredictArgs, quiet: bool) -> Result<()> {
+    if a.overlap >= a.tile {
+        bail!(
+            "--overlap {} must be less than --tile {}",
+            a.overlap,
+            a.tile
+        );
+    }
+    let jobs = jobs(a)?;
+    let method = Predictor::new(a)?;
+    let mut reports = Vec::new();
+    for job in &jobs {
+        let report = predict_one(a, &method, job, quiet)
+            .with_context(|| format!("predicting {}", job.image.display()))?;
+        if !a.common.json && !quiet {
+            println!(
+                "{}x{} px map from {} measurements in {:.1} s, e {:.1} to {:.1} J/m{}",
+                report["width"],
+                report["height"],
+                report["measurements"],
+                report["seconds"].as_f64().unwrap_or(0.0),
+                report["e_min_j_per_m"].as_f64().unwrap_or(0.0),
+                report["e_max_j_per_m"].as_f64().unwrap_or(0.0),
+                match report["crs"].as_str() {
+                    Some(crs) => format!(", placed in {crs}"),
+                    None => String::new(),
+                }
+            );
+            println!("wrote {} and {}", job.out.display(), job.png.display());
+        }
+        reports.push(report);
+    }
+    if a.common.json {
+        if a.image.is_dir() {
+            println!("{}", json!({ "maps": reports }));
+        } else if let Some(r) = reports.pop() {
+            println!("{r}");
+        }
+    }
+    Ok(())
+}
+
+/// One image to predict: its measurements and its outputs.
+struct Job {
+    image: PathBuf,
+    measurements: PathBuf,
+    out: PathBuf,
+    png: PathBuf,
+}
+
+/// The images to predict, every input found and every output name checked before any work.
+fn jobs(a: &PredictArgs) -> Result<Vec<Job>> {
+    if !a.image.is_dir() {
+        crate::maps::check_out(&a.out)?;
+        let png = crate::commands::picture_beside(&a.out, "energy map")?;
+        return Ok(vec![Job {
+            image: a.image.clone(),
+            measurements: a.measurements.clone(),
+            out: a.out.clone(),
+            png,
+        }]);
+    }
+    if !a.measurements.is_dir() {
+        bail!(
+            "--measurements {}: with a folder of images, give the folder of their measurement \
+             CSVs (<image stem>.csv)",
+            a.measurements.display()
+        );
+    }
+    if a.out.is_file() {
+        bail!(
+            "--out {}: with a folder of images, --out is a folder for their maps",
+            a.out.display()
+        );
+    }
+    let mut images: Vec<PathBuf> = std::fs::read_dir(&a.image)
+        .with_context(|| format!("--image {}", a.image.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            p.is_file()
+                && IMAGE_EXTENSIONS.contains(&energymap_data::io::extension(p).as_str())
+        })
+        .collect();
+    images.sort();
+    if images.is_empty() {
+        bail!(
+            "--image {}: the folder holds no images ({})",
+            a.image.display(),
+            IMAGE_EXTENSIONS.join(", ")
+        );
+    }
+    let mut jobs = Vec::with_capacity(images.len());
+    for image in images {
+        let stem = image
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        if jobs.iter().any(|j: &Job| j.out.file_stem() == Some(stem.as_ref())) {
+            bail!(
+                "--image {}: two images named {stem} would write one map",
+                a.image.display()
+            );
+        }
+        let measurements = a.measurements.join(format!("{stem}.csv"));
+        if !measurements.is_file() {
+            bail!(
+                "{}: no measurements for {} (expected {stem}.csv in --measurements)",
+                measurements.display(),
+                image.display()
+            );
+        }
+        let out = a.out.join(format!("{stem}.tif"));
+        let png = crate::commands::picture_beside(&out, "energy map")?;
+        jobs.push(Job {
+            image,
+            measurements,
+            out,
+            png,
+        });
+    }
+    Ok(jobs)
+}
+
+/// The method, loaded once for every image.
+enum Predictor {
+    Unet {
+        net: Box<EnergyNet>,
+        device: energymap_model::Device,
+        options: TileOptions,
+    },
+    Gp(ReconstructOptions),
+}
+
+impl Predictor {
+    fn new(a: &PredictArgs) -> Result<Self> {
+        Ok(match a.method {
+            Method::Unet => {
+                let device = energymap_model::device(&a.common.device)?;
+                let model =
+                    checkpoint_path(a.model.as_deref().context("--method unet needs --model")?);
+                let (net, _) = EnergyNet::load(&model, None, &device)?;
+                Self::Unet {
+                    net: Box::new(net),
+                    device,
+                    options: TileOptions {
+                        tile: a.tile,
+                        overlap: a.overlap,
+                        batch_size: a.batch,
+                        untraversable_cost: a.untraversable_cost.unwrap_or(f32::NAN),
+                    },
+                }
+            }
+            Method::Gp => Self::Gp(ReconstructOptions {
+                seed: a.common.seed,
+                ..ReconstructOptions::default()
+            }),
+        })
+    }
+}
+
+fn predict_one(a: &PredictArgs, method: &Predictor, job: &Job, quiet: bool) -> Result<Value> {
+    let cap = MemoryCap::mib(a.max_memory_mib);
+    let mut ortho = Orthophoto::open(&job.image, cap)?;
+    let (w, h) = ortho.size();
+    let georef = ortho.georef().cloned();
+    let gsd = ground_sample_distance(a.gsd, georef.as_ref(), &job.image, (w, h))?;
+    let measurements = Measurements::read_csv(&job.measurements, w, h)?;
+    if measurements.is_empty() {
+        bail!(
+            "{}: no measurements; a map needs at least one",
+            job.measurements.display()
+        );
+    }
+    let start = Instant::now();
+    let (written, detail) = match method {
+        Predictor::Unet {
+            net,
+            device,
+            options,
+        } => {
+            let mut predictor = TilePredictor::new(net, (w, h), &measurements, options, device)?;
+            let bar = bar(predictor.tiles() as u64, quiet, "tiles");
+            let mut windows = Windows(&mut ortho);
+            let written = crate::maps::write(
+                &job.out,
+                &job.png,
+                (w, h),
+                georef.clone(),
+                cap,
+                &mut |y0, rows| {
+                    predictor.rows(&mut windows, y0, rows, &mut |d, _| bar.set_position(d as u64))?;
+                    Ok(())
+                },
+            )?;
+            bar.finish_and_clear();
+            let detail = json!({ "tiles": predictor.tiles(), "scale_j_per_m": predictor.scale() });
+            (written, detail)
+        }
+        Predictor::Gp(options) => {
+            // The GP's map is whole (mean, variance and its working planes).
+            cap.check(
+                &job.image,
+                "the GP's map",
+                (w * h * 4 * 3) as u64,
+                "the GP reconstructs maps whole; use --method unet, which streams",
+            )?;
+            let r = reconstruct(&measurements, gsd, options)
+                .with_context(|| format!("the GP from {}", job.measurements.display()))?;
+            let map = r.map.mean;
+            let written = crate::maps::write(
+                &job.out,
+                &job.png,
+                (w, h),
+                georef.clone(),
+                cap,
+                &mut |y0, rows| {
+                    rows.copy_from_slice(&map.as_slice()[y0 * w..y0 * w + rows.len()]);
+                    Ok(())
+                },
+            )?;
+            let detail = json!({
+                "gp": r.method.name(),
+                "inducing": r.inducing,
+                "length_scale_m": r.params.length_scale,
+            });
+            (written, detail)
+        }
+    };
+    let (lo, hi) = written.range.unwrap_or((0.0, 0.0));
+    Ok(json!({
+        "image": job.image.display().to_string(),
+        "map": job.out.display().to_string(),
+        "png": job.png.display().to_string(),
+        "width": w,
+        "height": h,
+        "gsd_m": gsd,
+        "crs": georef.as_ref().map(|g| g.crs.name()),
+        "measurements": measurements.len(),
+        "e_min_j_per_m": lo,
+        "e_max_j_per_m": hi,
+        "seconds": start.elapsed().as_secs_f64(),
+        "detail": detail,
+    }))
+}
+
+/// The ground sample distance: the georeferencing's for a placed image (where --gsd would
+/// contradict it), --gsd or 0.1 m/px for a plain one.
+pub fn ground_sample_distance(
+    flag: Option<f64>,
+    georef: Option<&Georef>,
+    image: &Path,
+    (w, h): (usize, usize),
+) -> Result<f64> {
+    match (georef, flag) {
+        (Some(g), Some(gsd)) => {
+            let own = g.gsd_m(w, h);
+            if (own - gsd).abs() > 0.01 * own {
+                bail!(
+                    "--gsd {gsd}: {} is georeferenced at {own:.4} m/px; leave --gsd out",
+                    image.display()
+                );
+            }
+            Ok(own)
+        }
+        (Some(g), None) => Ok(g.gsd_m(w, h)),
+        (None, Some(gsd)) => Ok(gsd),
+        (None, None) => Ok(0.1),
+    }
+}
+
+/// An orthophoto as the network's image source.
+struct Windows<'a>(&'a mut Orthophoto);
+
+impl ImageWindows for Windows<'_> {
+    fn size(&self) -> (usize, usize) {
+        self.0.size()
+    }
+
+    fn window(
+        &mut self,
+        x0: usize,
+        y0: usize,
+        w: usize,
+        h: usize,
+    ) -> std::result::Result<image::RgbImage, Box<dyn std::error::Error + Send + Sync>> {
+        Ok(self.0.window(x0, y0, w, h)?)
+    }
+}
