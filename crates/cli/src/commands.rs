@@ -4,10 +4,10 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Result, bail};
 use clap::{Args, Subcommand, ValueEnum};
-use energymap_data::io::{OutputSet, read_rgb};
+use energymap_data::io::OutputSet;
 use energymap_data::synthetic::{DatasetConfig, write_dataset};
 use energymap_data::telemetry::{
-    IngestReport, PositionUnit, Telemetry, TelemetryColumns, TelemetryConfig,
+    CurrentSign, IngestReport, PositionUnit, Telemetry, TelemetryColumns, TelemetryConfig,
 };
 use energymap_data::viz::{overlay_measurements, value_range};
 use energymap_data::{Measurements, TimeUnit};
@@ -21,9 +21,13 @@ pub enum Command {
     /// Example: energymap dataset --out datasets/synthetic/paper --seed 0
     Dataset(DatasetArgs),
     /// Turn a telemetry log (time, x, y, voltage, current) into a measurements CSV
-    /// (x_px,y_px,e_j_per_m) for an image, plus a PNG of the measurements over it.
+    /// (x_px,y_px,e_j_per_m) for an image, plus a PNG of the measurements over it. Positions
+    /// may be in the image frame, or, on a georeferenced orthophoto, in its CRS or GPS
+    /// longitude/latitude.
     ///
     /// Example: energymap ingest --telemetry drive.csv --image ortho.png --gsd 0.05 --out m.csv
+    ///   energymap ingest --telemetry gps.csv --units lonlat --x-col lon --y-col lat
+    ///   --image ortho.tif --out m.csv
     Ingest(IngestArgs),
     /// Train the energy-map network on labelled folders (or fresh procedural scenes), with
     /// validation and a metrics.csv row per epoch, periodic checkpoints and --resume.
@@ -88,15 +92,25 @@ pub struct IngestArgs {
     /// its own log, so no segment joins the end of one to the start of the next).
     #[arg(long, required = true, num_args = 1..)]
     telemetry: Vec<PathBuf>,
-    /// The image the measurements belong to (PNG, JPEG, TIFF).
+    /// The image the measurements belong to (GeoTIFF, TIFF, PNG, JPEG; a world file and .prj
+    /// beside it place it too).
     #[arg(long)]
     image: PathBuf,
-    /// Ground sample distance of the image (m/px).
+    /// Ground sample distance of a plain image (m/px); a georeferenced image states its own.
     #[arg(long, allow_negative_numbers = true, value_parser = crate::flags::positive_f64)]
-    gsd: f64,
-    /// Unit of the logged positions (image frame: x right, y down, origin top-left).
+    gsd: Option<f64>,
+    /// The logged positions: metres or pixels in the image frame (x right, y down, origin
+    /// top-left); map: easting, northing in the georeferenced image's CRS; lonlat: WGS84
+    /// degrees, x longitude and y latitude, projected into that CRS.
     #[arg(long, value_enum, default_value_t = Units::Metres)]
     units: Units,
+    /// The sign of the logged current while the motors draw power (many battery managers log
+    /// discharge as negative).
+    #[arg(long, value_enum, default_value_t = CurrentSignArg::DrawPositive)]
+    current_sign: CurrentSignArg,
+    /// The most memory decoding the image may take (MiB).
+    #[arg(long, default_value_t = 2048, value_parser = clap::value_parser!(u64).range(1..))]
+    max_memory_mib: u64,
     /// Unit of the time column; a log whose samples then lie implausibly far apart (more
     /// than a minute) or close (under 10 us) is refused as having the wrong unit.
     #[arg(long, value_enum, default_value_t = TimeUnitArg::S)]
@@ -123,10 +137,18 @@ pub struct IngestArgs {
     json: bool,
 }
 
-#[derive(Clone, Copy, ValueEnum)]
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum Units {
     Metres,
     Pixels,
+    Map,
+    Lonlat,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+pub enum CurrentSignArg {
+    DrawPositive,
+    DrawNegative,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -202,6 +224,27 @@ fn dataset(a: &DatasetArgs, quiet: bool) -> Result<()> {
 }
 
 fn ingest(a: &IngestArgs) -> Result<()> {
+    let png = picture_beside(&a.out, "measurements CSV")?;
+    let cap = energymap_geo::MemoryCap::mib(a.max_memory_mib);
+    let mut ortho = energymap_geo::Orthophoto::open(&a.image, cap)?;
+    let (w, h) = ortho.size();
+    let georef = ortho.georef().cloned();
+    let in_crs = matches!(a.units, Units::Map | Units::Lonlat);
+    if in_crs && georef.is_none() {
+        bail!(
+            "--units {}: {} has no georeferencing (GeoTIFF tags or a world file), so positions \
+             in map coordinates cannot be placed on it",
+            if a.units == Units::Map { "map" } else { "lonlat" },
+            a.image.display()
+        );
+    }
+    let gsd = crate::predict::ground_sample_distance(a.gsd, georef.as_ref(), &a.image, (w, h))?;
+    if georef.is_none() && a.gsd.is_none() {
+        bail!(
+            "--gsd: {} has no georeferencing; give its ground sample distance (m/px)",
+            a.image.display()
+        );
+    }
     let config = TelemetryConfig {
         columns: TelemetryColumns {
             time: a.time_col.clone(),
@@ -212,7 +255,8 @@ fn ingest(a: &IngestArgs) -> Result<()> {
         },
         unit: match a.units {
             Units::Metres => PositionUnit::Metres,
-            Units::Pixels => PositionUnit::Pixels,
+            // Map coordinates are read as logged and placed below.
+            Units::Pixels | Units::Map | Units::Lonlat => PositionUnit::Pixels,
         },
         time_unit: match a.time_unit {
             TimeUnitArg::S => TimeUnit::S,
@@ -220,16 +264,32 @@ fn ingest(a: &IngestArgs) -> Result<()> {
             TimeUnitArg::Us => TimeUnit::Us,
             TimeUnitArg::Ns => TimeUnit::Ns,
         },
-        gsd_m: a.gsd,
+        current_sign: match a.current_sign {
+            CurrentSignArg::DrawPositive => CurrentSign::DrawPositive,
+            CurrentSignArg::DrawNegative => CurrentSign::DrawNegative,
+        },
+        gsd_m: gsd,
         skip_stationary: a.allow_stationary,
     };
-    let png = picture_beside(&a.out, "measurements CSV")?;
-    let image = read_rgb(&a.image)?;
-    let (w, h) = (image.width() as usize, image.height() as usize);
+    let projector = match (&georef, a.units) {
+        (Some(g), Units::Lonlat) => Some(energymap_geo::Projector::from_wgs84(&g.crs)?),
+        _ => None,
+    };
     let mut points = Vec::new();
     let mut report = IngestReport::default();
     for path in &a.telemetry {
-        let log = Telemetry::read(path, &config)?;
+        let mut log = Telemetry::read(path, &config)?;
+        if let (Some(g), true) = (&georef, in_crs) {
+            log.reproject(|x, y| {
+                let (mx, my) = match &projector {
+                    Some(p) => p.project(x, y).map_err(|e| e.to_string())?,
+                    None => (x, y),
+                };
+                g.transform
+                    .invert(mx, my)
+                    .ok_or_else(|| "the image's transform cannot be inverted".to_string())
+            })?;
+        }
         let (m, r) = log.to_measurements(w, h)?;
         points.extend_from_slice(m.points());
         report.samples += r.samples;
@@ -244,18 +304,24 @@ fn ingest(a: &IngestArgs) -> Result<()> {
     report.measured_pixels = measurements.len();
     if measurements.is_empty() {
         bail!(
-            "{}: no logged position falls inside {} ({}x{} px at {} m/px); check --gsd and --units",
+            "{}: no logged position falls inside {} ({w}x{h} px at {gsd} m/px{}); check --gsd \
+             and --units",
             a.telemetry
                 .iter()
                 .map(|p| p.display().to_string())
                 .collect::<Vec<_>>()
                 .join(", "),
             a.image.display(),
-            image.width(),
-            image.height(),
-            a.gsd
+            match &georef {
+                Some(g) => {
+                    let (x0, y0, x1, y1) = g.extent(w, h);
+                    format!(", spanning {x0:.1}..{x1:.1} by {y0:.1}..{y1:.1} in {}", g.crs.name())
+                }
+                None => String::new(),
+            }
         );
     }
+    let image = ortho.whole(cap)?;
     // Not empty (checked above), so the range exists.
     let (lo, hi) = value_range(measurements.points().iter().map(|p| p.e)).unwrap_or((0.0, 1.0));
     let dot = ((image.width().max(image.height()) / 256) as u32).clamp(1, 8);

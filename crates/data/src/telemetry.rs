@@ -44,6 +44,25 @@ pub enum PositionUnit {
     Pixels,
 }
 
+/// The sign the logged current has while the motors draw power: battery management systems
+/// often log discharge as negative.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum CurrentSign {
+    #[default]
+    DrawPositive,
+    DrawNegative,
+}
+
+impl CurrentSign {
+    fn factor(self) -> f64 {
+        match self {
+            CurrentSign::DrawPositive => 1.0,
+            CurrentSign::DrawNegative => -1.0,
+        }
+    }
+}
+
 /// Unit of the logged time stamps.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -81,6 +100,9 @@ pub struct TelemetryConfig {
     /// Unit of the time column.
     #[serde(default)]
     pub time_unit: TimeUnit,
+    /// Sign of the current while driving.
+    #[serde(default)]
+    pub current_sign: CurrentSign,
     /// Ground sample distance of the image (m/px).
     pub gsd_m: f64,
     /// Drop segments where the robot did not move (their energy is not per metre of anything)
@@ -94,6 +116,7 @@ impl Default for TelemetryConfig {
             columns: TelemetryColumns::default(),
             unit: PositionUnit::Metres,
             time_unit: TimeUnit::S,
+            current_sign: CurrentSign::DrawPositive,
             gsd_m: 0.1,
             skip_stationary: false,
         }
@@ -179,7 +202,7 @@ impl Telemetry {
                 x_px: x[k] * to_px,
                 y_px: y[k] * to_px,
                 voltage_v: v[k],
-                current_a: i[k],
+                current_a: i[k] * config.current_sign.factor(),
             })
             .collect();
         Self::from_samples(path, samples, config)
@@ -235,6 +258,31 @@ impl Telemetry {
         })
     }
 
+    /// Moves every sample's position through `to_px` (from map coordinates or longitude and
+    /// latitude, say, read with [`PositionUnit::Pixels`] as they were logged), failing on the
+    /// first the function cannot place, by its row.
+    pub fn reproject(
+        &mut self,
+        mut to_px: impl FnMut(f64, f64) -> std::result::Result<(f64, f64), String>,
+    ) -> Result<()> {
+        for (k, s) in self.samples.iter_mut().enumerate() {
+            let (x, y) = to_px(s.x_px, s.y_px).map_err(|message| Error::BadRow {
+                path: self.source.clone(),
+                row: k + 1,
+                message,
+            })?;
+            if !(x.is_finite() && y.is_finite()) {
+                return Err(Error::BadRow {
+                    path: self.source.clone(),
+                    row: k + 1,
+                    message: format!("position ({}, {}) has no place on the image", s.x_px, s.y_px),
+                });
+            }
+            (s.x_px, s.y_px) = (x, y);
+        }
+        Ok(())
+    }
+
     /// Energy (trapezoidal integral of V*I) and distance of each moving segment.
     pub fn segments(&self) -> Result<(Vec<Segment>, usize)> {
         let mut out = Vec::with_capacity(self.samples.len().saturating_sub(1));
@@ -265,7 +313,9 @@ impl Telemetry {
                     path: self.source.clone(),
                     row,
                     message: format!(
-                        "negative energy {energy_j} J between rows {row} and {}",
+                        "negative energy {energy_j} J between rows {row} and {}: the motors \
+                         gave power back while driving, or the logger counts the current drawn \
+                         as negative (read it with the current's sign flipped)",
                         row + 1
                     ),
                 });
@@ -494,6 +544,30 @@ mod tests {
         );
         // Half-pixel starts and ends: 0.5 px to 10.5 px touches 11 pixels.
         assert_eq!(m.len(), 11);
+    }
+
+    #[test]
+    fn discharge_logged_negative_reads_with_the_sign_flipped_and_positions_reproject() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = write(
+            dir.path(),
+            "bms.csv",
+            "time,x,y,voltage,current\n0,100,200,24,-5\n1,101,200,24,-5\n",
+        );
+        let mut cfg = TelemetryConfig {
+            unit: PositionUnit::Pixels,
+            ..TelemetryConfig::default()
+        };
+        let e = Telemetry::read(&p, &cfg).unwrap().segments().unwrap_err();
+        assert!(e.to_string().contains("sign"), "{e}");
+        cfg.current_sign = CurrentSign::DrawNegative;
+        let mut log = Telemetry::read(&p, &cfg).unwrap();
+        let (seg, _) = log.segments().unwrap();
+        assert!((seg[0].energy_j - 120.0).abs() < 1e-9);
+        log.reproject(|x, y| Ok((x - 100.0, y - 195.0))).unwrap();
+        assert_eq!((log.samples[1].x_px, log.samples[1].y_px), (1.0, 5.0));
+        let e = log.reproject(|_, _| Err("off the map".into())).unwrap_err();
+        assert!(e.to_string().contains("row 1: off the map"), "{e}");
     }
 
     #[test]
