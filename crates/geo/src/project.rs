@@ -49,6 +49,19 @@ impl Projector {
             (p.0, p.1)
         })
     }
+
+    /// Longitude and latitude (degrees) of map coordinates: the inverse of
+    /// [`project`](Self::project).
+    pub fn unproject(&self, x: f64, y: f64) -> Result<(f64, f64)> {
+        let mut p = if self.to_degrees {
+            (x.to_radians(), y.to_radians(), 0.0)
+        } else {
+            (x, y, 0.0)
+        };
+        proj4rs::transform::transform(&self.to, &self.from, &mut p)
+            .map_err(|e| Error::Crs(format!("unprojecting ({x}, {y}): {e}")))?;
+        Ok((p.0.to_degrees(), p.1.to_degrees()))
+    }
 }
 
 #[cfg(test)]
@@ -63,6 +76,8 @@ mod tests {
         let (e, n) = p.project(55.2708, 25.2048).unwrap();
         assert!((e - 325_780.309).abs() < 0.01 && (n - 2_788_745.071).abs() < 0.01, "{e} {n}");
         assert!(p.project(55.0, 95.0).is_err());
+        let (lon, lat) = p.unproject(e, n).unwrap();
+        assert!((lon - 55.2708).abs() < 1e-9 && (lat - 25.2048).abs() < 1e-9);
         let none = Crs {
             epsg: None,
             geographic: false,

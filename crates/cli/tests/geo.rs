@@ -1,0 +1,228 @@
+//! A field run in map coordinates, end to end, checked with GDAL's own tools where installed
+//! (`.ci/run` installs gdal-bin): a GPS log on a UTM GeoTIFF orthophoto -> measurements -> a
+//! map GeoTIFF placed like the orthophoto -> a GeoJSON path that `ogrinfo` opens.
+
+use std::path::{Path, PathBuf};
+use std::process::Command as Process;
+
+use assert_cmd::Command;
+use energymap_geo::{Crs, Projector, georef_of};
+
+fn energymap() -> Command {
+    Command::cargo_bin("energymap").unwrap()
+}
+
+fn ortho() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../geo/tests/data/ortho_utm40n.tif")
+}
+
+fn json_of(a: &assert_cmd::assert::Assert) -> serde_json::Value {
+    serde_json::from_slice(&a.get_output().stdout).expect("one JSON object on stdout")
+}
+
+/// Output of a GDAL tool, or `None` where GDAL is not installed (a failure under CI).
+fn gdal_tool(args: &[&str]) -> Option<String> {
+    match Process::new(args[0]).args(&args[1..]).output() {
+        Ok(out) => {
+            assert!(
+                out.status.success(),
+                "{args:?}: {}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+            Some(String::from_utf8_lossy(&out.stdout).into_owned())
+        }
+        Err(_) if std::env::var_os("CI").is_none() => {
+            eprintln!("{} not found: GDAL checks skipped (apt-get install gdal-bin)", args[0]);
+            None
+        }
+        Err(e) => panic!("{} (gdal-bin) is required under CI: {e}", args[0]),
+    }
+}
+
+fn gdalinfo(p: &Path) -> Option<serde_json::Value> {
+    let text = gdal_tool(&["gdalinfo", "-json", &p.display().to_string()])?;
+    Some(serde_json::from_str(&text).unwrap())
+}
+
+/// A drive along image row 48 from column 10 to 80, logged as GPS longitude/latitude every
+/// 100 ms at 0.3 m/s, drawing 150 J/m, with the battery manager's negative discharge current.
+fn gps_log(dir: &Path) -> PathBuf {
+    let g = georef_of(&ortho()).unwrap().unwrap();
+    let p = Projector::from_wgs84(&Crs::epsg(32640).unwrap()).unwrap();
+    let mut csv = String::from("t_ms,lon,lat,voltage,current\n");
+    let (volts, speed) = (24.0, 0.3);
+    let amps = 150.0 * speed / volts;
+    for k in 0..=700 {
+        let col = 10.0 + k as f64 * 0.1;
+        let (e, n) = g.transform.apply(col, 48.5);
+        let (lon, lat) = p.unproject(e, n).unwrap();
+        csv.push_str(&format!("{},{lon:.9},{lat:.9},{volts},{}\n", k * 100, -amps));
+    }
+    let path = dir.join("gps.csv");
+    std::fs::write(&path, csv).unwrap();
+    path
+}
+
+#[test]
+fn a_gps_log_on_a_utm_orthophoto_gives_a_placed_map_and_a_geojson_path() {
+    let dir = tempfile::tempdir().unwrap();
+    let measurements = dir.path().join("m.csv");
+    let a = energymap()
+        .args(["ingest", "--json", "--units", "lonlat", "--x-col", "lon", "--y-col", "lat"])
+        .args(["--time-col", "t_ms", "--time-unit", "ms", "--current-sign", "draw-negative"])
+        .arg("--telemetry")
+        .arg(gps_log(dir.path()))
+        .arg("--image")
+        .arg(ortho())
+        .arg("--out")
+        .arg(&measurements)
+        .assert()
+        .success();
+    let report = json_of(&a);
+    assert!((report["distance_m"].as_f64().unwrap() - 21.0).abs() < 0.05, "{report}");
+    // Columns 10 to 79 (the drive ends on the edge of column 80).
+    assert_eq!(report["measured_pixels"], 70, "{report}");
+    let csv = std::fs::read_to_string(&measurements).unwrap();
+    for line in csv.lines().skip(1) {
+        let v: Vec<f64> = line.split(',').map(|x| x.parse().unwrap()).collect();
+        assert_eq!(v[1], 48.0, "{line}");
+        assert!((v[2] - 150.0).abs() < 0.5, "{line}");
+    }
+
+    // The map: GP from the measurements (no network needed), placed like the orthophoto.
+    let map = dir.path().join("energy.tif");
+    let a = energymap()
+        .args(["predict", "--method", "gp", "--json", "--image"])
+        .arg(ortho())
+        .arg("--measurements")
+        .arg(&measurements)
+        .arg("--out")
+        .arg(&map)
+        .assert()
+        .success();
+    let report = json_of(&a);
+    assert_eq!(report["crs"], "EPSG:32640");
+    assert!((report["gsd_m"].as_f64().unwrap() - 0.3).abs() < 1e-9);
+    if let (Some(src), Some(out)) = (gdalinfo(&ortho()), gdalinfo(&map)) {
+        assert_eq!(out["geoTransform"], src["geoTransform"]);
+        assert_eq!(out["coordinateSystem"]["wkt"], src["coordinateSystem"]["wkt"]);
+        assert_eq!(out["bands"][0]["noDataValue"], "NaN");
+    }
+
+    // A path between two points given in UTM metres.
+    let path = dir.path().join("path.csv");
+    let a = energymap()
+        .args(["plan", "--json", "--map"])
+        .arg(&map)
+        .args(["--from", "325703.05,2788785.45", "--to", "325725.55,2788774.95"])
+        .args(["--waypoint-tolerance", "0.3", "--out"])
+        .arg(&path)
+        .assert()
+        .success();
+    let summary = json_of(&a);
+    assert_eq!(summary["crs"], "EPSG:32640");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let header = text.lines().next().unwrap();
+    assert!(header.contains("x_map,y_map"), "{header}");
+    let first: Vec<f64> = text.lines().nth(1).unwrap().split(',').map(|v| v.parse().unwrap()).collect();
+    // --from falls in pixel (10, 48): its centre is 325703.15, 2788785.45.
+    assert_eq!((first[0], first[1]), (10.0, 48.0));
+    assert!((first[4] - 325_703.15).abs() < 1e-3 && (first[5] - 2_788_785.45).abs() < 1e-3);
+    let geojson = dir.path().join("path.geojson");
+    let fc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&geojson).unwrap()).unwrap();
+    assert_eq!(fc["crs"]["properties"]["name"], "urn:ogc:def:crs:EPSG::32640");
+    let feature = &fc["features"][0];
+    assert_eq!(feature["geometry"]["type"], "LineString");
+    assert_eq!(feature["properties"]["energy_j"], summary["energy_j"]);
+    let waypoints = std::fs::read_to_string(dir.path().join("path.waypoints.csv")).unwrap();
+    assert_eq!(waypoints.lines().count() - 1, summary["waypoints"].as_u64().unwrap() as usize);
+    if let Some(info) = gdal_tool(&["ogrinfo", "-ro", "-al", "-so", &geojson.display().to_string()]) {
+        assert!(info.contains("Feature Count: 3"), "{info}");
+        assert!(info.contains("UTM zone 40N"), "{info}");
+    }
+
+    // Outside the map in UTM: named with the map's extent and the --pixels hint.
+    let out = energymap()
+        .args(["plan", "--map"])
+        .arg(&map)
+        .args(["--from", "10,48", "--to", "80,48", "--out"])
+        .arg(dir.path().join("p2.csv"))
+        .assert()
+        .failure();
+    let err = String::from_utf8_lossy(&out.get_output().stderr).into_owned();
+    assert!(err.contains("outside the map") && err.contains("--pixels"), "{err}");
+}
+
+#[test]
+fn a_folder_of_images_gives_a_map_each_and_world_files_place_plain_images() {
+    let dir = tempfile::tempdir().unwrap();
+    let (images, meas, out) = (dir.path().join("img"), dir.path().join("m"), dir.path().join("out"));
+    std::fs::create_dir_all(&images).unwrap();
+    std::fs::create_dir_all(&meas).unwrap();
+    std::fs::copy(ortho(), images.join("a.tif")).unwrap();
+    // b: the same pixels as a PNG placed by a world file and a .prj.
+    let rgb = image::open(ortho()).unwrap().to_rgb8();
+    rgb.save(images.join("b.png")).unwrap();
+    std::fs::write(images.join("b.pgw"), "0.3\n0\n0\n-0.3\n325700.15\n2788799.85\n").unwrap();
+    std::fs::write(images.join("b.prj"), crs_wkt()).unwrap();
+    for stem in ["a", "b"] {
+        std::fs::write(meas.join(format!("{stem}.csv")), "x_px,y_px,e_j_per_m\n10,10,120\n50,60,180\n").unwrap();
+    }
+    let a = energymap()
+        .args(["predict", "--method", "gp", "--json", "--image"])
+        .arg(&images)
+        .arg("--measurements")
+        .arg(&meas)
+        .arg("--out")
+        .arg(&out)
+        .assert()
+        .success();
+    let maps = json_of(&a)["maps"].as_array().unwrap().clone();
+    assert_eq!(maps.len(), 2);
+    for m in &maps {
+        assert_eq!(m["crs"], "EPSG:32640", "{m}");
+    }
+    assert!(out.join("a.tif").is_file() && out.join("b.png").is_file());
+    let (ga, gb) = (
+        georef_of(&out.join("a.tif")).unwrap().unwrap(),
+        georef_of(&out.join("b.tif")).unwrap().unwrap(),
+    );
+    for (x, y) in ga.transform.0.iter().zip(gb.transform.0) {
+        assert!((x - y).abs() < 1e-6, "{:?} vs {:?}", ga.transform, gb.transform);
+    }
+    // a carries the orthophoto's own GeoKeys, b those written from the .prj's EPSG code:
+    // GDAL spells the datum differently but names one CRS.
+    if let (Some(ia), Some(ib)) = (gdalinfo(&out.join("a.tif")), gdalinfo(&out.join("b.tif"))) {
+        for info in [&ia, &ib] {
+            let wkt = info["coordinateSystem"]["wkt"].as_str().unwrap();
+            assert!(wkt.ends_with("ID[\"EPSG\",32640]]"), "{wkt}");
+        }
+        let gt = |i: &serde_json::Value| -> Vec<f64> {
+            serde_json::from_value(i["geoTransform"].clone()).unwrap()
+        };
+        for (x, y) in gt(&ia).iter().zip(gt(&ib)) {
+            assert!((x - y).abs() < 1e-6, "{ia} vs {ib}");
+        }
+    }
+
+    // A missing measurement file is named before any map is written.
+    std::fs::remove_file(meas.join("b.csv")).unwrap();
+    let fresh = dir.path().join("out2");
+    let o = energymap()
+        .args(["predict", "--method", "gp", "--image"])
+        .arg(&images)
+        .arg("--measurements")
+        .arg(&meas)
+        .arg("--out")
+        .arg(&fresh)
+        .assert()
+        .failure();
+    let err = String::from_utf8_lossy(&o.get_output().stderr).into_owned();
+    assert!(err.contains("b.csv"), "{err}");
+    assert!(!fresh.exists());
+}
+
+fn crs_wkt() -> &'static str {
+    r#"PROJCS["WGS 84 / UTM zone 40N",GEOGCS["WGS 84",DATUM["WGS_1984",SPHEROID["WGS 84",6378137,298.257223563]],PRIMEM["Greenwich",0],UNIT["degree",0.0174532925199433]],PROJECTION["Transverse_Mercator"],PARAMETER["latitude_of_origin",0],PARAMETER["central_meridian",57],PARAMETER["scale_factor",0.9996],PARAMETER["false_easting",500000],PARAMETER["false_northing",0],UNIT["metre",1],AUTHORITY["EPSG","32640"]]"#
+}
