@@ -5,6 +5,7 @@
 
 mod alloc;
 mod bench;
+mod orthophoto;
 mod reproduce;
 mod vendor;
 
@@ -30,6 +31,10 @@ enum Command {
     /// Time training and inference of the U-Net beside PyTorch's, in one run; writes
     /// experiments/results/speed.{md,json} and README's speed table.
     Bench(bench::Args),
+    /// Predict an orthophoto too large to hold (32,768 px square by default) from a tiled
+    /// GeoTIFF into a tiled GeoTIFF map; writes its time and peak memory to
+    /// experiments/results/orthophoto.json.
+    Orthophoto(orthophoto::Args),
     /// Regenerate the README's sample scene pictures.
     Samples {
         #[arg(long, default_value = "docs/images")]
@@ -56,6 +61,7 @@ fn main() -> Result<()> {
     match cli.command {
         Command::Reproduce(args) => reproduce::run(&args),
         Command::Bench(args) => bench::run(&args, &workspace_root()),
+        Command::Orthophoto(args) => orthophoto::run(&args, &workspace_root()),
         Command::Samples { out, seed } => {
             let root = workspace_root();
             let paths = reproduce::write_scene_samples(&root.join(out), seed, false)?;

@@ -234,7 +234,11 @@ fn ingest(a: &IngestArgs) -> Result<()> {
         bail!(
             "--units {}: {} has no georeferencing (GeoTIFF tags or a world file), so positions \
              in map coordinates cannot be placed on it",
-            if a.units == Units::Map { "map" } else { "lonlat" },
+            if a.units == Units::Map {
+                "map"
+            } else {
+                "lonlat"
+            },
             a.image.display()
         );
     }
@@ -315,7 +319,10 @@ fn ingest(a: &IngestArgs) -> Result<()> {
             match &georef {
                 Some(g) => {
                     let (x0, y0, x1, y1) = g.extent(w, h);
-                    format!(", spanning {x0:.1}..{x1:.1} by {y0:.1}..{y1:.1} in {}", g.crs.name())
+                    format!(
+                        ", spanning {x0:.1}..{x1:.1} by {y0:.1}..{y1:.1} in {}",
+                        g.crs.name()
+                    )
                 }
                 None => String::new(),
             }
@@ -324,7 +331,7 @@ fn ingest(a: &IngestArgs) -> Result<()> {
     let image = ortho.whole(cap)?;
     // Not empty (checked above), so the range exists.
     let (lo, hi) = value_range(measurements.points().iter().map(|p| p.e)).unwrap_or((0.0, 1.0));
-    let dot = ((image.width().max(image.height()) / 256) as u32).clamp(1, 8);
+    let dot = (image.width().max(image.height()) / 256).clamp(1, 8);
     let mut outputs = OutputSet::new();
     outputs.add(&a.out, |w| measurements.write_csv_to(w, &a.out))?;
     outputs.add_png(

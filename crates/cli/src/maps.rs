@@ -59,7 +59,12 @@ pub fn write(
     let mut outputs = OutputSet::new();
     match extension(out).as_str() {
         "npy" => {
-            cap.check(out, "a .npy map", (w * h * 4) as u64, "write a .tif, which streams")?;
+            cap.check(
+                out,
+                "a .npy map",
+                (w * h * 4) as u64,
+                "write a .tif, which streams",
+            )?;
             let mut data = vec![0.0f32; w * h];
             for y0 in (0..h).step_by(256) {
                 let rows = &mut data[y0 * w..(y0 + 256).min(h) * w];
@@ -115,7 +120,7 @@ impl Preview {
         }
         for (dy, row) in rows.chunks(self.width).enumerate() {
             let y = y0 + dy;
-            if y % self.step == 0 {
+            if y.is_multiple_of(self.step) {
                 for (px, &v) in row.iter().step_by(self.step).enumerate() {
                     self.grid.set(px, y / self.step, v);
                 }

@@ -8,15 +8,14 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
 use energymap_data::{
-    ClassTable, Environment, Grid, LabelledFolder, RobotProfile, Sample,
-    SampleConfig, Scene,
+    ClassTable, Environment, Grid, LabelledFolder, RobotProfile, Sample, SampleConfig, Scene,
 };
 use energymap_eval::{MapMetrics, MetricsAccumulator};
 use energymap_gp::{ReconstructOptions, reconstruct};
 use energymap_model::{
     CostRandomisation, EnergyNet, Example, ExampleSource, FinetunePlan, Fusion, Head, LrDecay,
-    SceneSource, Schedule, StopFlag, SyntheticSource, TrainConfig, Trainable, Trainer,
-    UNetConfig, example_of, measured_examples, truth_of,
+    SceneSource, Schedule, StopFlag, SyntheticSource, TrainConfig, Trainable, Trainer, UNetConfig,
+    example_of, measured_examples, truth_of,
 };
 use indicatif::{ProgressBar, ProgressStyle};
 use rand::SeedableRng;

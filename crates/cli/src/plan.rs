@@ -6,9 +6,9 @@ use std::path::PathBuf;
 use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
 use energymap_data::io::{OutputSet, read_rgb};
+use energymap_data::viz::{colour_map, value_range};
 use energymap_geo::geojson::{LineFeature, feature_collection};
 use energymap_geo::{Georef, MemoryCap};
-use energymap_data::viz::{colour_map, value_range};
 use energymap_planner::{
     Algorithm, BlockedPolicy, CostMap, DEFAULT_LABEL_LIMIT, Path, PlanError, PlannedPath,
     Untraversable, savings_pct,
@@ -157,16 +157,18 @@ pub fn run(a: &PlanArgs) -> Result<()> {
     let to_px = |p: (f64, f64), flag: &str| -> Result<(usize, usize)> {
         let (w, h) = (map.width() as f64, map.height() as f64);
         if let Some(g) = in_map {
-            return g.pixel_of(p.0, p.1, map.width(), map.height()).ok_or_else(|| {
-                let (x0, y0, x1, y1) = g.extent(map.width(), map.height());
-                anyhow::anyhow!(
-                    "{flag} {},{} is outside the map, which spans {x0:.2}..{x1:.2} by \
+            return g
+                .pixel_of(p.0, p.1, map.width(), map.height())
+                .ok_or_else(|| {
+                    let (x0, y0, x1, y1) = g.extent(map.width(), map.height());
+                    anyhow::anyhow!(
+                        "{flag} {},{} is outside the map, which spans {x0:.2}..{x1:.2} by \
                      {y0:.2}..{y1:.2} in {}; for pixel coordinates add --pixels",
-                    short(p.0),
-                    short(p.1),
-                    g.crs.name()
-                )
-            });
+                        short(p.0),
+                        short(p.1),
+                        g.crs.name()
+                    )
+                });
         }
         let k = if a.metres { 1.0 / gsd } else { 1.0 };
         let (x, y) = (p.0 * k, p.1 * k);
@@ -366,7 +368,10 @@ impl Frame<'_> {
 }
 
 fn path_csv(frame: &Frame, map: &CostMap, path: &Path) -> Result<String> {
-    let mut csv = format!("x_px,y_px,x_m,y_m{},e_j_per_m,cumulative_j\n", frame.header());
+    let mut csv = format!(
+        "x_px,y_px,x_m,y_m{},e_j_per_m,cumulative_j\n",
+        frame.header()
+    );
     for (&cell, p) in path.cells.iter().zip(map.profile(path)?) {
         let _ = writeln!(
             csv,

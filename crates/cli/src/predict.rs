@@ -144,8 +144,7 @@ fn jobs(a: &PredictArgs) -> Result<Vec<Job>> {
         .with_context(|| format!("--image {}", a.image.display()))?
         .filter_map(|e| e.ok().map(|e| e.path()))
         .filter(|p| {
-            p.is_file()
-                && IMAGE_EXTENSIONS.contains(&energymap_data::io::extension(p).as_str())
+            p.is_file() && IMAGE_EXTENSIONS.contains(&energymap_data::io::extension(p).as_str())
         })
         .collect();
     images.sort();
@@ -162,7 +161,10 @@ fn jobs(a: &PredictArgs) -> Result<Vec<Job>> {
             .file_stem()
             .map(|s| s.to_string_lossy().into_owned())
             .unwrap_or_default();
-        if jobs.iter().any(|j: &Job| j.out.file_stem() == Some(stem.as_ref())) {
+        if jobs
+            .iter()
+            .any(|j: &Job| j.out.file_stem() == Some(stem.as_ref()))
+        {
             bail!(
                 "--image {}: two images named {stem} would write one map",
                 a.image.display()
@@ -255,7 +257,9 @@ fn predict_one(a: &PredictArgs, method: &Predictor, job: &Job, quiet: bool) -> R
                 georef.clone(),
                 cap,
                 &mut |y0, rows| {
-                    predictor.rows(&mut windows, y0, rows, &mut |d, _| bar.set_position(d as u64))?;
+                    predictor.rows(&mut windows, y0, rows, &mut |d, _| {
+                        bar.set_position(d as u64)
+                    })?;
                     Ok(())
                 },
             )?;

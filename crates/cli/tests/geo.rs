@@ -32,7 +32,10 @@ fn gdal_tool(args: &[&str]) -> Option<String> {
             Some(String::from_utf8_lossy(&out.stdout).into_owned())
         }
         Err(_) if std::env::var_os("CI").is_none() => {
-            eprintln!("{} not found: GDAL checks skipped (apt-get install gdal-bin)", args[0]);
+            eprintln!(
+                "{} not found: GDAL checks skipped (apt-get install gdal-bin)",
+                args[0]
+            );
             None
         }
         Err(e) => panic!("{} (gdal-bin) is required under CI: {e}", args[0]),
@@ -56,7 +59,11 @@ fn gps_log(dir: &Path) -> PathBuf {
         let col = 10.0 + k as f64 * 0.1;
         let (e, n) = g.transform.apply(col, 48.5);
         let (lon, lat) = p.unproject(e, n).unwrap();
-        csv.push_str(&format!("{},{lon:.9},{lat:.9},{volts},{}\n", k * 100, -amps));
+        csv.push_str(&format!(
+            "{},{lon:.9},{lat:.9},{volts},{}\n",
+            k * 100,
+            -amps
+        ));
     }
     let path = dir.join("gps.csv");
     std::fs::write(&path, csv).unwrap();
@@ -68,8 +75,17 @@ fn a_gps_log_on_a_utm_orthophoto_gives_a_placed_map_and_a_geojson_path() {
     let dir = tempfile::tempdir().unwrap();
     let measurements = dir.path().join("m.csv");
     let a = energymap()
-        .args(["ingest", "--json", "--units", "lonlat", "--x-col", "lon", "--y-col", "lat"])
-        .args(["--time-col", "t_ms", "--time-unit", "ms", "--current-sign", "draw-negative"])
+        .args([
+            "ingest", "--json", "--units", "lonlat", "--x-col", "lon", "--y-col", "lat",
+        ])
+        .args([
+            "--time-col",
+            "t_ms",
+            "--time-unit",
+            "ms",
+            "--current-sign",
+            "draw-negative",
+        ])
         .arg("--telemetry")
         .arg(gps_log(dir.path()))
         .arg("--image")
@@ -79,7 +95,10 @@ fn a_gps_log_on_a_utm_orthophoto_gives_a_placed_map_and_a_geojson_path() {
         .assert()
         .success();
     let report = json_of(&a);
-    assert!((report["distance_m"].as_f64().unwrap() - 21.0).abs() < 0.05, "{report}");
+    assert!(
+        (report["distance_m"].as_f64().unwrap() - 21.0).abs() < 0.05,
+        "{report}"
+    );
     // Columns 10 to 79 (the drive ends on the edge of column 80).
     assert_eq!(report["measured_pixels"], 70, "{report}");
     let csv = std::fs::read_to_string(&measurements).unwrap();
@@ -105,7 +124,10 @@ fn a_gps_log_on_a_utm_orthophoto_gives_a_placed_map_and_a_geojson_path() {
     assert!((report["gsd_m"].as_f64().unwrap() - 0.3).abs() < 1e-9);
     if let (Some(src), Some(out)) = (gdalinfo(&ortho()), gdalinfo(&map)) {
         assert_eq!(out["geoTransform"], src["geoTransform"]);
-        assert_eq!(out["coordinateSystem"]["wkt"], src["coordinateSystem"]["wkt"]);
+        assert_eq!(
+            out["coordinateSystem"]["wkt"],
+            src["coordinateSystem"]["wkt"]
+        );
         assert_eq!(out["bands"][0]["noDataValue"], "NaN");
     }
 
@@ -114,7 +136,12 @@ fn a_gps_log_on_a_utm_orthophoto_gives_a_placed_map_and_a_geojson_path() {
     let a = energymap()
         .args(["plan", "--json", "--map"])
         .arg(&map)
-        .args(["--from", "325703.05,2788785.45", "--to", "325725.55,2788774.95"])
+        .args([
+            "--from",
+            "325703.05,2788785.45",
+            "--to",
+            "325725.55,2788774.95",
+        ])
         .args(["--waypoint-tolerance", "0.3", "--out"])
         .arg(&path)
         .assert()
@@ -124,20 +151,38 @@ fn a_gps_log_on_a_utm_orthophoto_gives_a_placed_map_and_a_geojson_path() {
     let text = std::fs::read_to_string(&path).unwrap();
     let header = text.lines().next().unwrap();
     assert!(header.contains("x_map,y_map"), "{header}");
-    let first: Vec<f64> = text.lines().nth(1).unwrap().split(',').map(|v| v.parse().unwrap()).collect();
+    let first: Vec<f64> = text
+        .lines()
+        .nth(1)
+        .unwrap()
+        .split(',')
+        .map(|v| v.parse().unwrap())
+        .collect();
     // --from falls in pixel (10, 48): its centre is 325703.15, 2788785.45.
     assert_eq!((first[0], first[1]), (10.0, 48.0));
     assert!((first[4] - 325_703.15).abs() < 1e-3 && (first[5] - 2_788_785.45).abs() < 1e-3);
     let geojson = dir.path().join("path.geojson");
     let fc: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&geojson).unwrap()).unwrap();
-    assert_eq!(fc["crs"]["properties"]["name"], "urn:ogc:def:crs:EPSG::32640");
+    assert_eq!(
+        fc["crs"]["properties"]["name"],
+        "urn:ogc:def:crs:EPSG::32640"
+    );
     let feature = &fc["features"][0];
     assert_eq!(feature["geometry"]["type"], "LineString");
     assert_eq!(feature["properties"]["energy_j"], summary["energy_j"]);
     let waypoints = std::fs::read_to_string(dir.path().join("path.waypoints.csv")).unwrap();
-    assert_eq!(waypoints.lines().count() - 1, summary["waypoints"].as_u64().unwrap() as usize);
-    if let Some(info) = gdal_tool(&["ogrinfo", "-ro", "-al", "-so", &geojson.display().to_string()]) {
+    assert_eq!(
+        waypoints.lines().count() - 1,
+        summary["waypoints"].as_u64().unwrap() as usize
+    );
+    if let Some(info) = gdal_tool(&[
+        "ogrinfo",
+        "-ro",
+        "-al",
+        "-so",
+        &geojson.display().to_string(),
+    ]) {
         assert!(info.contains("Feature Count: 3"), "{info}");
         assert!(info.contains("UTM zone 40N"), "{info}");
     }
@@ -151,23 +196,38 @@ fn a_gps_log_on_a_utm_orthophoto_gives_a_placed_map_and_a_geojson_path() {
         .assert()
         .failure();
     let err = String::from_utf8_lossy(&out.get_output().stderr).into_owned();
-    assert!(err.contains("outside the map") && err.contains("--pixels"), "{err}");
+    assert!(
+        err.contains("outside the map") && err.contains("--pixels"),
+        "{err}"
+    );
 }
 
 #[test]
 fn a_folder_of_images_gives_a_map_each_and_world_files_place_plain_images() {
     let dir = tempfile::tempdir().unwrap();
-    let (images, meas, out) = (dir.path().join("img"), dir.path().join("m"), dir.path().join("out"));
+    let (images, meas, out) = (
+        dir.path().join("img"),
+        dir.path().join("m"),
+        dir.path().join("out"),
+    );
     std::fs::create_dir_all(&images).unwrap();
     std::fs::create_dir_all(&meas).unwrap();
     std::fs::copy(ortho(), images.join("a.tif")).unwrap();
     // b: the same pixels as a PNG placed by a world file and a .prj.
     let rgb = image::open(ortho()).unwrap().to_rgb8();
     rgb.save(images.join("b.png")).unwrap();
-    std::fs::write(images.join("b.pgw"), "0.3\n0\n0\n-0.3\n325700.15\n2788799.85\n").unwrap();
+    std::fs::write(
+        images.join("b.pgw"),
+        "0.3\n0\n0\n-0.3\n325700.15\n2788799.85\n",
+    )
+    .unwrap();
     std::fs::write(images.join("b.prj"), crs_wkt()).unwrap();
     for stem in ["a", "b"] {
-        std::fs::write(meas.join(format!("{stem}.csv")), "x_px,y_px,e_j_per_m\n10,10,120\n50,60,180\n").unwrap();
+        std::fs::write(
+            meas.join(format!("{stem}.csv")),
+            "x_px,y_px,e_j_per_m\n10,10,120\n50,60,180\n",
+        )
+        .unwrap();
     }
     let a = energymap()
         .args(["predict", "--method", "gp", "--json", "--image"])
@@ -189,7 +249,12 @@ fn a_folder_of_images_gives_a_map_each_and_world_files_place_plain_images() {
         georef_of(&out.join("b.tif")).unwrap().unwrap(),
     );
     for (x, y) in ga.transform.0.iter().zip(gb.transform.0) {
-        assert!((x - y).abs() < 1e-6, "{:?} vs {:?}", ga.transform, gb.transform);
+        assert!(
+            (x - y).abs() < 1e-6,
+            "{:?} vs {:?}",
+            ga.transform,
+            gb.transform
+        );
     }
     // a carries the orthophoto's own GeoKeys, b those written from the .prj's EPSG code:
     // GDAL spells the datum differently but names one CRS.

@@ -275,7 +275,10 @@ impl Telemetry {
                 return Err(Error::BadRow {
                     path: self.source.clone(),
                     row: k + 1,
-                    message: format!("position ({}, {}) has no place on the image", s.x_px, s.y_px),
+                    message: format!(
+                        "position ({}, {}) has no place on the image",
+                        s.x_px, s.y_px
+                    ),
                 });
             }
             (s.x_px, s.y_px) = (x, y);

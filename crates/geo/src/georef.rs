@@ -126,7 +126,14 @@ impl Georef {
             GeoTransform([m[3], m[0], m[1], m[7], m[4], m[5]])
         } else if tags.tiepoints.len() >= 6 && tags.pixel_scale.len() >= 2 {
             let (t, s) = (&tags.tiepoints, &tags.pixel_scale);
-            GeoTransform([t[3] - t[0] * s[0], s[0], 0.0, t[4] + t[1] * s[1], 0.0, -s[1]])
+            GeoTransform([
+                t[3] - t[0] * s[0],
+                s[0],
+                0.0,
+                t[4] + t[1] * s[1],
+                0.0,
+                -s[1],
+            ])
         } else {
             return Err(Error::Invalid(
                 "GeoTIFF keys without ModelTransformation or ModelTiepoint + ModelPixelScale"
@@ -200,7 +207,9 @@ impl Georef {
     pub fn gsd_m(&self, width: usize, height: usize) -> f64 {
         let (sx, sy) = self.transform.pixel_size();
         if self.crs.geographic {
-            let (_, lat) = self.transform.apply(width as f64 / 2.0, height as f64 / 2.0);
+            let (_, lat) = self
+                .transform
+                .apply(width as f64 / 2.0, height as f64 / 2.0);
             let m_per_deg = 111_320.0;
             0.5 * (sx * m_per_deg * lat.to_radians().cos() + sy * m_per_deg)
         } else {
@@ -230,7 +239,12 @@ impl Georef {
             self.transform.apply(width as f64, height as f64),
         ];
         corners.iter().fold(
-            (f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY),
+            (
+                f64::INFINITY,
+                f64::INFINITY,
+                f64::NEG_INFINITY,
+                f64::NEG_INFINITY,
+            ),
             |(a, b, c, d), &(x, y)| (a.min(x), b.min(y), c.max(x), d.max(y)),
         )
     }
@@ -396,12 +410,18 @@ mod tests {
         let back = Georef::from_tags(g.tags().clone()).unwrap();
         assert_eq!(back, g);
         assert!((back.gsd_m(100, 100) - 0.1).abs() < 1e-12);
-        assert_eq!(back.pixel_of(300_000.05, 2_779_999.95, 10, 10), Some((0, 0)));
+        assert_eq!(
+            back.pixel_of(300_000.05, 2_779_999.95, 10, 10),
+            Some((0, 0))
+        );
         assert_eq!(back.pixel_of(299_999.0, 2_779_999.95, 10, 10), None);
         let rotated = GeoTransform([10.0, 0.1, 0.02, 20.0, 0.02, -0.1]);
         let g = Georef::from_transform(rotated, Crs::epsg(32640).unwrap());
         assert!(!g.tags().transformation.is_empty());
-        assert_eq!(Georef::from_tags(g.tags().clone()).unwrap().transform, rotated);
+        assert_eq!(
+            Georef::from_tags(g.tags().clone()).unwrap().transform,
+            rotated
+        );
     }
 
     #[test]

@@ -16,7 +16,7 @@ pub mod project;
 
 pub use error::{Error, Result};
 pub use georef::{Crs, GeoTransform, Georef};
-pub use geotiff::{MapLayout, PlacedMap, georef_of, read_map, write_grid, write_map};
+pub use geotiff::{MapLayout, PlacedMap, georef_of, read_map, write_grid, write_map, write_rgb};
 pub use ortho::Orthophoto;
 pub use project::Projector;
 

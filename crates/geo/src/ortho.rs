@@ -12,8 +12,8 @@ use tiff::decoder::{Decoder, DecodingResult};
 
 use crate::MemoryCap;
 use crate::error::{Error, Result};
-use crate::geotiff::{georef_in, is_tiff, open_tiff, read_world_file};
 use crate::georef::Georef;
+use crate::geotiff::{georef_in, is_tiff, open_tiff, read_world_file};
 
 /// An RGB orthophoto open for reading by windows.
 pub struct Orthophoto {
@@ -105,10 +105,10 @@ impl Orthophoto {
             )));
         }
         match &mut self.source {
-            Source::Whole(img) => {
-                Ok(image::imageops::crop_imm(img, x0 as u32, y0 as u32, w as u32, h as u32)
-                    .to_image())
-            }
+            Source::Whole(img) => Ok(image::imageops::crop_imm(
+                img, x0 as u32, y0 as u32, w as u32, h as u32,
+            )
+            .to_image()),
             Source::Chunks(c) => c.window(&self.path, x0, y0, w, h),
         }
     }
@@ -195,7 +195,14 @@ impl Chunks {
         })
     }
 
-    fn window(&mut self, path: &Path, x0: usize, y0: usize, w: usize, h: usize) -> Result<RgbImage> {
+    fn window(
+        &mut self,
+        path: &Path,
+        x0: usize,
+        y0: usize,
+        w: usize,
+        h: usize,
+    ) -> Result<RgbImage> {
         let (cw, ch) = self.chunk;
         let rows = y0 / ch..(y0 + h).div_ceil(ch);
         let cols = x0 / cw..(x0 + w).div_ceil(cw);
@@ -207,7 +214,11 @@ impl Chunks {
             for cc in cols.clone() {
                 let index = (cr * self.across + cc) as u32;
                 if !self.cache.contains_key(&index) {
-                    let bytes = match self.dec.read_chunk(index).map_err(|e| Error::tiff(path, e))? {
+                    let bytes = match self
+                        .dec
+                        .read_chunk(index)
+                        .map_err(|e| Error::tiff(path, e))?
+                    {
                         DecodingResult::U8(v) => v,
                         _ => return Err(Error::tiff(path, "expected 8-bit samples")),
                     };

@@ -23,8 +23,7 @@ impl Projector {
                     .into(),
             )
         })?;
-        let to = Proj::from_epsg_code(code)
-            .map_err(|e| Error::Crs(format!("EPSG:{code}: {e}")))?;
+        let to = Proj::from_epsg_code(code).map_err(|e| Error::Crs(format!("EPSG:{code}: {e}")))?;
         let from = Proj::from_epsg_code(4326).map_err(|e| Error::Crs(format!("EPSG:4326: {e}")))?;
         Ok(Self {
             to_degrees: to.is_latlong(),
@@ -74,7 +73,10 @@ mod tests {
         // -t_srs EPSG:32640`): 325780.309 2788745.071.
         let p = Projector::from_wgs84(&Crs::epsg(32640).unwrap()).unwrap();
         let (e, n) = p.project(55.2708, 25.2048).unwrap();
-        assert!((e - 325_780.309).abs() < 0.01 && (n - 2_788_745.071).abs() < 0.01, "{e} {n}");
+        assert!(
+            (e - 325_780.309).abs() < 0.01 && (n - 2_788_745.071).abs() < 0.01,
+            "{e} {n}"
+        );
         assert!(p.project(55.0, 95.0).is_err());
         let (lon, lat) = p.unproject(e, n).unwrap();
         assert!((lon - 55.2708).abs() < 1e-9 && (lat - 25.2048).abs() < 1e-9);

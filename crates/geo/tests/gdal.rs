@@ -35,7 +35,11 @@ fn gdalinfo(path: &Path) -> Option<serde_json::Value> {
 fn gdal(args: &[&str]) -> bool {
     match Command::new(args[0]).args(&args[1..]).output() {
         Ok(out) => {
-            assert!(out.status.success(), "{args:?}: {}", String::from_utf8_lossy(&out.stderr));
+            assert!(
+                out.status.success(),
+                "{args:?}: {}",
+                String::from_utf8_lossy(&out.stderr)
+            );
             true
         }
         Err(_) if std::env::var_os("CI").is_none() => false,
@@ -45,10 +49,14 @@ fn gdal(args: &[&str]) -> bool {
 
 #[test]
 fn the_fixture_is_read_as_gdal_reads_it() {
-    let g = georef_of(&fixture()).unwrap().expect("the fixture is georeferenced");
+    let g = georef_of(&fixture())
+        .unwrap()
+        .expect("the fixture is georeferenced");
     assert_eq!(g.crs.epsg, Some(32640));
     assert!((g.gsd_m(96, 96) - 0.3).abs() < 1e-9);
-    let Some(info) = gdalinfo(&fixture()) else { return };
+    let Some(info) = gdalinfo(&fixture()) else {
+        return;
+    };
     let gt: Vec<f64> = serde_json::from_value(info["geoTransform"].clone()).unwrap();
     for (a, b) in g.transform.0.iter().zip(&gt) {
         assert!((a - b).abs() < 1e-9, "{:?} vs GDAL {gt:?}", g.transform.0);
@@ -60,7 +68,11 @@ fn maps_carry_the_orthophotos_geotransform_crs_and_nodata_in_gdal() {
     let dir = tempfile::tempdir().unwrap();
     let ortho = Orthophoto::open(&fixture(), MemoryCap::default()).unwrap();
     let georef = ortho.georef().cloned();
-    let map = Grid::from_fn(96, 96, |x, y| if x > 80 { f32::NAN } else { (x + y) as f32 });
+    let map = Grid::from_fn(
+        96,
+        96,
+        |x, y| if x > 80 { f32::NAN } else { (x + y) as f32 },
+    );
     for (name, big) in [("map.tif", false), ("map-big.tif", true)] {
         let p = dir.path().join(name);
         let layout = MapLayout {
@@ -93,7 +105,12 @@ fn tiled_and_striped_orthophotos_read_by_windows_as_whole() {
     let mut ortho = Orthophoto::open(&fixture(), MemoryCap::default()).unwrap();
     assert_eq!(ortho.size(), (96, 96));
     let check = |o: &mut Orthophoto| {
-        for (x0, y0, w, h) in [(0, 0, 96, 96), (5, 31, 40, 3), (64, 90, 32, 6), (33, 0, 1, 96)] {
+        for (x0, y0, w, h) in [
+            (0, 0, 96, 96),
+            (5, 31, 40, 3),
+            (64, 90, 32, 6),
+            (33, 0, 1, 96),
+        ] {
             let win = o.window(x0, y0, w, h).unwrap();
             let want = image::imageops::crop_imm(&whole, x0 as u32, y0 as u32, w as u32, h as u32)
                 .to_image();
@@ -104,8 +121,20 @@ fn tiled_and_striped_orthophotos_read_by_windows_as_whole() {
     check(&mut ortho);
     let dir = tempfile::tempdir().unwrap();
     let striped = dir.path().join("striped.tif");
-    let (src, dst) = (fixture().display().to_string(), striped.display().to_string());
-    if gdal(&["gdal_translate", "-q", "-co", "BLOCKYSIZE=7", "-co", "COMPRESS=LZW", &src, &dst]) {
+    let (src, dst) = (
+        fixture().display().to_string(),
+        striped.display().to_string(),
+    );
+    if gdal(&[
+        "gdal_translate",
+        "-q",
+        "-co",
+        "BLOCKYSIZE=7",
+        "-co",
+        "COMPRESS=LZW",
+        &src,
+        &dst,
+    ]) {
         let mut o = Orthophoto::open(&striped, MemoryCap::default()).unwrap();
         assert_eq!(o.georef(), ortho.georef());
         check(&mut o);
@@ -118,6 +147,9 @@ fn tiled_and_striped_orthophotos_read_by_windows_as_whole() {
             .err()
             .unwrap()
             .to_string();
-        assert!(e.contains("one-strip.tif") && e.contains("memory cap"), "{e}");
+        assert!(
+            e.contains("one-strip.tif") && e.contains("memory cap"),
+            "{e}"
+        );
     }
 }

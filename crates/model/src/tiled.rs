@@ -233,9 +233,7 @@ impl<'a> TilePredictor<'a> {
         let y0 = self.ys[self.next_row];
         self.next_row += 1;
         let rows = th.min(h - y0);
-        let band = image
-            .window(0, y0, w, rows)
-            .map_err(ModelError::Source)?;
+        let band = image.window(0, y0, w, rows).map_err(ModelError::Source)?;
         let needed = (y0 + rows - self.acc_y0) * w;
         for s in &mut self.sums {
             if s.len() < needed {

@@ -76,14 +76,20 @@ mod tests {
     fn a_straight_run_is_two_waypoints_and_legs_avoid_obstacles() {
         let open = Grid::filled(20, 20, 100.0f32);
         let map = CostMap::new(&open, 0.5, Untraversable::default()).unwrap();
-        let p = map.energy_path((1, 10), (18, 10), Algorithm::AStar).unwrap();
+        let p = map
+            .energy_path((1, 10), (18, 10), Algorithm::AStar)
+            .unwrap();
         assert_eq!(map.waypoints(&p.path, 0.1), vec![0, p.path.cells.len() - 1]);
 
         // A wall with a gap at the bottom: the path bends through it, and no leg may cut the
         // wall's corner even with a generous tolerance.
-        let walled = Grid::from_fn(20, 20, |x, y| {
-            if x == 10 && y < 17 { f32::NAN } else { 100.0 }
-        });
+        let walled = Grid::from_fn(
+            20,
+            20,
+            |x, y| {
+                if x == 10 && y < 17 { f32::NAN } else { 100.0 }
+            },
+        );
         let map = CostMap::new(&walled, 0.5, Untraversable::default()).unwrap();
         let p = map.energy_path((2, 2), (18, 2), Algorithm::AStar).unwrap();
         let w = map.waypoints(&p.path, 50.0);

@@ -46,6 +46,8 @@ pub struct Profile {
     /// Random start/goal pairs per scene set.
     pub path_pairs: usize,
     pub scaling_sizes: Vec<usize>,
+    /// Side of the orthophoto streamed from a tiled GeoTIFF in `scaling` (px).
+    pub orthophoto_side: usize,
     /// Share of the pretraining examples drawn from the real tiles (the rest synthetic).
     pub real_share: f64,
     /// Test crops per held-out real image at most (of those tiling it).
@@ -74,6 +76,7 @@ impl Profile {
             finetune_learning_rate: 3e-4,
             path_pairs: 12,
             scaling_sizes: vec![256, 512, 1024],
+            orthophoto_side: 2048,
             real_share: 0.5,
             real_crops_per_image: 16,
             options_test_crops: 32,
@@ -102,6 +105,7 @@ impl Profile {
             finetune_learning_rate: 3e-4,
             path_pairs: 100,
             scaling_sizes: vec![256, 512, 1024, 2048, 4096],
+            orthophoto_side: 32768,
             real_share: 0.5,
             real_crops_per_image: usize::MAX,
             options_test_crops: 96,

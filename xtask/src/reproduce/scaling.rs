@@ -161,8 +161,41 @@ pub fn scaling(cx: &mut Context) -> Result<Numbers> {
             8,
         ),
     )?;
-    Ok(vec![(
-        "scaling_largest",
-        json!({ "side_px": sides.last(), "inference_seconds": infer_s.last(), "inference_peak_mib": infer_mb.last() }),
-    )])
+    // An orthophoto too large to hold, as `energymap predict` streams it from a tiled GeoTIFF.
+    let work = cx.out.join("orthophoto-work");
+    let o = crate::orthophoto::stream(
+        &net,
+        cx.profile.orthophoto_side,
+        cx.profile.batch,
+        &cx.device,
+        &work,
+    );
+    let _ = std::fs::remove_dir_all(&work);
+    let o = o?;
+    println!(
+        "[scaling] orthophoto {0}x{0} from a tiled GeoTIFF: {1:.0} s over {2} tiles, peak heap \
+         {3:.0} MiB, peak resident {4}",
+        o.side_px,
+        o.predict_seconds,
+        o.tiles,
+        o.peak_heap_mib,
+        o.peak_rss_mib
+            .map(|m| format!("{m:.0} MiB"))
+            .unwrap_or_else(|| "not measured".into())
+    );
+    let mut odf = df!(
+        "side_px" => [o.side_px as u32], "tiles" => [o.tiles as u32],
+        "measurements" => [o.measurements as u32],
+        "predict_seconds" => [o.predict_seconds], "peak_heap_mib" => [o.peak_heap_mib],
+        "peak_rss_mib" => [o.peak_rss_mib], "orthophoto_mib" => [o.orthophoto_mib],
+        "map_mib" => [o.map_mib],
+    )?;
+    energymap_data::table::write_csv(&cx.out.join("tables/scaling_orthophoto.csv"), &mut odf)?;
+    Ok(vec![
+        (
+            "scaling_largest",
+            json!({ "side_px": sides.last(), "inference_seconds": infer_s.last(), "inference_peak_mib": infer_mb.last() }),
+        ),
+        ("scaling_orthophoto", serde_json::to_value(&o)?),
+    ])
 }
