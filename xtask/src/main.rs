@@ -5,6 +5,7 @@
 
 mod alloc;
 mod bench;
+mod field_run;
 mod orthophoto;
 mod reproduce;
 mod vendor;
@@ -35,6 +36,12 @@ enum Command {
     /// GeoTIFF into a tiled GeoTIFF map; writes its time and peak memory to
     /// experiments/results/orthophoto.json.
     Orthophoto(orthophoto::Args),
+    /// Write the inputs of README's field run in map coordinates: a Dubai orthophoto as a UTM
+    /// GeoTIFF and GPS logs of simulated drives over it.
+    FieldRun {
+        #[arg(long, default_value = "target/field-run")]
+        out: PathBuf,
+    },
     /// Regenerate the README's sample scene pictures.
     Samples {
         #[arg(long, default_value = "docs/images")]
@@ -62,6 +69,7 @@ fn main() -> Result<()> {
         Command::Reproduce(args) => reproduce::run(&args),
         Command::Bench(args) => bench::run(&args, &workspace_root()),
         Command::Orthophoto(args) => orthophoto::run(&args, &workspace_root()),
+        Command::FieldRun { out } => field_run::run(&workspace_root(), &out),
         Command::Samples { out, seed } => {
             let root = workspace_root();
             let paths = reproduce::write_scene_samples(&root.join(out), seed, false)?;

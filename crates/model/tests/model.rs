@@ -376,6 +376,43 @@ fn finetuning_reports_errors_before_and_after() {
 }
 
 #[test]
+fn a_prediction_streamed_in_bands_equals_the_whole_one() {
+    use energymap_model::{TileOptions, TilePredictor, predict_tiled};
+    let _turn = serial();
+    let device = Device::flex();
+    let net = EnergyNet::new(&tiny(Fusion::Early), &device, 5).unwrap();
+    let robot = RobotProfile::builtin("rover").unwrap();
+    let config = SampleConfig {
+        size: 160,
+        ..SampleConfig::default()
+    };
+    let sample =
+        energymap_data::Sample::generate(Environment::Cornfield, &robot, &config, 4).unwrap();
+    let (rgb, m) = (&sample.scene.rgb, &sample.measurements);
+    let options = TileOptions {
+        tile: 64,
+        overlap: 16,
+        batch_size: 2,
+        untraversable_cost: 250.0,
+    };
+    let whole = predict_tiled(&net, rgb, m, &options, &device, &mut |_, _| {}).unwrap();
+    // Bands of 48 rows (not a multiple of the tile stride), pulled in order as a writer does.
+    let mut p = TilePredictor::new(&net, (160, 160), m, &options, &device).unwrap();
+    let mut source = rgb;
+    let mut banded = Vec::new();
+    for y0 in (0..160).step_by(48) {
+        let mut rows = vec![0.0f32; 160 * 48.min(160 - y0)];
+        p.rows(&mut source, y0, &mut rows, &mut |_, _| {}).unwrap();
+        banded.extend(rows);
+    }
+    assert_eq!(banded.as_slice(), whole.map.as_slice());
+    // Rows out of order are refused, not silently wrong.
+    let mut p = TilePredictor::new(&net, (160, 160), m, &options, &device).unwrap();
+    let mut rows = vec![0.0f32; 160];
+    assert!(p.rows(&mut source, 10, &mut rows, &mut |_, _| {}).is_err());
+}
+
+#[test]
 fn tiled_prediction_matches_untiled_away_from_borders_without_seams() {
     use energymap_model::{TileOptions, predict_tiled};
     let _turn = serial();
