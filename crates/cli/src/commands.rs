@@ -328,16 +328,29 @@ fn ingest(a: &IngestArgs) -> Result<()> {
             }
         );
     }
-    let image = ortho.whole(cap)?;
+    // The picture of an orthophoto too large to hold is a shrunk copy, measurements with it.
+    let (image, step) = ortho.preview(PICTURE_SIDE)?;
+    let shown = if step == 1 {
+        measurements.clone()
+    } else {
+        let (pw, ph) = (image.width() as usize, image.height() as usize);
+        let points = measurements
+            .points()
+            .iter()
+            .map(|p| energymap_data::Measurement {
+                x: (p.x / step).min(pw - 1),
+                y: (p.y / step).min(ph - 1),
+                ..*p
+            })
+            .collect();
+        Measurements::new(pw, ph, points)?
+    };
     // Not empty (checked above), so the range exists.
     let (lo, hi) = value_range(measurements.points().iter().map(|p| p.e)).unwrap_or((0.0, 1.0));
     let dot = (image.width().max(image.height()) / 256).clamp(1, 8);
     let mut outputs = OutputSet::new();
     outputs.add(&a.out, |w| measurements.write_csv_to(w, &a.out))?;
-    outputs.add_png(
-        &png,
-        &overlay_measurements(&image, &measurements, lo, hi, dot),
-    )?;
+    outputs.add_png(&png, &overlay_measurements(&image, &shown, lo, hi, dot))?;
     outputs.commit()?;
     if a.json {
         let mut v = serde_json::to_value(report)?;
@@ -365,6 +378,9 @@ fn ingest(a: &IngestArgs) -> Result<()> {
     }
     Ok(())
 }
+
+/// The longest side of `ingest`'s picture (px): larger orthophotos are shown shrunk.
+const PICTURE_SIDE: usize = 8192;
 
 /// The PNG written beside `--out`, checked with it before any work: they must be two files
 /// (a `--out` ending in .png would be overwritten by its own picture), neither a folder.

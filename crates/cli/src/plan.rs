@@ -72,6 +72,9 @@ pub struct PlanArgs {
     /// Background image for the PNG (same size as the map); the colour map otherwise.
     #[arg(long)]
     image: Option<PathBuf>,
+    /// The most memory reading the map may take (MiB).
+    #[arg(long, default_value_t = 2048, value_parser = clap::value_parser!(u64).range(1..))]
+    max_memory_mib: u64,
     /// Print the summary as one JSON object.
     #[arg(long)]
     json: bool,
@@ -125,7 +128,7 @@ pub fn run(a: &PlanArgs) -> Result<()> {
     if a.budget.is_some() && a.turn_cost.is_some() {
         bail!("--budget and --turn-cost cannot be combined yet");
     }
-    let placed = crate::maps::read(&a.map, MemoryCap::default())?;
+    let placed = crate::maps::read(&a.map, MemoryCap::mib(a.max_memory_mib))?;
     let (grid, georef) = (placed.map, placed.georef);
     // A plain map without --gsd is planned in pixels (1 m/px), as before georeferencing.
     let gsd = match (&georef, a.gsd) {

@@ -113,16 +113,21 @@ impl Orthophoto {
         }
     }
 
-    /// The whole image, within the memory cap it was opened with.
-    pub fn whole(&mut self, cap: MemoryCap) -> Result<RgbImage> {
+    /// The image shrunk by a whole factor so its longer side is at most `max_side`, read band by
+    /// band (every `step`-th pixel of every `step`-th row): a picture of an orthophoto too large
+    /// to hold. Returns it with the factor.
+    pub fn preview(&mut self, max_side: usize) -> Result<(RgbImage, usize)> {
         let (w, h) = self.size;
-        cap.check(
-            &self.path,
-            "the whole image",
-            (w as u64) * (h as u64) * 3,
-            "this method needs it whole; crop the image",
-        )?;
-        self.window(0, 0, w, h)
+        let step = w.max(h).div_ceil(max_side.max(1)).max(1);
+        let (pw, ph) = (w.div_ceil(step), h.div_ceil(step));
+        let mut out = RgbImage::new(pw as u32, ph as u32);
+        for py in 0..ph {
+            let row = self.window(0, py * step, w, 1)?;
+            for px in 0..pw {
+                out.put_pixel(px as u32, py as u32, *row.get_pixel((px * step) as u32, 0));
+            }
+        }
+        Ok((out, step))
     }
 }
 

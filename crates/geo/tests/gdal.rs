@@ -119,6 +119,12 @@ fn tiled_and_striped_orthophotos_read_by_windows_as_whole() {
         assert!(o.window(90, 0, 10, 1).is_err());
     };
     check(&mut ortho);
+    // A shrunk picture, read band by band: every third pixel of every third row.
+    let (small, step) = ortho.preview(40).unwrap();
+    assert_eq!((small.dimensions(), step), ((32, 32), 3));
+    for (x, y, p) in small.enumerate_pixels() {
+        assert_eq!(p, whole.get_pixel(3 * x, 3 * y));
+    }
     let dir = tempfile::tempdir().unwrap();
     let striped = dir.path().join("striped.tif");
     let (src, dst) = (
