@@ -12,7 +12,7 @@ use anyhow::{Context, Result};
 use energymap_data::synthetic::DatasetConfig;
 use energymap_data::{Measurement, Measurements};
 use energymap_geo::{Crs, GeoTransform, Georef, MapLayout, MemoryCap, Orthophoto};
-use energymap_model::{EnergyNet, ImageWindows, TileOptions, TilePredictor, UNetConfig};
+use energymap_model::{EnergyNet, TileOptions, TilePredictor, UNetConfig};
 use serde::Serialize;
 
 use crate::alloc::{peak_since, reset_peak};
@@ -104,21 +104,7 @@ pub fn stream(
         },
     )?;
     let write_orthophoto_seconds = t.elapsed().as_secs_f64();
-    let mut points = Vec::new();
-    for oy in (0..side).step_by(bw) {
-        for ox in (0..side).step_by(bw) {
-            for p in base.measurements.points() {
-                if ox + p.x < side && oy + p.y < side {
-                    points.push(Measurement {
-                        x: ox + p.x,
-                        y: oy + p.y,
-                        ..*p
-                    });
-                }
-            }
-        }
-    }
-    let measurements = Measurements::new(side, side, points)?;
+    let measurements = mosaic_measurements(&base.measurements, bw, side)?;
     let map_path = work.join("map.tif");
 
     let rss_before = rss_reset();
@@ -133,14 +119,14 @@ pub fn stream(
     };
     let mut predictor = TilePredictor::new(net, ortho.size(), &measurements, &options, device)?;
     let placed = ortho.georef().cloned();
-    let mut windows = Windows(&mut ortho);
+    let mut read = |x0, y0, w, h| Ok(ortho.window(x0, y0, w, h)?);
     energymap_geo::write_map(
         std::io::BufWriter::new(std::fs::File::create(&map_path)?),
         &map_path,
         (side, side),
         &MapLayout::placed(placed),
         &mut |y0, rows| {
-            predictor.rows(&mut windows, y0, rows, &mut |_, _| {})?;
+            predictor.rows(&mut read, y0, rows, &mut |_, _| {})?;
             Ok::<(), anyhow::Error>(())
         },
     )?;
@@ -168,6 +154,29 @@ pub fn stream(
     })
 }
 
+/// A scene's measurements repeated in every copy of a `side` px mosaic of `tile` px copies.
+pub fn mosaic_measurements(
+    base: &Measurements,
+    tile: usize,
+    side: usize,
+) -> energymap_data::Result<Measurements> {
+    let mut points = Vec::new();
+    for oy in (0..side).step_by(tile) {
+        for ox in (0..side).step_by(tile) {
+            for p in base.points() {
+                if ox + p.x < side && oy + p.y < side {
+                    points.push(Measurement {
+                        x: ox + p.x,
+                        y: oy + p.y,
+                        ..*p
+                    });
+                }
+            }
+        }
+    }
+    Measurements::new(side, side, points)
+}
+
 /// Resets the kernel's resident-set high-water mark (Linux: `5` into clear_refs) and returns
 /// the resident set now (MiB), where the kernel offers them.
 fn rss_reset() -> Option<f64> {
@@ -190,22 +199,4 @@ fn status_mib(key: &str) -> Option<f64> {
         .parse()
         .ok()?;
     Some(kib / 1024.0)
-}
-
-struct Windows<'a>(&'a mut Orthophoto);
-
-impl ImageWindows for Windows<'_> {
-    fn size(&self) -> (usize, usize) {
-        self.0.size()
-    }
-
-    fn window(
-        &mut self,
-        x0: usize,
-        y0: usize,
-        w: usize,
-        h: usize,
-    ) -> std::result::Result<image::RgbImage, Box<dyn std::error::Error + Send + Sync>> {
-        Ok(self.0.window(x0, y0, w, h)?)
-    }
 }

@@ -10,7 +10,7 @@ use clap::Args;
 use energymap_data::Measurements;
 use energymap_geo::{Georef, MemoryCap, Orthophoto};
 use energymap_gp::{ReconstructOptions, reconstruct};
-use energymap_model::{EnergyNet, ImageWindows, TileOptions, TilePredictor};
+use energymap_model::{EnergyNet, TileOptions, TilePredictor};
 use serde_json::{Value, json};
 
 use crate::model::{CommonArgs, Method, bar, checkpoint_path};
@@ -61,6 +61,9 @@ pub struct PredictArgs {
     #[command(flatten)]
     common: CommonArgs,
 }
+
+/// A method's map, handed out band by band (whole rows from `y0`, in order).
+type FillMap<'a> = dyn FnMut(usize, &mut [f32]) -> Result<()> + 'a;
 
 /// Image extensions a folder of images is read for.
 const IMAGE_EXTENSIONS: [&str; 5] = ["tif", "tiff", "png", "jpg", "jpeg"];
@@ -241,31 +244,24 @@ fn predict_one(a: &PredictArgs, method: &Predictor, job: &Job, quiet: bool) -> R
         );
     }
     let start = Instant::now();
-    let (written, detail) = match method {
+    // Each method fills the map band by band: the network tile row by tile row from windows
+    // of the image, the GP from its whole map.
+    let (mut fill, detail): (Box<FillMap>, Value) = match method {
         Predictor::Unet {
             net,
             device,
             options,
         } => {
             let mut predictor = TilePredictor::new(net, (w, h), &measurements, options, device)?;
-            let bar = bar(predictor.tiles() as u64, quiet, "tiles");
-            let mut windows = Windows(&mut ortho);
-            let written = crate::maps::write(
-                &job.out,
-                &job.png,
-                (w, h),
-                georef.clone(),
-                cap,
-                &mut |y0, rows| {
-                    predictor.rows(&mut windows, y0, rows, &mut |d, _| {
-                        bar.set_position(d as u64)
-                    })?;
-                    Ok(())
-                },
-            )?;
-            bar.finish_and_clear();
             let detail = json!({ "tiles": predictor.tiles(), "scale_j_per_m": predictor.scale() });
-            (written, detail)
+            let bar = bar(predictor.tiles() as u64, quiet, "tiles");
+            let ortho = &mut ortho;
+            let fill = move |y0: usize, rows: &mut [f32]| -> Result<()> {
+                let mut read = |x0, y0, w, h| Ok(ortho.window(x0, y0, w, h)?);
+                predictor.rows(&mut read, y0, rows, &mut |d, _| bar.set_position(d as u64))?;
+                Ok(())
+            };
+            (Box::new(fill), detail)
         }
         Predictor::Gp(options) => {
             // The GP's map is whole (mean, variance and its working planes).
@@ -277,26 +273,20 @@ fn predict_one(a: &PredictArgs, method: &Predictor, job: &Job, quiet: bool) -> R
             )?;
             let r = reconstruct(&measurements, gsd, options)
                 .with_context(|| format!("the GP from {}", job.measurements.display()))?;
-            let map = r.map.mean;
-            let written = crate::maps::write(
-                &job.out,
-                &job.png,
-                (w, h),
-                georef.clone(),
-                cap,
-                &mut |y0, rows| {
-                    rows.copy_from_slice(&map.as_slice()[y0 * w..y0 * w + rows.len()]);
-                    Ok(())
-                },
-            )?;
             let detail = json!({
                 "gp": r.method.name(),
                 "inducing": r.inducing,
                 "length_scale_m": r.params.length_scale,
             });
-            (written, detail)
+            let map = r.map.mean;
+            let fill = move |y0: usize, rows: &mut [f32]| -> Result<()> {
+                rows.copy_from_slice(&map.as_slice()[y0 * w..y0 * w + rows.len()]);
+                Ok(())
+            };
+            (Box::new(fill), detail)
         }
     };
+    let written = crate::maps::write(&job.out, &job.png, (w, h), georef.clone(), cap, &mut fill)?;
     let (lo, hi) = written.range.unwrap_or((0.0, 0.0));
     Ok(json!({
         "image": job.image.display().to_string(),
@@ -336,24 +326,5 @@ pub fn ground_sample_distance(
         (Some(g), None) => Ok(g.gsd_m(w, h)),
         (None, Some(gsd)) => Ok(gsd),
         (None, None) => Ok(0.1),
-    }
-}
-
-/// An orthophoto as the network's image source.
-struct Windows<'a>(&'a mut Orthophoto);
-
-impl ImageWindows for Windows<'_> {
-    fn size(&self) -> (usize, usize) {
-        self.0.size()
-    }
-
-    fn window(
-        &mut self,
-        x0: usize,
-        y0: usize,
-        w: usize,
-        h: usize,
-    ) -> std::result::Result<image::RgbImage, Box<dyn std::error::Error + Send + Sync>> {
-        Ok(self.0.window(x0, y0, w, h)?)
     }
 }

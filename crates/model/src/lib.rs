@@ -31,6 +31,6 @@ pub use source::{
     example_of, measured_examples, measured_samples,
 };
 pub use speed::{Throughput, measure_throughput};
-pub use tiled::{ImageWindows, TileOptions, TilePredictor, TiledPrediction, predict_tiled};
+pub use tiled::{BoxError, ReadWindow, TileOptions, TilePredictor, TiledPrediction, predict_tiled};
 pub use train::{StepLoss, TrainConfig, Trainable, Trainer, evaluate, truth_of};
 pub use unet::{OUTPUT_CHANNELS, SEGMENTS, UNet};

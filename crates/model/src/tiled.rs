@@ -52,51 +52,31 @@ pub struct TiledPrediction {
     pub scale: f32,
 }
 
-/// Where a streaming prediction reads its image: any band of it, on demand, so an orthophoto
-/// larger than memory is never held whole.
-pub trait ImageWindows {
-    /// (width, height) in pixels.
-    fn size(&self) -> (usize, usize);
-    /// Pixels `x0..x0 + w` by `y0..y0 + h`, all inside the image.
-    fn window(
-        &mut self,
-        x0: usize,
-        y0: usize,
-        w: usize,
-        h: usize,
-    ) -> std::result::Result<RgbImage, Box<dyn std::error::Error + Send + Sync>>;
-}
+/// Where a streaming prediction reads its image: `read(x0, y0, w, h)` gives any window of it
+/// on demand, so an orthophoto larger than memory is never held whole.
+pub type ReadWindow<'a> =
+    dyn FnMut(usize, usize, usize, usize) -> std::result::Result<RgbImage, BoxError> + 'a;
 
-impl ImageWindows for &RgbImage {
-    fn size(&self) -> (usize, usize) {
-        (self.width() as usize, self.height() as usize)
-    }
-
-    fn window(
-        &mut self,
-        x0: usize,
-        y0: usize,
-        w: usize,
-        h: usize,
-    ) -> std::result::Result<RgbImage, Box<dyn std::error::Error + Send + Sync>> {
-        Ok(image::imageops::crop_imm(*self, x0 as u32, y0 as u32, w as u32, h as u32).to_image())
-    }
-}
+/// The error of an image source, whatever its crate.
+pub type BoxError = Box<dyn std::error::Error + Send + Sync>;
 
 /// Predicts the energy map of `rgb` (any size) from its `measurements`, calling
 /// `progress(done, total)` after each batch of tiles.
 pub fn predict_tiled(
     net: &EnergyNet,
-    mut rgb: &RgbImage,
+    rgb: &RgbImage,
     measurements: &Measurements,
     options: &TileOptions,
     device: &Device,
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<TiledPrediction> {
-    let (w, h) = rgb.size();
+    let (w, h) = (rgb.width() as usize, rgb.height() as usize);
     let mut predictor = TilePredictor::new(net, (w, h), measurements, options, device)?;
     let mut map = vec![0.0f32; w * h];
-    predictor.rows(&mut rgb, 0, &mut map, progress)?;
+    let mut read = |x0: usize, y0: usize, w: usize, h: usize| {
+        Ok(image::imageops::crop_imm(rgb, x0 as u32, y0 as u32, w as u32, h as u32).to_image())
+    };
+    predictor.rows(&mut read, 0, &mut map, progress)?;
     Ok(TiledPrediction {
         map: Grid::from_vec(w, h, map).expect("one value per pixel"),
         tiles: predictor.tiles(),
@@ -178,23 +158,17 @@ impl<'a> TilePredictor<'a> {
         self.scale
     }
 
-    /// Fills `out` with whole map rows from `y0` on (its length a multiple of the width).
-    /// Calls must ask for rows in order, each starting where the last ended.
+    /// Fills `out` with whole map rows from `y0` on (its length a multiple of the width),
+    /// reading the image through `read`. Calls must ask for rows in order, each starting where
+    /// the last ended.
     pub fn rows(
         &mut self,
-        image: &mut dyn ImageWindows,
+        read: &mut ReadWindow,
         y0: usize,
         out: &mut [f32],
         progress: &mut dyn FnMut(usize, usize),
     ) -> Result<()> {
         let (w, h) = self.size;
-        if image.size() != self.size {
-            return Err(ModelError::SizeMismatch {
-                what: "the image read",
-                got: image.size(),
-                want: self.size,
-            });
-        }
         let n = out.len() / w;
         if y0 != self.acc_y0 || out.len() != n * w || y0 + n > h {
             return Err(ModelError::Io(format!(
@@ -206,7 +180,7 @@ impl<'a> TilePredictor<'a> {
         // Rows above the next tile row's start get nothing more: run tile rows until the
         // last row asked for is among them.
         while self.next_row < self.ys.len() && self.ys[self.next_row] < y0 + n {
-            self.run_tile_row(image, progress)?;
+            self.run_tile_row(read, progress)?;
         }
         let [e, p, wt] = &mut self.sums;
         for (i, o) in out.iter_mut().enumerate() {
@@ -225,7 +199,7 @@ impl<'a> TilePredictor<'a> {
 
     fn run_tile_row(
         &mut self,
-        image: &mut dyn ImageWindows,
+        read: &mut ReadWindow,
         progress: &mut dyn FnMut(usize, usize),
     ) -> Result<()> {
         let (w, h) = self.size;
@@ -233,7 +207,14 @@ impl<'a> TilePredictor<'a> {
         let y0 = self.ys[self.next_row];
         self.next_row += 1;
         let rows = th.min(h - y0);
-        let band = image.window(0, y0, w, rows).map_err(ModelError::Source)?;
+        let band = read(0, y0, w, rows).map_err(ModelError::Source)?;
+        if (band.width() as usize, band.height() as usize) != (w, rows) {
+            return Err(ModelError::SizeMismatch {
+                what: "an image window read",
+                got: (band.width() as usize, band.height() as usize),
+                want: (w, rows),
+            });
+        }
         let needed = (y0 + rows - self.acc_y0) * w;
         for s in &mut self.sums {
             if s.len() < needed {

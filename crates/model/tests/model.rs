@@ -375,10 +375,8 @@ fn finetuning_reports_errors_before_and_after() {
     assert!(csv.starts_with("epoch,step,seconds,train_loss"), "{csv}");
 }
 
-#[test]
-fn a_prediction_streamed_in_bands_equals_the_whole_one() {
-    use energymap_model::{TileOptions, TilePredictor, predict_tiled};
-    let _turn = serial();
+/// A tiny untrained network and a 160 px cornfield sample to predict.
+fn tiny_net_and_scene(seed: u64) -> (Device, EnergyNet, energymap_data::Sample) {
     let device = Device::flex();
     let net = EnergyNet::new(&tiny(Fusion::Early), &device, 5).unwrap();
     let robot = RobotProfile::builtin("rover").unwrap();
@@ -387,7 +385,15 @@ fn a_prediction_streamed_in_bands_equals_the_whole_one() {
         ..SampleConfig::default()
     };
     let sample =
-        energymap_data::Sample::generate(Environment::Cornfield, &robot, &config, 4).unwrap();
+        energymap_data::Sample::generate(Environment::Cornfield, &robot, &config, seed).unwrap();
+    (device, net, sample)
+}
+
+#[test]
+fn a_prediction_streamed_in_bands_equals_the_whole_one() {
+    use energymap_model::{TileOptions, TilePredictor, predict_tiled};
+    let _turn = serial();
+    let (device, net, sample) = tiny_net_and_scene(4);
     let (rgb, m) = (&sample.scene.rgb, &sample.measurements);
     let options = TileOptions {
         tile: 64,
@@ -398,33 +404,27 @@ fn a_prediction_streamed_in_bands_equals_the_whole_one() {
     let whole = predict_tiled(&net, rgb, m, &options, &device, &mut |_, _| {}).unwrap();
     // Bands of 48 rows (not a multiple of the tile stride), pulled in order as a writer does.
     let mut p = TilePredictor::new(&net, (160, 160), m, &options, &device).unwrap();
-    let mut source = rgb;
+    let mut read = |x0: usize, y0: usize, w: usize, h: usize| {
+        Ok(image::imageops::crop_imm(rgb, x0 as u32, y0 as u32, w as u32, h as u32).to_image())
+    };
     let mut banded = Vec::new();
     for y0 in (0..160).step_by(48) {
         let mut rows = vec![0.0f32; 160 * 48.min(160 - y0)];
-        p.rows(&mut source, y0, &mut rows, &mut |_, _| {}).unwrap();
+        p.rows(&mut read, y0, &mut rows, &mut |_, _| {}).unwrap();
         banded.extend(rows);
     }
     assert_eq!(banded.as_slice(), whole.map.as_slice());
     // Rows out of order are refused, not silently wrong.
     let mut p = TilePredictor::new(&net, (160, 160), m, &options, &device).unwrap();
     let mut rows = vec![0.0f32; 160];
-    assert!(p.rows(&mut source, 10, &mut rows, &mut |_, _| {}).is_err());
+    assert!(p.rows(&mut read, 10, &mut rows, &mut |_, _| {}).is_err());
 }
 
 #[test]
 fn tiled_prediction_matches_untiled_away_from_borders_without_seams() {
     use energymap_model::{TileOptions, predict_tiled};
     let _turn = serial();
-    let device = Device::flex();
-    let net = EnergyNet::new(&tiny(Fusion::Early), &device, 5).unwrap();
-    let robot = RobotProfile::builtin("rover").unwrap();
-    let config = SampleConfig {
-        size: 160,
-        ..SampleConfig::default()
-    };
-    let sample =
-        energymap_data::Sample::generate(Environment::Cornfield, &robot, &config, 3).unwrap();
+    let (device, net, sample) = tiny_net_and_scene(3);
     let (rgb, m) = (&sample.scene.rgb, &sample.measurements);
     let whole = TileOptions {
         tile: 160,

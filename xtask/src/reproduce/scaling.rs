@@ -7,7 +7,6 @@ use std::time::Instant;
 use anyhow::{Context as _, Result};
 use energymap_data::io::write_png;
 use energymap_data::viz::side_by_side;
-use energymap_data::{Measurement, Measurements};
 use energymap_model::{TileOptions, predict_tiled};
 use energymap_planner::{CostMap, Untraversable};
 use energymap_plot::{LineChart, Series, line_chart};
@@ -29,21 +28,7 @@ pub fn scaling(cx: &mut Context) -> Result<Numbers> {
         let rgb = image::RgbImage::from_fn(side as u32, side as u32, |x, y| {
             *base.scene.rgb.get_pixel(x % bw as u32, y % bw as u32)
         });
-        let mut points = Vec::new();
-        for oy in (0..side).step_by(bw) {
-            for ox in (0..side).step_by(bw) {
-                for p in base.measurements.points() {
-                    if ox + p.x < side && oy + p.y < side {
-                        points.push(Measurement {
-                            x: ox + p.x,
-                            y: oy + p.y,
-                            ..*p
-                        });
-                    }
-                }
-            }
-        }
-        let m = Measurements::new(side, side, points)?;
+        let m = crate::orthophoto::mosaic_measurements(&base.measurements, bw, side)?;
         let options = TileOptions {
             tile,
             overlap: 32,
