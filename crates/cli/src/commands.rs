@@ -55,6 +55,12 @@ pub enum Command {
     ///
     /// Example: energymap plan --map energy.tif --from 10,20 --to 240,200 --gsd 0.1 --out path.csv
     Plan(crate::plan::PlanArgs),
+    /// Write the true energy map of every image of a labelled folder for a robot (its class
+    /// costs over the mask), placed like the image when it is georeferenced, as
+    /// <stem>.tif + .png.
+    ///
+    /// Example: energymap truth --data site --robot husky --out site-truth
+    Truth(TruthArgs),
     /// Evaluate a network, or the GP baseline (--method gp), on a labelled folder, with
     /// freshly drawn transects (seeded) as inputs: MAE, RMSE and mean relative error.
     ///
@@ -84,6 +90,22 @@ pub struct DatasetArgs {
     /// (overrides --quick; 0 to 100000 each).
     #[arg(long, value_delimiter = ',', value_name = "N,N,N,N,N", allow_negative_numbers = true, value_parser = crate::flags::int_in(0..=100_000))]
     counts: Option<Vec<usize>>,
+}
+
+#[derive(Args)]
+pub struct TruthArgs {
+    /// Labelled folder (classes.toml, images/, masks/).
+    #[arg(long)]
+    data: PathBuf,
+    /// Built-in robot (rover, husky), a profile TOML, or a cost key of classes.toml.
+    #[arg(long)]
+    robot: String,
+    /// Folder for the maps: float32 GeoTIFF, J/m, NaN on untraversable and ignored pixels.
+    #[arg(long)]
+    out: PathBuf,
+    /// Write this J/m on untraversable pixels instead of NaN (the reference's 250).
+    #[arg(long, allow_negative_numbers = true, value_parser = crate::flags::non_negative_f32)]
+    untraversable_cost: Option<f32>,
 }
 
 #[derive(Args)]
@@ -167,6 +189,7 @@ pub fn run(command: Command, quiet: bool) -> Result<()> {
         Command::Finetune(a) => crate::model::finetune(&a, quiet),
         Command::Predict(a) => crate::predict::run(&a, quiet),
         Command::Plan(a) => crate::plan::run(&a),
+        Command::Truth(a) => truth(&a, quiet),
         Command::Eval(a) => crate::model::eval(&a, quiet),
     }
 }
@@ -375,6 +398,53 @@ fn ingest(a: &IngestArgs) -> Result<()> {
             }
         );
         println!("wrote {} and {}", a.out.display(), png.display());
+    }
+    Ok(())
+}
+
+fn truth(a: &TruthArgs, quiet: bool) -> Result<()> {
+    let folder = energymap_data::LabelledFolder::open(&a.data)?;
+    let robot = energymap_data::RobotProfile::resolve(&a.robot, Some(folder.classes()))?;
+    if a.out.is_file() {
+        bail!(
+            "--out {}: a folder for the maps, not a file",
+            a.out.display()
+        );
+    }
+    let jobs: Vec<(usize, PathBuf, PathBuf)> = (0..folder.len())
+        .map(|i| {
+            let out = a.out.join(format!("{}.tif", folder.entries()[i].stem));
+            let png = picture_beside(&out, "truth map")?;
+            Ok((i, out, png))
+        })
+        .collect::<Result<_>>()?;
+    let cap = energymap_geo::MemoryCap::default();
+    for (i, out, png) in &jobs {
+        let entry = &folder.entries()[*i];
+        let image = folder.load(*i)?;
+        let mut map = robot.energy_map(&image.labels, folder.classes())?;
+        let untraversable = a.untraversable_cost.unwrap_or(f32::NAN);
+        for (e, &l) in map.as_mut_slice().iter_mut().zip(image.labels.as_slice()) {
+            if folder.classes().get(l).is_some_and(|c| !c.traversable) {
+                *e = untraversable;
+            }
+        }
+        let georef = energymap_geo::georef_of(&entry.image)?;
+        let (w, h) = (map.width(), map.height());
+        crate::maps::write(out, png, (w, h), georef.clone(), cap, &mut |y0, rows| {
+            rows.copy_from_slice(&map.as_slice()[y0 * w..y0 * w + rows.len()]);
+            Ok(())
+        })?;
+        if !quiet {
+            println!(
+                "{}: {w}x{h} px{} -> {}",
+                entry.image.display(),
+                georef
+                    .map(|g| format!(", placed in {}", g.crs.name()))
+                    .unwrap_or_default(),
+                out.display()
+            );
+        }
     }
     Ok(())
 }

@@ -288,6 +288,46 @@ fn a_folder_of_images_gives_a_map_each_and_world_files_place_plain_images() {
     assert!(!fresh.exists());
 }
 
+#[test]
+fn truth_maps_of_a_georeferenced_labelled_folder_are_placed_like_its_images() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("site");
+    std::fs::create_dir_all(data.join("images")).unwrap();
+    std::fs::create_dir_all(data.join("masks")).unwrap();
+    let dubai = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../datasets/dubai-aerial");
+    std::fs::copy(dubai.join("classes.toml"), data.join("classes.toml")).unwrap();
+    std::fs::copy(ortho(), data.join("images/a.tif")).unwrap();
+    // Left half land (rover 117 J/m), right half building (untraversable).
+    let mask = image::RgbImage::from_fn(96, 96, |x, _| {
+        image::Rgb(if x < 48 {
+            [132, 41, 246]
+        } else {
+            [60, 16, 152]
+        })
+    });
+    mask.save(data.join("masks/a.png")).unwrap();
+    let out = dir.path().join("truth");
+    energymap()
+        .args(["-q", "truth", "--robot", "rover", "--data"])
+        .arg(&data)
+        .arg("--out")
+        .arg(&out)
+        .assert()
+        .success();
+    let placed =
+        energymap_geo::read_map(&out.join("a.tif"), energymap_geo::MemoryCap::default()).unwrap();
+    assert_eq!(placed.georef, georef_of(&ortho()).unwrap());
+    assert_eq!(*placed.map.get(10, 10), 117.0);
+    assert!(placed.map.get(60, 10).is_nan());
+    if let (Some(src), Some(info)) = (gdalinfo(&ortho()), gdalinfo(&out.join("a.tif"))) {
+        assert_eq!(info["geoTransform"], src["geoTransform"]);
+        assert_eq!(
+            info["coordinateSystem"]["wkt"],
+            src["coordinateSystem"]["wkt"]
+        );
+    }
+}
+
 fn crs_wkt() -> &'static str {
     r#"PROJCS["WGS 84 / UTM zone 40N",GEOGCS["WGS 84",DATUM["WGS_1984",SPHEROID["WGS 84",6378137,298.257223563]],PRIMEM["Greenwich",0],UNIT["degree",0.0174532925199433]],PROJECTION["Transverse_Mercator"],PARAMETER["latitude_of_origin",0],PARAMETER["central_meridian",57],PARAMETER["scale_factor",0.9996],PARAMETER["false_easting",500000],PARAMETER["false_northing",0],UNIT["metre",1],AUTHORITY["EPSG","32640"]]"#
 }
