@@ -18,6 +18,12 @@ pub fn write_report(out: &Path, profile: &str, s: &Map<String, Value>) -> Result
             .and_then(Value::as_f64)
             .map_or("n/a".to_string(), |v| format!("{v:.d$}"))
     };
+    let ortho = |field: &str| {
+        s.get("scaling_orthophoto")
+            .and_then(|o| o.get(field))
+            .and_then(Value::as_f64)
+            .map_or("n/a".to_string(), |v| format!("{v:.0}"))
+    };
     let has = |p: &str| out.join(p).is_file();
     let mut md = format!(
         "# energymap study ({profile} profile)\n\n\
@@ -295,11 +301,18 @@ pub fn write_report(out: &Path, profile: &str, s: &Map<String, Value>) -> Result
     section(
         "Scaling",
         &["figures/scaling.png"],
-        &["tables/scaling.csv"],
-        "Wall time and peak heap of tiled inference and of planning (a full Dijkstra cost \
-         field from one corner) as the map grows: both grow about linearly with the pixels, \
-         and inference memory stays that of one batch of tiles plus three image-sized planes."
-            .into(),
+        &["tables/scaling.csv", "tables/scaling_orthophoto.csv"],
+        format!(
+            "Wall time and peak heap of tiled inference and of planning (a full Dijkstra cost \
+             field from one corner) as the map grows: both grow about linearly with the pixels. \
+             An orthophoto of {} px square streamed as `energymap predict` does it (a tiled \
+             GeoTIFF read by windows, the map written band by band): {} s, peak heap {} MiB, \
+             peak resident {} MiB.",
+            ortho("side_px"),
+            ortho("predict_seconds"),
+            ortho("peak_heap_mib"),
+            ortho("peak_rss_mib"),
+        ),
     );
     write_text(&out.join("report.md"), &md)?;
     Ok(())
