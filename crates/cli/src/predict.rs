@@ -244,6 +244,7 @@ fn predict_one(a: &PredictArgs, method: &Predictor, job: &Job, quiet: bool) -> R
         );
     }
     let start = Instant::now();
+    let bar = bar(0, quiet, "tiles");
     // Each method fills the map band by band: the network tile row by tile row from windows
     // of the image, the GP from its whole map.
     let (mut fill, detail): (Box<FillMap>, Value) = match method {
@@ -254,8 +255,8 @@ fn predict_one(a: &PredictArgs, method: &Predictor, job: &Job, quiet: bool) -> R
         } => {
             let mut predictor = TilePredictor::new(net, (w, h), &measurements, options, device)?;
             let detail = json!({ "tiles": predictor.tiles(), "scale_j_per_m": predictor.scale() });
-            let bar = bar(predictor.tiles() as u64, quiet, "tiles");
-            let ortho = &mut ortho;
+            bar.set_length(predictor.tiles() as u64);
+            let (ortho, bar) = (&mut ortho, &bar);
             let fill = move |y0: usize, rows: &mut [f32]| -> Result<()> {
                 let mut read = |x0, y0, w, h| Ok(ortho.window(x0, y0, w, h)?);
                 predictor.rows(&mut read, y0, rows, &mut |d, _| bar.set_position(d as u64))?;
@@ -287,6 +288,8 @@ fn predict_one(a: &PredictArgs, method: &Predictor, job: &Job, quiet: bool) -> R
         }
     };
     let written = crate::maps::write(&job.out, &job.png, (w, h), georef.clone(), cap, &mut fill)?;
+    drop(fill);
+    bar.finish_and_clear();
     let (lo, hi) = written.range.unwrap_or((0.0, 0.0));
     Ok(json!({
         "image": job.image.display().to_string(),
