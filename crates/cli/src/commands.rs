@@ -265,13 +265,13 @@ fn ingest(a: &IngestArgs) -> Result<()> {
             a.image.display()
         );
     }
-    let gsd = crate::predict::ground_sample_distance(a.gsd, georef.as_ref(), &a.image, (w, h))?;
     if georef.is_none() && a.gsd.is_none() {
         bail!(
             "--gsd: {} has no georeferencing; give its ground sample distance (m/px)",
             a.image.display()
         );
     }
+    let gsd = crate::predict::ground_sample_distance(a.gsd, georef.as_ref(), &a.image, (w, h))?;
     let config = TelemetryConfig {
         columns: TelemetryColumns {
             time: a.time_col.clone(),
