@@ -417,11 +417,13 @@ pub fn train(a: &TrainArgs, quiet: bool) -> Result<()> {
     let records = energymap_model::run(
         &mut trainer,
         source.as_mut(),
-        &validation,
-        robot.untraversable_cost,
         &schedule,
-        Some(&a.out),
-        &device,
+        energymap_model::RunEnv {
+            examples: &validation,
+            untraversable_cost: robot.untraversable_cost,
+            out_dir: Some(&a.out),
+            device: &device,
+        },
         &mut |p| {
             bar.set_position(p.step);
             bar.set_message(match p.last_val_mare {
@@ -545,9 +547,11 @@ pub fn finetune(a: &FinetuneArgs, quiet: bool) -> Result<()> {
         bar.set_message("held-out check");
         let choice = energymap_model::choose_steps(
             &net,
-            &images,
-            &robot,
-            &sample,
+            energymap_model::NewSite {
+                images: &images,
+                robot: &robot,
+                sample: &sample,
+            },
             &plan,
             &device,
             &mut |_| bar.inc(1),
@@ -591,11 +595,13 @@ pub fn finetune(a: &FinetuneArgs, quiet: bool) -> Result<()> {
             before,
             trainer,
             &mut source,
-            &test,
-            robot.untraversable_cost,
             &schedule,
-            Some(&a.out),
-            &device,
+            energymap_model::RunEnv {
+                examples: &test,
+                untraversable_cost: robot.untraversable_cost,
+                out_dir: Some(&a.out),
+                device: &device,
+            },
             &mut |p| {
                 bar.set_position(p.step);
                 bar.set_message(format!("loss {:.4}", p.loss));

@@ -68,11 +68,13 @@ fn main() -> anyhow::Result<()> {
     let records = run(
         &mut trainer,
         &mut source,
-        &validation,
-        robot.untraversable_cost,
         &schedule,
-        Some(&out),
-        &device,
+        energymap_model::RunEnv {
+            examples: &validation,
+            untraversable_cost: robot.untraversable_cost,
+            out_dir: Some(&out),
+            device: &device,
+        },
         &mut |p| {
             if p.step % 10 == 0 {
                 eprintln!(

@@ -14,7 +14,7 @@ use serde::{Deserialize, Serialize};
 use crate::error::{ModelError, Result};
 use crate::example::Example;
 use crate::net::EnergyNet;
-use crate::run::{FinetuneReport, LrDecay, Progress, Schedule, StopFlag, finetune, run};
+use crate::run::{FinetuneReport, LrDecay, Progress, RunEnv, Schedule, StopFlag, finetune, run};
 use crate::source::{Augment, CostRandomisation, SceneSource, measured_examples};
 use crate::train::{TrainConfig, Trainer, evaluate};
 
@@ -92,17 +92,29 @@ pub struct Adapted {
     pub report: FinetuneReport,
 }
 
-/// Chooses the number of fine-tuning steps on `images` (each the crops of one labelled image)
-/// by the held-out check of `plan`. Fewer than two images leave nothing to hold out: an error.
+/// The few labelled images of a new site, and how its robot measures them.
+#[derive(Debug, Clone, Copy)]
+pub struct NewSite<'a> {
+    /// Each the crops of one labelled image: the held-out check holds out whole images.
+    pub images: &'a [Vec<Scene>],
+    pub robot: &'a RobotProfile,
+    pub sample: &'a SampleConfig,
+}
+
+/// Chooses the number of fine-tuning steps on the site's images by the held-out check of
+/// `plan`. Fewer than two images leave nothing to hold out: an error.
 pub fn choose_steps(
     net: &EnergyNet,
-    images: &[Vec<Scene>],
-    robot: &RobotProfile,
-    sample: &SampleConfig,
+    site: NewSite<'_>,
     plan: &FinetunePlan,
     device: &Device,
     progress: &mut dyn FnMut(Progress),
 ) -> Result<StepChoice> {
+    let NewSite {
+        images,
+        robot,
+        sample,
+    } = site;
     let start = Instant::now();
     let folds = plan.folds.min(images.len());
     if folds < 2 && plan.folds > 0 {
@@ -171,11 +183,8 @@ pub fn choose_steps(
             match run(
                 &mut trainer,
                 &mut source,
-                &[],
-                cost,
                 &schedule,
-                None,
-                device,
+                RunEnv::bare(cost, device),
                 progress,
             ) {
                 Ok(_) => {}
@@ -222,23 +231,20 @@ pub fn choose_steps(
     })
 }
 
-/// Fine-tunes `net` on `images` for as many steps as the held-out check chooses (or keeps it),
-/// and reports the errors on `test` before and after. With `out_dir`, the network it returns
-/// is written there as `model.bpk`, fine-tuned or kept.
-#[allow(clippy::too_many_arguments)]
+/// Fine-tunes `net` on the site's images for as many steps as the held-out check chooses (or
+/// keeps it), and reports the errors on `test` before and after. With `out_dir`, the network
+/// it returns is written there as `model.bpk`, fine-tuned or kept.
 pub fn finetune_checked(
     net: EnergyNet,
-    images: &[Vec<Scene>],
-    robot: &RobotProfile,
-    sample: &SampleConfig,
+    site: NewSite<'_>,
     plan: &FinetunePlan,
     test: &[Example],
     out_dir: Option<&Path>,
     device: &Device,
     progress: &mut dyn FnMut(Progress),
 ) -> Result<Adapted> {
-    let choice = choose_steps(&net, images, robot, sample, plan, device, progress)?;
-    let cost = robot.untraversable_cost;
+    let choice = choose_steps(&net, site, plan, device, progress)?;
+    let cost = site.robot.untraversable_cost;
     if choice.kept_pretrained() {
         let before = evaluate(&net, test, cost, plan.train.batch_size, device)?;
         if let Some(dir) = out_dir {
@@ -251,7 +257,8 @@ pub fn finetune_checked(
             choice,
         });
     }
-    let mut source = plan.source(images.iter().flatten().cloned().collect(), robot, sample);
+    let scenes = site.images.iter().flatten().cloned().collect();
+    let mut source = plan.source(scenes, site.robot, site.sample);
     let schedule = Schedule {
         steps: choice.steps,
         steps_per_epoch: choice.steps,
@@ -262,15 +269,18 @@ pub fn finetune_checked(
         decay: LrDecay::Constant,
         stop: plan.stop.clone(),
     };
+    let env = RunEnv {
+        examples: test,
+        untraversable_cost: cost,
+        out_dir,
+        device,
+    };
     let (tuned, report) = finetune(
         net,
         &mut source,
-        test,
-        cost,
         plan.train.clone(),
         &schedule,
-        out_dir,
-        device,
+        env,
         progress,
     )?;
     Ok(Adapted {

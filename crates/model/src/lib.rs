@@ -15,7 +15,7 @@ mod train;
 mod unet;
 
 /// The burn device type every function here takes (from [`device`]).
-pub use adapt::{Adapted, FinetunePlan, StepChoice, choose_steps, finetune_checked};
+pub use adapt::{Adapted, FinetunePlan, NewSite, StepChoice, choose_steps, finetune_checked};
 pub use burn::tensor::Device;
 pub use config::{ConfigError, Fusion, Head, UNetConfig};
 pub use device::{available_devices, device, devices};
@@ -23,12 +23,12 @@ pub use error::{ModelError, Result};
 pub use example::{Example, RGB_MEAN, RGB_STD, Target};
 pub use net::{CheckpointMeta, EnergyNet, checkpoint_exists, encoder_change, meta_path, read_meta};
 pub use run::{
-    EpochRecord, FinetuneReport, LrDecay, Progress, Schedule, StopFlag, finetune, finetune_from,
-    read_records, run,
+    EpochRecord, FinetuneReport, LrDecay, Progress, RunEnv, Schedule, StopFlag, finetune,
+    finetune_from, read_records, run,
 };
 pub use source::{
     Augment, CostRandomisation, ExampleSource, Mixture, Photometric, SceneSource, SyntheticSource,
-    example_of, measured_examples, measured_samples,
+    example_of, measured_example, measured_examples, measured_samples,
 };
 pub use speed::{Throughput, measure_throughput};
 pub use tiled::{BoxError, ReadWindow, TileOptions, TilePredictor, TiledPrediction, predict_tiled};

@@ -130,20 +130,50 @@ pub struct Progress {
     pub last_val_mare: Option<f64>,
 }
 
+/// What a run is judged on, where it writes and on which device: the parts of a [`run`] that
+/// stay put while the trainer and its data change.
+#[derive(Clone, Copy)]
+pub struct RunEnv<'a> {
+    /// Evaluated after every epoch of a [`run`] (validation), or before and after a fine-tuning
+    /// (its test); may be empty.
+    pub examples: &'a [Example],
+    /// The cost the evaluation gives ground the network calls untraversable (J/m).
+    pub untraversable_cost: f32,
+    /// Where `model.bpk` (+ `.json`), `optimizer.bpk` and `metrics.csv` go; `None` writes
+    /// nothing.
+    pub out_dir: Option<&'a Path>,
+    pub device: &'a Device,
+}
+
+impl<'a> RunEnv<'a> {
+    /// Nothing evaluated, nothing written.
+    pub fn bare(untraversable_cost: f32, device: &'a Device) -> Self {
+        Self {
+            examples: &[],
+            untraversable_cost,
+            out_dir: None,
+            device,
+        }
+    }
+}
+
 /// Trains until `schedule.steps`, the time limit, a stop request (`schedule.stop`, checked
-/// after every step), or an error. With `out_dir`, writes `model.bpk` (+ `.json`),
-/// `optimizer.bpk` and `metrics.csv` there, and always a checkpoint where the run ends.
-#[allow(clippy::too_many_arguments)]
+/// after every step), or an error, validating on `env.examples` every epoch. With
+/// `env.out_dir`, writes the checkpoint and `metrics.csv` there, and always a checkpoint where
+/// the run ends.
 pub fn run(
     trainer: &mut Trainer,
     source: &mut dyn ExampleSource,
-    validation: &[Example],
-    untraversable_cost: f32,
     schedule: &Schedule,
-    out_dir: Option<&Path>,
-    device: &Device,
+    env: RunEnv<'_>,
     progress: &mut dyn FnMut(Progress),
 ) -> Result<Vec<EpochRecord>> {
+    let RunEnv {
+        examples: validation,
+        untraversable_cost,
+        out_dir,
+        device,
+    } = env;
     trainer.train_config().validate()?;
     let start = Instant::now();
     let per_epoch = schedule.steps_per_epoch.max(1);
@@ -282,64 +312,53 @@ impl FinetuneReport {
 }
 
 /// Fine-tunes a trained network on a new site and robot (`source`, typically a
-/// [`crate::SceneSource`] of a few labelled images): evaluates on `test`, trains for
-/// `schedule`, evaluates again.
-#[allow(clippy::too_many_arguments)]
+/// [`crate::SceneSource`] of a few labelled images): evaluates on the test `env.examples`,
+/// trains for `schedule`, evaluates again.
 pub fn finetune(
     net: EnergyNet,
     source: &mut dyn ExampleSource,
-    test: &[Example],
-    untraversable_cost: f32,
     train: TrainConfig,
     schedule: &Schedule,
-    out_dir: Option<&Path>,
-    device: &Device,
+    env: RunEnv<'_>,
     progress: &mut dyn FnMut(Progress),
 ) -> Result<(EnergyNet, FinetuneReport)> {
-    let before = evaluate(&net, test, untraversable_cost, train.batch_size, device)?;
-    let trainer = Trainer::new(net, train, device);
-    finetune_from(
-        before,
-        trainer,
-        source,
-        test,
-        untraversable_cost,
-        schedule,
-        out_dir,
-        device,
-        progress,
-    )
+    let before = evaluate(
+        &net,
+        env.examples,
+        env.untraversable_cost,
+        train.batch_size,
+        env.device,
+    )?;
+    let trainer = Trainer::new(net, train, env.device);
+    finetune_from(before, trainer, source, schedule, env, progress)
 }
 
 /// Fine-tuning continued from a trainer (one resumed from an interrupted fine-tuning's
-/// checkpoint, say); `before` is the pretrained network's error on `test`.
-#[allow(clippy::too_many_arguments)]
+/// checkpoint, say); `before` is the pretrained network's error on the test `env.examples`.
 pub fn finetune_from(
     before: MapMetrics,
     mut trainer: Trainer,
     source: &mut dyn ExampleSource,
-    test: &[Example],
-    untraversable_cost: f32,
     schedule: &Schedule,
-    out_dir: Option<&Path>,
-    device: &Device,
+    env: RunEnv<'_>,
     progress: &mut dyn FnMut(Progress),
 ) -> Result<(EnergyNet, FinetuneReport)> {
     let batch = trainer.train_config().batch_size;
     let start = Instant::now();
-    let records = run(
-        &mut trainer,
-        source,
-        &[],
-        untraversable_cost,
-        schedule,
-        out_dir,
-        device,
-        progress,
-    )?;
+    let training = RunEnv {
+        examples: &[],
+        ..env
+    };
+    let records = run(&mut trainer, source, schedule, training, progress)?;
     let seconds = start.elapsed().as_secs_f64();
     let tuned = trainer.snapshot();
-    let after = evaluate(&tuned, test, untraversable_cost, batch, device)?;
+    let after = evaluate(
+        &tuned,
+        env.examples,
+        env.untraversable_cost,
+        batch,
+        env.device,
+    )?;
     Ok((
         tuned,
         FinetuneReport {

@@ -360,6 +360,22 @@ pub fn example_of(sample: &Sample, augment: bool, rng: &mut ChaCha8Rng) -> Resul
     })
 }
 
+/// The example of a measured sample as it is (targets, no augmentation); `None` when every
+/// transect fell on untraversable ground, so nothing sets the scale. The one place that skip
+/// is decided.
+pub fn measured_example(sample: &Sample) -> Result<Option<Example>> {
+    let ex = Example::new(&sample.scene.rgb, &sample.measurements);
+    match ex {
+        Ok(ex) => Ok(Some(ex.with_target(
+            &sample.truth.map,
+            &sample.scene.labels,
+            &sample.scene.classes,
+        )?)),
+        Err(ModelError::NoMeasurements) => Ok(None),
+        Err(e) => Err(e),
+    }
+}
+
 /// Examples of fixed scenes measured by `robot` as given, along transects drawn from `seed`
 /// (one stream for all, in order); scenes whose transects all fell on untraversable ground
 /// have nothing to set the scale and are left out.
@@ -386,10 +402,8 @@ pub fn measured_samples(
     let mut out = Vec::new();
     for scene in scenes {
         let s = Sample::measure(scene.clone(), robot, sample, &mut rng)?;
-        match example_of(&s, false, &mut rng) {
-            Ok(ex) => out.push((s, ex)),
-            Err(ModelError::NoMeasurements) => {}
-            Err(e) => return Err(e),
+        if let Some(ex) = measured_example(&s)? {
+            out.push((s, ex));
         }
     }
     Ok(out)

@@ -354,16 +354,18 @@ fn finetuning_reports_errors_before_and_after() {
     let (_, report) = energymap_model::finetune(
         net,
         &mut source(),
-        &test,
-        250.0,
         TrainConfig {
             batch_size: 2,
             learning_rate: 3e-3,
             ..TrainConfig::default()
         },
         &schedule,
-        Some(dir.path()),
-        &device,
+        energymap_model::RunEnv {
+            examples: &test,
+            untraversable_cost: 250.0,
+            out_dir: Some(dir.path()),
+            device: &device,
+        },
         &mut |_| {},
     )
     .unwrap();
@@ -505,11 +507,13 @@ fn a_run_stopped_mid_epoch_resumes_into_the_same_metrics_rows() {
         energymap_model::run(
             trainer,
             &mut source(),
-            &[],
-            250.0,
             &schedule(steps),
-            Some(dir),
-            &device,
+            energymap_model::RunEnv {
+                examples: &[],
+                untraversable_cost: 250.0,
+                out_dir: Some(dir),
+                device: &device,
+            },
             &mut |_| {},
         )
         .unwrap()
@@ -711,11 +715,13 @@ fn a_bad_step_size_or_diverged_weights_write_no_checkpoint() {
         let e = energymap_model::run(
             &mut trainer,
             &mut source(),
-            &[],
-            250.0,
             &schedule,
-            Some(dir.path()),
-            &device,
+            energymap_model::RunEnv {
+                examples: &[],
+                untraversable_cost: 250.0,
+                out_dir: Some(dir.path()),
+                device: &device,
+            },
             &mut |_| {},
         )
         .unwrap_err()
@@ -740,11 +746,13 @@ fn a_stop_request_ends_the_run_after_the_step_with_a_checkpoint() {
     energymap_model::run(
         &mut trainer,
         &mut source(),
-        &[],
-        250.0,
         &schedule,
-        Some(dir.path()),
-        &device,
+        energymap_model::RunEnv {
+            examples: &[],
+            untraversable_cost: 250.0,
+            out_dir: Some(dir.path()),
+            device: &device,
+        },
         &mut |p| {
             if p.step == 3 {
                 stop.request();
@@ -1036,9 +1044,11 @@ fn the_held_out_check_keeps_the_pretrained_network_when_no_step_helps() {
     let dir = tempfile::tempdir().unwrap();
     let adapted = finetune_checked(
         net.clone(),
-        &images,
-        &robot,
-        &sample,
+        energymap_model::NewSite {
+            images: &images,
+            robot: &robot,
+            sample: &sample,
+        },
         &plan,
         &test,
         Some(dir.path()),
@@ -1074,9 +1084,11 @@ fn the_held_out_check_keeps_the_pretrained_network_when_no_step_helps() {
     };
     let choice = choose_steps(
         &net,
-        &images,
-        &robot,
-        &sample,
+        energymap_model::NewSite {
+            images: &images,
+            robot: &robot,
+            sample: &sample,
+        },
         &unchecked,
         &device,
         &mut |_| {},
@@ -1084,9 +1096,11 @@ fn the_held_out_check_keeps_the_pretrained_network_when_no_step_helps() {
     assert_eq!(choice.unwrap().steps, 4);
     let one = choose_steps(
         &net,
-        &images[..1],
-        &robot,
-        &sample,
+        energymap_model::NewSite {
+            images: &images[..1],
+            robot: &robot,
+            sample: &sample,
+        },
         &plan,
         &device,
         &mut |_| {},

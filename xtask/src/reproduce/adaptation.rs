@@ -229,11 +229,13 @@ pub fn finetune_options(cx: &mut Context) -> Result<Numbers> {
             let records = run(
                 &mut trainer,
                 &mut source,
-                &test,
-                cost,
                 &schedule,
-                None,
-                &cx.device,
+                energymap_model::RunEnv {
+                    examples: &test,
+                    untraversable_cost: cost,
+                    out_dir: None,
+                    device: &cx.device,
+                },
                 &mut |_| {},
             )?;
             let seconds = t.elapsed().as_secs_f64();
@@ -277,9 +279,11 @@ pub fn finetune_options(cx: &mut Context) -> Result<Numbers> {
         let plan = plan(cx, cx.seed ^ 0x636b);
         let choice = choose_steps(
             &pretrained,
-            &site.images,
-            &site.robot,
-            &site.sample,
+            energymap_model::NewSite {
+                images: &site.images,
+                robot: &site.robot,
+                sample: &site.sample,
+            },
             &plan,
             &cx.device,
             &mut |_| {},

@@ -307,11 +307,13 @@ impl Context {
             records = energymap_model::run(
                 &mut trainer,
                 source.as_mut(),
-                &validation,
-                robot.untraversable_cost,
                 &schedule,
-                Some(&dir),
-                &self.device,
+                energymap_model::RunEnv {
+                    examples: &validation,
+                    untraversable_cost: robot.untraversable_cost,
+                    out_dir: Some(&dir),
+                    device: &self.device,
+                },
                 &mut |pr| {
                     bar.set_position(pr.step);
                     bar.set_message(format!(
@@ -587,9 +589,11 @@ pub fn finetune_new_robot(cx: &mut Context) -> Result<Numbers> {
     );
     let adapted = energymap_model::finetune_checked(
         t.net.clone(),
-        &site.images,
-        &robot,
-        &site.sample,
+        energymap_model::NewSite {
+            images: &site.images,
+            robot: &robot,
+            sample: &site.sample,
+        },
         &plan,
         test,
         Some(&dir),
@@ -619,16 +623,18 @@ pub fn finetune_new_robot(cx: &mut Context) -> Result<Numbers> {
     let (_, scratch) = energymap_model::finetune(
         fresh,
         &mut source.clone(),
-        test,
-        cost,
         TrainConfig {
             learning_rate: cx.profile.learning_rate,
             batch_size: cx.profile.batch,
             ..TrainConfig::default()
         },
         &schedule,
-        None,
-        &cx.device,
+        energymap_model::RunEnv {
+            examples: test,
+            untraversable_cost: cost,
+            out_dir: None,
+            device: &cx.device,
+        },
         &mut step_progress(cx.profile.finetune_steps),
     )?;
     let rows = [
@@ -1048,9 +1054,11 @@ pub fn real_imagery(cx: &mut Context) -> Result<Option<Numbers>> {
     );
     let adapted = energymap_model::finetune_checked(
         t.net.clone(),
-        &site.images,
-        &site.robot,
-        &site.sample,
+        energymap_model::NewSite {
+            images: &site.images,
+            robot: &site.robot,
+            sample: &site.sample,
+        },
         &plan,
         test,
         Some(&dir_out),

@@ -1,0 +1,20 @@
+use thiserror::Error;
+
+/// What can go wrong in a pipeline step: the failing library's own error, named.
+#[derive(Debug, Error)]
+pub enum PipelineError {
+    #[error(transparent)]
+    Data(#[from] energymap_data::Error),
+    #[error(transparent)]
+    Model(#[from] energymap_model::ModelError),
+    #[error("the GP baseline: {0}")]
+    Gp(#[from] energymap_gp::GpError),
+    #[error(transparent)]
+    Metrics(#[from] energymap_eval::MetricsError),
+    #[error(transparent)]
+    Plan(#[from] energymap_planner::PlanError),
+    #[error("{0}")]
+    Invalid(String),
+}
+
+pub type Result<T, E = PipelineError> = std::result::Result<T, E>;

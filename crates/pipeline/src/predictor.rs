@@ -1,0 +1,203 @@
+//! Map predictors: the U-Net and the GP baseline behind one trait, for measured crops
+//! (batched) and for whole images of any size (the U-Net tile by tile).
+
+use std::path::Path;
+
+use energymap_data::{Grid, Measurements};
+use energymap_gp::{ReconstructOptions, reconstruct};
+use energymap_model::{
+    Device, EnergyNet, Example, ReadWindow, TileOptions, TilePredictor, checkpoint_exists,
+};
+
+use crate::error::{PipelineError, Result};
+use crate::measured::Measured;
+
+/// A method that makes energy maps (J/m) from an image and its measurements.
+pub trait MapPredictor {
+    /// Short name for tables and files ("unet", "gp").
+    fn name(&self) -> &'static str;
+
+    /// One map per measured crop, each of its crop's size, in order.
+    fn predict(&self, crops: &Measured, gsd_m: f64) -> Result<Vec<Grid<f32>>>;
+
+    /// The map of a whole `width` x `height` image, made band by band as a writer pulls rows
+    /// (see [`MapRows`]), reading the image through `read` only where it needs it; `progress`
+    /// sees (done, total) work units.
+    fn stream<'a>(
+        &'a self,
+        size: (usize, usize),
+        measurements: &Measurements,
+        gsd_m: f64,
+        read: Box<ReadWindow<'a>>,
+        progress: Box<dyn FnMut(usize, usize) + 'a>,
+    ) -> Result<Streamed<'a>>;
+}
+
+/// Fills map rows in order: `fill(y0, rows)` writes the rows from `y0` on into `rows` (whole
+/// rows), each call starting where the last ended.
+pub type MapRows<'a> = Box<dyn FnMut(usize, &mut [f32]) -> Result<()> + 'a>;
+
+/// A map being streamed, and what the method says of how it is made.
+pub struct Streamed<'a> {
+    pub fill: MapRows<'a>,
+    /// Work units `progress` counts to (tiles for the U-Net).
+    pub work: usize,
+    /// The method's details for a report (tiles and scale, or the GP's fit).
+    pub detail: serde_json::Value,
+}
+
+/// The network, predicting crops in batches and whole images in overlapping tiles.
+pub struct UNetPredictor {
+    pub net: EnergyNet,
+    pub device: Device,
+    /// Crops per forward pass, and the tiling of whole images.
+    pub tiles: TileOptions,
+}
+
+impl UNetPredictor {
+    /// A network in batches of 4 and tiles of 256 px overlapping by 32; `untraversable_cost`
+    /// is written where it calls the ground untraversable (NaN to leave it unpriced).
+    pub fn new(net: EnergyNet, device: &Device, untraversable_cost: f32) -> Self {
+        Self {
+            net,
+            device: device.clone(),
+            tiles: TileOptions {
+                untraversable_cost,
+                ..TileOptions::default()
+            },
+        }
+    }
+
+    /// A checkpoint (`model.bpk`, or the folder holding it), loaded onto `device`.
+    pub fn load(path: &Path, device: &Device, untraversable_cost: f32) -> Result<Self> {
+        let path = if path.is_dir() {
+            path.join("model.bpk")
+        } else {
+            path.to_path_buf()
+        };
+        if !path.is_file() && !checkpoint_exists(&path) {
+            return Err(PipelineError::Invalid(format!(
+                "{}: no checkpoint there (model.bpk and its .json)",
+                path.display()
+            )));
+        }
+        let (net, _) = EnergyNet::load(&path, None, device)?;
+        Ok(Self::new(net, device, untraversable_cost))
+    }
+
+    /// Maps of network inputs, `batch_size` at a time.
+    pub fn predict_examples(&self, examples: &[Example]) -> Result<Vec<Grid<f32>>> {
+        let mut out = Vec::with_capacity(examples.len());
+        for chunk in examples.chunks(self.tiles.batch_size.max(1)) {
+            let refs: Vec<&Example> = chunk.iter().collect();
+            out.extend(
+                self.net
+                    .predict(&refs, self.tiles.untraversable_cost, &self.device)?,
+            );
+        }
+        Ok(out)
+    }
+}
+
+impl MapPredictor for UNetPredictor {
+    fn name(&self) -> &'static str {
+        "unet"
+    }
+
+    fn predict(&self, crops: &Measured, _gsd_m: f64) -> Result<Vec<Grid<f32>>> {
+        self.predict_examples(&crops.examples)
+    }
+
+    fn stream<'a>(
+        &'a self,
+        size: (usize, usize),
+        measurements: &Measurements,
+        _gsd_m: f64,
+        mut read: Box<ReadWindow<'a>>,
+        mut progress: Box<dyn FnMut(usize, usize) + 'a>,
+    ) -> Result<Streamed<'a>> {
+        let mut tiles =
+            TilePredictor::new(&self.net, size, measurements, &self.tiles, &self.device)?;
+        let work = tiles.tiles();
+        let detail = serde_json::json!({ "tiles": work, "scale_j_per_m": tiles.scale() });
+        let fill = move |y0: usize, rows: &mut [f32]| -> Result<()> {
+            tiles.rows(read.as_mut(), y0, rows, progress.as_mut())?;
+            Ok(())
+        };
+        Ok(Streamed {
+            fill: Box::new(fill),
+            work,
+            detail,
+        })
+    }
+}
+
+/// The GP baseline: a reconstruction from the measurements alone, the image unused.
+pub struct GpPredictor {
+    pub options: ReconstructOptions,
+}
+
+impl GpPredictor {
+    pub fn new(seed: u64) -> Self {
+        Self {
+            options: ReconstructOptions {
+                seed,
+                ..ReconstructOptions::default()
+            },
+        }
+    }
+
+    /// The posterior mean map of one crop's measurements.
+    pub fn map(&self, measurements: &Measurements, gsd_m: f64) -> Result<Grid<f32>> {
+        Ok(reconstruct(measurements, gsd_m, &self.options)?.map.mean)
+    }
+}
+
+impl MapPredictor for GpPredictor {
+    fn name(&self) -> &'static str {
+        "gp"
+    }
+
+    fn predict(&self, crops: &Measured, gsd_m: f64) -> Result<Vec<Grid<f32>>> {
+        crops
+            .samples
+            .iter()
+            .map(|s| self.map(&s.measurements, gsd_m))
+            .collect()
+    }
+
+    fn stream<'a>(
+        &'a self,
+        (w, _): (usize, usize),
+        measurements: &Measurements,
+        gsd_m: f64,
+        _read: Box<ReadWindow<'a>>,
+        mut progress: Box<dyn FnMut(usize, usize) + 'a>,
+    ) -> Result<Streamed<'a>> {
+        // The GP's map is whole (mean, variance and its working planes).
+        let r = reconstruct(measurements, gsd_m, &self.options)?;
+        progress(1, 1);
+        let detail = serde_json::json!({
+            "gp": r.method.name(),
+            "inducing": r.inducing,
+            "length_scale_m": r.params.length_scale,
+        });
+        let map = r.map.mean;
+        let fill = move |y0: usize, rows: &mut [f32]| -> Result<()> {
+            let from = y0 * w;
+            let band = map.as_slice().get(from..from + rows.len()).ok_or_else(|| {
+                PipelineError::Invalid(format!(
+                    "map rows from {y0} asked for beyond the map's {} rows",
+                    map.height()
+                ))
+            })?;
+            rows.copy_from_slice(band);
+            Ok(())
+        };
+        Ok(Streamed {
+            fill: Box::new(fill),
+            work: 1,
+            detail,
+        })
+    }
+}
