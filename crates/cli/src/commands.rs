@@ -11,7 +11,7 @@ use energymap_data::telemetry::{
 };
 use energymap_data::viz::{overlay_measurements, value_range};
 use energymap_data::{Measurements, TimeUnit};
-use indicatif::{ProgressBar, ProgressStyle};
+use energymap_pipeline::Bar;
 
 #[derive(Subcommand)]
 pub enum Command {
@@ -217,9 +217,9 @@ fn dataset(a: &DatasetArgs, quiet: bool) -> Result<()> {
         let hi = a.size;
         config.sample.transects.length = (hi / 4).max(1)..=(hi / 2).max(1);
     }
-    let bar = progress(config.total() as u64, quiet, "images");
+    let bar = Bar::new(config.total() as u64, "images", quiet);
     let summaries = energymap_data::io::write_dir_atomic(&a.out, a.replace, |dir| {
-        write_dataset(dir, &config, |done, _| bar.set_position(done as u64))
+        write_dataset(dir, &config, |done, _| bar.set(done as u64, String::new))
     })
     .map_err(|e| match e {
         energymap_data::Error::Folder { path, message } if path == a.out => {
@@ -229,7 +229,7 @@ fn dataset(a: &DatasetArgs, quiet: bool) -> Result<()> {
             anyhow::Error::new(other).context(format!("writing the dataset to {}", a.out.display()))
         }
     })?;
-    bar.finish_and_clear();
+    bar.finish();
     if !quiet {
         for s in &summaries {
             println!(
@@ -468,16 +468,4 @@ pub fn picture_beside(out: &Path, what: &str) -> Result<PathBuf> {
 
 fn path_json(p: &Path) -> serde_json::Value {
     p.display().to_string().into()
-}
-
-fn progress(total: u64, quiet: bool, unit: &str) -> ProgressBar {
-    if quiet {
-        return ProgressBar::hidden();
-    }
-    let bar = ProgressBar::new(total);
-    bar.set_style(
-        ProgressStyle::with_template(&format!("{{bar:40}} {{pos}}/{{len}} {unit} ({{eta}})"))
-            .expect("valid template"),
-    );
-    bar
 }

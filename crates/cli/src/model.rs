@@ -7,17 +7,17 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
-use energymap_data::{
-    ClassTable, Environment, Grid, LabelledFolder, RobotProfile, Sample, SampleConfig, Scene,
-};
-use energymap_eval::{MapMetrics, MetricsAccumulator};
-use energymap_gp::{ReconstructOptions, reconstruct};
+use energymap_data::{ClassTable, Environment, LabelledFolder, RobotProfile, SampleConfig, Scene};
+use energymap_eval::MapMetrics;
 use energymap_model::{
-    CostRandomisation, EnergyNet, Example, ExampleSource, FinetunePlan, Fusion, Head, LrDecay,
+    CostRandomisation, EnergyNet, ExampleSource, FinetunePlan, Fusion, Head, LrDecay, RunEnv,
     SceneSource, Schedule, StopFlag, SyntheticSource, TrainConfig, Trainable, Trainer, UNetConfig,
-    example_of, measured_examples, truth_of,
+    measured_examples,
 };
-use indicatif::{ProgressBar, ProgressStyle};
+use energymap_pipeline::{
+    Bar, GpPredictor, MapPredictor, TrainingRun, UNetPredictor, evaluate_folder, has_checkpoint,
+    open_trainer,
+};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde_json::json;
@@ -395,16 +395,9 @@ pub fn train(a: &TrainArgs, quiet: bool) -> Result<()> {
     };
 
     let train = train_config(&a.schedule);
-    let mut trainer = if resuming(&a.out, a.resume)? {
-        Trainer::resume(&a.out, Some(&config), train, &device)?
-    } else {
-        Trainer::new(
-            EnergyNet::new(&config, &device, a.common.seed)?,
-            train,
-            &device,
-        )
-    }
-    .with_data_parallel(&devices);
+    let resume = resuming(&a.out, a.resume)?;
+    let mut trainer = open_trainer(&a.out, resume, &config, a.common.seed, train, &device)?
+        .with_data_parallel(&devices);
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
     let mut schedule = schedule(
         &a.schedule,
@@ -412,27 +405,19 @@ pub fn train(a: &TrainArgs, quiet: bool) -> Result<()> {
         json!({ "data": what, "robot": robot.name, "size": sample.size, "gsd_m": sample.logging.gsd_m }),
     );
     schedule.stop = stop_on_signals()?;
-    let bar = step_bar(schedule.steps, trainer.steps(), quiet);
+    let bar = Bar::new(schedule.steps, "steps", quiet);
     let start = Instant::now();
-    let records = energymap_model::run(
-        &mut trainer,
-        source.as_mut(),
-        &schedule,
-        energymap_model::RunEnv {
+    let run = TrainingRun {
+        schedule: &schedule,
+        env: RunEnv {
             examples: &validation,
             untraversable_cost: robot.untraversable_cost,
             out_dir: Some(&a.out),
             device: &device,
         },
-        &mut |p| {
-            bar.set_position(p.step);
-            bar.set_message(match p.last_val_mare {
-                Some(m) => format!("loss {:.4}  val error {:.2} %", p.loss, 100.0 * m),
-                None => format!("loss {:.4}", p.loss),
-            });
-        },
-    )?;
-    bar.finish_and_clear();
+        bar: &bar,
+    };
+    let records = run.run(&mut trainer, source.as_mut())?;
     interrupted(&schedule, trainer.steps(), &a.out)?;
     let last = records.last();
     let model = a.out.join("model.bpk");
@@ -543,8 +528,8 @@ pub fn finetune(a: &FinetuneArgs, quiet: bool) -> Result<()> {
         (plan.max_steps, None)
     } else {
         let total = plan.max_steps * plan.folds.min(images.len()) as u64;
-        let bar = step_bar(total, 0, quiet);
-        bar.set_message("held-out check");
+        let bar = Bar::new(total, "steps", quiet);
+        bar.set(0, || "held-out check".into());
         let choice = energymap_model::choose_steps(
             &net,
             energymap_model::NewSite {
@@ -556,7 +541,7 @@ pub fn finetune(a: &FinetuneArgs, quiet: bool) -> Result<()> {
             &device,
             &mut |_| bar.inc(1),
         );
-        bar.finish_and_clear();
+        bar.finish();
         let choice = choice.map_err(|e| match e {
             energymap_model::ModelError::Interrupted(_) => {
                 anyhow::anyhow!("interrupted during the held-out check: nothing written")
@@ -590,8 +575,9 @@ pub fn finetune(a: &FinetuneArgs, quiet: bool) -> Result<()> {
         schedule.steps = steps;
         schedule.stop = stop;
         let mut source = plan.source(images.into_iter().flatten().collect(), &robot, &sample);
-        let bar = step_bar(schedule.steps, trainer.steps(), quiet);
-        let (_, report) = energymap_model::finetune_from(
+        let bar = Bar::new(schedule.steps, "steps", quiet);
+        bar.set(trainer.steps(), String::new);
+        let report = energymap_model::finetune_from(
             before,
             trainer,
             &mut source,
@@ -602,12 +588,10 @@ pub fn finetune(a: &FinetuneArgs, quiet: bool) -> Result<()> {
                 out_dir: Some(&a.out),
                 device: &device,
             },
-            &mut |p| {
-                bar.set_position(p.step);
-                bar.set_message(format!("loss {:.4}", p.loss));
-            },
-        )?;
-        bar.finish_and_clear();
+            &mut |p| bar.set(p.step, || format!("loss {:.4}", p.loss)),
+        );
+        bar.finish();
+        let report = report?.1;
         interrupted(&schedule, report.steps, &a.out)?;
         (report, false)
     };
@@ -662,80 +646,27 @@ pub fn eval(a: &EvalArgs, quiet: bool) -> Result<()> {
     let robot = RobotProfile::resolve(&a.robot.robot, Some(folder.classes()))?;
     robot.class_costs(folder.classes())?;
     let device = energymap_model::device(&a.common.device)?;
-    let net = match a.method {
+    let predictor: Box<dyn MapPredictor> = match a.method {
         Method::Unet => {
             let model = checkpoint_path(a.model.as_deref().context("--method unet needs --model")?);
-            Some(EnergyNet::load(&model, None, &device)?.0)
+            let mut unet = UNetPredictor::load(&model, &device, robot.untraversable_cost)?;
+            unet.tiles.batch_size = a.batch.max(1);
+            Box::new(unet)
         }
-        Method::Gp => None,
+        Method::Gp => Box::new(GpPredictor::new(a.common.seed)),
     };
-    let cost = robot.untraversable_cost;
-    let mut total = MetricsAccumulator::default();
-    let mut rows = Vec::new();
-    let mut skipped = 0usize;
-    let bar = bar(folder.len() as u64, quiet, "images");
-    for i in 0..folder.len() {
-        let scenes = folder.scenes(Some(i..i + 1), sample.size)?;
-        let stem = folder.entries()[i].stem.clone();
-        // Transects depend on the seed and the crop only, so both methods see the same ones.
-        let mut examples = Vec::new();
-        let mut samples = Vec::new();
-        for (k, scene) in scenes.into_iter().enumerate() {
-            let seed = energymap_data::synthetic::image_seed(a.common.seed, i as u64, k as u64);
-            let mut rng = ChaCha8Rng::seed_from_u64(seed);
-            let s = Sample::measure(scene, &robot, &sample, &mut rng)?;
-            match example_of(&s, false, &mut rng) {
-                Ok(ex) => {
-                    examples.push(ex);
-                    samples.push(s);
-                }
-                Err(energymap_model::ModelError::NoMeasurements) => skipped += 1,
-                Err(e) => return Err(e.into()),
-            }
-        }
-        let preds: Vec<Grid<f32>> = match &net {
-            Some(net) => {
-                let mut out = Vec::new();
-                for chunk in examples.chunks(a.batch.max(1)) {
-                    let refs: Vec<&Example> = chunk.iter().collect();
-                    out.extend(net.predict(&refs, cost, &device)?);
-                }
-                out
-            }
-            None => samples
-                .iter()
-                .map(|s| {
-                    let options = ReconstructOptions {
-                        seed: a.common.seed,
-                        ..ReconstructOptions::default()
-                    };
-                    reconstruct(&s.measurements, sample.logging.gsd_m as f64, &options)
-                        .map(|r| r.map.mean)
-                })
-                .collect::<Result<_, _>>()?,
-        };
-        let mut image_acc = MetricsAccumulator::default();
-        for (ex, pred) in examples.iter().zip(&preds) {
-            let (truth, mask) = truth_of(ex, cost)?;
-            image_acc.add(pred, &truth, Some(&mask))?;
-            total.add(pred, &truth, Some(&mask))?;
-        }
-        if let Ok(m) = image_acc.finish() {
-            rows.push((stem, examples.len(), m));
-        }
-        bar.inc(1);
-    }
-    bar.finish_and_clear();
-    let m = total.finish().with_context(|| {
-        format!(
-            "{}: no crop had both measurements and evaluated pixels",
-            a.data.display()
-        )
-    })?;
-    let method = match a.method {
-        Method::Unet => "unet",
-        Method::Gp => "gp",
-    };
+    let bar = Bar::new(folder.len() as u64, "images", quiet);
+    let scores = evaluate_folder(
+        &folder,
+        &robot,
+        &sample,
+        predictor.as_ref(),
+        a.common.seed,
+        &mut |done| bar.set(done as u64, String::new),
+    );
+    bar.finish();
+    let scores = scores?;
+    let (m, method) = (&scores.total, predictor.name());
     if a.common.json {
         println!(
             "{}",
@@ -745,12 +676,12 @@ pub fn eval(a: &EvalArgs, quiet: bool) -> Result<()> {
                 "mae_j_per_m": m.mae_j_per_m,
                 "rmse_j_per_m": m.rmse_j_per_m,
                 "pixels": m.pixels,
-                "n_images": rows.len(),
-                "n_crops": rows.iter().map(|r| r.1).sum::<usize>(),
-                "skipped_crops": skipped,
-                "per_image": rows.iter().map(|(s, n, m)| json!({
-                    "image": s, "crops": n, "mare": m.mare,
-                    "mae_j_per_m": m.mae_j_per_m, "rmse_j_per_m": m.rmse_j_per_m,
+                "n_images": scores.per_image.len(),
+                "n_crops": scores.crops(),
+                "skipped_crops": scores.skipped,
+                "per_image": scores.per_image.iter().map(|s| json!({
+                    "image": s.image, "crops": s.crops, "mare": s.metrics.mare,
+                    "mae_j_per_m": s.metrics.mae_j_per_m, "rmse_j_per_m": s.metrics.rmse_j_per_m,
                 })).collect::<Vec<_>>(),
             })
         );
@@ -759,27 +690,24 @@ pub fn eval(a: &EvalArgs, quiet: bool) -> Result<()> {
             "{:<24} {:>6} {:>10} {:>11} {:>8}",
             "image", "crops", "MAE J/m", "RMSE J/m", "error %"
         );
-        for (s, n, m) in &rows {
+        let row = |name: &str, crops: usize, m: &MapMetrics| {
             println!(
                 "{:<24} {:>6} {:>10.2} {:>11.2} {:>8.2}",
-                s,
-                n,
+                name,
+                crops,
                 m.mae_j_per_m,
                 m.rmse_j_per_m,
                 100.0 * m.mare
             );
+        };
+        for s in &scores.per_image {
+            row(&s.image, s.crops, &s.metrics);
         }
-        println!(
-            "{:<24} {:>6} {:>10.2} {:>11.2} {:>8.2}",
-            format!("all ({method})"),
-            rows.iter().map(|r| r.1).sum::<usize>(),
-            m.mae_j_per_m,
-            m.rmse_j_per_m,
-            100.0 * m.mare
-        );
-        if skipped > 0 {
+        row(&format!("all ({method})"), scores.crops(), m);
+        if scores.skipped > 0 {
             println!(
-                "{skipped} crops had no measurement (every transect on untraversable ground) and were skipped"
+                "{} crops had no measurement (every transect on untraversable ground) and were skipped",
+                scores.skipped
             );
         }
     }
@@ -859,9 +787,7 @@ pub fn checkpoint_path(p: &Path) -> PathBuf {
 /// Whether a run continues the checkpoint in `out`: `--resume` needs one there, and without
 /// it an existing one is never overwritten.
 fn resuming(out: &Path, resume: bool) -> Result<bool> {
-    let weights = out.join("model.bpk");
-    let has_checkpoint = weights.is_file() || energymap_model::checkpoint_exists(&weights);
-    match (resume, has_checkpoint) {
+    match (resume, has_checkpoint(out)) {
         (true, false) => bail!(
             "--resume: {} holds no checkpoint (model.bpk) to continue from",
             out.display()
@@ -909,24 +835,4 @@ fn describe(m: &MapMetrics) -> String {
         m.rmse_j_per_m,
         m.pixels
     )
-}
-
-fn step_bar(steps: u64, done: u64, quiet: bool) -> ProgressBar {
-    let b = bar(steps, quiet, "steps");
-    b.set_position(done);
-    b
-}
-
-pub fn bar(total: u64, quiet: bool, unit: &str) -> ProgressBar {
-    if quiet {
-        return ProgressBar::hidden();
-    }
-    let b = ProgressBar::new(total);
-    b.set_style(
-        ProgressStyle::with_template(&format!(
-            "{{bar:40}} {{pos}}/{{len}} {unit} ({{eta}}) {{msg}}"
-        ))
-        .expect("valid template"),
-    );
-    b
 }

@@ -157,41 +157,7 @@ pub fn run(a: &PlanArgs) -> Result<()> {
     let map =
         CostMap::new(&grid, gsd, untraversable).with_context(|| a.map.display().to_string())?;
     let in_map = georef.as_ref().filter(|_| !a.pixels && !a.metres);
-    let to_px = |p: (f64, f64), flag: &str| -> Result<(usize, usize)> {
-        let (w, h) = (map.width() as f64, map.height() as f64);
-        if let Some(g) = in_map {
-            return g
-                .pixel_of(p.0, p.1, map.width(), map.height())
-                .ok_or_else(|| {
-                    let (x0, y0, x1, y1) = g.extent(map.width(), map.height());
-                    anyhow::anyhow!(
-                        "{flag} {},{} is outside the map, which spans {x0:.2}..{x1:.2} by \
-                     {y0:.2}..{y1:.2} in {}; for pixel coordinates add --pixels",
-                        short(p.0),
-                        short(p.1),
-                        g.crs.name()
-                    )
-                });
-        }
-        let k = if a.metres { 1.0 / gsd } else { 1.0 };
-        let (x, y) = (p.0 * k, p.1 * k);
-        if !(x.is_finite() && y.is_finite() && (0.0..w).contains(&x) && (0.0..h).contains(&y)) {
-            let unit = if a.metres { " m" } else { "" };
-            bail!(
-                "{flag} {},{}{unit} is outside the {}x{} px map{}",
-                short(p.0),
-                short(p.1),
-                map.width(),
-                map.height(),
-                if a.metres {
-                    format!(" ({:.1} x {:.1} m at {} m/px)", w * gsd, h * gsd, gsd)
-                } else {
-                    String::new()
-                }
-            );
-        }
-        Ok((x.floor() as usize, y.floor() as usize))
-    };
+    let to_px = |p, flag| to_pixel(a, &map, in_map, gsd, p, flag);
     let (start, goal) = (to_px(a.from, "--from")?, to_px(a.to, "--to")?);
     let algorithm = match a.algorithm {
         Search::Astar => Algorithm::AStar,
@@ -199,49 +165,7 @@ pub fn run(a: &PlanArgs) -> Result<()> {
     };
     let shortest = map.shortest_path(start, goal)?;
     let mut summary = json!({});
-    let mut energies = None;
-    let planned: PlannedPath = match (a.budget, a.turn_cost) {
-        (Some(budget), _) => {
-            let exact = match a.budget_method {
-                BudgetMethod::Exact => true,
-                BudgetMethod::Larac => false,
-                BudgetMethod::Auto => map.width() * map.height() <= 256 * 256,
-            };
-            let auto = matches!(a.budget_method, BudgetMethod::Auto);
-            let (b, method) = if exact {
-                match map.shortest_within_budget_exact(start, goal, budget, DEFAULT_LABEL_LIMIT) {
-                    // Auto falls back to the Lagrangian method when the exact search grows too large.
-                    Err(PlanError::LabelLimit { .. }) if auto => (
-                        map.shortest_within_budget_larac(start, goal, budget)?,
-                        "larac",
-                    ),
-                    other => (other?, "exact"),
-                }
-            } else {
-                (
-                    map.shortest_within_budget_larac(start, goal, budget)?,
-                    "larac",
-                )
-            };
-            summary["budget_j"] = json!(budget);
-            summary["budget_method"] = json!(method);
-            summary["lower_bound_m"] = json!(b.lower_bound_m);
-            summary["optimality_gap"] = json!(b.gap);
-            b.planned
-        }
-        (None, Some(turn)) => {
-            let p = map.energy_path_with_turns(start, goal, turn)?;
-            let with_turns = map.evaluate_with_turns(&p.path, turn)?;
-            let short_turns = map.evaluate_with_turns(&shortest.path, turn)?;
-            summary["turn_cost_j"] = json!(turn);
-            summary["turn_energy_j"] = json!(with_turns.turn_energy_j);
-            summary["shortest_turn_energy_j"] = json!(short_turns.turn_energy_j);
-            // Both paths are judged with their turns, the cost the search minimised.
-            energies = Some((with_turns.energy_j, short_turns.energy_j));
-            p
-        }
-        (None, None) => map.energy_path(start, goal, algorithm)?,
-    };
+    let (planned, energies) = search(a, &map, (start, goal), &shortest, algorithm, &mut summary)?;
     let (energy, shortest_energy) =
         energies.unwrap_or((planned.stats.energy_j, shortest.stats.energy_j));
     let savings = savings_pct(shortest_energy, energy);
@@ -426,19 +350,109 @@ fn picture(
             colour_map(grid, lo, hi)
         }
     };
-    let r = (grid.width().max(grid.height()) / 400) as i64;
-    for (path, colour) in [(shortest, [255, 255, 255]), (planned, [230, 30, 30])] {
-        for &(x, y) in &path.cells {
-            for dy in -r..=r {
-                for dx in -r..=r {
-                    let (px, py) = (x as i64 + dx, y as i64 + dy);
-                    if px >= 0 && py >= 0 && (px as u32) < img.width() && (py as u32) < img.height()
-                    {
-                        img.put_pixel(px as u32, py as u32, image::Rgb(colour));
-                    }
-                }
-            }
-        }
-    }
+    let radius = grid.width().max(grid.height()) / 400;
+    let paths = [
+        (shortest.cells.as_slice(), [255, 255, 255]),
+        (planned.cells.as_slice(), [230, 30, 30]),
+    ];
+    energymap_pipeline::draw_paths(&mut img, &paths, radius);
     img
+}
+
+/// The pixel of an endpoint flag's coordinates: map coordinates on a placed map (unless
+/// --pixels or --metres), else pixels or metres from the top-left corner.
+fn to_pixel(
+    a: &PlanArgs,
+    map: &CostMap,
+    in_map: Option<&Georef>,
+    gsd: f64,
+    p: (f64, f64),
+    flag: &str,
+) -> Result<(usize, usize)> {
+    let (w, h) = (map.width() as f64, map.height() as f64);
+    if let Some(g) = in_map {
+        return g
+            .pixel_of(p.0, p.1, map.width(), map.height())
+            .ok_or_else(|| {
+                let (x0, y0, x1, y1) = g.extent(map.width(), map.height());
+                anyhow::anyhow!(
+                    "{flag} {},{} is outside the map, which spans {x0:.2}..{x1:.2} by \
+                 {y0:.2}..{y1:.2} in {}; for pixel coordinates add --pixels",
+                    short(p.0),
+                    short(p.1),
+                    g.crs.name()
+                )
+            });
+    }
+    let k = if a.metres { 1.0 / gsd } else { 1.0 };
+    let (x, y) = (p.0 * k, p.1 * k);
+    if !(x.is_finite() && y.is_finite() && (0.0..w).contains(&x) && (0.0..h).contains(&y)) {
+        let unit = if a.metres { " m" } else { "" };
+        bail!(
+            "{flag} {},{}{unit} is outside the {}x{} px map{}",
+            short(p.0),
+            short(p.1),
+            map.width(),
+            map.height(),
+            if a.metres {
+                format!(" ({:.1} x {:.1} m at {} m/px)", w * gsd, h * gsd, gsd)
+            } else {
+                String::new()
+            }
+        );
+    }
+    Ok((x.floor() as usize, y.floor() as usize))
+}
+
+/// The planned path by the flags' method (within a budget, with turns, or energy-optimal),
+/// its method's numbers added to `summary`; with turns, both paths' energies with them.
+fn search(
+    a: &PlanArgs,
+    map: &CostMap,
+    (start, goal): ((usize, usize), (usize, usize)),
+    shortest: &PlannedPath,
+    algorithm: Algorithm,
+    summary: &mut serde_json::Value,
+) -> Result<(PlannedPath, Option<(f64, f64)>)> {
+    Ok(match (a.budget, a.turn_cost) {
+        (Some(budget), _) => {
+            let exact = match a.budget_method {
+                BudgetMethod::Exact => true,
+                BudgetMethod::Larac => false,
+                BudgetMethod::Auto => map.width() * map.height() <= 256 * 256,
+            };
+            let auto = matches!(a.budget_method, BudgetMethod::Auto);
+            let (b, method) = if exact {
+                match map.shortest_within_budget_exact(start, goal, budget, DEFAULT_LABEL_LIMIT) {
+                    // Auto falls back to the Lagrangian method when the exact search grows too large.
+                    Err(PlanError::LabelLimit { .. }) if auto => (
+                        map.shortest_within_budget_larac(start, goal, budget)?,
+                        "larac",
+                    ),
+                    other => (other?, "exact"),
+                }
+            } else {
+                (
+                    map.shortest_within_budget_larac(start, goal, budget)?,
+                    "larac",
+                )
+            };
+            summary["budget_j"] = json!(budget);
+            summary["budget_method"] = json!(method);
+            summary["lower_bound_m"] = json!(b.lower_bound_m);
+            summary["optimality_gap"] = json!(b.gap);
+            (b.planned, None)
+        }
+        (None, Some(turn)) => {
+            let p = map.energy_path_with_turns(start, goal, turn)?;
+            let with_turns = map.evaluate_with_turns(&p.path, turn)?;
+            let short_turns = map.evaluate_with_turns(&shortest.path, turn)?;
+            summary["turn_cost_j"] = json!(turn);
+            summary["turn_energy_j"] = json!(with_turns.turn_energy_j);
+            summary["shortest_turn_energy_j"] = json!(short_turns.turn_energy_j);
+            // Both paths are judged with their turns, the cost the search minimised.
+            (p, Some((with_turns.energy_j, short_turns.energy_j)))
+        }
+        (None, None) => (map.energy_path(start, goal, algorithm)?, None),
+    })
 }

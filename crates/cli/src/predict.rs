@@ -9,11 +9,11 @@ use anyhow::{Context, Result, bail};
 use clap::Args;
 use energymap_data::Measurements;
 use energymap_geo::{Georef, MemoryCap, Orthophoto};
-use energymap_gp::{ReconstructOptions, reconstruct};
-use energymap_model::{EnergyNet, TileOptions, TilePredictor};
+use energymap_model::TileOptions;
+use energymap_pipeline::{Bar, GpPredictor, MapPredictor, UNetPredictor};
 use serde_json::{Value, json};
 
-use crate::model::{CommonArgs, Method, bar, checkpoint_path};
+use crate::model::{CommonArgs, Method, checkpoint_path};
 
 #[derive(Args)]
 pub struct PredictArgs {
@@ -62,9 +62,6 @@ pub struct PredictArgs {
     common: CommonArgs,
 }
 
-/// A method's map, handed out band by band (whole rows from `y0`, in order).
-type FillMap<'a> = dyn FnMut(usize, &mut [f32]) -> Result<()> + 'a;
-
 /// Image extensions a folder of images is read for.
 const IMAGE_EXTENSIONS: [&str; 5] = ["tif", "tiff", "png", "jpg", "jpeg"];
 
@@ -77,10 +74,10 @@ pub fn run(a: &PredictArgs, quiet: bool) -> Result<()> {
         );
     }
     let jobs = jobs(a)?;
-    let method = Predictor::new(a)?;
+    let method = predictor(a)?;
     let mut reports = Vec::new();
     for job in &jobs {
-        let report = predict_one(a, &method, job, quiet)
+        let report = predict_one(a, method.as_ref(), job, quiet)
             .with_context(|| format!("predicting {}", job.image.display()))?;
         if !a.common.json && !quiet {
             println!(
@@ -194,43 +191,31 @@ fn jobs(a: &PredictArgs) -> Result<Vec<Job>> {
 }
 
 /// The method, loaded once for every image.
-enum Predictor {
-    Unet {
-        net: Box<EnergyNet>,
-        device: energymap_model::Device,
-        options: TileOptions,
-    },
-    Gp(ReconstructOptions),
+fn predictor(a: &PredictArgs) -> Result<Box<dyn MapPredictor>> {
+    Ok(match a.method {
+        Method::Unet => {
+            let device = energymap_model::device(&a.common.device)?;
+            let model = checkpoint_path(a.model.as_deref().context("--method unet needs --model")?);
+            let cost = a.untraversable_cost.unwrap_or(f32::NAN);
+            let mut unet = UNetPredictor::load(&model, &device, cost)?;
+            unet.tiles = TileOptions {
+                tile: a.tile,
+                overlap: a.overlap,
+                batch_size: a.batch,
+                untraversable_cost: cost,
+            };
+            Box::new(unet)
+        }
+        Method::Gp => Box::new(GpPredictor::new(a.common.seed)),
+    })
 }
 
-impl Predictor {
-    fn new(a: &PredictArgs) -> Result<Self> {
-        Ok(match a.method {
-            Method::Unet => {
-                let device = energymap_model::device(&a.common.device)?;
-                let model =
-                    checkpoint_path(a.model.as_deref().context("--method unet needs --model")?);
-                let (net, _) = EnergyNet::load(&model, None, &device)?;
-                Self::Unet {
-                    net: Box::new(net),
-                    device,
-                    options: TileOptions {
-                        tile: a.tile,
-                        overlap: a.overlap,
-                        batch_size: a.batch,
-                        untraversable_cost: a.untraversable_cost.unwrap_or(f32::NAN),
-                    },
-                }
-            }
-            Method::Gp => Self::Gp(ReconstructOptions {
-                seed: a.common.seed,
-                ..ReconstructOptions::default()
-            }),
-        })
-    }
-}
-
-fn predict_one(a: &PredictArgs, method: &Predictor, job: &Job, quiet: bool) -> Result<Value> {
+fn predict_one(
+    a: &PredictArgs,
+    method: &dyn MapPredictor,
+    job: &Job,
+    quiet: bool,
+) -> Result<Value> {
     let cap = MemoryCap::mib(a.max_memory_mib);
     let mut ortho = Orthophoto::open(&job.image, cap)?;
     let (w, h) = ortho.size();
@@ -243,53 +228,42 @@ fn predict_one(a: &PredictArgs, method: &Predictor, job: &Job, quiet: bool) -> R
             job.measurements.display()
         );
     }
+    if method.name() == "gp" {
+        // The GP's map is whole (mean, variance and its working planes).
+        cap.check(
+            &job.image,
+            "the GP's map",
+            (w * h * 4 * 3) as u64,
+            "the GP reconstructs maps whole; use --method unet, which streams",
+        )?;
+    }
     let start = Instant::now();
-    let bar = bar(0, quiet, "tiles");
-    // Each method fills the map band by band: the network tile row by tile row from windows
-    // of the image, the GP from its whole map.
-    let (mut fill, detail): (Box<FillMap>, Value) = match method {
-        Predictor::Unet {
-            net,
-            device,
-            options,
-        } => {
-            let mut predictor = TilePredictor::new(net, (w, h), &measurements, options, device)?;
-            let detail = json!({ "tiles": predictor.tiles(), "scale_j_per_m": predictor.scale() });
-            bar.set_length(predictor.tiles() as u64);
-            let (ortho, bar) = (&mut ortho, &bar);
-            let fill = move |y0: usize, rows: &mut [f32]| -> Result<()> {
-                let mut read = |x0, y0, w, h| Ok(ortho.window(x0, y0, w, h)?);
-                predictor.rows(&mut read, y0, rows, &mut |d, _| bar.set_position(d as u64))?;
-                Ok(())
-            };
-            (Box::new(fill), detail)
-        }
-        Predictor::Gp(options) => {
-            // The GP's map is whole (mean, variance and its working planes).
-            cap.check(
-                &job.image,
-                "the GP's map",
-                (w * h * 4 * 3) as u64,
-                "the GP reconstructs maps whole; use --method unet, which streams",
-            )?;
-            let r = reconstruct(&measurements, gsd, options)
-                .with_context(|| format!("the GP from {}", job.measurements.display()))?;
-            let detail = json!({
-                "gp": r.method.name(),
-                "inducing": r.inducing,
-                "length_scale_m": r.params.length_scale,
-            });
-            let map = r.map.mean;
-            let fill = move |y0: usize, rows: &mut [f32]| -> Result<()> {
-                rows.copy_from_slice(&map.as_slice()[y0 * w..y0 * w + rows.len()]);
-                Ok(())
-            };
-            (Box::new(fill), detail)
-        }
-    };
-    let written = crate::maps::write(&job.out, &job.png, (w, h), georef.clone(), cap, &mut fill)?;
-    drop(fill);
-    bar.finish_and_clear();
+    let bar = Bar::new(0, "tiles", quiet);
+    // The network fills the map tile row by tile row from windows of the image, the GP from
+    // its whole map.
+    let read = Box::new(|x0, y0, w, h| Ok(ortho.window(x0, y0, w, h)?));
+    let progress = Box::new(|done: usize, _| bar.set(done as u64, String::new));
+    let mut streamed = method
+        .stream((w, h), &measurements, gsd, read, progress)
+        .with_context(|| {
+            format!(
+                "the map of {} from {}",
+                job.image.display(),
+                job.measurements.display()
+            )
+        })?;
+    bar.set_length(streamed.work as u64);
+    let written = crate::maps::write(
+        &job.out,
+        &job.png,
+        (w, h),
+        georef.clone(),
+        cap,
+        &mut |y0, rows| Ok((streamed.fill)(y0, rows)?),
+    )?;
+    let detail = std::mem::take(&mut streamed.detail);
+    drop(streamed);
+    bar.finish();
     let (lo, hi) = written.range.unwrap_or((0.0, 0.0));
     Ok(json!({
         "image": job.image.display().to_string(),

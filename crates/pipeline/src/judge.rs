@@ -47,9 +47,12 @@ pub fn drive(
     })
 }
 
+/// A path's cells (x, y) and the RGB colour it is drawn in.
+pub type DrawnPath<'a> = (&'a [(usize, usize)], [u8; 3]);
+
 /// Draws each path's cells over `picture` in its colour, later paths on top, as squares of
 /// side `2 * radius + 1`.
-pub fn draw_paths(picture: &mut RgbImage, paths: &[(&[(usize, usize)], [u8; 3])], radius: usize) {
+pub fn draw_paths(picture: &mut RgbImage, paths: &[DrawnPath<'_>], radius: usize) {
     let r = radius as i64;
     let (w, h) = (i64::from(picture.width()), i64::from(picture.height()));
     for &(cells, colour) in paths {

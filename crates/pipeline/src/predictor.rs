@@ -4,10 +4,8 @@
 use std::path::Path;
 
 use energymap_data::{Grid, Measurements};
-use energymap_gp::{ReconstructOptions, reconstruct};
-use energymap_model::{
-    Device, EnergyNet, Example, ReadWindow, TileOptions, TilePredictor, checkpoint_exists,
-};
+use energymap_gp::{GpError, ReconstructOptions, reconstruct};
+use energymap_model::{Device, EnergyNet, Example, ReadWindow, TileOptions, TilePredictor};
 
 use crate::error::{PipelineError, Result};
 use crate::measured::Measured;
@@ -75,27 +73,20 @@ impl UNetPredictor {
         } else {
             path.to_path_buf()
         };
-        if !path.is_file() && !checkpoint_exists(&path) {
-            return Err(PipelineError::Invalid(format!(
-                "{}: no checkpoint there (model.bpk and its .json)",
-                path.display()
-            )));
-        }
         let (net, _) = EnergyNet::load(&path, None, device)?;
         Ok(Self::new(net, device, untraversable_cost))
     }
 
     /// Maps of network inputs, `batch_size` at a time.
     pub fn predict_examples(&self, examples: &[Example]) -> Result<Vec<Grid<f32>>> {
-        let mut out = Vec::with_capacity(examples.len());
-        for chunk in examples.chunks(self.tiles.batch_size.max(1)) {
-            let refs: Vec<&Example> = chunk.iter().collect();
-            out.extend(
-                self.net
-                    .predict(&refs, self.tiles.untraversable_cost, &self.device)?,
-            );
-        }
-        Ok(out)
+        let t = &self.tiles;
+        predict_batched(
+            &self.net,
+            examples,
+            t.untraversable_cost,
+            t.batch_size,
+            &self.device,
+        )
     }
 }
 
@@ -132,6 +123,23 @@ impl MapPredictor for UNetPredictor {
     }
 }
 
+/// Maps of network inputs by `net`, `batch` at a time, `untraversable_cost` where it calls the
+/// ground untraversable.
+pub fn predict_batched(
+    net: &EnergyNet,
+    examples: &[Example],
+    untraversable_cost: f32,
+    batch: usize,
+    device: &Device,
+) -> Result<Vec<Grid<f32>>> {
+    let mut out = Vec::with_capacity(examples.len());
+    for chunk in examples.chunks(batch.max(1)) {
+        let refs: Vec<&Example> = chunk.iter().collect();
+        out.extend(net.predict(&refs, untraversable_cost, device)?);
+    }
+    Ok(out)
+}
+
 /// The GP baseline: a reconstruction from the measurements alone, the image unused.
 pub struct GpPredictor {
     pub options: ReconstructOptions,
@@ -147,9 +155,23 @@ impl GpPredictor {
         }
     }
 
-    /// The posterior mean map of one crop's measurements.
+    /// The posterior mean map of one crop's measurements. Too few to fit a GP to (a crop the
+    /// transects barely touched) give their mean everywhere, the best a baseline can say.
     pub fn map(&self, measurements: &Measurements, gsd_m: f64) -> Result<Grid<f32>> {
-        Ok(reconstruct(measurements, gsd_m, &self.options)?.map.mean)
+        match reconstruct(measurements, gsd_m, &self.options) {
+            Ok(r) => Ok(r.map.mean),
+            Err(GpError::TooFewMeasurements(n)) => {
+                let mean = measurements.mean().ok_or_else(|| {
+                    PipelineError::Invalid(format!("no measurements to map from ({n})"))
+                })?;
+                Ok(Grid::filled(
+                    measurements.width(),
+                    measurements.height(),
+                    mean,
+                ))
+            }
+            Err(e) => Err(e.into()),
+        }
     }
 }
 

@@ -18,6 +18,7 @@ use energymap_data::transect::{TransectConfig, TransectSet};
 use energymap_data::viz::{colour_map, overlay_measurements, side_by_side, stacked};
 use energymap_data::{Environment, Grid, RobotProfile};
 use energymap_gp::{CompareOptions, SamplingCase, compare_sampling};
+use energymap_pipeline::{Stage, StageState};
 use energymap_plot::{titled, with_colour_bar};
 use polars::prelude::*;
 use rand::SeedableRng;
@@ -149,14 +150,12 @@ pub fn run(args: &Args) -> Result<()> {
             continue;
         }
         let t = Instant::now();
+        let record = out.join("stages").join(format!("{name}.json"));
         let stage = (name != "dataset").then(|| {
             let inputs = stage_inputs(name, &out, &cx.profile, &config, args.seed, &extra);
-            (out.join("stages").join(format!("{name}.json")), inputs)
+            Stage::new(&record, &inputs)
         });
-        if !args.force
-            && let Some((path, inputs)) = &stage
-            && let Some(numbers) = finished_stage(path, inputs)
-        {
+        if let Some(StageState::Done(numbers)) = stage.as_ref().map(|s| s.state(args.force)) {
             for (k, v) in numbers {
                 summary.insert(k, v);
             }
@@ -207,17 +206,14 @@ pub fn run(args: &Args) -> Result<()> {
             "scaling" => scaling::scaling(&mut cx)?,
             _ => unreachable!("every experiment has a stage"),
         };
-        if let Some((path, _)) = &stage {
+        if stage.is_some() {
             // Inputs as they stand after the run: a network this experiment trained is one.
             let inputs = stage_inputs(name, &out, &cx.profile, &config, args.seed, &extra);
             let numbers: serde_json::Map<_, _> = numbers
                 .iter()
                 .map(|(k, v)| (k.to_string(), v.clone()))
                 .collect();
-            write_text(
-                path,
-                &serde_json::to_string_pretty(&json!({ "inputs": inputs, "numbers": numbers }))?,
-            )?;
+            Stage::new(&record, &inputs).finished(numbers)?;
         }
         for (k, v) in numbers {
             summary.insert(k.into(), v);
@@ -289,23 +285,7 @@ fn stage_inputs(
         "profile": profile, "dataset": dataset, "seed": seed, "build": build, "models": models,
         "extra": extra,
     });
-    // Compared as written: f32 fields read back from text differ from a direct conversion.
-    serde_json::to_string(&inputs)
-        .ok()
-        .and_then(|t| serde_json::from_str(&t).ok())
-        .unwrap_or(inputs)
-}
-
-/// The numbers of a finished run of a stage with these inputs, if there is one.
-fn finished_stage(
-    path: &Path,
-    inputs: &serde_json::Value,
-) -> Option<serde_json::Map<String, serde_json::Value>> {
-    let text = std::fs::read_to_string(path).ok()?;
-    let old: serde_json::Value = serde_json::from_str(&text).ok()?;
-    (old["inputs"] == *inputs)
-        .then(|| old["numbers"].as_object().cloned())
-        .flatten()
+    inputs
 }
 
 /// Writes the synthetic dataset unless one with the same configuration is already there.

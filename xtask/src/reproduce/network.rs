@@ -16,11 +16,14 @@ use energymap_eval::{
     BreakdownAccumulator, ErrorBreakdown, MapMetrics, MetricsAccumulator, heldout_consistency,
     map_metrics,
 };
-use energymap_gp::{ReconstructOptions, reconstruct};
 use energymap_model::{
     Augment, CostRandomisation, Device, EnergyNet, EpochRecord, Example, ExampleSource, Fusion,
-    Head, LrDecay, Mixture, SceneSource, Schedule, TrainConfig, Trainer, UNetConfig, evaluate,
-    example_of, read_records, truth_of,
+    Head, LrDecay, Mixture, RunEnv, SceneSource, Schedule, TrainConfig, UNetConfig, evaluate,
+    truth_of,
+};
+use energymap_pipeline::{
+    Bar, GpPredictor, Stage, StageState, TrainingRun, finished_records, has_checkpoint, measured,
+    open_trainer, predict_batched,
 };
 use energymap_plot::{LineChart, Series, line_chart, titled, with_colour_bar};
 use polars::prelude::*;
@@ -211,12 +214,9 @@ impl Context {
             "dataset": self.dataset, "train_on": "cornfield-train", "decay": TRAIN_DECAY,
             "real": self.real.as_ref().map(|r| r.pretraining_inputs(p.real_share)),
         });
-        let stage = dir.join("stage.json");
-        let previous = std::fs::read_to_string(&stage)
-            .ok()
-            .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok());
-        let fresh = self.force || previous.as_ref().is_none_or(|v| v["inputs"] != inputs);
-        if fresh {
+        let stage = Stage::new(&dir.join("stage.json"), &inputs);
+        let state = stage.state(self.force);
+        if state == StageState::Fresh {
             let _ = std::fs::remove_dir_all(&dir);
         }
         std::fs::create_dir_all(&dir)?;
@@ -227,59 +227,13 @@ impl Context {
             batch_size: p.batch,
             ..TrainConfig::default()
         };
-        let mut trainer = if energymap_model::checkpoint_exists(&dir.join("model.bpk")) {
-            Trainer::resume(&dir, Some(config), train, &self.device)?
-        } else {
-            Trainer::new(
-                EnergyNet::new(config, &self.device, self.seed)?,
-                train,
-                &self.device,
-            )
-        };
-        let finished = !fresh && previous.is_some_and(|v| v["finished"] == true);
+        let resume = has_checkpoint(&dir);
+        let mut trainer = open_trainer(&dir, resume, config, self.seed, train, &self.device)?;
         let mut records = Vec::new();
-        if !finished {
-            // The labelled training split, as the reference trains (79 labelled images, half
-            // for validation, at full scale), re-measured along fresh transects with randomised
-            // class costs on every draw, so the values must be read from the measurements.
-            let scenes: Vec<_> = self
-                .dataset
-                .samples("cornfield-train")?
-                .into_iter()
-                .map(|s| s.scene)
-                .collect();
-            let synthetic = SceneSource {
-                scenes,
-                robot: robot.clone(),
-                costs: CostRandomisation::default(),
-                sample: SampleConfig {
-                    size: p.train_size,
-                    ..SampleConfig::default()
-                },
-                augment: Augment::geometric(),
-            };
-            let n_synthetic = synthetic.scenes.len();
-            let (mut source, real_part): (Box<dyn ExampleSource>, String) = match &self.real {
-                Some(real) if p.real_share > 0.0 => {
-                    let r = real.pretraining_source(p.train_size)?;
-                    let what = format!(
-                        " and of {} real images ({}; {:.0} % of the examples)",
-                        r.scenes.len(),
-                        super::real::PRETRAIN_TILES.join(", "),
-                        100.0 * p.real_share
-                    );
-                    let mix = Mixture {
-                        parts: vec![
-                            (1.0 - p.real_share, Box::new(synthetic)),
-                            (p.real_share, Box::new(r)),
-                        ],
-                    };
-                    (Box::new(mix), what)
-                }
-                _ => (Box::new(synthetic), String::new()),
-            };
+        if !matches!(state, StageState::Done(_)) {
+            let (mut source, real_part) = self.pretraining_source(&robot)?;
             println!(
-                "[train:{name}] {} U-Net, width {}, depth {}, steps {} to {} on random {} px crops of the {} cornfield-train images{real_part}",
+                "[train:{name}] {} U-Net, width {}, depth {}, steps {} to {} on random {} px crops of the cornfield-train images{real_part}",
                 match config.fusion {
                     Fusion::Early => "early-fusion",
                     Fusion::Late => "late-fusion",
@@ -289,9 +243,8 @@ impl Context {
                 trainer.steps(),
                 p.train_steps,
                 p.train_size,
-                n_synthetic,
             );
-            write_stage(&stage, &inputs, false)?;
+            stage.started()?;
             let schedule = Schedule {
                 steps: p.train_steps,
                 steps_per_epoch: p.steps_per_epoch,
@@ -302,45 +255,22 @@ impl Context {
                 decay: TRAIN_DECAY,
                 stop: Default::default(),
             };
-            let mut last_print = Instant::now();
-            let bar = step_bar(p.train_steps, &format!("train:{name}"));
-            records = energymap_model::run(
-                &mut trainer,
-                source.as_mut(),
-                &schedule,
-                energymap_model::RunEnv {
+            let bar = Bar::labelled(&format!("train:{name}"), p.train_steps, "steps");
+            let run = TrainingRun {
+                schedule: &schedule,
+                env: RunEnv {
                     examples: &validation,
                     untraversable_cost: robot.untraversable_cost,
                     out_dir: Some(&dir),
                     device: &self.device,
                 },
-                &mut |pr| {
-                    bar.set_position(pr.step);
-                    bar.set_message(format!(
-                        "step {} loss {:.4} val error {}",
-                        pr.step,
-                        pr.loss,
-                        pr.last_val_mare
-                            .map_or("-".into(), |m| format!("{:.2} %", 100.0 * m))
-                    ));
-                    // Logs (no terminal) get a line every 20 s instead of the bar.
-                    if bar.is_hidden() && last_print.elapsed().as_secs_f64() > 20.0 {
-                        last_print = Instant::now();
-                        println!(
-                            "[train:{name}] step {} loss {:.4} val error {}",
-                            pr.step,
-                            pr.loss,
-                            pr.last_val_mare
-                                .map_or("-".into(), |m| format!("{:.2} %", 100.0 * m))
-                        );
-                    }
-                },
-            )?;
-            bar.finish_and_clear();
-            write_stage(&stage, &inputs, true)?;
+                bar: &bar,
+            };
+            records = run.run(&mut trainer, source.as_mut())?;
+            stage.finished(Default::default())?;
         }
         if records.is_empty() {
-            records = read_records(&dir.join("metrics.csv"))?;
+            records = finished_records(&dir)?;
         }
         let seconds = records.last().map_or(0.0, |r| r.seconds);
         let steps = records.last().map_or(trainer.steps(), |r| r.step);
@@ -352,35 +282,63 @@ impl Context {
         })
     }
 
+    /// The pretraining examples: the labelled cornfield-train split, as the reference trains
+    /// (79 labelled images, half for validation, at full scale), re-measured along fresh
+    /// transects with randomised class costs on every draw, so the values must be read from
+    /// the measurements; mixed with the real pretraining tiles when they are there. Also what
+    /// the real part is, for the log.
+    fn pretraining_source(&self, robot: &RobotProfile) -> Result<(Box<dyn ExampleSource>, String)> {
+        let p = &self.profile;
+        let scenes: Vec<_> = self
+            .dataset
+            .samples("cornfield-train")?
+            .into_iter()
+            .map(|s| s.scene)
+            .collect();
+        let synthetic = SceneSource {
+            scenes,
+            robot: robot.clone(),
+            costs: CostRandomisation::default(),
+            sample: SampleConfig {
+                size: p.train_size,
+                ..SampleConfig::default()
+            },
+            augment: Augment::geometric(),
+        };
+        Ok(match &self.real {
+            Some(real) if p.real_share > 0.0 => {
+                let r = real.pretraining_source(p.train_size)?;
+                let what = format!(
+                    " and of {} real images ({}; {:.0} % of the examples)",
+                    r.scenes.len(),
+                    super::real::PRETRAIN_TILES.join(", "),
+                    100.0 * p.real_share
+                );
+                let mix = Mixture {
+                    parts: vec![
+                        (1.0 - p.real_share, Box::new(synthetic)),
+                        (p.real_share, Box::new(r)),
+                    ],
+                };
+                (Box::new(mix), what)
+            }
+            _ => (Box::new(synthetic), String::new()),
+        })
+    }
+
     /// The examples of a dataset split: its images with the transects the dataset drew.
     pub fn examples(&self, split: &str) -> Result<Vec<Example>> {
         Ok(self.samples_and_examples(split)?.1)
     }
 
     pub fn samples_and_examples(&self, split: &str) -> Result<(Vec<Sample>, Vec<Example>)> {
-        let mut samples = Vec::new();
-        let mut examples = Vec::new();
-        let mut rng = ChaCha8Rng::seed_from_u64(self.seed);
-        for s in self.dataset.samples(split)? {
-            match example_of(&s, false, &mut rng) {
-                Ok(ex) => {
-                    examples.push(ex);
-                    samples.push(s);
-                }
-                Err(energymap_model::ModelError::NoMeasurements) => {}
-                Err(e) => return Err(e.into()),
-            }
-        }
-        Ok((samples, examples))
+        let m = measured(self.dataset.samples(split)?)?;
+        Ok((m.samples, m.examples))
     }
 
     fn predict(&self, net: &EnergyNet, examples: &[Example], cost: f32) -> Result<Vec<Grid<f32>>> {
-        let mut out = Vec::new();
-        for chunk in examples.chunks(self.profile.batch) {
-            let refs: Vec<&Example> = chunk.iter().collect();
-            out.extend(net.predict(&refs, cost, &self.device)?);
-        }
-        Ok(out)
+        let batch = self.profile.batch;
+        Ok(predict_batched(net, examples, cost, batch, &self.device)?)
     }
 }
 
@@ -1235,18 +1193,7 @@ pub fn real_imagery(cx: &mut Context) -> Result<Option<Numbers>> {
 /// crop the transects cross on a single pixel gets a constant-mean GP's answer there, the
 /// measurement itself.
 fn gp_map(m: &Measurements, gsd: f64, seed: u64) -> Result<Grid<f32>> {
-    let o = ReconstructOptions {
-        seed,
-        ..ReconstructOptions::default()
-    };
-    match reconstruct(m, gsd, &o) {
-        Ok(r) => Ok(r.map.mean),
-        Err(energymap_gp::GpError::TooFewMeasurements(_)) => {
-            let mean = m.mean().context("a map without measurements")?;
-            Ok(Grid::filled(m.width(), m.height(), mean))
-        }
-        Err(e) => Err(e.into()),
-    }
+    Ok(GpPredictor::new(seed).map(m, gsd)?)
 }
 
 /// The map with its untraversable (NaN) pixels at the fixed cost, as the metrics price them.
@@ -1374,7 +1321,6 @@ pub fn predicted_maps(
 }
 
 /// The first `rows` examples as rows of [`map_row`], stacked into `path` (under the output).
-#[allow(clippy::too_many_arguments)]
 fn write_map_figure(
     cx: &Context,
     net: &EnergyNet,
@@ -1545,34 +1491,13 @@ fn write_learning_curve(out: &Path, runs: &[(&str, &Vec<EpochRecord>)]) -> Resul
     Ok(())
 }
 
-fn write_stage(path: &Path, inputs: &serde_json::Value, finished: bool) -> Result<()> {
-    energymap_data::io::write_text(
-        path,
-        &serde_json::to_string_pretty(&json!({ "inputs": inputs, "finished": finished }))?,
-    )?;
-    Ok(())
-}
-
-/// A progress bar over a step budget (hidden when stdout is not a terminal).
-fn step_bar(steps: u64, label: &str) -> indicatif::ProgressBar {
-    let bar = indicatif::ProgressBar::new(steps.max(1));
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(&format!(
-            "[{label}] {{bar:30}} {{pos}}/{{len}} steps ({{eta}}) {{msg}}"
-        ))
-        .expect("valid template"),
-    );
-    bar
-}
-
 /// A progress callback for fine-tuning runs: a bar over the steps.
 fn step_progress(steps: u64) -> impl FnMut(energymap_model::Progress) {
-    let bar = step_bar(steps, "fine-tune");
+    let bar = Bar::labelled("fine-tune", steps, "steps");
     move |p| {
-        bar.set_position(p.step);
-        bar.set_message(format!("loss {:.4}", p.loss));
+        bar.set(p.step, || format!("loss {:.4}", p.loss));
         if p.step >= steps {
-            bar.finish_and_clear();
+            bar.finish();
         }
     }
 }

@@ -3,15 +3,12 @@
 //! plus its noise, logged at 20 Hz, the log integrated as a real one would be), over many
 //! random start/goal pairs; and the regret against the path planned on the true map.
 
-use std::path::Path;
-
 use anyhow::{Context as _, Result};
 use energymap_data::io::write_png;
-use energymap_data::measure::LoggingConfig;
-use energymap_data::telemetry::{Telemetry, TelemetryConfig, simulate_path};
 use energymap_data::viz::side_by_side;
-use energymap_data::{Grid, RobotProfile};
+use energymap_data::{Grid, RobotProfile, Sample};
 use energymap_eval::{median, regret_pct, savings_pct};
+use energymap_pipeline::{draw_paths, drive};
 use energymap_planner::{Algorithm, BlockedPolicy, CostMap, Path as GridPath, Untraversable};
 use energymap_plot::{LineChart, Series, histogram, line_chart, titled};
 use polars::prelude::*;
@@ -72,17 +69,7 @@ pub fn path_planning(cx: &mut Context) -> Result<Numbers> {
             tries += 1;
             let k = rng.random_range(0..samples.len());
             let s = &samples[k];
-            let Some(r) = plan_pair(
-                scene,
-                k,
-                &s.true_energy,
-                &maps[k],
-                robot,
-                gsd,
-                &mut rng,
-                &s.scene.rgb,
-            )?
-            else {
+            let Some(r) = plan_pair(scene, k, s, &maps[k], robot, gsd, &mut rng)? else {
                 continue;
             };
             let (r, img) = r;
@@ -189,20 +176,22 @@ pub fn path_planning(cx: &mut Context) -> Result<Numbers> {
     Ok(numbers)
 }
 
-/// Plans one random pair on `pred` (NaN untraversable), judges it on `truth`; `None` when the
-/// draw is unusable (an endpoint blocked on either map, or no path). Also draws the paths
-/// over `rgb` beside their profiles.
-#[allow(clippy::too_many_arguments, clippy::type_complexity)]
+/// A judged pair and its figure.
+type JudgedPair = (PairResult, image::RgbImage);
+
+/// Plans one random pair on `pred` (NaN untraversable), judges it on the sample's true map;
+/// `None` when the draw is unusable (an endpoint blocked on either map, or no path). Also
+/// draws the paths over the sample's image beside their profiles.
 fn plan_pair(
     scene: &str,
     image: usize,
-    truth: &Grid<f32>,
+    sample: &Sample,
     pred: &Grid<f32>,
     robot: &RobotProfile,
     gsd: f64,
     rng: &mut ChaCha8Rng,
-    rgb: &image::RgbImage,
-) -> Result<Option<(PairResult, image::RgbImage)>> {
+) -> Result<Option<JudgedPair>> {
+    let (truth, rgb) = (&sample.true_energy, &sample.scene.rgb);
     let (w, h) = (truth.width(), truth.height());
     let blocked = Untraversable {
         nan: true,
@@ -234,22 +223,20 @@ fn plan_pair(
     // Judged on the true map: the robot pays 250 J/m where the prediction was wrong about
     // untraversable ground, as the reference prices it.
     let judge = |p: &GridPath, rng: &mut ChaCha8Rng| -> Result<(f64, f64)> {
-        traverse(truth, p, robot, gsd, rng)
+        let d = drive(truth, &p.cells, robot, gsd, rng).context("simulated traversal")?;
+        Ok((d.length_m, d.energy_j))
     };
     let (ol, oj) = judge(&optimal.path, rng)?;
     let (sl, sj) = judge(&shortest.path, rng)?;
     let (_, bj) = judge(&best.path, rng)?;
     let figure = {
         let mut img = rgb.clone();
-        for (p, colour) in [
-            (&shortest.path, [255, 255, 255]),
-            (&best.path, [0, 200, 255]),
-            (&optimal.path, [230, 20, 20]),
-        ] {
-            for &(x, y) in &p.cells {
-                img.put_pixel(x as u32, y as u32, image::Rgb(colour));
-            }
-        }
+        let paths = [
+            (shortest.path.cells.as_slice(), [255, 255, 255]),
+            (best.path.cells.as_slice(), [0, 200, 255]),
+            (optimal.path.cells.as_slice(), [230, 20, 20]),
+        ];
+        draw_paths(&mut img, &paths, 0);
         let img = image::imageops::resize(
             &img,
             img.width() * 2,
@@ -313,39 +300,4 @@ fn plan_pair(
         },
         figure,
     )))
-}
-
-/// Drives `path` on the true map with the traversal simulator (20 Hz, the robot's noise) and
-/// integrates the log: (distance m, energy J).
-fn traverse(
-    truth: &Grid<f32>,
-    path: &GridPath,
-    robot: &RobotProfile,
-    gsd: f64,
-    rng: &mut ChaCha8Rng,
-) -> Result<(f64, f64)> {
-    let logging = LoggingConfig {
-        speed_m_per_s: 1.0,
-        rate_hz: 20.0,
-        gsd_m: gsd as f32,
-    };
-    let priced = truth.map(|&e| {
-        if e.is_finite() {
-            e
-        } else {
-            robot.untraversable_cost
-        }
-    });
-    let log = simulate_path(&priced, &path.cells, robot.noise_std, &logging, 0.0, rng);
-    let config = TelemetryConfig {
-        gsd_m: gsd,
-        ..TelemetryConfig::default()
-    };
-    let t = Telemetry::from_samples(Path::new("simulated traversal"), log, &config)
-        .context("simulated traversal")?;
-    let (segments, _) = t.segments()?;
-    Ok((
-        segments.iter().map(|s| s.length_m).sum(),
-        segments.iter().map(|s| s.energy_j).sum(),
-    ))
 }
