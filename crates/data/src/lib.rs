@@ -8,7 +8,7 @@ pub mod error;
 pub mod folder;
 pub mod io;
 pub mod measure;
-pub mod raster;
+pub use energymap_grid::raster;
 pub mod robot;
 pub mod scene;
 pub mod synthetic;

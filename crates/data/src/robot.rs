@@ -18,6 +18,26 @@ pub const DEFAULT_NOISE_STD: f32 = 5.0;
 /// Built-in robot names.
 pub const BUILTIN_ROBOTS: [&str; 2] = ["rover", "husky"];
 
+/// The reference's measured unit-distance energies (robot, terrain class, J/m): the one source
+/// the built-in robots and the generated environments' class tables take their costs from.
+/// Untraversable classes (corn, shrub, building) cost [`DEFAULT_UNTRAVERSABLE_COST`] for
+/// every robot and are not listed.
+pub const REFERENCE_COSTS: [(&str, &str, f32); 5] = [
+    ("rover", "dirt", 117.0),
+    ("rover", "grass", 185.0),
+    ("husky", "dirt", 170.0),
+    ("husky", "concrete", 160.0),
+    ("husky", "grass", 240.0),
+];
+
+/// The reference's cost for `robot` on traversable `class`, if it measured one.
+pub fn reference_cost(robot: &str, class: &str) -> Option<f32> {
+    REFERENCE_COSTS
+        .iter()
+        .find(|(r, c, _)| *r == robot && *c == class)
+        .map(|&(_, _, e)| e)
+}
+
 /// What one robot spends per metre on each terrain class, and how noisy its logs are.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -42,20 +62,23 @@ fn default_untraversable() -> f32 {
 }
 
 impl RobotProfile {
-    /// The reference's robots: the small `rover` in a cornfield (dirt 117, grass 185, corn 250)
-    /// and the heavier `husky` in a garden (dirt 170, concrete 160, grass 240).
+    /// The reference's robots ([`REFERENCE_COSTS`]): the small `rover` in a cornfield (dirt
+    /// 117, grass 185; corn untraversable at 250) and the heavier `husky` in a garden (dirt
+    /// 170, concrete 160, grass 240).
     pub fn builtin(name: &str) -> Option<Self> {
-        let (costs, noise_std): (&[(&str, f32)], f32) = match name {
-            "rover" => (&[("dirt", 117.0), ("grass", 185.0), ("corn", 250.0)], 6.0),
-            "husky" => (
-                &[("dirt", 170.0), ("concrete", 160.0), ("grass", 240.0)],
-                8.0,
-            ),
+        let noise_std = match name {
+            "rover" => 6.0,
+            "husky" => 8.0,
             _ => return None,
         };
+        let costs = REFERENCE_COSTS
+            .iter()
+            .filter(|(robot, _, _)| *robot == name)
+            .map(|&(_, class, e)| (class.to_string(), e))
+            .collect();
         Some(Self {
             name: name.to_string(),
-            costs: costs.iter().map(|&(k, v)| (k.to_string(), v)).collect(),
+            costs,
             noise_std,
             untraversable_cost: DEFAULT_UNTRAVERSABLE_COST,
         })
@@ -209,10 +232,8 @@ mod tests {
     #[test]
     fn builtins_have_the_reference_costs() {
         let r = RobotProfile::builtin("rover").unwrap();
-        assert_eq!(
-            (r.costs["dirt"], r.costs["grass"], r.costs["corn"]),
-            (117.0, 185.0, 250.0)
-        );
+        assert_eq!((r.costs["dirt"], r.costs["grass"]), (117.0, 185.0));
+        assert_eq!(r.untraversable_cost, 250.0);
         let h = RobotProfile::builtin("husky").unwrap();
         assert_eq!(
             (h.costs["dirt"], h.costs["concrete"], h.costs["grass"]),
@@ -220,6 +241,29 @@ mod tests {
         );
         assert_eq!(h.untraversable_cost, 250.0);
         assert!(RobotProfile::builtin("wall-e").is_none());
+    }
+
+    #[test]
+    fn the_generated_environments_agree_with_the_builtin_robots() {
+        use crate::scene::Environment;
+        for env in Environment::ALL {
+            let table = env.class_table();
+            for name in BUILTIN_ROBOTS {
+                let robot = RobotProfile::builtin(name).unwrap();
+                let from_table = RobotProfile::from_class_table(&table, name).unwrap();
+                for (class, cost) in &from_table.costs {
+                    assert_eq!(robot.costs.get(class), Some(cost), "{name} on {class}");
+                }
+                assert_eq!(from_table.untraversable_cost, robot.untraversable_cost);
+                for c in table.iter().filter(|c| !c.traversable) {
+                    assert!(
+                        !robot.costs.contains_key(&c.name),
+                        "{name}: {} listed",
+                        c.name
+                    );
+                }
+            }
+        }
     }
 
     #[test]

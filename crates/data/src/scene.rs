@@ -41,34 +41,34 @@ impl Environment {
         }
     }
 
-    /// The classes of this environment, with the built-in robots' costs as cost keys.
+    /// The classes of this environment, with the built-in robots' costs as cost keys (from
+    /// [`crate::robot::REFERENCE_COSTS`], untraversable classes at the fixed cost).
     pub fn class_table(&self) -> ClassTable {
-        let class = |name: &str, rgb, traversable, costs: &[(&str, f32)]| {
+        use crate::robot::{BUILTIN_ROBOTS, DEFAULT_UNTRAVERSABLE_COST, reference_cost};
+        let class = |name: &str, rgb, traversable| {
             let mut c = ClassInfo::new(name, rgb, traversable);
-            c.costs = costs.iter().map(|&(k, v)| (k.to_string(), v)).collect();
+            for robot in BUILTIN_ROBOTS {
+                let cost = if traversable {
+                    reference_cost(robot, name)
+                } else {
+                    Some(DEFAULT_UNTRAVERSABLE_COST)
+                };
+                if let Some(e) = cost {
+                    c.costs.insert(robot.to_string(), e);
+                }
+            }
             c
         };
-        // Shared classes keep one colour and one set of costs across environments.
-        let dirt = class(
-            "dirt",
-            [166, 124, 82],
-            true,
-            &[("rover", 117.0), ("husky", 170.0)],
-        );
-        let grass = class(
-            "grass",
-            [80, 200, 80],
-            true,
-            &[("rover", 185.0), ("husky", 240.0)],
-        );
-        let blocked =
-            |name: &str, rgb| class(name, rgb, false, &[("rover", 250.0), ("husky", 250.0)]);
+        // Shared classes keep one colour across environments.
+        let dirt = class("dirt", [166, 124, 82], true);
+        let grass = class("grass", [80, 200, 80], true);
+        let blocked = |name: &str, rgb| class(name, rgb, false);
         let classes = match self {
             Self::Cornfield | Self::SimilarCornfield => {
                 vec![dirt, grass, blocked("corn", [255, 220, 0])]
             }
             Self::Garden => vec![
-                class("concrete", [180, 180, 180], true, &[("husky", 160.0)]),
+                class("concrete", [180, 180, 180], true),
                 dirt,
                 grass,
                 blocked("shrub", [0, 100, 0]),

@@ -296,10 +296,6 @@ pub fn regret_pct(best_j: f64, candidate_j: f64) -> f64 {
     }
 }
 
-/// Energy saved by a path over the shortest one, percent of the shortest: the planner's own
-/// definition, so the CLI and the study report the same figure.
-pub use energymap_planner::savings_pct;
-
 /// The median of finite values (`None` when there is none).
 pub fn median(values: &[f64]) -> Option<f64> {
     let mut v: Vec<f64> = values.iter().copied().filter(|x| x.is_finite()).collect();
@@ -423,8 +419,7 @@ mod tests {
     }
 
     #[test]
-    fn savings_regret_and_median_by_hand() {
-        assert!((savings_pct(200.0, 150.0) - 25.0).abs() < 1e-12);
+    fn regret_and_median_by_hand() {
         assert!((regret_pct(150.0, 165.0) - 10.0).abs() < 1e-12);
         assert_eq!(regret_pct(0.0, 5.0), 0.0);
         assert_eq!(median(&[3.0, f64::NAN, 1.0, 2.0]), Some(2.0));

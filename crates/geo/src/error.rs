@@ -35,6 +35,8 @@ pub enum Error {
     Crs(String),
     #[error(transparent)]
     Data(#[from] energymap_data::Error),
+    #[error(transparent)]
+    Georef(#[from] energymap_grid::Error),
     #[error("{0}")]
     Invalid(String),
 }

@@ -9,11 +9,11 @@
 
 pub mod error;
 pub mod geojson;
-pub mod georef;
 pub mod geotiff;
 pub mod ortho;
 pub mod project;
 
+pub use energymap_grid::georef;
 pub use error::{Error, Result};
 pub use georef::{Crs, GeoTransform, Georef};
 pub use geotiff::{MapLayout, PlacedMap, georef_of, read_map, write_grid, write_map, write_rgb};

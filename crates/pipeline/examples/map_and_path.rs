@@ -8,7 +8,7 @@
 use energymap_data::scene::generate;
 use energymap_data::{Environment, RobotProfile, Sample, SampleConfig};
 use energymap_pipeline::{GpPredictor, MapPredictor, UNetPredictor, drive, measured};
-use energymap_planner::{Algorithm, BlockedPolicy, CostMap, Untraversable};
+use energymap_planner::{Algorithm, BlockedPolicy, CostMap};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -34,13 +34,11 @@ fn main() -> anyhow::Result<()> {
     let map = predictor.predict(&crop, gsd)?.remove(0);
 
     // Corner to corner on the predicted map, and the shortest path; where the network calls
-    // the ground untraversable (NaN), it is priced at the robot's fixed cost, as the
-    // reference does, so a wall of corn costs rather than blocks.
-    let untraversable = Untraversable {
-        policy: BlockedPolicy::HighCost(robot.untraversable_cost),
-        ..Untraversable::default()
-    };
-    let costs = CostMap::new(&map, gsd, untraversable)?;
+    // the ground untraversable, it is priced at the robot's fixed cost, as the
+    // reference does, so a wall of corn costs rather than blocks. The map keeps untraversable
+    // as a notion of its own (`Cell::Untraversable`), not as a number.
+    let policy = BlockedPolicy::HighCost(robot.untraversable_cost);
+    let costs = CostMap::from_energy_map(&map, policy)?;
     let far = sample.size - 1;
     let (start, goal) = (open_near(&costs, (0, 0)), open_near(&costs, (far, far)));
     let planned = costs.energy_path(start, goal, Algorithm::AStar)?;

@@ -6,6 +6,8 @@ pub enum PipelineError {
     #[error(transparent)]
     Data(#[from] energymap_data::Error),
     #[error(transparent)]
+    Map(#[from] energymap_grid::Error),
+    #[error(transparent)]
     Model(#[from] energymap_model::ModelError),
     #[error("the GP baseline: {0}")]
     Gp(#[from] energymap_gp::GpError),

@@ -58,9 +58,11 @@ pub fn evaluate_folder(
         let maps = predictor.predict(&crops, gsd)?;
         let mut image = MetricsAccumulator::default();
         for (ex, map) in crops.examples.iter().zip(&maps) {
+            // Scored as the reference scores: untraversable ground at the robot's fixed cost.
             let (truth, mask) = truth_of(ex, cost)?;
-            image.add(map, &truth, Some(&mask))?;
-            total.add(map, &truth, Some(&mask))?;
+            let priced = map.priced(cost);
+            image.add(&priced, &truth, Some(&mask))?;
+            total.add(&priced, &truth, Some(&mask))?;
         }
         if let Ok(metrics) = image.finish() {
             per_image.push(ImageScore {

@@ -5,6 +5,7 @@ use std::path::Path;
 
 use energymap_data::{Grid, Measurements};
 use energymap_gp::{GpError, ReconstructOptions, reconstruct};
+use energymap_grid::EnergyMap;
 use energymap_model::{Device, EnergyNet, Example, ReadWindow, TileOptions, TilePredictor};
 
 use crate::error::{PipelineError, Result};
@@ -16,7 +17,7 @@ pub trait MapPredictor {
     fn name(&self) -> &'static str;
 
     /// One map per measured crop, each of its crop's size, in order.
-    fn predict(&self, crops: &Measured, gsd_m: f64) -> Result<Vec<Grid<f32>>>;
+    fn predict(&self, crops: &Measured, gsd_m: f64) -> Result<Vec<EnergyMap>>;
 
     /// The map of a whole `width` x `height` image, made band by band as a writer pulls rows
     /// (see [`MapRows`]), reading the image through `read` only where it needs it; `progress`
@@ -95,8 +96,18 @@ impl MapPredictor for UNetPredictor {
         "unet"
     }
 
-    fn predict(&self, crops: &Measured, _gsd_m: f64) -> Result<Vec<Grid<f32>>> {
-        self.predict_examples(&crops.examples)
+    fn predict(&self, crops: &Measured, gsd_m: f64) -> Result<Vec<EnergyMap>> {
+        let t = &self.tiles;
+        let maps = predict_batched(
+            &self.net,
+            &crops.examples,
+            f32::NAN,
+            t.batch_size,
+            &self.device,
+        )?;
+        maps.into_iter()
+            .map(|m| Ok(EnergyMap::new(m, gsd_m)?))
+            .collect()
     }
 
     fn stream<'a>(
@@ -180,11 +191,16 @@ impl MapPredictor for GpPredictor {
         "gp"
     }
 
-    fn predict(&self, crops: &Measured, gsd_m: f64) -> Result<Vec<Grid<f32>>> {
+    fn predict(&self, crops: &Measured, gsd_m: f64) -> Result<Vec<EnergyMap>> {
+        // The GP never calls ground untraversable; a mean below zero (extrapolation far from
+        // the measurements) is no energy a robot can spend.
         crops
             .samples
             .iter()
-            .map(|s| self.map(&s.measurements, gsd_m))
+            .map(|s| {
+                let map = self.map(&s.measurements, gsd_m)?.map(|&e| e.max(0.0));
+                Ok(EnergyMap::new(map, gsd_m)?)
+            })
             .collect()
     }
 

@@ -1,7 +1,7 @@
 //! The planning graph: every traversable pixel a node, 8-connected, stored padded by a blocked
 //! border so neighbour moves need no bounds checks.
 
-use energymap_data::Grid;
+use energymap_grid::{EnergyMap, Grid};
 
 use crate::error::{Endpoint, PlanError};
 
@@ -74,6 +74,29 @@ pub struct CostMap {
 }
 
 impl CostMap {
+    /// The graph of an energy map at its own ground sample distance: its untraversable pixels
+    /// left out (`Blocked`) or drivable at a high cost.
+    ///
+    /// ```
+    /// use energymap_grid::{EnergyMap, Grid};
+    /// use energymap_planner::{Algorithm, BlockedPolicy, CostMap};
+    /// // A wall (NaN) down the middle column, open at the bottom row.
+    /// let e = Grid::from_fn(5, 5, |x, y| if x == 2 && y < 4 { f32::NAN } else { 100.0 });
+    /// let map = EnergyMap::new(e, 0.5).unwrap();
+    /// let costs = CostMap::from_energy_map(&map, BlockedPolicy::Blocked).unwrap();
+    /// let p = costs.energy_path((0, 0), (4, 0), Algorithm::AStar).unwrap();
+    /// assert!(p.path.cells.contains(&(2, 4)), "around the wall");
+    /// assert!((p.stats.energy_j / p.stats.length_m - 100.0).abs() < 1e-6);
+    /// ```
+    pub fn from_energy_map(map: &EnergyMap, policy: BlockedPolicy) -> Result<Self, PlanError> {
+        let untraversable = Untraversable {
+            nan: true,
+            threshold: None,
+            policy,
+        };
+        Self::new(map.values(), map.gsd_m(), untraversable)
+    }
+
     /// Builds the graph from per-pixel e (J/m) at `gsd_m` metres per pixel.
     pub fn new(
         energy: &Grid<f32>,

@@ -3,7 +3,7 @@
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
 
-use energymap_data::Grid;
+use energymap_grid::Grid;
 
 use crate::error::{Endpoint, PlanError};
 use crate::map::{CostMap, STEP_PX, move_offsets, padded_cell};

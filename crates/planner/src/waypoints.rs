@@ -68,7 +68,7 @@ fn farthest(cells: &[(usize, usize)], a: usize, b: usize) -> (usize, f64) {
 
 #[cfg(test)]
 mod tests {
-    use energymap_data::Grid;
+    use energymap_grid::Grid;
 
     use crate::{Algorithm, CostMap, Untraversable};
 

@@ -7,9 +7,11 @@ use anyhow::{Context as _, Result};
 use energymap_data::io::write_png;
 use energymap_data::viz::side_by_side;
 use energymap_data::{Grid, RobotProfile, Sample};
-use energymap_eval::{median, regret_pct, savings_pct};
+use energymap_eval::{median, regret_pct};
 use energymap_pipeline::{draw_paths, drive};
-use energymap_planner::{Algorithm, BlockedPolicy, CostMap, Path as GridPath, Untraversable};
+use energymap_planner::{
+    Algorithm, BlockedPolicy, CostMap, Path as GridPath, Untraversable, savings_pct,
+};
 use energymap_plot::{LineChart, Series, histogram, line_chart, titled};
 use polars::prelude::*;
 use rand::{Rng, SeedableRng};
