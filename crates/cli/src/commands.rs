@@ -272,32 +272,7 @@ fn ingest(a: &IngestArgs) -> Result<()> {
         );
     }
     let gsd = crate::predict::ground_sample_distance(a.gsd, georef.as_ref(), &a.image, (w, h))?;
-    let config = TelemetryConfig {
-        columns: TelemetryColumns {
-            time: a.time_col.clone(),
-            x: a.x_col.clone(),
-            y: a.y_col.clone(),
-            voltage: a.voltage_col.clone(),
-            current: a.current_col.clone(),
-        },
-        unit: match a.units {
-            Units::Metres => PositionUnit::Metres,
-            // Map coordinates are read as logged and placed below.
-            Units::Pixels | Units::Map | Units::Lonlat => PositionUnit::Pixels,
-        },
-        time_unit: match a.time_unit {
-            TimeUnitArg::S => TimeUnit::S,
-            TimeUnitArg::Ms => TimeUnit::Ms,
-            TimeUnitArg::Us => TimeUnit::Us,
-            TimeUnitArg::Ns => TimeUnit::Ns,
-        },
-        current_sign: match a.current_sign {
-            CurrentSignArg::DrawPositive => CurrentSign::DrawPositive,
-            CurrentSignArg::DrawNegative => CurrentSign::DrawNegative,
-        },
-        gsd_m: gsd,
-        skip_stationary: a.allow_stationary,
-    };
+    let config = telemetry_config(a, gsd);
     let projector = match (&georef, a.units) {
         (Some(g), Units::Lonlat) => Some(energymap_geo::Projector::from_wgs84(&g.crs)?),
         _ => None,
@@ -400,6 +375,36 @@ fn ingest(a: &IngestArgs) -> Result<()> {
         println!("wrote {} and {}", a.out.display(), png.display());
     }
     Ok(())
+}
+
+/// How `ingest` reads the logs: the flags' columns and units, at `gsd_m` metres per pixel.
+fn telemetry_config(a: &IngestArgs, gsd_m: f64) -> TelemetryConfig {
+    TelemetryConfig {
+        columns: TelemetryColumns {
+            time: a.time_col.clone(),
+            x: a.x_col.clone(),
+            y: a.y_col.clone(),
+            voltage: a.voltage_col.clone(),
+            current: a.current_col.clone(),
+        },
+        unit: match a.units {
+            Units::Metres => PositionUnit::Metres,
+            // Map coordinates are read as logged and placed below.
+            Units::Pixels | Units::Map | Units::Lonlat => PositionUnit::Pixels,
+        },
+        time_unit: match a.time_unit {
+            TimeUnitArg::S => TimeUnit::S,
+            TimeUnitArg::Ms => TimeUnit::Ms,
+            TimeUnitArg::Us => TimeUnit::Us,
+            TimeUnitArg::Ns => TimeUnit::Ns,
+        },
+        current_sign: match a.current_sign {
+            CurrentSignArg::DrawPositive => CurrentSign::DrawPositive,
+            CurrentSignArg::DrawNegative => CurrentSign::DrawNegative,
+        },
+        gsd_m,
+        skip_stationary: a.allow_stationary,
+    }
 }
 
 fn truth(a: &TruthArgs, quiet: bool) -> Result<()> {

@@ -457,25 +457,7 @@ pub fn finetune(a: &FinetuneArgs, quiet: bool) -> Result<()> {
     let model = checkpoint_path(&a.model);
     let (net, meta) = EnergyNet::load(&model, None, &device)?;
     let folder = LabelledFolder::open(&a.data)?;
-    if a.images == 0 {
-        bail!("--images must be at least 1");
-    }
-    if a.test.is_none() && a.images >= folder.len() {
-        bail!(
-            "{} has {} images: --images {} leaves none to test on (give --test or fewer --images)",
-            a.data.display(),
-            folder.len(),
-            a.images
-        );
-    }
-    if a.images > folder.len() {
-        bail!(
-            "--images {} but {} has only {}",
-            a.images,
-            a.data.display(),
-            folder.len()
-        );
-    }
+    check_image_count(a, &folder)?;
     // One group of crops per image: the held-out check holds out whole images.
     let images = (0..a.images)
         .map(|i| folder.scenes(Some(i..i + 1), sample.size))
@@ -527,27 +509,12 @@ pub fn finetune(a: &FinetuneArgs, quiet: bool) -> Result<()> {
     } else if plan.folds == 0 {
         (plan.max_steps, None)
     } else {
-        let total = plan.max_steps * plan.folds.min(images.len()) as u64;
-        let bar = Bar::new(total, "steps", quiet);
-        bar.set(0, || "held-out check".into());
-        let choice = energymap_model::choose_steps(
-            &net,
-            energymap_model::NewSite {
-                images: &images,
-                robot: &robot,
-                sample: &sample,
-            },
-            &plan,
-            &device,
-            &mut |_| bar.inc(1),
-        );
-        bar.finish();
-        let choice = choice.map_err(|e| match e {
-            energymap_model::ModelError::Interrupted(_) => {
-                anyhow::anyhow!("interrupted during the held-out check: nothing written")
-            }
-            e => e.into(),
-        })?;
+        let site = energymap_model::NewSite {
+            images: &images,
+            robot: &robot,
+            sample: &sample,
+        };
+        let choice = held_out_check(&net, site, &plan, &device, quiet)?;
         (choice.steps, Some(choice))
     };
     let notes = json!({
@@ -596,23 +563,44 @@ pub fn finetune(a: &FinetuneArgs, quiet: bool) -> Result<()> {
         (report, false)
     };
     let seconds = report.seconds + check.as_ref().map_or(0.0, |c| c.seconds);
+    let outcome = Tuned {
+        report: &report,
+        kept,
+        check: check.as_ref(),
+        seconds,
+        test_crops: test.len(),
+    };
+    print_finetune(a, &outcome, quiet);
+    Ok(())
+}
+
+/// What a fine-tuning did, for its report.
+struct Tuned<'a> {
+    report: &'a energymap_model::FinetuneReport,
+    kept: bool,
+    check: Option<&'a energymap_model::StepChoice>,
+    seconds: f64,
+    test_crops: usize,
+}
+
+fn print_finetune(a: &FinetuneArgs, o: &Tuned<'_>, quiet: bool) {
     if a.common.json {
         println!(
             "{}",
             json!({
                 "model": a.out.join("model.bpk").display().to_string(),
-                "before": report.before,
-                "after": report.after,
-                "seconds": seconds,
-                "steps": report.steps,
-                "kept_pretrained": kept,
-                "check": check,
+                "before": o.report.before,
+                "after": o.report.after,
+                "seconds": o.seconds,
+                "steps": o.report.steps,
+                "kept_pretrained": o.kept,
+                "check": o.check,
                 "images": a.images,
-                "test_crops": test.len(),
+                "test_crops": o.test_crops,
             })
         );
     } else if !quiet {
-        if let Some(c) = &check {
+        if let Some(c) = o.check {
             let curve: Vec<String> = c
                 .curve
                 .iter()
@@ -620,24 +608,65 @@ pub fn finetune(a: &FinetuneArgs, quiet: bool) -> Result<()> {
                 .collect();
             println!("held-out check, error by step: {}", curve.join(", "));
         }
-        println!("before: {}", describe(&report.before));
-        println!("after:  {}", describe(&report.after));
-        if kept {
+        println!("before: {}", describe(&o.report.before));
+        println!("after:  {}", describe(&o.report.after));
+        if o.kept {
             println!(
                 "no fine-tuning step beat the pretrained network on held-out images: kept its weights"
             );
         } else {
             println!(
                 "fine-tuned on {} images ({} steps) in {:.1} s; tested on {} crops",
-                a.images,
-                report.steps,
-                seconds,
-                test.len()
+                a.images, o.report.steps, o.seconds, o.test_crops
             );
         }
         println!("wrote {}", a.out.join("model.bpk").display());
     }
+}
+
+/// `--images` must leave the folder images to test on, unless `--test` names others.
+fn check_image_count(a: &FinetuneArgs, folder: &LabelledFolder) -> Result<()> {
+    if a.images == 0 {
+        bail!("--images must be at least 1");
+    }
+    if a.test.is_none() && a.images >= folder.len() {
+        bail!(
+            "{} has {} images: --images {} leaves none to test on (give --test or fewer --images)",
+            a.data.display(),
+            folder.len(),
+            a.images
+        );
+    }
+    if a.images > folder.len() {
+        bail!(
+            "--images {} but {} has only {}",
+            a.images,
+            a.data.display(),
+            folder.len()
+        );
+    }
     Ok(())
+}
+
+/// The held-out check's choice of steps, on a bar; an interrupted check writes nothing.
+fn held_out_check(
+    net: &EnergyNet,
+    site: energymap_model::NewSite<'_>,
+    plan: &FinetunePlan,
+    device: &energymap_model::Device,
+    quiet: bool,
+) -> Result<energymap_model::StepChoice> {
+    let total = plan.max_steps * plan.folds.min(site.images.len()) as u64;
+    let bar = Bar::new(total, "steps", quiet);
+    bar.set(0, || "held-out check".into());
+    let choice = energymap_model::choose_steps(net, site, plan, device, &mut |_| bar.inc(1));
+    bar.finish();
+    choice.map_err(|e| match e {
+        energymap_model::ModelError::Interrupted(_) => {
+            anyhow::anyhow!("interrupted during the held-out check: nothing written")
+        }
+        e => e.into(),
+    })
 }
 
 pub fn eval(a: &EvalArgs, quiet: bool) -> Result<()> {

@@ -195,7 +195,6 @@ pub fn finetune_options(cx: &mut Context) -> Result<Numbers> {
     let mut sites = vec![garden(cx)?];
     sites.extend(dubai(cx)?);
     let steps = cx.profile.finetune_steps;
-    let every = (steps / 4).max(1);
     let compared = options(cx);
     let mut rows = Vec::new();
     let mut charts = Vec::new();
@@ -213,39 +212,8 @@ pub fn finetune_options(cx: &mut Context) -> Result<Numbers> {
         let mut series = Vec::new();
         let source = site.source();
         for (k, option) in compared.iter().enumerate() {
-            let t = Instant::now();
-            let mut trainer = Trainer::new(pretrained.clone(), option.train.clone(), &cx.device);
-            let mut source = source.clone();
-            let schedule = Schedule {
-                steps,
-                steps_per_epoch: every,
-                checkpoint_every: 0,
-                time_limit: None,
-                seed: cx.seed ^ 0x6f70,
-                notes: json!({}),
-                decay: LrDecay::Constant,
-                stop: Default::default(),
-            };
-            let records = run(
-                &mut trainer,
-                &mut source,
-                &schedule,
-                energymap_model::RunEnv {
-                    examples: &test,
-                    untraversable_cost: cost,
-                    out_dir: None,
-                    device: &cx.device,
-                },
-                &mut |_| {},
-            )?;
-            let seconds = t.elapsed().as_secs_f64();
-            let curve: Vec<(f64, f64)> = std::iter::once((0.0, 100.0 * before.mare))
-                .chain(
-                    records
-                        .iter()
-                        .filter_map(|r| r.val.map(|v| (r.step as f64, 100.0 * v.mare))),
-                )
-                .collect();
+            let (curve, seconds) =
+                option_curve(cx, &pretrained, option, source.clone(), &test, before.mare)?;
             let after = curve.last().map_or(f64::NAN, |p| p.1 / 100.0);
             let best = curve.iter().map(|p| p.1).fold(f64::INFINITY, f64::min) / 100.0;
             println!(
@@ -344,6 +312,56 @@ pub fn finetune_options(cx: &mut Context) -> Result<Numbers> {
         &energymap_data::viz::side_by_side(&charts, 8),
     )?;
     Ok(numbers)
+}
+
+/// One option's test-error curve (step, %) from the pretrained network (`before`, its error)
+/// over the profile's fine-tuning steps, and its wall time.
+fn option_curve(
+    cx: &Context,
+    pretrained: &energymap_model::EnergyNet,
+    option: &Option_,
+    mut source: SceneSource,
+    test: &[Example],
+    before: f64,
+) -> Result<(Vec<(f64, f64)>, f64)> {
+    let (steps, every) = (
+        cx.profile.finetune_steps,
+        (cx.profile.finetune_steps / 4).max(1),
+    );
+    let site_cost = source.robot.untraversable_cost;
+    let t = Instant::now();
+    let mut trainer = Trainer::new(pretrained.clone(), option.train.clone(), &cx.device);
+    let schedule = Schedule {
+        steps,
+        steps_per_epoch: every,
+        checkpoint_every: 0,
+        time_limit: None,
+        seed: cx.seed ^ 0x6f70,
+        notes: json!({}),
+        decay: LrDecay::Constant,
+        stop: Default::default(),
+    };
+    let records = run(
+        &mut trainer,
+        &mut source,
+        &schedule,
+        energymap_model::RunEnv {
+            examples: test,
+            untraversable_cost: site_cost,
+            out_dir: None,
+            device: &cx.device,
+        },
+        &mut |_| {},
+    )?;
+    let seconds = t.elapsed().as_secs_f64();
+    let curve: Vec<(f64, f64)> = std::iter::once((0.0, 100.0 * before))
+        .chain(
+            records
+                .iter()
+                .filter_map(|r| r.val.map(|v| (r.step as f64, 100.0 * v.mare))),
+        )
+        .collect();
+    Ok((curve, seconds))
 }
 
 /// The summary's keys, per site.

@@ -51,24 +51,35 @@ pub struct Args {
     head: Option<energymap_model::Head>,
 }
 
+/// An experiment of the study and the trained networks it reads (`models/<name>`): they are
+/// part of its stage inputs, so retraining one reruns the experiments that read it.
+pub struct Experiment {
+    pub name: &'static str,
+    pub models: &'static [&'static str],
+}
+
+const fn experiment(name: &'static str, models: &'static [&'static str]) -> Experiment {
+    Experiment { name, models }
+}
+
 /// Every experiment of the study, in run order.
-pub const EXPERIMENTS: [&str; 16] = [
-    "dataset",
-    "transect_coverage",
-    "scene_samples",
-    "gp_sampling",
-    "map_building",
-    "heldout_transects",
-    "similar_area",
-    "finetune_new_robot",
-    "finetune_options",
-    "measurement_ablation",
-    "fusion_ablation",
-    "head_ablation",
-    "baselines",
-    "real_imagery",
-    "path_planning",
-    "scaling",
+pub const EXPERIMENTS: [Experiment; 16] = [
+    experiment("dataset", &[]),
+    experiment("transect_coverage", &[]),
+    experiment("scene_samples", &[]),
+    experiment("gp_sampling", &[]),
+    experiment("map_building", &["early"]),
+    experiment("heldout_transects", &["early"]),
+    experiment("similar_area", &["early"]),
+    experiment("finetune_new_robot", &["early"]),
+    experiment("finetune_options", &["early"]),
+    experiment("measurement_ablation", &["early"]),
+    experiment("fusion_ablation", &["early", "late"]),
+    experiment("head_ablation", &["early", "direct", "pooled"]),
+    experiment("baselines", &["early"]),
+    experiment("real_imagery", &["early"]),
+    experiment("path_planning", &["early", "finetuned", "dubai"]),
+    experiment("scaling", &["early"]),
 ];
 
 pub fn run(args: &Args) -> Result<()> {
@@ -76,11 +87,12 @@ pub fn run(args: &Args) -> Result<()> {
     let root = crate::workspace_root();
     let out = root.join("experiments/results").join(profile);
     let data_dir = root.join("datasets/synthetic").join(profile);
+    let names: Vec<&str> = EXPERIMENTS.iter().map(|e| e.name).collect();
     for only in &args.only {
         anyhow::ensure!(
-            EXPERIMENTS.contains(&only.as_str()),
+            names.contains(&only.as_str()),
             "unknown experiment '{only}'; known: {}",
-            EXPERIMENTS.join(", ")
+            names.join(", ")
         );
     }
     let config = if args.full {
@@ -143,7 +155,8 @@ pub fn run(args: &Args) -> Result<()> {
             .and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok())
             .map(|d| d.as_nanos().to_string()),
     });
-    for name in EXPERIMENTS {
+    for experiment in &EXPERIMENTS {
+        let name = experiment.name;
         // Every experiment but the scene pictures reads the dataset, so `--only` keeps it.
         let input_of_only = name == "dataset" && args.only.iter().any(|o| o != "scene_samples");
         if !(wanted(name) || input_of_only) {
@@ -152,7 +165,7 @@ pub fn run(args: &Args) -> Result<()> {
         let t = Instant::now();
         let record = out.join("stages").join(format!("{name}.json"));
         let stage = (name != "dataset").then(|| {
-            let inputs = stage_inputs(name, &out, &cx.profile, &config, args.seed, &extra);
+            let inputs = stage_inputs(experiment, &out, &cx.profile, &config, args.seed, &extra);
             Stage::new(&record, &inputs)
         });
         if let Some(StageState::Done(numbers)) = stage.as_ref().map(|s| s.state(args.force)) {
@@ -162,53 +175,10 @@ pub fn run(args: &Args) -> Result<()> {
             println!("[{name}] inputs unchanged since its last run: kept (--force reruns)");
             continue;
         }
-        let numbers: network::Numbers = match name {
-            "dataset" => {
-                splits = Some(dataset_stage(&data_dir, &config, args.force)?);
-                vec![]
-            }
-            "transect_coverage" => {
-                let s = splits.as_deref().context("dataset stage did not run")?;
-                let mean =
-                    transect_coverage(&out, s, args.seed, if args.full { 4000 } else { 1000 })?;
-                vec![("transect_coverage_mean", json!(mean))]
-            }
-            "scene_samples" => {
-                let paths = write_scene_samples(&out.join("figures"), args.seed, true)?;
-                println!("[scene_samples] wrote {} figures", paths.len());
-                vec![]
-            }
-            "gp_sampling" => {
-                let maps = if args.full { 20 } else { 4 };
-                let (uniform, transects) = gp_sampling(&out, args.seed, maps)?;
-                vec![
-                    ("gp_uniform_mare", json!(uniform)),
-                    ("gp_transect_mare", json!(transects)),
-                ]
-            }
-            "map_building" => network::map_building(&mut cx)?,
-            "heldout_transects" => network::heldout_transects(&mut cx)?,
-            "similar_area" => network::similar_area(&mut cx)?,
-            "finetune_new_robot" => network::finetune_new_robot(&mut cx)?,
-            "finetune_options" => adaptation::finetune_options(&mut cx)?,
-            "measurement_ablation" => network::measurement_ablation(&mut cx)?,
-            "fusion_ablation" => network::fusion_ablation(&mut cx)?,
-            "head_ablation" => network::head_ablation(&mut cx)?,
-            "baselines" => network::baselines(&mut cx)?,
-            "path_planning" => planning::path_planning(&mut cx)?,
-            "real_imagery" => match network::real_imagery(&mut cx)? {
-                Some(n) => n,
-                None => vec![(
-                    "real_imagery",
-                    json!(format!("skipped: {} not found", real_dir.display())),
-                )],
-            },
-            "scaling" => scaling::scaling(&mut cx)?,
-            _ => unreachable!("every experiment has a stage"),
-        };
+        let numbers = run_experiment(name, &mut cx, args, &out, &mut splits, &data_dir)?;
         if stage.is_some() {
             // Inputs as they stand after the run: a network this experiment trained is one.
-            let inputs = stage_inputs(name, &out, &cx.profile, &config, args.seed, &extra);
+            let inputs = stage_inputs(experiment, &out, &cx.profile, &config, args.seed, &extra);
             let numbers: serde_json::Map<_, _> = numbers
                 .iter()
                 .map(|(k, v)| (k.to_string(), v.clone()))
@@ -245,24 +215,71 @@ pub fn run(args: &Args) -> Result<()> {
     Ok(())
 }
 
+/// Runs one experiment of the list; the dataset stage leaves its splits for the next ones.
+fn run_experiment(
+    name: &str,
+    cx: &mut network::Context,
+    args: &Args,
+    out: &Path,
+    splits: &mut Option<Vec<SplitSummary>>,
+    data_dir: &Path,
+) -> Result<network::Numbers> {
+    Ok(match name {
+        "dataset" => {
+            *splits = Some(dataset_stage(data_dir, &cx.dataset, args.force)?);
+            vec![]
+        }
+        "transect_coverage" => {
+            let s = splits.as_deref().context("dataset stage did not run")?;
+            let mean = transect_coverage(out, s, args.seed, if args.full { 4000 } else { 1000 })?;
+            vec![("transect_coverage_mean", json!(mean))]
+        }
+        "scene_samples" => {
+            let paths = write_scene_samples(&out.join("figures"), args.seed, true)?;
+            println!("[scene_samples] wrote {} figures", paths.len());
+            vec![]
+        }
+        "gp_sampling" => {
+            let maps = if args.full { 20 } else { 4 };
+            let (uniform, transects) = gp_sampling(out, args.seed, maps)?;
+            vec![
+                ("gp_uniform_mare", json!(uniform)),
+                ("gp_transect_mare", json!(transects)),
+            ]
+        }
+        "map_building" => network::map_building(cx)?,
+        "heldout_transects" => network::heldout_transects(cx)?,
+        "similar_area" => network::similar_area(cx)?,
+        "finetune_new_robot" => network::finetune_new_robot(cx)?,
+        "finetune_options" => adaptation::finetune_options(cx)?,
+        "measurement_ablation" => network::measurement_ablation(cx)?,
+        "fusion_ablation" => network::fusion_ablation(cx)?,
+        "head_ablation" => network::head_ablation(cx)?,
+        "baselines" => network::baselines(cx)?,
+        "path_planning" => planning::path_planning(cx)?,
+        "real_imagery" => match network::real_imagery(cx)? {
+            Some(n) => n,
+            None => vec![(
+                "real_imagery",
+                json!("skipped: the real imagery was not found"),
+            )],
+        },
+        "scaling" => scaling::scaling(cx)?,
+        _ => unreachable!("every experiment has a stage"),
+    })
+}
+
 /// What an experiment's results depend on: the profile, the dataset, the seed, this build of
 /// the code (a rebuilt xtask reruns experiments; trainings keep their own, code-independent
 /// stages), the checkpoints of the networks it reads, the device and the real-imagery folder.
 fn stage_inputs(
-    name: &str,
+    experiment: &Experiment,
     out: &Path,
     profile: &network::Profile,
     dataset: &DatasetConfig,
     seed: u64,
     extra: &serde_json::Value,
 ) -> serde_json::Value {
-    let models: &[&str] = match name {
-        "transect_coverage" | "scene_samples" | "gp_sampling" => &[],
-        "fusion_ablation" => &["early", "late"],
-        "head_ablation" => &["early", "direct", "pooled"],
-        "path_planning" => &["early", "finetuned", "dubai"],
-        _ => &["early"],
-    };
     let file_id = |p: &Path| {
         std::fs::metadata(p).ok().map(|m| {
             let modified = m
@@ -274,7 +291,8 @@ fn stage_inputs(
         })
     };
     let build = std::env::current_exe().ok().and_then(|p| file_id(&p));
-    let models: serde_json::Map<_, _> = models
+    let models: serde_json::Map<_, _> = experiment
+        .models
         .iter()
         .map(|m| {
             let id = file_id(&out.join("models").join(m).join("model.bpk"));

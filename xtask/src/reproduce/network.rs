@@ -1095,65 +1095,17 @@ pub fn real_imagery(cx: &mut Context) -> Result<Option<Numbers>> {
     for (_, _, maps, crops, _, _) in &rows {
         scores.push(real_scores(&site, maps, crops, cost)?);
     }
-    let col = |f: fn(&RealScores) -> f64| scores.iter().map(f).collect::<Vec<_>>();
-    let mut df = df!(
-        "method" => rows.iter().map(|m| m.0).collect::<Vec<_>>(),
-        "crops" => rows.iter().map(|m| m.1).collect::<Vec<_>>(),
-        "test_crops" => rows.iter().map(|m| m.3.len() as u32).collect::<Vec<_>>(),
-        "steps" => rows.iter().map(|m| m.4).collect::<Vec<_>>(),
-        "seconds" => rows.iter().map(|m| m.5).collect::<Vec<_>>(),
-        "mae_j_per_m" => col(|s| s.all.mae_j_per_m),
-        "rmse_j_per_m" => col(|s| s.all.rmse_j_per_m),
-        "mare" => col(|s| s.all.mare),
-        "mare_traversable" => col(|s| s.traversable.mare),
-        "measured_pixels_called_untraversable" => col(|s| s.measured_blocked),
-    )?;
-    energymap_data::table::write_csv(&cx.out.join("tables/real_imagery.csv"), &mut df)?;
-    let broken_down = [0, 1, 4];
-    write_breakdown(
-        &cx.out.join("tables/real_imagery_breakdown.csv"),
-        &broken_down.map(|i| format!("{} ({} crops)", rows[i].0, rows[i].1)),
-        &broken_down.map(|i| scores[i].parts),
-    )?;
-    // A few of the GP's crops, the three maps side by side.
-    let mut figure = Vec::new();
-    for j in (0..3).map(|i| i * gp_crops.len() / 3) {
-        let k = gp_crops[j];
-        let (truth, mask) = truth_of(&test[k], cost)?;
-        let maps: Vec<(&str, Grid<f32>)> = [
-            ("applied directly", &direct[k]),
-            ("fine-tuned", &finetuned[k]),
-            ("GP, same transects", &gp[j]),
-        ]
-        .into_iter()
-        .map(|(name, m)| (name, priced(m, cost)))
-        .collect();
-        figure.push(comparison_row(&site.samples[k], &maps, &truth, &mask)?);
-    }
-    write_png(
-        &cx.out.join("figures/real_imagery.png"),
-        &stacked(&figure, 8),
-    )?;
-    let [d, f, dg, fg, g] = [&scores[0], &scores[1], &scores[2], &scores[3], &scores[4]];
-    println!(
-        "[real_imagery] error on {} crops: applied directly {:.2} %, fine-tuned {:.2} % ({} steps, {:.0} s); on the GP's {}: {:.2} %, {:.2} %, GP {:.2} % ({:.0} s); traversability wrong on {:.1} % / {:.1} % of pixels, {:.1} % / {:.1} % of the measured ones called untraversable",
-        test.len(),
-        100.0 * d.all.mare,
-        100.0 * f.all.mare,
+    write_real_tables(&cx.out, &rows, &scores)?;
+    let maps = [&direct, &finetuned, &gp];
+    write_real_figure(&cx.out, &site, &gp_crops, maps, cost)?;
+    print_real(
+        &scores,
+        (test.len(), gp_crops.len()),
         r.steps,
         tuned_seconds,
-        gp_crops.len(),
-        100.0 * dg.all.mare,
-        100.0 * fg.all.mare,
-        100.0 * g.all.mare,
         gp_seconds,
-        100.0 * d.parts.missed_untraversable.pixel_share
-            + 100.0 * d.parts.false_untraversable.pixel_share,
-        100.0 * f.parts.missed_untraversable.pixel_share
-            + 100.0 * f.parts.false_untraversable.pixel_share,
-        100.0 * d.measured_blocked,
-        100.0 * f.measured_blocked,
     );
+    let [d, f, dg, fg, g] = [&scores[0], &scores[1], &scores[2], &scores[3], &scores[4]];
     let wrong = |s: &RealScores| {
         s.parts.missed_untraversable.error_share + s.parts.false_untraversable.error_share
     };
@@ -1187,6 +1139,88 @@ pub fn real_imagery(cx: &mut Context) -> Result<Option<Numbers>> {
         ("real_measured_blocked_before", json!(d.measured_blocked)),
         ("real_measured_blocked_after", json!(f.measured_blocked)),
     ]))
+}
+
+/// The real-imagery line of the log: errors by method and crop set, and where they lie.
+fn print_real(
+    scores: &[RealScores],
+    crops: (usize, usize),
+    steps: u64,
+    tuned_seconds: f64,
+    gp_seconds: f64,
+) {
+    let [d, f, dg, fg, g] = [&scores[0], &scores[1], &scores[2], &scores[3], &scores[4]];
+    println!(
+        "[real_imagery] error on {} crops: applied directly {:.2} %, fine-tuned {:.2} % ({} steps, {:.0} s); on the GP's {}: {:.2} %, {:.2} %, GP {:.2} % ({:.0} s); traversability wrong on {:.1} % / {:.1} % of pixels, {:.1} % / {:.1} % of the measured ones called untraversable",
+        crops.0,
+        100.0 * d.all.mare,
+        100.0 * f.all.mare,
+        steps,
+        tuned_seconds,
+        crops.1,
+        100.0 * dg.all.mare,
+        100.0 * fg.all.mare,
+        100.0 * g.all.mare,
+        gp_seconds,
+        100.0 * d.parts.missed_untraversable.pixel_share
+            + 100.0 * d.parts.false_untraversable.pixel_share,
+        100.0 * f.parts.missed_untraversable.pixel_share
+            + 100.0 * f.parts.false_untraversable.pixel_share,
+        100.0 * d.measured_blocked,
+        100.0 * f.measured_blocked,
+    );
+}
+
+/// `tables/real_imagery.csv` (a row per method and crop set) and its error breakdown.
+fn write_real_tables(out: &Path, rows: &[ScoredMaps; 5], scores: &[RealScores]) -> Result<()> {
+    let col = |f: fn(&RealScores) -> f64| scores.iter().map(f).collect::<Vec<_>>();
+    let mut df = df!(
+        "method" => rows.iter().map(|m| m.0).collect::<Vec<_>>(),
+        "crops" => rows.iter().map(|m| m.1).collect::<Vec<_>>(),
+        "test_crops" => rows.iter().map(|m| m.3.len() as u32).collect::<Vec<_>>(),
+        "steps" => rows.iter().map(|m| m.4).collect::<Vec<_>>(),
+        "seconds" => rows.iter().map(|m| m.5).collect::<Vec<_>>(),
+        "mae_j_per_m" => col(|s| s.all.mae_j_per_m),
+        "rmse_j_per_m" => col(|s| s.all.rmse_j_per_m),
+        "mare" => col(|s| s.all.mare),
+        "mare_traversable" => col(|s| s.traversable.mare),
+        "measured_pixels_called_untraversable" => col(|s| s.measured_blocked),
+    )?;
+    energymap_data::table::write_csv(&out.join("tables/real_imagery.csv"), &mut df)?;
+    let broken_down = [0, 1, 4];
+    write_breakdown(
+        &out.join("tables/real_imagery_breakdown.csv"),
+        &broken_down.map(|i| format!("{} ({} crops)", rows[i].0, rows[i].1)),
+        &broken_down.map(|i| scores[i].parts),
+    )?;
+    Ok(())
+}
+
+/// A few of the GP's crops with the three maps side by side (`maps`: applied directly and
+/// fine-tuned, by test crop; the GP's, by GP crop).
+fn write_real_figure(
+    out: &Path,
+    site: &super::adaptation::Site,
+    gp_crops: &[usize],
+    [direct, finetuned, gp]: [&Vec<Grid<f32>>; 3],
+    cost: f32,
+) -> Result<()> {
+    let mut figure = Vec::new();
+    for j in (0..3).map(|i| i * gp_crops.len() / 3) {
+        let k = gp_crops[j];
+        let (truth, mask) = truth_of(&site.test[k], cost)?;
+        let maps: Vec<(&str, Grid<f32>)> = [
+            ("applied directly", &direct[k]),
+            ("fine-tuned", &finetuned[k]),
+            ("GP, same transects", &gp[j]),
+        ]
+        .into_iter()
+        .map(|(name, m)| (name, priced(m, cost)))
+        .collect();
+        figure.push(comparison_row(&site.samples[k], &maps, &truth, &mask)?);
+    }
+    write_png(&out.join("figures/real_imagery.png"), &stacked(&figure, 8))?;
+    Ok(())
 }
 
 /// The GP baseline's map from `m`: the posterior mean with hyperparameters fitted to `m`. A

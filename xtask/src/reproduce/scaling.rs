@@ -146,10 +146,26 @@ pub fn scaling(cx: &mut Context) -> Result<Numbers> {
             8,
         ),
     )?;
+    let o = streamed_orthophoto(cx, &net)?;
+    Ok(vec![
+        (
+            "scaling_largest",
+            json!({ "side_px": sides.last(), "inference_seconds": infer_s.last(), "inference_peak_mib": infer_mb.last() }),
+        ),
+        ("scaling_orthophoto", serde_json::to_value(&o)?),
+    ])
+}
+
+/// An orthophoto too large to hold (the profile's side), as `energymap predict` streams it
+/// from a tiled GeoTIFF: its time and peak memory, also as `tables/scaling_orthophoto.csv`.
+fn streamed_orthophoto(
+    cx: &Context,
+    net: &energymap_model::EnergyNet,
+) -> Result<crate::orthophoto::Figures> {
     // An orthophoto too large to hold, as `energymap predict` streams it from a tiled GeoTIFF.
     let work = cx.out.join("orthophoto-work");
     let o = crate::orthophoto::stream(
-        &net,
+        net,
         cx.profile.orthophoto_side,
         cx.profile.batch,
         &cx.device,
@@ -176,11 +192,5 @@ pub fn scaling(cx: &mut Context) -> Result<Numbers> {
         "map_mib" => [o.map_mib],
     )?;
     energymap_data::table::write_csv(&cx.out.join("tables/scaling_orthophoto.csv"), &mut odf)?;
-    Ok(vec![
-        (
-            "scaling_largest",
-            json!({ "side_px": sides.last(), "inference_seconds": infer_s.last(), "inference_peak_mib": infer_mb.last() }),
-        ),
-        ("scaling_orthophoto", serde_json::to_value(&o)?),
-    ])
+    Ok(o)
 }
