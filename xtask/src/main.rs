@@ -3,7 +3,6 @@
 //! burn-flex). A thin layer over the library
 //! crates.
 
-mod alloc;
 mod bench;
 mod field_run;
 mod orthophoto;
@@ -11,7 +10,7 @@ mod reproduce;
 mod vendor;
 
 #[global_allocator]
-static ALLOC: alloc::Counting = alloc::Counting;
+static ALLOC: energymap_study::alloc::Counting = energymap_study::alloc::Counting;
 
 use std::path::PathBuf;
 
@@ -72,7 +71,7 @@ fn main() -> Result<()> {
         Command::FieldRun { out } => field_run::run(&workspace_root(), &out),
         Command::Samples { out, seed } => {
             let root = workspace_root();
-            let paths = reproduce::write_scene_samples(&root.join(out), seed, false)?;
+            let paths = energymap_study::write_scene_samples(&root.join(out), seed, false)?;
             for p in paths {
                 println!("wrote {}", p.display());
             }

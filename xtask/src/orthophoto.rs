@@ -1,21 +1,12 @@
-//! An orthophoto too large to hold, predicted as `energymap predict` does: a tiled RGB GeoTIFF
-//! read by windows, the map streamed band by band into a tiled GeoTIFF. Measures the wall time
-//! and the peak memory (heap, counted by the xtask's allocator, and resident set, from the
-//! kernel's high-water mark) of the prediction alone. `cargo xtask orthophoto` runs it on its
-//! own (a 32,768 px square by default, with an untrained network: time and memory do not
-//! depend on the weights); the `scaling` experiment runs it with the study's network.
+//! `cargo xtask orthophoto`: an orthophoto too large to hold (a 32,768 px square by
+//! default) predicted from a tiled GeoTIFF as `energymap predict` streams it, with an untrained
+//! network (time and memory do not depend on the weights); see `energymap_study::orthophoto`.
 
 use std::path::{Path, PathBuf};
-use std::time::Instant;
 
-use anyhow::{Context, Result};
-use energymap_data::synthetic::DatasetConfig;
-use energymap_data::{Measurement, Measurements};
-use energymap_geo::{Crs, GeoTransform, Georef, MapLayout, MemoryCap, Orthophoto};
-use energymap_model::{EnergyNet, TileOptions, TilePredictor, UNetConfig};
-use serde::Serialize;
-
-use crate::alloc::{peak_since, reset_peak};
+use anyhow::Result;
+use energymap_model::{EnergyNet, UNetConfig};
+use energymap_study::orthophoto::stream;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -33,25 +24,6 @@ pub struct Args {
     work: PathBuf,
 }
 
-/// What one streamed prediction took.
-#[derive(Debug, Clone, Serialize)]
-pub struct Figures {
-    pub side_px: usize,
-    pub tiles: usize,
-    pub measurements: usize,
-    pub predict_seconds: f64,
-    pub tiles_per_second: f64,
-    /// Heap held above what was held before the prediction.
-    pub peak_heap_mib: f64,
-    /// The process's resident-set high-water mark during the prediction, and its growth.
-    pub peak_rss_mib: Option<f64>,
-    pub rss_growth_mib: Option<f64>,
-    pub orthophoto_mib: f64,
-    pub map_mib: f64,
-    /// Seconds to write the synthetic orthophoto (not part of the prediction).
-    pub write_orthophoto_seconds: f64,
-}
-
 pub fn run(args: &Args, root: &Path) -> Result<()> {
     let config = UNetConfig {
         base_width: args.width,
@@ -66,137 +38,4 @@ pub fn run(args: &Args, root: &Path) -> Result<()> {
     energymap_data::io::write_text(&root.join("experiments/results/orthophoto.json"), &text)?;
     println!("{text}");
     Ok(())
-}
-
-/// Writes a `side` px square orthophoto into `work` (a mosaic of a cornfield validation scene,
-/// placed in UTM 40N at the study's GSD, with the scene's measurements in every copy) and
-/// predicts its map from the file, band by band.
-pub fn stream(
-    net: &EnergyNet,
-    side: usize,
-    batch: usize,
-    device: &energymap_model::Device,
-    work: &Path,
-) -> Result<Figures> {
-    std::fs::create_dir_all(work).with_context(|| work.display().to_string())?;
-    let data = DatasetConfig::quick(0);
-    let base = data.sample("cornfield-val", 0)?;
-    let gsd = data.sample.logging.gsd_m as f64;
-    let georef = Georef::from_transform(
-        GeoTransform::north_up(300_000.0, 2_800_000.0, gsd),
-        Crs::epsg(32640)?,
-    );
-    let ortho_path = work.join("orthophoto.tif");
-    let t = Instant::now();
-    let rgb = &base.scene.rgb;
-    let bw = rgb.width() as usize;
-    energymap_geo::write_rgb(
-        std::io::BufWriter::new(std::fs::File::create(&ortho_path)?),
-        &ortho_path,
-        (side, side),
-        &MapLayout::placed(Some(georef.clone())),
-        &mut |y0, rows: &mut [u8]| {
-            for (i, px) in rows.chunks_mut(3).enumerate() {
-                let (x, y) = (i % side, y0 + i / side);
-                px.copy_from_slice(&rgb.get_pixel((x % bw) as u32, (y % bw) as u32).0);
-            }
-            Ok::<(), anyhow::Error>(())
-        },
-    )?;
-    let write_orthophoto_seconds = t.elapsed().as_secs_f64();
-    let measurements = mosaic_measurements(&base.measurements, bw, side)?;
-    let map_path = work.join("map.tif");
-
-    let rss_before = rss_reset();
-    let heap_before = reset_peak();
-    let t = Instant::now();
-    let mut ortho = Orthophoto::open(&ortho_path, MemoryCap::default())?;
-    let options = TileOptions {
-        tile: 256,
-        overlap: 32,
-        batch_size: batch,
-        untraversable_cost: f32::NAN,
-    };
-    let mut predictor = TilePredictor::new(net, ortho.size(), &measurements, &options, device)?;
-    let placed = ortho.georef().cloned();
-    let mut read = |x0, y0, w, h| Ok(ortho.window(x0, y0, w, h)?);
-    energymap_geo::write_map(
-        std::io::BufWriter::new(std::fs::File::create(&map_path)?),
-        &map_path,
-        (side, side),
-        &MapLayout::placed(placed),
-        &mut |y0, rows| {
-            predictor.rows(&mut read, y0, rows, &mut |_, _| {})?;
-            Ok::<(), anyhow::Error>(())
-        },
-    )?;
-    let predict_seconds = t.elapsed().as_secs_f64();
-    let peak_heap_mib = peak_since(heap_before) as f64 / 1048576.0;
-    let peak_rss = rss_peak();
-    let mib = |p: &Path| {
-        std::fs::metadata(p)
-            .map(|m| m.len() as f64 / 1048576.0)
-            .unwrap_or(0.0)
-    };
-    let tiles = predictor.tiles();
-    Ok(Figures {
-        side_px: side,
-        tiles,
-        measurements: measurements.len(),
-        predict_seconds,
-        tiles_per_second: tiles as f64 / predict_seconds,
-        peak_heap_mib,
-        peak_rss_mib: peak_rss,
-        rss_growth_mib: peak_rss.zip(rss_before).map(|(p, b)| p - b),
-        orthophoto_mib: mib(&ortho_path),
-        map_mib: mib(&map_path),
-        write_orthophoto_seconds,
-    })
-}
-
-/// A scene's measurements repeated in every copy of a `side` px mosaic of `tile` px copies.
-pub fn mosaic_measurements(
-    base: &Measurements,
-    tile: usize,
-    side: usize,
-) -> energymap_data::Result<Measurements> {
-    let mut points = Vec::new();
-    for oy in (0..side).step_by(tile) {
-        for ox in (0..side).step_by(tile) {
-            for p in base.points() {
-                if ox + p.x < side && oy + p.y < side {
-                    points.push(Measurement {
-                        x: ox + p.x,
-                        y: oy + p.y,
-                        ..*p
-                    });
-                }
-            }
-        }
-    }
-    Measurements::new(side, side, points)
-}
-
-/// Resets the kernel's resident-set high-water mark (Linux: `5` into clear_refs) and returns
-/// the resident set now (MiB), where the kernel offers them.
-fn rss_reset() -> Option<f64> {
-    std::fs::write("/proc/self/clear_refs", "5").ok()?;
-    status_mib("VmRSS:")
-}
-
-/// The resident-set high-water mark since [`rss_reset`] (MiB).
-fn rss_peak() -> Option<f64> {
-    status_mib("VmHWM:")
-}
-
-fn status_mib(key: &str) -> Option<f64> {
-    let status = std::fs::read_to_string("/proc/self/status").ok()?;
-    let line = status.lines().find(|l| l.starts_with(key))?;
-    let kib: f64 = line[key.len()..]
-        .trim()
-        .trim_end_matches("kB")
-        .trim()
-        .parse()
-        .ok()?;
-    Some(kib / 1024.0)
 }

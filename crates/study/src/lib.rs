@@ -1,8 +1,12 @@
-//! `cargo xtask reproduce`: runs every experiment of the study, in order, into
-//! `experiments/results/<profile>/`, skipping stages whose inputs are unchanged.
+//! The study behind `cargo xtask reproduce`: every experiment, in order, into
+//! `experiments/results/<profile>/`, each a stage skipped while its inputs are unchanged, and
+//! the report. An application over the pipeline crate (its errors are `anyhow`'s); a library
+//! so that its stage logic is tested and the xtask stays a command line.
 
 mod adaptation;
+pub mod alloc;
 mod network;
+pub mod orthophoto;
 mod planning;
 mod real;
 mod report;
@@ -25,30 +29,20 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde_json::json;
 
-#[derive(clap::Args)]
-pub struct Args {
-    /// Reduced scale (the default): fewer images and epochs, a few minutes.
-    #[arg(long, conflicts_with = "full")]
-    quick: bool,
-    /// The reference's scale; may take hours.
-    #[arg(long)]
-    full: bool,
-    /// Run only these experiments, comma-separated (see the list printed by a normal run).
-    #[arg(long, value_delimiter = ',')]
-    only: Vec<String>,
-    #[arg(long, default_value_t = 0)]
-    seed: u64,
+/// How to run the study (`cargo xtask reproduce`'s flags).
+#[derive(Debug, Clone, Default)]
+pub struct Options {
+    /// The reference's scale (hours) instead of the quick profile (minutes).
+    pub full: bool,
+    /// Only these experiments (all when empty).
+    pub only: Vec<String>,
+    pub seed: u64,
     /// Rerun stages even when their inputs are unchanged.
-    #[arg(long)]
-    force: bool,
-    /// Where the networks run: `cpu` (burn's flex backend), or a device of a backend
-    /// compiled in with a feature (`--features cuda` or `wgpu`).
-    #[arg(long, default_value = "cpu")]
-    device: String,
-    /// The networks' head, instead of the profile's: `direct` (the reference's U-Net) or
-    /// `pooled` (soft segments taking the mean measurement on them).
-    #[arg(long)]
-    head: Option<energymap_model::Head>,
+    pub force: bool,
+    /// Where the networks run: `cpu` (burn's flex backend) or a device of a backend compiled in.
+    pub device: String,
+    /// The networks' head, instead of the profile's.
+    pub head: Option<energymap_model::Head>,
 }
 
 /// An experiment of the study and the trained networks it reads (`models/<name>`): they are
@@ -82,9 +76,10 @@ pub const EXPERIMENTS: [Experiment; 16] = [
     experiment("scaling", &["early"]),
 ];
 
-pub fn run(args: &Args) -> Result<()> {
+/// Runs the study into `experiments/results/<profile>/` of the workspace.
+pub fn run(args: &Options) -> Result<()> {
     let profile = if args.full { "full" } else { "quick" };
-    let root = crate::workspace_root();
+    let root = workspace_root();
     let out = root.join("experiments/results").join(profile);
     let data_dir = root.join("datasets/synthetic").join(profile);
     let names: Vec<&str> = EXPERIMENTS.iter().map(|e| e.name).collect();
@@ -219,7 +214,7 @@ pub fn run(args: &Args) -> Result<()> {
 fn run_experiment(
     name: &str,
     cx: &mut network::Context,
-    args: &Args,
+    args: &Options,
     out: &Path,
     splits: &mut Option<Vec<SplitSummary>>,
     data_dir: &Path,
@@ -492,4 +487,80 @@ pub fn write_scene_samples(dir: &Path, seed: u64, per_environment: bool) -> Resu
     write_png(&path, &stacked(&rows, 6))?;
     paths.push(path);
     Ok(paths)
+}
+
+/// The workspace root, so the study runs from any directory.
+pub fn workspace_root() -> PathBuf {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
+    root.canonicalize().unwrap_or(root)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use energymap_pipeline::{Stage, StageState};
+
+    fn experiment_named(name: &str) -> &'static Experiment {
+        EXPERIMENTS.iter().find(|e| e.name == name).unwrap()
+    }
+
+    /// An experiment's stage is kept while nothing it reads changes, and rerun when a network
+    /// it reads is retrained; a network it does not read leaves it alone.
+    #[test]
+    fn a_retrained_network_reruns_exactly_the_experiments_that_read_it() {
+        let out = tempfile::tempdir().unwrap();
+        let models = out.path().join("models");
+        for m in ["early", "late"] {
+            std::fs::create_dir_all(models.join(m)).unwrap();
+            std::fs::write(models.join(m).join("model.bpk"), b"weights").unwrap();
+        }
+        let (profile, dataset) = (network::Profile::quick(), DatasetConfig::quick(0));
+        let extra = json!({ "device": "cpu" });
+        let stage_of = |name: &str| {
+            let e = experiment_named(name);
+            let inputs = stage_inputs(e, out.path(), &profile, &dataset, 0, &extra);
+            Stage::new(
+                &out.path().join("stages").join(format!("{name}.json")),
+                &inputs,
+            )
+        };
+        for name in ["map_building", "fusion_ablation", "gp_sampling"] {
+            stage_of(name).finished(Default::default()).unwrap();
+            assert!(
+                matches!(stage_of(name).state(false), StageState::Done(_)),
+                "{name}"
+            );
+        }
+        // Retrain the late-fusion network (other bytes, a later time).
+        std::thread::sleep(std::time::Duration::from_millis(20));
+        std::fs::write(models.join("late").join("model.bpk"), b"other weights").unwrap();
+        assert_eq!(stage_of("fusion_ablation").state(false), StageState::Fresh);
+        assert!(matches!(
+            stage_of("map_building").state(false),
+            StageState::Done(_)
+        ));
+        assert!(matches!(
+            stage_of("gp_sampling").state(false),
+            StageState::Done(_)
+        ));
+        // Another profile reruns everything.
+        let mut full = network::Profile::quick();
+        full.train_steps += 1;
+        let e = experiment_named("gp_sampling");
+        let inputs = stage_inputs(e, out.path(), &full, &dataset, 0, &extra);
+        let path = out.path().join("stages/gp_sampling.json");
+        assert_eq!(Stage::new(&path, &inputs).state(false), StageState::Fresh);
+    }
+
+    #[test]
+    fn every_experiment_is_listed_once_and_reads_only_networks_the_study_trains() {
+        let trained = ["early", "late", "direct", "pooled", "finetuned", "dubai"];
+        let mut names: Vec<&str> = EXPERIMENTS.iter().map(|e| e.name).collect();
+        names.sort_unstable();
+        names.dedup();
+        assert_eq!(names.len(), EXPERIMENTS.len());
+        for e in &EXPERIMENTS {
+            assert!(e.models.iter().all(|m| trained.contains(m)), "{}", e.name);
+        }
+    }
 }
