@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""scikit-learn peer of the energymap-gp crate.
+"""scikit-learn peer of the energymap-gp-baseline crate.
 
   python3 experiments/gp_sklearn.py reference   # writes crates/gp-baseline/tests/data/sklearn_gp.json
   python3 experiments/gp_sklearn.py bench       # times sklearn, then the Rust criterion bench, same run
@@ -108,7 +108,7 @@ def bench():
     pred_s = min(r[1] for r in runs)
     print(f"scikit-learn {sklearn.__version__}: fit {fit_s:.3f} s, predict (mean+std) {pred_s:.3f} s, "
           f"lml {runs[0][2]:.3f}")
-    subprocess.run(["cargo", "bench", "--profile", "dev", "-p", "energymap-gp", "--bench", "gp",
+    subprocess.run(["cargo", "bench", "--profile", "dev", "-p", "energymap-gp-baseline", "--bench", "gp",
                     "--", "exact_n1000"], cwd=ROOT, check=True)
     est = os.path.join(ROOT, "target/criterion/gp/exact_n1000_fit_predict_256/new/estimates.json")
     with open(est) as f:

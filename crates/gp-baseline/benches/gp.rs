@@ -4,14 +4,14 @@
 //! measured where both run (n = 3,000 on 512x512) and written to
 //! `target/criterion/gp_sparse_vs_exact.json`.
 //!
-//! Run: `cargo bench --profile dev -p energymap-gp`; `python3 experiments/gp_sklearn.py bench`
+//! Run: `cargo bench --profile dev -p energymap-gp-baseline`; `python3 experiments/gp_sklearn.py bench`
 //! times scikit-learn on the same case, then runs the n = 1,000 benchmark, in one go.
 
 use std::hint::black_box;
 use std::time::{Duration, Instant};
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use energymap_gp::{
+use energymap_gp_baseline::{
     Approximation, ExactGp, FitOptions, GpParams, GridSpec, Inducing, Observations, Posterior,
     SparseGp, fit_hyperparameters, sparse_error,
 };
@@ -68,7 +68,7 @@ fn sparse_fit_predict(obs: &Observations, grid: GridSpec, inducing: &Inducing) -
     gp.predict_grid(grid, false).mean.as_slice()[0]
 }
 
-/// Error of sparse against exact mean maps where both run (`energymap_gp::sparse_error`).
+/// Error of sparse against exact mean maps where both run (`energymap_gp_baseline::sparse_error`).
 fn sparse_vs_exact() {
     let (n, size) = (3000, 512);
     let obs = bench_case(n, size);

@@ -2,7 +2,7 @@
 //! approximations against the exact GP, bad input, and the reference's sampling finding.
 
 use energymap_data::{Environment, RobotProfile, Sample, SampleConfig};
-use energymap_gp::{
+use energymap_gp_baseline::{
     Approximation, CompareOptions, ExactGp, GpError, GpParams, GridSpec, Inducing, Kernel,
     Observations, Posterior, SamplingCase, SparseGp, compare_sampling, lml_gradient, sparse_error,
 };

@@ -2,7 +2,7 @@
 //! `experiments/gp_sklearn.py reference`: ConstantKernel times RBF or Matern(nu=2.5), plus
 //! WhiteKernel, normalize_y=False, fitted to the values minus their mean.
 
-use energymap_gp::{
+use energymap_gp_baseline::{
     Bounds, ExactGp, FitOptions, GpParams, Kernel, Observations, Posterior, fit_hyperparameters,
     lml_gradient,
 };

@@ -10,7 +10,7 @@ pub enum PipelineError {
     #[error(transparent)]
     Model(#[from] energymap_model::ModelError),
     #[error("the GP baseline: {0}")]
-    Gp(#[from] energymap_gp::GpError),
+    Gp(#[from] energymap_gp_baseline::GpError),
     #[error(transparent)]
     Metrics(#[from] energymap_eval::MetricsError),
     #[error(transparent)]

@@ -4,7 +4,7 @@
 use std::path::Path;
 
 use energymap_data::{Grid, Measurements};
-use energymap_gp::{GpError, ReconstructOptions, reconstruct};
+use energymap_gp_baseline::{GpError, ReconstructOptions, reconstruct};
 use energymap_grid::EnergyMap;
 use energymap_model::{Device, EnergyNet, Example, ReadWindow, TileOptions, TilePredictor};
 

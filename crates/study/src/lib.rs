@@ -21,7 +21,7 @@ use energymap_data::synthetic::{DatasetConfig, Sample, SplitSummary, write_datas
 use energymap_data::transect::{TransectConfig, TransectSet};
 use energymap_data::viz::{colour_map, overlay_measurements, side_by_side, stacked};
 use energymap_data::{Environment, Grid, RobotProfile};
-use energymap_gp::{CompareOptions, SamplingCase, compare_sampling};
+use energymap_gp_baseline::{CompareOptions, SamplingCase, compare_sampling};
 use energymap_pipeline::{Stage, StageState};
 use energymap_plot::{titled, with_colour_bar};
 use polars::prelude::*;
