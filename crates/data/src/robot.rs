@@ -65,6 +65,20 @@ impl RobotProfile {
     /// The reference's robots ([`REFERENCE_COSTS`]): the small `rover` in a cornfield (dirt
     /// 117, grass 185; corn untraversable at 250) and the heavier `husky` in a garden (dirt
     /// 170, concrete 160, grass 240).
+    ///
+    /// ```
+    /// use energymap_data::{Environment, RobotProfile, Sample, SampleConfig};
+    /// use rand::SeedableRng;
+    /// let husky = RobotProfile::builtin("husky").unwrap();
+    /// assert_eq!(husky.costs["concrete"], 160.0);
+    /// // A generated garden, measured by the Husky along the reference's transects.
+    /// let scene = energymap_data::scene::generate(Environment::Garden, 128, 128, 1);
+    /// let config = SampleConfig { size: 128, ..SampleConfig::default() };
+    /// let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+    /// let s = Sample::measure(scene, &husky, &config, &mut rng).unwrap();
+    /// assert!(!s.measurements.is_empty());
+    /// assert!(s.measurements.points().iter().all(|m| m.e > 100.0 && m.e < 300.0));
+    /// ```
     pub fn builtin(name: &str) -> Option<Self> {
         let noise_std = match name {
             "rover" => 6.0,

@@ -95,6 +95,15 @@ impl MetricsAccumulator {
 }
 
 /// Metrics of one predicted map against its ground truth.
+///
+/// ```
+/// use energymap_data::Grid;
+/// let truth = Grid::from_vec(2, 1, vec![100.0f32, 200.0]).unwrap();
+/// let pred = Grid::from_vec(2, 1, vec![110.0f32, 180.0]).unwrap();
+/// let m = energymap_eval::map_metrics(&pred, &truth, None).unwrap();
+/// assert!((m.mae_j_per_m - 15.0).abs() < 1e-9);
+/// assert!((m.mare - 0.1).abs() < 1e-9, "10 % and 10 %");
+/// ```
 pub fn map_metrics(
     pred: &Grid<f32>,
     truth: &Grid<f32>,
