@@ -1,5 +1,6 @@
-//! README's two commands, `cargo xtask reproduce` and `cargo test --workspace`, and `cargo run -p
-//! energymap-cli` must share one build of the dependencies. Cargo rebuilds a dependency whenever
+//! README's two commands, `cargo xtask reproduce` and `cargo test --workspace`, `cargo run -p
+//! energymap-cli` and `cargo run --example map_and_path` must share one build of the
+//! dependencies. Cargo rebuilds a dependency whenever
 //! the features it is compiled with differ between two commands, and everything above it with it
 //! (burn and polars sit above `log` and `either`), so this test compares, crate by crate, the
 //! feature sets each command resolves. A failure names the crate: add the missing features to
@@ -44,8 +45,14 @@ fn binaries_and_tests_build_dependencies_with_the_same_features() {
         "cargo tree listed no burn: {workspace:?}"
     );
     let mut drift = Vec::new();
-    for binary in ["xtask", "energymap-cli"] {
-        for (package, feature_sets) in resolved_features(&["-p", binary, "-e", "normal,build"]) {
+    // The binaries, and the library example README runs (examples see dev-dependencies).
+    let commands: [(&str, &str); 3] = [
+        ("xtask", "normal,build"),
+        ("energymap-cli", "normal,build"),
+        ("energymap-pipeline", "normal,build,dev"),
+    ];
+    for (binary, edges) in commands {
+        for (package, feature_sets) in resolved_features(&["-p", binary, "-e", edges]) {
             let in_tests = workspace.get(&package).cloned().unwrap_or_default();
             for features in feature_sets.difference(&in_tests) {
                 drift.push(format!(
