@@ -16,6 +16,7 @@ use energymap_eval::{
     BreakdownAccumulator, ErrorBreakdown, MapMetrics, MetricsAccumulator, heldout_consistency,
     map_metrics,
 };
+use energymap_grid::EnergyMap;
 use energymap_model::{
     Augment, CostRandomisation, Device, EnergyNet, EpochRecord, Example, ExampleSource, Fusion,
     Head, LrDecay, Mixture, RunEnv, SceneSource, Schedule, TrainConfig, UNetConfig, evaluate,
@@ -1247,7 +1248,7 @@ type ScoredMaps<'a> = (
 );
 
 /// A site's test crops, their maps and the robot measuring them.
-pub type SiteMaps = (Vec<Sample>, Vec<Grid<f32>>, RobotProfile);
+pub type SiteMaps = (Vec<Sample>, Vec<EnergyMap>, RobotProfile);
 
 /// One method's errors on the real test crops: every evaluated pixel (untraversable at the
 /// fixed cost), traversable pixels only, and where the error lies.
@@ -1338,20 +1339,31 @@ pub fn real_maps(cx: &mut Context) -> Result<Option<SiteMaps>> {
         return Ok(None);
     };
     let net = cx.saved_or_pretrained("models/dubai/model.bpk")?;
+    let gsd = f64::from(site.sample.logging.gsd_m);
     let maps = cx.predict(&net, &site.test, f32::NAN)?;
+    let maps = energy_maps(maps, site.robot.untraversable_cost, gsd)?;
     Ok(Some((site.samples, maps, site.robot)))
 }
 
-/// The predicted map of every example of a split (J/m, NaN where untraversable), for the
-/// planner.
+/// The predicted map of every example of a split, for the planner.
 pub fn predicted_maps(
     cx: &mut Context,
     split: &str,
     net: &EnergyNet,
-) -> Result<(Vec<Sample>, Vec<Grid<f32>>)> {
+) -> Result<(Vec<Sample>, Vec<EnergyMap>)> {
     let (samples, examples) = cx.samples_and_examples(split)?;
     let maps = cx.predict(net, &examples, f32::NAN)?;
-    Ok((samples, maps))
+    let cost = cx.dataset.robot_of(split)?.untraversable_cost;
+    let gsd = f64::from(cx.dataset.sample.logging.gsd_m);
+    Ok((samples, energy_maps(maps, cost, gsd)?))
+}
+
+/// Network maps (NaN where it calls the ground untraversable) as energy maps; a regressed e at
+/// or above the robot's fixed untraversable cost counts as untraversable too.
+fn energy_maps(maps: Vec<Grid<f32>>, cost: f32, gsd: f64) -> Result<Vec<EnergyMap>> {
+    maps.into_iter()
+        .map(|m| Ok(EnergyMap::from_priced(m, cost, gsd)?))
+        .collect()
 }
 
 /// The first `rows` examples as rows of [`map_row`], stacked into `path` (under the output).

@@ -6,8 +6,9 @@
 use anyhow::{Context as _, Result};
 use energymap_data::io::write_png;
 use energymap_data::viz::side_by_side;
-use energymap_data::{Grid, RobotProfile, Sample};
+use energymap_data::{RobotProfile, Sample};
 use energymap_eval::{median, regret_pct};
+use energymap_grid::EnergyMap;
 use energymap_pipeline::{draw_paths, drive};
 use energymap_planner::{
     Algorithm, BlockedPolicy, CostMap, Path as GridPath, Untraversable, savings_pct,
@@ -181,14 +182,14 @@ pub fn path_planning(cx: &mut Context) -> Result<Numbers> {
 /// A judged pair and its figure.
 type JudgedPair = (PairResult, image::RgbImage);
 
-/// Plans one random pair on `pred` (NaN untraversable), judges it on the sample's true map;
+/// Plans one random pair on the predicted map, judges it on the sample's true map;
 /// `None` when the draw is unusable (an endpoint blocked on either map, or no path). Also
 /// draws the paths over the sample's image beside their profiles.
 fn plan_pair(
     scene: &str,
     image: usize,
     sample: &Sample,
-    pred: &Grid<f32>,
+    pred: &EnergyMap,
     robot: &RobotProfile,
     gsd: f64,
     rng: &mut ChaCha8Rng,
@@ -201,7 +202,7 @@ fn plan_pair(
         policy: BlockedPolicy::Blocked,
     };
     let true_map = CostMap::new(truth, gsd, blocked)?;
-    let pred_map = CostMap::new(pred, gsd, blocked)?;
+    let pred_map = CostMap::from_energy_map(pred, BlockedPolicy::Blocked)?;
     let pick = |rng: &mut ChaCha8Rng| (rng.random_range(0..w), rng.random_range(0..h));
     let (start, goal) = (pick(rng), pick(rng));
     let far = ((start.0 as f64 - goal.0 as f64).hypot(start.1 as f64 - goal.1 as f64))
