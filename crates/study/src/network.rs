@@ -109,7 +109,10 @@ impl Profile {
             finetune_learning_rate: 3e-4,
             path_pairs: 100,
             scaling_sizes: vec![256, 512, 1024, 2048, 4096],
-            orthophoto_side: 32768,
+            // About 1,369 tiles, 5 minutes here; the 32,768 px square (21,609 tiles, 80
+            // minutes) is `cargo xtask orthophoto`'s, which would take most of the full
+            // study's 2-hour budget by itself.
+            orthophoto_side: 8192,
             real_share: 0.5,
             real_crops_per_image: usize::MAX,
             options_test_crops: 96,
