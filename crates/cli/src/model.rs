@@ -15,8 +15,8 @@ use energymap_model::{
     measured_examples,
 };
 use energymap_pipeline::{
-    Bar, GpPredictor, MapPredictor, TrainingRun, UNetPredictor, evaluate_folder, has_checkpoint,
-    open_trainer,
+    Bar, GpPredictor, MapPredictor, TrainingRun, UNetPredictor, checkpoint_path, evaluate_folder,
+    has_checkpoint, open_trainer,
 };
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -677,8 +677,8 @@ pub fn eval(a: &EvalArgs, quiet: bool) -> Result<()> {
     let device = energymap_model::device(&a.common.device)?;
     let predictor: Box<dyn MapPredictor> = match a.method {
         Method::Unet => {
-            let model = checkpoint_path(a.model.as_deref().context("--method unet needs --model")?);
-            let mut unet = UNetPredictor::load(&model, &device, robot.untraversable_cost)?;
+            let model = a.model.as_deref().context("--method unet needs --model")?;
+            let mut unet = UNetPredictor::load(model, &device, robot.untraversable_cost)?;
             unet.tiles.batch_size = a.batch.max(1);
             Box::new(unet)
         }
@@ -803,16 +803,6 @@ fn schedule(a: &ScheduleArgs, seed: u64, notes: serde_json::Value) -> Schedule {
     }
 }
 
-/// `model.bpk` inside a folder, or the path itself; its JSON must exist.
-pub fn checkpoint_path(p: &Path) -> PathBuf {
-    if p.is_dir() {
-        p.join("model.bpk")
-    } else {
-        p.to_path_buf()
-    }
-}
-
-/// The map in colour with a colour bar.
 /// Whether a run continues the checkpoint in `out`: `--resume` needs one there, and without
 /// it an existing one is never overwritten.
 fn resuming(out: &Path, resume: bool) -> Result<bool> {

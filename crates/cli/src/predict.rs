@@ -13,7 +13,7 @@ use energymap_model::TileOptions;
 use energymap_pipeline::{Bar, GpPredictor, MapPredictor, UNetPredictor};
 use serde_json::{Value, json};
 
-use crate::model::{CommonArgs, Method, checkpoint_path};
+use crate::model::{CommonArgs, Method};
 
 #[derive(Args)]
 pub struct PredictArgs {
@@ -195,9 +195,9 @@ fn predictor(a: &PredictArgs) -> Result<Box<dyn MapPredictor>> {
     Ok(match a.method {
         Method::Unet => {
             let device = energymap_model::device(&a.common.device)?;
-            let model = checkpoint_path(a.model.as_deref().context("--method unet needs --model")?);
+            let model = a.model.as_deref().context("--method unet needs --model")?;
             let cost = a.untraversable_cost.unwrap_or(f32::NAN);
-            let mut unet = UNetPredictor::load(&model, &device, cost)?;
+            let mut unet = UNetPredictor::load(model, &device, cost)?;
             unet.tiles = TileOptions {
                 tile: a.tile,
                 overlap: a.overlap,
@@ -228,13 +228,13 @@ fn predict_one(
             job.measurements.display()
         );
     }
-    if method.name() == "gp" {
-        // The GP's map is whole (mean, variance and its working planes).
+    if let Some(bytes) = method.whole_map_bytes((w, h)) {
+        let name = method.name().to_uppercase();
         cap.check(
             &job.image,
-            "the GP's map",
-            (w * h * 4 * 3) as u64,
-            "the GP reconstructs maps whole; use --method unet, which streams",
+            &format!("the {name}'s map"),
+            bytes,
+            &format!("the {name} reconstructs maps whole; use --method unet, which streams"),
         )?;
     }
     let start = Instant::now();

@@ -25,16 +25,6 @@ impl Measured {
     pub fn is_empty(&self) -> bool {
         self.examples.is_empty()
     }
-
-    /// The first `n` crops (all when fewer).
-    pub fn first(&self, n: usize) -> Self {
-        let n = n.min(self.len());
-        Self {
-            samples: self.samples[..n].to_vec(),
-            examples: self.examples[..n].to_vec(),
-            skipped: self.skipped,
-        }
-    }
 }
 
 /// The network inputs of samples measured already (a dataset split, say).

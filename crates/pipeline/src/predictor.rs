@@ -1,7 +1,7 @@
 //! Map predictors: the U-Net and the GP baseline behind one trait, for measured crops
 //! (batched) and for whole images of any size (the U-Net tile by tile).
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use energymap_data::{Grid, Measurements};
 use energymap_gp_baseline::{GpError, ReconstructOptions, reconstruct};
@@ -30,6 +30,21 @@ pub trait MapPredictor {
         read: Box<ReadWindow<'a>>,
         progress: Box<dyn FnMut(usize, usize) + 'a>,
     ) -> Result<Streamed<'a>>;
+
+    /// Bytes a method that makes the map of a `size` image whole holds at once; `None` for
+    /// one that streams it, whatever the size.
+    fn whole_map_bytes(&self, _size: (usize, usize)) -> Option<u64> {
+        None
+    }
+}
+
+/// `model.bpk` inside a folder, or the path itself.
+pub fn checkpoint_path(p: &Path) -> PathBuf {
+    if p.is_dir() {
+        p.join("model.bpk")
+    } else {
+        p.to_path_buf()
+    }
 }
 
 /// Fills map rows in order: `fill(y0, rows)` writes the rows from `y0` on into `rows` (whole
@@ -69,12 +84,7 @@ impl UNetPredictor {
 
     /// A checkpoint (`model.bpk`, or the folder holding it), loaded onto `device`.
     pub fn load(path: &Path, device: &Device, untraversable_cost: f32) -> Result<Self> {
-        let path = if path.is_dir() {
-            path.join("model.bpk")
-        } else {
-            path.to_path_buf()
-        };
-        let (net, _) = EnergyNet::load(&path, None, device)?;
+        let (net, _) = EnergyNet::load(&checkpoint_path(path), None, device)?;
         Ok(Self::new(net, device, untraversable_cost))
     }
 
@@ -189,6 +199,11 @@ impl GpPredictor {
 impl MapPredictor for GpPredictor {
     fn name(&self) -> &'static str {
         "gp"
+    }
+
+    /// The mean, the variance and the fit's working plane, f32 each.
+    fn whole_map_bytes(&self, (w, h): (usize, usize)) -> Option<u64> {
+        Some((w * h * 4 * 3) as u64)
     }
 
     fn predict(&self, crops: &Measured, gsd_m: f64) -> Result<Vec<EnergyMap>> {

@@ -71,10 +71,6 @@ impl Bar {
         self.bar.set_length(total);
     }
 
-    pub fn position(&self) -> u64 {
-        self.bar.position()
-    }
-
     /// Removes the bar (its work is done or failed).
     pub fn finish(&self) {
         self.bar.finish_and_clear();

@@ -23,8 +23,8 @@ use energymap_model::{
     truth_of,
 };
 use energymap_pipeline::{
-    Bar, GpPredictor, Stage, StageState, TrainingRun, finished_records, has_checkpoint, measured,
-    open_trainer, predict_batched,
+    Bar, GpPredictor, Stage, StageState, TrainingRun, finished_records, measured, open_trainer,
+    predict_batched,
 };
 use energymap_plot::{LineChart, Series, line_chart, titled, with_colour_bar};
 use polars::prelude::*;
@@ -231,7 +231,7 @@ impl Context {
             batch_size: p.batch,
             ..TrainConfig::default()
         };
-        let resume = has_checkpoint(&dir);
+        let resume = energymap_model::checkpoint_exists(&dir.join("model.bpk"));
         let mut trainer = open_trainer(&dir, resume, config, self.seed, train, &self.device)?;
         let mut records = Vec::new();
         if !matches!(state, StageState::Done(_)) {
