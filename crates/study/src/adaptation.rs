@@ -6,7 +6,7 @@
 
 use std::time::Instant;
 
-use anyhow::Result;
+use anyhow::{Context as _, Result};
 use energymap_data::io::write_png;
 use energymap_data::{RobotProfile, Sample, SampleConfig, Scene};
 use energymap_model::{
@@ -17,7 +17,8 @@ use energymap_plot::{LineChart, Series, line_chart};
 use polars::prelude::*;
 use serde_json::json;
 
-use super::network::{Context, Numbers};
+use super::network::Context;
+use crate::results::{FinetuneOptions, Outcome, SiteOptions};
 
 /// A new site and robot to adapt to: a few labelled images (the crops of each) and a test set.
 pub struct Site {
@@ -190,7 +191,7 @@ pub fn dubai(cx: &Context) -> Result<Option<Site>> {
 
 /// The options on every site, one table (`tables/finetune_options.csv`) and one figure of
 /// test error over the steps per site (`figures/finetune_options.png`).
-pub fn finetune_options(cx: &mut Context) -> Result<Numbers> {
+pub fn finetune_options(cx: &mut Context) -> Result<Outcome> {
     let pretrained = cx.pretrained()?.net;
     let mut sites = vec![garden(cx)?];
     sites.extend(dubai(cx)?);
@@ -198,7 +199,7 @@ pub fn finetune_options(cx: &mut Context) -> Result<Numbers> {
     let compared = options(cx);
     let mut rows = Vec::new();
     let mut charts = Vec::new();
-    let mut numbers: Numbers = Vec::new();
+    let mut found: Vec<(&str, SiteOptions)> = Vec::new();
     for site in &sites {
         // The curve's test set: a few dozen crops, so that looking every few steps stays cheap.
         let stride = site
@@ -210,6 +211,7 @@ pub fn finetune_options(cx: &mut Context) -> Result<Numbers> {
         let cost = site.robot.untraversable_cost;
         let before = evaluate(&pretrained, &test, cost, cx.profile.batch, &cx.device)?;
         let mut series = Vec::new();
+        let mut as_before = f64::NAN;
         let source = site.source();
         for (k, option) in compared.iter().enumerate() {
             let (curve, seconds) =
@@ -234,7 +236,7 @@ pub fn finetune_options(cx: &mut Context) -> Result<Numbers> {
                 best,
             });
             if k == 0 {
-                numbers.push((key(site, "as_before"), json!(after)));
+                as_before = after;
             }
             series.push(Series {
                 name: option.name.to_string(),
@@ -289,9 +291,15 @@ pub fn finetune_options(cx: &mut Context) -> Result<Numbers> {
             after: chosen,
             best: chosen,
         });
-        numbers.push((key(site, "checked"), json!(chosen)));
-        numbers.push((key(site, "checked_steps"), json!(choice.steps)));
-        numbers.push((key(site, "before"), json!(before.mare)));
+        found.push((
+            site.key,
+            SiteOptions {
+                before: before.mare,
+                as_before,
+                checked: chosen,
+                checked_steps: choice.steps,
+            },
+        ));
         charts.push(line_chart(
             &LineChart {
                 title: format!("{}: test error while fine-tuning", site.name),
@@ -311,7 +319,15 @@ pub fn finetune_options(cx: &mut Context) -> Result<Numbers> {
         &cx.out.join("figures/finetune_options.png"),
         &energymap_data::viz::side_by_side(&charts, 8),
     )?;
-    Ok(numbers)
+    let mut of = |key: &str| {
+        found
+            .iter()
+            .position(|(k, _)| *k == key)
+            .map(|i| found.swap_remove(i).1)
+    };
+    let garden = of("garden").context("the garden site is always compared")?;
+    let dubai = of("dubai");
+    Ok(Outcome::FinetuneOptions(FinetuneOptions { garden, dubai }))
 }
 
 /// One option's test-error curve (step, %) from the pretrained network (`before`, its error)
@@ -362,20 +378,6 @@ fn option_curve(
         )
         .collect();
     Ok((curve, seconds))
-}
-
-/// The summary's keys, per site.
-fn key(site: &Site, what: &str) -> &'static str {
-    match (site.key, what) {
-        ("garden", "as_before") => "finetune_options_garden_as_before",
-        ("garden", "checked") => "finetune_options_garden_checked",
-        ("garden", "checked_steps") => "finetune_options_garden_checked_steps",
-        ("garden", _) => "finetune_options_garden_before",
-        (_, "as_before") => "finetune_options_dubai_as_before",
-        (_, "checked") => "finetune_options_dubai_checked",
-        (_, "checked_steps") => "finetune_options_dubai_checked_steps",
-        _ => "finetune_options_dubai_before",
-    }
 }
 
 /// One row of `tables/finetune_options.csv`.

@@ -10,6 +10,7 @@ pub mod orthophoto;
 mod planning;
 mod real;
 mod report;
+pub mod results;
 mod scaling;
 
 use std::path::{Path, PathBuf};
@@ -27,6 +28,7 @@ use energymap_plot::{titled, with_colour_bar};
 use polars::prelude::*;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
+use results::{Outcome, Results};
 use serde_json::json;
 
 /// How to run the study (`cargo xtask reproduce`'s flags).
@@ -97,14 +99,12 @@ pub fn run(args: &Options) -> Result<()> {
     };
     let wanted = |name: &str| args.only.is_empty() || args.only.iter().any(|o| o == name);
     let started = Instant::now();
-    // Numbers of earlier runs stay when `--only` reruns one experiment.
-    let mut summary: serde_json::Map<String, serde_json::Value> =
-        std::fs::read_to_string(out.join("summary.json"))
-            .ok()
-            .and_then(|t| serde_json::from_str(&t).ok())
-            .unwrap_or_default();
-    summary.insert("profile".into(), json!(profile));
-    summary.insert("seed".into(), json!(args.seed));
+    // Results of earlier runs stay when `--only` reruns one experiment.
+    let mut results = std::fs::read_to_string(out.join("summary.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str::<Summary>(&t).ok())
+        .map(|s| s.results)
+        .unwrap_or_default();
     let mut splits: Option<Vec<SplitSummary>> = None;
     let mut net_profile = if args.full {
         network::Profile::full()
@@ -114,11 +114,6 @@ pub fn run(args: &Options) -> Result<()> {
     if let Some(head) = args.head {
         net_profile.net.head = head;
     }
-    summary.insert(
-        "network_profile".into(),
-        serde_json::to_value(&net_profile)?,
-    );
-    summary.insert("device".into(), json!(args.device));
     let device = energymap_model::device(&args.device)?;
     let real_dir = std::env::var_os("ENERGYMAP_DUBAI_DIR")
         .map(PathBuf::from)
@@ -163,45 +158,44 @@ pub fn run(args: &Options) -> Result<()> {
             let inputs = stage_inputs(experiment, &out, &cx.profile, &config, args.seed, &extra);
             Stage::new(&record, &inputs)
         });
-        if let Some(StageState::Done(numbers)) = stage.as_ref().map(|s| s.state(args.force)) {
-            for (k, v) in numbers {
-                summary.insert(k, v);
-            }
+        if let Some(kept) = stage.as_ref().and_then(|s| kept_outcome(s, args.force)) {
+            results.record(kept);
             println!("[{name}] inputs unchanged since its last run: kept (--force reruns)");
             continue;
         }
-        let numbers = run_experiment(name, &mut cx, args, &out, &mut splits, &data_dir)?;
+        let outcome = run_experiment(name, &mut cx, args, &out, &mut splits, &data_dir)?;
         if stage.is_some() {
             // Inputs as they stand after the run: a network this experiment trained is one.
             let inputs = stage_inputs(experiment, &out, &cx.profile, &config, args.seed, &extra);
-            let numbers: serde_json::Map<_, _> = numbers
-                .iter()
-                .map(|(k, v)| (k.to_string(), v.clone()))
-                .collect();
-            Stage::new(&record, &inputs).finished(numbers)?;
+            let serde_json::Value::Object(record_of) = serde_json::to_value(&outcome)? else {
+                unreachable!("a tagged enum serialises as an object");
+            };
+            Stage::new(&record, &inputs).finished(record_of)?;
         }
-        for (k, v) in numbers {
-            summary.insert(k.into(), v);
-        }
+        results.record(outcome);
         println!("[{name}] done in {:.1} s", t.elapsed().as_secs_f64());
     }
-    let models = |p: &str| {
-        let path = out.join(p);
-        path.is_file().then(|| path.display().to_string())
+    let model = |p: &str| {
+        let path = out.join("models").join(p).join("model.bpk");
+        path.is_file().then_some(path)
     };
-    summary.insert(
-        "models".into(),
-        json!({
-            "pretrained": models("models/early/model.bpk"),
-            "late_fusion": models("models/late/model.bpk"),
-            "finetuned": models("models/finetuned/model.bpk"),
-            "dubai_finetuned": models("models/dubai/model.bpk"),
-        }),
-    );
-    summary.insert("seconds".into(), json!(started.elapsed().as_secs_f64()));
-    let text = serde_json::to_string_pretty(&serde_json::Value::Object(summary.clone()))? + "\n";
+    let summary = Summary {
+        profile: profile.to_string(),
+        seed: args.seed,
+        network_profile: cx.profile.clone(),
+        device: args.device.clone(),
+        results,
+        models: Models {
+            pretrained: model("early"),
+            late_fusion: model("late"),
+            finetuned: model("finetuned"),
+            dubai_finetuned: model("dubai"),
+        },
+        seconds: started.elapsed().as_secs_f64(),
+    };
+    let text = serde_json::to_string_pretty(&summary)? + "\n";
     write_text(&out.join("summary.json"), &text)?;
-    report::write_report(&out, profile, &summary)?;
+    report::write_report(&out, &summary)?;
     println!(
         "results in {} ({:.0} s)",
         out.display(),
@@ -218,29 +212,29 @@ fn run_experiment(
     out: &Path,
     splits: &mut Option<Vec<SplitSummary>>,
     data_dir: &Path,
-) -> Result<network::Numbers> {
+) -> Result<Outcome> {
     Ok(match name {
         "dataset" => {
             *splits = Some(dataset_stage(data_dir, &cx.dataset, args.force)?);
-            vec![]
+            Outcome::Files
         }
         "transect_coverage" => {
             let s = splits.as_deref().context("dataset stage did not run")?;
             let mean = transect_coverage(out, s, args.seed, if args.full { 4000 } else { 1000 })?;
-            vec![("transect_coverage_mean", json!(mean))]
+            Outcome::TransectCoverage(results::TransectCoverage { mean })
         }
         "scene_samples" => {
             let paths = write_scene_samples(&out.join("figures"), args.seed, true)?;
             println!("[scene_samples] wrote {} figures", paths.len());
-            vec![]
+            Outcome::Files
         }
         "gp_sampling" => {
             let maps = if args.full { 20 } else { 4 };
-            let (uniform, transects) = gp_sampling(out, args.seed, maps)?;
-            vec![
-                ("gp_uniform_mare", json!(uniform)),
-                ("gp_transect_mare", json!(transects)),
-            ]
+            let (uniform_mare, transect_mare) = gp_sampling(out, args.seed, maps)?;
+            Outcome::GpSampling(results::GpSampling {
+                uniform_mare,
+                transect_mare,
+            })
         }
         "map_building" => network::map_building(cx)?,
         "heldout_transects" => network::heldout_transects(cx)?,
@@ -253,15 +247,45 @@ fn run_experiment(
         "baselines" => network::baselines(cx)?,
         "path_planning" => planning::path_planning(cx)?,
         "real_imagery" => match network::real_imagery(cx)? {
-            Some(n) => n,
-            None => vec![(
-                "real_imagery",
-                json!("skipped: the real imagery was not found"),
-            )],
+            Some(found) => Outcome::RealImagery(found),
+            None => Outcome::RealImagerySkipped {
+                reason: "the real imagery was not found".into(),
+            },
         },
         "scaling" => scaling::scaling(cx)?,
         _ => unreachable!("every experiment has a stage"),
     })
+}
+
+/// `summary.json`: the run's settings, every experiment's results and the networks written.
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+pub(crate) struct Summary {
+    pub profile: String,
+    pub seed: u64,
+    pub network_profile: network::Profile,
+    pub device: String,
+    pub results: Results,
+    pub models: Models,
+    /// Wall time of this run (the stages it kept cost nothing).
+    pub seconds: f64,
+}
+
+/// The checkpoints the study wrote, by role.
+#[derive(Debug, Clone, Default, serde::Serialize, serde::Deserialize)]
+pub(crate) struct Models {
+    pub pretrained: Option<PathBuf>,
+    pub late_fusion: Option<PathBuf>,
+    pub finetuned: Option<PathBuf>,
+    pub dubai_finetuned: Option<PathBuf>,
+}
+
+/// A finished stage's outcome, when its inputs are unchanged; a record this build cannot read
+/// (another format) reruns the experiment.
+fn kept_outcome(stage: &Stage, force: bool) -> Option<Outcome> {
+    match stage.state(force) {
+        StageState::Done(record) => serde_json::from_value(serde_json::Value::Object(record)).ok(),
+        _ => None,
+    }
 }
 
 /// What an experiment's results depend on: the profile, the dataset, the seed, this build of
@@ -550,6 +574,28 @@ mod tests {
         let inputs = stage_inputs(e, out.path(), &full, &dataset, 0, &extra);
         let path = out.path().join("stages/gp_sampling.json");
         assert_eq!(Stage::new(&path, &inputs).state(false), StageState::Fresh);
+    }
+
+    /// A finished stage gives back its experiment's typed outcome; a record in another format
+    /// (the flat numbers of earlier builds) reruns the experiment rather than failing.
+    #[test]
+    fn a_kept_stage_gives_back_its_outcome_and_an_unreadable_one_reruns() {
+        let out = tempfile::tempdir().unwrap();
+        let stage = Stage::new(&out.path().join("gp_sampling.json"), &json!({ "seed": 1 }));
+        let outcome = Outcome::GpSampling(results::GpSampling {
+            uniform_mare: 0.02,
+            transect_mare: 0.3,
+        });
+        let serde_json::Value::Object(record) = serde_json::to_value(&outcome).unwrap() else {
+            panic!("an object");
+        };
+        stage.finished(record).unwrap();
+        assert_eq!(kept_outcome(&stage, false), Some(outcome));
+        assert_eq!(kept_outcome(&stage, true), None, "--force reruns");
+        let mut flat = serde_json::Map::new();
+        flat.insert("gp_uniform_mare".into(), json!(0.02));
+        stage.finished(flat).unwrap();
+        assert_eq!(kept_outcome(&stage, false), None);
     }
 
     #[test]

@@ -33,8 +33,13 @@ use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 use serde_json::json;
 
+use crate::results::{
+    Baselines, FinetuneNewRobot, FusionAblation, HeadAblation, HeadScores, HeldoutTransects,
+    MapBuilding, MeasurementAblation, Outcome, RealImagery, SimilarArea,
+};
+
 /// The scale knobs of a profile.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, serde::Deserialize)]
 pub struct Profile {
     pub net: UNetConfig,
     /// Side of the random training crops of the labelled cornfield-train images (px).
@@ -346,12 +351,9 @@ impl Context {
     }
 }
 
-/// Summary numbers an experiment adds to `summary.json`.
-pub type Numbers = Vec<(&'static str, serde_json::Value)>;
-
 /// Fig. 5 and Sec. IV-D: predicted maps of validation images, the table per split, and the
 /// learning curve with the 2 % line.
-pub fn map_building(cx: &mut Context) -> Result<Numbers> {
+pub fn map_building(cx: &mut Context) -> Result<Outcome> {
     let t = cx.pretrained()?;
     let cost = cx.rover()?.untraversable_cost;
     let mut split_col = Vec::new();
@@ -393,17 +395,17 @@ pub fn map_building(cx: &mut Context) -> Result<Numbers> {
         t.seconds,
         t.steps
     );
-    Ok(vec![
-        ("val_mare", json!(val.mare)),
-        ("val_mae_j_per_m", json!(val.mae_j_per_m)),
-        ("train_seconds", json!(t.seconds)),
-        ("train_steps", json!(t.steps)),
-    ])
+    Ok(Outcome::MapBuilding(MapBuilding {
+        val_mare: val.mare,
+        val_mae_j_per_m: val.mae_j_per_m,
+        train_seconds: t.seconds,
+        train_steps: t.steps,
+    }))
 }
 
 /// Fig. 6: predicted e along transects that were not inputs, against their simulated
 /// measurements.
-pub fn heldout_transects(cx: &mut Context) -> Result<Numbers> {
+pub fn heldout_transects(cx: &mut Context) -> Result<Outcome> {
     let t = cx.pretrained()?;
     let robot = cx.rover()?;
     let (samples, examples) = cx.samples_and_examples("cornfield-val")?;
@@ -489,11 +491,11 @@ pub fn heldout_transects(cx: &mut Context) -> Result<Numbers> {
         "[heldout_transects] mean |pred - measured| / measured {:.2} %",
         100.0 * mean
     );
-    Ok(vec![("heldout_mare", json!(mean))])
+    Ok(Outcome::HeldoutTransects(HeldoutTransects { mare: mean }))
 }
 
 /// Sec. IV-E, Fig. 7: the network applied unchanged to the similar-area cornfield.
-pub fn similar_area(cx: &mut Context) -> Result<Numbers> {
+pub fn similar_area(cx: &mut Context) -> Result<Outcome> {
     let t = cx.pretrained()?;
     let cost = cx.rover()?.untraversable_cost;
     let (samples, examples) = cx.samples_and_examples("similar-area")?;
@@ -522,13 +524,13 @@ pub fn similar_area(cx: &mut Context) -> Result<Numbers> {
         100.0 * m.mare,
         100.0 * val.mare
     );
-    Ok(vec![("similar_area_mare", json!(m.mare))])
+    Ok(Outcome::SimilarArea(SimilarArea { mare: m.mare }))
 }
 
 /// Sec. IV-F, Fig. 9: the garden and the Husky. The pretrained network applied directly, then
 /// fine-tuned on the 4 labelled garden images; and a network trained from scratch on the same
 /// images with the same budget.
-pub fn finetune_new_robot(cx: &mut Context) -> Result<Numbers> {
+pub fn finetune_new_robot(cx: &mut Context) -> Result<Outcome> {
     let t = cx.pretrained()?;
     let site = super::adaptation::garden(cx)?;
     let (robot, cost, n_images) = (
@@ -666,21 +668,18 @@ pub fn finetune_new_robot(cx: &mut Context) -> Result<Numbers> {
         report.steps,
         100.0 * scratch.after.mare
     );
-    Ok(vec![
-        ("finetune_mare_before", json!(report.before.mare)),
-        ("finetune_mare_after", json!(report.after.mare)),
-        (
-            "finetune_seconds",
-            json!(report.seconds + adapted.choice.seconds),
-        ),
-        ("finetune_steps", json!(report.steps)),
-        ("finetune_scratch_mare", json!(scratch.after.mare)),
-    ])
+    Ok(Outcome::FinetuneNewRobot(FinetuneNewRobot {
+        mare_before: report.before.mare,
+        mare_after: report.after.mare,
+        seconds: report.seconds + adapted.choice.seconds,
+        steps: report.steps,
+        scratch_mare: scratch.after.mare,
+    }))
 }
 
 /// Sec. IV-G, Fig. 10: the same weights and images with the measurements replaced by a
 /// constant 400 J/m, and multiplied by 2.
-pub fn measurement_ablation(cx: &mut Context) -> Result<Numbers> {
+pub fn measurement_ablation(cx: &mut Context) -> Result<Outcome> {
     let t = cx.pretrained()?;
     let (samples, _) = cx.samples_and_examples("cornfield-val")?;
     let nan = f32::NAN;
@@ -763,15 +762,15 @@ pub fn measurement_ablation(cx: &mut Context) -> Result<Numbers> {
         "[measurement_ablation] constant 400 -> {:.1} J/m (sd {:.1}), x2 -> ratio {:.3}",
         means[1], const_sd, ratio
     );
-    Ok(vec![
-        ("ablation_const400_output_mean", json!(means[1])),
-        ("ablation_const400_output_sd", json!(const_sd)),
-        ("ablation_x2_ratio", json!(ratio)),
-    ])
+    Ok(Outcome::MeasurementAblation(MeasurementAblation {
+        const400_output_mean: means[1],
+        const400_output_sd: const_sd,
+        x2_ratio: ratio,
+    }))
 }
 
 /// Early against late fusion, same data and step budget.
-pub fn fusion_ablation(cx: &mut Context) -> Result<Numbers> {
+pub fn fusion_ablation(cx: &mut Context) -> Result<Outcome> {
     let early = cx.pretrained()?;
     let late_config = UNetConfig {
         fusion: Fusion::Late,
@@ -822,16 +821,16 @@ pub fn fusion_ablation(cx: &mut Context) -> Result<Numbers> {
         100.0 * ml.mare,
         late.steps
     );
-    Ok(vec![
-        ("fusion_early_mare", json!(me.mare)),
-        ("fusion_late_mare", json!(ml.mare)),
-    ])
+    Ok(Outcome::FusionAblation(FusionAblation {
+        early_mare: me.mare,
+        late_mare: ml.mare,
+    }))
 }
 
 /// The pooled head against the reference's direct head, same data and step budget, with the
 /// validation error split into class-boundary pixels (within 1 px of another class) and the
 /// rest: the pooled head's gain is in the class values, what is left is mostly boundaries.
-pub fn head_ablation(cx: &mut Context) -> Result<Numbers> {
+pub fn head_ablation(cx: &mut Context) -> Result<Outcome> {
     // The profile's network is one of the two (pooled unless `--head direct`).
     let mut of_head = |head: Head, name: &str| {
         if cx.profile.net.head == head {
@@ -892,19 +891,20 @@ pub fn head_ablation(cx: &mut Context) -> Result<Numbers> {
         100.0 * rows[1].2.mare,
         100.0 * rows[1].3.mare,
     );
-    Ok(vec![
-        ("head_pooled_mare", json!(rows[0].1.mare)),
-        ("head_pooled_mare_boundary", json!(rows[0].2.mare)),
-        ("head_pooled_mare_interior", json!(rows[0].3.mare)),
-        ("head_direct_mare", json!(rows[1].1.mare)),
-        ("head_direct_mare_boundary", json!(rows[1].2.mare)),
-        ("head_direct_mare_interior", json!(rows[1].3.mare)),
-    ])
+    let scores = |i: usize| HeadScores {
+        mare: rows[i].1.mare,
+        mare_boundary: rows[i].2.mare,
+        mare_interior: rows[i].3.mare,
+    };
+    Ok(Outcome::HeadAblation(HeadAblation {
+        pooled: scores(0),
+        direct: scores(1),
+    }))
 }
 
 /// One table: the U-Net against the GP (uniform 1 % and transects), per-class means from a
 /// perfect segmentation (the prior work's upper bound) and a nearest-measurement fill.
-pub fn baselines(cx: &mut Context) -> Result<Numbers> {
+pub fn baselines(cx: &mut Context) -> Result<Outcome> {
     let t = cx.pretrained()?;
     let robot = cx.rover()?;
     let cost = robot.untraversable_cost;
@@ -985,11 +985,11 @@ pub fn baselines(cx: &mut Context) -> Result<Numbers> {
         100.0 * m[3][0].mare,
         100.0 * m[4][0].mare
     );
-    Ok(vec![
-        ("baseline_unet_mare", json!(m[0][0].mare)),
-        ("baseline_gp_transect_mare", json!(m[2][0].mare)),
-        ("baseline_nearest_mare", json!(m[4][0].mare)),
-    ])
+    Ok(Outcome::Baselines(Baselines {
+        unet_mare: m[0][0].mare,
+        gp_transect_mare: m[2][0].mare,
+        nearest_mare: m[4][0].mare,
+    }))
 }
 
 /// The pipeline on the real site held out from pretraining (tiles 5 and 6): the pretrained
@@ -997,7 +997,7 @@ pub fn baselines(cx: &mut Context) -> Result<Numbers> {
 /// classes.toml) by the held-out check, and the GP from the same transects, on the crops of
 /// the site's other 14 images; where each one's error lies; a figure of a few crops. `None`
 /// without the real imagery.
-pub fn real_imagery(cx: &mut Context) -> Result<Option<Numbers>> {
+pub fn real_imagery(cx: &mut Context) -> Result<Option<RealImagery>> {
     let Some(site) = super::adaptation::dubai(cx)? else {
         return Ok(None);
     };
@@ -1113,36 +1113,27 @@ pub fn real_imagery(cx: &mut Context) -> Result<Option<Numbers>> {
     let wrong = |s: &RealScores| {
         s.parts.missed_untraversable.error_share + s.parts.false_untraversable.error_share
     };
-    Ok(Some(vec![
-        ("real_test_crops", json!(test.len())),
-        ("real_gp_crops", json!(gp_crops.len())),
-        ("real_mare_before", json!(d.all.mare)),
-        ("real_mare_after", json!(f.all.mare)),
-        ("real_mare_before_gp_crops", json!(dg.all.mare)),
-        ("real_mare_after_gp_crops", json!(fg.all.mare)),
-        ("real_mare_gp", json!(g.all.mare)),
-        ("real_mare_traversable_before", json!(d.traversable.mare)),
-        ("real_mare_traversable_after", json!(f.traversable.mare)),
-        (
-            "real_mare_traversable_after_gp_crops",
-            json!(fg.traversable.mare),
-        ),
-        ("real_mare_traversable_gp", json!(g.traversable.mare)),
-        ("real_finetune_steps", json!(r.steps)),
-        ("real_finetune_seconds", json!(tuned_seconds)),
-        ("real_error_share_traversability_before", json!(wrong(d))),
-        ("real_error_share_traversability_after", json!(wrong(f))),
-        (
-            "real_error_share_boundary_after",
-            json!(f.parts.boundary.error_share),
-        ),
-        (
-            "real_error_share_interior_after",
-            json!(f.parts.interior.error_share),
-        ),
-        ("real_measured_blocked_before", json!(d.measured_blocked)),
-        ("real_measured_blocked_after", json!(f.measured_blocked)),
-    ]))
+    Ok(Some(RealImagery {
+        test_crops: test.len(),
+        gp_crops: gp_crops.len(),
+        mare_before: d.all.mare,
+        mare_after: f.all.mare,
+        mare_before_gp_crops: dg.all.mare,
+        mare_after_gp_crops: fg.all.mare,
+        mare_gp: g.all.mare,
+        mare_traversable_before: d.traversable.mare,
+        mare_traversable_after: f.traversable.mare,
+        mare_traversable_after_gp_crops: fg.traversable.mare,
+        mare_traversable_gp: g.traversable.mare,
+        finetune_steps: r.steps,
+        finetune_seconds: tuned_seconds,
+        error_share_traversability_before: wrong(d),
+        error_share_traversability_after: wrong(f),
+        error_share_boundary_after: f.parts.boundary.error_share,
+        error_share_interior_after: f.parts.interior.error_share,
+        measured_blocked_before: d.measured_blocked,
+        measured_blocked_after: f.measured_blocked,
+    }))
 }
 
 /// The real-imagery line of the log: errors by method and crop set, and where they lie.

@@ -18,7 +18,7 @@ use serde::Serialize;
 use crate::alloc::{peak_since, reset_peak};
 
 /// What one streamed prediction took.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
 pub struct Figures {
     pub side_px: usize,
     pub tiles: usize,

@@ -17,9 +17,9 @@ use energymap_plot::{LineChart, Series, histogram, line_chart, titled};
 use polars::prelude::*;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use serde_json::json;
 
-use super::network::{Context, Numbers, predicted_maps, real_maps};
+use super::network::{Context, predicted_maps, real_maps};
+use crate::results::{Outcome, PathPlanning, RealPaths};
 
 /// One start/goal pair's result (energies from the traversal simulator on the true map).
 struct PairResult {
@@ -38,7 +38,7 @@ struct PairResult {
     regret_pct: f64,
 }
 
-pub fn path_planning(cx: &mut Context) -> Result<Numbers> {
+pub fn path_planning(cx: &mut Context) -> Result<Outcome> {
     let pretrained = cx.pretrained()?.net;
     let garden = cx.garden_net()?;
     let mut results = Vec::new();
@@ -166,17 +166,17 @@ pub fn path_planning(cx: &mut Context) -> Result<Numbers> {
         reg[scenes.len()]
     );
     let all = scenes.len();
-    let mut numbers = vec![
-        ("path_savings_pct_median", json!(sav[all])),
-        ("path_regret_pct_median", json!(reg[all])),
-        ("path_true_map_savings_pct_median", json!(possible[all])),
-        ("path_pairs", json!(results.len())),
-    ];
-    if let Some(i) = scenes.iter().position(|&s| s == "real") {
-        numbers.push(("path_regret_pct_median_real", json!(reg[i])));
-        numbers.push(("path_savings_pct_median_real", json!(sav[i])));
-    }
-    Ok(numbers)
+    let real = scenes.iter().position(|&s| s == "real").map(|i| RealPaths {
+        regret_pct_median: reg[i],
+        savings_pct_median: sav[i],
+    });
+    Ok(Outcome::PathPlanning(PathPlanning {
+        pairs: results.len(),
+        savings_pct_median: sav[all],
+        regret_pct_median: reg[all],
+        true_map_savings_pct_median: possible[all],
+        real,
+    }))
 }
 
 /// A judged pair and its figure.

@@ -11,12 +11,12 @@ use energymap_model::{TileOptions, predict_tiled};
 use energymap_planner::{CostMap, Untraversable};
 use energymap_plot::{LineChart, Series, line_chart};
 use polars::prelude::*;
-use serde_json::json;
 
-use super::network::{Context, Numbers};
+use super::network::Context;
 use crate::alloc::{peak_since, reset_peak};
+use crate::results::{Outcome, Scaling};
 
-pub fn scaling(cx: &mut Context) -> Result<Numbers> {
+pub fn scaling(cx: &mut Context) -> Result<Outcome> {
     let net = cx.pretrained()?.net;
     let base = cx.dataset.sample("cornfield-val", 0)?;
     let tile = 256usize;
@@ -147,13 +147,12 @@ pub fn scaling(cx: &mut Context) -> Result<Numbers> {
         ),
     )?;
     let o = streamed_orthophoto(cx, &net)?;
-    Ok(vec![
-        (
-            "scaling_largest",
-            json!({ "side_px": sides.last(), "inference_seconds": infer_s.last(), "inference_peak_mib": infer_mb.last() }),
-        ),
-        ("scaling_orthophoto", serde_json::to_value(&o)?),
-    ])
+    Ok(Outcome::Scaling(Scaling {
+        largest_side_px: sides.last().map(|&s| s as usize),
+        largest_inference_seconds: infer_s.last().copied(),
+        largest_inference_peak_mib: infer_mb.last().copied(),
+        orthophoto: o,
+    }))
 }
 
 /// An orthophoto too large to hold (the profile's side), as `energymap predict` streams it

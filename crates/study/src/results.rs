@@ -1,0 +1,277 @@
+//! What each experiment found, as types: an experiment returns its [`Outcome`], a stage record
+//! keeps it, `summary.json` holds every experiment's in [`Results`], and the report reads the
+//! fields (a renamed figure is a compile error, not an "n/a" in the report). Errors and shares
+//! are fractions; savings and regrets are percentages, as their names say.
+
+use serde::{Deserialize, Serialize};
+
+use crate::orthophoto::Figures;
+
+/// One experiment's findings, tagged with the experiment's name.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "experiment", rename_all = "snake_case")]
+pub enum Outcome {
+    /// The experiments that write files and no numbers (the dataset, the scene pictures).
+    Files,
+    TransectCoverage(TransectCoverage),
+    GpSampling(GpSampling),
+    MapBuilding(MapBuilding),
+    HeldoutTransects(HeldoutTransects),
+    SimilarArea(SimilarArea),
+    FinetuneNewRobot(FinetuneNewRobot),
+    FinetuneOptions(FinetuneOptions),
+    MeasurementAblation(MeasurementAblation),
+    FusionAblation(FusionAblation),
+    HeadAblation(HeadAblation),
+    Baselines(Baselines),
+    PathPlanning(PathPlanning),
+    RealImagery(RealImagery),
+    /// The real-imagery experiment without its folder.
+    RealImagerySkipped {
+        reason: String,
+    },
+    Scaling(Scaling),
+}
+
+/// Every experiment's latest findings; an experiment not run (yet) is `None`.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct Results {
+    pub transect_coverage: Option<TransectCoverage>,
+    pub gp_sampling: Option<GpSampling>,
+    pub map_building: Option<MapBuilding>,
+    pub heldout_transects: Option<HeldoutTransects>,
+    pub similar_area: Option<SimilarArea>,
+    pub finetune_new_robot: Option<FinetuneNewRobot>,
+    pub finetune_options: Option<FinetuneOptions>,
+    pub measurement_ablation: Option<MeasurementAblation>,
+    pub fusion_ablation: Option<FusionAblation>,
+    pub head_ablation: Option<HeadAblation>,
+    pub baselines: Option<Baselines>,
+    pub path_planning: Option<PathPlanning>,
+    pub real_imagery: Option<RealImagery>,
+    /// Why the real-imagery experiment did not run, when it did not.
+    pub real_imagery_skipped: Option<String>,
+    pub scaling: Option<Scaling>,
+}
+
+impl Results {
+    /// Keeps an experiment's findings, replacing that experiment's earlier ones.
+    pub fn record(&mut self, outcome: Outcome) {
+        match outcome {
+            Outcome::Files => {}
+            Outcome::TransectCoverage(o) => self.transect_coverage = Some(o),
+            Outcome::GpSampling(o) => self.gp_sampling = Some(o),
+            Outcome::MapBuilding(o) => self.map_building = Some(o),
+            Outcome::HeldoutTransects(o) => self.heldout_transects = Some(o),
+            Outcome::SimilarArea(o) => self.similar_area = Some(o),
+            Outcome::FinetuneNewRobot(o) => self.finetune_new_robot = Some(o),
+            Outcome::FinetuneOptions(o) => self.finetune_options = Some(o),
+            Outcome::MeasurementAblation(o) => self.measurement_ablation = Some(o),
+            Outcome::FusionAblation(o) => self.fusion_ablation = Some(o),
+            Outcome::HeadAblation(o) => self.head_ablation = Some(o),
+            Outcome::Baselines(o) => self.baselines = Some(o),
+            Outcome::PathPlanning(o) => self.path_planning = Some(o),
+            Outcome::RealImagery(o) => {
+                self.real_imagery = Some(o);
+                self.real_imagery_skipped = None;
+            }
+            Outcome::RealImagerySkipped { reason } => {
+                self.real_imagery = None;
+                self.real_imagery_skipped = Some(reason);
+            }
+            Outcome::Scaling(o) => self.scaling = Some(o),
+        }
+    }
+}
+
+/// The share of pixels the transects measure, over the dataset's images.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TransectCoverage {
+    pub mean: f64,
+}
+
+/// Fig. 2: the GP from 1 % uniform samples against the GP from transects.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GpSampling {
+    pub uniform_mare: f64,
+    pub transect_mare: f64,
+}
+
+/// Fig. 5: the pretrained network on the validation images.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MapBuilding {
+    pub val_mare: f64,
+    pub val_mae_j_per_m: f64,
+    pub train_seconds: f64,
+    pub train_steps: u64,
+}
+
+/// Fig. 6: predicted e along transects the network never saw, against their measurements.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct HeldoutTransects {
+    pub mare: f64,
+}
+
+/// Sec. IV-E: the network applied unchanged to a neighbouring cornfield.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SimilarArea {
+    pub mare: f64,
+}
+
+/// Sec. IV-F: the garden and the Husky, before and after fine-tuning, and from scratch.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FinetuneNewRobot {
+    pub mare_before: f64,
+    pub mare_after: f64,
+    /// The held-out check's and the fine-tuning's wall time together.
+    pub seconds: f64,
+    pub steps: u64,
+    pub scratch_mare: f64,
+}
+
+/// The fine-tuning options side by side, per site.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FinetuneOptions {
+    pub garden: SiteOptions,
+    /// The real site, when its imagery is there.
+    pub dubai: Option<SiteOptions>,
+}
+
+/// One site's fine-tuning: applied directly, as before the diagnosis, with the held-out check.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SiteOptions {
+    pub before: f64,
+    pub as_before: f64,
+    pub checked: f64,
+    pub checked_steps: u64,
+}
+
+/// Sec. IV-G: constant and doubled measurements through the same weights.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MeasurementAblation {
+    pub const400_output_mean: f64,
+    pub const400_output_sd: f64,
+    pub x2_ratio: f64,
+}
+
+/// Early against late fusion, the same data and steps.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FusionAblation {
+    pub early_mare: f64,
+    pub late_mare: f64,
+}
+
+/// The pooled head against the reference's direct head.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct HeadAblation {
+    pub pooled: HeadScores,
+    pub direct: HeadScores,
+}
+
+/// A head's validation error, over all pixels, class boundaries and interiors.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct HeadScores {
+    pub mare: f64,
+    pub mare_boundary: f64,
+    pub mare_interior: f64,
+}
+
+/// The U-Net against the baselines on the validation images.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Baselines {
+    pub unet_mare: f64,
+    pub gp_transect_mare: f64,
+    pub nearest_mare: f64,
+}
+
+/// Sec. V: paths planned on predicted maps, driven on the true ones (medians, in %).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PathPlanning {
+    pub pairs: usize,
+    pub savings_pct_median: f64,
+    pub regret_pct_median: f64,
+    pub true_map_savings_pct_median: f64,
+    /// The real held-out site's pairs, when its imagery is there.
+    pub real: Option<RealPaths>,
+}
+
+/// Path planning on the real held-out site.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RealPaths {
+    pub regret_pct_median: f64,
+    pub savings_pct_median: f64,
+}
+
+/// The held-out real tiles: applied directly, fine-tuned and the GP, and where the error lies.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RealImagery {
+    pub test_crops: usize,
+    /// The crops the GP reconstructs (it fits its hyperparameters per crop).
+    pub gp_crops: usize,
+    pub mare_before: f64,
+    pub mare_after: f64,
+    pub mare_before_gp_crops: f64,
+    pub mare_after_gp_crops: f64,
+    pub mare_gp: f64,
+    pub mare_traversable_before: f64,
+    pub mare_traversable_after: f64,
+    pub mare_traversable_after_gp_crops: f64,
+    pub mare_traversable_gp: f64,
+    pub finetune_steps: u64,
+    pub finetune_seconds: f64,
+    /// Shares of the error: wrong traversability, class boundaries, interiors.
+    pub error_share_traversability_before: f64,
+    pub error_share_traversability_after: f64,
+    pub error_share_boundary_after: f64,
+    pub error_share_interior_after: f64,
+    /// Measured pixels the map calls untraversable.
+    pub measured_blocked_before: f64,
+    pub measured_blocked_after: f64,
+}
+
+/// Inference and planning as the map grows, and the streamed orthophoto.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Scaling {
+    pub largest_side_px: Option<usize>,
+    pub largest_inference_seconds: Option<f64>,
+    pub largest_inference_peak_mib: Option<f64>,
+    pub orthophoto: Figures,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_outcome_survives_its_stage_record_and_replaces_the_earlier_one() {
+        let old = Outcome::FusionAblation(FusionAblation {
+            early_mare: 0.04,
+            late_mare: 0.05,
+        });
+        let new = FusionAblation {
+            early_mare: 0.03,
+            late_mare: 0.06,
+        };
+        let text = serde_json::to_string(&Outcome::FusionAblation(new.clone())).unwrap();
+        assert!(text.contains(r#""experiment":"fusion_ablation""#), "{text}");
+        let mut results = Results::default();
+        results.record(old);
+        results.record(serde_json::from_str(&text).unwrap());
+        assert_eq!(results.fusion_ablation, Some(new));
+        assert_eq!(results.map_building, None);
+    }
+
+    #[test]
+    fn a_skipped_real_imagery_run_clears_the_earlier_numbers() {
+        let mut results = Results::default();
+        results.record(Outcome::RealImagerySkipped {
+            reason: "no folder".into(),
+        });
+        assert_eq!(results.real_imagery_skipped.as_deref(), Some("no folder"));
+        assert!(results.real_imagery.is_none());
+        let back: Results =
+            serde_json::from_value(serde_json::to_value(&results).unwrap()).unwrap();
+        assert_eq!(back, results);
+    }
+}
