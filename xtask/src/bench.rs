@@ -69,8 +69,8 @@ pub fn run(args: &Args, root: &Path) -> Result<()> {
     };
     let table = report.markdown();
     let dir = root.join("experiments/results");
-    energymap_data::io::write_text(&dir.join("speed.md"), &table)?;
-    energymap_data::io::write_text(
+    energymap_formats::io::write_text(&dir.join("speed.md"), &table)?;
+    energymap_formats::io::write_text(
         &dir.join("speed.json"),
         &serde_json::to_string_pretty(&report)?,
     )?;
@@ -293,7 +293,7 @@ fn update_readme(path: &Path, table: &str) -> Result<()> {
         );
     }
     let updated = format!("{}{BEGIN}\n{table}{}", &text[..a], &text[b..]);
-    energymap_data::io::write_text(path, &updated)?;
+    energymap_formats::io::write_text(path, &updated)?;
     Ok(())
 }
 

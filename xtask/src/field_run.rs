@@ -11,7 +11,8 @@
 use std::path::Path;
 
 use anyhow::{Context, Result};
-use energymap_data::{Grid, LabelledFolder, RobotProfile};
+use energymap_data::{Grid, RobotProfile};
+use energymap_formats::LabelledFolder;
 use energymap_geo::{Crs, GeoTransform, Georef, MapLayout, Projector};
 
 /// The image the walk uses, from the tiles the study never trains on.

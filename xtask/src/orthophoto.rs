@@ -35,7 +35,7 @@ pub fn run(args: &Args, root: &Path) -> Result<()> {
     let figures = stream(&net, args.side, args.batch, &device, &work)?;
     let _ = std::fs::remove_dir_all(&work);
     let text = serde_json::to_string_pretty(&figures)?;
-    energymap_data::io::write_text(&root.join("experiments/results/orthophoto.json"), &text)?;
+    energymap_formats::io::write_text(&root.join("experiments/results/orthophoto.json"), &text)?;
     println!("{text}");
     Ok(())
 }

@@ -4,14 +4,16 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Result, bail};
 use clap::{Args, Subcommand, ValueEnum};
-use energymap_data::io::OutputSet;
-use energymap_data::synthetic::{DatasetConfig, write_dataset};
-use energymap_data::telemetry::{
+use energymap_data::Measurements;
+use energymap_formats::MeasurementsCsv;
+use energymap_formats::TimeUnit;
+use energymap_formats::io::OutputSet;
+use energymap_formats::telemetry::{
     CurrentSign, IngestReport, PositionUnit, Telemetry, TelemetryColumns, TelemetryConfig,
 };
-use energymap_data::viz::{overlay_measurements, value_range};
-use energymap_data::{Measurements, TimeUnit};
+use energymap_formats::viz::{overlay_measurements, value_range};
 use energymap_pipeline::Bar;
+use energymap_synthetic::{DatasetConfig, write_dataset};
 
 #[derive(Subcommand)]
 pub enum Command {
@@ -218,7 +220,7 @@ fn dataset(a: &DatasetArgs, quiet: bool) -> Result<()> {
         config.sample.transects.length = (hi / 4).max(1)..=(hi / 2).max(1);
     }
     let bar = Bar::new(config.total() as u64, "images", quiet);
-    let summaries = energymap_data::io::write_dir_atomic(&a.out, a.replace, |dir| {
+    let summaries = energymap_formats::io::write_dir_atomic(&a.out, a.replace, |dir| {
         write_dataset(dir, &config, |done, _| bar.set(done as u64, String::new))
     })
     .map_err(|e| match e {
@@ -408,7 +410,7 @@ fn telemetry_config(a: &IngestArgs, gsd_m: f64) -> TelemetryConfig {
 }
 
 fn truth(a: &TruthArgs, quiet: bool) -> Result<()> {
-    let folder = energymap_data::LabelledFolder::open(&a.data)?;
+    let folder = energymap_formats::LabelledFolder::open(&a.data)?;
     let robot = energymap_data::RobotProfile::resolve(&a.robot, Some(folder.classes()))?;
     if a.out.is_file() {
         bail!(

@@ -105,5 +105,5 @@ fn one_line(e: &anyhow::Error) -> String {
         }
     }
     // Whatever a library put in its message, the promise is one line.
-    energymap_data::table::one_line(&out)
+    energymap_formats::table::one_line(&out)
 }

@@ -5,8 +5,8 @@ use std::path::Path;
 
 use anyhow::{Result, bail};
 use energymap_data::Grid;
-use energymap_data::io::{OutputSet, extension};
-use energymap_data::viz::{colour_map, value_range};
+use energymap_formats::io::{OutputSet, extension};
+use energymap_formats::viz::{colour_map, value_range};
 use energymap_geo::{Georef, MapLayout, MemoryCap, PlacedMap};
 
 /// The longest side of a preview PNG: a 32,768 px map previews at 4,096 px.
@@ -18,7 +18,7 @@ pub fn read(path: &Path, cap: MemoryCap) -> Result<PlacedMap> {
     match extension(path).as_str() {
         "tif" | "tiff" => Ok(energymap_geo::read_map(path, cap)?),
         "npy" => Ok(PlacedMap {
-            map: energymap_data::io::read_npy(path)?,
+            map: energymap_formats::io::read_npy(path)?,
             georef: None,
         }),
         other => bail!(

@@ -7,8 +7,9 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
-use energymap_data::{ClassTable, Environment, LabelledFolder, RobotProfile, SampleConfig, Scene};
+use energymap_data::{ClassTable, Environment, RobotProfile, Scene};
 use energymap_eval::MapMetrics;
+use energymap_formats::LabelledFolder;
 use energymap_model::{
     CostRandomisation, EnergyNet, ExampleSource, FinetunePlan, Fusion, Head, LrDecay, RunEnv,
     SceneSource, Schedule, StopFlag, SyntheticSource, TrainConfig, Trainable, Trainer, UNetConfig,
@@ -18,6 +19,7 @@ use energymap_pipeline::{
     Bar, GpPredictor, MapPredictor, TrainingRun, UNetPredictor, checkpoint_path, evaluate_folder,
     has_checkpoint, open_trainer,
 };
+use energymap_synthetic::SampleConfig;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde_json::json;

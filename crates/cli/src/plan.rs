@@ -5,8 +5,8 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
-use energymap_data::io::{OutputSet, read_rgb};
-use energymap_data::viz::{colour_map, value_range};
+use energymap_formats::io::{OutputSet, read_rgb};
+use energymap_formats::viz::{colour_map, value_range};
 use energymap_geo::geojson::{LineFeature, feature_collection};
 use energymap_geo::{Georef, MemoryCap};
 use energymap_planner::{

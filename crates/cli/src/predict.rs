@@ -8,6 +8,7 @@ use std::time::Instant;
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use energymap_data::Measurements;
+use energymap_formats::MeasurementsCsv;
 use energymap_geo::{Georef, MemoryCap, Orthophoto};
 use energymap_model::TileOptions;
 use energymap_pipeline::{Bar, GpPredictor, MapPredictor, UNetPredictor};
@@ -144,7 +145,7 @@ fn jobs(a: &PredictArgs) -> Result<Vec<Job>> {
         .with_context(|| format!("--image {}", a.image.display()))?
         .filter_map(|e| e.ok().map(|e| e.path()))
         .filter(|p| {
-            p.is_file() && IMAGE_EXTENSIONS.contains(&energymap_data::io::extension(p).as_str())
+            p.is_file() && IMAGE_EXTENSIONS.contains(&energymap_formats::io::extension(p).as_str())
         })
         .collect();
     images.sort();

@@ -1294,7 +1294,7 @@ fn lay_out(path: &Path, fixture: Fixture) {
                     150.0
                 }
             });
-            energymap_data::io::write_f32_tiff(path, &map).unwrap();
+            energymap_formats::io::write_f32_tiff(path, &map).unwrap();
         }
         Fixture::Dir => std::fs::create_dir_all(path).unwrap(),
         Fixture::Log { seconds_per_unit } => {

@@ -157,7 +157,7 @@ fn plan_compares_energy_optimal_and_shortest_paths() {
         }
     });
     let map_path = dir.path().join("map.tif");
-    energymap_data::io::write_f32_tiff(&map_path, &map).unwrap();
+    energymap_formats::io::write_f32_tiff(&map_path, &map).unwrap();
     let out = dir.path().join("path.csv");
     let run = energymap()
         .args([
@@ -225,7 +225,7 @@ fn plan_rejects_bad_endpoints_and_maps() {
     let mut map = energymap_data::Grid::filled(5, 5, 100.0f32);
     map.set(2, 2, f32::NAN);
     let map_path = dir.path().join("map.npy");
-    energymap_data::io::write_energy_map(&map_path, &map).unwrap();
+    energymap_formats::io::write_energy_map(&map_path, &map).unwrap();
     let out = dir.path().join("p.csv");
     let fail = |from: &str, to: &str, map: &std::path::Path| {
         let r = energymap()
@@ -247,7 +247,7 @@ fn plan_rejects_bad_endpoints_and_maps() {
         walled.set(2, y, f32::NAN);
     }
     let walled_path = dir.path().join("walled.tif");
-    energymap_data::io::write_f32_tiff(&walled_path, &walled).unwrap();
+    energymap_formats::io::write_f32_tiff(&walled_path, &walled).unwrap();
     assert!(fail("0,0", "4,4", &walled_path).contains("unreachable"));
     assert!(!out.exists());
 }

@@ -128,7 +128,7 @@ fn train_resume_predict_eval_and_finetune() {
             (v["width"].as_u64(), v["height"].as_u64()),
             (Some(64), Some(64))
         );
-        let map = energymap_data::io::read_f32_tiff(&out).unwrap();
+        let map = energymap_formats::io::read_f32_tiff(&out).unwrap();
         // With a number for untraversable pixels (NaN otherwise), every pixel is a cost.
         assert!(map.as_slice().iter().all(|e| e.is_finite() && *e >= 0.0));
         assert!(out.with_extension("png").is_file());

@@ -235,7 +235,7 @@ impl ClassTable {
 /// A TOML error as one line: where it is (line and column) and what is wrong, without the
 /// snippet of the file the `toml` crate draws below it.
 pub(crate) fn toml_message(text: &str, e: &toml::de::Error) -> String {
-    let what = crate::table::one_line(e.message());
+    let what = crate::error::one_line(e.message());
     match e.span().and_then(|span| text.get(..span.start)) {
         Some(before) => {
             let line = before.matches('\n').count() + 1;

@@ -1,4 +1,5 @@
-//! The data crate's error type: every variant names the file, row, column or value at fault.
+//! The data layer's error type (also the formats' and the synthesis'): every variant names
+//! the file, row, column or value at fault.
 
 use std::path::PathBuf;
 
@@ -81,16 +82,26 @@ pub enum Error {
 pub type Result<T, E = Error> = std::result::Result<T, E>;
 
 impl Error {
-    pub(crate) fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
+    pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
         Self::Io {
             path: path.into(),
             source,
         }
     }
 
-    pub(crate) fn invalid(message: impl Into<String>) -> Self {
+    pub fn invalid(message: impl Into<String>) -> Self {
         Self::Invalid {
             message: message.into(),
         }
     }
+}
+
+/// A library's multi-line message as one line: its lines joined, blank ones and hints dropped.
+pub fn one_line(message: &str) -> String {
+    message
+        .lines()
+        .map(str::trim)
+        .filter(|l| !l.is_empty() && !l.starts_with("Hint:") && !l.starts_with("hint:"))
+        .collect::<Vec<_>>()
+        .join("; ")
 }

@@ -67,17 +67,12 @@ impl RobotProfile {
     /// 170, concrete 160, grass 240).
     ///
     /// ```
-    /// use energymap_data::{Environment, RobotProfile, Sample, SampleConfig};
-    /// use rand::SeedableRng;
+    /// use energymap_data::{Environment, RobotProfile};
     /// let husky = RobotProfile::builtin("husky").unwrap();
     /// assert_eq!(husky.costs["concrete"], 160.0);
-    /// // A generated garden, measured by the Husky along the reference's transects.
-    /// let scene = energymap_data::scene::generate(Environment::Garden, 128, 128, 1);
-    /// let config = SampleConfig { size: 128, ..SampleConfig::default() };
-    /// let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
-    /// let s = Sample::measure(scene, &husky, &config, &mut rng).unwrap();
-    /// assert!(!s.measurements.is_empty());
-    /// assert!(s.measurements.points().iter().all(|m| m.e > 100.0 && m.e < 300.0));
+    /// // Every class of the generated garden the Husky can drive on has its cost.
+    /// let garden = Environment::Garden.class_table();
+    /// assert!(garden.iter().filter(|c| c.traversable).all(|c| husky.costs.contains_key(&c.name)));
     /// ```
     pub fn builtin(name: &str) -> Option<Self> {
         let noise_std = match name {

@@ -54,7 +54,7 @@ impl Error {
     pub(crate) fn tiff(path: impl Into<PathBuf>, message: impl std::fmt::Display) -> Self {
         Self::Tiff {
             path: path.into(),
-            message: energymap_data::table::one_line(&message.to_string()),
+            message: energymap_data::one_line(&message.to_string()),
         }
     }
 }

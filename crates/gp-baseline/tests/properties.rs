@@ -1,11 +1,12 @@
 //! Properties of the GP: interpolation, variance, the likelihood gradient, the sparse
 //! approximations against the exact GP, bad input, and the reference's sampling finding.
 
-use energymap_data::{Environment, RobotProfile, Sample, SampleConfig};
+use energymap_data::{Environment, RobotProfile};
 use energymap_gp_baseline::{
     Approximation, CompareOptions, ExactGp, GpError, GpParams, GridSpec, Inducing, Kernel,
     Observations, Posterior, SamplingCase, SparseGp, compare_sampling, lml_gradient, sparse_error,
 };
+use energymap_synthetic::{Sample, SampleConfig};
 use proptest::prelude::*;
 use proptest::test_runner::RngSeed;
 

@@ -9,11 +9,12 @@ use std::time::Duration;
 
 use burn::tensor::Device;
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
-use energymap_data::{Environment, RobotProfile, SampleConfig};
+use energymap_data::{Environment, RobotProfile};
 use energymap_model::{
     CostRandomisation, EnergyNet, ExampleSource, Fusion, SyntheticSource, TrainConfig, Trainer,
     UNetConfig,
 };
+use energymap_synthetic::SampleConfig;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 

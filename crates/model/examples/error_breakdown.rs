@@ -5,8 +5,8 @@
 use std::collections::BTreeMap;
 
 use burn::tensor::Device;
-use energymap_data::DatasetConfig;
 use energymap_model::{EnergyNet, example_of};
+use energymap_synthetic::DatasetConfig;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 

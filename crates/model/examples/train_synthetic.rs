@@ -5,11 +5,12 @@
 use std::time::Duration;
 
 use burn::tensor::Device;
-use energymap_data::{Environment, RobotProfile, SampleConfig};
+use energymap_data::{Environment, RobotProfile};
 use energymap_model::{
     CostRandomisation, EnergyNet, ExampleSource, Fusion, Schedule, SyntheticSource, TrainConfig,
     Trainer, UNetConfig, run,
 };
+use energymap_synthetic::SampleConfig;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 

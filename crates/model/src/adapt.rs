@@ -8,7 +8,8 @@ use std::path::Path;
 use std::time::Instant;
 
 use burn::tensor::Device;
-use energymap_data::{RobotProfile, SampleConfig, Scene};
+use energymap_data::{RobotProfile, Scene};
+use energymap_synthetic::SampleConfig;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{ModelError, Result};
@@ -298,7 +299,7 @@ fn finite_or_worst(e: f64) -> f64 {
 /// The `size` x `size` tiles of a scene, as many as fit (the scene itself when it is that size).
 fn tiles(scene: &Scene, size: usize) -> Vec<Scene> {
     let (w, h) = (scene.labels.width(), scene.labels.height());
-    energymap_data::folder::crops(w, h, size)
+    energymap_formats::folder::crops(w, h, size)
         .into_iter()
         .filter_map(|win| scene.crop(win.x, win.y, win.width, win.height))
         .collect()

@@ -283,10 +283,10 @@ pub(crate) fn write_checkpoint(
         }
     }
     if let Some((p, bytes)) = optimizer {
-        energymap_data::io::write_bytes(p, bytes)?;
+        energymap_formats::io::write_bytes(p, bytes)?;
     }
-    energymap_data::io::write_bytes(path, weights)?;
-    energymap_data::io::write_text(&meta_path(path), &json)?;
+    energymap_formats::io::write_bytes(path, weights)?;
+    energymap_formats::io::write_text(&meta_path(path), &json)?;
     Ok(())
 }
 

@@ -384,7 +384,7 @@ fn epoch_loss_of(meta: &crate::net::CheckpointMeta, step: u64) -> (f64, u64) {
 }
 
 fn step_seed(seed: u64, step: u64) -> u64 {
-    energymap_data::synthetic::image_seed(seed, 0x0074_7261_696e, step)
+    energymap_synthetic::image_seed(seed, 0x0074_7261_696e, step)
 }
 
 fn write_records(path: &Path, records: &[EpochRecord]) -> Result<()> {
@@ -405,7 +405,7 @@ fn write_records(path: &Path, records: &[EpochRecord]) -> Result<()> {
         "val_mare" => val(|m| m.mare),
     )
     .map_err(|e| ModelError::Io(format!("{}: {e}", path.display())))?;
-    energymap_data::table::write_csv(path, &mut df)?;
+    energymap_formats::table::write_csv(path, &mut df)?;
     Ok(())
 }
 
@@ -414,8 +414,8 @@ pub fn read_records(path: &Path) -> Result<Vec<EpochRecord>> {
     if !path.is_file() {
         return Ok(Vec::new());
     }
-    let df = energymap_data::table::read_table(path)?;
-    let get = |name: &str| energymap_data::table::f64_column(&df, name, path);
+    let df = energymap_formats::table::read_table(path)?;
+    let get = |name: &str| energymap_formats::table::f64_column(&df, name, path);
     let (epoch, step, seconds, loss) = (
         get("epoch")?,
         get("step")?,

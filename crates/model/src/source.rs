@@ -3,7 +3,8 @@
 //! memorise them from appearance; fixed labelled images with fresh transects each draw, varied
 //! as real cameras and flights vary; and mixtures of both.
 
-use energymap_data::{Environment, Grid, RobotProfile, Sample, SampleConfig, Scene};
+use energymap_data::{Environment, Grid, RobotProfile, Scene};
+use energymap_synthetic::{Sample, SampleConfig};
 use image::RgbImage;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -412,7 +413,7 @@ pub fn measured_samples(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use energymap_data::scene::generate;
+    use energymap_synthetic::generate;
 
     #[test]
     fn photometric_variation_is_seeded_and_changes_the_pixels() {

@@ -4,7 +4,8 @@
 use std::time::Instant;
 
 use burn::tensor::Device;
-use energymap_data::{Environment, RobotProfile, SampleConfig};
+use energymap_data::{Environment, RobotProfile};
+use energymap_synthetic::SampleConfig;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 

@@ -1,11 +1,12 @@
 //! Shapes, checkpoints, training and the scale behaviour of the network, on tiny sizes.
 
 use burn::tensor::Device;
-use energymap_data::{Environment, Measurement, Measurements, RobotProfile, SampleConfig};
+use energymap_data::{Environment, Measurement, Measurements, RobotProfile};
 use energymap_model::{
     CostRandomisation, EnergyNet, Example, ExampleSource, Fusion, Head, ModelError,
     SyntheticSource, TrainConfig, Trainer, UNetConfig,
 };
+use energymap_synthetic::SampleConfig;
 use image::RgbImage;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -378,7 +379,7 @@ fn finetuning_reports_errors_before_and_after() {
 }
 
 /// A tiny untrained network and a 160 px cornfield sample to predict.
-fn tiny_net_and_scene(seed: u64) -> (Device, EnergyNet, energymap_data::Sample) {
+fn tiny_net_and_scene(seed: u64) -> (Device, EnergyNet, energymap_synthetic::Sample) {
     let device = Device::flex();
     let net = EnergyNet::new(&tiny(Fusion::Early), &device, 5).unwrap();
     let robot = RobotProfile::builtin("rover").unwrap();
@@ -387,7 +388,8 @@ fn tiny_net_and_scene(seed: u64) -> (Device, EnergyNet, energymap_data::Sample) 
         ..SampleConfig::default()
     };
     let sample =
-        energymap_data::Sample::generate(Environment::Cornfield, &robot, &config, seed).unwrap();
+        energymap_synthetic::Sample::generate(Environment::Cornfield, &robot, &config, seed)
+            .unwrap();
     (device, net, sample)
 }
 
@@ -1002,7 +1004,7 @@ fn the_held_out_check_keeps_the_pretrained_network_when_no_step_helps() {
     };
     let images: Vec<Vec<energymap_data::Scene>> = (0..3)
         .map(|i| {
-            vec![energymap_data::scene::generate(
+            vec![energymap_synthetic::generate(
                 Environment::Garden,
                 32,
                 32,

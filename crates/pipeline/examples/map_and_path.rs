@@ -5,10 +5,11 @@
 //! quick study writes one to `experiments/results/quick/models/early`), without one the GP
 //! baseline does, which needs no training.
 
-use energymap_data::scene::generate;
-use energymap_data::{Environment, RobotProfile, Sample, SampleConfig};
+use energymap_data::{Environment, RobotProfile};
 use energymap_pipeline::{GpPredictor, MapPredictor, UNetPredictor, drive, measured};
 use energymap_planner::{Algorithm, BlockedPolicy, CostMap};
+use energymap_synthetic::generate;
+use energymap_synthetic::{Sample, SampleConfig};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 

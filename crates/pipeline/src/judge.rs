@@ -3,8 +3,9 @@
 
 use std::path::Path;
 
-use energymap_data::telemetry::simulate_path;
-use energymap_data::{Grid, LoggingConfig, RobotProfile, Telemetry, TelemetryConfig};
+use energymap_data::{Grid, LoggingConfig, RobotProfile};
+use energymap_formats::telemetry::simulate_path;
+use energymap_formats::{Telemetry, TelemetryConfig};
 use image::RgbImage;
 use rand_chacha::ChaCha8Rng;
 

@@ -92,7 +92,7 @@ impl Stage {
         };
         let text = serde_json::to_string_pretty(&record)
             .map_err(|e| crate::PipelineError::Invalid(e.to_string()))?;
-        energymap_data::io::write_text(&self.path, &(text + "\n"))?;
+        energymap_formats::io::write_text(&self.path, &(text + "\n"))?;
         Ok(())
     }
 }

@@ -267,7 +267,7 @@ fn bad_queries_are_typed_errors() {
 #[test]
 fn cost_field_matches_scikit_image() {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data");
-    let grid = energymap_data::io::read_npy(&dir.join("mcp_32.npy")).unwrap();
+    let grid = energymap_formats::io::read_npy(&dir.join("mcp_32.npy")).unwrap();
     let reference: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("mcp_32.json")).unwrap()).unwrap();
     let map = CostMap::new(&grid, 1.0, Untraversable::default()).unwrap();

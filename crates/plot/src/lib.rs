@@ -1,8 +1,8 @@
 //! Figures for people: energy maps with a colour bar in J/m, titled panels, line charts and
 //! histograms with axes, units and legends. Drawn with plotters into memory and returned as
-//! images, so callers compose panels and write files atomically (`energymap_data::io`).
+//! images, so callers compose panels and write files atomically (`energymap_formats::io`).
 
-use energymap_data::viz::viridis;
+use energymap_formats::viz::viridis;
 use image::RgbImage;
 use plotters::coord::Shift;
 use plotters::prelude::*;

@@ -7,13 +7,14 @@
 use std::time::Instant;
 
 use anyhow::{Context as _, Result};
-use energymap_data::io::write_png;
-use energymap_data::{RobotProfile, Sample, SampleConfig, Scene};
+use energymap_data::{RobotProfile, Scene};
+use energymap_formats::io::write_png;
 use energymap_model::{
     Augment, CostRandomisation, Example, FinetunePlan, LrDecay, SceneSource, Schedule, TrainConfig,
     Trainable, Trainer, choose_steps, evaluate, measured_samples, run,
 };
 use energymap_plot::{LineChart, Series, line_chart};
+use energymap_synthetic::{Sample, SampleConfig};
 use polars::prelude::*;
 use serde_json::json;
 
@@ -314,10 +315,10 @@ pub fn finetune_options(cx: &mut Context) -> Result<Outcome> {
         )?);
     }
     let mut df = frame(&rows)?;
-    energymap_data::table::write_csv(&cx.out.join("tables/finetune_options.csv"), &mut df)?;
+    energymap_formats::table::write_csv(&cx.out.join("tables/finetune_options.csv"), &mut df)?;
     write_png(
         &cx.out.join("figures/finetune_options.png"),
-        &energymap_data::viz::side_by_side(&charts, 8),
+        &energymap_formats::viz::side_by_side(&charts, 8),
     )?;
     let mut of = |key: &str| {
         found

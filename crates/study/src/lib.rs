@@ -17,14 +17,14 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, Result};
-use energymap_data::io::{write_png, write_text};
-use energymap_data::synthetic::{DatasetConfig, Sample, SplitSummary, write_dataset};
 use energymap_data::transect::{TransectConfig, TransectSet};
-use energymap_data::viz::{colour_map, overlay_measurements, side_by_side, stacked};
 use energymap_data::{Environment, Grid, RobotProfile};
+use energymap_formats::io::{write_png, write_text};
+use energymap_formats::viz::{colour_map, overlay_measurements, side_by_side, stacked};
 use energymap_gp_baseline::{CompareOptions, SamplingCase, compare_sampling};
 use energymap_pipeline::{Stage, StageState};
 use energymap_plot::{titled, with_colour_bar};
+use energymap_synthetic::{DatasetConfig, Sample, SplitSummary, write_dataset};
 use polars::prelude::*;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -376,7 +376,7 @@ fn transect_coverage(out: &Path, splits: &[SplitSummary], seed: u64, draws: usiz
         "reference_pct" => reference,
     )?;
     let path = out.join("tables/transect_coverage.csv");
-    energymap_data::table::write_csv(&path, &mut df)?;
+    energymap_formats::table::write_csv(&path, &mut df)?;
 
     println!(
         "[transect_coverage] mean {mean:.3} % (sd {sd:.3} %) over {draws} draws; reference ~1.5 %"
@@ -391,7 +391,7 @@ fn gp_sampling(out: &Path, seed: u64, maps: usize) -> Result<(f64, f64)> {
     let robot = RobotProfile::builtin("rover").context("built-in robot")?;
     let samples: Vec<Sample> = (0..maps as u64)
         .map(|i| {
-            let image_seed = energymap_data::synthetic::image_seed(seed, 0x6770, i);
+            let image_seed = energymap_synthetic::image_seed(seed, 0x6770, i);
             Sample::generate(
                 Environment::Cornfield,
                 &robot,
@@ -427,7 +427,7 @@ fn gp_sampling(out: &Path, seed: u64, maps: usize) -> Result<(f64, f64)> {
         "mae_j_per_m" => rows.map(|x| x.metrics.mae_j_per_m),
         "mare" => rows.map(|x| x.metrics.mare),
     )?;
-    energymap_data::table::write_csv(&out.join("tables/gp_sampling.csv"), &mut df)?;
+    energymap_formats::table::write_csv(&out.join("tables/gp_sampling.csv"), &mut df)?;
 
     // Figure: per map, truth | uniform samples | GP | transects | GP.
     let (lo, hi) = (100.0, 250.0);

@@ -6,16 +6,15 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context as _, Result};
-use energymap_data::io::write_png;
 use energymap_data::measure::simulate_transects;
-use energymap_data::synthetic::{DatasetConfig, image_seed};
 use energymap_data::transect::{TransectSet, uniform_samples};
-use energymap_data::viz::{colour_map, overlay_measurements, side_by_side, stacked};
-use energymap_data::{Grid, Measurement, Measurements, RobotProfile, Sample, SampleConfig};
+use energymap_data::{Grid, Measurement, Measurements, RobotProfile};
 use energymap_eval::{
     BreakdownAccumulator, ErrorBreakdown, MapMetrics, MetricsAccumulator, heldout_consistency,
     map_metrics,
 };
+use energymap_formats::io::write_png;
+use energymap_formats::viz::{colour_map, overlay_measurements, side_by_side, stacked};
 use energymap_grid::EnergyMap;
 use energymap_model::{
     Augment, CostRandomisation, Device, EnergyNet, EpochRecord, Example, ExampleSource, Fusion,
@@ -27,6 +26,8 @@ use energymap_pipeline::{
     predict_batched,
 };
 use energymap_plot::{LineChart, Series, line_chart, titled, with_colour_bar};
+use energymap_synthetic::{DatasetConfig, image_seed};
+use energymap_synthetic::{Sample, SampleConfig};
 use polars::prelude::*;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -374,7 +375,7 @@ pub fn map_building(cx: &mut Context) -> Result<Outcome> {
         "rmse_j_per_m" => rows.iter().map(|m| m.rmse_j_per_m).collect::<Vec<_>>(),
         "mare" => rows.iter().map(|m| m.mare).collect::<Vec<_>>(),
     )?;
-    energymap_data::table::write_csv(&cx.out.join("tables/map_building.csv"), &mut df)?;
+    energymap_formats::table::write_csv(&cx.out.join("tables/map_building.csv"), &mut df)?;
     write_learning_curve(&cx.out, &[("early", &t.records)])?;
 
     let (samples, examples) = cx.samples_and_examples("cornfield-val")?;
@@ -472,7 +473,7 @@ pub fn heldout_transects(cx: &mut Context) -> Result<Outcome> {
         "image" => names, "heldout_pixels" => pixels,
         "mean_relative_error" => rel, "mean_abs_error_j_per_m" => abs,
     )?;
-    energymap_data::table::write_csv(&cx.out.join("tables/heldout_transects.csv"), &mut df)?;
+    energymap_formats::table::write_csv(&cx.out.join("tables/heldout_transects.csv"), &mut df)?;
     if !profile_series.is_empty() {
         let chart = LineChart {
             title: "held-out transects, cornfield-val_000".into(),
@@ -509,7 +510,7 @@ pub fn similar_area(cx: &mut Context) -> Result<Outcome> {
         "rmse_j_per_m" => [val.rmse_j_per_m, m.rmse_j_per_m],
         "mare" => [val.mare, m.mare],
     )?;
-    energymap_data::table::write_csv(&cx.out.join("tables/similar_area.csv"), &mut df)?;
+    energymap_formats::table::write_csv(&cx.out.join("tables/similar_area.csv"), &mut df)?;
     write_map_figure(
         cx,
         &t.net,
@@ -633,7 +634,7 @@ pub fn finetune_new_robot(cx: &mut Context) -> Result<Outcome> {
         "rmse_j_per_m" => rows.iter().map(|r| r.4.rmse_j_per_m).collect::<Vec<_>>(),
         "mare" => rows.iter().map(|r| r.4.mare).collect::<Vec<_>>(),
     )?;
-    energymap_data::table::write_csv(&cx.out.join("tables/finetune_new_robot.csv"), &mut df)?;
+    energymap_formats::table::write_csv(&cx.out.join("tables/finetune_new_robot.csv"), &mut df)?;
     // Figure: image | truth | pretrained | fine-tuned.
     let k = test.len().min(2);
     let before = cx.predict(&t.net, &test[..k], cost)?;
@@ -736,7 +737,7 @@ pub fn measurement_ablation(cx: &mut Context) -> Result<Outcome> {
         "reference_claim" => ["-", "about 400 everywhere", "outputs about double"],
         "pass" => [true, const_pass, x2_pass],
     )?;
-    energymap_data::table::write_csv(&cx.out.join("tables/measurement_ablation.csv"), &mut df)?;
+    energymap_formats::table::write_csv(&cx.out.join("tables/measurement_ablation.csv"), &mut df)?;
     // Figure: original | constant 400 | x2 for one image, one colour scale.
     let hi = constant[0]
         .as_slice()
@@ -790,7 +791,7 @@ pub fn fusion_ablation(cx: &mut Context) -> Result<Outcome> {
         "val_rmse_j_per_m" => [me.rmse_j_per_m, ml.rmse_j_per_m],
         "val_mare" => [me.mare, ml.mare],
     )?;
-    energymap_data::table::write_csv(&cx.out.join("tables/fusion_ablation.csv"), &mut df)?;
+    energymap_formats::table::write_csv(&cx.out.join("tables/fusion_ablation.csv"), &mut df)?;
     let (samples, examples) = cx.samples_and_examples("cornfield-val")?;
     let shown = &examples[..examples.len().min(3)];
     let (pe, pl) = (
@@ -881,7 +882,7 @@ pub fn head_ablation(cx: &mut Context) -> Result<Outcome> {
             .map(|r| r.2.pixels as f64 / r.1.pixels as f64)
             .collect::<Vec<_>>(),
     )?;
-    energymap_data::table::write_csv(&cx.out.join("tables/head_ablation.csv"), &mut df)?;
+    energymap_formats::table::write_csv(&cx.out.join("tables/head_ablation.csv"), &mut df)?;
     println!(
         "[head_ablation] pooled {:.2} % (boundary {:.2} %, interior {:.2} %), direct {:.2} % (boundary {:.2} %, interior {:.2} %)",
         100.0 * rows[0].1.mare,
@@ -976,7 +977,7 @@ pub fn baselines(cx: &mut Context) -> Result<Outcome> {
         "mare_traversable" => col(1, |m| m.mare),
         "mare_traversable_vs_true_e" => col(2, |m| m.mare),
     )?;
-    energymap_data::table::write_csv(&cx.out.join("tables/baselines.csv"), &mut df)?;
+    energymap_formats::table::write_csv(&cx.out.join("tables/baselines.csv"), &mut df)?;
     println!(
         "[baselines] error: U-Net {:.2} %, GP uniform {:.2} %, GP transects {:.2} %, class means {:.2} %, nearest {:.2} %",
         100.0 * m[0][0].mare,
@@ -1181,7 +1182,7 @@ fn write_real_tables(out: &Path, rows: &[ScoredMaps; 5], scores: &[RealScores]) 
         "mare_traversable" => col(|s| s.traversable.mare),
         "measured_pixels_called_untraversable" => col(|s| s.measured_blocked),
     )?;
-    energymap_data::table::write_csv(&out.join("tables/real_imagery.csv"), &mut df)?;
+    energymap_formats::table::write_csv(&out.join("tables/real_imagery.csv"), &mut df)?;
     let broken_down = [0, 1, 4];
     write_breakdown(
         &out.join("tables/real_imagery_breakdown.csv"),
@@ -1321,7 +1322,7 @@ fn write_breakdown(path: &Path, methods: &[String], parts: &[ErrorBreakdown]) ->
         "method" => method, "pixels" => part, "pixel_share" => pixels,
         "error_share" => error, "mare" => mare,
     )?;
-    energymap_data::table::write_csv(path, &mut df)?;
+    energymap_formats::table::write_csv(path, &mut df)?;
     Ok(())
 }
 
@@ -1492,7 +1493,7 @@ fn write_learning_curve(out: &Path, runs: &[(&str, &Vec<EpochRecord>)]) -> Resul
         "fusion" => fusion, "epoch" => epoch, "step" => step, "seconds" => secs,
         "train_loss" => loss, "val_mare" => mare,
     )?;
-    energymap_data::table::write_csv(&out.join("tables/learning_curve.csv"), &mut df)?;
+    energymap_formats::table::write_csv(&out.join("tables/learning_curve.csv"), &mut df)?;
     let series = |f: &dyn Fn(&EpochRecord) -> Option<f64>, what: &str| -> Vec<Series> {
         runs.iter()
             .map(|(name, rs)| Series {

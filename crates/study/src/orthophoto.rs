@@ -9,10 +9,10 @@ use std::path::Path;
 use std::time::Instant;
 
 use anyhow::{Context, Result};
-use energymap_data::synthetic::DatasetConfig;
 use energymap_data::{Measurement, Measurements};
 use energymap_geo::{Crs, GeoTransform, Georef, MapLayout, MemoryCap, Orthophoto};
 use energymap_model::{EnergyNet, TileOptions, TilePredictor};
+use energymap_synthetic::DatasetConfig;
 use serde::Serialize;
 
 use crate::alloc::{peak_since, reset_peak};

@@ -4,16 +4,17 @@
 //! random start/goal pairs; and the regret against the path planned on the true map.
 
 use anyhow::{Context as _, Result};
-use energymap_data::io::write_png;
-use energymap_data::viz::side_by_side;
-use energymap_data::{RobotProfile, Sample};
+use energymap_data::RobotProfile;
 use energymap_eval::{median, regret_pct};
+use energymap_formats::io::write_png;
+use energymap_formats::viz::side_by_side;
 use energymap_grid::EnergyMap;
 use energymap_pipeline::{draw_paths, drive};
 use energymap_planner::{
     Algorithm, BlockedPolicy, CostMap, Path as GridPath, Untraversable, savings_pct,
 };
 use energymap_plot::{LineChart, Series, histogram, line_chart, titled};
+use energymap_synthetic::Sample;
 use polars::prelude::*;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -103,7 +104,7 @@ pub fn path_planning(cx: &mut Context) -> Result<Outcome> {
         "true_map_savings_pct" => col(|r| r.possible_pct),
         "regret_pct" => col(|r| r.regret_pct),
     )?;
-    energymap_data::table::write_csv(&cx.out.join("tables/path_planning.csv"), &mut df)?;
+    energymap_formats::table::write_csv(&cx.out.join("tables/path_planning.csv"), &mut df)?;
     // Summary per scene.
     let mut names = Vec::new();
     let (mut pairs, mut sav, mut reg, mut mean_sav) = (vec![], vec![], vec![], vec![]);
@@ -128,7 +129,7 @@ pub fn path_planning(cx: &mut Context) -> Result<Outcome> {
         "mean_savings_pct" => mean_sav, "median_true_map_savings_pct" => possible.clone(),
         "median_regret_pct" => reg.clone(),
     )?;
-    energymap_data::table::write_csv(&cx.out.join("tables/path_planning_summary.csv"), &mut df)?;
+    energymap_formats::table::write_csv(&cx.out.join("tables/path_planning_summary.csv"), &mut df)?;
     let all_s = col(|r| r.savings_pct);
     let all_r = col(|r| r.regret_pct);
     write_png(

@@ -4,7 +4,7 @@
 use std::path::Path;
 
 use anyhow::Result;
-use energymap_data::io::write_text;
+use energymap_formats::io::write_text;
 
 use crate::Summary;
 use crate::results::Results;

@@ -5,8 +5,8 @@
 use std::time::Instant;
 
 use anyhow::{Context as _, Result};
-use energymap_data::io::write_png;
-use energymap_data::viz::side_by_side;
+use energymap_formats::io::write_png;
+use energymap_formats::viz::side_by_side;
 use energymap_model::{TileOptions, predict_tiled};
 use energymap_planner::{CostMap, Untraversable};
 use energymap_plot::{LineChart, Series, line_chart};
@@ -93,7 +93,7 @@ pub fn scaling(cx: &mut Context) -> Result<Outcome> {
         "inference_seconds" => infer_s.clone(), "inference_peak_mib" => infer_mb.clone(),
         "planning_seconds" => plan_s.clone(), "planning_peak_mib" => plan_mb.clone(),
     )?;
-    energymap_data::table::write_csv(&cx.out.join("tables/scaling.csv"), &mut df)?;
+    energymap_formats::table::write_csv(&cx.out.join("tables/scaling.csv"), &mut df)?;
     let mp: Vec<f64> = sides.iter().map(|&s| (s as f64).powi(2) / 1e6).collect();
     let pts = |v: &[f64]| {
         mp.iter()
@@ -190,6 +190,6 @@ fn streamed_orthophoto(
         "peak_rss_mib" => [o.peak_rss_mib], "orthophoto_mib" => [o.orthophoto_mib],
         "map_mib" => [o.map_mib],
     )?;
-    energymap_data::table::write_csv(&cx.out.join("tables/scaling_orthophoto.csv"), &mut odf)?;
+    energymap_formats::table::write_csv(&cx.out.join("tables/scaling_orthophoto.csv"), &mut odf)?;
     Ok(o)
 }

@@ -5,9 +5,9 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::classes::{ClassTable, LabelMap};
-use crate::error::{Error, Result};
 use crate::io::read_rgb;
+use energymap_data::classes::{ClassTable, LabelMap};
+use energymap_data::error::{Error, Result};
 
 const IMAGE_EXTENSIONS: [&str; 5] = ["png", "jpg", "jpeg", "tif", "tiff"];
 
@@ -157,11 +157,8 @@ impl LabelledFolder {
     }
 
     /// Image `i` whole, as a scene to measure (training draws random crops of it).
-    pub fn scene(&self, i: usize) -> Result<crate::scene::Scene> {
-        Ok(crate::scene::Scene::from_labelled(
-            self.load(i)?,
-            self.classes.clone(),
-        ))
+    pub fn scene(&self, i: usize) -> Result<energymap_data::scene::Scene> {
+        Ok(self.load(i)?.into_scene(self.classes.clone()))
     }
 
     /// Windows of `size` x `size` over image `i` overlapping by `overlap`, at most `most`
@@ -173,7 +170,7 @@ impl LabelledFolder {
         size: usize,
         overlap: usize,
         most: usize,
-    ) -> Result<Vec<crate::scene::Scene>> {
+    ) -> Result<Vec<energymap_data::scene::Scene>> {
         let img = self.load(i)?;
         let windows = tiles(
             img.labels.width(),
@@ -185,7 +182,7 @@ impl LabelledFolder {
         Ok(spread(&windows, most)
             .into_iter()
             .filter_map(|w| img.crop(w))
-            .map(|c| crate::scene::Scene::from_labelled(c, self.classes.clone()))
+            .map(|c| c.into_scene(self.classes.clone()))
             .collect())
     }
 
@@ -195,7 +192,7 @@ impl LabelledFolder {
         &self,
         range: Option<std::ops::Range<usize>>,
         size: usize,
-    ) -> Result<Vec<crate::scene::Scene>> {
+    ) -> Result<Vec<energymap_data::scene::Scene>> {
         let mut scenes = Vec::new();
         for i in range.unwrap_or(0..self.len()) {
             let img = self.load(i)?;
@@ -210,10 +207,7 @@ impl LabelledFolder {
             }
             for win in windows {
                 if let Some(crop) = img.crop(win) {
-                    scenes.push(crate::scene::Scene::from_labelled(
-                        crop,
-                        self.classes.clone(),
-                    ));
+                    scenes.push(crop.into_scene(self.classes.clone()));
                 }
             }
         }
@@ -222,6 +216,11 @@ impl LabelledFolder {
 }
 
 impl LabelledImage {
+    /// This image as a scene to measure, with its folder's classes.
+    pub fn into_scene(self, classes: ClassTable) -> energymap_data::Scene {
+        energymap_data::Scene::from_labelled(self.rgb, self.labels, classes)
+    }
+
     /// The window's image and labels.
     pub fn crop(&self, w: Window) -> Option<LabelledImage> {
         if w.x + w.width > self.labels.width() || w.y + w.height > self.labels.height() {

@@ -3,8 +3,8 @@
 
 use std::path::PathBuf;
 
-use energymap_data::folder::{LabelledFolder, tiles};
 use energymap_data::{RobotProfile, TransectConfig, TransectSet};
+use energymap_formats::folder::{LabelledFolder, tiles};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 

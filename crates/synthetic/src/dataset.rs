@@ -1,6 +1,6 @@
 //! Synthetic labelled samples and the paper-shaped synthetic dataset: scenes, transects,
 //! simulated measurements and the reference's E/L ground truth, written in the labelled-folder
-//! layout that [`crate::folder::LabelledFolder`] reads.
+//! layout that [`energymap_formats::folder::LabelledFolder`] reads.
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -10,14 +10,16 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::error::{Error, Result};
-use crate::io::{write_atomic, write_f32_tiff, write_png, write_text};
-use crate::measure::{LoggingConfig, Measurements, simulate_transects};
-use crate::raster::Grid;
-use crate::robot::RobotProfile;
-use crate::scene::{Environment, Scene, generate};
-use crate::transect::{Coverage, Orientation, TransectConfig, TransectSet};
-use crate::truth::{GroundTruth, Unmeasured, interpolate_ground_truth};
+use crate::scene::generate;
+use energymap_data::error::{Error, Result};
+use energymap_data::measure::{LoggingConfig, Measurements, simulate_transects};
+use energymap_data::raster::Grid;
+use energymap_data::robot::RobotProfile;
+use energymap_data::scene::{Environment, Scene};
+use energymap_data::transect::{Coverage, Orientation, TransectConfig, TransectSet};
+use energymap_data::truth::{GroundTruth, Unmeasured, interpolate_ground_truth};
+use energymap_formats::MeasurementsCsv;
+use energymap_formats::io::{write_atomic, write_f32_tiff, write_png, write_text};
 
 /// One synthetic training or test sample.
 #[derive(Debug, Clone)]
@@ -66,6 +68,20 @@ impl Sample {
     }
 
     /// Measures an existing scene with transects drawn from `rng`.
+    ///
+    /// ```
+    /// use energymap_data::{Environment, RobotProfile};
+    /// use energymap_synthetic::{Sample, SampleConfig, generate};
+    /// use rand::SeedableRng;
+    /// // A generated garden, measured by the Husky along the reference's transects.
+    /// let husky = RobotProfile::builtin("husky").unwrap();
+    /// let scene = generate(Environment::Garden, 128, 128, 1);
+    /// let config = SampleConfig { size: 128, ..SampleConfig::default() };
+    /// let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+    /// let s = Sample::measure(scene, &husky, &config, &mut rng).unwrap();
+    /// assert!(!s.measurements.is_empty());
+    /// assert!(s.measurements.points().iter().all(|m| m.e > 100.0 && m.e < 300.0));
+    /// ```
     pub fn measure(
         scene: Scene,
         robot: &RobotProfile,
@@ -212,7 +228,7 @@ impl DatasetConfig {
             .ok_or_else(|| Error::invalid(format!("no split named '{split}'")))?;
         RobotProfile::builtin(&spec.robot).ok_or_else(|| Error::UnknownRobot {
             name: spec.robot.clone(),
-            builtins: crate::robot::BUILTIN_ROBOTS.join(", "),
+            builtins: energymap_data::robot::BUILTIN_ROBOTS.join(", "),
         })
     }
 }
@@ -245,7 +261,7 @@ pub fn write_dataset(
     for (split_index, split) in config.splits.iter().enumerate() {
         let robot = RobotProfile::builtin(&split.robot).ok_or_else(|| Error::UnknownRobot {
             name: split.robot.clone(),
-            builtins: crate::robot::BUILTIN_ROBOTS.join(", "),
+            builtins: energymap_data::robot::BUILTIN_ROBOTS.join(", "),
         })?;
         let dir = out.join(&split.name);
         let classes = split.environment.class_table();
@@ -310,13 +326,13 @@ pub fn write_drive_logs(
     stem: &str,
     sample: &Sample,
     robot: &RobotProfile,
-    logging: &crate::measure::LoggingConfig,
+    logging: &energymap_data::measure::LoggingConfig,
     seed: u64,
 ) -> Result<()> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x1095_0000_0000_0000);
     let mut t = 0.0;
     for (k, drive) in sample.transects.drives.iter().enumerate() {
-        let log = crate::telemetry::simulate_drive(
+        let log = energymap_formats::telemetry::simulate_drive(
             &sample.true_energy,
             drive,
             robot.noise_std,
@@ -332,7 +348,7 @@ pub fn write_drive_logs(
             .join("telemetry")
             .join(stem)
             .join(format!("drive_{k:02}.csv"));
-        crate::telemetry::write_log_csv(&path, &log, logging.gsd_m as f64)?;
+        energymap_formats::telemetry::write_log_csv(&path, &log, logging.gsd_m as f64)?;
     }
     Ok(())
 }
@@ -369,7 +385,7 @@ pub fn write_transects_csv(path: &Path, set: &TransectSet) -> Result<()> {
         "length_px" => t.iter().map(|t| t.length as u32).collect::<Vec<_>>(),
     )
     .map_err(table_err)?;
-    crate::table::write_csv(path, &mut df)
+    energymap_formats::table::write_csv(path, &mut df)
 }
 
 fn write_json(path: &Path, value: &impl Serialize) -> Result<()> {
@@ -393,8 +409,8 @@ pub fn image_seed(seed: u64, split: u64, index: u64) -> u64 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::folder::LabelledFolder;
-    use crate::io::read_f32_tiff;
+    use energymap_formats::folder::LabelledFolder;
+    use energymap_formats::io::read_f32_tiff;
 
     #[test]
     fn written_split_reads_back_as_a_labelled_folder() {

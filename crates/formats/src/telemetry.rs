@@ -8,11 +8,11 @@ use rand::Rng;
 use rand_distr::{Distribution, Normal};
 use serde::{Deserialize, Serialize};
 
-use crate::error::{Error, Result};
-use crate::measure::{LoggingConfig, Measurements};
-use crate::raster::Grid;
 use crate::table::{f64_column, read_table};
-use crate::transect::Transect;
+use energymap_data::error::{Error, Result};
+use energymap_data::measure::{LoggingConfig, Measurements};
+use energymap_data::raster::Grid;
+use energymap_data::transect::Transect;
 
 /// Column names of a log.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
@@ -688,7 +688,7 @@ mod tests {
 
     #[test]
     fn a_simulated_drive_ingests_back_to_the_map_it_drove_over() {
-        use crate::transect::{Orientation, Transect};
+        use energymap_data::transect::{Orientation, Transect};
         let mut energy = Grid::filled(40, 10, 150.0f32);
         for x in 20..40 {
             *energy.get_mut(x, 4) = 230.0;

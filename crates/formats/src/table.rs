@@ -5,7 +5,7 @@ use std::path::Path;
 
 use polars::prelude::*;
 
-use crate::error::{Error, Result};
+use energymap_data::error::{Error, Result};
 
 /// Reads a CSV (with header) or, by extension `.parquet`/`.pq`, a Parquet file. CSV cells are
 /// read as text and parsed by [`f64_column`], so a bad cell anywhere in the file is reported
@@ -142,12 +142,4 @@ pub fn f64_column(df: &DataFrame, name: &str, path: &Path) -> Result<Vec<f64>> {
         .collect()
 }
 
-/// A library's multi-line message as one line: its lines joined, blank ones and hints dropped.
-pub fn one_line(message: &str) -> String {
-    message
-        .lines()
-        .map(str::trim)
-        .filter(|l| !l.is_empty() && !l.starts_with("Hint:") && !l.starts_with("hint:"))
-        .collect::<Vec<_>>()
-        .join("; ")
-}
+pub use energymap_data::one_line;

@@ -4,8 +4,10 @@
 
 use std::path::Path;
 
-use energymap_data::io::{read_energy_map, write_f32_tiff, write_npy};
-use energymap_data::{ClassTable, Grid, Measurements, RobotProfile, Telemetry, TelemetryConfig};
+use energymap_data::{ClassTable, Grid, Measurements, RobotProfile};
+use energymap_formats::MeasurementsCsv;
+use energymap_formats::io::{read_energy_map, write_f32_tiff, write_npy};
+use energymap_formats::{Telemetry, TelemetryConfig};
 use proptest::prelude::*;
 
 fn config() -> ProptestConfig {

@@ -1,0 +1,14 @@
+//! Synthetic data: procedural aerial scenes (cornfield, similar cornfield, garden) and the
+//! datasets of the study, each image measured along transects with its reference ground truth,
+//! written in the layout [`energymap_formats::LabelledFolder`] reads.
+//!
+//! The same seed always gives the same scene and dataset.
+
+pub mod dataset;
+pub mod scene;
+
+pub use dataset::{
+    DatasetConfig, Sample, SampleConfig, SplitSpec, SplitSummary, image_seed, write_dataset,
+    write_drive_logs, write_sample, write_transects_csv,
+};
+pub use scene::generate;
