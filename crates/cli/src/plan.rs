@@ -9,6 +9,7 @@ use energymap_formats::io::{OutputSet, read_rgb};
 use energymap_formats::viz::{colour_map, value_range};
 use energymap_geo::geojson::{LineFeature, feature_collection};
 use energymap_geo::{Georef, MemoryCap};
+use energymap_grid::EnergyMap;
 use energymap_planner::{
     Algorithm, BlockedPolicy, CostMap, DEFAULT_LABEL_LIMIT, Path, PlanError, PlannedPath,
     Untraversable, savings_pct,
@@ -146,16 +147,28 @@ pub fn run(a: &PlanArgs) -> Result<()> {
         .as_deref()
         .map(|p| background(p, &grid))
         .transpose()?;
-    let untraversable = Untraversable {
-        nan: true,
-        threshold: a.threshold,
-        policy: match a.untraversable {
-            Blocked::Blocked => BlockedPolicy::Blocked,
-            Blocked::HighCost => BlockedPolicy::HighCost(a.high_cost),
-        },
+    let policy = match a.untraversable {
+        Blocked::Blocked => BlockedPolicy::Blocked,
+        Blocked::HighCost => BlockedPolicy::HighCost(a.high_cost),
     };
-    let map =
-        CostMap::new(&grid, gsd, untraversable).with_context(|| a.map.display().to_string())?;
+    let energy_map = EnergyMap::new(grid, gsd)
+        .with_context(|| a.map.display().to_string())?
+        .with_georef(georef);
+    let map = match a.threshold {
+        None => CostMap::from_energy_map(&energy_map, policy),
+        // A map from another tool that priced walls instead of leaving them NaN.
+        Some(t) => CostMap::new(
+            energy_map.values(),
+            gsd,
+            Untraversable {
+                nan: true,
+                threshold: Some(t),
+                policy,
+            },
+        ),
+    }
+    .with_context(|| a.map.display().to_string())?;
+    let georef = energy_map.georef().cloned();
     let in_map = georef.as_ref().filter(|_| !a.pixels && !a.metres);
     let to_px = |p, flag| to_pixel(a, &map, in_map, gsd, p, flag);
     let (start, goal) = (to_px(a.from, "--from")?, to_px(a.to, "--to")?);
@@ -230,7 +243,12 @@ pub fn run(a: &PlanArgs) -> Result<()> {
         summary["geojson"] = json!(geojson.display().to_string());
         summary["crs"] = json!(g.crs.name());
     }
-    let img = picture(background, &grid, &shortest.path, &planned.path);
+    let img = picture(
+        background,
+        energy_map.values(),
+        &shortest.path,
+        &planned.path,
+    );
     outputs.add_png(&png, &img)?;
     outputs.commit()?;
     summary["picture_png"] = json!(png.display().to_string());

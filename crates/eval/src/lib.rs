@@ -2,6 +2,7 @@
 //! (pixels of `ignore` classes, and NaN truth, never count).
 
 use energymap_data::Grid;
+use energymap_grid::EnergyMap;
 use serde::{Deserialize, Serialize};
 
 /// Errors of one prediction, or of many pooled together.
@@ -77,6 +78,20 @@ impl MetricsAccumulator {
             self.n += 1;
         }
         Ok(())
+    }
+
+    /// Adds a predicted [`EnergyMap`] against the reference's ground truth (true e, the
+    /// robot's fixed `untraversable_cost` on untraversable ground, NaN where unknown): the map's
+    /// untraversable pixels are priced at the same cost, so a wall called ground, or ground
+    /// called a wall, counts as the difference, as the reference scores it.
+    pub fn add_map(
+        &mut self,
+        pred: &EnergyMap,
+        truth: &Grid<f32>,
+        untraversable_cost: f32,
+        evaluate: Option<&Grid<bool>>,
+    ) -> Result<(), MetricsError> {
+        self.add(&pred.priced(untraversable_cost), truth, evaluate)
     }
 
     /// The pooled metrics.
@@ -323,6 +338,21 @@ pub fn median(values: &[f64]) -> Option<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn an_energy_map_is_scored_with_its_walls_at_the_robots_cost() {
+        // Truth: ground at 100, a wall (the reference's 250), unknown.
+        let truth = Grid::from_vec(3, 1, vec![100.0f32, 250.0, f32::NAN]).unwrap();
+        // The map calls the ground a wall and the wall ground at 200.
+        let e = Grid::from_vec(3, 1, vec![f32::NAN, 200.0, 120.0]).unwrap();
+        let map = EnergyMap::new(e, 0.1).unwrap();
+        let mut acc = MetricsAccumulator::default();
+        acc.add_map(&map, &truth, 250.0, None).unwrap();
+        let m = acc.finish().unwrap();
+        assert_eq!(m.pixels, 2, "the unknown pixel does not count");
+        assert!((m.mae_j_per_m - 100.0).abs() < 1e-9, "150 and 50");
+        assert!((m.mare - (1.5 + 0.2) / 2.0).abs() < 1e-9);
+    }
 
     #[test]
     fn boundary_mask_marks_both_sides_of_a_class_edge() {

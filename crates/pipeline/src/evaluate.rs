@@ -62,9 +62,8 @@ pub fn evaluate_folder(
         for (ex, map) in crops.examples.iter().zip(&maps) {
             // Scored as the reference scores: untraversable ground at the robot's fixed cost.
             let (truth, mask) = truth_of(ex, cost)?;
-            let priced = map.priced(cost);
-            image.add(&priced, &truth, Some(&mask))?;
-            total.add(&priced, &truth, Some(&mask))?;
+            image.add_map(map, &truth, cost, Some(&mask))?;
+            total.add_map(map, &truth, cost, Some(&mask))?;
         }
         if let Ok(metrics) = image.finish() {
             per_image.push(ImageScore {

@@ -364,8 +364,22 @@ pub fn write_sample(dir: &Path, stem: &str, sample: &Sample) -> Result<()> {
     sample
         .measurements
         .write_csv(&path("measurements", "csv"))?;
-    write_f32_tiff(&path("truth", "tif"), &sample.truth.map)?;
+    write_f32_tiff(&path("truth", "tif"), &truth_file(sample))?;
     write_transects_csv(&path("transects", "csv"), &sample.transects)
+}
+
+/// The ground truth as an energy-map file: J/m, NaN where the robot cannot drive (and on
+/// ignored classes), the convention of every map the project writes, so `energymap plan`
+/// reads it as it reads a prediction. The in-memory truth keeps the reference's fixed cost.
+fn truth_file(sample: &Sample) -> Grid<f32> {
+    let classes = &sample.scene.classes;
+    let labels = &sample.scene.labels;
+    Grid::from_fn(labels.width(), labels.height(), |x, y| {
+        match classes.get(*labels.get(x, y)) {
+            Some(c) if c.traversable => *sample.truth.map.get(x, y),
+            _ => f32::NAN,
+        }
+    })
 }
 
 /// Transect geometry: one row per planned transect (`x_px,y_px,orientation,length_px`).
@@ -428,6 +442,11 @@ mod tests {
         let truth =
             read_f32_tiff(&dir.path().join(format!("cornfield-train/truth/{stem}.tif"))).unwrap();
         assert_eq!((truth.width(), truth.height()), (64, 64));
+        // NaN exactly where the robot cannot drive; the reference's E/L elsewhere.
+        for (x, y, &e) in truth.iter_xy() {
+            let class = folder.classes().get(*img.labels.get(x, y)).unwrap();
+            assert_eq!(e.is_nan(), !class.traversable, "({x}, {y}): {e}");
+        }
         let m = Measurements::read_csv(
             &dir.path()
                 .join(format!("cornfield-train/measurements/{stem}.csv")),
