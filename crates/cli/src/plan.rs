@@ -100,6 +100,28 @@ enum Search {
     Dijkstra,
 }
 
+/// The graph of the map under the flags: NaN blocked, or driven at `--high-cost`; with
+/// `--threshold`, a map from another tool that priced walls instead of leaving them NaN.
+fn cost_map(a: &PlanArgs, energy_map: &EnergyMap) -> Result<CostMap> {
+    let policy = match a.untraversable {
+        Blocked::Blocked => BlockedPolicy::Blocked,
+        Blocked::HighCost => BlockedPolicy::HighCost(a.high_cost),
+    };
+    let map = match a.threshold {
+        None => CostMap::from_energy_map(energy_map, policy),
+        Some(t) => CostMap::new(
+            energy_map.values(),
+            energy_map.gsd_m(),
+            Untraversable {
+                nan: true,
+                threshold: Some(t),
+                policy,
+            },
+        ),
+    };
+    map.with_context(|| a.map.display().to_string())
+}
+
 /// A number as a person would write it back: 1e30, not thirty-one digits.
 fn short(v: f64) -> String {
     if v != 0.0 && !(1e-4..1e7).contains(&v.abs()) {
@@ -147,27 +169,10 @@ pub fn run(a: &PlanArgs) -> Result<()> {
         .as_deref()
         .map(|p| background(p, &grid))
         .transpose()?;
-    let policy = match a.untraversable {
-        Blocked::Blocked => BlockedPolicy::Blocked,
-        Blocked::HighCost => BlockedPolicy::HighCost(a.high_cost),
-    };
     let energy_map = EnergyMap::new(grid, gsd)
         .with_context(|| a.map.display().to_string())?
         .with_georef(georef);
-    let map = match a.threshold {
-        None => CostMap::from_energy_map(&energy_map, policy),
-        // A map from another tool that priced walls instead of leaving them NaN.
-        Some(t) => CostMap::new(
-            energy_map.values(),
-            gsd,
-            Untraversable {
-                nan: true,
-                threshold: Some(t),
-                policy,
-            },
-        ),
-    }
-    .with_context(|| a.map.display().to_string())?;
+    let map = cost_map(a, &energy_map)?;
     let georef = energy_map.georef().cloned();
     let in_map = georef.as_ref().filter(|_| !a.pixels && !a.metres);
     let to_px = |p, flag| to_pixel(a, &map, in_map, gsd, p, flag);

@@ -8,6 +8,21 @@ use energymap_data::{Error, Measurement, Measurements, Result};
 use polars::prelude::*;
 
 /// Reading and writing [`Measurements`] as CSV.
+///
+/// ```
+/// use energymap_data::{Measurement, Measurements};
+/// use energymap_formats::MeasurementsCsv;
+/// let dir = tempfile::tempdir().unwrap();
+/// let path = dir.path().join("m.csv");
+/// let m = Measurements::new(64, 64, vec![Measurement { x: 3, y: 5, e: 185.0, length_px: 1.0 }])
+///     .unwrap();
+/// m.write_csv(&path).unwrap();
+/// assert!(std::fs::read_to_string(&path).unwrap().starts_with("x_px,y_px,e_j_per_m\n3,5,185"));
+/// assert_eq!(Measurements::read_csv(&path, 64, 64).unwrap(), m);
+/// // A row outside the image is an error naming the row.
+/// let e = Measurements::read_csv(&path, 2, 2).unwrap_err().to_string();
+/// assert!(e.contains("row 1"), "{e}");
+/// ```
 pub trait MeasurementsCsv: Sized {
     /// Writes `x_px,y_px,e_j_per_m`, one row per measured pixel, atomically.
     fn write_csv(&self, path: &Path) -> Result<()>;
