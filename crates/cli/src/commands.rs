@@ -5,13 +5,12 @@ use std::path::{Path, PathBuf};
 use anyhow::{Result, bail};
 use clap::{Args, Subcommand, ValueEnum};
 use energymap_data::Measurements;
-use energymap_formats::MeasurementsCsv;
-use energymap_formats::TimeUnit;
 use energymap_formats::io::OutputSet;
 use energymap_formats::telemetry::{
     CurrentSign, IngestReport, PositionUnit, Telemetry, TelemetryColumns, TelemetryConfig,
 };
 use energymap_formats::viz::{overlay_measurements, value_range};
+use energymap_formats::{MeasurementsCsv, TimeUnit};
 use energymap_pipeline::Bar;
 use energymap_synthetic::{DatasetConfig, write_dataset};
 

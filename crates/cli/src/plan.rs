@@ -9,7 +9,7 @@ use energymap_formats::io::{OutputSet, read_rgb};
 use energymap_formats::viz::{colour_map, value_range};
 use energymap_geo::geojson::{LineFeature, feature_collection};
 use energymap_geo::{Georef, MemoryCap};
-use energymap_grid::EnergyMap;
+use energymap_grid::{EnergyMap, Grid};
 use energymap_planner::{
     Algorithm, BlockedPolicy, CostMap, DEFAULT_LABEL_LIMIT, Path, PlanError, PlannedPath,
     Untraversable, savings_pct,
@@ -100,26 +100,33 @@ enum Search {
     Dijkstra,
 }
 
-/// The graph of the map under the flags: NaN blocked, or driven at `--high-cost`; with
-/// `--threshold`, a map from another tool that priced walls instead of leaving them NaN.
-fn cost_map(a: &PlanArgs, energy_map: &EnergyMap) -> Result<CostMap> {
+/// The graph of the map under the flags (NaN blocked, or driven at `--high-cost`), and the
+/// map's values back for the picture. A map in the project's convention is an [`EnergyMap`],
+/// refused with the pixel at fault when it holds a negative or infinite e; with
+/// `--threshold`, a map from another tool that priced walls (perhaps as infinity) is read as
+/// it stands, values at or above the threshold untraversable.
+fn cost_map(a: &PlanArgs, grid: Grid<f32>, gsd: f64) -> Result<(CostMap, Grid<f32>)> {
     let policy = match a.untraversable {
         Blocked::Blocked => BlockedPolicy::Blocked,
         Blocked::HighCost => BlockedPolicy::HighCost(a.high_cost),
     };
-    let map = match a.threshold {
-        None => CostMap::from_energy_map(energy_map, policy),
-        Some(t) => CostMap::new(
-            energy_map.values(),
-            energy_map.gsd_m(),
-            Untraversable {
+    let context = || a.map.display().to_string();
+    Ok(match a.threshold {
+        None => {
+            let energy_map = EnergyMap::new(grid, gsd).with_context(context)?;
+            let map = CostMap::from_energy_map(&energy_map, policy).with_context(context)?;
+            (map, energy_map.into_values())
+        }
+        Some(t) => {
+            let untraversable = Untraversable {
                 nan: true,
                 threshold: Some(t),
                 policy,
-            },
-        ),
-    };
-    map.with_context(|| a.map.display().to_string())
+            };
+            let map = CostMap::new(&grid, gsd, untraversable).with_context(context)?;
+            (map, grid)
+        }
+    })
 }
 
 /// A number as a person would write it back: 1e30, not thirty-one digits.
@@ -169,11 +176,7 @@ pub fn run(a: &PlanArgs) -> Result<()> {
         .as_deref()
         .map(|p| background(p, &grid))
         .transpose()?;
-    let energy_map = EnergyMap::new(grid, gsd)
-        .with_context(|| a.map.display().to_string())?
-        .with_georef(georef);
-    let map = cost_map(a, &energy_map)?;
-    let georef = energy_map.georef().cloned();
+    let (map, grid) = cost_map(a, grid, gsd)?;
     let in_map = georef.as_ref().filter(|_| !a.pixels && !a.metres);
     let to_px = |p, flag| to_pixel(a, &map, in_map, gsd, p, flag);
     let (start, goal) = (to_px(a.from, "--from")?, to_px(a.to, "--to")?);
@@ -248,12 +251,7 @@ pub fn run(a: &PlanArgs) -> Result<()> {
         summary["geojson"] = json!(geojson.display().to_string());
         summary["crs"] = json!(g.crs.name());
     }
-    let img = picture(
-        background,
-        energy_map.values(),
-        &shortest.path,
-        &planned.path,
-    );
+    let img = picture(background, &grid, &shortest.path, &planned.path);
     outputs.add_png(&png, &img)?;
     outputs.commit()?;
     summary["picture_png"] = json!(png.display().to_string());
@@ -343,7 +341,7 @@ fn waypoint_csv(frame: &Frame, waypoints: &[(usize, usize)]) -> String {
 }
 
 /// The `--image` the paths are drawn over; it must have the map's size.
-fn background(p: &std::path::Path, grid: &energymap_data::Grid<f32>) -> Result<image::RgbImage> {
+fn background(p: &std::path::Path, grid: &Grid<f32>) -> Result<image::RgbImage> {
     let img = read_rgb(p)?;
     if (img.width() as usize, img.height() as usize) != (grid.width(), grid.height()) {
         bail!(
@@ -362,7 +360,7 @@ fn background(p: &std::path::Path, grid: &energymap_data::Grid<f32>) -> Result<i
 /// red.
 fn picture(
     background: Option<image::RgbImage>,
-    grid: &energymap_data::Grid<f32>,
+    grid: &Grid<f32>,
     shortest: &Path,
     planned: &Path,
 ) -> image::RgbImage {

@@ -219,6 +219,46 @@ fn plan_compares_energy_optimal_and_shortest_paths() {
         .success();
 }
 
+/// A map in the project's convention (NaN walls) holding an infinite e is refused with the
+/// pixel named; the same map from another tool, read with `--threshold`, has a wall there.
+#[test]
+fn plan_refuses_an_infinite_e_unless_a_threshold_prices_walls() {
+    let dir = tempfile::tempdir().unwrap();
+    // A wall of infinity across the middle but for the gap at x = 0.
+    let map = energymap_data::Grid::from_fn(5, 5, |x, y| {
+        if y == 2 && x > 0 {
+            f32::INFINITY
+        } else {
+            100.0
+        }
+    });
+    let map_path = dir.path().join("map.tif");
+    energymap_formats::io::write_f32_tiff(&map_path, &map).unwrap();
+    let out = dir.path().join("path.csv");
+    let plan = |extra: &[&str]| {
+        energymap()
+            .args(["plan", "--from", "4,0", "--to", "4,4", "--map"])
+            .arg(&map_path)
+            .arg("--out")
+            .arg(&out)
+            .args(extra)
+            .assert()
+    };
+    let refused = plan(&[]).failure();
+    let err = String::from_utf8(refused.get_output().stderr.clone()).unwrap();
+    assert!(
+        err.contains("map.tif") && err.contains("pixel (1, 2)"),
+        "{err}"
+    );
+    assert!(!out.exists(), "nothing written on failure");
+    plan(&["--threshold", "250"]).success();
+    let csv = std::fs::read_to_string(&out).unwrap();
+    assert!(
+        csv.lines().any(|l| l.starts_with("0,2,")),
+        "through the gap: {csv}"
+    );
+}
+
 #[test]
 fn plan_rejects_bad_endpoints_and_maps() {
     let dir = tempfile::tempdir().unwrap();

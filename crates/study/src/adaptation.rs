@@ -24,7 +24,7 @@ use crate::results::{FinetuneOptions, Outcome, SiteOptions};
 /// A new site and robot to adapt to: a few labelled images (the crops of each) and a test set.
 pub struct Site {
     pub name: &'static str,
-    /// `garden` or `dubai`, for the summary's keys.
+    /// `garden` or `dubai`: where its figures go in the results.
     pub key: &'static str,
     pub images: Vec<Vec<Scene>>,
     pub robot: RobotProfile,
@@ -200,7 +200,7 @@ pub fn finetune_options(cx: &mut Context) -> Result<Outcome> {
     let compared = options(cx);
     let mut rows = Vec::new();
     let mut charts = Vec::new();
-    let mut found: Vec<(&str, SiteOptions)> = Vec::new();
+    let (mut garden, mut dubai) = (None, None);
     for site in &sites {
         // The curve's test set: a few dozen crops, so that looking every few steps stays cheap.
         let stride = site
@@ -292,15 +292,16 @@ pub fn finetune_options(cx: &mut Context) -> Result<Outcome> {
             after: chosen,
             best: chosen,
         });
-        found.push((
-            site.key,
-            SiteOptions {
-                before: before.mare,
-                as_before,
-                checked: chosen,
-                checked_steps: choice.steps,
-            },
-        ));
+        let found = Some(SiteOptions {
+            before: before.mare,
+            as_before,
+            checked: chosen,
+            checked_steps: choice.steps,
+        });
+        match site.key {
+            "garden" => garden = found,
+            _ => dubai = found,
+        }
         charts.push(line_chart(
             &LineChart {
                 title: format!("{}: test error while fine-tuning", site.name),
@@ -320,14 +321,7 @@ pub fn finetune_options(cx: &mut Context) -> Result<Outcome> {
         &cx.out.join("figures/finetune_options.png"),
         &energymap_formats::viz::side_by_side(&charts, 8),
     )?;
-    let mut of = |key: &str| {
-        found
-            .iter()
-            .position(|(k, _)| *k == key)
-            .map(|i| found.swap_remove(i).1)
-    };
-    let garden = of("garden").context("the garden site is always compared")?;
-    let dubai = of("dubai");
+    let garden = garden.context("the garden site is always compared")?;
     Ok(Outcome::FinetuneOptions(FinetuneOptions { garden, dubai }))
 }
 

@@ -167,10 +167,7 @@ pub fn run(args: &Options) -> Result<()> {
         if stage.is_some() {
             // Inputs as they stand after the run: a network this experiment trained is one.
             let inputs = stage_inputs(experiment, &out, &cx.profile, &config, args.seed, &extra);
-            let serde_json::Value::Object(record_of) = serde_json::to_value(&outcome)? else {
-                unreachable!("a tagged enum serialises as an object");
-            };
-            Stage::new(&record, &inputs).finished(record_of)?;
+            Stage::new(&record, &inputs).finished(outcome_record(&outcome)?)?;
         }
         results.record(outcome);
         println!("[{name}] done in {:.1} s", t.elapsed().as_secs_f64());
@@ -277,6 +274,14 @@ pub(crate) struct Models {
     pub late_fusion: Option<PathBuf>,
     pub finetuned: Option<PathBuf>,
     pub dubai_finetuned: Option<PathBuf>,
+}
+
+/// An outcome as its stage record keeps it (read back by [`kept_outcome`]).
+fn outcome_record(outcome: &Outcome) -> Result<serde_json::Map<String, serde_json::Value>> {
+    match serde_json::to_value(outcome)? {
+        serde_json::Value::Object(record) => Ok(record),
+        other => anyhow::bail!("an outcome serialised as {other}, not an object"),
+    }
 }
 
 /// A finished stage's outcome, when its inputs are unchanged; a record this build cannot read
@@ -586,10 +591,7 @@ mod tests {
             uniform_mare: 0.02,
             transect_mare: 0.3,
         });
-        let serde_json::Value::Object(record) = serde_json::to_value(&outcome).unwrap() else {
-            panic!("an object");
-        };
-        stage.finished(record).unwrap();
+        stage.finished(outcome_record(&outcome).unwrap()).unwrap();
         assert_eq!(kept_outcome(&stage, false), Some(outcome));
         assert_eq!(kept_outcome(&stage, true), None, "--force reruns");
         let mut flat = serde_json::Map::new();
