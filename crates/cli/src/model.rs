@@ -227,9 +227,13 @@ struct FinetuneScheduleArgs {
     /// Images per step (1 to 1024).
     #[arg(long, default_value_t = 4, allow_negative_numbers = true, value_parser = crate::flags::int_in(1..=1024))]
     batch: usize,
-    /// Adam step size (a positive number).
-    #[arg(long, default_value_t = 3e-4, allow_negative_numbers = true, value_parser = crate::flags::positive_f64)]
+    /// Adam step size (a positive number), reached after --warmup steps.
+    #[arg(long, default_value_t = 1e-4, allow_negative_numbers = true, value_parser = crate::flags::positive_f64)]
     lr: f64,
+    /// Steps of a linear warm-up to --lr (0: the full step size from the first step, which
+    /// can knock the pretrained network off course: see the study's finetune_options).
+    #[arg(long, default_value_t = 15, allow_negative_numbers = true, value_parser = crate::flags::u64_at_least(0))]
+    warmup: u64,
 }
 
 impl FinetuneScheduleArgs {
@@ -491,6 +495,7 @@ pub fn finetune(a: &FinetuneArgs, quiet: bool) -> Result<()> {
         folds: a.schedule.folds,
         holdout_draws: a.schedule.holdout_draws,
         costs,
+        warmup_steps: a.schedule.warmup,
         seed: a.common.seed,
         stop: stop.clone(),
     };
@@ -543,6 +548,9 @@ pub fn finetune(a: &FinetuneArgs, quiet: bool) -> Result<()> {
         let mut schedule = schedule(&a.schedule.schedule_args(), a.common.seed, notes);
         schedule.steps = steps;
         schedule.stop = stop;
+        schedule.decay = LrDecay::Warmup {
+            steps: plan.warmup_steps,
+        };
         let mut source = plan.source(images.into_iter().flatten().collect(), &robot, &sample);
         let bar = Bar::new(schedule.steps, "steps", quiet);
         bar.set(trainer.steps(), String::new);

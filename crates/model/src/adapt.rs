@@ -35,6 +35,12 @@ pub struct FinetunePlan {
     pub holdout_draws: usize,
     /// The robot's costs while fine-tuning (the held-out check measures with them as given).
     pub costs: CostRandomisation,
+    /// Steps of a linear warm-up to the step size, in the check and on all images alike
+    /// ([`LrDecay::Warmup`]; constant after it). At the full step size from the first step,
+    /// the test error of the quick study's network on the real site went from 6.5 % to 7 to
+    /// 13 % within 2 steps before it recovered.
+    #[serde(default)]
+    pub warmup_steps: u64,
     pub seed: u64,
     /// Ends the check after the current step (a Ctrl-C handler's flag), as an
     /// [`ModelError::Interrupted`] error.
@@ -178,7 +184,9 @@ pub fn choose_steps(
                 time_limit: None,
                 seed: plan.seed ^ fold as u64,
                 notes: serde_json::Value::Null,
-                decay: LrDecay::Constant,
+                decay: LrDecay::Warmup {
+                    steps: plan.warmup_steps,
+                },
                 stop: plan.stop.clone(),
             };
             match run(
@@ -267,7 +275,9 @@ pub fn finetune_checked(
         time_limit: None,
         seed: plan.seed,
         notes: serde_json::json!({ "check": choice }),
-        decay: LrDecay::Constant,
+        decay: LrDecay::Warmup {
+            steps: plan.warmup_steps,
+        },
         stop: plan.stop.clone(),
     };
     let env = RunEnv {

@@ -87,7 +87,8 @@ impl EnergyNet {
 
     /// Energy maps (J/m): normalised output times each image's scale (negative values clamped
     /// to 0, NaN kept so divergence shows), and `untraversable_cost` where the untraversable
-    /// logit is positive.
+    /// logit is positive, except on measured pixels: the robot drove there, so they are
+    /// traversable whatever the logit says.
     pub fn predict(
         &self,
         examples: &[&Example],
@@ -105,9 +106,10 @@ impl EnergyNet {
             .iter()
             .enumerate()
             .map(|(k, ex)| {
+                let measured = &ex.input[3 * n..4 * n];
                 let data = (0..n)
                     .map(|i| {
-                        if p[k * n + i] > 0.5 {
+                        if p[k * n + i] > 0.5 && measured[i] == 0.0 {
                             untraversable_cost
                         } else {
                             let v = e[k * n + i] * ex.scale;
@@ -479,4 +481,62 @@ pub(crate) fn to_vec<const D: usize>(t: Tensor<D>) -> Result<Vec<f32>> {
     t.into_data()
         .try_into_vec::<f32>()
         .map_err(|e| ModelError::Io(format!("cannot read a tensor back: {e:?}")))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::{Fusion, Head};
+    use crate::tiled::{TileOptions, predict_tiled};
+    use energymap_data::{Environment, RobotProfile};
+    use energymap_synthetic::{Sample, SampleConfig};
+
+    /// A network whose logit calls every pixel untraversable still leaves the measured ones
+    /// traversable, whole or tiled.
+    #[test]
+    fn a_measured_pixel_is_never_called_untraversable() {
+        let device = Device::flex();
+        let config = UNetConfig {
+            base_width: 4,
+            depth: 2,
+            fusion: Fusion::Early,
+            head: Head::Pooled,
+        };
+        let net = EnergyNet::new(&config, &device, 3).unwrap();
+        let net = EnergyNet::from_parts(config, net.into_unet().with_logit_shift(1e3));
+        let robot = RobotProfile::builtin("rover").unwrap();
+        let sample_config = SampleConfig {
+            size: 64,
+            ..SampleConfig::default()
+        };
+        let sample = Sample::generate(Environment::Cornfield, &robot, &sample_config, 1).unwrap();
+        let (rgb, m) = (&sample.scene.rgb, &sample.measurements);
+        assert!(!m.points().is_empty());
+        let wall = f32::INFINITY;
+        let ex = Example::new(rgb, m).unwrap();
+        let whole = net.predict(&[&ex], wall, &device).unwrap().remove(0);
+        let options = TileOptions {
+            tile: 32,
+            overlap: 8,
+            batch_size: 2,
+            untraversable_cost: wall,
+        };
+        let tiled = predict_tiled(&net, rgb, m, &options, &device, &mut |_, _| {})
+            .unwrap()
+            .map;
+        for map in [&whole, &tiled] {
+            let measured: std::collections::HashSet<(usize, usize)> =
+                m.points().iter().map(|p| (p.x, p.y)).collect();
+            for y in 0..64 {
+                for x in 0..64 {
+                    let v = *map.get(x, y);
+                    if measured.contains(&(x, y)) {
+                        assert!(v.is_finite() && v >= 0.0, "measured ({x}, {y}): {v}");
+                    } else {
+                        assert_eq!(v, wall, "({x}, {y})");
+                    }
+                }
+            }
+        }
+    }
 }

@@ -84,6 +84,11 @@ pub enum LrDecay {
     /// (measured: at a constant 1e-3 the validation error of one quick run went 5.3 % -> 10.9 %
     /// over its last epoch).
     Cosine { floor: f64 },
+    /// A linear ramp over the first `steps` steps up to the configured step size, then that
+    /// size. For fine-tuning: Adam's first steps move every weight by about the full step
+    /// size whatever its gradient, which knocks a trained network off course before the
+    /// moment estimates settle.
+    Warmup { steps: u64 },
 }
 
 impl LrDecay {
@@ -104,6 +109,7 @@ impl LrDecay {
                 };
                 floor + (1.0 - floor) * 0.5 * (1.0 + (std::f64::consts::PI * t).cos())
             }
+            LrDecay::Warmup { steps: ramp } => ((step + 1) as f64 / (ramp + 1) as f64).min(1.0),
         }
     }
 }

@@ -190,6 +190,13 @@ impl<'a> TilePredictor<'a> {
                 e[i] / wt[i]
             };
         }
+        // The robot drove the measured pixels: traversable, whatever the logit says.
+        let lo = self.points.partition_point(|&(y, _, _)| y < y0);
+        let hi = self.points.partition_point(|&(y, _, _)| y < y0 + n);
+        for &(y, x, _) in &self.points[lo..hi] {
+            let i = (y - y0) * w + x;
+            out[i] = e[i] / wt[i];
+        }
         for s in &mut self.sums {
             s.drain(..(n * w).min(s.len()));
         }

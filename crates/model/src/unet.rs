@@ -257,6 +257,30 @@ impl UNet {
     }
 }
 
+#[cfg(test)]
+impl UNet {
+    /// The network with its untraversable logit shifted by `shift` everywhere (the head's
+    /// bias of that channel): a network that calls every pixel a wall, for tests.
+    pub(crate) fn with_logit_shift(mut self, shift: f32) -> Self {
+        use burn::tensor::TensorData;
+        let bias = self
+            .head
+            .bias
+            .take()
+            .expect("the head convolution has a bias");
+        let t = bias.val();
+        let device = t.device();
+        let mut v: Vec<f32> = t.into_data().try_to_vec::<f32>().expect("f32 weights");
+        v[1] += shift;
+        let n = v.len();
+        self.head.bias = Some(Param::from_tensor(Tensor::from_data(
+            TensorData::new(v, [n]),
+            &device,
+        )));
+        self
+    }
+}
+
 /// Turns off every training flag (the network's only ones are its batch norms').
 struct FreezeBatchNorm;
 

@@ -51,12 +51,17 @@ impl Site {
 pub struct Option_ {
     pub name: &'static str,
     pub train: TrainConfig,
+    /// Steps of the step size's linear warm-up (0: the full step size from the first).
+    pub warmup_steps: u64,
 }
 
-/// The options compared, at the profile's fine-tuning step size and batch.
+/// The step size fine-tuning used before the warm-up (the options' reference).
+const EARLIER_STEP_SIZE: f64 = 3e-4;
+
+/// The options compared: the earlier step size without a warm-up, then the study's own.
 pub fn options(cx: &Context) -> Vec<Option_> {
     let base = TrainConfig {
-        learning_rate: cx.profile.finetune_learning_rate,
+        learning_rate: EARLIER_STEP_SIZE,
         batch_size: cx.profile.batch,
         ..TrainConfig::default()
     };
@@ -64,42 +69,47 @@ pub fn options(cx: &Context) -> Vec<Option_> {
         freeze_batch_norm: true,
         ..base.clone()
     };
+    let option = |name, train| Option_ {
+        name,
+        train,
+        warmup_steps: 0,
+    };
+    let planned = plan(cx, 0);
     vec![
-        Option_ {
-            name: "as before (batch statistics, all weights)",
-            train: base.clone(),
-        },
-        Option_ {
-            name: "batch norm frozen",
-            train: frozen.clone(),
-        },
-        Option_ {
-            name: "batch norm frozen, decoder and head only",
-            train: TrainConfig {
+        option("as before (batch statistics, all weights)", base.clone()),
+        option("batch norm frozen", frozen.clone()),
+        option(
+            "batch norm frozen, decoder and head only",
+            TrainConfig {
                 trainable: Trainable::Decoder,
                 ..frozen.clone()
             },
-        },
-        Option_ {
-            name: "batch norm frozen, head only",
-            train: TrainConfig {
+        ),
+        option(
+            "batch norm frozen, head only",
+            TrainConfig {
                 trainable: Trainable::Head,
                 ..frozen.clone()
             },
-        },
-        Option_ {
-            name: "batch norm frozen, pull 0.1 toward pretrained (L2-SP)",
-            train: TrainConfig {
+        ),
+        option(
+            "batch norm frozen, pull 0.1 toward pretrained (L2-SP)",
+            TrainConfig {
                 pull_to_start: 0.1,
                 ..frozen.clone()
             },
-        },
-        Option_ {
-            name: "batch norm frozen, step size / 3",
-            train: TrainConfig {
-                learning_rate: base.learning_rate / 3.0,
+        ),
+        option(
+            "batch norm frozen, step size / 3",
+            TrainConfig {
+                learning_rate: EARLIER_STEP_SIZE / 3.0,
                 ..frozen.clone()
             },
+        ),
+        Option_ {
+            name: "batch norm frozen, step size / 3 after a warm-up (the study's)",
+            train: planned.train,
+            warmup_steps: planned.warmup_steps,
         },
     ]
 }
@@ -118,6 +128,7 @@ pub fn plan(cx: &Context, seed: u64) -> FinetunePlan {
         folds: 2,
         holdout_draws: 2,
         costs: CostRandomisation::none(),
+        warmup_steps: (cx.profile.finetune_steps / 4).max(1),
         seed,
         stop: Default::default(),
     }
@@ -261,7 +272,9 @@ pub fn finetune_options(cx: &mut Context) -> Result<Outcome> {
         )?;
         // The test error of the plan's own option at the chosen step (same images and steps;
         // the check itself never sees the test).
-        let planned = compared.iter().position(|o| o.train == plan.train);
+        let planned = compared
+            .iter()
+            .position(|o| o.train == plan.train && o.warmup_steps == plan.warmup_steps);
         let chosen = planned
             .and_then(|i| series.get(i))
             .and_then(|s| s.points.iter().find(|p| p.0 as u64 == choice.steps))
@@ -295,6 +308,10 @@ pub fn finetune_options(cx: &mut Context) -> Result<Outcome> {
         let found = Some(SiteOptions {
             before: before.mare,
             as_before,
+            planned: planned
+                .and_then(|i| series.get(i))
+                .and_then(|s| s.points.last())
+                .map_or(f64::NAN, |p| p.1 / 100.0),
             checked: chosen,
             checked_steps: choice.steps,
         });
@@ -349,7 +366,9 @@ fn option_curve(
         time_limit: None,
         seed: cx.seed ^ 0x6f70,
         notes: json!({}),
-        decay: LrDecay::Constant,
+        decay: LrDecay::Warmup {
+            steps: option.warmup_steps,
+        },
         stop: Default::default(),
     };
     let records = run(

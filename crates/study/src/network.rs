@@ -52,6 +52,7 @@ pub struct Profile {
     pub batch: usize,
     pub steps_per_epoch: u64,
     pub finetune_steps: u64,
+    /// The study's fine-tuning step size (reached after a warm-up over a quarter of the steps).
     pub finetune_learning_rate: f64,
     /// Random start/goal pairs per scene set.
     pub path_pairs: usize,
@@ -83,7 +84,7 @@ impl Profile {
             batch: 4,
             steps_per_epoch: 25,
             finetune_steps: 8,
-            finetune_learning_rate: 3e-4,
+            finetune_learning_rate: 1e-4,
             path_pairs: 12,
             scaling_sizes: vec![256, 512, 1024],
             orthophoto_side: 2048,
@@ -112,7 +113,7 @@ impl Profile {
             batch: 4,
             steps_per_epoch: 50,
             finetune_steps: 60,
-            finetune_learning_rate: 3e-4,
+            finetune_learning_rate: 1e-4,
             path_pairs: 100,
             scaling_sizes: vec![256, 512, 1024, 2048, 4096],
             // About 1,369 tiles, 5 minutes here; the 32,768 px square (21,609 tiles, 80

@@ -178,14 +178,18 @@ fn transfer_and_ablations(r: &mut Report) {
             "Every option from the same pretrained network with the same images, steps and \
              seeds; the curves show the test error every few steps (a diagnostic: the held-out \
              check chooses its steps on the adaptation images alone). Garden: applied directly \
-             {}, fine-tuned as before {}, with the held-out check {} ({} steps). Dubai: applied \
-             directly {}, as before {}, with the check {} ({} steps).",
+             {}, fine-tuned as before {}, with the study's setting (batch norm frozen, a third \
+             of the earlier step size after a warm-up) over all steps {}, with the held-out \
+             check over it {} ({} steps). Dubai: applied directly {}, as before {}, the study's \
+             setting {}, with the check {} ({} steps).",
             pct(garden.map(|o| o.before)),
             pct(garden.map(|o| o.as_before)),
+            pct(garden.map(|o| o.planned)),
             pct(garden.map(|o| o.checked)),
             count(garden.map(|o| o.checked_steps)),
             pct(dubai.map(|o| o.before)),
             pct(dubai.map(|o| o.as_before)),
+            pct(dubai.map(|o| o.planned)),
             pct(dubai.map(|o| o.checked)),
             count(dubai.map(|o| o.checked_steps)),
         ),

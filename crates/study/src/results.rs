@@ -138,11 +138,13 @@ pub struct FinetuneOptions {
     pub dubai: Option<SiteOptions>,
 }
 
-/// One site's fine-tuning: applied directly, as before the diagnosis, with the held-out check.
+/// One site's fine-tuning: applied directly, as before the diagnosis, the study's setting
+/// over all the steps, and with the held-out check over that setting.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SiteOptions {
     pub before: f64,
     pub as_before: f64,
+    pub planned: f64,
     pub checked: f64,
     pub checked_steps: u64,
 }
