@@ -691,7 +691,10 @@ fn a_data_parallel_step_is_the_single_device_step() {
     let measured = &ex.input[3 * 32 * 32..];
     for (i, (x, y)) in a[0].as_slice().iter().zip(b[0].as_slice()).enumerate() {
         if measured[i] == 0.0 {
-            assert!((x - y).abs() <= 1e-3 * x.abs().max(1.0), "{x} vs {y} at {i}");
+            assert!(
+                (x - y).abs() <= 1e-3 * x.abs().max(1.0),
+                "{x} vs {y} at {i}"
+            );
         }
     }
 }
