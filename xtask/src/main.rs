@@ -111,6 +111,10 @@ fn main() -> Result<()> {
 
 /// The workspace root, so tasks work from any directory.
 pub fn workspace_root() -> PathBuf {
-    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..");
+    // Cargo's value at run time first: see `energymap_study::workspace_root`.
+    let root = std::env::var_os("CARGO_MANIFEST_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")))
+        .join("..");
     root.canonicalize().unwrap_or(root)
 }

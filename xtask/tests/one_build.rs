@@ -7,12 +7,11 @@
 //! `crates/workspace-hack/Cargo.toml`.
 
 use std::collections::{BTreeMap, BTreeSet};
-use std::path::Path;
 use std::process::Command;
 
 /// Packages with the feature lists they are built with, from `cargo tree` over `args`.
 fn resolved_features(args: &[&str]) -> BTreeMap<String, BTreeSet<String>> {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let root = manifest_dir().join("..");
     let output = Command::new(env!("CARGO"))
         .current_dir(&root)
         .args(["tree", "--offline", "--prefix", "none", "-f", "{p} [{f}]"])
@@ -66,4 +65,13 @@ fn binaries_and_tests_build_dependencies_with_the_same_features() {
         "feature sets drift apart:\n{}",
         drift.join("\n")
     );
+}
+
+// The package's directory as cargo gives it at run time (a test binary built in one checkout
+// and reused by a target folder shared with another must read this checkout's files), else
+// where it was built.
+fn manifest_dir() -> std::path::PathBuf {
+    std::env::var_os("CARGO_MANIFEST_DIR")
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(|| std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")))
 }

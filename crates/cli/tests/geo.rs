@@ -13,7 +13,7 @@ fn energymap() -> Command {
 }
 
 fn ortho() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../geo/tests/data/ortho_utm40n.tif")
+    manifest_dir().join("../geo/tests/data/ortho_utm40n.tif")
 }
 
 fn json_of(a: &assert_cmd::assert::Assert) -> serde_json::Value {
@@ -294,7 +294,7 @@ fn truth_maps_of_a_georeferenced_labelled_folder_are_placed_like_its_images() {
     let data = dir.path().join("site");
     std::fs::create_dir_all(data.join("images")).unwrap();
     std::fs::create_dir_all(data.join("masks")).unwrap();
-    let dubai = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../datasets/dubai-aerial");
+    let dubai = manifest_dir().join("../../datasets/dubai-aerial");
     std::fs::copy(dubai.join("classes.toml"), data.join("classes.toml")).unwrap();
     std::fs::copy(ortho(), data.join("images/a.tif")).unwrap();
     // Left half land (rover 117 J/m), right half building (untraversable).
@@ -330,4 +330,13 @@ fn truth_maps_of_a_georeferenced_labelled_folder_are_placed_like_its_images() {
 
 fn crs_wkt() -> &'static str {
     r#"PROJCS["WGS 84 / UTM zone 40N",GEOGCS["WGS 84",DATUM["WGS_1984",SPHEROID["WGS 84",6378137,298.257223563]],PRIMEM["Greenwich",0],UNIT["degree",0.0174532925199433]],PROJECTION["Transverse_Mercator"],PARAMETER["latitude_of_origin",0],PARAMETER["central_meridian",57],PARAMETER["scale_factor",0.9996],PARAMETER["false_easting",500000],PARAMETER["false_northing",0],UNIT["metre",1],AUTHORITY["EPSG","32640"]]"#
+}
+
+// The package's directory as cargo gives it at run time (a test binary built in one checkout
+// and reused by a target folder shared with another must read this checkout's files), else
+// where it was built.
+fn manifest_dir() -> std::path::PathBuf {
+    std::env::var_os("CARGO_MANIFEST_DIR")
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(|| std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")))
 }

@@ -11,9 +11,7 @@ use rand_chacha::ChaCha8Rng;
 fn dubai() -> LabelledFolder {
     let dir = std::env::var_os("ENERGYMAP_DUBAI_DIR")
         .map(PathBuf::from)
-        .unwrap_or_else(|| {
-            PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../datasets/dubai-aerial")
-        });
+        .unwrap_or_else(|| manifest_dir().join("../../datasets/dubai-aerial"));
     LabelledFolder::open(&dir).expect("the Dubai folder opens")
 }
 
@@ -112,4 +110,13 @@ fn crops_tiles_and_transects_on_a_real_image() {
             .iter()
             .all(|v| v.is_nan() || (160.0..=250.0).contains(v))
     );
+}
+
+// The package's directory as cargo gives it at run time (a test binary built in one checkout
+// and reused by a target folder shared with another must read this checkout's files), else
+// where it was built.
+fn manifest_dir() -> std::path::PathBuf {
+    std::env::var_os("CARGO_MANIFEST_DIR")
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(|| std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")))
 }

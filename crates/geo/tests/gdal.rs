@@ -10,7 +10,7 @@ use energymap_data::Grid;
 use energymap_geo::{MapLayout, MemoryCap, Orthophoto, georef_of, read_map, write_grid};
 
 fn fixture() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/ortho_utm40n.tif")
+    manifest_dir().join("tests/data/ortho_utm40n.tif")
 }
 
 /// `gdalinfo -json` of a file, or `None` (with a note) where GDAL is not installed.
@@ -158,4 +158,13 @@ fn tiled_and_striped_orthophotos_read_by_windows_as_whole() {
             "{e}"
         );
     }
+}
+
+// The package's directory as cargo gives it at run time (a test binary built in one checkout
+// and reused by a target folder shared with another must read this checkout's files), else
+// where it was built.
+fn manifest_dir() -> std::path::PathBuf {
+    std::env::var_os("CARGO_MANIFEST_DIR")
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(|| std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")))
 }

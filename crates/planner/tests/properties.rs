@@ -266,7 +266,7 @@ fn bad_queries_are_typed_errors() {
 /// diagonal cut a blocked corner, this planner does not.)
 #[test]
 fn cost_field_matches_scikit_image() {
-    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data");
+    let dir = manifest_dir().join("tests/data");
     let grid = energymap_formats::io::read_npy(&dir.join("mcp_32.npy")).unwrap();
     let reference: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("mcp_32.json")).unwrap()).unwrap();
@@ -323,4 +323,13 @@ fn high_cost_never_makes_terrain_cheaper() {
         CostMap::new(&g, 1.0, bad),
         Err(PlanError::InvalidThreshold(_))
     ));
+}
+
+// The package's directory as cargo gives it at run time (a test binary built in one checkout
+// and reused by a target folder shared with another must read this checkout's files), else
+// where it was built.
+fn manifest_dir() -> std::path::PathBuf {
+    std::env::var_os("CARGO_MANIFEST_DIR")
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(|| std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")))
 }

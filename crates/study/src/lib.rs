@@ -518,9 +518,19 @@ pub fn write_scene_samples(dir: &Path, seed: u64, per_environment: bool) -> Resu
     Ok(paths)
 }
 
-/// The workspace root, so the study runs from any directory.
+/// The workspace root, so the study runs from any directory: the first folder holding a
+/// `Cargo.lock` above the package cargo runs (a binary reused from a target folder shared
+/// with another checkout must read this one's files), else where this crate was built.
 pub fn workspace_root() -> PathBuf {
-    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let built = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let root = std::env::var_os("CARGO_MANIFEST_DIR")
+        .map(PathBuf::from)
+        .and_then(|dir| {
+            dir.ancestors()
+                .find(|d| d.join("Cargo.lock").is_file())
+                .map(PathBuf::from)
+        })
+        .unwrap_or(built);
     root.canonicalize().unwrap_or(root)
 }
 
