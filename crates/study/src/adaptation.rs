@@ -275,9 +275,12 @@ pub fn finetune_options(cx: &mut Context) -> Result<Outcome> {
         let planned = compared
             .iter()
             .position(|o| o.train == plan.train && o.warmup_steps == plan.warmup_steps);
-        let chosen = planned
-            .and_then(|i| series.get(i))
-            .and_then(|s| s.points.iter().find(|p| p.0 as u64 == choice.steps))
+        let planned_curve = planned.and_then(|i| series.get(i)).map(|s| &s.points);
+        let chosen = planned_curve
+            .and_then(|c| c.iter().find(|p| p.0 as u64 == choice.steps))
+            .map_or(f64::NAN, |p| p.1 / 100.0);
+        let planned_after = planned_curve
+            .and_then(|c| c.last())
             .map_or(f64::NAN, |p| p.1 / 100.0);
         println!(
             "[finetune_options] {}: the held-out check ({} folds) chose {} steps ({}), test {:.2} %, in {:.0} s",
@@ -308,10 +311,7 @@ pub fn finetune_options(cx: &mut Context) -> Result<Outcome> {
         let found = Some(SiteOptions {
             before: before.mare,
             as_before,
-            planned: planned
-                .and_then(|i| series.get(i))
-                .and_then(|s| s.points.last())
-                .map_or(f64::NAN, |p| p.1 / 100.0),
+            planned: planned_after,
             checked: chosen,
             checked_steps: choice.steps,
         });
