@@ -26,6 +26,14 @@ pub struct TrainConfig {
     pub batch_size: usize,
     /// Weight of the untraversable cross-entropy against the e loss.
     pub untraversable_weight: f32,
+    /// Weight of the pooled head's segment purity loss against the e loss: the spread of the
+    /// true e within each soft segment, the error the head would make if every segment were
+    /// measured everywhere. The e loss alone lets two classes share a segment wherever the
+    /// transects happen to miss one of them, and the shared segment then takes their mean
+    /// (real imagery: road and vegetation at 200 J/m where one is 160 and the other 240).
+    /// No effect with the direct head. Older configurations read as 0, which they were.
+    #[serde(default)]
+    pub segment_purity_weight: f32,
     /// Batch norm normalises by its running statistics and leaves them as they are (its scale
     /// and shift still learn). For fine-tuning on a few images: in training mode batch norm
     /// would normalise by those images' statistics and move the running ones toward them.
@@ -54,12 +62,17 @@ pub enum Trainable {
     Head,
 }
 
+/// [`TrainConfig::segment_purity_weight`]'s default: as much as the e loss, both being mean
+/// squares of the normalised e.
+pub const SEGMENT_PURITY_WEIGHT: f32 = 1.0;
+
 impl Default for TrainConfig {
     fn default() -> Self {
         Self {
             learning_rate: 1e-4,
             batch_size: 4,
             untraversable_weight: 0.1,
+            segment_purity_weight: SEGMENT_PURITY_WEIGHT,
             freeze_batch_norm: false,
             trainable: Trainable::All,
             pull_to_start: 0.0,
@@ -87,6 +100,12 @@ impl TrainConfig {
                 self.untraversable_weight
             )));
         }
+        if !(self.segment_purity_weight.is_finite() && self.segment_purity_weight >= 0.0) {
+            return Err(ModelError::InvalidTraining(format!(
+                "the segment purity loss weight must be finite and non-negative, got {}",
+                self.segment_purity_weight
+            )));
+        }
         if !(self.pull_to_start.is_finite() && (0.0..=1.0).contains(&self.pull_to_start)) {
             return Err(ModelError::InvalidTraining(format!(
                 "the pull toward the starting weights is a fraction from 0 to 1, got {}",
@@ -104,6 +123,9 @@ pub struct StepLoss {
     /// MSE of e / scale over evaluated traversable pixels.
     pub e_mse: f32,
     pub untraversable_bce: f32,
+    /// Mean within-segment variance of e / scale (0 with the direct head).
+    #[serde(default)]
+    pub segment_purity: f32,
 }
 
 /// A network being trained, on an autodiff device.
@@ -212,7 +234,7 @@ impl Trainer {
         let refs: Vec<&Example> = batch.iter().collect();
         let (w, h) = check_batch(&refs)?;
         self.config.check_input(w, h)?;
-        let weight = self.train.untraversable_weight;
+        let weight = LossWeights::of(&self.train);
         let (grads, parts) = {
             let net = self.net.as_ref().ok_or(ModelError::BadBatch)?;
             if self.shards.is_empty() {
@@ -363,7 +385,7 @@ fn batch_loss(
     net: &UNet,
     batch: &[&Example],
     device: &Device,
-    untraversable_weight: f32,
+    weights: LossWeights,
 ) -> Result<(Tensor<1>, StepLoss)> {
     let (w, h) = check_batch(batch)?;
     let planes = |f: fn(&crate::example::Target) -> &Vec<f32>| -> Result<Tensor<4>> {
@@ -381,26 +403,63 @@ fn batch_loss(
     let e_weight = planes(|t| &t.e_weight)?;
     let untraversable = planes(|t| &t.untraversable)?;
     let evaluated = planes(|t| &t.evaluated)?;
-    let out = net.forward(input_tensor(batch, device)?);
+    let (out, segments) = net.forward_with_segments(input_tensor(batch, device)?);
     let b = batch.len();
     let e = out.clone().slice([0..b, 0..1, 0..h, 0..w]);
     let logit = out.slice([0..b, 1..2, 0..h, 0..w]);
 
     let e_count = e_weight.clone().sum().clamp_min(1.0);
+    let purity =
+        segments.map(|a| segment_spread(a, target.clone(), e_weight.clone()).div(e_count.clone()));
     let e_mse = (e - target).powi_scalar(2).mul(e_weight).sum().div(e_count);
     // Numerically stable BCE with logits: max(x, 0) - x z + ln(1 + exp(-|x|)).
     let bce =
         relu(logit.clone()) - logit.clone().mul(untraversable) + logit.abs().neg().exp().log1p();
     let n_eval = evaluated.clone().sum().clamp_min(1.0);
     let bce = bce.mul(evaluated).sum().div(n_eval);
-    let total = e_mse.clone() + bce.clone().mul_scalar(untraversable_weight);
+    let mut total = e_mse.clone() + bce.clone().mul_scalar(weights.untraversable);
+    if let Some(p) = &purity {
+        total = total + p.clone().mul_scalar(weights.segment_purity);
+    }
     let scalar = |t: &Tensor<1>| -> Result<f32> { Ok(to_vec(t.clone())?[0]) };
     let parts = StepLoss {
         total: scalar(&total)?,
         e_mse: scalar(&e_mse)?,
         untraversable_bce: scalar(&bce)?,
+        segment_purity: purity.as_ref().map(scalar).transpose()?.unwrap_or(0.0),
     };
     Ok((total, parts))
+}
+
+/// The weights of the loss terms against the e loss.
+#[derive(Debug, Clone, Copy)]
+struct LossWeights {
+    untraversable: f32,
+    segment_purity: f32,
+}
+
+impl LossWeights {
+    fn of(train: &TrainConfig) -> Self {
+        Self {
+            untraversable: train.untraversable_weight,
+            segment_purity: train.segment_purity_weight,
+        }
+    }
+}
+
+/// The summed squared deviation of `target` from its mean within each soft segment of
+/// `assign` (`[b, SEGMENTS, h, w]`), per image, counting the pixels of `weight`: zero exactly
+/// when every segment holds one value, whatever the values are.
+fn segment_spread(assign: Tensor<4>, target: Tensor<4>, weight: Tensor<4>) -> Tensor<1> {
+    let pool = |t: Tensor<4>| t.sum_dim(3).sum_dim(2);
+    let aw = assign * weight;
+    let mass = pool(aw.clone());
+    let sum = pool(aw.clone() * target.clone());
+    let squares = pool(aw * target.powi_scalar(2));
+    // Per segment: sum of (t - mean)^2 = sum t^2 - (sum t)^2 / mass (clamped: rounding).
+    (squares - sum.powi_scalar(2) / mass.add_scalar(1e-6))
+        .clamp_min(0.0)
+        .sum()
 }
 
 /// The summed gradients of `net` over shards of `batch`, one per device of `shards`, each
@@ -410,7 +469,7 @@ fn sharded_gradients(
     batch: &[&Example],
     shards: &[Device],
     main: &Device,
-    untraversable_weight: f32,
+    weights: LossWeights,
     step: u64,
 ) -> Result<(GradientsParams, StepLoss)> {
     let per = batch.len().div_ceil(shards.len());
@@ -422,7 +481,7 @@ fn sharded_gradients(
                 let model = net.clone();
                 s.spawn(move || {
                     let model = model.fork(device);
-                    let (loss, parts) = batch_loss(&model, shard, device, untraversable_weight)?;
+                    let (loss, parts) = batch_loss(&model, shard, device, weights)?;
                     check_finite(parts, step)?;
                     let share = shard.len() as f32 / batch.len() as f32;
                     let grads =
@@ -447,6 +506,7 @@ fn sharded_gradients(
         total: 0.0,
         e_mse: 0.0,
         untraversable_bce: 0.0,
+        segment_purity: 0.0,
     };
     for r in results {
         let (grads, p, share) = r?;
@@ -454,6 +514,7 @@ fn sharded_gradients(
         parts.total += share * p.total;
         parts.e_mse += share * p.e_mse;
         parts.untraversable_bce += share * p.untraversable_bce;
+        parts.segment_purity += share * p.segment_purity;
     }
     Ok((sum.grads(), parts))
 }
@@ -531,5 +592,38 @@ fn check_finite(parts: StepLoss, step: u64) -> Result<()> {
             step,
             loss: parts.total,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn plane(v: &[f32], channels: usize, device: &Device) -> Tensor<4> {
+        let n = v.len() / channels;
+        Tensor::from_data(TensorData::new(v.to_vec(), [1, channels, 1, n]), device)
+    }
+
+    /// Segments of one value each cost nothing whatever the values; a segment holding two
+    /// values costs their squared deviations from its mean; unweighted pixels do not count.
+    #[test]
+    fn segment_spread_is_the_squared_deviation_within_segments() {
+        let device = Device::flex();
+        // Four pixels: e 1, 1, 3, 3; the last has no weight.
+        let target = plane(&[1.0, 1.0, 3.0, 3.0], 1, &device);
+        let weight = plane(&[1.0, 1.0, 1.0, 0.0], 1, &device);
+        let spread = |assign: &[f32]| -> f32 {
+            let a = plane(assign, 2, &device);
+            to_vec(segment_spread(a, target.clone(), weight.clone())).unwrap()[0]
+        };
+        // Segment 0 holds pixels 0 and 1 (both 1), segment 1 pixels 2 and 3.
+        assert!(spread(&[1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 1.0]).abs() < 1e-5);
+        // One segment holds all: weighted values 1, 1, 3, mean 5/3.
+        let merged = spread(&[1.0, 1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0]);
+        let mean = 5.0 / 3.0;
+        let want = 2.0 * (1.0f32 - mean).powi(2) + (3.0f32 - mean).powi(2);
+        assert!((merged - want).abs() < 1e-4, "{merged} against {want}");
+        // The unweighted pixel 3 may sit in either segment.
+        assert!(spread(&[1.0, 1.0, 0.0, 1.0, 0.0, 0.0, 1.0, 0.0]).abs() < 1e-5);
     }
 }

@@ -226,6 +226,13 @@ impl UNet {
 
     /// `input`: `[batch, 4, h, w]` (normalised RGB, then the normalised measurement channel).
     pub fn forward(&self, input: Tensor<4>) -> Tensor<4> {
+        self.forward_with_segments(input).0
+    }
+
+    /// [`Self::forward`], and with the pooled head its soft segment assignment
+    /// `[batch, SEGMENTS, h, w]` (each pixel's weights summing to 1), which training pulls
+    /// toward segments of one cost each.
+    pub(crate) fn forward_with_segments(&self, input: Tensor<4>) -> (Tensor<4>, Option<Tensor<4>>) {
         let [b, _, h, w] = input.dims();
         let measured = self
             .pooled
@@ -251,8 +258,11 @@ impl UNet {
         }
         let out = self.head.forward(x);
         match measured {
-            None => out,
-            Some(m) => pooled_output(out, m),
+            None => (out, None),
+            Some(m) => {
+                let assign = softmax(out.clone().slice([0..b, 2..2 + SEGMENTS, 0..h, 0..w]), 1);
+                (pooled_output(out, assign.clone(), m), Some(assign))
+            }
         }
     }
 }
@@ -290,15 +300,15 @@ impl ModuleMapper for FreezeBatchNorm {
     }
 }
 
-/// The pooled head's output from the head convolution's `[b, 2 + SEGMENTS, h, w]` and the
-/// measurement channel `[b, 1, h, w]` (e / scale, 0 where unmeasured): per segment the
-/// assignment-weighted mean of the measurements, blended per pixel with the direct e by how
-/// much of the segment was measured.
-fn pooled_output(out: Tensor<4>, measured: Tensor<4>) -> Tensor<4> {
+/// The pooled head's output from the head convolution's `[b, 2 + SEGMENTS, h, w]`, its
+/// segment assignment (the softmax of the segment channels) and the measurement channel
+/// `[b, 1, h, w]` (e / scale, 0 where unmeasured): per segment the assignment-weighted mean
+/// of the measurements, blended per pixel with the direct e by how much of the segment was
+/// measured.
+fn pooled_output(out: Tensor<4>, assign: Tensor<4>, measured: Tensor<4>) -> Tensor<4> {
     let [b, _, h, w] = out.dims();
     let direct = out.clone().slice([0..b, 0..1, 0..h, 0..w]);
-    let logit = out.clone().slice([0..b, 1..2, 0..h, 0..w]);
-    let assign = softmax(out.slice([0..b, 2..2 + SEGMENTS, 0..h, 0..w]), 1);
+    let logit = out.slice([0..b, 1..2, 0..h, 0..w]);
     let mask = measured.clone().greater_elem(0.0).float();
     let pool = |t: Tensor<4>| t.sum_dim(3).sum_dim(2);
     // [b, SEGMENTS, 1, 1]: measured pixels and measured e per segment.

@@ -233,16 +233,33 @@ fn a_few_steps_reduce_the_loss_on_a_fixed_batch() {
             },
             &device,
         );
-        let first = trainer.step(&batch).unwrap().total;
+        let first = trainer.step(&batch).unwrap();
         let mut last = first;
         for _ in 0..29 {
-            last = trainer.step(&batch).unwrap().total;
+            last = trainer.step(&batch).unwrap();
         }
         // The pooled head starts from the measured values (a tenth of the direct head's
         // first loss here), so it has less left to gain.
         let bar = if head == Head::Pooled { 0.8 } else { 0.7 };
-        assert!(last < bar * first, "{head:?}: loss {first} -> {last}");
+        let (first_total, last_total) = (first.total, last.total);
+        assert!(
+            last_total < bar * first_total,
+            "{head:?}: loss {first_total} -> {last_total}"
+        );
         assert_eq!(trainer.steps(), 30);
+        // Segments that start out mixing the garden's classes become purer; the direct
+        // head has none.
+        if head == Head::Pooled {
+            assert!(first.segment_purity > 0.0, "{first:?}");
+            assert!(
+                last.segment_purity < 0.9 * first.segment_purity,
+                "segment purity {} -> {}",
+                first.segment_purity,
+                last.segment_purity
+            );
+        } else {
+            assert_eq!((first.segment_purity, last.segment_purity), (0.0, 0.0));
+        }
     }
 }
 

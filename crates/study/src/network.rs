@@ -219,9 +219,14 @@ impl Context {
     fn train(&self, name: &str, config: &UNetConfig) -> Result<Trained> {
         let dir = self.out.join("models").join(name);
         let p = &self.profile;
+        let train = TrainConfig {
+            learning_rate: p.learning_rate,
+            batch_size: p.batch,
+            ..TrainConfig::default()
+        };
         let inputs = json!({
             "config": config, "train_size": p.train_size, "steps": p.train_steps,
-            "lr": p.learning_rate, "batch": p.batch, "seed": self.seed,
+            "train": train, "seed": self.seed,
             "dataset": self.dataset, "train_on": "cornfield-train", "decay": TRAIN_DECAY,
             "real": self.real.as_ref().map(|r| r.pretraining_inputs(p.real_share)),
         });
@@ -233,11 +238,6 @@ impl Context {
         std::fs::create_dir_all(&dir)?;
         let robot = self.rover()?;
         let validation = self.examples("cornfield-val")?;
-        let train = TrainConfig {
-            learning_rate: p.learning_rate,
-            batch_size: p.batch,
-            ..TrainConfig::default()
-        };
         let resume = energymap_model::checkpoint_exists(&dir.join("model.bpk"));
         let mut trainer = open_trainer(&dir, resume, config, self.seed, train, &self.device)?;
         let mut records = Vec::new();
@@ -1185,10 +1185,16 @@ fn write_real_tables(out: &Path, rows: &[ScoredMaps; 5], scores: &[RealScores]) 
     )?;
     energymap_formats::table::write_csv(&out.join("tables/real_imagery.csv"), &mut df)?;
     let broken_down = [0, 1, 4];
+    let methods = broken_down.map(|i| format!("{} ({} crops)", rows[i].0, rows[i].1));
     write_breakdown(
         &out.join("tables/real_imagery_breakdown.csv"),
-        &broken_down.map(|i| format!("{} ({} crops)", rows[i].0, rows[i].1)),
+        &methods,
         &broken_down.map(|i| scores[i].parts),
+    )?;
+    write_class_table(
+        &out.join("tables/real_imagery_classes.csv"),
+        &methods,
+        &broken_down.map(|i| &scores[i]),
     )?;
     Ok(())
 }
@@ -1254,6 +1260,18 @@ struct RealScores {
     parts: ErrorBreakdown,
     /// Share of the measured pixels the map calls untraversable, though the robot drove them.
     measured_blocked: f64,
+    /// The error by true class, in the site's class order (classes with no evaluated pixel
+    /// left out).
+    classes: Vec<ClassScore>,
+}
+
+/// One true class's pixels in a method's maps: which of them the map calls untraversable,
+/// and their error (untraversable ones at the fixed cost, as in the study's MARE).
+struct ClassScore {
+    name: String,
+    pixels: usize,
+    called_untraversable: usize,
+    relative_error: f64,
 }
 
 /// `maps` are NaN where the method calls the ground untraversable (the GP never does).
@@ -1268,6 +1286,17 @@ fn real_scores(
     let mut traversable = MetricsAccumulator::default();
     let mut parts = BreakdownAccumulator::default();
     let mut measured = (0usize, 0usize);
+    let table = site.samples.first().map(|s| &s.scene.classes);
+    let mut classes: Vec<ClassScore> = table
+        .into_iter()
+        .flat_map(|t| t.iter())
+        .map(|c| ClassScore {
+            name: c.name.clone(),
+            pixels: 0,
+            called_untraversable: 0,
+            relative_error: 0.0,
+        })
+        .collect();
     for (&k, pred) in crops.iter().zip(maps) {
         let (ex, s) = (&site.test[k], &site.samples[k]);
         let (truth, evaluated) = truth_of(ex, cost)?;
@@ -1288,6 +1317,18 @@ fn real_scores(
         });
         let edge = energymap_eval::boundary_mask(&s.scene.labels, 1);
         parts.add(pred, &blocked_truth, &known, &edge, cost)?;
+        let pixels = pred.as_slice().iter().zip(blocked_truth.as_slice());
+        for ((&p, &t), (&label, &counted)) in
+            pixels.zip(s.scene.labels.as_slice().iter().zip(known.as_slice()))
+        {
+            let Some(c) = classes.get_mut(label as usize).filter(|_| counted) else {
+                continue;
+            };
+            let value = |v: f32| if v.is_nan() { cost } else { v } as f64;
+            c.pixels += 1;
+            c.called_untraversable += usize::from(p.is_nan());
+            c.relative_error += (value(p) - value(t)).abs() / value(t);
+        }
         for m in s.measurements.points() {
             measured.0 += usize::from(pred.get(m.x, m.y).is_nan());
             measured.1 += 1;
@@ -1298,7 +1339,41 @@ fn real_scores(
         traversable: traversable.finish()?,
         parts: parts.finish()?,
         measured_blocked: measured.0 as f64 / measured.1.max(1) as f64,
+        classes: classes.into_iter().filter(|c| c.pixels > 0).collect(),
     })
+}
+
+/// `tables/<name>_classes.csv`: per method and true class, the share of the evaluated pixels,
+/// how many of them the map calls untraversable, their MARE and their share of the error.
+fn write_class_table(path: &Path, methods: &[String], scores: &[&RealScores]) -> Result<()> {
+    let (mut method, mut class, mut pixels, mut blocked, mut mare, mut error) =
+        (vec![], vec![], vec![], vec![], vec![], vec![]);
+    for (m, s) in methods.iter().zip(scores) {
+        let total_px: usize = s.classes.iter().map(|c| c.pixels).sum();
+        let total_err: f64 = s.classes.iter().map(|c| c.relative_error).sum();
+        for c in &s.classes {
+            method.push(m.clone());
+            class.push(c.name.clone());
+            pixels.push(c.pixels as f64 / total_px.max(1) as f64);
+            blocked.push(c.called_untraversable as f64 / c.pixels as f64);
+            mare.push(c.relative_error / c.pixels as f64);
+            error.push(if total_err > 0.0 {
+                c.relative_error / total_err
+            } else {
+                0.0
+            });
+        }
+    }
+    let mut df = df!(
+        "method" => method,
+        "class" => class,
+        "pixel_share" => pixels,
+        "called_untraversable" => blocked,
+        "mare" => mare,
+        "error_share" => error,
+    )?;
+    energymap_formats::table::write_csv(path, &mut df)?;
+    Ok(())
 }
 
 /// `tables/<name>_breakdown.csv`: per method, the four kinds of pixel of its error.

@@ -311,6 +311,7 @@ fn baselines_and_planning(r: &mut Report) {
         &[
             "tables/real_imagery.csv",
             "tables/real_imagery_breakdown.csv",
+            "tables/real_imagery_classes.csv",
         ],
         format!(
             "The Dubai imagery is split by whole tiles: tiles 1 to 4 join the pretraining, \
@@ -321,7 +322,8 @@ fn baselines_and_planning(r: &mut Report) {
              directly {}, fine-tuned {}, the GP from the same transects {}; on their traversable \
              pixels only, fine-tuned {} against the GP's {}. Wrong traversability (a wall \
              called ground, or ground a wall) makes {} of the fine-tuned map's error, class \
-             boundaries {} and interiors {} (the breakdown table, per method). Figure: test \
+             boundaries {} and interiors {} (the breakdown table, per method; the classes table \
+             splits it by true class). Figure: test \
              crops, the three maps with their errors.",
             count(real.map(|x| x.test_crops)),
             pct(real.map(|x| x.mare_before)),
