@@ -118,24 +118,7 @@ impl Example {
     /// The same example rotated by `quarter_turns` x 90 degrees, then mirrored left-right if
     /// `flip`: transects stay straight one-pixel lines, so augmented inputs remain valid.
     pub fn transformed(&self, quarter_turns: u8, flip: bool) -> Self {
-        let (w, h) = (self.width, self.height);
-        let turns = quarter_turns % 4;
-        let (nw, nh) = if turns % 2 == 1 { (h, w) } else { (w, h) };
-        // Source pixel of every output pixel.
-        let src = |x: usize, y: usize| -> usize {
-            let x = if flip { nw - 1 - x } else { x };
-            let (sx, sy) = match turns {
-                0 => (x, y),
-                1 => (y, h - 1 - x),
-                2 => (w - 1 - x, h - 1 - y),
-                _ => (w - 1 - y, x),
-            };
-            sy * w + sx
-        };
-        let map: Vec<usize> = (0..nh)
-            .flat_map(|y| (0..nw).map(move |x| (x, y)))
-            .map(|(x, y)| src(x, y))
-            .collect();
+        let (nw, nh, map) = view_source(self.width, self.height, quarter_turns, flip);
         self.gather(nw, nh, &map)
     }
 
@@ -174,6 +157,34 @@ impl Example {
             }),
         }
     }
+}
+
+/// The size of a `w x h` image turned by `quarter_turns` x 90 degrees then mirrored if
+/// `flip` ([`Example::transformed`]), and the source pixel (row-major index into the
+/// original) of each of its pixels: a permutation, so a map of the view can be put back.
+pub(crate) fn view_source(
+    w: usize,
+    h: usize,
+    quarter_turns: u8,
+    flip: bool,
+) -> (usize, usize, Vec<usize>) {
+    let turns = quarter_turns % 4;
+    let (nw, nh) = if turns % 2 == 1 { (h, w) } else { (w, h) };
+    let src = |x: usize, y: usize| -> usize {
+        let x = if flip { nw - 1 - x } else { x };
+        let (sx, sy) = match turns {
+            0 => (x, y),
+            1 => (y, h - 1 - x),
+            2 => (w - 1 - x, h - 1 - y),
+            _ => (w - 1 - y, x),
+        };
+        sy * w + sx
+    };
+    let map = (0..nh)
+        .flat_map(|y| (0..nw).map(move |x| (x, y)))
+        .map(|(x, y)| src(x, y))
+        .collect();
+    (nw, nh, map)
 }
 
 /// The normalisation scale of an image's measurements (their mean e), checking they belong

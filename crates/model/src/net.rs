@@ -95,31 +95,58 @@ impl EnergyNet {
         untraversable_cost: f32,
         device: &Device,
     ) -> Result<Vec<Grid<f32>>> {
+        let (e, p) = self.raw(examples, device)?;
+        Ok(maps_of(examples, &e, &p, untraversable_cost))
+    }
+
+    /// [`Self::predict`] from the mean output over the 8 turns and mirrorings of each example
+    /// (test-time averaging): training saw its crops turned and mirrored at random, so each
+    /// view is as valid as the image itself, and the mean e and untraversable probability
+    /// vary less from one view to the next than any one does. Costs 8 forward passes.
+    pub fn predict_averaged(
+        &self,
+        examples: &[&Example],
+        untraversable_cost: f32,
+        device: &Device,
+    ) -> Result<Vec<Grid<f32>>> {
+        let (w, h) = check_batch(examples)?;
+        let n = w * h;
+        let mut e_sum = vec![0.0f32; examples.len() * n];
+        let mut p_sum = e_sum.clone();
+        const VIEWS: u8 = 8;
+        for view in 0..VIEWS {
+            let (turns, flip) = (view / 2, view % 2 == 1);
+            let turned: Vec<Example> = examples
+                .iter()
+                .map(|ex| ex.transformed(turns, flip))
+                .collect();
+            let (e, p) = self.raw(&turned.iter().collect::<Vec<_>>(), device)?;
+            let (_, _, source) = crate::example::view_source(w, h, turns, flip);
+            for k in 0..examples.len() {
+                for (j, &i) in source.iter().enumerate() {
+                    e_sum[k * n + i] += e[k * n + j];
+                    p_sum[k * n + i] += p[k * n + j];
+                }
+            }
+        }
+        let mean =
+            |v: Vec<f32>| -> Vec<f32> { v.into_iter().map(|x| x / f32::from(VIEWS)).collect() };
+        Ok(maps_of(
+            examples,
+            &mean(e_sum),
+            &mean(p_sum),
+            untraversable_cost,
+        ))
+    }
+
+    /// The normalised e and the untraversable probability of every pixel of a batch, image
+    /// after image, row-major.
+    fn raw(&self, examples: &[&Example], device: &Device) -> Result<(Vec<f32>, Vec<f32>)> {
         let out = self.forward(examples, device)?;
         let [b, _, h, w] = out.dims();
         let e = out.clone().slice([0..b, 0..1, 0..h, 0..w]);
         let p = sigmoid(out.slice([0..b, 1..2, 0..h, 0..w]));
-        let e = to_vec(e)?;
-        let p = to_vec(p)?;
-        let n = w * h;
-        Ok(examples
-            .iter()
-            .enumerate()
-            .map(|(k, ex)| {
-                let measured = &ex.input[3 * n..4 * n];
-                let data = (0..n)
-                    .map(|i| {
-                        if p[k * n + i] > 0.5 && measured[i] == 0.0 {
-                            untraversable_cost
-                        } else {
-                            let v = e[k * n + i] * ex.scale;
-                            if v < 0.0 { 0.0 } else { v }
-                        }
-                    })
-                    .collect();
-                Grid::from_vec(w, h, data).expect("one value per pixel")
-            })
-            .collect())
+        Ok((to_vec(e)?, to_vec(p)?))
     }
 
     /// Whether every weight is a finite number.
@@ -458,6 +485,31 @@ pub(crate) fn input_tensor(examples: &[&Example], device: &Device) -> Result<Ten
 }
 
 /// The common size of a batch whose examples all have consistent planes.
+/// Maps (J/m) of a batch from its normalised e and untraversable probabilities
+/// ([`EnergyNet::predict`]'s rule).
+fn maps_of(examples: &[&Example], e: &[f32], p: &[f32], untraversable_cost: f32) -> Vec<Grid<f32>> {
+    examples
+        .iter()
+        .enumerate()
+        .map(|(k, ex)| {
+            let (w, h) = (ex.width, ex.height);
+            let n = w * h;
+            let measured = &ex.input[3 * n..4 * n];
+            let data = (0..n)
+                .map(|i| {
+                    if p[k * n + i] > 0.5 && measured[i] == 0.0 {
+                        untraversable_cost
+                    } else {
+                        let v = e[k * n + i] * ex.scale;
+                        if v < 0.0 { 0.0 } else { v }
+                    }
+                })
+                .collect();
+            Grid::from_vec(w, h, data).expect("one value per pixel")
+        })
+        .collect()
+}
+
 pub(crate) fn check_batch(examples: &[&Example]) -> Result<(usize, usize)> {
     let first = examples.first().ok_or(ModelError::BadBatch)?;
     let (w, h) = (first.width, first.height);
@@ -524,7 +576,11 @@ mod tests {
         let tiled = predict_tiled(&net, rgb, m, &options, &device, &mut |_, _| {})
             .unwrap()
             .map;
-        for map in [&whole, &tiled] {
+        let averaged = net
+            .predict_averaged(&[&ex], wall, &device)
+            .unwrap()
+            .remove(0);
+        for map in [&whole, &tiled, &averaged] {
             let measured: std::collections::HashSet<(usize, usize)> =
                 m.points().iter().map(|p| (p.x, p.y)).collect();
             for y in 0..64 {
@@ -536,6 +592,50 @@ mod tests {
                         assert_eq!(v, wall, "({x}, {y})");
                     }
                 }
+            }
+        }
+    }
+
+    /// Test-time averaging sees the same 8 views of an image and of any of its turns or
+    /// mirrorings, so the averaged map of a turned image is the turned averaged map.
+    #[test]
+    fn the_averaged_map_turns_with_the_image() {
+        let device = Device::flex();
+        let config = UNetConfig {
+            base_width: 4,
+            depth: 2,
+            fusion: Fusion::Early,
+            head: Head::Pooled,
+        };
+        let net = EnergyNet::new(&config, &device, 4).unwrap();
+        let robot = RobotProfile::builtin("rover").unwrap();
+        let sample_config = SampleConfig {
+            size: 32,
+            ..SampleConfig::default()
+        };
+        let sample = Sample::generate(Environment::Cornfield, &robot, &sample_config, 2).unwrap();
+        let ex = Example::new(&sample.scene.rgb, &sample.measurements).unwrap();
+        let averaged = |e: &Example| {
+            net.predict_averaged(&[e], 250.0, &device)
+                .unwrap()
+                .remove(0)
+        };
+        let base = averaged(&ex);
+        let plain = net.predict(&[&ex], 250.0, &device).unwrap().remove(0);
+        assert_ne!(
+            base.as_slice(),
+            plain.as_slice(),
+            "averaging changes the map"
+        );
+        for (turns, flip) in [(1, false), (2, true), (3, false)] {
+            let turned = averaged(&ex.transformed(turns, flip));
+            let (_, _, source) = crate::example::view_source(32, 32, turns, flip);
+            for (j, &i) in source.iter().enumerate() {
+                let (a, b) = (turned.as_slice()[j], base.as_slice()[i]);
+                assert!(
+                    (a - b).abs() <= 1e-3 * b.abs().max(1.0),
+                    "{turns} {flip}: {a} against {b}"
+                );
             }
         }
     }

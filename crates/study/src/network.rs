@@ -1049,13 +1049,26 @@ pub fn real_imagery(cx: &mut Context) -> Result<Option<RealImagery>> {
         .map(|&k| gp_map(&site.samples[k].measurements, gsd, cx.seed))
         .collect::<Result<Vec<_>>>()?;
     let gp_seconds = started.elapsed().as_secs_f64();
+    // Test-time averaging over the 8 turns and mirrorings, on the GP's crops (8 passes each).
+    let gp_examples: Vec<Example> = gp_crops.iter().map(|&k| test[k].clone()).collect();
+    let averaged = |net: &EnergyNet| -> Result<(Vec<Grid<f32>>, f64)> {
+        let started = Instant::now();
+        let mut maps = Vec::with_capacity(gp_examples.len());
+        for chunk in gp_examples.chunks(cx.profile.batch.max(1)) {
+            let refs: Vec<&Example> = chunk.iter().collect();
+            maps.extend(net.predict_averaged(&refs, f32::NAN, &cx.device)?);
+        }
+        Ok((maps, started.elapsed().as_secs_f64()))
+    };
+    let (direct_averaged, direct_averaged_seconds) = averaged(&t.net)?;
+    let (tuned_averaged, tuned_averaged_seconds) = averaged(&adapted.net)?;
     let r = &adapted.report;
     let tuned_seconds = r.seconds + adapted.choice.seconds;
     fn on<'a>(maps: &'a [Grid<f32>], crops: &[usize]) -> Vec<&'a Grid<f32>> {
         crops.iter().map(|&k| &maps[k]).collect()
     }
     let tuned = "fine-tuned on 4 images of the site";
-    let rows: [ScoredMaps; 5] = [
+    let rows: [ScoredMaps; 7] = [
         (
             "pretrained, applied directly",
             "all",
@@ -1096,6 +1109,22 @@ pub fn real_imagery(cx: &mut Context) -> Result<Option<RealImagery>> {
             0,
             gp_seconds,
         ),
+        (
+            "pretrained, averaged over 8 turns and mirrorings",
+            "the GP's",
+            direct_averaged.iter().collect(),
+            &gp_crops,
+            0,
+            direct_averaged_seconds,
+        ),
+        (
+            "fine-tuned, averaged over 8 turns and mirrorings",
+            "the GP's",
+            tuned_averaged.iter().collect(),
+            &gp_crops,
+            r.steps,
+            tuned_seconds + tuned_averaged_seconds,
+        ),
     ];
     let mut scores = Vec::new();
     for (_, _, maps, crops, _, _) in &rows {
@@ -1111,7 +1140,7 @@ pub fn real_imagery(cx: &mut Context) -> Result<Option<RealImagery>> {
         tuned_seconds,
         gp_seconds,
     );
-    let [d, f, dg, fg, g] = [&scores[0], &scores[1], &scores[2], &scores[3], &scores[4]];
+    let [d, f, dg, fg, g, da, fa] = [0, 1, 2, 3, 4, 5, 6].map(|i| &scores[i]);
     let wrong = |s: &RealScores| {
         s.parts.missed_untraversable.error_share + s.parts.false_untraversable.error_share
     };
@@ -1123,6 +1152,8 @@ pub fn real_imagery(cx: &mut Context) -> Result<Option<RealImagery>> {
         mare_before_gp_crops: dg.all.mare,
         mare_after_gp_crops: fg.all.mare,
         mare_gp: g.all.mare,
+        mare_before_averaged_gp_crops: da.all.mare,
+        mare_after_averaged_gp_crops: fa.all.mare,
         mare_traversable_before: d.traversable.mare,
         mare_traversable_after: f.traversable.mare,
         mare_traversable_after_gp_crops: fg.traversable.mare,
@@ -1148,7 +1179,7 @@ fn print_real(
 ) {
     let [d, f, dg, fg, g] = [&scores[0], &scores[1], &scores[2], &scores[3], &scores[4]];
     println!(
-        "[real_imagery] error on {} crops: applied directly {:.2} %, fine-tuned {:.2} % ({} steps, {:.0} s); on the GP's {}: {:.2} %, {:.2} %, GP {:.2} % ({:.0} s); traversability wrong on {:.1} % / {:.1} % of pixels, {:.1} % / {:.1} % of the measured ones called untraversable",
+        "[real_imagery] error on {} crops: applied directly {:.2} %, fine-tuned {:.2} % ({} steps, {:.0} s); on the GP's {}: {:.2} %, {:.2} %, GP {:.2} % ({:.0} s), averaged over 8 views {:.2} %, {:.2} %; traversability wrong on {:.1} % / {:.1} % of pixels, {:.1} % / {:.1} % of the measured ones called untraversable",
         crops.0,
         100.0 * d.all.mare,
         100.0 * f.all.mare,
@@ -1159,6 +1190,8 @@ fn print_real(
         100.0 * fg.all.mare,
         100.0 * g.all.mare,
         gp_seconds,
+        100.0 * scores[5].all.mare,
+        100.0 * scores[6].all.mare,
         100.0 * d.parts.missed_untraversable.pixel_share
             + 100.0 * d.parts.false_untraversable.pixel_share,
         100.0 * f.parts.missed_untraversable.pixel_share
@@ -1169,7 +1202,7 @@ fn print_real(
 }
 
 /// `tables/real_imagery.csv` (a row per method and crop set) and its error breakdown.
-fn write_real_tables(out: &Path, rows: &[ScoredMaps; 5], scores: &[RealScores]) -> Result<()> {
+fn write_real_tables(out: &Path, rows: &[ScoredMaps], scores: &[RealScores]) -> Result<()> {
     let col = |f: fn(&RealScores) -> f64| scores.iter().map(f).collect::<Vec<_>>();
     let mut df = df!(
         "method" => rows.iter().map(|m| m.0).collect::<Vec<_>>(),

@@ -320,7 +320,9 @@ fn baselines_and_planning(r: &mut Report) {
              on its 4 other images ({} steps chosen by the held-out check, {} s) {}. On the {} \
              of those crops the GP reconstructs (it fits its hyperparameters per crop): applied \
              directly {}, fine-tuned {}, the GP from the same transects {}; on their traversable \
-             pixels only, fine-tuned {} against the GP's {}. Wrong traversability (a wall \
+             pixels only, fine-tuned {} against the GP's {}; averaged over the 8 turns and \
+             mirrorings of each crop (test-time averaging, 8 passes), applied directly {} and \
+             fine-tuned {}. Wrong traversability (a wall \
              called ground, or ground a wall) makes {} of the fine-tuned map's error, class \
              boundaries {} and interiors {} (the breakdown table, per method; the classes table \
              splits it by true class). Figure: test \
@@ -336,6 +338,8 @@ fn baselines_and_planning(r: &mut Report) {
             pct(real.map(|x| x.mare_gp)),
             pct(real.map(|x| x.mare_traversable_after_gp_crops)),
             pct(real.map(|x| x.mare_traversable_gp)),
+            pct(real.map(|x| x.mare_before_averaged_gp_crops)),
+            pct(real.map(|x| x.mare_after_averaged_gp_crops)),
             pct(real.map(|x| x.error_share_traversability_after)),
             pct(real.map(|x| x.error_share_boundary_after)),
             pct(real.map(|x| x.error_share_interior_after)),

@@ -216,6 +216,11 @@ pub struct RealImagery {
     pub mare_before_gp_crops: f64,
     pub mare_after_gp_crops: f64,
     pub mare_gp: f64,
+    /// The networks on the GP's crops with test-time averaging over 8 turns and mirrorings.
+    #[serde(default)]
+    pub mare_before_averaged_gp_crops: f64,
+    #[serde(default)]
+    pub mare_after_averaged_gp_crops: f64,
     pub mare_traversable_before: f64,
     pub mare_traversable_after: f64,
     pub mare_traversable_after_gp_crops: f64,
