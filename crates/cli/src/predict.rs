@@ -50,6 +50,10 @@ pub struct PredictArgs {
     /// Tiles per forward pass (1 to 1024).
     #[arg(long, default_value_t = 4, allow_negative_numbers = true, value_parser = crate::flags::int_in(1..=1024))]
     batch: usize,
+    /// U-Net: each tile's map is the mean over its 8 turns and mirrorings (test-time
+    /// averaging): steadier maps, 8 times the inference time.
+    #[arg(long)]
+    average_views: bool,
     /// Write this J/m (finite, non-negative) on pixels the network calls untraversable (the
     /// reference uses 250) instead of NaN, which `energymap plan` treats as blocked.
     #[arg(long, allow_negative_numbers = true, value_parser = crate::flags::non_negative_f32)]
@@ -204,6 +208,7 @@ fn predictor(a: &PredictArgs) -> Result<Box<dyn MapPredictor>> {
                 overlap: a.overlap,
                 batch_size: a.batch,
                 untraversable_cost: cost,
+                average_views: a.average_views,
             };
             Box::new(unet)
         }

@@ -109,11 +109,22 @@ impl EnergyNet {
         untraversable_cost: f32,
         device: &Device,
     ) -> Result<Vec<Grid<f32>>> {
+        let (e, p) = self.raw_averaged(examples, device)?;
+        Ok(maps_of(examples, &e, &p, untraversable_cost))
+    }
+
+    /// [`Self::raw`] averaged over the 8 turns and mirrorings of each example, each view's
+    /// output put back in place before it is summed.
+    pub(crate) fn raw_averaged(
+        &self,
+        examples: &[&Example],
+        device: &Device,
+    ) -> Result<(Vec<f32>, Vec<f32>)> {
+        const VIEWS: u8 = 8;
         let (w, h) = check_batch(examples)?;
         let n = w * h;
         let mut e_sum = vec![0.0f32; examples.len() * n];
         let mut p_sum = e_sum.clone();
-        const VIEWS: u8 = 8;
         for view in 0..VIEWS {
             let (turns, flip) = (view / 2, view % 2 == 1);
             let turned: Vec<Example> = examples
@@ -131,17 +142,16 @@ impl EnergyNet {
         }
         let mean =
             |v: Vec<f32>| -> Vec<f32> { v.into_iter().map(|x| x / f32::from(VIEWS)).collect() };
-        Ok(maps_of(
-            examples,
-            &mean(e_sum),
-            &mean(p_sum),
-            untraversable_cost,
-        ))
+        Ok((mean(e_sum), mean(p_sum)))
     }
 
     /// The normalised e and the untraversable probability of every pixel of a batch, image
     /// after image, row-major.
-    fn raw(&self, examples: &[&Example], device: &Device) -> Result<(Vec<f32>, Vec<f32>)> {
+    pub(crate) fn raw(
+        &self,
+        examples: &[&Example],
+        device: &Device,
+    ) -> Result<(Vec<f32>, Vec<f32>)> {
         let out = self.forward(examples, device)?;
         let [b, _, h, w] = out.dims();
         let e = out.clone().slice([0..b, 0..1, 0..h, 0..w]);
@@ -572,15 +582,24 @@ mod tests {
             overlap: 8,
             batch_size: 2,
             untraversable_cost: wall,
+            average_views: false,
         };
         let tiled = predict_tiled(&net, rgb, m, &options, &device, &mut |_, _| {})
             .unwrap()
             .map;
+        let averaged_options = TileOptions {
+            average_views: true,
+            ..options
+        };
+        let tiled_averaged =
+            predict_tiled(&net, rgb, m, &averaged_options, &device, &mut |_, _| {})
+                .unwrap()
+                .map;
         let averaged = net
             .predict_averaged(&[&ex], wall, &device)
             .unwrap()
             .remove(0);
-        for map in [&whole, &tiled, &averaged] {
+        for map in [&whole, &tiled, &averaged, &tiled_averaged] {
             let measured: std::collections::HashSet<(usize, usize)> =
                 m.points().iter().map(|p| (p.x, p.y)).collect();
             for y in 0..64 {
@@ -627,6 +646,24 @@ mod tests {
             plain.as_slice(),
             "averaging changes the map"
         );
+        // The tiled predictor averages the same way (one tile: the same map).
+        let options = TileOptions {
+            tile: 32,
+            overlap: 0,
+            batch_size: 1,
+            untraversable_cost: 250.0,
+            average_views: true,
+        };
+        let (rgb, m) = (&sample.scene.rgb, &sample.measurements);
+        let tiled = predict_tiled(&net, rgb, m, &options, &device, &mut |_, _| {})
+            .unwrap()
+            .map;
+        for (a, b) in tiled.as_slice().iter().zip(base.as_slice()) {
+            assert!(
+                (a - b).abs() <= 1e-3 * b.abs().max(1.0),
+                "tiled {a} against {b}"
+            );
+        }
         for (turns, flip) in [(1, false), (2, true), (3, false)] {
             let turned = averaged(&ex.transformed(turns, flip));
             let (_, _, source) = crate::example::view_source(32, 32, turns, flip);

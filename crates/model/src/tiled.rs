@@ -8,14 +8,13 @@
 //! without a measurement still predict on the image's scale and neighbours agree.
 
 use burn::tensor::Device;
-use burn::tensor::activation::sigmoid;
 use energymap_data::{Grid, Measurements};
 use image::RgbImage;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{ModelError, Result};
 use crate::example::{Example, RGB_MEAN, RGB_STD};
-use crate::net::{EnergyNet, to_vec};
+use crate::net::EnergyNet;
 
 /// How an image is cut into tiles.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -29,6 +28,10 @@ pub struct TileOptions {
     pub batch_size: usize,
     /// J/m given to pixels the network calls untraversable.
     pub untraversable_cost: f32,
+    /// Each tile's output is the mean over its 8 turns and mirrorings
+    /// ([`EnergyNet::predict_averaged`]): steadier maps for 8 times the inference.
+    #[serde(default)]
+    pub average_views: bool,
 }
 
 impl Default for TileOptions {
@@ -38,6 +41,7 @@ impl Default for TileOptions {
             overlap: 64,
             batch_size: 4,
             untraversable_cost: 250.0,
+            average_views: false,
         }
     }
 }
@@ -92,6 +96,7 @@ pub struct TilePredictor<'a> {
     device: &'a Device,
     untraversable_cost: f32,
     batch: usize,
+    average_views: bool,
     size: (usize, usize),
     tile: (usize, usize),
     xs: Vec<usize>,
@@ -134,6 +139,7 @@ impl<'a> TilePredictor<'a> {
             device,
             untraversable_cost: options.untraversable_cost,
             batch: options.batch_size.max(1),
+            average_views: options.average_views,
             size,
             tile: (tw, th),
             xs: starts(w, tw, overlap),
@@ -236,10 +242,12 @@ impl<'a> TilePredictor<'a> {
                 .map(|&x0| tile_example(&band, &self.points, (x0, y0), (tw, th), self.scale))
                 .collect();
             let refs: Vec<&Example> = examples.iter().collect();
-            let out = self.net.forward(&refs, self.device)?;
             let b = chunk.len();
-            let e = to_vec(out.clone().slice([0..b, 0..1, 0..th, 0..tw]))?;
-            let p = to_vec(sigmoid(out.slice([0..b, 1..2, 0..th, 0..tw])))?;
+            let (e, p) = if self.average_views {
+                self.net.raw_averaged(&refs, self.device)?
+            } else {
+                self.net.raw(&refs, self.device)?
+            };
             let (wx, wy) = &self.ramps;
             let [sum_e, sum_p, sum_w] = &mut self.sums;
             for (k, &x0) in chunk.iter().enumerate() {

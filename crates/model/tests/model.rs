@@ -421,6 +421,7 @@ fn a_prediction_streamed_in_bands_equals_the_whole_one() {
         overlap: 16,
         batch_size: 2,
         untraversable_cost: 250.0,
+        average_views: false,
     };
     let whole = predict_tiled(&net, rgb, m, &options, &device, &mut |_, _| {}).unwrap();
     // Bands of 48 rows (not a multiple of the tile stride), pulled in order as a writer does.

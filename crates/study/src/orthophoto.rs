@@ -84,6 +84,7 @@ pub fn stream(
         overlap: 32,
         batch_size: batch,
         untraversable_cost: f32::NAN,
+        average_views: false,
     };
     let mut predictor = TilePredictor::new(net, ortho.size(), &measurements, &options, device)?;
     let placed = ortho.georef().cloned();

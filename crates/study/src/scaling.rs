@@ -34,6 +34,7 @@ pub fn scaling(cx: &mut Context) -> Result<Outcome> {
             overlap: 32,
             batch_size: cx.profile.batch,
             untraversable_cost: f32::NAN,
+            average_views: false,
         };
         let before = reset_peak();
         let t = Instant::now();
