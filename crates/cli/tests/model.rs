@@ -136,6 +136,32 @@ fn train_resume_predict_eval_and_finetune() {
             assert_eq!(v["detail"]["tiles"], 9);
         }
     }
+    // Test-time averaging: the same tiles, another map of the same kind.
+    let averaged = dir.path().join("averaged.tif");
+    energymap()
+        .args(["predict", "--model"])
+        .arg(&run)
+        .arg("--image")
+        .arg(&image)
+        .arg("--measurements")
+        .arg(&m)
+        .arg("--out")
+        .arg(&averaged)
+        .args(["--tile", "32", "--overlap", "8", "--average-views"])
+        .args(["--untraversable-cost", "250"])
+        .assert()
+        .success();
+    let (plain, averaged) = (
+        energymap_formats::io::read_f32_tiff(&dir.path().join("unet.tif")).unwrap(),
+        energymap_formats::io::read_f32_tiff(&averaged).unwrap(),
+    );
+    assert!(
+        averaged
+            .as_slice()
+            .iter()
+            .all(|e| e.is_finite() && *e >= 0.0)
+    );
+    assert_ne!(plain.as_slice(), averaged.as_slice());
 
     // eval: the same keys for both methods, on the same transects.
     let mut results = Vec::new();
