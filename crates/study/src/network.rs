@@ -663,11 +663,12 @@ pub fn finetune_new_robot(cx: &mut Context) -> Result<Outcome> {
     )?;
     cx.finetuned = Some(tuned);
     println!(
-        "[finetune_new_robot] error {:.2} % -> {:.2} % in {:.0} s ({} steps); from scratch {:.2} %",
+        "[finetune_new_robot] error {:.2} % -> {:.2} % in {:.0} s ({} steps; {:.0} s with the held-out check); from scratch {:.2} %",
         100.0 * report.before.mare,
         100.0 * report.after.mare,
         report.seconds,
         report.steps,
+        report.seconds + adapted.choice.seconds,
         100.0 * scratch.after.mare
     );
     Ok(Outcome::FinetuneNewRobot(FinetuneNewRobot {
