@@ -105,13 +105,14 @@ fn train_resume_predict_eval_and_finetune() {
     .arg(&run);
     fails_with(&mut cmd, "base width 4");
 
-    // predict: the network and the GP, each a float32 TIFF and a colour PNG.
+    // predict: the network and the GP, each a float32 TIFF and a colour PNG; the network
+    // again with test-time averaging (the same tiles, another map of the same kind).
     let image = data.join("cornfield-val/images/cornfield-val_000.png");
     let m = data.join("cornfield-val/measurements/cornfield-val_000.csv");
-    for method in ["unet", "gp"] {
-        let out = dir.path().join(format!("{method}.tif"));
-        let a = energymap()
-            .args(["predict", "--method", method, "--model"])
+    for (name, method) in [("unet", "unet"), ("gp", "gp"), ("averaged", "unet")] {
+        let out = dir.path().join(format!("{name}.tif"));
+        let mut cmd = energymap();
+        cmd.args(["predict", "--method", method, "--model"])
             .arg(&run)
             .arg("--image")
             .arg(&image)
@@ -120,10 +121,11 @@ fn train_resume_predict_eval_and_finetune() {
             .arg("--out")
             .arg(&out)
             .args(["--tile", "32", "--overlap", "8", "--json"])
-            .args(["--untraversable-cost", "250"])
-            .assert()
-            .success();
-        let v = json_of(&a);
+            .args(["--untraversable-cost", "250"]);
+        if name == "averaged" {
+            cmd.arg("--average-views");
+        }
+        let v = json_of(&cmd.assert().success());
         assert_eq!(
             (v["width"].as_u64(), v["height"].as_u64()),
             (Some(64), Some(64))
@@ -136,32 +138,10 @@ fn train_resume_predict_eval_and_finetune() {
             assert_eq!(v["detail"]["tiles"], 9);
         }
     }
-    // Test-time averaging: the same tiles, another map of the same kind.
-    let averaged = dir.path().join("averaged.tif");
-    energymap()
-        .args(["predict", "--model"])
-        .arg(&run)
-        .arg("--image")
-        .arg(&image)
-        .arg("--measurements")
-        .arg(&m)
-        .arg("--out")
-        .arg(&averaged)
-        .args(["--tile", "32", "--overlap", "8", "--average-views"])
-        .args(["--untraversable-cost", "250"])
-        .assert()
-        .success();
-    let (plain, averaged) = (
-        energymap_formats::io::read_f32_tiff(&dir.path().join("unet.tif")).unwrap(),
-        energymap_formats::io::read_f32_tiff(&averaged).unwrap(),
-    );
-    assert!(
-        averaged
-            .as_slice()
-            .iter()
-            .all(|e| e.is_finite() && *e >= 0.0)
-    );
-    assert_ne!(plain.as_slice(), averaged.as_slice());
+    let read = |name: &str| {
+        energymap_formats::io::read_f32_tiff(&dir.path().join(format!("{name}.tif"))).unwrap()
+    };
+    assert_ne!(read("unet").as_slice(), read("averaged").as_slice());
 
     // eval: the same keys for both methods, on the same transects.
     let mut results = Vec::new();

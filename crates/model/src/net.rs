@@ -557,21 +557,10 @@ mod tests {
     /// traversable, whole or tiled.
     #[test]
     fn a_measured_pixel_is_never_called_untraversable() {
-        let device = Device::flex();
-        let config = UNetConfig {
-            base_width: 4,
-            depth: 2,
-            fusion: Fusion::Early,
-            head: Head::Pooled,
-        };
-        let net = EnergyNet::new(&config, &device, 3).unwrap();
-        let net = EnergyNet::from_parts(config, net.into_unet().with_logit_shift(1e3));
-        let robot = RobotProfile::builtin("rover").unwrap();
-        let sample_config = SampleConfig {
-            size: 64,
-            ..SampleConfig::default()
-        };
-        let sample = Sample::generate(Environment::Cornfield, &robot, &sample_config, 1).unwrap();
+        let (device, net) = tiny_pooled(3);
+        let net =
+            EnergyNet::from_parts(net.config().clone(), net.into_unet().with_logit_shift(1e3));
+        let sample = cornfield(64, 1);
         let (rgb, m) = (&sample.scene.rgb, &sample.measurements);
         assert!(!m.points().is_empty());
         let wall = f32::INFINITY;
@@ -619,20 +608,8 @@ mod tests {
     /// mirrorings, so the averaged map of a turned image is the turned averaged map.
     #[test]
     fn the_averaged_map_turns_with_the_image() {
-        let device = Device::flex();
-        let config = UNetConfig {
-            base_width: 4,
-            depth: 2,
-            fusion: Fusion::Early,
-            head: Head::Pooled,
-        };
-        let net = EnergyNet::new(&config, &device, 4).unwrap();
-        let robot = RobotProfile::builtin("rover").unwrap();
-        let sample_config = SampleConfig {
-            size: 32,
-            ..SampleConfig::default()
-        };
-        let sample = Sample::generate(Environment::Cornfield, &robot, &sample_config, 2).unwrap();
+        let (device, net) = tiny_pooled(4);
+        let sample = cornfield(32, 2);
         let ex = Example::new(&sample.scene.rgb, &sample.measurements).unwrap();
         let averaged = |e: &Example| {
             net.predict_averaged(&[e], 250.0, &device)
@@ -675,5 +652,28 @@ mod tests {
                 );
             }
         }
+    }
+
+    /// A width-4, depth-2 pooled-head network on the flex device.
+    fn tiny_pooled(seed: u64) -> (Device, EnergyNet) {
+        let device = Device::flex();
+        let config = UNetConfig {
+            base_width: 4,
+            depth: 2,
+            fusion: Fusion::Early,
+            head: Head::Pooled,
+        };
+        let net = EnergyNet::new(&config, &device, seed).unwrap();
+        (device, net)
+    }
+
+    /// A measured `size` px cornfield scene (the Rover).
+    fn cornfield(size: usize, seed: u64) -> Sample {
+        let robot = RobotProfile::builtin("rover").unwrap();
+        let config = SampleConfig {
+            size,
+            ..SampleConfig::default()
+        };
+        Sample::generate(Environment::Cornfield, &robot, &config, seed).unwrap()
     }
 }
