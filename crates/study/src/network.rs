@@ -1051,12 +1051,11 @@ pub fn real_imagery(cx: &mut Context) -> Result<Option<RealImagery>> {
         .collect::<Result<Vec<_>>>()?;
     let gp_seconds = started.elapsed().as_secs_f64();
     // Test-time averaging over the 8 turns and mirrorings, on the GP's crops (8 passes each).
-    let gp_examples: Vec<Example> = gp_crops.iter().map(|&k| test[k].clone()).collect();
     let averaged = |net: &EnergyNet| -> Result<(Vec<Grid<f32>>, f64)> {
         let started = Instant::now();
-        let mut maps = Vec::with_capacity(gp_examples.len());
-        for chunk in gp_examples.chunks(cx.profile.batch.max(1)) {
-            let refs: Vec<&Example> = chunk.iter().collect();
+        let mut maps = Vec::with_capacity(gp_crops.len());
+        for chunk in gp_crops.chunks(cx.profile.batch.max(1)) {
+            let refs: Vec<&Example> = chunk.iter().map(|&k| &test[k]).collect();
             maps.extend(net.predict_averaged(&refs, f32::NAN, &cx.device)?);
         }
         Ok((maps, started.elapsed().as_secs_f64()))
