@@ -227,8 +227,9 @@ struct FinetuneScheduleArgs {
     /// Images per step (1 to 1024).
     #[arg(long, default_value_t = 4, allow_negative_numbers = true, value_parser = crate::flags::int_in(1..=1024))]
     batch: usize,
-    /// Adam step size (a positive number), reached after --warmup steps.
-    #[arg(long, default_value_t = 1e-4, allow_negative_numbers = true, value_parser = crate::flags::positive_f64)]
+    /// Adam step size (a positive number), reached after --warmup steps (6e-4 beat 3e-4 and
+    /// 1e-4 on both of the study's full-profile sites; see README, "Fine-tuning").
+    #[arg(long, default_value_t = 6e-4, allow_negative_numbers = true, value_parser = crate::flags::positive_f64)]
     lr: f64,
     /// Steps of a linear warm-up to --lr (0: the full step size from the first step, which
     /// can knock the pretrained network off course: see the study's finetune_options).

@@ -96,6 +96,7 @@ impl UNetPredictor {
             examples,
             t.untraversable_cost,
             t.batch_size,
+            t.average_views,
             &self.device,
         )
     }
@@ -113,6 +114,7 @@ impl MapPredictor for UNetPredictor {
             &crops.examples,
             f32::NAN,
             t.batch_size,
+            t.average_views,
             &self.device,
         )?;
         maps.into_iter()
@@ -145,18 +147,25 @@ impl MapPredictor for UNetPredictor {
 }
 
 /// Maps of network inputs by `net`, `batch` at a time, `untraversable_cost` where it calls the
-/// ground untraversable.
-pub fn predict_batched(
+/// ground untraversable; with `average_views`, each the mean over the 8 turns and mirrorings
+/// ([`EnergyNet::predict_averaged`], 8 passes per batch).
+pub fn predict_batched<'a>(
     net: &EnergyNet,
-    examples: &[Example],
+    examples: impl IntoIterator<Item = &'a Example>,
     untraversable_cost: f32,
     batch: usize,
+    average_views: bool,
     device: &Device,
 ) -> Result<Vec<Grid<f32>>> {
-    let mut out = Vec::with_capacity(examples.len());
-    for chunk in examples.chunks(batch.max(1)) {
-        let refs: Vec<&Example> = chunk.iter().collect();
-        out.extend(net.predict(&refs, untraversable_cost, device)?);
+    let mut out = Vec::new();
+    let mut examples = examples.into_iter().peekable();
+    while examples.peek().is_some() {
+        let refs: Vec<&Example> = examples.by_ref().take(batch.max(1)).collect();
+        out.extend(if average_views {
+            net.predict_averaged(&refs, untraversable_cost, device)?
+        } else {
+            net.predict(&refs, untraversable_cost, device)?
+        });
     }
     Ok(out)
 }

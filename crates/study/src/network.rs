@@ -98,7 +98,9 @@ impl Profile {
     /// The reference's scale: width 16, 256 px, about an hour of training here (700 steps of
     /// 4 images at about 0.8 images/s; Adam 1e-3 with cosine decay as in the quick profile,
     /// not the reference's 1e-4, since this budget is a small fraction of the reference's GPU
-    /// hour), fine-tuning within 5 minutes (60 steps).
+    /// hour), fine-tuning at most 60 steps at 6e-4 after a 15-step warm-up (garden 2.46 %,
+    /// 2.23 %, 1.82 % and real held-out tiles 4.55 %, 4.41 %, 4.25 % at 1e-4, 3e-4, 6e-4; the
+    /// quick profile's 8 steps keep 1e-4, where 3e-4 spiked in the first steps).
     pub fn full() -> Self {
         Self {
             net: UNetConfig {
@@ -113,7 +115,7 @@ impl Profile {
             batch: 4,
             steps_per_epoch: 50,
             finetune_steps: 60,
-            finetune_learning_rate: 1e-4,
+            finetune_learning_rate: 6e-4,
             path_pairs: 100,
             scaling_sizes: vec![256, 512, 1024, 2048, 4096],
             // About 1,369 tiles, 5 minutes here; the 32,768 px square (21,609 tiles, 80
@@ -349,7 +351,14 @@ impl Context {
 
     fn predict(&self, net: &EnergyNet, examples: &[Example], cost: f32) -> Result<Vec<Grid<f32>>> {
         let batch = self.profile.batch;
-        Ok(predict_batched(net, examples, cost, batch, &self.device)?)
+        Ok(predict_batched(
+            net,
+            examples,
+            cost,
+            batch,
+            false,
+            &self.device,
+        )?)
     }
 }
 
@@ -1053,11 +1062,8 @@ pub fn real_imagery(cx: &mut Context) -> Result<Option<RealImagery>> {
     // Test-time averaging over the 8 turns and mirrorings, on the GP's crops (8 passes each).
     let averaged = |net: &EnergyNet| -> Result<(Vec<Grid<f32>>, f64)> {
         let started = Instant::now();
-        let mut maps = Vec::with_capacity(gp_crops.len());
-        for chunk in gp_crops.chunks(cx.profile.batch.max(1)) {
-            let refs: Vec<&Example> = chunk.iter().map(|&k| &test[k]).collect();
-            maps.extend(net.predict_averaged(&refs, f32::NAN, &cx.device)?);
-        }
+        let crops = gp_crops.iter().map(|&k| &test[k]);
+        let maps = predict_batched(net, crops, f32::NAN, cx.profile.batch, true, &cx.device)?;
         Ok((maps, started.elapsed().as_secs_f64()))
     };
     let (direct_averaged, direct_averaged_seconds) = averaged(&t.net)?;
