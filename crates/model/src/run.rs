@@ -219,14 +219,31 @@ pub fn run(
         );
     }
     let mut last_val = records.last().and_then(|r| r.val.map(|v| v.mare));
+    // The next step's examples, drawn on a second thread while this step trains: drawing
+    // (scene generation, crops, augmentation, transects) is serial and would leave a core idle.
+    // A failed draw is reported when its step comes, after this step's records and checkpoint.
+    let mut drawn: Option<Result<Vec<Example>>> = None;
     while trainer.steps() < schedule.steps {
         let step = trainer.steps();
-        let mut rng = ChaCha8Rng::seed_from_u64(step_seed(schedule.seed, step));
-        let examples = source.draw(batch, &mut rng)?;
+        let examples = match drawn.take() {
+            Some(examples) => examples?,
+            None => draw_step(source, batch, schedule.seed, step)?,
+        };
         trainer.set_learning_rate(base_lr * schedule.decay.factor(step, schedule.steps));
-        let loss = trainer.step(&examples);
+        let next = step + 1;
+        let (loss, next_examples) = std::thread::scope(|s| {
+            let ahead = (next < schedule.steps)
+                .then(|| s.spawn(|| draw_step(source, batch, schedule.seed, next)));
+            let loss = trainer.step(&examples);
+            let drawn = ahead.map(|h| {
+                h.join()
+                    .unwrap_or_else(|_| Err(ModelError::Io("drawing examples panicked".into())))
+            });
+            (loss, drawn)
+        });
         trainer.set_learning_rate(base_lr);
         let loss = loss?;
+        drawn = next_examples;
         loss_sum += loss.total as f64;
         loss_n += 1;
         let done = trainer.steps();
@@ -387,6 +404,18 @@ fn epoch_loss_of(meta: &crate::net::CheckpointMeta, step: u64) -> (f64, u64) {
                 e["steps"].as_u64().unwrap_or(0),
             )
         })
+}
+
+/// The examples of `step`: a function of the seed and the step alone, so drawing them ahead
+/// (or after a resume) gives the same batch.
+fn draw_step(
+    source: &mut dyn ExampleSource,
+    batch: usize,
+    seed: u64,
+    step: u64,
+) -> Result<Vec<Example>> {
+    let mut rng = ChaCha8Rng::seed_from_u64(step_seed(seed, step));
+    source.draw(batch, &mut rng)
 }
 
 fn step_seed(seed: u64, step: u64) -> u64 {

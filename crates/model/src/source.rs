@@ -61,8 +61,9 @@ impl CostRandomisation {
     }
 }
 
-/// Something that yields training examples with targets.
-pub trait ExampleSource {
+/// Something that yields training examples with targets. `Send`, because a training run draws
+/// the next step's examples on a second thread while the current step trains.
+pub trait ExampleSource: Send {
     /// `count` examples, drawn with `rng`.
     fn draw(&mut self, count: usize, rng: &mut ChaCha8Rng) -> Result<Vec<Example>>;
 }

@@ -571,6 +571,77 @@ fn a_run_stopped_mid_epoch_resumes_into_the_same_metrics_rows() {
     }
 }
 
+/// Draws from [`source`], counting them, and fails the draw numbered `fail_at` (from 0).
+struct Counted {
+    draws: std::sync::Arc<std::sync::atomic::AtomicUsize>,
+    fail_at: usize,
+}
+
+impl energymap_model::ExampleSource for Counted {
+    fn draw(
+        &mut self,
+        count: usize,
+        rng: &mut ChaCha8Rng,
+    ) -> energymap_model::Result<Vec<energymap_model::Example>> {
+        let k = self.draws.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+        if k == self.fail_at {
+            return Err(energymap_model::ModelError::BadBatch);
+        }
+        source().draw(count, rng)
+    }
+}
+
+#[test]
+fn a_run_draws_each_step_once_ahead_and_reports_a_failed_draw() {
+    let _turn = serial();
+    let device = Device::flex();
+    let run = |steps, fail_at| {
+        let draws = std::sync::Arc::new(std::sync::atomic::AtomicUsize::new(0));
+        let mut counted = Counted {
+            draws: draws.clone(),
+            fail_at,
+        };
+        let net = EnergyNet::new(&tiny(Fusion::Early), &device, 8).unwrap();
+        let mut t = Trainer::new(
+            net,
+            TrainConfig {
+                batch_size: 1,
+                ..TrainConfig::default()
+            },
+            &device,
+        );
+        let out = energymap_model::run(
+            &mut t,
+            &mut counted,
+            &energymap_model::Schedule {
+                steps,
+                steps_per_epoch: 1,
+                checkpoint_every: 0,
+                time_limit: None,
+                seed: 3,
+                notes: serde_json::Value::Null,
+                decay: energymap_model::LrDecay::Constant,
+                stop: Default::default(),
+            },
+            energymap_model::RunEnv::bare(250.0, &device),
+            &mut |_| {},
+        );
+        (
+            out,
+            draws.load(std::sync::atomic::Ordering::SeqCst),
+            t.steps(),
+        )
+    };
+    // The next step is drawn while one trains, but never a step beyond the run.
+    let (out, draws, steps) = run(3, usize::MAX);
+    assert_eq!(out.unwrap().len(), 3);
+    assert_eq!((draws, steps), (3, 3));
+    // Step 2's draw fails while step 1 trains: step 1 still completes, then the error comes.
+    let (out, draws, steps) = run(4, 2);
+    assert!(matches!(out, Err(energymap_model::ModelError::BadBatch)));
+    assert_eq!((draws, steps), (3, 2));
+}
+
 #[test]
 fn a_save_cut_short_leaves_the_previous_checkpoint_whole() {
     let _turn = serial();
