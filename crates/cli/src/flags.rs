@@ -28,6 +28,16 @@ pub fn non_negative_f64(s: &str) -> Result<f64, String> {
     }
 }
 
+/// A share from 0 up to, not including, 1 (a margin of an error).
+pub fn share_below_one(s: &str) -> Result<f64, String> {
+    let v = non_negative_f64(s)?;
+    if v < 1.0 {
+        Ok(v)
+    } else {
+        Err(format!("{v} is not below 1"))
+    }
+}
+
 /// [`non_negative_f64`] as f32.
 pub fn non_negative_f32(s: &str) -> Result<f32, String> {
     non_negative_f64(s).and_then(to_f32)

@@ -195,7 +195,7 @@ struct FinetuneScheduleArgs {
     /// Held-out check: fold f fine-tunes on all images but every --folds-th (from f) and
     /// measures those along fresh transects every --check-every steps; the step count with the
     /// lowest mean error is then taken on all images, and none when no step beats the
-    /// pretrained network. 0 skips the check and takes --steps.
+    /// pretrained network by --min-gain. 0 skips the check and takes --steps.
     #[arg(long, default_value_t = 2, allow_negative_numbers = true, value_parser = crate::flags::int_in(0..=64))]
     folds: usize,
     /// Steps between two looks of the held-out check.
@@ -204,6 +204,10 @@ struct FinetuneScheduleArgs {
     /// Transect draws over each held-out crop.
     #[arg(long, default_value_t = 2, allow_negative_numbers = true, value_parser = crate::flags::int_in(1..=64))]
     holdout_draws: usize,
+    /// The share of the pretrained network's held-out error that fine-tuning must save for
+    /// the check to take it (0 to below 1): a smaller gain is within the check's noise.
+    #[arg(long, default_value_t = energymap_model::DEFAULT_MIN_GAIN, allow_negative_numbers = true, value_parser = crate::flags::share_below_one)]
+    min_gain: f64,
     /// Batch norm: `frozen` normalises by the pretrained running statistics (its scale and
     /// shift still learn); `trained` normalises by each batch of the few images and moves the
     /// running statistics toward them, which made fine-tuned maps worse.
@@ -497,6 +501,7 @@ pub fn finetune(a: &FinetuneArgs, quiet: bool) -> Result<()> {
         holdout_draws: a.schedule.holdout_draws,
         costs,
         warmup_steps: a.schedule.warmup,
+        min_gain: a.schedule.min_gain,
         seed: a.common.seed,
         stop: stop.clone(),
     };

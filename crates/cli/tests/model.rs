@@ -184,11 +184,12 @@ fn train_resume_predict_eval_and_finetune() {
     assert!(v["after"]["mare"].as_f64().unwrap() > 0.0);
     assert!(v["seconds"].as_f64().unwrap() > 0.0);
     // The held-out check (2 folds of 2 images, looks at steps 0 and 4) chose the steps, or
-    // none; the result is written either way and says which.
+    // none (a gain under --min-gain's default 1 % is none); the result is written either way
+    // and says which.
     let curve = v["check"]["curve"].as_array().unwrap();
     assert_eq!(curve.len(), 2, "{v}");
     let (at0, at4) = (curve[0][1].as_f64().unwrap(), curve[1][1].as_f64().unwrap());
-    let expected = if at4 < at0 { 4 } else { 0 };
+    let expected = if at4 < 0.99 * at0 { 4 } else { 0 };
     assert_eq!(v["steps"], expected, "{v}");
     assert_eq!(v["check"]["steps"], expected, "{v}");
     assert_eq!(v["kept_pretrained"], expected == 0, "{v}");

@@ -41,11 +41,22 @@ pub struct FinetunePlan {
     /// 13 % within 2 steps before it recovered.
     #[serde(default)]
     pub warmup_steps: u64,
+    /// The share of the pretrained network's held-out error a step count must save to be
+    /// taken: a gain smaller than the check's own noise is no evidence that fine-tuning helps.
+    #[serde(default = "default_min_gain")]
+    pub min_gain: f64,
     pub seed: u64,
     /// Ends the check after the current step (a Ctrl-C handler's flag), as an
     /// [`ModelError::Interrupted`] error.
     #[serde(skip)]
     pub stop: StopFlag,
+}
+
+/// [`FinetunePlan::min_gain`]'s default: 1 % of the pretrained network's held-out error.
+pub const DEFAULT_MIN_GAIN: f64 = 0.01;
+
+fn default_min_gain() -> f64 {
+    DEFAULT_MIN_GAIN
 }
 
 /// Held-out tiles measured per image at most, spread over it: a large orthophoto gives
@@ -224,17 +235,8 @@ pub fn choose_steps(
             sum.1 += e / folds as f64;
         }
     }
-    // The fewest steps with the lowest error: a tie keeps the network closer to pretrained.
-    let best = sums
-        .iter()
-        .copied()
-        .fold(None::<(u64, f64)>, |best, (s, e)| match best {
-            Some((_, b)) if b <= e => best,
-            _ => Some((s, e)),
-        })
-        .map_or(0, |(s, _)| s);
     Ok(StepChoice {
-        steps: best,
+        steps: pick_steps(&sums, plan.min_gain),
         curve: sums,
         seconds: start.elapsed().as_secs_f64(),
     })
@@ -313,4 +315,43 @@ fn tiles(scene: &Scene, size: usize) -> Vec<Scene> {
         .into_iter()
         .filter_map(|win| scene.crop(win.x, win.y, win.width, win.height))
         .collect()
+}
+
+/// The fewest steps with the lowest held-out error (a tie keeps the network closer to
+/// pretrained), or 0 when that error does not undercut the pretrained one (`curve`'s first
+/// point) by `min_gain` of it.
+fn pick_steps(curve: &[(u64, f64)], min_gain: f64) -> u64 {
+    let Some(&(_, pretrained)) = curve.first() else {
+        return 0;
+    };
+    let best = curve
+        .iter()
+        .copied()
+        .fold(None::<(u64, f64)>, |best, (s, e)| match best {
+            Some((_, b)) if b <= e => best,
+            _ => Some((s, e)),
+        });
+    match best {
+        Some((steps, e)) if e < pretrained * (1.0 - min_gain.clamp(0.0, 1.0)) => steps,
+        _ => 0,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::pick_steps;
+
+    #[test]
+    fn a_gain_within_the_margin_keeps_the_pretrained_network() {
+        let curve = [(0, 0.0774), (2, 0.0770), (4, 0.0768), (6, 0.0790)];
+        // 0.8 % better: not enough at a 1 % margin, enough without one.
+        assert_eq!(pick_steps(&curve, 0.01), 0);
+        assert_eq!(pick_steps(&curve, 0.0), 4);
+        // A clear gain is taken; of equal errors, the fewest steps.
+        let clear = [(0, 0.05), (15, 0.03), (30, 0.03), (45, 0.04)];
+        assert_eq!(pick_steps(&clear, 0.01), 15);
+        // Worse everywhere, or nothing measured: keep the pretrained network.
+        assert_eq!(pick_steps(&[(0, 0.05), (15, f64::INFINITY)], 0.01), 0);
+        assert_eq!(pick_steps(&[], 0.01), 0);
+    }
 }

@@ -15,7 +15,9 @@ mod train;
 mod unet;
 
 /// The burn device type every function here takes (from [`device`]).
-pub use adapt::{Adapted, FinetunePlan, NewSite, StepChoice, choose_steps, finetune_checked};
+pub use adapt::{
+    Adapted, DEFAULT_MIN_GAIN, FinetunePlan, NewSite, StepChoice, choose_steps, finetune_checked,
+};
 pub use burn::tensor::Device;
 pub use config::{ConfigError, Fusion, Head, UNetConfig};
 pub use device::{available_devices, device, devices};

@@ -1150,6 +1150,7 @@ fn the_held_out_check_keeps_the_pretrained_network_when_no_step_helps() {
         holdout_draws: 1,
         costs: CostRandomisation::none(),
         warmup_steps: 1,
+        min_gain: energymap_model::DEFAULT_MIN_GAIN,
         seed: 5,
         stop: Default::default(),
     };

@@ -129,6 +129,7 @@ pub fn plan(cx: &Context, seed: u64) -> FinetunePlan {
         holdout_draws: 2,
         costs: CostRandomisation::none(),
         warmup_steps: (cx.profile.finetune_steps / 4).max(1),
+        min_gain: energymap_model::DEFAULT_MIN_GAIN,
         seed,
         stop: Default::default(),
     }
@@ -283,9 +284,15 @@ pub fn finetune_options(cx: &mut Context) -> Result<Outcome> {
             .and_then(|c| c.last())
             .map_or(f64::NAN, |p| p.1 / 100.0);
         println!(
-            "[finetune_options] {}: the held-out check ({} folds) chose {} steps ({}), test {:.2} %, in {:.0} s",
+            "[finetune_options] {}: the held-out check ({} folds; held-out error by step {}) chose {} steps ({}), test {:.2} %, in {:.0} s",
             site.name,
             plan.folds,
+            choice
+                .curve
+                .iter()
+                .map(|(s, e)| format!("{s}: {:.2} %", 100.0 * e))
+                .collect::<Vec<_>>()
+                .join(", "),
             choice.steps,
             if choice.kept_pretrained() {
                 "kept the pretrained network"
