@@ -7,7 +7,6 @@
 use std::hint::black_box;
 use std::time::Duration;
 
-use burn::tensor::Device;
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 use energymap_data::{Environment, RobotProfile};
 use energymap_model::{
@@ -21,7 +20,7 @@ use rand_chacha::ChaCha8Rng;
 const BATCH: usize = 4;
 
 fn benches(c: &mut Criterion) {
-    let device = Device::flex();
+    let device = energymap_model::device("cpu").expect("the CPU device");
     let mut source = SyntheticSource {
         environment: Environment::Cornfield,
         robot: RobotProfile::builtin("rover").expect("built-in"),

@@ -6,7 +6,7 @@ use std::time::Instant;
 
 use burn::tensor::module::{conv_transpose2d, conv2d, conv2d_weight_backward};
 use burn::tensor::ops::{ConvOptions, ConvTransposeOptions};
-use burn::tensor::{Device, Distribution, Tensor};
+use burn::tensor::{Distribution, Tensor};
 
 fn main() {
     let args: Vec<usize> = std::env::args()
@@ -15,7 +15,7 @@ fn main() {
         .collect();
     let batch = args.first().copied().unwrap_or(4);
     let size = args.get(1).copied().unwrap_or(256);
-    let device = Device::flex();
+    let device = energymap_model::device("cpu").expect("the CPU device");
     let layers = [
         (0, 4, 16),
         (0, 16, 16),

@@ -4,7 +4,6 @@
 
 use std::collections::BTreeMap;
 
-use burn::tensor::Device;
 use energymap_model::{EnergyNet, example_of};
 use energymap_synthetic::DatasetConfig;
 use rand::SeedableRng;
@@ -20,7 +19,7 @@ fn main() -> anyhow::Result<()> {
         Some("quick") => DatasetConfig::quick(seed),
         _ => DatasetConfig::paper(seed),
     };
-    let device = Device::flex();
+    let device = energymap_model::device("cpu")?;
     let (net, _) = EnergyNet::load(std::path::Path::new(model), None, &device)?;
     let robot = dataset.robot_of("cornfield-val")?;
     let mut rng = ChaCha8Rng::seed_from_u64(seed);

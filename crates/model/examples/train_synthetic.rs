@@ -4,7 +4,6 @@
 
 use std::time::Duration;
 
-use burn::tensor::Device;
 use energymap_data::{Environment, RobotProfile};
 use energymap_model::{
     CostRandomisation, EnergyNet, ExampleSource, Fusion, Schedule, SyntheticSource, TrainConfig,
@@ -22,7 +21,7 @@ fn main() -> anyhow::Result<()> {
     let size: usize = arg(2, "128").parse()?;
     let lr: f64 = arg(3, "1e-3").parse()?;
     let out = std::path::PathBuf::from(arg(4, "target/train_synthetic"));
-    let device = Device::flex();
+    let device = energymap_model::device("cpu")?;
     let robot = RobotProfile::builtin("rover").expect("built-in");
     let sample = SampleConfig {
         size,

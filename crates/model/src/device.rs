@@ -21,7 +21,8 @@ pub fn available_devices() -> Vec<&'static str> {
 }
 
 /// `cpu` (burn's flex backend), `ndarray` (feature `ndarray`), `wgpu` (feature `wgpu`, the
-/// default adapter) or `cuda` / `cuda:N` (feature `cuda`).
+/// default adapter) or `cuda` / `cuda:N` (feature `cuda`). Picking the CPU also calls
+/// [`keep_freed_memory`].
 pub fn device(name: &str) -> Result<Device> {
     if name.contains(',') {
         return Err(unknown(
@@ -41,7 +42,10 @@ pub fn device(name: &str) -> Result<Device> {
         return Err(unknown(name, "only cuda devices take an index"));
     }
     match kind {
-        "cpu" | "flex" => Ok(Device::flex()),
+        "cpu" | "flex" => {
+            keep_freed_memory();
+            Ok(Device::flex())
+        }
         #[cfg(feature = "ndarray")]
         "ndarray" =>
         {
@@ -63,6 +67,29 @@ pub fn device(name: &str) -> Result<Device> {
 /// ([`crate::Trainer::with_data_parallel`]); the first holds the weights and the optimiser.
 pub fn devices(names: &str) -> Result<Vec<Device>> {
     names.split(',').map(|n| device(n.trim())).collect()
+}
+
+/// Makes glibc's allocator keep freed memory for reuse instead of returning it to the system.
+///
+/// Every CPU tensor op allocates its output afresh; activations are megabytes, above glibc's
+/// mmap threshold, so each one was mapped, page-faulted in zeroed and unmapped again (with
+/// TLB shootdowns on both cores): 14 % of a training step's samples were in the kernel.
+/// Serving them from the heap instead trains 10 to 25 % more images/s at widths 16 and 32 with
+/// the same peak memory (README, the network's speed section). Idempotent; it does nothing
+/// where the C library is not glibc.
+pub fn keep_freed_memory() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    {
+        static ONCE: std::sync::Once = std::sync::Once::new();
+        ONCE.call_once(|| {
+            // SAFETY: mallopt only changes allocator parameters; it is safe to call at any time
+            // and from any thread, and a refused value leaves the previous one in force.
+            unsafe {
+                libc::mallopt(libc::M_MMAP_MAX, 0);
+                libc::mallopt(libc::M_TRIM_THRESHOLD, i32::MAX);
+            }
+        });
+    }
 }
 
 fn unknown(name: &str, why: &str) -> ModelError {

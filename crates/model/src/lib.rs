@@ -20,7 +20,7 @@ pub use adapt::{
 };
 pub use burn::tensor::Device;
 pub use config::{ConfigError, Fusion, Head, UNetConfig};
-pub use device::{available_devices, device, devices};
+pub use device::{available_devices, device, devices, keep_freed_memory};
 pub use error::{ModelError, Result};
 pub use example::{Example, RGB_MEAN, RGB_STD, Target};
 pub use net::{CheckpointMeta, EnergyNet, checkpoint_exists, encoder_change, meta_path, read_meta};
