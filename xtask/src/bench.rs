@@ -234,7 +234,17 @@ fn torch_python(given: Option<&Path>, root: &Path) -> Result<PathBuf> {
                 .args(extra),
         )
     };
-    if pip(&["--index-url", "https://download.pytorch.org/whl/cpu"]).is_err() {
+    // PyTorch's own CPU index has the small CPU-only wheels; where it cannot be reached, fall
+    // back at once (no retries) to PyPI's wheel, which also runs on the CPU.
+    let cpu_index = [
+        "--index-url",
+        "https://download.pytorch.org/whl/cpu",
+        "--retries",
+        "0",
+        "--timeout",
+        "10",
+    ];
+    if pip(&cpu_index).is_err() {
         eprintln!("PyTorch's CPU index unreachable: installing torch from PyPI");
         pip(&[])?;
     }

@@ -255,6 +255,22 @@ pub fn finetune_checked(
     progress: &mut dyn FnMut(Progress),
 ) -> Result<Adapted> {
     let choice = choose_steps(&net, site, plan, device, progress)?;
+    finetune_chosen(net, site, plan, choice, test, out_dir, device, progress)
+}
+
+/// [`finetune_checked`] with the check's `choice` already made (by [`choose_steps`] with the
+/// same network, site and plan), so that two experiments on one site run the check once.
+#[allow(clippy::too_many_arguments)]
+pub fn finetune_chosen(
+    net: EnergyNet,
+    site: NewSite<'_>,
+    plan: &FinetunePlan,
+    choice: StepChoice,
+    test: &[Example],
+    out_dir: Option<&Path>,
+    device: &Device,
+    progress: &mut dyn FnMut(Progress),
+) -> Result<Adapted> {
     let cost = site.robot.untraversable_cost;
     if choice.kept_pretrained() {
         let before = evaluate(&net, test, cost, plan.train.batch_size, device)?;

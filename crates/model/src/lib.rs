@@ -17,6 +17,7 @@ mod unet;
 /// The burn device type every function here takes (from [`device`]).
 pub use adapt::{
     Adapted, DEFAULT_MIN_GAIN, FinetunePlan, NewSite, StepChoice, choose_steps, finetune_checked,
+    finetune_chosen,
 };
 pub use burn::tensor::Device;
 pub use config::{ConfigError, Fusion, Head, UNetConfig};

@@ -494,7 +494,6 @@ pub(crate) fn input_tensor(examples: &[&Example], device: &Device) -> Result<Ten
     ))
 }
 
-/// The common size of a batch whose examples all have consistent planes.
 /// Maps (J/m) of a batch from its normalised e and untraversable probabilities
 /// ([`EnergyNet::predict`]'s rule).
 fn maps_of(examples: &[&Example], e: &[f32], p: &[f32], untraversable_cost: f32) -> Vec<Grid<f32>> {
@@ -520,6 +519,7 @@ fn maps_of(examples: &[&Example], e: &[f32], p: &[f32], untraversable_cost: f32)
         .collect()
 }
 
+/// The common size of a batch whose examples all have consistent planes.
 pub(crate) fn check_batch(examples: &[&Example]) -> Result<(usize, usize)> {
     let first = examples.first().ok_or(ModelError::BadBatch)?;
     let (w, h) = (first.width, first.height);

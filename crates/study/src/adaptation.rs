@@ -10,8 +10,8 @@ use anyhow::{Context as _, Result};
 use energymap_data::{RobotProfile, Scene};
 use energymap_formats::io::write_png;
 use energymap_model::{
-    Augment, CostRandomisation, Example, FinetunePlan, LrDecay, SceneSource, Schedule, TrainConfig,
-    Trainable, Trainer, choose_steps, evaluate, measured_samples, run,
+    Augment, CostRandomisation, Example, FinetunePlan, LrDecay, NewSite, SceneSource, Schedule,
+    TrainConfig, Trainable, Trainer, evaluate, measured_samples, run,
 };
 use energymap_plot::{LineChart, Series, line_chart};
 use energymap_synthetic::{Sample, SampleConfig};
@@ -35,6 +35,15 @@ pub struct Site {
 }
 
 impl Site {
+    /// The site as the model crate's fine-tuning takes it.
+    pub fn new_site(&self) -> NewSite<'_> {
+        NewSite {
+            images: &self.images,
+            robot: &self.robot,
+            sample: &self.sample,
+        }
+    }
+
     /// Fine-tuning's examples: the site's images, re-measured by its robot as given.
     pub fn source(&self) -> SceneSource {
         SceneSource {
@@ -112,6 +121,15 @@ pub fn options(cx: &Context) -> Vec<Option_> {
             warmup_steps: planned.warmup_steps,
         },
     ]
+}
+
+/// The seed of the study's own fine-tuning on a site (`finetune_new_robot` on the garden,
+/// `real_imagery` on the Dubai tiles).
+pub fn study_seed(cx: &Context, site_key: &str) -> u64 {
+    match site_key {
+        "garden" => cx.seed ^ 0x6761,
+        _ => cx.seed ^ 0x6475,
+    }
 }
 
 /// The plan the study fine-tunes with: the held-out check over the best option measured.
@@ -257,20 +275,10 @@ pub fn finetune_options(cx: &mut Context) -> Result<Outcome> {
                 markers: false,
             });
         }
-        // The held-out check, as the study's fine-tuning runs it.
-        let t = Instant::now();
-        let plan = plan(cx, cx.seed ^ 0x636b);
-        let choice = choose_steps(
-            &pretrained,
-            energymap_model::NewSite {
-                images: &site.images,
-                robot: &site.robot,
-                sample: &site.sample,
-            },
-            &plan,
-            &cx.device,
-            &mut |_| {},
-        )?;
+        // The held-out check, as the study's fine-tuning runs it on this site (the same seed:
+        // the very choice `finetune_new_robot` and `real_imagery` make, run once).
+        let plan = plan(cx, study_seed(cx, site.key));
+        let (choice, reused) = cx.held_out_check(site, &plan, &mut |_| {})?;
         // The test error of the plan's own option at the chosen step (same images and steps;
         // the check itself never sees the test).
         let planned = compared
@@ -284,7 +292,7 @@ pub fn finetune_options(cx: &mut Context) -> Result<Outcome> {
             .and_then(|c| c.last())
             .map_or(f64::NAN, |p| p.1 / 100.0);
         println!(
-            "[finetune_options] {}: the held-out check ({} folds; held-out error by step {}) chose {} steps ({}), test {:.2} %, in {:.0} s",
+            "[finetune_options] {}: the held-out check ({} folds; held-out error by step {}) chose {} steps ({}), test {:.2} %, in {:.0} s{}",
             site.name,
             plan.folds,
             choice
@@ -300,7 +308,12 @@ pub fn finetune_options(cx: &mut Context) -> Result<Outcome> {
                 "fine-tunes"
             },
             100.0 * chosen,
-            t.elapsed().as_secs_f64()
+            choice.seconds,
+            if reused {
+                " (run once, for the study's own fine-tuning)"
+            } else {
+                ""
+            }
         );
         rows.push(Row {
             site: site.name,
@@ -310,7 +323,7 @@ pub fn finetune_options(cx: &mut Context) -> Result<Outcome> {
                 planned.map_or("?", |i| compared[i].name)
             ),
             steps: choice.steps,
-            seconds: t.elapsed().as_secs_f64(),
+            seconds: choice.seconds,
             before: before.mare,
             after: chosen,
             best: chosen,

@@ -145,6 +145,8 @@ pub struct Context {
     pub real: Option<super::real::RealImagery>,
     pretrained: Option<Trained>,
     finetuned: Option<EnergyNet>,
+    /// The held-out checks run so far: (site key, plan seed) and what each chose.
+    checks: Vec<((&'static str, u64), energymap_model::StepChoice)>,
 }
 
 /// A trained network and how its training went.
@@ -176,6 +178,7 @@ impl Context {
             real,
             pretrained: None,
             finetuned: None,
+            checks: Vec::new(),
         }
     }
 
@@ -190,6 +193,27 @@ impl Context {
         let t = self.train("early", &config)?;
         self.pretrained = Some(t.clone());
         Ok(t)
+    }
+
+    /// The held-out check of `plan` on `site`, from the pretrained network: run once per site
+    /// and seed in one run of the study, so that `finetune_options` scores the very choice the
+    /// study's own fine-tuning makes without paying for the check again. The second value
+    /// says whether an earlier experiment ran it (its `seconds` are that run's).
+    pub fn held_out_check(
+        &mut self,
+        site: &super::adaptation::Site,
+        plan: &energymap_model::FinetunePlan,
+        progress: &mut dyn FnMut(energymap_model::Progress),
+    ) -> Result<(energymap_model::StepChoice, bool)> {
+        let key = (site.key, plan.seed);
+        if let Some((_, choice)) = self.checks.iter().find(|(k, _)| *k == key) {
+            return Ok((choice.clone(), true));
+        }
+        let net = self.pretrained()?.net;
+        let choice =
+            energymap_model::choose_steps(&net, site.new_site(), plan, &self.device, progress)?;
+        self.checks.push((key, choice.clone()));
+        Ok((choice, false))
     }
 
     /// The pretrained network fine-tuned on the 4 garden images (Husky), from
@@ -553,7 +577,7 @@ pub fn finetune_new_robot(cx: &mut Context) -> Result<Outcome> {
     let test = &test;
     // The new robot's own costs, batch norm frozen, steps chosen on held-out garden images
     // (see `finetune_options` for the options measured side by side).
-    let plan = super::adaptation::plan(cx, cx.seed ^ 0x6761);
+    let plan = super::adaptation::plan(cx, super::adaptation::study_seed(cx, site.key));
     let dir = cx.out.join("models/finetuned");
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir)?;
@@ -562,18 +586,17 @@ pub fn finetune_new_robot(cx: &mut Context) -> Result<Outcome> {
          (chosen on held-out images, {} folds)",
         plan.max_steps, plan.folds
     );
-    let adapted = energymap_model::finetune_checked(
+    let mut progress = step_progress(plan.max_steps);
+    let (choice, _) = cx.held_out_check(&site, &plan, &mut progress)?;
+    let adapted = energymap_model::finetune_chosen(
         t.net.clone(),
-        energymap_model::NewSite {
-            images: &site.images,
-            robot: &robot,
-            sample: &site.sample,
-        },
+        site.new_site(),
         &plan,
+        choice,
         test,
         Some(&dir),
         &cx.device,
-        &mut step_progress(plan.max_steps),
+        &mut progress,
     )?;
     let (tuned, report) = (adapted.net, adapted.report);
     if adapted.choice.kept_pretrained() {
@@ -1015,7 +1038,7 @@ pub fn real_imagery(cx: &mut Context) -> Result<Option<RealImagery>> {
     };
     let t = cx.pretrained()?;
     let test = &site.test;
-    let plan = super::adaptation::plan(cx, cx.seed ^ 0x6475);
+    let plan = super::adaptation::plan(cx, super::adaptation::study_seed(cx, site.key));
     let dir_out = cx.out.join("models/dubai");
     let _ = std::fs::remove_dir_all(&dir_out);
     std::fs::create_dir_all(&dir_out)?;
@@ -1026,18 +1049,17 @@ pub fn real_imagery(cx: &mut Context) -> Result<Option<RealImagery>> {
         test.len(),
         site.sample.size
     );
-    let adapted = energymap_model::finetune_checked(
+    let mut progress = step_progress(plan.max_steps);
+    let (choice, _) = cx.held_out_check(&site, &plan, &mut progress)?;
+    let adapted = energymap_model::finetune_chosen(
         t.net.clone(),
-        energymap_model::NewSite {
-            images: &site.images,
-            robot: &site.robot,
-            sample: &site.sample,
-        },
+        site.new_site(),
         &plan,
+        choice,
         test,
         Some(&dir_out),
         &cx.device,
-        &mut step_progress(plan.max_steps),
+        &mut progress,
     )?;
     if adapted.choice.kept_pretrained() {
         println!("[real_imagery] no step beat the pretrained network on held-out images: kept it");
