@@ -26,6 +26,9 @@ pub struct Site {
     pub name: &'static str,
     /// `garden` or `dubai`: where its figures go in the results.
     pub key: &'static str,
+    /// The seed of the study's own fine-tuning here (`finetune_new_robot` on the garden,
+    /// `real_imagery` on the Dubai tiles); `finetune_options` checks with it too.
+    pub seed: u64,
     pub images: Vec<Vec<Scene>>,
     pub robot: RobotProfile,
     pub sample: SampleConfig,
@@ -123,15 +126,6 @@ pub fn options(cx: &Context) -> Vec<Option_> {
     ]
 }
 
-/// The seed of the study's own fine-tuning on a site (`finetune_new_robot` on the garden,
-/// `real_imagery` on the Dubai tiles).
-pub fn study_seed(cx: &Context, site_key: &str) -> u64 {
-    match site_key {
-        "garden" => cx.seed ^ 0x6761,
-        _ => cx.seed ^ 0x6475,
-    }
-}
-
 /// The plan the study fine-tunes with: the held-out check over the best option measured.
 pub fn plan(cx: &Context, seed: u64) -> FinetunePlan {
     FinetunePlan {
@@ -166,6 +160,7 @@ pub fn garden(cx: &Context) -> Result<Site> {
     Ok(Site {
         name: "garden (Husky)",
         key: "garden",
+        seed: cx.seed ^ 0x6761,
         images,
         robot,
         // Random crops of the pretraining's size: the quick profile's 128 px cost a quarter of
@@ -212,6 +207,7 @@ pub fn dubai(cx: &Context) -> Result<Option<Site>> {
     Ok(Some(Site {
         name: "Dubai held-out tiles 5-6 (Husky)",
         key: "dubai",
+        seed: cx.seed ^ 0x6475,
         images,
         robot,
         sample,
@@ -277,7 +273,7 @@ pub fn finetune_options(cx: &mut Context) -> Result<Outcome> {
         }
         // The held-out check, as the study's fine-tuning runs it on this site (the same seed:
         // the very choice `finetune_new_robot` and `real_imagery` make, run once).
-        let plan = plan(cx, study_seed(cx, site.key));
+        let plan = plan(cx, site.seed);
         let (choice, reused) = cx.held_out_check(site, &plan, &mut |_| {})?;
         // The test error of the plan's own option at the chosen step (same images and steps;
         // the check itself never sees the test).

@@ -577,7 +577,7 @@ pub fn finetune_new_robot(cx: &mut Context) -> Result<Outcome> {
     let test = &test;
     // The new robot's own costs, batch norm frozen, steps chosen on held-out garden images
     // (see `finetune_options` for the options measured side by side).
-    let plan = super::adaptation::plan(cx, super::adaptation::study_seed(cx, site.key));
+    let plan = super::adaptation::plan(cx, site.seed);
     let dir = cx.out.join("models/finetuned");
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir)?;
@@ -1038,7 +1038,7 @@ pub fn real_imagery(cx: &mut Context) -> Result<Option<RealImagery>> {
     };
     let t = cx.pretrained()?;
     let test = &site.test;
-    let plan = super::adaptation::plan(cx, super::adaptation::study_seed(cx, site.key));
+    let plan = super::adaptation::plan(cx, site.seed);
     let dir_out = cx.out.join("models/dubai");
     let _ = std::fs::remove_dir_all(&dir_out);
     std::fs::create_dir_all(&dir_out)?;
