@@ -620,9 +620,21 @@ fn print_finetune(a: &FinetuneArgs, o: &Tuned<'_>, quiet: bool) {
             let curve: Vec<String> = c
                 .curve
                 .iter()
-                .map(|(s, e)| format!("{s}: {:.2} %", 100.0 * e))
+                .enumerate()
+                .map(|(k, (s, e))| {
+                    let folds: Vec<String> = c
+                        .folds
+                        .iter()
+                        .filter_map(|f| f.get(k))
+                        .map(|e| format!("{:.2}", 100.0 * e))
+                        .collect();
+                    format!("{s}: {:.2} % ({})", 100.0 * e, folds.join(" | "))
+                })
                 .collect();
-            println!("held-out check, error by step: {}", curve.join(", "));
+            println!(
+                "held-out check, error by step (each fold's in parentheses): {}",
+                curve.join(", ")
+            );
         }
         println!("before: {}", describe(&o.report.before));
         println!("after:  {}", describe(&o.report.after));

@@ -71,6 +71,10 @@ pub struct StepChoice {
     /// Mean held-out error (mean absolute relative error) at every checked step, the
     /// pretrained network (step 0) first.
     pub curve: Vec<(u64, f64)>,
+    /// Each fold's held-out error at the steps of `curve`: the spread its mean hides (a gain
+    /// on the mean that only one fold shows did not hold on a real test).
+    #[serde(default)]
+    pub folds: Vec<Vec<f64>>,
     /// Wall time of the check (s).
     pub seconds: f64,
 }
@@ -145,12 +149,14 @@ pub fn choose_steps(
         return Ok(StepChoice {
             steps: plan.max_steps,
             curve: Vec::new(),
+            folds: Vec::new(),
             seconds: 0.0,
         });
     }
     let every = plan.check_every.clamp(1, plan.max_steps.max(1));
     let cost = robot.untraversable_cost;
     let mut sums: Vec<(u64, f64)> = Vec::new();
+    let mut fold_curves = Vec::with_capacity(folds);
     for fold in 0..folds {
         let (held, train): (Vec<_>, Vec<_>) = images
             .iter()
@@ -230,14 +236,16 @@ pub fn choose_steps(
         if sums.is_empty() {
             sums = curve.iter().map(|&(s, _)| (s, 0.0)).collect();
         }
-        for (sum, (step, e)) in sums.iter_mut().zip(curve) {
+        for (sum, &(step, e)) in sums.iter_mut().zip(&curve) {
             debug_assert_eq!(sum.0, step);
             sum.1 += e / folds as f64;
         }
+        fold_curves.push(curve.into_iter().map(|(_, e)| e).collect());
     }
     Ok(StepChoice {
         steps: pick_steps(&sums, plan.min_gain),
         curve: sums,
+        folds: fold_curves,
         seconds: start.elapsed().as_secs_f64(),
     })
 }

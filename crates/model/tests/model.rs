@@ -1172,6 +1172,13 @@ fn the_held_out_check_keeps_the_pretrained_network_when_no_step_helps() {
     let steps: Vec<u64> = adapted.choice.curve.iter().map(|c| c.0).collect();
     assert_eq!(steps, [0, 2, 4]);
     assert!(adapted.choice.curve.iter().all(|c| c.1.is_finite()));
+    // The curve is the mean of the folds' own curves, look by look.
+    assert_eq!(adapted.choice.folds.len(), plan.folds);
+    for (k, &(_, mean)) in adapted.choice.curve.iter().enumerate() {
+        let folds: Vec<f64> = adapted.choice.folds.iter().map(|f| f[k]).collect();
+        let expected = folds.iter().sum::<f64>() / folds.len() as f64;
+        assert!((mean - expected).abs() < 1e-12, "{:?}", adapted.choice);
+    }
     let best = adapted
         .choice
         .curve
