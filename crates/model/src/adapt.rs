@@ -155,8 +155,9 @@ pub fn choose_steps(
     }
     let every = plan.check_every.clamp(1, plan.max_steps.max(1));
     let cost = robot.untraversable_cost;
-    let mut sums: Vec<(u64, f64)> = Vec::new();
-    let mut fold_curves = Vec::with_capacity(folds);
+    // Every fold looks at the same steps; its errors there, fold by fold.
+    let mut looks: Vec<u64> = Vec::new();
+    let mut fold_curves: Vec<Vec<f64>> = Vec::with_capacity(folds);
     for fold in 0..folds {
         let (held, train): (Vec<_>, Vec<_>) = images
             .iter()
@@ -233,18 +234,22 @@ pub fn choose_steps(
             )?;
             curve.push((look, finite_or_worst(e.mare)));
         }
-        if sums.is_empty() {
-            sums = curve.iter().map(|&(s, _)| (s, 0.0)).collect();
-        }
-        for (sum, &(step, e)) in sums.iter_mut().zip(&curve) {
-            debug_assert_eq!(sum.0, step);
-            sum.1 += e / folds as f64;
-        }
-        fold_curves.push(curve.into_iter().map(|(_, e)| e).collect());
+        let (steps, errors): (Vec<u64>, Vec<f64>) = curve.into_iter().unzip();
+        debug_assert!(looks.is_empty() || looks == steps);
+        looks = steps;
+        fold_curves.push(errors);
     }
+    let mean: Vec<(u64, f64)> = looks
+        .iter()
+        .enumerate()
+        .map(|(k, &step)| {
+            let e = fold_curves.iter().map(|f| f[k] / folds as f64).sum();
+            (step, e)
+        })
+        .collect();
     Ok(StepChoice {
-        steps: pick_steps(&sums, plan.min_gain),
-        curve: sums,
+        steps: pick_steps(&mean, plan.min_gain),
+        curve: mean,
         folds: fold_curves,
         seconds: start.elapsed().as_secs_f64(),
     })
