@@ -7,6 +7,7 @@ mod maps;
 mod model;
 mod plan;
 mod predict;
+mod weights;
 
 use std::process::ExitCode;
 

@@ -11,9 +11,9 @@ use energymap_data::{ClassTable, Environment, RobotProfile, Scene};
 use energymap_eval::MapMetrics;
 use energymap_formats::LabelledFolder;
 use energymap_model::{
-    CostRandomisation, EnergyNet, ExampleSource, FinetunePlan, Fusion, Head, LrDecay, RunEnv,
-    SceneSource, Schedule, StopFlag, SyntheticSource, TrainConfig, Trainable, Trainer, UNetConfig,
-    measured_examples,
+    Backbone, CostRandomisation, EnergyNet, ExampleSource, FinetunePlan, Fusion, Head, LrDecay,
+    RunEnv, SceneSource, Schedule, StopFlag, SyntheticSource, TrainConfig, Trainable, Trainer,
+    UNetConfig, measured_examples,
 };
 use energymap_pipeline::{
     Bar, GpPredictor, MapPredictor, TrainingRun, UNetPredictor, checkpoint_path, evaluate_folder,
@@ -133,9 +133,15 @@ struct NetArgs {
     /// U-Net base width (channels of the first level, 1 to 512).
     #[arg(long, default_value_t = 16, allow_negative_numbers = true, value_parser = crate::flags::int_in(1..=512))]
     width: usize,
-    /// U-Net depth (poolings, 1 to 10); image sides must be multiples of 2^depth.
-    #[arg(long, default_value_t = 4, allow_negative_numbers = true, value_parser = crate::flags::int_in(1..=10))]
-    depth: usize,
+    /// U-Net depth (poolings, 1 to 10; default 4, and 5 with the pretrained encoder, which
+    /// takes no other); image sides must be multiples of 2^depth.
+    #[arg(long, allow_negative_numbers = true, value_parser = crate::flags::int_in(1..=10))]
+    depth: Option<usize>,
+    /// scratch: the U-Net's own encoder, trained from nothing; efficientnet-lite0: the
+    /// ImageNet-pretrained EfficientNet-Lite0 (fetched once by `energymap weights fetch`, or on
+    /// first use). Checkpoints record it: finetune, predict and eval need no flag.
+    #[arg(long, default_value = "scratch")]
+    encoder: Backbone,
     /// early: RGB and measurements enter the first convolution together; late: separate
     /// encoders, concatenated at every level and fused in the decoder.
     #[arg(long, default_value = "early")]
@@ -335,9 +341,13 @@ pub fn train(a: &TrainArgs, quiet: bool) -> Result<()> {
     let sample = sample_config(&a.sampling)?;
     let config = UNetConfig {
         base_width: a.net.width,
-        depth: a.net.depth,
+        depth: a.net.depth.unwrap_or(match a.net.encoder {
+            Backbone::Scratch => 4,
+            Backbone::EfficientNetLite0 => energymap_model::LITE0_DEPTH,
+        }),
         fusion: a.net.fusion,
         head: a.net.head,
+        encoder: a.net.encoder,
     };
     config.validate()?;
     config.check_input(sample.size, sample.size)?;

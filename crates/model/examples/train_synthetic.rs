@@ -44,6 +44,7 @@ fn main() -> anyhow::Result<()> {
         depth: 4,
         fusion: Fusion::Early,
         head: arg(5, "direct").parse()?,
+        ..UNetConfig::default()
     };
     let train = TrainConfig {
         learning_rate: lr,

@@ -49,6 +49,40 @@ impl std::str::FromStr for Head {
     }
 }
 
+/// The image encoder under the U-Net's decoder.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum Backbone {
+    /// Two 3x3 convolutions per level, trained from nothing (the reference's U-Net).
+    #[default]
+    #[serde(rename = "scratch")]
+    Scratch,
+    /// EfficientNet-Lite0 with its ImageNet weights (`energymap weights fetch`): features at
+    /// strides 2 to 32, so depth 5; the decoder adds a full-resolution level of its own.
+    #[serde(rename = "efficientnet-lite0")]
+    EfficientNetLite0,
+}
+
+impl Backbone {
+    /// The name `--encoder` takes and checkpoints record.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Scratch => "scratch",
+            Self::EfficientNetLite0 => "efficientnet-lite0",
+        }
+    }
+}
+
+impl std::str::FromStr for Backbone {
+    type Err = ConfigError;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "scratch" => Ok(Self::Scratch),
+            "efficientnet-lite0" => Ok(Self::EfficientNetLite0),
+            other => Err(ConfigError::UnknownEncoder(other.to_string())),
+        }
+    }
+}
+
 /// Architecture of the U-Net.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct UNetConfig {
@@ -60,6 +94,9 @@ pub struct UNetConfig {
     /// Checkpoints from before the field read as [`Head::Direct`], which they are.
     #[serde(default)]
     pub head: Head,
+    /// Checkpoints from before the field read as [`Backbone::Scratch`], which they are.
+    #[serde(default)]
+    pub encoder: Backbone,
 }
 
 impl Default for UNetConfig {
@@ -69,6 +106,7 @@ impl Default for UNetConfig {
             depth: 4,
             fusion: Fusion::Early,
             head: Head::Direct,
+            encoder: Backbone::Scratch,
         }
     }
 }
@@ -80,6 +118,14 @@ pub enum ConfigError {
     UnknownFusion(String),
     #[error("unknown head '{0}' (direct, pooled)")]
     UnknownHead(String),
+    #[error("unknown encoder '{0}' (scratch, efficientnet-lite0)")]
+    UnknownEncoder(String),
+    #[error("the {encoder} encoder has depth {want} (strides 2 to 32), got depth {got}")]
+    EncoderDepth {
+        encoder: &'static str,
+        want: usize,
+        got: usize,
+    },
     #[error(
         "base width must be 1 to 512, depth 1 to 10 and the bottleneck (width x 2^depth) at most {MAX_BOTTLENECK} channels, got width {width}, depth {depth}"
     )]
@@ -92,6 +138,9 @@ pub enum ConfigError {
         multiple: usize,
     },
 }
+
+/// Down-samplings of EfficientNet-Lite0 (strides 2 to 32).
+pub const LITE0_DEPTH: usize = 5;
 
 /// The most channels the deepest level may have (about 300 M weights there).
 pub const MAX_BOTTLENECK: usize = 4096;
@@ -111,6 +160,13 @@ impl UNetConfig {
             return Err(ConfigError::Degenerate {
                 width: self.base_width,
                 depth: self.depth,
+            });
+        }
+        if self.encoder == Backbone::EfficientNetLite0 && self.depth != LITE0_DEPTH {
+            return Err(ConfigError::EncoderDepth {
+                encoder: self.encoder.name(),
+                want: LITE0_DEPTH,
+                got: self.depth,
             });
         }
         Ok(())

@@ -30,6 +30,10 @@ pub enum ModelError {
     },
     #[error(transparent)]
     Data(#[from] energymap_data::Error),
+    #[error(transparent)]
+    Weights(#[from] energymap_weights::WeightsError),
+    #[error("{0}")]
+    Pretrained(String),
     #[error("training diverged at step {step}: the loss is {loss}; lower the learning rate")]
     Diverged { step: u64, loss: f32 },
     #[error(

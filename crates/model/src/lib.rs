@@ -4,9 +4,11 @@
 mod adapt;
 mod config;
 mod device;
+pub mod efficientnet;
 mod error;
 mod example;
 mod net;
+pub mod pretrained;
 mod run;
 mod source;
 mod speed;
@@ -20,7 +22,7 @@ pub use adapt::{
     finetune_chosen,
 };
 pub use burn::tensor::Device;
-pub use config::{ConfigError, Fusion, Head, UNetConfig};
+pub use config::{Backbone, ConfigError, Fusion, Head, LITE0_DEPTH, UNetConfig};
 pub use device::{available_devices, device, devices, keep_freed_memory};
 pub use error::{ModelError, Result};
 pub use example::{Example, RGB_MEAN, RGB_STD, Target};

@@ -10,10 +10,11 @@ use burn::tensor::{Device, Tensor, TensorData};
 use energymap_data::Grid;
 use serde::{Deserialize, Serialize};
 
-use crate::config::UNetConfig;
+use crate::config::{Backbone, UNetConfig};
 use crate::error::{ModelError, Result};
 use crate::example::Example;
 use crate::unet::UNet;
+use energymap_weights::Network;
 
 /// A U-Net and the configuration it was built from.
 #[derive(Debug, Clone)]
@@ -46,13 +47,20 @@ const FORMAT: &str = "energymap-unet";
 impl EnergyNet {
     /// A freshly initialised network. The seed seeds the device's random generator, which
     /// burn shares across the device: the same seed gives the same weights when nothing else
-    /// draws from that device meanwhile.
+    /// draws from that device meanwhile. A pretrained encoder's weights come from
+    /// [`energymap_weights::default_dir`], fetched there on first use.
     pub fn new(config: &UNetConfig, device: &Device, seed: u64) -> Result<Self> {
         config.validate()?;
         device.seed(seed);
+        let mut net = UNet::new(config, device);
+        if config.encoder == Backbone::EfficientNetLite0 {
+            let dir = energymap_weights::default_dir();
+            let (backbone, _) = crate::pretrained::lite0(&dir, Network::Allowed, device)?;
+            net = net.with_backbone(backbone);
+        }
         Ok(Self {
             config: config.clone(),
-            net: UNet::new(config, device),
+            net,
         })
     }
 
@@ -468,8 +476,12 @@ fn describe(c: &UNetConfig) -> String {
         crate::config::Head::Direct => "",
         crate::config::Head::Pooled => ", pooled head",
     };
+    let encoder = match c.encoder {
+        Backbone::Scratch => "",
+        Backbone::EfficientNetLite0 => ", EfficientNet-Lite0 encoder",
+    };
     format!(
-        "{fusion}-fusion U-Net (base width {}, depth {}{head})",
+        "{fusion}-fusion U-Net (base width {}, depth {}{head}{encoder})",
         c.base_width, c.depth
     )
 }
@@ -662,6 +674,7 @@ mod tests {
             depth: 2,
             fusion: Fusion::Early,
             head: Head::Pooled,
+            ..UNetConfig::default()
         };
         let net = EnergyNet::new(&config, &device, seed).unwrap();
         (device, net)

@@ -6,6 +6,13 @@
 //! features are concatenated, so the decoder's skips and bottleneck see both, and the decoder
 //! is where they fuse.
 //!
+//! With [`Backbone::EfficientNetLite0`] the image encoder is the ImageNet-pretrained network
+//! ([`crate::efficientnet`]) at strides 2 to 32, and one double convolution of the input at full
+//! resolution gives the finest skip, so the decoder can draw one-pixel transects and class
+//! edges the stride-2 features blur. Early fusion: the measurement channel is a fourth input of
+//! the pretrained stem (zero weights at the start) and of the full-resolution level; late
+//! fusion: the measurement encoder reaches depth 5 and joins every level.
+//!
 //! Head: a 1x1 convolution to e and the untraversable logit ([`Head::Direct`]), or with
 //! [`Head::Pooled`] also to soft segments, each taking the mean measurement on it.
 
@@ -18,7 +25,9 @@ use burn::tensor::module::conv2d;
 use burn::tensor::ops::ConvOptions;
 use burn::tensor::{Device, Tensor};
 
-use crate::config::{Fusion, Head, UNetConfig};
+use crate::config::{Backbone, Fusion, Head, UNetConfig};
+use crate::efficientnet::{EfficientNetLite0, IMAGENET_MEAN, IMAGENET_STD, LITE0_FEATURES};
+use crate::example::{RGB_MEAN, RGB_STD};
 use crate::train::Trainable;
 
 /// Two 3x3 convolutions, each followed by batch norm and ReLU.
@@ -125,11 +134,21 @@ pub struct Up {
     conv: DoubleConv,
 }
 
+/// The pretrained image encoder and the full-resolution level beside it.
+#[derive(Module, Debug)]
+pub struct PretrainedEncoder {
+    backbone: EfficientNetLite0,
+    full: DoubleConv,
+}
+
 /// The network. Output: `[batch, 2, h, w]`, channel 0 the normalised e, channel 1 the logit of
 /// "untraversable".
 #[derive(Module, Debug)]
 pub struct UNet {
-    encoder: Encoder,
+    /// The encoder trained from nothing ([`Backbone::Scratch`]).
+    encoder: Option<Encoder>,
+    /// The pretrained encoder ([`Backbone::EfficientNetLite0`]).
+    pretrained: Option<PretrainedEncoder>,
     /// Late fusion only: the measurement encoder.
     measurement_encoder: Option<Encoder>,
     ups: Vec<Up>,
@@ -151,44 +170,86 @@ pub const SEGMENTS: usize = 8;
 const POOL_CONFIDENCE_PX: f32 = 4.0;
 
 impl UNet {
+    /// A randomly initialised network (a pretrained encoder's weights come with
+    /// [`Self::with_backbone`]).
     pub fn new(config: &UNetConfig, device: &Device) -> Self {
         let (base, depth) = (config.base_width, config.depth);
         let pooled = usize::from(config.head == Head::Pooled);
-        let (encoder, measurement_encoder, fused) = match config.fusion {
-            Fusion::Early => (Encoder::new(4, base, depth, device), None, 1),
-            Fusion::Late => (
-                Encoder::new(3, base, depth, device),
-                Some(Encoder::new(1, base, depth, device)),
-                2,
-            ),
+        let late = config.fusion == Fusion::Late;
+        let image_inputs = if late { 3 } else { 4 };
+        let (encoder, pretrained, measurement_encoder, skips, widths) = match config.encoder {
+            Backbone::Scratch => {
+                let widths: Vec<usize> = (0..=depth).map(|l| base << l).collect();
+                let fused = 1 + usize::from(late);
+                (
+                    Some(Encoder::new(image_inputs, base, depth, device)),
+                    None,
+                    late.then(|| Encoder::new(1, base, depth, device)),
+                    widths.iter().map(|c| fused * c).collect::<Vec<_>>(),
+                    widths,
+                )
+            }
+            Backbone::EfficientNetLite0 => {
+                let measured =
+                    late.then(|| Encoder::new(1, lite_measurement_width(base), depth, device));
+                let mut skips: Vec<usize> = std::iter::once(base).chain(LITE0_FEATURES).collect();
+                if late {
+                    for (l, c) in skips.iter_mut().enumerate() {
+                        *c += lite_measurement_width(base) << l;
+                    }
+                }
+                let pretrained = PretrainedEncoder {
+                    backbone: EfficientNetLite0::new(image_inputs, false, device),
+                    full: DoubleConv::new(image_inputs, base, device),
+                };
+                (
+                    None,
+                    Some(pretrained),
+                    measured,
+                    skips,
+                    lite_decoder_widths(base),
+                )
+            }
         };
-        // Decoder level l (from the bottom) goes from c(l+1) channels to c(l), with a skip of
-        // `fused * c(l)` channels.
+        // Decoder level l (from the bottom) goes from the level below's channels to
+        // `widths[l]`, with a skip of `skips[l]` channels; the bottleneck is `skips[depth]`.
         let ups = (0..depth)
             .rev()
             .map(|level| {
-                let c = base << level;
+                let c = widths[level];
                 let below = if level + 1 == depth {
-                    fused * (base << depth)
+                    skips[depth]
                 } else {
-                    base << (level + 1)
+                    widths[level + 1]
                 };
                 Up {
                     up: ConvTranspose2dConfig::new([below, c], [2, 2])
                         .with_stride([2, 2])
                         .init(device),
-                    conv: DoubleConv::new(c + fused * c, c, device),
+                    conv: DoubleConv::new(c + skips[level], c, device),
                 }
             })
             .collect();
         Self {
             encoder,
+            pretrained,
             measurement_encoder,
             ups,
-            head: Conv2dConfig::new([base, OUTPUT_CHANNELS + pooled * SEGMENTS], [1, 1])
+            head: Conv2dConfig::new([widths[0], OUTPUT_CHANNELS + pooled * SEGMENTS], [1, 1])
                 .init(device),
             pooled: pooled == 1,
         }
+    }
+
+    /// The network with `backbone`'s weights in its pretrained encoder (its stem widened to
+    /// the network's inputs with zero weights, its classifier dropped); unchanged without one.
+    pub fn with_backbone(mut self, backbone: EfficientNetLite0) -> Self {
+        if let Some(p) = &mut self.pretrained {
+            let inputs = p.backbone.stem_weight().dims()[1];
+            let device = p.backbone.stem_weight().device();
+            p.backbone = backbone.into_encoder(inputs).to_device(&device);
+        }
+        self
     }
 
     /// The same network with only `trainable` learning, and with `freeze_batch_norm` every
@@ -199,13 +260,24 @@ impl UNet {
         }
         match trainable {
             Trainable::All => self,
+            // A pretrained encoder is frozen whole, its batch norm included: its running
+            // statistics are ImageNet's, which a few batches of one site should not move. The
+            // full-resolution level and the measurement encoder beside it are new and learn.
+            Trainable::Decoder if self.pretrained.is_some() => Self {
+                pretrained: self.pretrained.map(|p| PretrainedEncoder {
+                    backbone: p.backbone.map(&mut FreezeBatchNorm).no_grad(),
+                    full: p.full,
+                }),
+                ..self
+            },
             Trainable::Decoder => Self {
-                encoder: self.encoder.no_grad(),
+                encoder: self.encoder.map(Module::no_grad),
                 measurement_encoder: self.measurement_encoder.map(Module::no_grad),
                 ..self
             },
             Trainable::Head => Self {
-                encoder: self.encoder.no_grad(),
+                encoder: self.encoder.map(Module::no_grad),
+                pretrained: self.pretrained.map(Module::no_grad),
                 measurement_encoder: self.measurement_encoder.map(Module::no_grad),
                 ups: self.ups.no_grad(),
                 ..self
@@ -216,8 +288,13 @@ impl UNet {
     /// Weights of the first convolution of the image (or early-fusion) encoder and of the
     /// measurement encoder (late fusion).
     pub fn first_convolutions(&self) -> (Tensor<4>, Option<Tensor<4>>) {
+        let image = match (&self.encoder, &self.pretrained) {
+            (Some(e), _) => e.levels[0].conv1.weight.val(),
+            (None, Some(p)) => p.backbone.stem_weight(),
+            (None, None) => unreachable!("a U-Net has an image encoder"),
+        };
         (
-            self.encoder.levels[0].conv1.weight.val(),
+            image,
             self.measurement_encoder
                 .as_ref()
                 .map(|m| m.levels[0].conv1.weight.val()),
@@ -237,18 +314,25 @@ impl UNet {
         let measured = self
             .pooled
             .then(|| input.clone().slice([0..b, 3..4, 0..h, 0..w]));
-        let mut skips = match &self.measurement_encoder {
-            None => self.encoder.forward(input),
-            Some(m) => {
-                let rgb = input.clone().slice([0..b, 0..3, 0..h, 0..w]);
-                let meas = input.slice([0..b, 3..4, 0..h, 0..w]);
-                self.encoder
-                    .forward(rgb)
-                    .into_iter()
-                    .zip(m.forward(meas))
-                    .map(|(a, b)| Tensor::cat(vec![a, b], 1))
-                    .collect()
-            }
+        let (image, measurement) = match &self.measurement_encoder {
+            None => (input, None),
+            Some(_) => (
+                input.clone().slice([0..b, 0..3, 0..h, 0..w]),
+                Some(input.slice([0..b, 3..4, 0..h, 0..w])),
+            ),
+        };
+        let image_features = match (&self.encoder, &self.pretrained) {
+            (Some(e), _) => e.forward(image),
+            (None, Some(p)) => p.forward(image),
+            (None, None) => unreachable!("a U-Net has an image encoder"),
+        };
+        let mut skips: Vec<Tensor<4>> = match (&self.measurement_encoder, measurement) {
+            (Some(m), Some(meas)) => image_features
+                .into_iter()
+                .zip(m.forward(meas))
+                .map(|(a, b)| Tensor::cat(vec![a, b], 1))
+                .collect(),
+            _ => image_features,
         };
         let mut x = skips.pop().expect("at least one level");
         for up in &self.ups {
@@ -289,6 +373,41 @@ impl UNet {
         )));
         self
     }
+}
+
+impl PretrainedEncoder {
+    /// Features at strides 1 (the full-resolution level) to 32 of `[b, 3 or 4, h, w]`: the
+    /// project's normalised RGB (and the measurement channel), the RGB re-normalised the way
+    /// the pretrained network saw ImageNet.
+    fn forward(&self, input: Tensor<4>) -> Vec<Tensor<4>> {
+        let [b, c, h, w] = input.dims();
+        // The project's v = (x - RGB_MEAN) / RGB_STD with x in 0-1, as the pretrained network's
+        // (255 x - IMAGENET_MEAN) / IMAGENET_STD: one affine map of the RGB channels.
+        let scale = RGB_STD * 255.0 / IMAGENET_STD;
+        let shift = (RGB_MEAN * 255.0 - IMAGENET_MEAN) / IMAGENET_STD;
+        let rgb = input.clone().slice([0..b, 0..3, 0..h, 0..w]);
+        let rgb = rgb.mul_scalar(scale).add_scalar(shift);
+        let pretrained_input = if c > 3 {
+            Tensor::cat(vec![rgb, input.clone().slice([0..b, 3..c, 0..h, 0..w])], 1)
+        } else {
+            rgb
+        };
+        let mut levels = vec![self.full.forward(input)];
+        levels.extend(self.backbone.features(pretrained_input));
+        levels
+    }
+}
+
+/// Channels of the first level of the late-fusion measurement encoder under a pretrained
+/// image encoder: half the decoder's finest width (the measurements are one sparse channel).
+fn lite_measurement_width(base: usize) -> usize {
+    (base / 2).max(1)
+}
+
+/// Decoder widths at strides 1 to 16 over the pretrained encoder: its finest level is
+/// `base` wide, and each level about the width of the encoder's features it joins.
+fn lite_decoder_widths(base: usize) -> Vec<usize> {
+    vec![base, 2 * base, 3 * base, 4 * base, 8 * base]
 }
 
 /// Turns off every training flag (the network's only ones are its batch norms').

@@ -258,13 +258,18 @@ struct ConvCase {
 
 /// The U-Net's 3x3 convolutions, a batch larger than the thread count, an image `wide`
 /// columns wide with 32 channels (several bands of rows per image), strides, dilation,
-/// asymmetric padding, groups and a 1x1 kernel.
+/// asymmetric padding, groups (depthwise included) and a 1x1 kernel.
 fn conv_cases(wide: usize) -> Vec<ConvCase> {
     #[rustfmt::skip]
     type Row = (usize, usize, usize, [usize; 2], [usize; 2], [usize; 2], [(usize, usize); 2], [usize; 2], usize);
     #[rustfmt::skip]
-    let rows: [Row; 7] = [
+    let rows: [Row; 10] = [
         (2, 3, 5, [12, 12], [3, 3], [1, 1], [(1, 1), (1, 1)], [1, 1], 1),
+        // EfficientNet's depthwise layers: "same" 5x5 on a 1x1 and a 2x2 plane (every tap of
+        // some rows in the padding), and TensorFlow's asymmetric stride-2 padding.
+        (2, 6, 6, [1, 1], [5, 5], [1, 1], [(2, 2), (2, 2)], [1, 1], 6),
+        (2, 4, 4, [2, 2], [5, 5], [1, 1], [(2, 2), (2, 2)], [1, 1], 4),
+        (2, 4, 4, [8, 8], [3, 3], [2, 2], [(0, 1), (0, 1)], [1, 1], 4),
         (5, 4, 6, [9, 11], [3, 3], [1, 1], [(1, 1), (1, 1)], [1, 1], 1),
         (2, 32, 3, [40, wide], [3, 3], [1, 1], [(1, 1), (1, 1)], [1, 1], 1),
         (3, 2, 4, [13, 10], [3, 2], [2, 3], [(1, 0), (2, 1)], [1, 1], 1),

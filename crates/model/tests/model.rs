@@ -29,6 +29,7 @@ fn tiny_with(fusion: Fusion, head: Head) -> UNetConfig {
         depth: 2,
         fusion,
         head,
+        ..UNetConfig::default()
     }
 }
 

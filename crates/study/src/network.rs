@@ -77,6 +77,7 @@ impl Profile {
                 depth: 4,
                 fusion: Fusion::Early,
                 head: Head::Pooled,
+                ..UNetConfig::default()
             },
             train_size: 128,
             train_steps: 100,
@@ -108,6 +109,7 @@ impl Profile {
                 depth: 4,
                 fusion: Fusion::Early,
                 head: Head::Pooled,
+                ..UNetConfig::default()
             },
             train_size: 256,
             train_steps: 700,
