@@ -57,6 +57,8 @@ pub enum Trainable {
     #[default]
     All,
     /// The decoder and the head; the encoder (both encoders with late fusion) keeps its weights.
+    /// A pretrained encoder keeps its batch norm's ImageNet statistics too, and the parts new
+    /// beside it (its full-resolution level, a late-fusion measurement encoder) learn.
     Decoder,
     /// The 1x1 head alone.
     Head,

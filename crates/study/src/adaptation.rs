@@ -274,7 +274,8 @@ pub fn finetune_options(cx: &mut Context) -> Result<Outcome> {
         // The held-out check, as the study's fine-tuning runs it on this site (the same seed:
         // the very choice `finetune_new_robot` and `real_imagery` make, run once).
         let plan = plan(cx, site.seed);
-        let (choice, reused) = cx.held_out_check(site, &plan, &mut |_| {})?;
+        let (choice, reused) =
+            cx.held_out_check(site, &plan, energymap_model::Backbone::Scratch, &mut |_| {})?;
         // The test error of the plan's own option at the chosen step (same images and steps;
         // the check itself never sees the test).
         let planned = compared

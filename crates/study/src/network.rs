@@ -17,9 +17,9 @@ use energymap_formats::io::write_png;
 use energymap_formats::viz::{colour_map, overlay_measurements, side_by_side, stacked};
 use energymap_grid::EnergyMap;
 use energymap_model::{
-    Augment, CostRandomisation, Device, EnergyNet, EpochRecord, Example, ExampleSource, Fusion,
-    Head, LrDecay, Mixture, RunEnv, SceneSource, Schedule, TrainConfig, UNetConfig, evaluate,
-    truth_of,
+    Augment, Backbone, CostRandomisation, Device, EnergyNet, EpochRecord, Example, ExampleSource,
+    Fusion, Head, LrDecay, Mixture, RunEnv, SceneSource, Schedule, TrainConfig, Trainable,
+    UNetConfig, evaluate, truth_of,
 };
 use energymap_pipeline::{
     Bar, GpPredictor, Stage, StageState, TrainingRun, finished_records, measured, open_trainer,
@@ -36,13 +36,21 @@ use serde_json::json;
 
 use crate::results::{
     Baselines, FinetuneNewRobot, FusionAblation, HeadAblation, HeadScores, HeldoutTransects,
-    MapBuilding, MeasurementAblation, Outcome, RealImagery, SimilarArea,
+    MapBuilding, MeasurementAblation, Outcome, RealEncoder, RealImagery, SimilarArea,
 };
 
 /// The scale knobs of a profile.
 #[derive(Debug, Clone, Serialize, serde::Deserialize)]
 pub struct Profile {
     pub net: UNetConfig,
+    /// The same network on the ImageNet-pretrained encoder (EfficientNet-Lite0), trained on the
+    /// same examples and steps, reported beside it.
+    #[serde(default = "lite_net")]
+    pub lite_net: UNetConfig,
+    /// What of [`Self::lite_net`] learns in pretraining: the decoder alone keeps the ImageNet
+    /// encoder and its batch norm as they are.
+    #[serde(default)]
+    pub lite_trainable: Trainable,
     /// Side of the random training crops of the labelled cornfield-train images (px).
     pub train_size: usize,
     /// Optimiser steps (a step budget, not a time budget, so a run is deterministic given
@@ -79,6 +87,8 @@ impl Profile {
                 head: Head::Pooled,
                 ..UNetConfig::default()
             },
+            lite_net: lite_net(),
+            lite_trainable: Trainable::Decoder,
             train_size: 128,
             train_steps: 100,
             learning_rate: 1e-3,
@@ -111,6 +121,8 @@ impl Profile {
                 head: Head::Pooled,
                 ..UNetConfig::default()
             },
+            lite_net: lite_net(),
+            lite_trainable: Trainable::Decoder,
             train_size: 256,
             train_steps: 700,
             learning_rate: 1e-3,
@@ -132,6 +144,18 @@ impl Profile {
     }
 }
 
+/// The study's network on the pretrained encoder: early fusion (the measurement channel a
+/// zero-initialised fourth input of the pretrained stem), the pooled head, decoder width 16.
+fn lite_net() -> UNetConfig {
+    UNetConfig {
+        base_width: 16,
+        depth: energymap_model::LITE0_DEPTH,
+        fusion: Fusion::Early,
+        head: Head::Pooled,
+        encoder: Backbone::EfficientNetLite0,
+    }
+}
+
 /// The step-size schedule of the trainings (part of their stage inputs).
 const TRAIN_DECAY: LrDecay = LrDecay::Cosine { floor: 0.05 };
 
@@ -146,9 +170,11 @@ pub struct Context {
     /// The real labelled imagery, when its folder is there.
     pub real: Option<super::real::RealImagery>,
     pretrained: Option<Trained>,
+    /// [`Profile::lite_net`], trained.
+    lite: Option<Trained>,
     finetuned: Option<EnergyNet>,
-    /// The held-out checks run so far: (site key, plan seed) and what each chose.
-    checks: Vec<((&'static str, u64), energymap_model::StepChoice)>,
+    /// The held-out checks run so far: (site key, plan seed, encoder) and what each chose.
+    checks: Vec<((&'static str, u64, Backbone), energymap_model::StepChoice)>,
 }
 
 /// A trained network and how its training went.
@@ -179,6 +205,7 @@ impl Context {
             device,
             real,
             pretrained: None,
+            lite: None,
             finetuned: None,
             checks: Vec::new(),
         }
@@ -197,21 +224,40 @@ impl Context {
         Ok(t)
     }
 
-    /// The held-out check of `plan` on `site`, from the pretrained network: run once per site
-    /// and seed in one run of the study, so that `finetune_options` scores the very choice the
-    /// study's own fine-tuning makes without paying for the check again. The second value
-    /// says whether an earlier experiment ran it (its `seconds` are that run's).
+    /// The pretrained network on `encoder`: [`Self::pretrained`], or the same training on
+    /// the ImageNet-pretrained encoder ([`Profile::lite_net`]).
+    pub fn pretrained_on(&mut self, encoder: Backbone) -> Result<Trained> {
+        match encoder {
+            Backbone::Scratch => self.pretrained(),
+            Backbone::EfficientNetLite0 => {
+                if let Some(t) = &self.lite {
+                    return Ok(t.clone());
+                }
+                let config = self.profile.lite_net.clone();
+                let t = self.train("lite-early", &config)?;
+                self.lite = Some(t.clone());
+                Ok(t)
+            }
+        }
+    }
+
+    /// The held-out check of `plan` on `site`, from the pretrained network on `encoder`: run
+    /// once per site, seed and encoder in one run of the study, so that `finetune_options`
+    /// scores the very choice the study's own fine-tuning makes without paying for the check
+    /// again. The second value says whether an earlier experiment ran it (its `seconds` are
+    /// that run's).
     pub fn held_out_check(
         &mut self,
         site: &super::adaptation::Site,
         plan: &energymap_model::FinetunePlan,
+        encoder: Backbone,
         progress: &mut dyn FnMut(energymap_model::Progress),
     ) -> Result<(energymap_model::StepChoice, bool)> {
-        let key = (site.key, plan.seed);
+        let key = (site.key, plan.seed, encoder);
         if let Some((_, choice)) = self.checks.iter().find(|(k, _)| *k == key) {
             return Ok((choice.clone(), true));
         }
-        let net = self.pretrained()?.net;
+        let net = self.pretrained_on(encoder)?.net;
         let choice =
             energymap_model::choose_steps(&net, site.new_site(), plan, &self.device, progress)?;
         self.checks.push((key, choice.clone()));
@@ -250,6 +296,12 @@ impl Context {
         let train = TrainConfig {
             learning_rate: p.learning_rate,
             batch_size: p.batch,
+            // A pretrained encoder trains as the profile says (frozen, its batch norm too, or
+            // with the rest); the encoder trained from nothing always learns.
+            trainable: match config.encoder {
+                Backbone::Scratch => Trainable::All,
+                Backbone::EfficientNetLite0 => p.lite_trainable,
+            },
             ..TrainConfig::default()
         };
         let inputs = json!({
@@ -272,11 +324,12 @@ impl Context {
         if !matches!(state, StageState::Done(_)) {
             let (mut source, real_part) = self.pretraining_source(&robot)?;
             println!(
-                "[train:{name}] {} U-Net, width {}, depth {}, steps {} to {} on random {} px crops of the cornfield-train images{real_part}",
+                "[train:{name}] {} U-Net ({} encoder), width {}, depth {}, steps {} to {} on random {} px crops of the cornfield-train images{real_part}",
                 match config.fusion {
                     Fusion::Early => "early-fusion",
                     Fusion::Late => "late-fusion",
                 },
+                config.encoder.name(),
                 config.base_width,
                 config.depth,
                 trainer.steps(),
@@ -392,27 +445,41 @@ impl Context {
 /// learning curve with the 2 % line.
 pub fn map_building(cx: &mut Context) -> Result<Outcome> {
     let t = cx.pretrained()?;
+    let lite = cx.pretrained_on(Backbone::EfficientNetLite0)?;
     let cost = cx.rover()?.untraversable_cost;
     let mut split_col = Vec::new();
+    let mut method_col = Vec::new();
     let mut rows: Vec<MapMetrics> = Vec::new();
     let mut images = Vec::new();
-    for split in ["cornfield-train", "cornfield-val"] {
-        let ex = cx.examples(split)?;
-        let m = evaluate(&t.net, &ex, cost, cx.profile.batch, &cx.device)?;
-        split_col.push(split.to_string());
-        images.push(ex.len() as u32);
-        rows.push(m);
+    for (method, net) in [
+        ("unet-early", &t.net),
+        ("unet-early-efficientnet-lite0", &lite.net),
+    ] {
+        for split in ["cornfield-train", "cornfield-val"] {
+            let ex = cx.examples(split)?;
+            let m = evaluate(net, &ex, cost, cx.profile.batch, &cx.device)?;
+            split_col.push(split.to_string());
+            method_col.push(method);
+            images.push(ex.len() as u32);
+            rows.push(m);
+        }
     }
     let mut df = df!(
         "split" => split_col,
-        "method" => ["unet-early"; 2],
+        "method" => method_col,
         "images" => images,
         "mae_j_per_m" => rows.iter().map(|m| m.mae_j_per_m).collect::<Vec<_>>(),
         "rmse_j_per_m" => rows.iter().map(|m| m.rmse_j_per_m).collect::<Vec<_>>(),
         "mare" => rows.iter().map(|m| m.mare).collect::<Vec<_>>(),
     )?;
     energymap_formats::table::write_csv(&cx.out.join("tables/map_building.csv"), &mut df)?;
-    write_learning_curve(&cx.out, &[("early", &t.records)])?;
+    write_learning_curve(
+        &cx.out,
+        &[
+            ("early", &t.records),
+            ("early, EfficientNet-Lite0", &lite.records),
+        ],
+    )?;
 
     let (samples, examples) = cx.samples_and_examples("cornfield-val")?;
     write_map_figure(
@@ -424,19 +491,23 @@ pub fn map_building(cx: &mut Context) -> Result<Outcome> {
         cost,
         "figures/map_building.png",
     )?;
-    let val = rows[1];
+    let (val, lite_val) = (rows[1], rows[3]);
     println!(
-        "[map_building] validation error {:.2} % (MAE {:.2} J/m) after {:.0} s, {} steps",
+        "[map_building] validation error {:.2} % (MAE {:.2} J/m) after {:.0} s, {} steps; on the pretrained encoder {:.2} % after {:.0} s",
         100.0 * val.mare,
         val.mae_j_per_m,
         t.seconds,
-        t.steps
+        t.steps,
+        100.0 * lite_val.mare,
+        lite.seconds
     );
     Ok(Outcome::MapBuilding(MapBuilding {
         val_mare: val.mare,
         val_mae_j_per_m: val.mae_j_per_m,
         train_seconds: t.seconds,
         train_steps: t.steps,
+        lite_val_mare: Some(lite_val.mare),
+        lite_train_seconds: Some(lite.seconds),
     }))
 }
 
@@ -589,7 +660,7 @@ pub fn finetune_new_robot(cx: &mut Context) -> Result<Outcome> {
         plan.max_steps, plan.folds
     );
     let mut progress = step_progress(plan.max_steps);
-    let (choice, _) = cx.held_out_check(&site, &plan, &mut progress)?;
+    let (choice, _) = cx.held_out_check(&site, &plan, Backbone::Scratch, &mut progress)?;
     let adapted = energymap_model::finetune_chosen(
         t.net.clone(),
         site.new_site(),
@@ -606,6 +677,25 @@ pub fn finetune_new_robot(cx: &mut Context) -> Result<Outcome> {
             "[finetune_new_robot] no step beat the pretrained network on held-out images: kept it"
         );
     }
+    // The same fine-tuning of the network on the ImageNet-pretrained encoder.
+    let lite = cx.pretrained_on(Backbone::EfficientNetLite0)?;
+    let lite_dir = cx.out.join("models/finetuned-lite");
+    let _ = std::fs::remove_dir_all(&lite_dir);
+    std::fs::create_dir_all(&lite_dir)?;
+    let (lite_choice, _) =
+        cx.held_out_check(&site, &plan, Backbone::EfficientNetLite0, &mut progress)?;
+    let lite_adapted = energymap_model::finetune_chosen(
+        lite.net.clone(),
+        site.new_site(),
+        &plan,
+        lite_choice,
+        test,
+        Some(&lite_dir),
+        &cx.device,
+        &mut progress,
+    )?;
+    let lite_report = &lite_adapted.report;
+    let lite_seconds = lite_report.seconds + lite_adapted.choice.seconds;
     let source = site.source();
     let schedule = Schedule {
         steps: cx.profile.finetune_steps,
@@ -659,6 +749,20 @@ pub fn finetune_new_robot(cx: &mut Context) -> Result<Outcome> {
             scratch.steps,
             scratch.after,
         ),
+        (
+            "pretrained encoder (EfficientNet-Lite0), applied directly",
+            0u32,
+            0.0,
+            0u64,
+            lite_report.before,
+        ),
+        (
+            "pretrained encoder (EfficientNet-Lite0), fine-tuned on the garden images",
+            n_images as u32,
+            lite_seconds,
+            lite_report.steps,
+            lite_report.after,
+        ),
     ];
     let mut df = df!(
         "condition" => rows.iter().map(|r| r.0).collect::<Vec<_>>(),
@@ -705,12 +809,22 @@ pub fn finetune_new_robot(cx: &mut Context) -> Result<Outcome> {
         report.seconds + adapted.choice.seconds,
         100.0 * scratch.after.mare
     );
+    println!(
+        "[finetune_new_robot] on the pretrained encoder: {:.2} % -> {:.2} % ({} steps, {:.0} s with the check)",
+        100.0 * lite_report.before.mare,
+        100.0 * lite_report.after.mare,
+        lite_report.steps,
+        lite_seconds
+    );
     Ok(Outcome::FinetuneNewRobot(FinetuneNewRobot {
         mare_before: report.before.mare,
         mare_after: report.after.mare,
         seconds: report.seconds + adapted.choice.seconds,
         steps: report.steps,
         scratch_mare: scratch.after.mare,
+        lite_mare_before: Some(lite_report.before.mare),
+        lite_mare_after: Some(lite_report.after.mare),
+        lite_seconds: Some(lite_seconds),
     }))
 }
 
@@ -1052,7 +1166,7 @@ pub fn real_imagery(cx: &mut Context) -> Result<Option<RealImagery>> {
         site.sample.size
     );
     let mut progress = step_progress(plan.max_steps);
-    let (choice, _) = cx.held_out_check(&site, &plan, &mut progress)?;
+    let (choice, _) = cx.held_out_check(&site, &plan, Backbone::Scratch, &mut progress)?;
     let adapted = energymap_model::finetune_chosen(
         t.net.clone(),
         site.new_site(),
@@ -1092,13 +1206,40 @@ pub fn real_imagery(cx: &mut Context) -> Result<Option<RealImagery>> {
     };
     let (direct_averaged, direct_averaged_seconds) = averaged(&t.net)?;
     let (tuned_averaged, tuned_averaged_seconds) = averaged(&adapted.net)?;
+    // The same on the ImageNet-pretrained encoder: its own held-out check and fine-tuning.
+    let lite = cx.pretrained_on(Backbone::EfficientNetLite0)?;
+    let lite_dir = cx.out.join("models/dubai-lite");
+    let _ = std::fs::remove_dir_all(&lite_dir);
+    std::fs::create_dir_all(&lite_dir)?;
+    let (lite_choice, _) =
+        cx.held_out_check(&site, &plan, Backbone::EfficientNetLite0, &mut progress)?;
+    let lite_adapted = energymap_model::finetune_chosen(
+        lite.net.clone(),
+        site.new_site(),
+        &plan,
+        lite_choice,
+        test,
+        Some(&lite_dir),
+        &cx.device,
+        &mut progress,
+    )?;
+    let started = Instant::now();
+    let lite_direct = cx.predict(&lite.net, test, f32::NAN)?;
+    let lite_direct_seconds = started.elapsed().as_secs_f64();
+    let lite_tuned = cx.predict(&lite_adapted.net, test, f32::NAN)?;
+    let lr = &lite_adapted.report;
+    let lite_tuned_seconds = lr.seconds + lite_adapted.choice.seconds;
     let r = &adapted.report;
     let tuned_seconds = r.seconds + adapted.choice.seconds;
     fn on<'a>(maps: &'a [Grid<f32>], crops: &[usize]) -> Vec<&'a Grid<f32>> {
         crops.iter().map(|&k| &maps[k]).collect()
     }
     let tuned = "fine-tuned on 4 images of the site";
-    let rows: [ScoredMaps; 7] = [
+    let (lite_name, lite_tuned_name) = (
+        "pretrained encoder (EfficientNet-Lite0), applied directly",
+        "pretrained encoder (EfficientNet-Lite0), fine-tuned on 4 images",
+    );
+    let rows: [ScoredMaps; 11] = [
         (
             "pretrained, applied directly",
             "all",
@@ -1155,6 +1296,38 @@ pub fn real_imagery(cx: &mut Context) -> Result<Option<RealImagery>> {
             r.steps,
             tuned_seconds + tuned_averaged_seconds,
         ),
+        (
+            lite_name,
+            "all",
+            lite_direct.iter().collect(),
+            &all_crops,
+            0,
+            lite_direct_seconds,
+        ),
+        (
+            lite_tuned_name,
+            "all",
+            lite_tuned.iter().collect(),
+            &all_crops,
+            lr.steps,
+            lite_tuned_seconds,
+        ),
+        (
+            lite_name,
+            "the GP's",
+            on(&lite_direct, &gp_crops),
+            &gp_crops,
+            0,
+            lite_direct_seconds,
+        ),
+        (
+            lite_tuned_name,
+            "the GP's",
+            on(&lite_tuned, &gp_crops),
+            &gp_crops,
+            lr.steps,
+            lite_tuned_seconds,
+        ),
     ];
     let mut scores = Vec::new();
     for (_, _, maps, crops, _, _) in &rows {
@@ -1170,10 +1343,27 @@ pub fn real_imagery(cx: &mut Context) -> Result<Option<RealImagery>> {
         tuned_seconds,
         gp_seconds,
     );
-    let [d, f, dg, fg, g, da, fa] = [0, 1, 2, 3, 4, 5, 6].map(|i| &scores[i]);
+    let [d, f, dg, fg, g, da, fa, ld, lf, ldg, lfg] =
+        [0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10].map(|i| &scores[i]);
     let wrong = |s: &RealScores| {
         s.parts.missed_untraversable.error_share + s.parts.false_untraversable.error_share
     };
+    let wrong_pixels = |s: &RealScores| {
+        s.parts.missed_untraversable.pixel_share + s.parts.false_untraversable.pixel_share
+    };
+    println!(
+        "[real_imagery] on the pretrained encoder: applied directly {:.2} %, fine-tuned {:.2} % ({} steps, {:.0} s); on the GP's crops {:.2} %, {:.2} %; traversability wrong on {:.1} % / {:.1} % of pixels (scratch encoder {:.1} % / {:.1} %)",
+        100.0 * ld.all.mare,
+        100.0 * lf.all.mare,
+        lr.steps,
+        lite_tuned_seconds,
+        100.0 * ldg.all.mare,
+        100.0 * lfg.all.mare,
+        100.0 * wrong_pixels(ld),
+        100.0 * wrong_pixels(lf),
+        100.0 * wrong_pixels(d),
+        100.0 * wrong_pixels(f),
+    );
     Ok(Some(RealImagery {
         test_crops: test.len(),
         gp_crops: gp_crops.len(),
@@ -1196,6 +1386,20 @@ pub fn real_imagery(cx: &mut Context) -> Result<Option<RealImagery>> {
         error_share_interior_after: f.parts.interior.error_share,
         measured_blocked_before: d.measured_blocked,
         measured_blocked_after: f.measured_blocked,
+        wrong_traversability_pixels_before: Some(wrong_pixels(d)),
+        wrong_traversability_pixels_after: Some(wrong_pixels(f)),
+        lite: Some(RealEncoder {
+            mare_before: ld.all.mare,
+            mare_after: lf.all.mare,
+            mare_before_gp_crops: ldg.all.mare,
+            mare_after_gp_crops: lfg.all.mare,
+            finetune_steps: lr.steps,
+            finetune_seconds: lite_tuned_seconds,
+            error_share_traversability_before: wrong(ld),
+            error_share_traversability_after: wrong(lf),
+            wrong_traversability_pixels_before: wrong_pixels(ld),
+            wrong_traversability_pixels_after: wrong_pixels(lf),
+        }),
     }))
 }
 
@@ -1247,7 +1451,8 @@ fn write_real_tables(out: &Path, rows: &[ScoredMaps], scores: &[RealScores]) -> 
         "measured_pixels_called_untraversable" => col(|s| s.measured_blocked),
     )?;
     energymap_formats::table::write_csv(&out.join("tables/real_imagery.csv"), &mut df)?;
-    let broken_down = [0, 1, 4];
+    // Both encoders' networks, applied directly and fine-tuned, and the GP.
+    let broken_down = [0, 1, 7, 8, 4];
     let methods = broken_down.map(|i| format!("{} ({} crops)", rows[i].0, rows[i].1));
     write_breakdown(
         &out.join("tables/real_imagery_breakdown.csv"),

@@ -38,6 +38,7 @@ pub(crate) fn write_report(out: &Path, s: &Summary) -> Result<()> {
     synthetic_and_training(&mut r);
     transfer_and_ablations(&mut r);
     baselines_and_planning(&mut r);
+    pretrained_encoder(&mut r);
     write_text(&out.join("report.md"), &r.md)?;
     Ok(())
 }
@@ -364,6 +365,61 @@ fn baselines_and_planning(r: &mut Report) {
 }
 
 /// A fraction as a percentage, "n/a" where the experiment did not run.
+/// The study's network on the scratch encoder and on the ImageNet-pretrained one, side by
+/// side wherever both ran.
+fn pretrained_encoder(r: &mut Report) {
+    let map = r.s.map_building.as_ref();
+    let garden = r.s.finetune_new_robot.as_ref();
+    let real = r.s.real_imagery.as_ref();
+    let lite = real.and_then(|x| x.lite.as_ref());
+    r.section(
+        "The ImageNet-pretrained encoder (EfficientNet-Lite0)",
+        &[],
+        &[
+            "tables/map_building.csv",
+            "tables/finetune_new_robot.csv",
+            "tables/real_imagery.csv",
+        ],
+        format!(
+            "The same training (examples, steps, step size, seed) on the U-Net's own encoder \
+             and on EfficientNet-Lite0 with its ImageNet weights (early fusion: the measurement \
+             channel is a fourth input of the pretrained stem, zero at the start).\n\n\
+             | | scratch encoder | EfficientNet-Lite0 |\n|---|---|---|\n\
+             | synthetic validation | {} | {} |\n\
+             | training (s) | {} | {} |\n\
+             | garden, applied directly | {} | {} |\n\
+             | garden, fine-tuned | {} | {} |\n\
+             | real held-out tiles, applied directly | {} | {} |\n\
+             | real held-out tiles, fine-tuned | {} ({} steps) | {} ({} steps) |\n\
+             | the same on the GP's crops (GP {}) | {} / {} | {} / {} |\n\
+             | real pixels of wrong traversability, applied directly / fine-tuned | {} / {} | {} / {} |",
+            pct(map.map(|m| m.val_mare)),
+            pct(map.and_then(|m| m.lite_val_mare)),
+            num(map.map(|m| m.train_seconds), 0),
+            num(map.and_then(|m| m.lite_train_seconds), 0),
+            pct(garden.map(|g| g.mare_before)),
+            pct(garden.and_then(|g| g.lite_mare_before)),
+            pct(garden.map(|g| g.mare_after)),
+            pct(garden.and_then(|g| g.lite_mare_after)),
+            pct(real.map(|x| x.mare_before)),
+            pct(lite.map(|l| l.mare_before)),
+            pct(real.map(|x| x.mare_after)),
+            count(real.map(|x| x.finetune_steps)),
+            pct(lite.map(|l| l.mare_after)),
+            count(lite.map(|l| l.finetune_steps)),
+            pct(real.map(|x| x.mare_gp)),
+            pct(real.map(|x| x.mare_before_gp_crops)),
+            pct(real.map(|x| x.mare_after_gp_crops)),
+            pct(lite.map(|l| l.mare_before_gp_crops)),
+            pct(lite.map(|l| l.mare_after_gp_crops)),
+            pct(real.and_then(|x| x.wrong_traversability_pixels_before)),
+            pct(real.and_then(|x| x.wrong_traversability_pixels_after)),
+            pct(lite.map(|l| l.wrong_traversability_pixels_before)),
+            pct(lite.map(|l| l.wrong_traversability_pixels_after)),
+        ),
+    );
+}
+
 fn pct(v: Option<f64>) -> String {
     v.map_or("n/a".to_string(), |v| format!("{:.2} %", 100.0 * v))
 }

@@ -105,6 +105,11 @@ pub struct MapBuilding {
     pub val_mae_j_per_m: f64,
     pub train_seconds: f64,
     pub train_steps: u64,
+    /// The same training on the ImageNet-pretrained encoder (EfficientNet-Lite0).
+    #[serde(default)]
+    pub lite_val_mare: Option<f64>,
+    #[serde(default)]
+    pub lite_train_seconds: Option<f64>,
 }
 
 /// Fig. 6: predicted e along transects the network never saw, against their measurements.
@@ -128,6 +133,13 @@ pub struct FinetuneNewRobot {
     pub seconds: f64,
     pub steps: u64,
     pub scratch_mare: f64,
+    /// The network on the ImageNet-pretrained encoder, applied directly and fine-tuned.
+    #[serde(default)]
+    pub lite_mare_before: Option<f64>,
+    #[serde(default)]
+    pub lite_mare_after: Option<f64>,
+    #[serde(default)]
+    pub lite_seconds: Option<f64>,
 }
 
 /// The fine-tuning options side by side, per site.
@@ -235,6 +247,30 @@ pub struct RealImagery {
     /// Measured pixels the map calls untraversable.
     pub measured_blocked_before: f64,
     pub measured_blocked_after: f64,
+    /// Pixels whose traversability the map gets wrong (either way), a share of the scored ones.
+    #[serde(default)]
+    pub wrong_traversability_pixels_before: Option<f64>,
+    #[serde(default)]
+    pub wrong_traversability_pixels_after: Option<f64>,
+    /// The same site on the network with the ImageNet-pretrained encoder.
+    #[serde(default)]
+    pub lite: Option<RealEncoder>,
+}
+
+/// The real held-out site on one encoder's network: applied directly and fine-tuned (its own
+/// held-out check), on every test crop and on the GP's.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RealEncoder {
+    pub mare_before: f64,
+    pub mare_after: f64,
+    pub mare_before_gp_crops: f64,
+    pub mare_after_gp_crops: f64,
+    pub finetune_steps: u64,
+    pub finetune_seconds: f64,
+    pub error_share_traversability_before: f64,
+    pub error_share_traversability_after: f64,
+    pub wrong_traversability_pixels_before: f64,
+    pub wrong_traversability_pixels_after: f64,
 }
 
 /// Inference and planning as the map grows, and the streamed orthophoto.
