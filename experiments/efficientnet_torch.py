@@ -98,6 +98,8 @@ def lite_unet(width):
         def __init__(self):
             super().__init__()
             self.backbone = EfficientNet.from_name("efficientnet-lite0", in_channels=4)
+            # The classifier's head convolution and linear layer are not part of the encoder.
+            self.backbone._conv_head = self.backbone._bn1 = self.backbone._fc = None
             self.full = double(4, width)
             skips = [width, 16, 24, 40, 112, 320]
             widths = [width, 2 * width, 3 * width, 4 * width, 8 * width]

@@ -1,5 +1,7 @@
 //! `cargo xtask bench`: the U-Net's training and inference speed beside PyTorch's, in one run
-//! on this machine. PyTorch runs first (`experiments/unet_torch.py`, the same architecture),
+//! on this machine, on its own encoder and on EfficientNet-Lite0. PyTorch runs first
+//! (`experiments/unet_torch.py` and `experiments/efficientnet_torch.py bench`, the same
+//! architectures),
 //! installed from PyPI into a virtual environment under the target folder when the machine's
 //! Python lacks it; then burn. Writes `experiments/results/speed.{md,json}` and the table in
 //! README's speed section.
@@ -9,7 +11,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use anyhow::{Context, Result, bail};
-use energymap_model::{Throughput, UNetConfig, measure_throughput};
+use energymap_model::{Backbone, LITE0_DEPTH, Throughput, UNetConfig, measure_throughput};
 use serde::{Deserialize, Serialize};
 
 #[derive(clap::Args)]
@@ -17,6 +19,13 @@ pub struct Args {
     /// U-Net widths (channels of the first level).
     #[arg(long, value_delimiter = ',', default_value = "16,32")]
     widths: Vec<usize>,
+    /// Encoders: scratch, efficientnet-lite0 (its decoder widths follow --widths).
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "scratch,efficientnet-lite0"
+    )]
+    encoders: Vec<Backbone>,
     /// Timed steps per measurement, after one warm-up.
     #[arg(long, default_value_t = 3)]
     steps: usize,
@@ -39,31 +48,43 @@ pub fn run(args: &Args, root: &Path) -> Result<()> {
         bail!("--widths takes widths from 1 to 256");
     }
     let python = torch_python(args.python.as_deref(), root)?;
-    let torch = run_torch(&python, root, &args.widths)?;
     let device = energymap_model::device("cpu")?;
     let mut rows = Vec::new();
-    for &width in &args.widths {
-        let config = UNetConfig {
-            base_width: width,
-            ..UNetConfig::default()
-        };
-        eprintln!("burn, width {width}");
-        let burn = measure_throughput(&config, BATCH, SIZE, args.steps, &device)?;
-        let peer = torch
-            .rows
-            .iter()
-            .find(|r| r.width == width)
-            .with_context(|| format!("PyTorch gave no row for width {width}"))?;
-        rows.push(Row {
-            forward_gflop: config.forward_flop(SIZE) / 1e9,
-            torch: peer.clone(),
-            burn,
-        });
+    let mut torch_version = (String::new(), 0);
+    for &encoder in &args.encoders {
+        let torch = run_torch(&python, root, encoder, &args.widths)?;
+        torch_version = (torch.torch.clone(), torch.threads);
+        for &width in &args.widths {
+            let config = UNetConfig {
+                base_width: width,
+                depth: match encoder {
+                    Backbone::Scratch => UNetConfig::default().depth,
+                    Backbone::EfficientNetLite0 => LITE0_DEPTH,
+                },
+                encoder,
+                ..UNetConfig::default()
+            };
+            eprintln!("burn, {} width {width}", encoder.name());
+            let burn = measure_throughput(&config, BATCH, SIZE, args.steps, &device)?;
+            let peer = torch
+                .rows
+                .iter()
+                .find(|r| r.width == width)
+                .with_context(|| format!("PyTorch gave no row for width {width}"))?;
+            rows.push(Row {
+                encoder: encoder.name(),
+                // The scratch U-Net's count; the pretrained encoder's is not tallied.
+                forward_gflop: (encoder == Backbone::Scratch)
+                    .then(|| config.forward_flop(SIZE) / 1e9),
+                torch: peer.clone(),
+                burn,
+            });
+        }
     }
     let machine = Machine::detect();
     let report = Report {
-        torch_version: torch.torch,
-        threads: torch.threads,
+        torch_version: torch_version.0,
+        threads: torch_version.1,
         machine,
         rows,
     };
@@ -92,7 +113,8 @@ struct Report {
 
 #[derive(Serialize)]
 struct Row {
-    forward_gflop: f64,
+    encoder: &'static str,
+    forward_gflop: Option<f64>,
     torch: TorchRow,
     burn: Throughput,
 }
@@ -173,31 +195,39 @@ impl Report {
             m.model, m.cores, m.lanes, m.ghz, m.peak_gflops, self.torch_version, self.threads
         );
         s.push_str(
-            "| width | PyTorch train / infer | burn train / infer | ratio train / infer | \
+            "| encoder, width | PyTorch train / infer | burn train / infer | ratio train / infer | \
              GFLOP/s PyTorch | GFLOP/s burn | share of peak PyTorch / burn |\n\
              |---|---|---|---|---|---|---|\n",
         );
         for r in &self.rows {
             let (tt, ti) = (r.torch.train_images_per_s, r.torch.infer_images_per_s);
             let (bt, bi) = (r.burn.train_images_per_s, r.burn.infer_images_per_s);
-            let gflops =
-                |train: f64, infer: f64| (3.0 * r.forward_gflop * train, r.forward_gflop * infer);
-            let (gtt, gti) = gflops(tt, ti);
-            let (gbt, gbi) = gflops(bt, bi);
-            let share = |g: f64| 100.0 * g / m.peak_gflops.max(1e-9);
+            let (flop, gflops, shares) = match r.forward_gflop {
+                Some(f) => {
+                    let share = |g: f64| 100.0 * g / m.peak_gflops.max(1e-9);
+                    let (gtt, gti, gbt, gbi) = (3.0 * f * tt, f * ti, 3.0 * f * bt, f * bi);
+                    (
+                        format!(", {f:.1} GFLOP forward"),
+                        format!("{gtt:.0} / {gti:.0} | {gbt:.0} / {gbi:.0}"),
+                        format!(
+                            "{:.0} / {:.0} % train, {:.0} / {:.0} % infer",
+                            share(gtt),
+                            share(gbt),
+                            share(gti),
+                            share(gbi)
+                        ),
+                    )
+                }
+                None => (String::new(), "- | -".to_string(), "-".to_string()),
+            };
             s.push_str(&format!(
-                "| {} ({:.2} M params, {:.1} GFLOP forward) | {tt:.2} / {ti:.2} images/s | \
-                 {bt:.2} / {bi:.2} images/s | **{:.2}x / {:.2}x** | {gtt:.0} / {gti:.0} | \
-                 {gbt:.0} / {gbi:.0} | {:.0} / {:.0} % train, {:.0} / {:.0} % infer |\n",
+                "| {} {} ({:.2} M params{flop}) | {tt:.2} / {ti:.2} images/s | \
+                 {bt:.2} / {bi:.2} images/s | **{:.2}x / {:.2}x** | {gflops} | {shares} |\n",
+                r.encoder,
                 r.burn.width,
                 r.burn.params as f64 / 1e6,
-                r.forward_gflop,
                 bt / tt,
                 bi / ti,
-                share(gtt),
-                share(gbt),
-                share(gti),
-                share(gbi),
             ));
         }
         s
@@ -264,20 +294,56 @@ fn has_torch(python: &Path) -> bool {
         .is_ok_and(|o| o.status.success())
 }
 
-fn run_torch(python: &Path, root: &Path, widths: &[usize]) -> Result<TorchReport> {
+fn run_torch(
+    python: &Path,
+    root: &Path,
+    encoder: Backbone,
+    widths: &[usize],
+) -> Result<TorchReport> {
     let out = std::env::temp_dir().join(format!("unet_torch-{}.json", std::process::id()));
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
-    eprintln!("PyTorch ({}), widths {widths:?}", python.display());
+    eprintln!(
+        "PyTorch ({}), {} widths {widths:?}",
+        python.display(),
+        encoder.name()
+    );
+    let mut command = Command::new(python);
+    match encoder {
+        Backbone::Scratch => command.arg(root.join("experiments/unet_torch.py")),
+        Backbone::EfficientNetLite0 => {
+            ensure_module(
+                python,
+                "efficientnet_lite_pytorch",
+                "efficientnet-lite-pytorch",
+            )?;
+            command
+                .arg(root.join("experiments/efficientnet_torch.py"))
+                .arg("bench")
+        }
+    };
     status(
-        Command::new(python)
-            .arg(root.join("experiments/unet_torch.py"))
+        command
             .args(widths.iter().map(|w| w.to_string()))
             .env("THREADS", threads.to_string())
-            .env("UNET_TORCH_OUT", &out),
+            .env("UNET_TORCH_OUT", &out)
+            .env("LITE_TORCH_OUT", &out),
     )?;
     let text = fs::read_to_string(&out).with_context(|| format!("reading {}", out.display()))?;
     fs::remove_file(&out).ok();
     serde_json::from_str(&text).context("reading unet_torch.py's figures")
+}
+
+/// `module` importable by `python`, installed from PyPI as `package` where it is not.
+fn ensure_module(python: &Path, module: &str, package: &str) -> Result<()> {
+    let imports = Command::new(python)
+        .args(["-c", &format!("import {module}")])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !imports {
+        eprintln!("{module} missing: installing {package}");
+        status(Command::new(python).args(["-m", "pip", "install", "--quiet", package]))?;
+    }
+    Ok(())
 }
 
 fn status(cmd: &mut Command) -> Result<()> {

@@ -126,6 +126,17 @@ pub fn options(cx: &Context) -> Vec<Option_> {
     ]
 }
 
+/// [`plan`] for the network on `encoder`: a pretrained encoder stays as pretraining left it
+/// ([`crate::network::Profile::lite_trainable`]), so a few images of one site move only the
+/// decoder and the head.
+pub fn plan_for(cx: &Context, seed: u64, encoder: energymap_model::Backbone) -> FinetunePlan {
+    let mut plan = plan(cx, seed);
+    if encoder == energymap_model::Backbone::EfficientNetLite0 {
+        plan.train.trainable = cx.profile.lite_trainable;
+    }
+    plan
+}
+
 /// The plan the study fine-tunes with: the held-out check over the best option measured.
 pub fn plan(cx: &Context, seed: u64) -> FinetunePlan {
     FinetunePlan {

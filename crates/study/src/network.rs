@@ -682,12 +682,17 @@ pub fn finetune_new_robot(cx: &mut Context) -> Result<Outcome> {
     let lite_dir = cx.out.join("models/finetuned-lite");
     let _ = std::fs::remove_dir_all(&lite_dir);
     std::fs::create_dir_all(&lite_dir)?;
-    let (lite_choice, _) =
-        cx.held_out_check(&site, &plan, Backbone::EfficientNetLite0, &mut progress)?;
+    let lite_plan = super::adaptation::plan_for(cx, site.seed, Backbone::EfficientNetLite0);
+    let (lite_choice, _) = cx.held_out_check(
+        &site,
+        &lite_plan,
+        Backbone::EfficientNetLite0,
+        &mut progress,
+    )?;
     let lite_adapted = energymap_model::finetune_chosen(
         lite.net.clone(),
         site.new_site(),
-        &plan,
+        &lite_plan,
         lite_choice,
         test,
         Some(&lite_dir),
@@ -1211,12 +1216,17 @@ pub fn real_imagery(cx: &mut Context) -> Result<Option<RealImagery>> {
     let lite_dir = cx.out.join("models/dubai-lite");
     let _ = std::fs::remove_dir_all(&lite_dir);
     std::fs::create_dir_all(&lite_dir)?;
-    let (lite_choice, _) =
-        cx.held_out_check(&site, &plan, Backbone::EfficientNetLite0, &mut progress)?;
+    let lite_plan = super::adaptation::plan_for(cx, site.seed, Backbone::EfficientNetLite0);
+    let (lite_choice, _) = cx.held_out_check(
+        &site,
+        &lite_plan,
+        Backbone::EfficientNetLite0,
+        &mut progress,
+    )?;
     let lite_adapted = energymap_model::finetune_chosen(
         lite.net.clone(),
         site.new_site(),
-        &plan,
+        &lite_plan,
         lite_choice,
         test,
         Some(&lite_dir),
