@@ -126,37 +126,11 @@ def lite_unet(width):
     return LiteUNet()
 
 
-def measure(width, batch=4, size=256, steps=3):
-    import time
-    torch.manual_seed(0)
-    net = lite_unet(width)
-    params = sum(p.numel() for p in net.parameters())
-    x = torch.randn(batch, 4, size, size)
-    y = torch.randn(batch, 10, size, size)
-    opt = torch.optim.Adam(net.parameters(), lr=1e-4)
-    net.train()
-    for i in range(steps + 1):
-        if i == 1:
-            t = time.perf_counter()
-        opt.zero_grad()
-        loss = ((net(x) - y) ** 2).mean()
-        loss.backward()
-        opt.step()
-    train = steps * batch / (time.perf_counter() - t)
-    net.eval()
-    with torch.no_grad():
-        net(x)
-        t = time.perf_counter()
-        for _ in range(steps):
-            net(x)
-        infer = steps * batch / (time.perf_counter() - t)
-    return {"width": width, "params": params, "batch": batch, "size": size,
-            "train_images_per_s": train, "infer_images_per_s": infer}
-
-
 def bench(widths):
     torch.set_num_threads(int(os.environ.get("THREADS", os.cpu_count() or 2)))
-    rows = [measure(w) for w in widths or [16]]
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    from unet_torch import measure
+    rows = [measure(w, make=lite_unet, outputs=10) for w in widths or [16]]
     for r in rows:
         print(f"PyTorch {torch.__version__}, {torch.get_num_threads()} threads, EfficientNet-Lite0 "
               f"U-Net width {r['width']} ({r['params']} params): train "

@@ -49,12 +49,14 @@ class UNet(nn.Module):
         return self.head(x)
 
 
-def measure(width, batch=4, size=256, steps=3):
+def measure(width, batch=4, size=256, steps=3, make=None, outputs=2):
+    """Training (forward, backward, Adam) and inference images/s of `make(width)` (this
+    file's U-Net by default) with `outputs` output channels."""
     torch.manual_seed(0)
-    net = UNet(width)
+    net = (make or UNet)(width)
     params = sum(p.numel() for p in net.parameters())
     x = torch.randn(batch, 4, size, size)
-    y = torch.randn(batch, 2, size, size)
+    y = torch.randn(batch, outputs, size, size)
     opt = torch.optim.Adam(net.parameters(), lr=1e-4)
     net.train()
     for i in range(steps + 1):

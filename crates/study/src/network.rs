@@ -264,6 +264,36 @@ impl Context {
         Ok((choice, false))
     }
 
+    /// The pretrained network on `encoder` fine-tuned on `site` as the study fine-tunes
+    /// ([`super::adaptation::plan_for`]): the held-out check (once per site, seed and encoder),
+    /// then the steps it chose, scored on `test`, with its checkpoint under `relative` (emptied
+    /// first).
+    pub fn adapted_on(
+        &mut self,
+        site: &super::adaptation::Site,
+        encoder: Backbone,
+        test: &[Example],
+        relative: &str,
+        progress: &mut dyn FnMut(energymap_model::Progress),
+    ) -> Result<energymap_model::Adapted> {
+        let net = self.pretrained_on(encoder)?.net;
+        let dir = self.out.join(relative);
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir)?;
+        let plan = super::adaptation::plan_for(self, site.seed, encoder);
+        let (choice, _) = self.held_out_check(site, &plan, encoder, progress)?;
+        Ok(energymap_model::finetune_chosen(
+            net,
+            site.new_site(),
+            &plan,
+            choice,
+            test,
+            Some(&dir),
+            &self.device,
+            progress,
+        )?)
+    }
+
     /// The pretrained network fine-tuned on the 4 garden images (Husky), from
     /// `finetune_new_robot`, or the pretrained one when that experiment did not run.
     pub fn garden_net(&mut self) -> Result<EnergyNet> {
@@ -678,25 +708,11 @@ pub fn finetune_new_robot(cx: &mut Context) -> Result<Outcome> {
         );
     }
     // The same fine-tuning of the network on the ImageNet-pretrained encoder.
-    let lite = cx.pretrained_on(Backbone::EfficientNetLite0)?;
-    let lite_dir = cx.out.join("models/finetuned-lite");
-    let _ = std::fs::remove_dir_all(&lite_dir);
-    std::fs::create_dir_all(&lite_dir)?;
-    let lite_plan = super::adaptation::plan_for(cx, site.seed, Backbone::EfficientNetLite0);
-    let (lite_choice, _) = cx.held_out_check(
+    let lite_adapted = cx.adapted_on(
         &site,
-        &lite_plan,
         Backbone::EfficientNetLite0,
-        &mut progress,
-    )?;
-    let lite_adapted = energymap_model::finetune_chosen(
-        lite.net.clone(),
-        site.new_site(),
-        &lite_plan,
-        lite_choice,
         test,
-        Some(&lite_dir),
-        &cx.device,
+        "models/finetuned-lite",
         &mut progress,
     )?;
     let lite_report = &lite_adapted.report;
@@ -1213,24 +1229,11 @@ pub fn real_imagery(cx: &mut Context) -> Result<Option<RealImagery>> {
     let (tuned_averaged, tuned_averaged_seconds) = averaged(&adapted.net)?;
     // The same on the ImageNet-pretrained encoder: its own held-out check and fine-tuning.
     let lite = cx.pretrained_on(Backbone::EfficientNetLite0)?;
-    let lite_dir = cx.out.join("models/dubai-lite");
-    let _ = std::fs::remove_dir_all(&lite_dir);
-    std::fs::create_dir_all(&lite_dir)?;
-    let lite_plan = super::adaptation::plan_for(cx, site.seed, Backbone::EfficientNetLite0);
-    let (lite_choice, _) = cx.held_out_check(
+    let lite_adapted = cx.adapted_on(
         &site,
-        &lite_plan,
         Backbone::EfficientNetLite0,
-        &mut progress,
-    )?;
-    let lite_adapted = energymap_model::finetune_chosen(
-        lite.net.clone(),
-        site.new_site(),
-        &lite_plan,
-        lite_choice,
         test,
-        Some(&lite_dir),
-        &cx.device,
+        "models/dubai-lite",
         &mut progress,
     )?;
     let started = Instant::now();
