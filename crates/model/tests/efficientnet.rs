@@ -94,13 +94,7 @@ fn the_measurement_channel_enters_the_pretrained_stem_with_zero_weights() {
     let Some(reference) = lite0(&device) else {
         return;
     };
-    let config = UNetConfig {
-        base_width: 8,
-        depth: energymap_model::LITE0_DEPTH,
-        fusion: Fusion::Early,
-        head: Head::Pooled,
-        encoder: Backbone::EfficientNetLite0,
-    };
+    let config = lite_config(Fusion::Early, Head::Pooled);
     let net = EnergyNet::new(&config, &device, 1).unwrap();
     let (stem, measurement) = net.unet().first_convolutions();
     assert!(measurement.is_none());
@@ -140,13 +134,7 @@ fn a_late_fusion_pretrained_network_round_trips_through_a_checkpoint() {
     if lite0(&device).is_none() {
         return;
     }
-    let config = UNetConfig {
-        base_width: 8,
-        depth: energymap_model::LITE0_DEPTH,
-        fusion: Fusion::Late,
-        head: Head::Direct,
-        encoder: Backbone::EfficientNetLite0,
-    };
+    let config = lite_config(Fusion::Late, Head::Direct);
     let net = EnergyNet::new(&config, &device, 2).unwrap();
     let (stem, measurement) = net.unet().first_convolutions();
     assert_eq!(stem.dims(), [32, 3, 3, 3]);
@@ -169,6 +157,17 @@ fn a_late_fusion_pretrained_network_round_trips_through_a_checkpoint() {
     };
     let err = EnergyNet::load(&path, Some(&scratch), &device).unwrap_err();
     assert!(err.to_string().contains("EfficientNet-Lite0"), "{err}");
+}
+
+/// A width-8 U-Net on the pretrained encoder.
+fn lite_config(fusion: Fusion, head: Head) -> UNetConfig {
+    UNetConfig {
+        base_width: 8,
+        depth: energymap_model::LITE0_DEPTH,
+        fusion,
+        head,
+        encoder: Backbone::EfficientNetLite0,
+    }
 }
 
 /// A measured `size` px cornfield scene (the Rover).
