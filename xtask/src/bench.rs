@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use anyhow::{Context, Result, bail};
-use energymap_model::{Backbone, LITE0_DEPTH, Throughput, UNetConfig, measure_throughput};
+use energymap_model::{Backbone, Throughput, UNetConfig, measure_throughput};
 use serde::{Deserialize, Serialize};
 
 #[derive(clap::Args)]
@@ -57,10 +57,7 @@ pub fn run(args: &Args, root: &Path) -> Result<()> {
         for &width in &args.widths {
             let config = UNetConfig {
                 base_width: width,
-                depth: match encoder {
-                    Backbone::Scratch => UNetConfig::default().depth,
-                    Backbone::EfficientNetLite0 => LITE0_DEPTH,
-                },
+                depth: encoder.default_depth(),
                 encoder,
                 ..UNetConfig::default()
             };

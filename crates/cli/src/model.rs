@@ -341,10 +341,7 @@ pub fn train(a: &TrainArgs, quiet: bool) -> Result<()> {
     let sample = sample_config(&a.sampling)?;
     let config = UNetConfig {
         base_width: a.net.width,
-        depth: a.net.depth.unwrap_or(match a.net.encoder {
-            Backbone::Scratch => 4,
-            Backbone::EfficientNetLite0 => energymap_model::LITE0_DEPTH,
-        }),
+        depth: a.net.depth.unwrap_or(a.net.encoder.default_depth()),
         fusion: a.net.fusion,
         head: a.net.head,
         encoder: a.net.encoder,

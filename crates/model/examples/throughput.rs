@@ -3,7 +3,7 @@
 //! `cargo run --profile dev -p energymap-model --example throughput -- [width] [batch] [size]
 //! [steps] [scratch|efficientnet-lite0]`
 
-use energymap_model::{Backbone, Fusion, LITE0_DEPTH, UNetConfig, measure_throughput};
+use energymap_model::{Backbone, Fusion, UNetConfig, measure_throughput};
 
 fn main() -> anyhow::Result<()> {
     let raw: Vec<String> = std::env::args().skip(1).collect();
@@ -18,10 +18,7 @@ fn main() -> anyhow::Result<()> {
     let device = energymap_model::device(&name)?;
     let config = UNetConfig {
         base_width: width,
-        depth: match encoder {
-            Backbone::Scratch => 4,
-            Backbone::EfficientNetLite0 => LITE0_DEPTH,
-        },
+        depth: encoder.default_depth(),
         fusion: Fusion::Early,
         encoder,
         ..UNetConfig::default()

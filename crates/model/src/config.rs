@@ -70,16 +70,24 @@ impl Backbone {
             Self::EfficientNetLite0 => "efficientnet-lite0",
         }
     }
+
+    /// The depth a network on this encoder takes when none is asked for: the reference's 4,
+    /// and the pretrained encoder's own 5 (the only one it takes).
+    pub fn default_depth(self) -> usize {
+        match self {
+            Self::Scratch => 4,
+            Self::EfficientNetLite0 => LITE0_DEPTH,
+        }
+    }
 }
 
 impl std::str::FromStr for Backbone {
     type Err = ConfigError;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
-        match s {
-            "scratch" => Ok(Self::Scratch),
-            "efficientnet-lite0" => Ok(Self::EfficientNetLite0),
-            other => Err(ConfigError::UnknownEncoder(other.to_string())),
-        }
+        [Self::Scratch, Self::EfficientNetLite0]
+            .into_iter()
+            .find(|b| b.name() == s)
+            .ok_or_else(|| ConfigError::UnknownEncoder(s.to_string()))
     }
 }
 
@@ -208,5 +216,22 @@ mod tests {
         assert!("mid".parse::<Fusion>().is_err());
         assert_eq!("pooled".parse::<Head>().unwrap(), Head::Pooled);
         assert!("mean".parse::<Head>().is_err());
+        for b in [Backbone::Scratch, Backbone::EfficientNetLite0] {
+            assert_eq!(b.name().parse::<Backbone>().unwrap(), b);
+        }
+        assert!("resnet18".parse::<Backbone>().is_err());
+        let lite = UNetConfig {
+            encoder: Backbone::EfficientNetLite0,
+            ..UNetConfig::default()
+        };
+        assert!(
+            lite.validate().is_err(),
+            "depth 4 on the pretrained encoder"
+        );
+        let lite = UNetConfig {
+            depth: Backbone::EfficientNetLite0.default_depth(),
+            ..lite
+        };
+        assert!(lite.check_input(64, 64).is_ok() && lite.check_input(48, 48).is_err());
     }
 }
