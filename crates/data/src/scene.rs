@@ -114,4 +114,35 @@ impl Scene {
             classes: self.classes.clone(),
         })
     }
+
+    /// The scene resampled to `w` x `h`: RGB by a triangle filter, labels by nearest
+    /// neighbour (a class is never blended into another). `None` for an empty size. How a
+    /// training crop changes its ground sample distance, and how a test image is put at
+    /// another scale.
+    pub fn resized(&self, w: usize, h: usize) -> Option<Scene> {
+        use image::imageops::{FilterType, resize};
+        if w == 0 || h == 0 {
+            return None;
+        }
+        let (w0, h0) = (self.labels.width() as u32, self.labels.height() as u32);
+        let labels = image::GrayImage::from_raw(w0, h0, self.labels.as_slice().to_vec())?;
+        let labels = resize(&labels, w as u32, h as u32, FilterType::Nearest);
+        Some(Scene {
+            environment: self.environment,
+            rgb: resize(&self.rgb, w as u32, h as u32, FilterType::Triangle),
+            labels: energymap_grid::Grid::from_vec(w, h, labels.into_raw())?,
+            classes: self.classes.clone(),
+        })
+    }
+
+    /// The scene at `factor` times its pixel size (2: each ground metre covers twice the
+    /// pixels), its sides rounded; `None` when that leaves no pixel or the factor is not a
+    /// positive number.
+    pub fn rescaled(&self, factor: f64) -> Option<Scene> {
+        if !(factor.is_finite() && factor > 0.0) {
+            return None;
+        }
+        let side = |n: usize| (n as f64 * factor).round() as usize;
+        self.resized(side(self.labels.width()), side(self.labels.height()))
+    }
 }

@@ -3,7 +3,7 @@
 //! memorise them from appearance; fixed labelled images with fresh transects each draw, varied
 //! as real cameras and flights vary; and mixtures of both.
 
-use energymap_data::{Environment, Grid, RobotProfile, Scene};
+use energymap_data::{Environment, RobotProfile, Scene};
 use energymap_synthetic::{Sample, SampleConfig};
 use image::RgbImage;
 use rand::{Rng, SeedableRng};
@@ -308,21 +308,7 @@ fn random_crop(scene: &Scene, size: usize, scale: (f32, f32), rng: &mut ChaCha8R
     if side == size {
         return crop;
     }
-    resized(&crop, size).unwrap_or(crop)
-}
-
-/// `scene` resampled to `size` x `size`: RGB by a triangle filter, labels by nearest neighbour.
-fn resized(scene: &Scene, size: usize) -> Option<Scene> {
-    use image::imageops::{FilterType, resize};
-    let (w, h) = (scene.labels.width() as u32, scene.labels.height() as u32);
-    let labels = image::GrayImage::from_raw(w, h, scene.labels.as_slice().to_vec())?;
-    let labels = resize(&labels, size as u32, size as u32, FilterType::Nearest);
-    Some(Scene {
-        environment: scene.environment,
-        rgb: resize(&scene.rgb, size as u32, size as u32, FilterType::Triangle),
-        labels: Grid::from_vec(size, size, labels.into_raw())?,
-        classes: scene.classes.clone(),
-    })
+    crop.resized(size, size).unwrap_or(crop)
 }
 
 /// A uniform draw from `[a, b)`, or `a` when the range is empty (a fixed factor).

@@ -11,6 +11,7 @@ mod planning;
 mod real;
 mod report;
 pub mod results;
+mod scale_change;
 mod scaling;
 
 use std::path::{Path, PathBuf};

@@ -18,7 +18,7 @@ use energymap_formats::viz::{colour_map, overlay_measurements, side_by_side, sta
 use energymap_grid::EnergyMap;
 use energymap_model::{
     Augment, Backbone, CostRandomisation, Device, EnergyNet, EpochRecord, Example, ExampleSource,
-    Fusion, Head, LrDecay, Mixture, RunEnv, SceneSource, Schedule, TrainConfig, Trainable,
+    Fusion, Head, LrDecay, Mixture, RunEnv, SceneSource, Schedule, TrainConfig, Trainable, Trainer,
     UNetConfig, evaluate, truth_of,
 };
 use energymap_pipeline::{
@@ -51,6 +51,15 @@ pub struct Profile {
     /// encoder and its batch norm as they are.
     #[serde(default)]
     pub lite_trainable: Trainable,
+    /// Steps of a second pretraining phase of [`Self::lite_net`] after the first: every
+    /// weight learns (batch norm keeps its ImageNet statistics, batches of 4 being too few to
+    /// estimate them), at [`Self::lite_unfrozen_learning_rate`], so the encoder adapts to
+    /// overhead imagery without losing what ImageNet taught it. 0: no second phase.
+    #[serde(default)]
+    pub lite_unfrozen_steps: u64,
+    /// The second phase's step size (cosine decay as the first).
+    #[serde(default = "lite_unfrozen_learning_rate")]
+    pub lite_unfrozen_learning_rate: f64,
     /// Side of the random training crops of the labelled cornfield-train images (px).
     pub train_size: usize,
     /// Optimiser steps (a step budget, not a time budget, so a run is deterministic given
@@ -89,6 +98,8 @@ impl Profile {
             },
             lite_net: lite_net(),
             lite_trainable: Trainable::Decoder,
+            lite_unfrozen_steps: 25,
+            lite_unfrozen_learning_rate: lite_unfrozen_learning_rate(),
             train_size: 128,
             train_steps: 100,
             learning_rate: 1e-3,
@@ -123,6 +134,8 @@ impl Profile {
             },
             lite_net: lite_net(),
             lite_trainable: Trainable::Decoder,
+            lite_unfrozen_steps: 300,
+            lite_unfrozen_learning_rate: lite_unfrozen_learning_rate(),
             train_size: 256,
             train_steps: 700,
             learning_rate: 1e-3,
@@ -156,6 +169,12 @@ fn lite_net() -> UNetConfig {
     }
 }
 
+/// [`Profile::lite_unfrozen_learning_rate`]'s default: a tenth of the first phase's, the
+/// usual drop when a pretrained encoder starts learning.
+fn lite_unfrozen_learning_rate() -> f64 {
+    1e-4
+}
+
 /// The step-size schedule of the trainings (part of their stage inputs).
 const TRAIN_DECAY: LrDecay = LrDecay::Cosine { floor: 0.05 };
 
@@ -170,7 +189,8 @@ pub struct Context {
     /// The real labelled imagery, when its folder is there.
     pub real: Option<super::real::RealImagery>,
     pretrained: Option<Trained>,
-    /// [`Profile::lite_net`], trained.
+    /// [`Profile::lite_net`], trained: after its first (frozen) phase, and after both.
+    lite_frozen: Option<Trained>,
     lite: Option<Trained>,
     finetuned: Option<EnergyNet>,
     /// The held-out checks run so far: (site key, plan seed, encoder) and what each chose.
@@ -184,6 +204,61 @@ pub struct Trained {
     pub records: Vec<EpochRecord>,
     pub seconds: f64,
     pub steps: u64,
+}
+
+impl Trained {
+    /// This training continued by `next` (a later phase from this one's network): `next`'s
+    /// network, both phases' records on one step and time axis, their steps and time summed.
+    fn followed_by(self, next: Trained) -> Trained {
+        let (steps, seconds) = (self.steps, self.seconds);
+        let epochs = self.records.last().map_or(0, |r| r.epoch);
+        let mut records = self.records;
+        records.extend(next.records.into_iter().map(|r| EpochRecord {
+            epoch: r.epoch + epochs,
+            step: r.step + steps,
+            seconds: r.seconds + seconds,
+            ..r
+        }));
+        Trained {
+            net: next.net,
+            records,
+            seconds: seconds + next.seconds,
+            steps: steps + next.steps,
+        }
+    }
+}
+
+/// One pretraining phase: what learns, at which step size, for how many steps, and the
+/// phase (by its model name) whose network it continues.
+struct Phase<'a> {
+    trainable: Trainable,
+    freeze_batch_norm: bool,
+    learning_rate: f64,
+    steps: u64,
+    after: Option<(&'a str, &'a Phase<'a>)>,
+}
+
+impl Phase<'_> {
+    /// The profile's pretraining from the seed, with `trainable` learning.
+    fn first(p: &Profile, trainable: Trainable) -> Phase<'static> {
+        Phase {
+            trainable,
+            freeze_batch_norm: false,
+            learning_rate: p.learning_rate,
+            steps: p.train_steps,
+            after: None,
+        }
+    }
+
+    fn train_config(&self, batch: usize) -> TrainConfig {
+        TrainConfig {
+            learning_rate: self.learning_rate,
+            batch_size: batch,
+            trainable: self.trainable,
+            freeze_batch_norm: self.freeze_batch_norm,
+            ..TrainConfig::default()
+        }
+    }
 }
 
 impl Context {
@@ -205,6 +280,7 @@ impl Context {
             device,
             real,
             pretrained: None,
+            lite_frozen: None,
             lite: None,
             finetuned: None,
             checks: Vec::new(),
@@ -219,13 +295,13 @@ impl Context {
             return Ok(t.clone());
         }
         let config = self.profile.net.clone();
-        let t = self.train("early", &config)?;
+        let t = self.train_fresh("early", &config)?;
         self.pretrained = Some(t.clone());
         Ok(t)
     }
 
     /// The pretrained network on `encoder`: [`Self::pretrained`], or the same training on
-    /// the ImageNet-pretrained encoder ([`Profile::lite_net`]).
+    /// the ImageNet-pretrained encoder ([`Profile::lite_net`]), both its phases.
     pub fn pretrained_on(&mut self, encoder: Backbone) -> Result<Trained> {
         match encoder {
             Backbone::Scratch => self.pretrained(),
@@ -234,11 +310,53 @@ impl Context {
                     return Ok(t.clone());
                 }
                 let config = self.profile.lite_net.clone();
-                let t = self.train("lite-early", &config)?;
-                self.lite = Some(t.clone());
-                Ok(t)
+                let (frozen, both) = self.train_lite("lite-early", &config)?;
+                self.lite_frozen = Some(frozen);
+                self.lite = Some(both.clone());
+                Ok(both)
             }
         }
+    }
+
+    /// [`Profile::lite_net`] after its first pretraining phase alone (what learns:
+    /// [`Profile::lite_trainable`]).
+    pub fn lite_frozen(&mut self) -> Result<Trained> {
+        self.pretrained_on(Backbone::EfficientNetLite0)?;
+        Ok(self
+            .lite_frozen
+            .clone()
+            .expect("set with the pretrained network"))
+    }
+
+    /// A network of `config` from the seed, every weight learning, as the profile pretrains.
+    fn train_fresh(&self, name: &str, config: &UNetConfig) -> Result<Trained> {
+        self.train(
+            name,
+            config,
+            &Phase::first(&self.profile, Trainable::All),
+            None,
+        )
+    }
+
+    /// A network on the pretrained encoder in the profile's two phases, into `models/<name>/`
+    /// and `models/<name>-unfrozen/`: the first phase's network and the final one (the same
+    /// without a second phase).
+    fn train_lite(&self, name: &str, config: &UNetConfig) -> Result<(Trained, Trained)> {
+        let p = &self.profile;
+        let first = Phase::first(p, p.lite_trainable);
+        let frozen = self.train(name, config, &first, None)?;
+        if p.lite_unfrozen_steps == 0 {
+            return Ok((frozen.clone(), frozen));
+        }
+        let second = Phase {
+            trainable: Trainable::All,
+            freeze_batch_norm: true,
+            learning_rate: p.lite_unfrozen_learning_rate,
+            steps: p.lite_unfrozen_steps,
+            after: Some((name, &first)),
+        };
+        let next = self.train(&format!("{name}-unfrozen"), config, &second, Some(&frozen))?;
+        Ok((frozen.clone(), frozen.followed_by(next)))
     }
 
     /// The held-out check of `plan` on `site`, from the pretrained network on `encoder`: run
@@ -303,6 +421,35 @@ impl Context {
         self.saved_or_pretrained("models/finetuned/model.bpk")
     }
 
+    /// [`Self::garden_net`] on `encoder`: the pretrained-encoder network as
+    /// `finetune_new_robot` fine-tuned it, or as pretrained.
+    pub fn garden_net_on(&mut self, encoder: Backbone) -> Result<EnergyNet> {
+        match encoder {
+            Backbone::Scratch => self.garden_net(),
+            Backbone::EfficientNetLite0 => {
+                self.saved_or_pretrained_on("models/finetuned-lite/model.bpk", encoder)
+            }
+        }
+    }
+
+    /// The network on `encoder` an earlier experiment saved at `relative` (under the
+    /// output), or the pretrained one when that experiment did not run.
+    pub fn saved_or_pretrained_on(
+        &mut self,
+        relative: &str,
+        encoder: Backbone,
+    ) -> Result<EnergyNet> {
+        let saved = self.out.join(relative);
+        if energymap_model::checkpoint_exists(&saved) {
+            let config = match encoder {
+                Backbone::Scratch => &self.profile.net,
+                Backbone::EfficientNetLite0 => &self.profile.lite_net,
+            };
+            return Ok(EnergyNet::load(&saved, Some(config), &self.device)?.0);
+        }
+        Ok(self.pretrained_on(encoder)?.net)
+    }
+
     /// The network an earlier experiment saved at `relative` (under the output), or the
     /// pretrained one when that experiment did not run.
     pub fn saved_or_pretrained(&mut self, relative: &str) -> Result<EnergyNet> {
@@ -319,27 +466,19 @@ impl Context {
 
     /// Trains a network of `config` on the cornfield-train split mixed with the real
     /// pretraining tiles (randomised Rover costs on both), validated on `cornfield-val`, into
-    /// `models/<name>/`; resumes a run cut short.
-    fn train(&self, name: &str, config: &UNetConfig) -> Result<Trained> {
+    /// `models/<name>/`, as `phase` says: from the seed, or continuing `start` (the network of
+    /// the phase before); resumes a run cut short.
+    fn train(
+        &self,
+        name: &str,
+        config: &UNetConfig,
+        phase: &Phase<'_>,
+        start: Option<&Trained>,
+    ) -> Result<Trained> {
         let dir = self.out.join("models").join(name);
         let p = &self.profile;
-        let train = TrainConfig {
-            learning_rate: p.learning_rate,
-            batch_size: p.batch,
-            // A pretrained encoder trains as the profile says (frozen, its batch norm too, or
-            // with the rest); the encoder trained from nothing always learns.
-            trainable: match config.encoder {
-                Backbone::Scratch => Trainable::All,
-                Backbone::EfficientNetLite0 => p.lite_trainable,
-            },
-            ..TrainConfig::default()
-        };
-        let inputs = json!({
-            "config": config, "train_size": p.train_size, "steps": p.train_steps,
-            "train": train, "seed": self.seed,
-            "dataset": self.dataset, "train_on": "cornfield-train", "decay": TRAIN_DECAY,
-            "real": self.real.as_ref().map(|r| r.pretraining_inputs(p.real_share)),
-        });
+        let train = phase.train_config(p.batch);
+        let inputs = self.phase_inputs(config, phase);
         let stage = Stage::new(&dir.join("stage.json"), &inputs);
         let state = stage.state(self.force);
         if state == StageState::Fresh {
@@ -349,7 +488,10 @@ impl Context {
         let robot = self.rover()?;
         let validation = self.examples("cornfield-val")?;
         let resume = energymap_model::checkpoint_exists(&dir.join("model.bpk"));
-        let mut trainer = open_trainer(&dir, resume, config, self.seed, train, &self.device)?;
+        let mut trainer = match start {
+            Some(from) if !resume => Trainer::new(from.net.clone(), train, &self.device),
+            _ => open_trainer(&dir, resume, config, self.seed, train, &self.device)?,
+        };
         let mut records = Vec::new();
         if !matches!(state, StageState::Done(_)) {
             let (mut source, real_part) = self.pretraining_source(&robot)?;
@@ -363,12 +505,12 @@ impl Context {
                 config.base_width,
                 config.depth,
                 trainer.steps(),
-                p.train_steps,
+                phase.steps,
                 p.train_size,
             );
             stage.started()?;
             let schedule = Schedule {
-                steps: p.train_steps,
+                steps: phase.steps,
                 steps_per_epoch: p.steps_per_epoch,
                 checkpoint_every: p.steps_per_epoch * 5,
                 time_limit: None,
@@ -377,7 +519,7 @@ impl Context {
                 decay: TRAIN_DECAY,
                 stop: Default::default(),
             };
-            let bar = Bar::labelled(&format!("train:{name}"), p.train_steps, "steps");
+            let bar = Bar::labelled(&format!("train:{name}"), phase.steps, "steps");
             let run = TrainingRun {
                 schedule: &schedule,
                 env: RunEnv {
@@ -402,6 +544,23 @@ impl Context {
             seconds,
             steps,
         })
+    }
+
+    /// The stage inputs of `phase` of a `config` network: a first phase's are what they were
+    /// before phases existed (so its finished trainings stay valid); a later phase adds the
+    /// inputs of the one it continues.
+    fn phase_inputs(&self, config: &UNetConfig, phase: &Phase<'_>) -> serde_json::Value {
+        let p = &self.profile;
+        let mut inputs = json!({
+            "config": config, "train_size": p.train_size, "steps": phase.steps,
+            "train": phase.train_config(p.batch), "seed": self.seed,
+            "dataset": self.dataset, "train_on": "cornfield-train", "decay": TRAIN_DECAY,
+            "real": self.real.as_ref().map(|r| r.pretraining_inputs(p.real_share)),
+        });
+        if let Some((name, before)) = phase.after {
+            inputs["after"] = json!({ "name": name, "inputs": self.phase_inputs(config, before) });
+        }
+        inputs
     }
 
     /// The pretraining examples: the labelled cornfield-train split, as the reference trains
@@ -476,6 +635,7 @@ impl Context {
 pub fn map_building(cx: &mut Context) -> Result<Outcome> {
     let t = cx.pretrained()?;
     let lite = cx.pretrained_on(Backbone::EfficientNetLite0)?;
+    let frozen = cx.lite_frozen()?;
     let cost = cx.rover()?.untraversable_cost;
     let mut split_col = Vec::new();
     let mut method_col = Vec::new();
@@ -484,6 +644,10 @@ pub fn map_building(cx: &mut Context) -> Result<Outcome> {
     for (method, net) in [
         ("unet-early", &t.net),
         ("unet-early-efficientnet-lite0", &lite.net),
+        (
+            "unet-early-efficientnet-lite0, first phase (encoder frozen)",
+            &frozen.net,
+        ),
     ] {
         for split in ["cornfield-train", "cornfield-val"] {
             let ex = cx.examples(split)?;
@@ -507,7 +671,10 @@ pub fn map_building(cx: &mut Context) -> Result<Outcome> {
         &cx.out,
         &[
             ("early", &t.records),
-            ("early, EfficientNet-Lite0", &lite.records),
+            (
+                "early, EfficientNet-Lite0 (frozen, then all learning)",
+                &lite.records,
+            ),
         ],
     )?;
 
@@ -521,15 +688,18 @@ pub fn map_building(cx: &mut Context) -> Result<Outcome> {
         cost,
         "figures/map_building.png",
     )?;
-    let (val, lite_val) = (rows[1], rows[3]);
+    let (val, lite_val, frozen_val) = (rows[1], rows[3], rows[5]);
     println!(
-        "[map_building] validation error {:.2} % (MAE {:.2} J/m) after {:.0} s, {} steps; on the pretrained encoder {:.2} % after {:.0} s",
+        "[map_building] validation error {:.2} % (MAE {:.2} J/m) after {:.0} s, {} steps; on the pretrained encoder {:.2} % after {:.0} s, {} steps ({:.2} % after its first, frozen phase, {:.0} s)",
         100.0 * val.mare,
         val.mae_j_per_m,
         t.seconds,
         t.steps,
         100.0 * lite_val.mare,
-        lite.seconds
+        lite.seconds,
+        lite.steps,
+        100.0 * frozen_val.mare,
+        frozen.seconds,
     );
     Ok(Outcome::MapBuilding(MapBuilding {
         val_mare: val.mare,
@@ -538,6 +708,8 @@ pub fn map_building(cx: &mut Context) -> Result<Outcome> {
         train_steps: t.steps,
         lite_val_mare: Some(lite_val.mare),
         lite_train_seconds: Some(lite.seconds),
+        lite_frozen_val_mare: Some(frozen_val.mare),
+        lite_frozen_train_seconds: Some(frozen.seconds),
     }))
 }
 
@@ -941,26 +1113,37 @@ pub fn measurement_ablation(cx: &mut Context) -> Result<Outcome> {
     }))
 }
 
-/// Early against late fusion, same data and step budget.
+/// Early against late fusion, same data and step budget, on either encoder.
 pub fn fusion_ablation(cx: &mut Context) -> Result<Outcome> {
     let early = cx.pretrained()?;
     let late_config = UNetConfig {
         fusion: Fusion::Late,
         ..cx.profile.net.clone()
     };
-    let late = cx.train("late", &late_config)?;
+    let late = cx.train_fresh("late", &late_config)?;
+    let lite_early = cx.pretrained_on(Backbone::EfficientNetLite0)?;
+    let lite_late_config = UNetConfig {
+        fusion: Fusion::Late,
+        ..cx.profile.lite_net.clone()
+    };
+    let (_, lite_late) = cx.train_lite("lite-late", &lite_late_config)?;
     let cost = cx.rover()?.untraversable_cost;
     let val = cx.examples("cornfield-val")?;
-    let me = evaluate(&early.net, &val, cost, cx.profile.batch, &cx.device)?;
-    let ml = evaluate(&late.net, &val, cost, cx.profile.batch, &cx.device)?;
+    let runs = [&early, &late, &lite_early, &lite_late];
+    let mut scores = Vec::new();
+    for t in runs {
+        scores.push(evaluate(&t.net, &val, cost, cx.profile.batch, &cx.device)?);
+    }
+    let (me, ml) = (scores[0], scores[1]);
     let mut df = df!(
-        "fusion" => ["early", "late"],
-        "parameters" => [early.net.num_params() as u64, late.net.num_params() as u64],
-        "train_seconds" => [early.seconds, late.seconds],
-        "steps" => [early.steps, late.steps],
-        "val_mae_j_per_m" => [me.mae_j_per_m, ml.mae_j_per_m],
-        "val_rmse_j_per_m" => [me.rmse_j_per_m, ml.rmse_j_per_m],
-        "val_mare" => [me.mare, ml.mare],
+        "encoder" => runs.map(|t| t.net.config().encoder.name()),
+        "fusion" => ["early", "late", "early", "late"],
+        "parameters" => runs.map(|t| t.net.num_params() as u64),
+        "train_seconds" => runs.map(|t| t.seconds),
+        "steps" => runs.map(|t| t.steps),
+        "val_mae_j_per_m" => scores.iter().map(|m| m.mae_j_per_m).collect::<Vec<_>>(),
+        "val_rmse_j_per_m" => scores.iter().map(|m| m.rmse_j_per_m).collect::<Vec<_>>(),
+        "val_mare" => scores.iter().map(|m| m.mare).collect::<Vec<_>>(),
     )?;
     energymap_formats::table::write_csv(&cx.out.join("tables/fusion_ablation.csv"), &mut df)?;
     let (samples, examples) = cx.samples_and_examples("cornfield-val")?;
@@ -984,18 +1167,28 @@ pub fn fusion_ablation(cx: &mut Context) -> Result<Outcome> {
     )?;
     write_learning_curve(
         &cx.out,
-        &[("early", &early.records), ("late", &late.records)],
+        &[
+            ("early", &early.records),
+            ("late", &late.records),
+            ("early, EfficientNet-Lite0", &lite_early.records),
+            ("late, EfficientNet-Lite0", &lite_late.records),
+        ],
     )?;
     println!(
-        "[fusion_ablation] early {:.2} % ({} steps), late {:.2} % ({} steps)",
+        "[fusion_ablation] early {:.2} % ({} steps), late {:.2} % ({} steps); on the pretrained encoder early {:.2} %, late {:.2} % ({} steps)",
         100.0 * me.mare,
         early.steps,
         100.0 * ml.mare,
-        late.steps
+        late.steps,
+        100.0 * scores[2].mare,
+        100.0 * scores[3].mare,
+        lite_late.steps,
     );
     Ok(Outcome::FusionAblation(FusionAblation {
         early_mare: me.mare,
         late_mare: ml.mare,
+        lite_early_mare: Some(scores[2].mare),
+        lite_late_mare: Some(scores[3].mare),
     }))
 }
 
@@ -1012,7 +1205,7 @@ pub fn head_ablation(cx: &mut Context) -> Result<Outcome> {
                 head,
                 ..cx.profile.net.clone()
             };
-            cx.train(name, &config)
+            cx.train_fresh(name, &config)
         }
     };
     let pooled = of_head(Head::Pooled, "pooled")?;
@@ -1239,6 +1432,8 @@ pub fn real_imagery(cx: &mut Context) -> Result<Option<RealImagery>> {
     let started = Instant::now();
     let lite_direct = cx.predict(&lite.net, test, f32::NAN)?;
     let lite_direct_seconds = started.elapsed().as_secs_f64();
+    let frozen = cx.lite_frozen()?;
+    let frozen_direct = cx.predict(&frozen.net, test, f32::NAN)?;
     let lite_tuned = cx.predict(&lite_adapted.net, test, f32::NAN)?;
     let lr = &lite_adapted.report;
     let lite_tuned_seconds = lr.seconds + lite_adapted.choice.seconds;
@@ -1252,7 +1447,7 @@ pub fn real_imagery(cx: &mut Context) -> Result<Option<RealImagery>> {
         "pretrained encoder (EfficientNet-Lite0), applied directly",
         "pretrained encoder (EfficientNet-Lite0), fine-tuned on 4 images",
     );
-    let rows: [ScoredMaps; 11] = [
+    let rows: [ScoredMaps; 12] = [
         (
             "pretrained, applied directly",
             "all",
@@ -1341,6 +1536,14 @@ pub fn real_imagery(cx: &mut Context) -> Result<Option<RealImagery>> {
             lr.steps,
             lite_tuned_seconds,
         ),
+        (
+            "pretrained encoder, first phase alone (encoder frozen), applied directly",
+            "all",
+            frozen_direct.iter().collect(),
+            &all_crops,
+            0,
+            lite_direct_seconds,
+        ),
     ];
     let mut scores = Vec::new();
     for (_, _, maps, crops, _, _) in &rows {
@@ -1356,17 +1559,29 @@ pub fn real_imagery(cx: &mut Context) -> Result<Option<RealImagery>> {
         tuned_seconds,
         gp_seconds,
     );
-    let [d, f, dg, fg, g, da, fa, ld, lf, ldg, lfg] =
-        [0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10].map(|i| &scores[i]);
+    let scale_change = super::scale_change::scale_change(
+        cx,
+        &site,
+        &cx.real.as_ref().map(|r| r.held_out().1).unwrap_or_default(),
+        &[
+            ("scratch encoder, applied directly", &t.net),
+            ("scratch encoder, fine-tuned", &adapted.net),
+            ("EfficientNet-Lite0, applied directly", &lite.net),
+            ("EfficientNet-Lite0, fine-tuned", &lite_adapted.net),
+        ],
+    )?;
+    print_scale_change(&scale_change);
+    let [d, f, dg, fg, g, da, fa, ld, lf, ldg, lfg, fd] =
+        [0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11].map(|i| &scores[i]);
     let wrong = |s: &RealScores| {
         s.parts.missed_untraversable.error_share + s.parts.false_untraversable.error_share
     };
-    let wrong_pixels = |s: &RealScores| {
-        s.parts.missed_untraversable.pixel_share + s.parts.false_untraversable.pixel_share
-    };
+    let wrong_pixels = wrong_traversability;
     println!(
-        "[real_imagery] on the pretrained encoder: applied directly {:.2} %, fine-tuned {:.2} % ({} steps, {:.0} s); on the GP's crops {:.2} %, {:.2} %; traversability wrong on {:.1} % / {:.1} % of pixels (scratch encoder {:.1} % / {:.1} %)",
+        "[real_imagery] on the pretrained encoder: applied directly {:.2} % (first phase alone {:.2} %, traversability wrong on {:.1} % of pixels), fine-tuned {:.2} % ({} steps, {:.0} s); on the GP's crops {:.2} %, {:.2} %; traversability wrong on {:.1} % / {:.1} % of pixels (scratch encoder {:.1} % / {:.1} %)",
         100.0 * ld.all.mare,
+        100.0 * fd.all.mare,
+        100.0 * wrong_pixels(fd),
         100.0 * lf.all.mare,
         lr.steps,
         lite_tuned_seconds,
@@ -1412,8 +1627,30 @@ pub fn real_imagery(cx: &mut Context) -> Result<Option<RealImagery>> {
             error_share_traversability_after: wrong(lf),
             wrong_traversability_pixels_before: wrong_pixels(ld),
             wrong_traversability_pixels_after: wrong_pixels(lf),
+            frozen_mare_before: Some(fd.all.mare),
+            frozen_wrong_traversability_pixels_before: Some(wrong_pixels(fd)),
         }),
+        scale_change,
     }))
+}
+
+/// The scale-change lines of the log: each network's error at each factor.
+fn print_scale_change(rows: &[crate::results::ScaleChange]) {
+    let mut names: Vec<&str> = rows.iter().map(|r| r.network.as_str()).collect();
+    names.dedup();
+    names.sort_unstable();
+    names.dedup();
+    for name in names {
+        let errors: Vec<String> = rows
+            .iter()
+            .filter(|r| r.network == name)
+            .map(|r| format!("{:.2}x {:.2} %", r.factor, 100.0 * r.mare))
+            .collect();
+        println!(
+            "[real_imagery] at another scale, {name}: {}",
+            errors.join(", ")
+        );
+    }
 }
 
 /// The real-imagery line of the log: errors by method and crop set, and where they lie.
@@ -1535,8 +1772,8 @@ pub type SiteMaps = (Vec<Sample>, Vec<EnergyMap>, RobotProfile);
 
 /// One method's errors on the real test crops: every evaluated pixel (untraversable at the
 /// fixed cost), traversable pixels only, and where the error lies.
-struct RealScores {
-    all: MapMetrics,
+pub(crate) struct RealScores {
+    pub(crate) all: MapMetrics,
     traversable: MapMetrics,
     parts: ErrorBreakdown,
     /// Share of the measured pixels the map calls untraversable, though the robot drove them.
@@ -1557,6 +1794,23 @@ struct ClassScore {
 
 /// `maps` are NaN where the method calls the ground untraversable (the GP never does).
 /// `maps[j]` is the map of test crop `crops[j]`.
+/// `net` applied directly to every test crop of `site`, scored as [`real_scores`] does.
+pub(crate) fn real_scores_of(
+    cx: &Context,
+    site: &super::adaptation::Site,
+    net: &EnergyNet,
+    cost: f32,
+) -> Result<RealScores> {
+    let maps = cx.predict(net, &site.test, f32::NAN)?;
+    let crops: Vec<usize> = (0..maps.len()).collect();
+    real_scores(site, &maps.iter().collect::<Vec<_>>(), &crops, cost)
+}
+
+/// The share of evaluated pixels whose traversability a map gets wrong, either way.
+pub(crate) fn wrong_traversability(s: &RealScores) -> f64 {
+    s.parts.missed_untraversable.pixel_share + s.parts.false_untraversable.pixel_share
+}
+
 fn real_scores(
     site: &super::adaptation::Site,
     maps: &[&Grid<f32>],
@@ -1686,11 +1940,15 @@ fn write_breakdown(path: &Path, methods: &[String], parts: &[ErrorBreakdown]) ->
 /// The real held-out site's test crops with the maps the network fine-tuned on it by
 /// `real_imagery` predicts (the pretrained network's when that did not run), and its robot;
 /// `None` without the real imagery.
-pub fn real_maps(cx: &mut Context) -> Result<Option<SiteMaps>> {
+pub fn real_maps(cx: &mut Context, encoder: Backbone) -> Result<Option<SiteMaps>> {
     let Some(site) = super::adaptation::dubai(cx)? else {
         return Ok(None);
     };
-    let net = cx.saved_or_pretrained("models/dubai/model.bpk")?;
+    let saved = match encoder {
+        Backbone::Scratch => "models/dubai/model.bpk",
+        Backbone::EfficientNetLite0 => "models/dubai-lite/model.bpk",
+    };
+    let net = cx.saved_or_pretrained_on(saved, encoder)?;
     let gsd = f64::from(site.sample.logging.gsd_m);
     let maps = cx.predict(&net, &site.test, f32::NAN)?;
     let maps = energy_maps(maps, site.robot.untraversable_cost, gsd)?;

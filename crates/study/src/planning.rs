@@ -20,7 +20,8 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use super::network::{Context, predicted_maps, real_maps};
-use crate::results::{Outcome, PathPlanning, RealPaths};
+use crate::results::{Outcome, PathPlanning, PathsOnEncoder, RealPaths};
+use energymap_model::Backbone;
 
 /// One start/goal pair's result (energies from the traversal simulator on the true map).
 struct PairResult {
@@ -39,56 +40,65 @@ struct PairResult {
     regret_pct: f64,
 }
 
+/// The same pairs (the same draws per scene) on the maps of the network on either encoder:
+/// pretrained on the cornfield, fine-tuned on the garden and on the real site.
 pub fn path_planning(cx: &mut Context) -> Result<Outcome> {
-    let pretrained = cx.pretrained()?.net;
-    let garden = cx.garden_net()?;
     let mut results = Vec::new();
     let mut figures = Vec::new();
-    let mut sets = Vec::new();
-    for (scene, split, net) in [
-        ("cornfield", "cornfield-val", &pretrained),
-        ("garden", "garden-test", &garden),
-    ] {
-        let (samples, maps) = predicted_maps(cx, split, net)?;
-        sets.push((scene, samples, maps, cx.dataset.robot_of(split)?));
-    }
-    if let Some((samples, maps, robot)) = real_maps(cx)? {
-        sets.push(("real", samples, maps, robot));
-    }
-    let scenes: Vec<&str> = sets.iter().map(|s| s.0).collect();
-    for (scene, samples, maps, robot) in &sets {
-        let scene = *scene;
-        let gsd = cx.dataset.sample.logging.gsd_m as f64;
-        let mut rng = ChaCha8Rng::seed_from_u64(cx.seed ^ 0x7061_7468 ^ scene.len() as u64);
-        let mut tries = 0;
-        // The figure shows the pair that saves most: where the map matters.
-        let mut best_figure: Option<(f64, image::RgbImage)> = None;
-        while results
-            .iter()
-            .filter(|r: &&PairResult| r.scene == scene)
-            .count()
-            < cx.profile.path_pairs
-            && tries < 50 * cx.profile.path_pairs
-        {
-            tries += 1;
-            let k = rng.random_range(0..samples.len());
-            let s = &samples[k];
-            let Some(r) = plan_pair(scene, k, s, &maps[k], robot, gsd, &mut rng)? else {
-                continue;
-            };
-            let (r, img) = r;
-            if best_figure.as_ref().is_none_or(|(v, _)| r.savings_pct > *v) {
-                best_figure = Some((r.savings_pct, img));
-            }
-            results.push(r);
+    let mut scenes: Vec<&str> = Vec::new();
+    for encoder in [Backbone::Scratch, Backbone::EfficientNetLite0] {
+        let pretrained = cx.pretrained_on(encoder)?.net;
+        let garden = cx.garden_net_on(encoder)?;
+        let mut sets = Vec::new();
+        for (scene, split, net) in [
+            ("cornfield", "cornfield-val", &pretrained),
+            ("garden", "garden-test", &garden),
+        ] {
+            let (samples, maps) = predicted_maps(cx, split, net)?;
+            sets.push((scene, samples, maps, cx.dataset.robot_of(split)?));
         }
-        if let Some((_, img)) = best_figure {
-            figures.push((format!("path_planning_{scene}"), img));
+        if let Some((samples, maps, robot)) = real_maps(cx, encoder)? {
+            sets.push(("real", samples, maps, robot));
+        }
+        scenes = sets.iter().map(|s| s.0).collect();
+        for (scene, samples, maps, robot) in &sets {
+            let scene = *scene;
+            let gsd = cx.dataset.sample.logging.gsd_m as f64;
+            let mut rng = ChaCha8Rng::seed_from_u64(cx.seed ^ 0x7061_7468 ^ scene.len() as u64);
+            let mut tries = 0;
+            // The figure shows the pair that saves most: where the map matters.
+            let mut best_figure: Option<(f64, image::RgbImage)> = None;
+            let planned = |results: &Vec<(Backbone, PairResult)>| {
+                results
+                    .iter()
+                    .filter(|(e, r)| r.scene == scene && *e == encoder)
+                    .count()
+            };
+            while planned(&results) < cx.profile.path_pairs && tries < 50 * cx.profile.path_pairs {
+                tries += 1;
+                let k = rng.random_range(0..samples.len());
+                let s = &samples[k];
+                let Some(r) = plan_pair(scene, k, s, &maps[k], robot, gsd, &mut rng)? else {
+                    continue;
+                };
+                let (r, img) = r;
+                if best_figure.as_ref().is_none_or(|(v, _)| r.savings_pct > *v) {
+                    best_figure = Some((r.savings_pct, img));
+                }
+                results.push((encoder, r));
+            }
+            // The figures stay those of the scratch-encoder maps they always showed.
+            if let (Backbone::Scratch, Some((_, img))) = (encoder, best_figure) {
+                figures.push((format!("path_planning_{scene}"), img));
+            }
         }
     }
     anyhow::ensure!(!results.is_empty(), "no start/goal pair could be planned");
-    let col = |f: fn(&PairResult) -> f64| results.iter().map(f).collect::<Vec<f64>>();
+    let encoders: Vec<&str> = results.iter().map(|(e, _)| e.name()).collect();
+    let results: Vec<&PairResult> = results.iter().map(|(_, r)| r).collect();
+    let col = |f: fn(&PairResult) -> f64| results.iter().map(|r| f(r)).collect::<Vec<f64>>();
     let mut df = df!(
+        "encoder" => encoders.clone(),
         "scene" => results.iter().map(|r| r.scene.clone()).collect::<Vec<_>>(),
         "image" => results.iter().map(|r| r.image as u32).collect::<Vec<_>>(),
         "start_x" => results.iter().map(|r| r.start.0 as u32).collect::<Vec<_>>(),
@@ -105,33 +115,36 @@ pub fn path_planning(cx: &mut Context) -> Result<Outcome> {
         "regret_pct" => col(|r| r.regret_pct),
     )?;
     energymap_formats::table::write_csv(&cx.out.join("tables/path_planning.csv"), &mut df)?;
-    // Summary per scene.
-    let mut names = Vec::new();
-    let (mut pairs, mut sav, mut reg, mut mean_sav) = (vec![], vec![], vec![], vec![]);
-    let mut possible = vec![];
-    for scene in scenes.iter().copied().chain(["all"]) {
-        let rs: Vec<&PairResult> = results
-            .iter()
-            .filter(|r| scene == "all" || r.scene == scene)
-            .collect();
-        let s: Vec<f64> = rs.iter().map(|r| r.savings_pct).collect();
-        let g: Vec<f64> = rs.iter().map(|r| r.regret_pct).collect();
-        names.push(scene.to_string());
-        pairs.push(rs.len() as u32);
-        sav.push(median(&s).unwrap_or(f64::NAN));
-        reg.push(median(&g).unwrap_or(f64::NAN));
-        mean_sav.push(s.iter().sum::<f64>() / s.len().max(1) as f64);
-        let p: Vec<f64> = rs.iter().map(|r| r.possible_pct).collect();
-        possible.push(median(&p).unwrap_or(f64::NAN));
+    // Summary per encoder and scene.
+    let mut summary = Summary::default();
+    for encoder in [Backbone::Scratch, Backbone::EfficientNetLite0] {
+        for scene in scenes.iter().copied().chain(["all"]) {
+            let rs: Vec<&PairResult> = results
+                .iter()
+                .zip(&encoders)
+                .filter(|(r, e)| **e == encoder.name() && (scene == "all" || r.scene == scene))
+                .map(|(r, _)| *r)
+                .collect();
+            summary.push(encoder, scene, &rs);
+        }
     }
     let mut df = df!(
-        "scene" => names, "pairs" => pairs, "median_savings_pct" => sav.clone(),
-        "mean_savings_pct" => mean_sav, "median_true_map_savings_pct" => possible.clone(),
-        "median_regret_pct" => reg.clone(),
+        "encoder" => summary.encoder.iter().map(|e| e.name()).collect::<Vec<_>>(),
+        "scene" => summary.scene.clone(), "pairs" => summary.pairs.clone(),
+        "median_savings_pct" => summary.savings.clone(),
+        "mean_savings_pct" => summary.mean_savings.clone(),
+        "median_true_map_savings_pct" => summary.possible.clone(),
+        "median_regret_pct" => summary.regret.clone(),
     )?;
     energymap_formats::table::write_csv(&cx.out.join("tables/path_planning_summary.csv"), &mut df)?;
-    let all_s = col(|r| r.savings_pct);
-    let all_r = col(|r| r.regret_pct);
+    let scratch: Vec<&PairResult> = results
+        .iter()
+        .zip(&encoders)
+        .filter(|(_, e)| **e == Backbone::Scratch.name())
+        .map(|(r, _)| *r)
+        .collect();
+    let all_s: Vec<f64> = scratch.iter().map(|r| r.savings_pct).collect();
+    let all_r: Vec<f64> = scratch.iter().map(|r| r.regret_pct).collect();
     write_png(
         &cx.out.join("figures/path_distribution.png"),
         &side_by_side(
@@ -159,25 +172,74 @@ pub fn path_planning(cx: &mut Context) -> Result<Outcome> {
     for (name, img) in figures {
         write_png(&cx.out.join(format!("figures/{name}.png")), &img)?;
     }
+    let row = |encoder: Backbone, scene: &str| summary.index(encoder, scene);
+    // Every encoder has its "all" row, pushed above.
+    let all = row(Backbone::Scratch, "all").unwrap_or(0);
+    let lite = row(Backbone::EfficientNetLite0, "all").unwrap_or(0);
     println!(
-        "[path_planning] {} pairs: median savings {:.1} % (planning on the true map: {:.1} %), median regret {:.1} %",
-        results.len(),
-        sav[scenes.len()],
-        possible[scenes.len()],
-        reg[scenes.len()]
+        "[path_planning] {} pairs: median savings {:.1} % (planning on the true map: {:.1} %), median regret {:.1} %; on the pretrained encoder's maps ({} pairs) savings {:.1} %, regret {:.1} %",
+        summary.pairs[all],
+        summary.savings[all],
+        summary.possible[all],
+        summary.regret[all],
+        summary.pairs[lite],
+        summary.savings[lite],
+        summary.regret[lite],
     );
-    let all = scenes.len();
-    let real = scenes.iter().position(|&s| s == "real").map(|i| RealPaths {
-        regret_pct_median: reg[i],
-        savings_pct_median: sav[i],
-    });
+    let real_of = |encoder| {
+        row(encoder, "real")
+            .filter(|_| scenes.contains(&"real"))
+            .map(|i| RealPaths {
+                regret_pct_median: summary.regret[i],
+                savings_pct_median: summary.savings[i],
+            })
+    };
     Ok(Outcome::PathPlanning(PathPlanning {
-        pairs: results.len(),
-        savings_pct_median: sav[all],
-        regret_pct_median: reg[all],
-        true_map_savings_pct_median: possible[all],
-        real,
+        pairs: summary.pairs[all] as usize,
+        savings_pct_median: summary.savings[all],
+        regret_pct_median: summary.regret[all],
+        true_map_savings_pct_median: summary.possible[all],
+        real: real_of(Backbone::Scratch),
+        lite: Some(PathsOnEncoder {
+            pairs: summary.pairs[lite] as usize,
+            savings_pct_median: summary.savings[lite],
+            regret_pct_median: summary.regret[lite],
+            real: real_of(Backbone::EfficientNetLite0),
+        }),
     }))
+}
+
+/// The summary table's columns, a row per encoder and scene.
+#[derive(Default)]
+struct Summary {
+    encoder: Vec<Backbone>,
+    scene: Vec<String>,
+    pairs: Vec<u32>,
+    savings: Vec<f64>,
+    mean_savings: Vec<f64>,
+    possible: Vec<f64>,
+    regret: Vec<f64>,
+}
+
+impl Summary {
+    fn push(&mut self, encoder: Backbone, scene: &str, rs: &[&PairResult]) {
+        let of = |f: fn(&PairResult) -> f64| rs.iter().map(|r| f(r)).collect::<Vec<f64>>();
+        let s = of(|r| r.savings_pct);
+        self.encoder.push(encoder);
+        self.scene.push(scene.to_string());
+        self.pairs.push(rs.len() as u32);
+        self.savings.push(median(&s).unwrap_or(f64::NAN));
+        self.mean_savings
+            .push(s.iter().sum::<f64>() / s.len().max(1) as f64);
+        self.possible
+            .push(median(&of(|r| r.possible_pct)).unwrap_or(f64::NAN));
+        self.regret
+            .push(median(&of(|r| r.regret_pct)).unwrap_or(f64::NAN));
+    }
+
+    fn index(&self, encoder: Backbone, scene: &str) -> Option<usize> {
+        (0..self.scene.len()).find(|&i| self.encoder[i] == encoder && self.scene[i] == scene)
+    }
 }
 
 /// A judged pair and its figure.

@@ -364,7 +364,6 @@ fn baselines_and_planning(r: &mut Report) {
     );
 }
 
-/// A fraction as a percentage, "n/a" where the experiment did not run.
 /// The study's network on the scratch encoder and on the ImageNet-pretrained one, side by
 /// side wherever both ran.
 fn pretrained_encoder(r: &mut Report) {
@@ -372,54 +371,123 @@ fn pretrained_encoder(r: &mut Report) {
     let garden = r.s.finetune_new_robot.as_ref();
     let real = r.s.real_imagery.as_ref();
     let lite = real.and_then(|x| x.lite.as_ref());
-    r.section(
-        "The ImageNet-pretrained encoder (EfficientNet-Lite0)",
-        &[],
-        &[
-            "tables/map_building.csv",
-            "tables/finetune_new_robot.csv",
-            "tables/real_imagery.csv",
-        ],
-        format!(
-            "The same training (examples, steps, step size, seed) on the U-Net's own encoder \
-             and on EfficientNet-Lite0 with its ImageNet weights (early fusion: the measurement \
-             channel is a fourth input of the pretrained stem, zero at the start).\n\n\
-             | | scratch encoder | EfficientNet-Lite0 |\n|---|---|---|\n\
-             | synthetic validation | {} | {} |\n\
-             | training (s) | {} | {} |\n\
+    let fusion = r.s.fusion_ablation.as_ref();
+    let paths = r.s.path_planning.as_ref();
+    let lite_paths = paths.and_then(|p| p.lite.as_ref());
+    let scale = real.map_or(&[][..], |x| &x.scale_change[..]);
+    let text = format!(
+        "The same examples, seed and first {} steps on the U-Net's own encoder and on \
+         EfficientNet-Lite0 with its ImageNet weights (early fusion: the measurement channel is \
+         a fourth input of the pretrained stem, zero at the start). The pretrained encoder \
+         trains in two phases: the encoder frozen with its batch norm, then every weight at a \
+         tenth of the step size (batch norm still frozen).\n\n\
+         | | scratch encoder | EfficientNet-Lite0 |\n|---|---|---|\n\
+         | synthetic validation | {} | {} (first phase alone {}) |\n\
+         | training (s) | {} | {} (first phase {}) |\n\
+         | late fusion, synthetic validation | {} | {} |\n\
              | garden, applied directly | {} | {} |\n\
              | garden, fine-tuned | {} | {} |\n\
              | real held-out tiles, applied directly | {} | {} |\n\
              | real held-out tiles, fine-tuned | {} ({} steps) | {} ({} steps) |\n\
              | the same on the GP's crops (GP {}) | {} / {} | {} / {} |\n\
-             | real pixels of wrong traversability, applied directly / fine-tuned | {} / {} | {} / {} |",
-            pct(map.map(|m| m.val_mare)),
-            pct(map.and_then(|m| m.lite_val_mare)),
-            num(map.map(|m| m.train_seconds), 0),
-            num(map.and_then(|m| m.lite_train_seconds), 0),
-            pct(garden.map(|g| g.mare_before)),
-            pct(garden.and_then(|g| g.lite_mare_before)),
-            pct(garden.map(|g| g.mare_after)),
-            pct(garden.and_then(|g| g.lite_mare_after)),
-            pct(real.map(|x| x.mare_before)),
-            pct(lite.map(|l| l.mare_before)),
-            pct(real.map(|x| x.mare_after)),
-            count(real.map(|x| x.finetune_steps)),
-            pct(lite.map(|l| l.mare_after)),
-            count(lite.map(|l| l.finetune_steps)),
-            pct(real.map(|x| x.mare_gp)),
-            pct(real.map(|x| x.mare_before_gp_crops)),
-            pct(real.map(|x| x.mare_after_gp_crops)),
-            pct(lite.map(|l| l.mare_before_gp_crops)),
-            pct(lite.map(|l| l.mare_after_gp_crops)),
-            pct(real.and_then(|x| x.wrong_traversability_pixels_before)),
-            pct(real.and_then(|x| x.wrong_traversability_pixels_after)),
-            pct(lite.map(|l| l.wrong_traversability_pixels_before)),
-            pct(lite.map(|l| l.wrong_traversability_pixels_after)),
+             | real pixels of wrong traversability, applied directly / fine-tuned | {} / {} | {} / {} |\n\
+             | real held-out tiles after the first phase alone: error / wrong traversability | | {} / {} |\n\
+             | path regret, median of all pairs / of the real site | {} / {} | {} / {} |",
+        map.map_or(0, |m| m.train_steps),
+        pct(map.map(|m| m.val_mare)),
+        pct(map.and_then(|m| m.lite_val_mare)),
+        pct(map.and_then(|m| m.lite_frozen_val_mare)),
+        num(map.map(|m| m.train_seconds), 0),
+        num(map.and_then(|m| m.lite_train_seconds), 0),
+        num(map.and_then(|m| m.lite_frozen_train_seconds), 0),
+        pct(fusion.map(|f| f.late_mare)),
+        pct(fusion.and_then(|f| f.lite_late_mare)),
+        pct(garden.map(|g| g.mare_before)),
+        pct(garden.and_then(|g| g.lite_mare_before)),
+        pct(garden.map(|g| g.mare_after)),
+        pct(garden.and_then(|g| g.lite_mare_after)),
+        pct(real.map(|x| x.mare_before)),
+        pct(lite.map(|l| l.mare_before)),
+        pct(real.map(|x| x.mare_after)),
+        count(real.map(|x| x.finetune_steps)),
+        pct(lite.map(|l| l.mare_after)),
+        count(lite.map(|l| l.finetune_steps)),
+        pct(real.map(|x| x.mare_gp)),
+        pct(real.map(|x| x.mare_before_gp_crops)),
+        pct(real.map(|x| x.mare_after_gp_crops)),
+        pct(lite.map(|l| l.mare_before_gp_crops)),
+        pct(lite.map(|l| l.mare_after_gp_crops)),
+        pct(real.and_then(|x| x.wrong_traversability_pixels_before)),
+        pct(real.and_then(|x| x.wrong_traversability_pixels_after)),
+        pct(lite.map(|l| l.wrong_traversability_pixels_before)),
+        pct(lite.map(|l| l.wrong_traversability_pixels_after)),
+        pct(lite.and_then(|l| l.frozen_mare_before)),
+        pct(lite.and_then(|l| l.frozen_wrong_traversability_pixels_before)),
+        regret(paths.map(|p| p.regret_pct_median)),
+        regret(
+            paths
+                .and_then(|p| p.real.as_ref())
+                .map(|p| p.regret_pct_median)
         ),
+        regret(lite_paths.map(|p| p.regret_pct_median)),
+        regret(
+            lite_paths
+                .and_then(|p| p.real.as_ref())
+                .map(|p| p.regret_pct_median)
+        ),
+    );
+    r.section(
+        "The ImageNet-pretrained encoder (EfficientNet-Lite0)",
+        &["figures/real_scale_change.png"],
+        &[
+            "tables/map_building.csv",
+            "tables/finetune_new_robot.csv",
+            "tables/real_imagery.csv",
+            "tables/fusion_ablation.csv",
+            "tables/path_planning_summary.csv",
+            "tables/real_scale_change.csv",
+        ],
+        text + &scale_table(scale),
     );
 }
 
+/// The real held-out error by test-imagery scale, a row per network.
+fn scale_table(rows: &[crate::results::ScaleChange]) -> String {
+    let factors: Vec<f64> = crate::scale_change::FACTORS.to_vec();
+    let mut names: Vec<&str> = Vec::new();
+    for r in rows {
+        if !names.contains(&r.network.as_str()) {
+            names.push(&r.network);
+        }
+    }
+    if names.is_empty() {
+        return String::new();
+    }
+    let mut t = String::from(
+        "\n\nThe real held-out test images resampled by a factor (2: twice the pixels per \
+         metre) before the same crops and transects; the error at each:\n\n| network |",
+    );
+    for f in &factors {
+        t += &format!(" {f:.2}x |");
+    }
+    t += "\n|---|";
+    t += &"---|".repeat(factors.len());
+    for name in names {
+        t += &format!("\n| {name} |");
+        for f in &factors {
+            let v = rows.iter().find(|r| r.network == name && r.factor == *f);
+            t += &format!(" {} |", pct(v.map(|r| r.mare)));
+        }
+    }
+    t
+}
+
+/// A percentage already in percent, "n/a" where the experiment did not run.
+fn regret(v: Option<f64>) -> String {
+    v.map_or("n/a".to_string(), |v| format!("{v:.1} %"))
+}
+
+/// A fraction as a percentage, "n/a" where the experiment did not run.
 fn pct(v: Option<f64>) -> String {
     v.map_or("n/a".to_string(), |v| format!("{:.2} %", 100.0 * v))
 }

@@ -110,6 +110,12 @@ pub struct MapBuilding {
     pub lite_val_mare: Option<f64>,
     #[serde(default)]
     pub lite_train_seconds: Option<f64>,
+    /// The pretrained-encoder network after its first phase alone (encoder frozen), before
+    /// the phase that trains every weight.
+    #[serde(default)]
+    pub lite_frozen_val_mare: Option<f64>,
+    #[serde(default)]
+    pub lite_frozen_train_seconds: Option<f64>,
 }
 
 /// Fig. 6: predicted e along transects the network never saw, against their measurements.
@@ -174,6 +180,11 @@ pub struct MeasurementAblation {
 pub struct FusionAblation {
     pub early_mare: f64,
     pub late_mare: f64,
+    /// The same pair on the ImageNet-pretrained encoder.
+    #[serde(default)]
+    pub lite_early_mare: Option<f64>,
+    #[serde(default)]
+    pub lite_late_mare: Option<f64>,
 }
 
 /// The pooled head against the reference's direct head.
@@ -207,6 +218,18 @@ pub struct PathPlanning {
     pub regret_pct_median: f64,
     pub true_map_savings_pct_median: f64,
     /// The real held-out site's pairs, when its imagery is there.
+    pub real: Option<RealPaths>,
+    /// The same pairs planned on the maps of the network on the ImageNet-pretrained encoder.
+    #[serde(default)]
+    pub lite: Option<PathsOnEncoder>,
+}
+
+/// Path planning on one encoder's maps, all scenes and the real site.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PathsOnEncoder {
+    pub pairs: usize,
+    pub savings_pct_median: f64,
+    pub regret_pct_median: f64,
     pub real: Option<RealPaths>,
 }
 
@@ -255,6 +278,9 @@ pub struct RealImagery {
     /// The same site on the network with the ImageNet-pretrained encoder.
     #[serde(default)]
     pub lite: Option<RealEncoder>,
+    /// The networks on the held-out test images resampled by [`crate::scale_change::FACTORS`].
+    #[serde(default)]
+    pub scale_change: Vec<ScaleChange>,
 }
 
 /// The real held-out site on one encoder's network: applied directly and fine-tuned (its own
@@ -271,6 +297,11 @@ pub struct RealEncoder {
     pub error_share_traversability_after: f64,
     pub wrong_traversability_pixels_before: f64,
     pub wrong_traversability_pixels_after: f64,
+    /// After the first pretraining phase alone (encoder frozen), applied directly.
+    #[serde(default)]
+    pub frozen_mare_before: Option<f64>,
+    #[serde(default)]
+    pub frozen_wrong_traversability_pixels_before: Option<f64>,
 }
 
 /// Inference and planning as the map grows, and the streamed orthophoto.
@@ -317,4 +348,15 @@ mod tests {
             serde_json::from_value(serde_json::to_value(&results).unwrap()).unwrap();
         assert_eq!(back, results);
     }
+}
+
+/// One network's error on the real test images resampled by one factor.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ScaleChange {
+    pub network: String,
+    /// Pixel-size factor of the resampling (2: twice the pixels per ground metre).
+    pub factor: f64,
+    pub crops: usize,
+    pub mare: f64,
+    pub wrong_traversability_pixels: f64,
 }
