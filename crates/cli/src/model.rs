@@ -159,7 +159,9 @@ struct SamplingArgs {
     /// Crop side (px) the labelled images are cut into (16 to 8192).
     #[arg(long, default_value_t = 256, allow_negative_numbers = true, value_parser = crate::flags::int_in(16..=8192))]
     size: usize,
-    /// Ground sample distance of the imagery (m/px).
+    /// Ground sample distance (m/px) the network works at: plain images are taken to be at
+    /// it, and georeferenced ones (GeoTIFF, world file) at another GSD are resampled to it
+    /// before cropping.
     #[arg(long, default_value_t = 0.1, allow_negative_numbers = true, value_parser = crate::flags::positive_f32)]
     gsd: f32,
 }
@@ -368,7 +370,7 @@ pub fn train(a: &TrainArgs, quiet: bool) -> Result<()> {
             let mut scenes = Vec::new();
             let mut classes = None;
             for dir in &a.data {
-                let (s, c) = folder_scenes(dir, None, sample.size)?;
+                let (s, c) = folder_scenes(dir, None, &sample)?;
                 scenes.extend(s);
                 classes.get_or_insert(c);
             }
@@ -393,7 +395,7 @@ pub fn train(a: &TrainArgs, quiet: bool) -> Result<()> {
     robot.class_costs(&classes)?;
     let validation = match (&a.val, a.synthetic) {
         (Some(dir), _) => {
-            let (scenes, _) = folder_scenes(dir, None, sample.size)?;
+            let (scenes, _) = folder_scenes(dir, None, &sample)?;
             measured_examples(&scenes, &robot, &sample, a.common.seed ^ 0x0076_616c)?
         }
         (None, Some(_)) => {
@@ -477,14 +479,15 @@ pub fn finetune(a: &FinetuneArgs, quiet: bool) -> Result<()> {
     let folder = LabelledFolder::open(&a.data)?;
     check_image_count(a, &folder)?;
     // One group of crops per image: the held-out check holds out whole images.
+    let factors = gsd_factors(&folder, sample.logging.gsd_m)?;
     let images = (0..a.images)
-        .map(|i| folder.scenes(Some(i..i + 1), sample.size))
+        .map(|i| folder.scenes_scaled(Some(i..i + 1), sample.size, &factors))
         .collect::<energymap_data::Result<Vec<_>>>()?;
     let robot = RobotProfile::resolve(&a.robot.robot, Some(folder.classes()))?;
     robot.class_costs(folder.classes())?;
     let test_scenes = match &a.test {
-        Some(dir) => folder_scenes(dir, None, sample.size)?.0,
-        None => folder.scenes(Some(a.images..folder.len()), sample.size)?,
+        Some(dir) => folder_scenes(dir, None, &sample)?.0,
+        None => folder.scenes_scaled(Some(a.images..folder.len()), sample.size, &factors)?,
     };
     let test = measured_examples(&test_scenes, &robot, &sample, a.common.seed ^ 0x7465_7374)?;
     let costs = match a.costs {
@@ -779,14 +782,47 @@ pub fn eval(a: &EvalArgs, quiet: bool) -> Result<()> {
 }
 
 /// The crops of a labelled folder's images (`range` of them, all when `None`) as scenes, and
-/// the folder's classes.
+/// the folder's classes; images at `sample`'s GSD ([`gsd_factors`]).
 fn folder_scenes(
     dir: &Path,
     range: Option<std::ops::Range<usize>>,
-    size: usize,
+    sample: &SampleConfig,
 ) -> Result<(Vec<Scene>, ClassTable)> {
     let folder = LabelledFolder::open(dir)?;
-    Ok((folder.scenes(range, size)?, folder.classes().clone()))
+    let factors = gsd_factors(&folder, sample.logging.gsd_m)?;
+    let scenes = folder.scenes_scaled(range, sample.size, &factors)?;
+    Ok((scenes, folder.classes().clone()))
+}
+
+/// Per image of `folder`, the resampling that puts it at `gsd_m` (m/px): its own GSD over
+/// `gsd_m` where its georeferencing (GeoTIFF tags or a world file) states one, else 1 (a plain
+/// image is taken to be at `--gsd`). One network then sees one ground scale, whatever mix of
+/// flights the folder holds.
+fn gsd_factors(folder: &LabelledFolder, gsd_m: f32) -> Result<Vec<f64>> {
+    let target = f64::from(gsd_m);
+    folder
+        .entries()
+        .iter()
+        .map(|entry| {
+            let Some(georef) = energymap_geo::georef_of(&entry.image)? else {
+                return Ok(1.0);
+            };
+            let (w, h) = image::image_dimensions(&entry.image)
+                .with_context(|| format!("{}: cannot read its size", entry.image.display()))?;
+            let own = georef.gsd_m(w as usize, h as usize);
+            anyhow::ensure!(
+                own.is_finite() && own > 0.0,
+                "{}: its georeferencing gives no usable ground sample distance ({own} m/px)",
+                entry.image.display()
+            );
+            // Within 1 %: the same scale, not worth a resampling's blur.
+            Ok(if (own / target - 1.0).abs() < 0.01 {
+                1.0
+            } else {
+                own / target
+            })
+        })
+        .collect()
 }
 
 /// The reference's transects (6-16 of 60-120 px) on `size` crops; on crops shorter than the

@@ -340,3 +340,41 @@ fn manifest_dir() -> std::path::PathBuf {
         .map(std::path::PathBuf::from)
         .unwrap_or_else(|| std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")))
 }
+
+/// `train --gsd` is the scale the network works at: a georeferenced image at another GSD is
+/// resampled to it before cropping (the 96 px test orthophoto is at 0.3 m/px).
+#[test]
+fn train_puts_a_georeferenced_folder_at_its_gsd() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("site");
+    std::fs::create_dir_all(data.join("images")).unwrap();
+    std::fs::create_dir_all(data.join("masks")).unwrap();
+    let dubai = manifest_dir().join("../../datasets/dubai-aerial");
+    std::fs::copy(dubai.join("classes.toml"), data.join("classes.toml")).unwrap();
+    std::fs::copy(ortho(), data.join("images/a.tif")).unwrap();
+    let mask = image::RgbImage::from_fn(96, 96, |x, _| {
+        image::Rgb(if x < 60 {
+            [132, 41, 246]
+        } else {
+            [110, 193, 228]
+        })
+    });
+    mask.save(data.join("masks/a.png")).unwrap();
+    let train = |gsd: &str| {
+        let mut cmd = energymap();
+        cmd.args(["-q", "train", "--robot", "rover", "--width", "4", "--depth", "2"])
+            .args(["--size", "64", "--steps", "1", "--gsd", gsd, "--data"])
+            .arg(&data)
+            .arg("--out")
+            .arg(dir.path().join(format!("model-{gsd}")));
+        cmd
+    };
+    // At 0.9 m/px the image is 32 px across: too small for a 64 px crop, and the error says so.
+    let o = train("0.9").assert().failure();
+    let err = String::from_utf8_lossy(&o.get_output().stderr).into_owned();
+    assert!(err.contains("a.tif") && err.contains("(32, 32)"), "{err}");
+    assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+    // At 0.45 m/px it is 64 px, one crop; at its own 0.3 m/px, 96 px.
+    train("0.45").assert().success();
+    train("0.3").assert().success();
+}

@@ -43,6 +43,10 @@ pub enum Error {
         found: (usize, usize),
         tile: usize,
     },
+    #[error(
+        "{path}: resampling by {factor} (its ground sample distance over the wanted one) leaves no pixel"
+    )]
+    BadScale { path: PathBuf, factor: f64 },
     #[error("{image}: no mask of the same name in masks/")]
     MissingMask { image: PathBuf },
     #[error("{path}: {message}")]

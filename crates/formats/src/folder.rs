@@ -193,23 +193,44 @@ impl LabelledFolder {
         range: Option<std::ops::Range<usize>>,
         size: usize,
     ) -> Result<Vec<energymap_data::scene::Scene>> {
+        self.scenes_scaled(range, size, &[])
+    }
+
+    /// [`Self::scenes`] with image `i` first resampled by `factors[i]` (1 where the slice
+    /// ends): a folder of imagery at several known ground sample distances put at one, each
+    /// factor being the image's GSD over the wanted one. A factor that leaves no pixel, or an
+    /// image then smaller than a crop, is an error naming the image.
+    pub fn scenes_scaled(
+        &self,
+        range: Option<std::ops::Range<usize>>,
+        size: usize,
+        factors: &[f64],
+    ) -> Result<Vec<energymap_data::scene::Scene>> {
         let mut scenes = Vec::new();
         for i in range.unwrap_or(0..self.len()) {
-            let img = self.load(i)?;
-            let (w, h) = (img.labels.width(), img.labels.height());
+            let path = &self.entries[i].image;
+            let mut scene = self.load(i)?.into_scene(self.classes.clone());
+            let factor = factors.get(i).copied().unwrap_or(1.0);
+            if factor != 1.0 {
+                scene = scene.rescaled(factor).ok_or_else(|| Error::BadScale {
+                    path: path.clone(),
+                    factor,
+                })?;
+            }
+            let (w, h) = (scene.labels.width(), scene.labels.height());
             let windows = crops(w, h, size);
             if windows.is_empty() {
                 return Err(Error::ImageTooSmall {
-                    path: self.entries[i].image.clone(),
+                    path: path.clone(),
                     found: (w, h),
                     tile: size,
                 });
             }
-            for win in windows {
-                if let Some(crop) = img.crop(win) {
-                    scenes.push(crop.into_scene(self.classes.clone()));
-                }
-            }
+            scenes.extend(
+                windows
+                    .into_iter()
+                    .filter_map(|win| scene.crop(win.x, win.y, win.width, win.height)),
+            );
         }
         Ok(scenes)
     }

@@ -65,17 +65,30 @@ pub const EXPERIMENTS: [Experiment; 16] = [
     experiment("transect_coverage", &[]),
     experiment("scene_samples", &[]),
     experiment("gp_sampling", &[]),
-    experiment("map_building", &["early"]),
+    experiment("map_building", &["early", "lite-early", "lite-early-unfrozen"]),
     experiment("heldout_transects", &["early"]),
     experiment("similar_area", &["early"]),
-    experiment("finetune_new_robot", &["early"]),
+    experiment("finetune_new_robot", &["early", "lite-early-unfrozen"]),
     experiment("finetune_options", &["early"]),
     experiment("measurement_ablation", &["early"]),
-    experiment("fusion_ablation", &["early", "late"]),
+    experiment(
+        "fusion_ablation",
+        &["early", "late", "lite-early-unfrozen", "lite-late-unfrozen"],
+    ),
     experiment("head_ablation", &["early", "direct", "pooled"]),
     experiment("baselines", &["early"]),
-    experiment("real_imagery", &["early"]),
-    experiment("path_planning", &["early", "finetuned", "dubai"]),
+    experiment("real_imagery", &["early", "lite-early", "lite-early-unfrozen"]),
+    experiment(
+        "path_planning",
+        &[
+            "early",
+            "finetuned",
+            "dubai",
+            "lite-early-unfrozen",
+            "finetuned-lite",
+            "dubai-lite",
+        ],
+    ),
     experiment("scaling", &["early"]),
 ];
 
@@ -613,7 +626,19 @@ mod tests {
 
     #[test]
     fn every_experiment_is_listed_once_and_reads_only_networks_the_study_trains() {
-        let trained = ["early", "late", "direct", "pooled", "finetuned", "dubai"];
+        let trained = [
+            "early",
+            "late",
+            "direct",
+            "pooled",
+            "finetuned",
+            "dubai",
+            "lite-early",
+            "lite-early-unfrozen",
+            "lite-late-unfrozen",
+            "finetuned-lite",
+            "dubai-lite",
+        ];
         let mut names: Vec<&str> = EXPERIMENTS.iter().map(|e| e.name).collect();
         names.sort_unstable();
         names.dedup();

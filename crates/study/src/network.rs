@@ -60,6 +60,11 @@ pub struct Profile {
     /// The second phase's step size (cosine decay as the first).
     #[serde(default = "lite_unfrozen_learning_rate")]
     pub lite_unfrozen_learning_rate: f64,
+    /// The second phase's weight of the untraversable cross-entropy (the first keeps
+    /// [`TrainConfig`]'s default, as the scratch network): where the encoder learns, a larger
+    /// weight turns its features toward telling walls and water from ground.
+    #[serde(default = "default_untraversable_weight")]
+    pub lite_unfrozen_untraversable_weight: f32,
     /// Side of the random training crops of the labelled cornfield-train images (px).
     pub train_size: usize,
     /// Optimiser steps (a step budget, not a time budget, so a run is deterministic given
@@ -100,6 +105,7 @@ impl Profile {
             lite_trainable: Trainable::Decoder,
             lite_unfrozen_steps: 25,
             lite_unfrozen_learning_rate: lite_unfrozen_learning_rate(),
+            lite_unfrozen_untraversable_weight: LITE_UNTRAVERSABLE_WEIGHT,
             train_size: 128,
             train_steps: 100,
             learning_rate: 1e-3,
@@ -136,6 +142,7 @@ impl Profile {
             lite_trainable: Trainable::Decoder,
             lite_unfrozen_steps: 300,
             lite_unfrozen_learning_rate: lite_unfrozen_learning_rate(),
+            lite_unfrozen_untraversable_weight: LITE_UNTRAVERSABLE_WEIGHT,
             train_size: 256,
             train_steps: 700,
             learning_rate: 1e-3,
@@ -173,6 +180,13 @@ fn lite_net() -> UNetConfig {
 /// usual drop when a pretrained encoder starts learning.
 fn lite_unfrozen_learning_rate() -> f64 {
     1e-4
+}
+
+/// [`Profile::lite_unfrozen_untraversable_weight`] of both profiles.
+const LITE_UNTRAVERSABLE_WEIGHT: f32 = 0.5;
+
+fn default_untraversable_weight() -> f32 {
+    TrainConfig::default().untraversable_weight
 }
 
 /// The step-size schedule of the trainings (part of their stage inputs).
@@ -233,6 +247,7 @@ impl Trained {
 struct Phase<'a> {
     trainable: Trainable,
     freeze_batch_norm: bool,
+    untraversable_weight: f32,
     learning_rate: f64,
     steps: u64,
     after: Option<(&'a str, &'a Phase<'a>)>,
@@ -244,6 +259,7 @@ impl Phase<'_> {
         Phase {
             trainable,
             freeze_batch_norm: false,
+            untraversable_weight: default_untraversable_weight(),
             learning_rate: p.learning_rate,
             steps: p.train_steps,
             after: None,
@@ -256,6 +272,7 @@ impl Phase<'_> {
             batch_size: batch,
             trainable: self.trainable,
             freeze_batch_norm: self.freeze_batch_norm,
+            untraversable_weight: self.untraversable_weight,
             ..TrainConfig::default()
         }
     }
@@ -351,6 +368,7 @@ impl Context {
         let second = Phase {
             trainable: Trainable::All,
             freeze_batch_norm: true,
+            untraversable_weight: p.lite_unfrozen_untraversable_weight,
             learning_rate: p.lite_unfrozen_learning_rate,
             steps: p.lite_unfrozen_steps,
             after: Some((name, &first)),
