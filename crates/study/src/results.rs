@@ -322,10 +322,14 @@ mod tests {
         let old = Outcome::FusionAblation(FusionAblation {
             early_mare: 0.04,
             late_mare: 0.05,
+            lite_early_mare: None,
+            lite_late_mare: None,
         });
         let new = FusionAblation {
             early_mare: 0.03,
             late_mare: 0.06,
+            lite_early_mare: Some(0.02),
+            lite_late_mare: Some(0.025),
         };
         let text = serde_json::to_string(&Outcome::FusionAblation(new.clone())).unwrap();
         assert!(text.contains(r#""experiment":"fusion_ablation""#), "{text}");
