@@ -1568,7 +1568,7 @@ pub fn real_imagery(cx: &mut Context) -> Result<Option<RealImagery>> {
         scores.push(real_scores(&site, maps, crops, cost)?);
     }
     write_real_tables(&cx.out, &rows, &scores)?;
-    let maps = [&direct, &finetuned, &gp];
+    let maps = [&direct, &finetuned, &lite_direct, &lite_tuned, &gp];
     write_real_figure(&cx.out, &site, &gp_crops, maps, cost)?;
     print_real(
         &scores,
@@ -1741,7 +1741,7 @@ fn write_real_figure(
     out: &Path,
     site: &super::adaptation::Site,
     gp_crops: &[usize],
-    [direct, finetuned, gp]: [&Vec<Grid<f32>>; 3],
+    [direct, finetuned, lite_direct, lite_tuned, gp]: [&Vec<Grid<f32>>; 5],
     cost: f32,
 ) -> Result<()> {
     let mut figure = Vec::new();
@@ -1751,6 +1751,8 @@ fn write_real_figure(
         let maps: Vec<(&str, Grid<f32>)> = [
             ("applied directly", &direct[k]),
             ("fine-tuned", &finetuned[k]),
+            ("Lite0, applied directly", &lite_direct[k]),
+            ("Lite0, fine-tuned", &lite_tuned[k]),
             ("GP, same transects", &gp[j]),
         ]
         .into_iter()
@@ -1810,8 +1812,6 @@ struct ClassScore {
     relative_error: f64,
 }
 
-/// `maps` are NaN where the method calls the ground untraversable (the GP never does).
-/// `maps[j]` is the map of test crop `crops[j]`.
 /// `net` applied directly to every test crop of `site`, scored as [`real_scores`] does.
 pub(crate) fn real_scores_of(
     cx: &Context,
@@ -1829,6 +1829,8 @@ pub(crate) fn wrong_traversability(s: &RealScores) -> f64 {
     s.parts.missed_untraversable.pixel_share + s.parts.false_untraversable.pixel_share
 }
 
+/// `maps` are NaN where the method calls the ground untraversable (the GP never does).
+/// `maps[j]` is the map of test crop `crops[j]`.
 fn real_scores(
     site: &super::adaptation::Site,
     maps: &[&Grid<f32>],

@@ -327,7 +327,8 @@ fn baselines_and_planning(r: &mut Report) {
              called ground, or ground a wall) makes {} of the fine-tuned map's error, class \
              boundaries {} and interiors {} (the breakdown table, per method; the classes table \
              splits it by true class). Figure: test \
-             crops, the three maps with their errors.",
+             crops, the maps of both encoders' networks (applied directly and fine-tuned) and \
+             the GP's, with their errors.",
             count(real.map(|x| x.test_crops)),
             pct(real.map(|x| x.mare_before)),
             count(real.map(|x| x.finetune_steps)),
