@@ -362,11 +362,13 @@ fn train_puts_a_georeferenced_folder_at_its_gsd() {
     mask.save(data.join("masks/a.png")).unwrap();
     let train = |gsd: &str| {
         let mut cmd = energymap();
-        cmd.args(["-q", "train", "--robot", "rover", "--width", "4", "--depth", "2"])
-            .args(["--size", "64", "--steps", "1", "--gsd", gsd, "--data"])
-            .arg(&data)
-            .arg("--out")
-            .arg(dir.path().join(format!("model-{gsd}")));
+        cmd.args([
+            "-q", "train", "--robot", "rover", "--width", "4", "--depth", "2",
+        ])
+        .args(["--size", "64", "--steps", "1", "--gsd", gsd, "--data"])
+        .arg(&data)
+        .arg("--out")
+        .arg(dir.path().join(format!("model-{gsd}")));
         cmd
     };
     // At 0.9 m/px the image is 32 px across: too small for a 64 px crop, and the error says so.

@@ -65,7 +65,10 @@ pub const EXPERIMENTS: [Experiment; 16] = [
     experiment("transect_coverage", &[]),
     experiment("scene_samples", &[]),
     experiment("gp_sampling", &[]),
-    experiment("map_building", &["early", "lite-early", "lite-early-unfrozen"]),
+    experiment(
+        "map_building",
+        &["early", "lite-early", "lite-early-unfrozen"],
+    ),
     experiment("heldout_transects", &["early"]),
     experiment("similar_area", &["early"]),
     experiment("finetune_new_robot", &["early", "lite-early-unfrozen"]),
@@ -77,7 +80,10 @@ pub const EXPERIMENTS: [Experiment; 16] = [
     ),
     experiment("head_ablation", &["early", "direct", "pooled"]),
     experiment("baselines", &["early"]),
-    experiment("real_imagery", &["early", "lite-early", "lite-early-unfrozen"]),
+    experiment(
+        "real_imagery",
+        &["early", "lite-early", "lite-early-unfrozen"],
+    ),
     experiment(
         "path_planning",
         &[
