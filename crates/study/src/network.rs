@@ -183,7 +183,7 @@ fn lite_unfrozen_learning_rate() -> f64 {
 }
 
 /// [`Profile::lite_unfrozen_untraversable_weight`] of both profiles.
-const LITE_UNTRAVERSABLE_WEIGHT: f32 = 0.5;
+const LITE_UNTRAVERSABLE_WEIGHT: f32 = 0.1;
 
 fn default_untraversable_weight() -> f32 {
     TrainConfig::default().untraversable_weight
