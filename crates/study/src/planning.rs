@@ -40,8 +40,10 @@ struct PairResult {
     regret_pct: f64,
 }
 
-/// The same pairs (the same draws per scene) on the maps of the network on either encoder:
-/// pretrained on the cornfield, fine-tuned on the garden and on the real site.
+/// Pairs planned on the maps of the network on either encoder (pretrained on the cornfield,
+/// fine-tuned on the garden and on the real site), from the same random draws per scene: a
+/// draw whose endpoint one encoder's map blocks is skipped for that encoder alone, so the
+/// pair sets differ only there.
 pub fn path_planning(cx: &mut Context) -> Result<Outcome> {
     let mut results = Vec::new();
     let mut figures = Vec::new();
