@@ -291,21 +291,8 @@ fn a_folder_of_images_gives_a_map_each_and_world_files_place_plain_images() {
 #[test]
 fn truth_maps_of_a_georeferenced_labelled_folder_are_placed_like_its_images() {
     let dir = tempfile::tempdir().unwrap();
-    let data = dir.path().join("site");
-    std::fs::create_dir_all(data.join("images")).unwrap();
-    std::fs::create_dir_all(data.join("masks")).unwrap();
-    let dubai = manifest_dir().join("../../datasets/dubai-aerial");
-    std::fs::copy(dubai.join("classes.toml"), data.join("classes.toml")).unwrap();
-    std::fs::copy(ortho(), data.join("images/a.tif")).unwrap();
     // Left half land (rover 117 J/m), right half building (untraversable).
-    let mask = image::RgbImage::from_fn(96, 96, |x, _| {
-        image::Rgb(if x < 48 {
-            [132, 41, 246]
-        } else {
-            [60, 16, 152]
-        })
-    });
-    mask.save(data.join("masks/a.png")).unwrap();
+    let data = ortho_site(dir.path(), 48, [60, 16, 152]);
     let out = dir.path().join("truth");
     energymap()
         .args(["-q", "truth", "--robot", "rover", "--data"])
@@ -346,20 +333,8 @@ fn manifest_dir() -> std::path::PathBuf {
 #[test]
 fn train_puts_a_georeferenced_folder_at_its_gsd() {
     let dir = tempfile::tempdir().unwrap();
-    let data = dir.path().join("site");
-    std::fs::create_dir_all(data.join("images")).unwrap();
-    std::fs::create_dir_all(data.join("masks")).unwrap();
-    let dubai = manifest_dir().join("../../datasets/dubai-aerial");
-    std::fs::copy(dubai.join("classes.toml"), data.join("classes.toml")).unwrap();
-    std::fs::copy(ortho(), data.join("images/a.tif")).unwrap();
-    let mask = image::RgbImage::from_fn(96, 96, |x, _| {
-        image::Rgb(if x < 60 {
-            [132, 41, 246]
-        } else {
-            [110, 193, 228]
-        })
-    });
-    mask.save(data.join("masks/a.png")).unwrap();
+    // Land left, road right: both traversable, so every crop is measured.
+    let data = ortho_site(dir.path(), 60, [110, 193, 228]);
     let train = |gsd: &str| {
         let mut cmd = energymap();
         cmd.args([
@@ -379,4 +354,20 @@ fn train_puts_a_georeferenced_folder_at_its_gsd() {
     // At 0.45 m/px it is 64 px, one crop; at its own 0.3 m/px, 96 px.
     train("0.45").assert().success();
     train("0.3").assert().success();
+}
+
+/// A labelled folder `site/` under `root` holding the 96 px test orthophoto (`a.tif`) with
+/// the Dubai classes: land left of column `split`, the class of colour `right` from there.
+fn ortho_site(root: &Path, split: u32, right: [u8; 3]) -> PathBuf {
+    let data = root.join("site");
+    std::fs::create_dir_all(data.join("images")).unwrap();
+    std::fs::create_dir_all(data.join("masks")).unwrap();
+    let dubai = manifest_dir().join("../../datasets/dubai-aerial");
+    std::fs::copy(dubai.join("classes.toml"), data.join("classes.toml")).unwrap();
+    std::fs::copy(ortho(), data.join("images/a.tif")).unwrap();
+    let mask = image::RgbImage::from_fn(96, 96, |x, _| {
+        image::Rgb(if x < split { [132, 41, 246] } else { right })
+    });
+    mask.save(data.join("masks/a.png")).unwrap();
+    data
 }
