@@ -1654,11 +1654,7 @@ pub fn real_imagery(cx: &mut Context) -> Result<Option<RealImagery>> {
 
 /// The scale-change lines of the log: each network's error at each factor.
 fn print_scale_change(rows: &[crate::results::ScaleChange]) {
-    let mut names: Vec<&str> = rows.iter().map(|r| r.network.as_str()).collect();
-    names.dedup();
-    names.sort_unstable();
-    names.dedup();
-    for name in names {
+    for name in super::scale_change::networks(rows) {
         let errors: Vec<String> = rows
             .iter()
             .filter(|r| r.network == name)

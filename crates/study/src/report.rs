@@ -455,12 +455,7 @@ fn pretrained_encoder(r: &mut Report) {
 /// The real held-out error by test-imagery scale, a row per network.
 fn scale_table(rows: &[crate::results::ScaleChange]) -> String {
     let factors: Vec<f64> = crate::scale_change::FACTORS.to_vec();
-    let mut names: Vec<&str> = Vec::new();
-    for r in rows {
-        if !names.contains(&r.network.as_str()) {
-            names.push(&r.network);
-        }
-    }
+    let names = crate::scale_change::networks(rows);
     if names.is_empty() {
         return String::new();
     }

@@ -89,6 +89,17 @@ pub fn scale_change(
     Ok(rows)
 }
 
+/// The networks of `rows`, each once, in the order they were scored.
+pub fn networks(rows: &[ScaleChange]) -> Vec<&str> {
+    let mut names: Vec<&str> = Vec::new();
+    for r in rows {
+        if !names.contains(&r.network.as_str()) {
+            names.push(&r.network);
+        }
+    }
+    names
+}
+
 fn write_table(cx: &Context, rows: &[ScaleChange]) -> Result<()> {
     let mut df = df!(
         "network" => rows.iter().map(|r| r.network.clone()).collect::<Vec<_>>(),
