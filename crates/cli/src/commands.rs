@@ -26,10 +26,30 @@ pub enum Command {
     /// may be in the image frame, or, on a georeferenced orthophoto, in its CRS or GPS
     /// longitude/latitude.
     ///
+    /// Or read a ROS 2 recording (rosbag2, MCAP or sqlite3): sensor_msgs/BatteryState joined
+    /// on header stamps with nav_msgs/Odometry, a PoseStamped, a PoseWithCovarianceStamped or
+    /// a NavSatFix.
+    ///
     /// Example: energymap ingest --telemetry drive.csv --image ortho.png --gsd 0.05 --out m.csv
     ///   energymap ingest --telemetry gps.csv --units lonlat --x-col lon --y-col lat
     ///   --image ortho.tif --out m.csv
+    ///   energymap ingest --bag rosbag2_2026_06_01 --units map --image ortho.tif --out m.csv
     Ingest(IngestArgs),
+    /// List a ROS 2 recording's topics, types, message counts and time span, like `ros2 bag
+    /// info`, marking the topics `ingest --bag` can read.
+    ///
+    /// Example: energymap bag-info rosbag2_2026_06_01
+    BagInfo(crate::bag::BagInfoArgs),
+    /// Hand a map or a path to another tool: `export nav2` writes a Nav2 map_server map (YAML
+    /// + PGM whose cells carry the energy cost), and with --path the planned path as a
+    /// nav_msgs/Path in MCAP and as the Nav2 RViz panel's waypoint file.
+    ///
+    /// Example: energymap export nav2 --map energy.tif --path path.csv --out nav2/site
+    Export(crate::export::ExportArgs),
+    /// Join the pieces `predict --shard I/N` wrote into one map, equal to the single run's.
+    ///
+    /// Example: energymap mosaic --out energy.tif pieces/energy.shard*.tif
+    Mosaic(crate::mosaic::MosaicArgs),
     /// Train the energy-map network on labelled folders (or fresh procedural scenes), with
     /// validation and a metrics.csv row per epoch, periodic checkpoints and --resume.
     ///
@@ -116,11 +136,23 @@ pub struct TruthArgs {
 }
 
 #[derive(Args)]
+#[command(group(clap::ArgGroup::new("log").required(true).args(["telemetry", "bag"])))]
 pub struct IngestArgs {
     /// Telemetry log, CSV or Parquet: one continuous drive. Repeat for several drives (each
     /// its own log, so no segment joins the end of one to the start of the next).
-    #[arg(long, required = true, num_args = 1..)]
+    #[arg(long, num_args = 1..)]
     telemetry: Vec<PathBuf>,
+    /// A ROS 2 recording instead: a rosbag2 folder, or one .mcap or .db3 file. Times are the
+    /// messages' header stamps (when the sensor measured), not the bag's receive times.
+    #[arg(long, conflicts_with = "telemetry")]
+    pub bag: Option<PathBuf>,
+    /// The sensor_msgs/BatteryState topic, where the recording has several.
+    #[arg(long, requires = "bag")]
+    pub power_topic: Option<String>,
+    /// The position topic (Odometry, PoseStamped, PoseWithCovarianceStamped or NavSatFix),
+    /// where the recording has several.
+    #[arg(long, requires = "bag")]
+    pub pose_topic: Option<String>,
     /// The image the measurements belong to (GeoTIFF, TIFF, PNG, JPEG; a world file and .prj
     /// beside it place it too).
     #[arg(long)]
@@ -132,11 +164,12 @@ pub struct IngestArgs {
     /// top-left); map: easting, northing in the georeferenced image's CRS; lonlat: WGS84
     /// degrees, x longitude and y latitude, projected into that CRS.
     #[arg(long, value_enum, default_value_t = Units::Metres)]
-    units: Units,
+    pub units: Units,
     /// The sign of the logged current while the motors draw power (many battery managers log
-    /// discharge as negative).
-    #[arg(long, value_enum, default_value_t = CurrentSignArg::DrawPositive)]
-    current_sign: CurrentSignArg,
+    /// discharge as negative). Default: draw-positive for logs, draw-negative for bags, as
+    /// sensor_msgs/BatteryState defines it.
+    #[arg(long, value_enum)]
+    current_sign: Option<CurrentSignArg>,
     /// The most memory decoding the image may take (MiB).
     #[arg(long, default_value_t = 2048, value_parser = clap::value_parser!(u64).range(1..))]
     max_memory_mib: u64,
@@ -192,6 +225,9 @@ pub fn run(command: Command, quiet: bool) -> Result<()> {
     match command {
         Command::Dataset(a) => dataset(&a, quiet),
         Command::Ingest(a) => ingest(&a),
+        Command::BagInfo(a) => crate::bag::info(&a),
+        Command::Export(a) => crate::export::run(&a, quiet),
+        Command::Mosaic(a) => crate::mosaic::run(&a, quiet),
         Command::Train(a) => crate::model::train(&a, quiet),
         Command::Finetune(a) => crate::model::finetune(&a, quiet),
         Command::Predict(a) => crate::predict::run(&a, quiet),
@@ -287,6 +323,29 @@ fn ingest(a: &IngestArgs) -> Result<()> {
     };
     let mut points = Vec::new();
     let mut report = IngestReport::default();
+    let mut bag_report = None;
+    if let Some(bag) = &a.bag {
+        let place = |x: f64, y: f64| -> std::result::Result<(f64, f64), String> {
+            match (&georef, a.units) {
+                (Some(g), Units::Map | Units::Lonlat) => {
+                    let (mx, my) = match &projector {
+                        Some(p) => p.project(x, y).map_err(|e| e.to_string())?,
+                        None => (x, y),
+                    };
+                    g.transform
+                        .invert(mx, my)
+                        .ok_or_else(|| "the image's transform cannot be inverted".to_string())
+                }
+                (_, Units::Pixels) => Ok((x, y)),
+                // As a CSV log in metres is read: times the pixels per metre.
+                _ => Ok((x * (1.0 / gsd), y * (1.0 / gsd))),
+            }
+        };
+        let (m, r, b) = crate::bag::measure(a, bag, &config, (w, h), &place)?;
+        points.extend_from_slice(m.points());
+        report = r;
+        bag_report = Some(b);
+    }
     for path in &a.telemetry {
         let mut log = Telemetry::read(path, &config)?;
         if let (Some(g), true) = (&georef, in_crs) {
@@ -318,6 +377,7 @@ fn ingest(a: &IngestArgs) -> Result<()> {
              and --units",
             a.telemetry
                 .iter()
+                .chain(&a.bag)
                 .map(|p| p.display().to_string())
                 .collect::<Vec<_>>()
                 .join(", "),
@@ -364,8 +424,14 @@ fn ingest(a: &IngestArgs) -> Result<()> {
         v["overlay_png"] = path_json(&png);
         v["e_min_j_per_m"] = lo.into();
         v["e_max_j_per_m"] = hi.into();
+        if let Some(b) = &bag_report {
+            v["bag"] = b.clone();
+        }
         println!("{v}");
     } else {
+        if let Some(b) = &bag_report {
+            println!("{}", crate::bag::describe(b));
+        }
         println!(
             "{} samples, {} segments ({} stationary dropped), {:.2} m, {:.1} J, {} pixels measured{}",
             report.samples,
@@ -406,9 +472,9 @@ fn telemetry_config(a: &IngestArgs, gsd_m: f64) -> TelemetryConfig {
             TimeUnitArg::Us => TimeUnit::Us,
             TimeUnitArg::Ns => TimeUnit::Ns,
         },
-        current_sign: match a.current_sign {
-            CurrentSignArg::DrawPositive => CurrentSign::DrawPositive,
-            CurrentSignArg::DrawNegative => CurrentSign::DrawNegative,
+        current_sign: match (a.current_sign, &a.bag) {
+            (Some(CurrentSignArg::DrawPositive), _) | (None, None) => CurrentSign::DrawPositive,
+            (Some(CurrentSignArg::DrawNegative), _) | (None, Some(_)) => CurrentSign::DrawNegative,
         },
         gsd_m,
         skip_stationary: a.allow_stationary,

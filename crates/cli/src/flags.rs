@@ -99,3 +99,23 @@ fn to_f32(v: f64) -> Result<f32, String> {
         Err(format!("{v} is beyond single precision"))
     }
 }
+
+/// A shard `I/N`: piece I (0-based, as Slurm's SLURM_ARRAY_TASK_ID and a Kubernetes indexed
+/// Job's JOB_COMPLETION_INDEX count) of N.
+pub fn shard(s: &str) -> Result<(usize, usize), String> {
+    let (i, n) = s
+        .split_once('/')
+        .ok_or_else(|| format!("'{s}' is not I/N (piece I of N, counted from 0)"))?;
+    let num = |v: &str| {
+        v.trim()
+            .parse::<usize>()
+            .map_err(|_| format!("'{v}' in '{s}' is not a whole number"))
+    };
+    let (i, n) = (num(i)?, num(n)?);
+    if n == 0 || i >= n {
+        return Err(format!(
+            "'{s}': piece I of N counts from 0 to N-1, with N at least 1"
+        ));
+    }
+    Ok((i, n))
+}

@@ -1,10 +1,13 @@
 //! `energymap`: from a drone orthophoto and robot logs to an energy map and a planned path.
 //! A thin layer over the library crates; every failure is one line naming what is wrong.
 
+mod bag;
 mod commands;
+mod export;
 mod flags;
 mod maps;
 mod model;
+mod mosaic;
 mod plan;
 mod predict;
 mod weights;

@@ -54,9 +54,25 @@ pub fn write(
     cap: MemoryCap,
     fill: &mut dyn FnMut(usize, &mut [f32]) -> Result<()>,
 ) -> Result<Written> {
+    write_with(out, png, size, georef, cap, fill, None)
+}
+
+/// [`write`], with one more text file in the same set (a shard's manifest).
+pub fn write_with(
+    out: &Path,
+    png: &Path,
+    size: (usize, usize),
+    georef: Option<Georef>,
+    cap: MemoryCap,
+    fill: &mut dyn FnMut(usize, &mut [f32]) -> Result<()>,
+    extra: Option<(&Path, &str)>,
+) -> Result<Written> {
     let (w, h) = size;
     let mut preview = Preview::new(w, h);
     let mut outputs = OutputSet::new();
+    if let Some((path, text)) = extra {
+        outputs.add_text(path, text)?;
+    }
     match extension(out).as_str() {
         "npy" => {
             cap.check(

@@ -63,6 +63,12 @@ pub struct PredictArgs {
     /// striped TIFFs stream past it.
     #[arg(long, default_value_t = 2048, value_parser = clap::value_parser!(u64).range(1..))]
     max_memory_mib: u64,
+    /// Predict only piece I of N (counted from 0: `--shard 0/4` .. `3/4`): whole tile rows,
+    /// with the tiles the seams need, into --out, placed where the piece lies, and
+    /// <out stem>.shard.json beside it. `energymap mosaic` joins the N pieces into the map a
+    /// single run writes, bit for bit. One job of a Slurm array or a Kubernetes indexed Job.
+    #[arg(long, value_parser = crate::flags::shard)]
+    shard: Option<(usize, usize)>,
     #[command(flatten)]
     common: CommonArgs,
 }
@@ -76,6 +82,12 @@ pub fn run(a: &PredictArgs, quiet: bool) -> Result<()> {
             "--overlap {} must be less than --tile {}",
             a.overlap,
             a.tile
+        );
+    }
+    if a.shard.is_some() && a.image.is_dir() {
+        bail!(
+            "--shard: predicts a piece of one image; for a folder of images, give each job its \
+             own image"
         );
     }
     let jobs = jobs(a)?;
@@ -243,6 +255,27 @@ fn predict_one(
             &format!("the {name} reconstructs maps whole; use --method unet, which streams"),
         )?;
     }
+    let rows = match a.shard {
+        Some((i, n)) => method.shard_rows((w, h), &measurements, i, n)?,
+        None => 0..h,
+    };
+    let piece_georef = georef.as_ref().map(|g| piece_georef(g, rows.start));
+    let manifest = a.shard.map(|(i, n)| {
+        let path = crate::mosaic::manifest_of(&job.out);
+        let text = serde_json::to_string_pretty(&crate::mosaic::Manifest {
+            shard: i,
+            of: n,
+            rows: (rows.start, rows.end),
+            width: w,
+            height: h,
+            image: job.image.display().to_string(),
+        })
+        .unwrap_or_default();
+        (path, text)
+    });
+    if let Some((path, _)) = &manifest {
+        energymap_formats::io::OutputSet::check(&[path.as_path()])?;
+    }
     let start = Instant::now();
     let bar = Bar::new(0, "tiles", quiet);
     // The network fills the map tile row by tile row from windows of the image, the GP from
@@ -250,7 +283,7 @@ fn predict_one(
     let read = Box::new(|x0, y0, w, h| Ok(ortho.window(x0, y0, w, h)?));
     let progress = Box::new(|done: usize, _| bar.set(done as u64, String::new));
     let mut streamed = method
-        .stream((w, h), &measurements, gsd, read, progress)
+        .stream_from((w, h), &measurements, gsd, rows.start, read, progress)
         .with_context(|| {
             format!(
                 "the map of {} from {}",
@@ -259,13 +292,15 @@ fn predict_one(
             )
         })?;
     bar.set_length(streamed.work as u64);
-    let written = crate::maps::write(
+    let first = rows.start;
+    let written = crate::maps::write_with(
         &job.out,
         &job.png,
-        (w, h),
-        georef.clone(),
+        (w, rows.len()),
+        piece_georef,
         cap,
-        &mut |y0, rows| Ok((streamed.fill)(y0, rows)?),
+        &mut |y0, band| Ok((streamed.fill)(first + y0, band)?),
+        manifest.as_ref().map(|(p, t)| (p.as_path(), t.as_str())),
     )?;
     let detail = std::mem::take(&mut streamed.detail);
     drop(streamed);
@@ -277,6 +312,8 @@ fn predict_one(
         "png": job.png.display().to_string(),
         "width": w,
         "height": h,
+        "rows": [rows.start, rows.end],
+        "shard": a.shard.map(|(i, n)| json!({ "index": i, "of": n })),
         "gsd_m": gsd,
         "crs": georef.as_ref().map(|g| g.crs.name()),
         "measurements": measurements.len(),
@@ -285,6 +322,15 @@ fn predict_one(
         "seconds": start.elapsed().as_secs_f64(),
         "detail": detail,
     }))
+}
+
+/// The georeferencing of the map rows from `first_row` on: the same, moved down that many rows.
+fn piece_georef(g: &Georef, first_row: usize) -> Georef {
+    let mut t = g.transform;
+    let r = first_row as f64;
+    t.0[0] += r * t.0[2];
+    t.0[3] += r * t.0[5];
+    Georef::from_transform(t, g.crs.clone())
 }
 
 /// The ground sample distance: the georeferencing's for a placed image (where --gsd would

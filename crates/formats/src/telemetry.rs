@@ -55,7 +55,8 @@ pub enum CurrentSign {
 }
 
 impl CurrentSign {
-    fn factor(self) -> f64 {
+    /// What a logged current is multiplied by to count the draw as positive.
+    pub fn factor(self) -> f64 {
         match self {
             CurrentSign::DrawPositive => 1.0,
             CurrentSign::DrawNegative => -1.0,
@@ -176,12 +177,7 @@ pub struct IngestReport {
 impl Telemetry {
     /// Reads a CSV or Parquet log and checks it.
     pub fn read(path: &Path, config: &TelemetryConfig) -> Result<Self> {
-        if !(config.gsd_m.is_finite() && config.gsd_m > 0.0) {
-            return Err(Error::InvalidValue {
-                what: "ground sample distance (m/px)".into(),
-                value: config.gsd_m,
-            });
-        }
+        check_gsd(config.gsd_m)?;
         let df = read_table(path)?;
         let c = &config.columns;
         let col = |name: &str| f64_column(&df, name, path);
@@ -291,51 +287,19 @@ impl Telemetry {
         let mut out = Vec::with_capacity(self.samples.len().saturating_sub(1));
         let mut stationary = 0;
         for (k, pair) in self.samples.windows(2).enumerate() {
-            let (a, b) = (pair[0], pair[1]);
-            let power = 0.5 * (a.voltage_v * a.current_a + b.voltage_v * b.current_a);
-            let energy_j = power * (b.time_s - a.time_s);
-            let length_m = (b.x_px - a.x_px).hypot(b.y_px - a.y_px) * self.gsd_m;
-            let row = k + 1;
-            if length_m <= 0.0 {
-                if self.skip_stationary {
-                    stationary += 1;
-                    continue;
-                }
-                return Err(Error::BadRow {
-                    path: self.source.clone(),
-                    row,
-                    message: format!(
-                        "zero distance between rows {row} and {}: the robot did not move, so \
-                         energy per metre is undefined (allow stationary segments to drop them)",
-                        row + 1
-                    ),
-                });
+            match segment_of(
+                &self.source,
+                (pair[0], pair[1]),
+                k + 1,
+                self.gsd_m,
+                self.skip_stationary,
+            )? {
+                Some(s) => out.push(s),
+                None => stationary += 1,
             }
-            if energy_j < 0.0 {
-                return Err(Error::BadRow {
-                    path: self.source.clone(),
-                    row,
-                    message: format!(
-                        "negative energy {energy_j} J between rows {row} and {}: the motors \
-                         gave power back while driving, or the logger counts the current drawn \
-                         as negative (read it with the current's sign flipped)",
-                        row + 1
-                    ),
-                });
-            }
-            out.push(Segment {
-                row,
-                from_px: (a.x_px, a.y_px),
-                to_px: (b.x_px, b.y_px),
-                energy_j,
-                length_m,
-            });
         }
         if out.is_empty() {
-            return Err(Error::Table {
-                path: self.source.clone(),
-                message: "the robot never moved: no segment has a positive distance".into(),
-            });
+            return Err(never_moved(&self.source));
         }
         Ok((out, stationary))
     }
@@ -348,52 +312,301 @@ impl Telemetry {
         height: usize,
     ) -> Result<(Measurements, IngestReport)> {
         let (segments, stationary) = self.segments()?;
-        let mut el = Grid::filled(width, height, 0.0f64);
-        let mut len = Grid::filled(width, height, 0.0f64);
-        let mut outside_px = 0.0;
-        // A robot cannot cross more than the whole image between two log samples: a longer
-        // jump means wrong units or gsd, and would take unbounded work to rasterise.
-        let max_jump = 2.0 * (width + height) as f64 + 16.0;
+        let mut raster = Raster::new(&self.source, width, height);
         for s in &segments {
-            let e = s.e_j_per_m();
-            let (dx, dy) = (s.to_px.0 - s.from_px.0, s.to_px.1 - s.from_px.1);
-            let d = dx.hypot(dy);
-            if d > max_jump {
-                return Err(Error::BadRow {
-                    path: self.source.clone(),
-                    row: s.row,
-                    message: format!(
-                        "position jumps {d:.0} px to the next row, more than the {width}x{height} \
-                         image spans: check the position units and the ground sample distance"
-                    ),
-                });
-            }
-            // Quarter-pixel steps: the per-pixel length is exact to a fraction of a pixel.
-            let n = (d * 4.0).ceil().max(1.0) as usize;
-            let step = d / n as f64;
-            for k in 0..n {
-                let t = (k as f64 + 0.5) / n as f64;
-                let (x, y) = (s.from_px.0 + t * dx, s.from_px.1 + t * dy);
-                let (ix, iy) = (x.floor() as i64, y.floor() as i64);
-                if el.contains(ix, iy) {
-                    *el.get_mut(ix as usize, iy as usize) += e * step;
-                    *len.get_mut(ix as usize, iy as usize) += step;
-                } else {
-                    outside_px += step;
-                }
-            }
+            raster.add(s)?;
         }
-        let m = Measurements::from_sums(&el, &len);
         let report = IngestReport {
             samples: self.samples.len(),
             segments: segments.len(),
             stationary_segments: stationary,
             distance_m: segments.iter().map(|s| s.length_m).sum(),
             energy_j: segments.iter().map(|s| s.energy_j).sum(),
-            outside_m: outside_px * self.gsd_m,
-            measured_pixels: m.len(),
+            ..IngestReport::default()
         };
-        Ok((m, report))
+        Ok(raster.finish(report, self.gsd_m))
+    }
+}
+
+/// A log measured sample by sample as it streams past (from a recording too long to hold,
+/// say): the same checks and the same arithmetic as [`Telemetry`], in the same order, so the
+/// same samples give the same measurements to the last bit. Memory: two planes of the image,
+/// whatever the log's length.
+pub struct StreamedDrive {
+    source: PathBuf,
+    gsd_m: f64,
+    skip_stationary: bool,
+    raster: Raster,
+    last: Option<Sample>,
+    intervals: IntervalHistogram,
+    report: IngestReport,
+    /// Sums kept as [`Telemetry::to_measurements`] makes them: over the segment list, in order.
+    distance_m: f64,
+    energy_j: f64,
+}
+
+impl StreamedDrive {
+    /// A drive over a `width` x `height` image; `source` names the log in errors.
+    pub fn new(
+        source: &Path,
+        width: usize,
+        height: usize,
+        config: &TelemetryConfig,
+    ) -> Result<Self> {
+        check_gsd(config.gsd_m)?;
+        Ok(Self {
+            source: source.to_path_buf(),
+            gsd_m: config.gsd_m,
+            skip_stationary: config.skip_stationary,
+            raster: Raster::new(source, width, height),
+            last: None,
+            intervals: IntervalHistogram::default(),
+            report: IngestReport::default(),
+            distance_m: 0.0,
+            energy_j: 0.0,
+        })
+    }
+
+    /// Adds the next sample (positions in pixels); `row` (1-based) names it in errors.
+    pub fn push(&mut self, row: usize, s: Sample) -> Result<()> {
+        for (name, value) in [
+            ("time", s.time_s),
+            ("x", s.x_px),
+            ("y", s.y_px),
+            ("voltage", s.voltage_v),
+            ("current", s.current_a),
+        ] {
+            if !value.is_finite() {
+                return Err(bad_row(&self.source, row, format!("{name} is {value}")));
+            }
+        }
+        self.report.samples += 1;
+        let Some(last) = self.last.replace(s) else {
+            return Ok(());
+        };
+        if s.time_s <= last.time_s {
+            return Err(bad_row(
+                &self.source,
+                row,
+                format!(
+                    "time {} s does not increase (previous sample: {} s)",
+                    s.time_s, last.time_s
+                ),
+            ));
+        }
+        self.intervals.add(s.time_s - last.time_s);
+        match segment_of(
+            &self.source,
+            (last, s),
+            row - 1,
+            self.gsd_m,
+            self.skip_stationary,
+        )? {
+            Some(segment) => {
+                self.raster.add(&segment)?;
+                self.report.segments += 1;
+                self.distance_m += segment.length_m;
+                self.energy_j += segment.energy_j;
+            }
+            None => self.report.stationary_segments += 1,
+        }
+        Ok(())
+    }
+
+    /// The measurements, once every sample is in.
+    pub fn finish(self) -> Result<(Measurements, IngestReport)> {
+        if self.report.samples < 2 {
+            return Err(Error::Table {
+                path: self.source,
+                message: format!(
+                    "a log needs at least 2 samples, found {}",
+                    self.report.samples
+                ),
+            });
+        }
+        if let Some(median) = self.intervals.median() {
+            check_median_interval(&self.source, median)?;
+        }
+        if self.report.segments == 0 {
+            return Err(never_moved(&self.source));
+        }
+        let report = IngestReport {
+            distance_m: self.distance_m,
+            energy_j: self.energy_j,
+            ..self.report
+        };
+        Ok(self.raster.finish(report, self.gsd_m))
+    }
+}
+
+/// The segment between two consecutive samples, `None` for a stationary one that is dropped.
+fn segment_of(
+    source: &Path,
+    (a, b): (Sample, Sample),
+    row: usize,
+    gsd_m: f64,
+    skip_stationary: bool,
+) -> Result<Option<Segment>> {
+    let power = 0.5 * (a.voltage_v * a.current_a + b.voltage_v * b.current_a);
+    let energy_j = power * (b.time_s - a.time_s);
+    let length_m = (b.x_px - a.x_px).hypot(b.y_px - a.y_px) * gsd_m;
+    if length_m <= 0.0 {
+        if skip_stationary {
+            return Ok(None);
+        }
+        return Err(bad_row(
+            source,
+            row,
+            format!(
+                "zero distance between rows {row} and {}: the robot did not move, so \
+                 energy per metre is undefined (allow stationary segments to drop them)",
+                row + 1
+            ),
+        ));
+    }
+    if energy_j < 0.0 {
+        return Err(bad_row(
+            source,
+            row,
+            format!(
+                "negative energy {energy_j} J between rows {row} and {}: the motors \
+                 gave power back while driving, or the logger counts the current drawn \
+                 as negative (read it with the current's sign flipped)",
+                row + 1
+            ),
+        ));
+    }
+    Ok(Some(Segment {
+        row,
+        from_px: (a.x_px, a.y_px),
+        to_px: (b.x_px, b.y_px),
+        energy_j,
+        length_m,
+    }))
+}
+
+fn bad_row(source: &Path, row: usize, message: String) -> Error {
+    Error::BadRow {
+        path: source.to_path_buf(),
+        row,
+        message,
+    }
+}
+
+fn never_moved(source: &Path) -> Error {
+    Error::Table {
+        path: source.to_path_buf(),
+        message: "the robot never moved: no segment has a positive distance".into(),
+    }
+}
+
+fn check_gsd(gsd_m: f64) -> Result<()> {
+    if gsd_m.is_finite() && gsd_m > 0.0 {
+        return Ok(());
+    }
+    Err(Error::InvalidValue {
+        what: "ground sample distance (m/px)".into(),
+        value: gsd_m,
+    })
+}
+
+/// Length-weighted sums of J/m per pixel, segment by segment.
+struct Raster {
+    source: PathBuf,
+    el: Grid<f64>,
+    len: Grid<f64>,
+    outside_px: f64,
+    /// A robot cannot cross more than the whole image between two log samples: a longer jump
+    /// means wrong units or gsd, and would take unbounded work to rasterise.
+    max_jump: f64,
+}
+
+impl Raster {
+    fn new(source: &Path, width: usize, height: usize) -> Self {
+        Self {
+            source: source.to_path_buf(),
+            el: Grid::filled(width, height, 0.0f64),
+            len: Grid::filled(width, height, 0.0f64),
+            outside_px: 0.0,
+            max_jump: 2.0 * (width + height) as f64 + 16.0,
+        }
+    }
+
+    fn add(&mut self, s: &Segment) -> Result<()> {
+        let e = s.e_j_per_m();
+        let (dx, dy) = (s.to_px.0 - s.from_px.0, s.to_px.1 - s.from_px.1);
+        let d = dx.hypot(dy);
+        if d > self.max_jump {
+            let (w, h) = (self.el.width(), self.el.height());
+            return Err(bad_row(
+                &self.source,
+                s.row,
+                format!(
+                    "position jumps {d:.0} px to the next row, more than the {w}x{h} \
+                     image spans: check the position units and the ground sample distance"
+                ),
+            ));
+        }
+        // Quarter-pixel steps: the per-pixel length is exact to a fraction of a pixel.
+        let n = (d * 4.0).ceil().max(1.0) as usize;
+        let step = d / n as f64;
+        for k in 0..n {
+            let t = (k as f64 + 0.5) / n as f64;
+            let (x, y) = (s.from_px.0 + t * dx, s.from_px.1 + t * dy);
+            let (ix, iy) = (x.floor() as i64, y.floor() as i64);
+            if self.el.contains(ix, iy) {
+                *self.el.get_mut(ix as usize, iy as usize) += e * step;
+                *self.len.get_mut(ix as usize, iy as usize) += step;
+            } else {
+                self.outside_px += step;
+            }
+        }
+        Ok(())
+    }
+
+    /// The measurements, and `report` completed with what only the raster knows.
+    fn finish(self, report: IngestReport, gsd_m: f64) -> (Measurements, IngestReport) {
+        let m = Measurements::from_sums(&self.el, &self.len);
+        let report = IngestReport {
+            outside_m: self.outside_px * gsd_m,
+            measured_pixels: m.len(),
+            ..report
+        };
+        (m, report)
+    }
+}
+
+/// The median of a stream of sample intervals, to a sixteenth of a decade, in constant memory.
+#[derive(Default)]
+struct IntervalHistogram {
+    counts: Vec<u64>,
+    total: u64,
+}
+
+impl IntervalHistogram {
+    /// Bins per decade, from 1 ns up.
+    const PER_DECADE: f64 = 16.0;
+
+    fn add(&mut self, dt_s: f64) {
+        let bin = ((dt_s / 1e-9).log10().max(0.0) * Self::PER_DECADE) as usize;
+        if self.counts.len() <= bin {
+            self.counts.resize(bin + 1, 0);
+        }
+        self.counts[bin] += 1;
+        self.total += 1;
+    }
+
+    /// The centre of the bin holding the median interval (s).
+    fn median(&self) -> Option<f64> {
+        let half = self.total / 2;
+        let mut seen = 0;
+        for (bin, &c) in self.counts.iter().enumerate() {
+            seen += c;
+            if seen > half {
+                return Some(1e-9 * 10f64.powf((bin as f64 + 0.5) / Self::PER_DECADE));
+            }
+        }
+        None
     }
 }
 
@@ -404,7 +617,10 @@ fn check_sample_rate(source: &Path, samples: &[Sample]) -> Result<()> {
         .map(|w| w[1].time_s - w[0].time_s)
         .collect();
     dt.sort_by(f64::total_cmp);
-    let median = dt[dt.len() / 2];
+    check_median_interval(source, dt[dt.len() / 2])
+}
+
+fn check_median_interval(source: &Path, median: f64) -> Result<()> {
     let (lo, hi) = PLAUSIBLE_INTERVAL_S;
     if (lo..=hi).contains(&median) {
         return Ok(());

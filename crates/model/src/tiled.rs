@@ -164,6 +164,42 @@ impl<'a> TilePredictor<'a> {
         self.scale
     }
 
+    /// The map rows of piece `shard` (0-based) of `of`: pieces split the tile rows evenly and
+    /// start where a tile row starts, so each runs only the tile rows its own rows need (its
+    /// first row's predecessor once more, for the blend at the seam).
+    pub fn shard_rows(&self, shard: usize, of: usize) -> Result<std::ops::Range<usize>> {
+        let rows = self.ys.len();
+        if of == 0 || shard >= of || of > rows {
+            return Err(ModelError::Io(format!(
+                "shard {shard}/{of}: the map has {rows} tile rows, so 0/N to N-1/N with N from 1 \
+                 to {rows}"
+            )));
+        }
+        let start = |k: usize| match k {
+            0 => 0,
+            k if k == of => self.size.1,
+            k => self.ys[k * rows / of],
+        };
+        Ok(start(shard)..start(shard + 1))
+    }
+
+    /// Starts the map at row `y0` instead of 0 (before any row is asked for): the tile rows
+    /// wholly above it are never run, and every row from `y0` on comes out exactly as in a
+    /// prediction from row 0, since each pixel sums the same tiles in the same order.
+    pub fn start_at(&mut self, y0: usize) -> Result<()> {
+        if self.acc_y0 != 0 || self.next_row != 0 || y0 > self.size.1 {
+            return Err(ModelError::Io(format!(
+                "start at row {y0}: only a fresh prediction of at most {} rows can skip rows",
+                self.size.1
+            )));
+        }
+        let th = self.tile.1;
+        self.next_row = self.ys.partition_point(|&t| t + th <= y0);
+        self.tiles_done = self.next_row * self.xs.len();
+        self.acc_y0 = y0;
+        Ok(())
+    }
+
     /// Fills `out` with whole map rows from `y0` on (its length a multiple of the width),
     /// reading the image through `read`. Calls must ask for rows in order, each starting where
     /// the last ended.
@@ -220,6 +256,8 @@ impl<'a> TilePredictor<'a> {
         let y0 = self.ys[self.next_row];
         self.next_row += 1;
         let rows = th.min(h - y0);
+        // A tile row begun above a shard's first row adds only to the rows from there on.
+        let skip = self.acc_y0.saturating_sub(y0);
         let band = read(0, y0, w, rows).map_err(ModelError::Source)?;
         if (band.width() as usize, band.height() as usize) != (w, rows) {
             return Err(ModelError::SizeMismatch {
@@ -251,7 +289,7 @@ impl<'a> TilePredictor<'a> {
             let (wx, wy) = &self.ramps;
             let [sum_e, sum_p, sum_w] = &mut self.sums;
             for (k, &x0) in chunk.iter().enumerate() {
-                for (ty, &wt_y) in wy.iter().enumerate().take(rows) {
+                for (ty, &wt_y) in wy.iter().enumerate().take(rows).skip(skip) {
                     let row = (y0 + ty - self.acc_y0) * w + x0;
                     for (tx, &wt_x) in wx.iter().enumerate().take(tw.min(w - x0)) {
                         let weight = wt_x * wt_y;

@@ -444,6 +444,42 @@ fn a_prediction_streamed_in_bands_equals_the_whole_one() {
 }
 
 #[test]
+fn shards_started_at_their_rows_equal_the_whole_prediction_bit_for_bit() {
+    use energymap_model::{TileOptions, TilePredictor, predict_tiled};
+    let _turn = serial();
+    let (device, net, sample) = tiny_net_and_scene(6);
+    let (rgb, m) = (&sample.scene.rgb, &sample.measurements);
+    let options = TileOptions {
+        tile: 32,
+        overlap: 8,
+        batch_size: 3,
+        untraversable_cost: 250.0,
+        average_views: false,
+    };
+    let whole = predict_tiled(&net, rgb, m, &options, &device, &mut |_, _| {}).unwrap();
+    let mut read = |x0: usize, y0: usize, w: usize, h: usize| {
+        Ok(image::imageops::crop_imm(rgb, x0 as u32, y0 as u32, w as u32, h as u32).to_image())
+    };
+    for of in [1, 2, 3, 5] {
+        let mut joined = Vec::new();
+        for shard in 0..of {
+            let mut p = TilePredictor::new(&net, (160, 160), m, &options, &device).unwrap();
+            let rows = p.shard_rows(shard, of).unwrap();
+            assert_eq!(rows.start, joined.len() / 160, "pieces follow each other");
+            p.start_at(rows.start).unwrap();
+            let mut piece = vec![0.0f32; 160 * rows.len()];
+            p.rows(&mut read, rows.start, &mut piece, &mut |_, _| {})
+                .unwrap();
+            joined.extend(piece);
+        }
+        assert_eq!(joined.as_slice(), whole.map.as_slice(), "{of} shards");
+    }
+    let p = TilePredictor::new(&net, (160, 160), m, &options, &device).unwrap();
+    assert!(p.shard_rows(0, 0).is_err() && p.shard_rows(3, 3).is_err());
+    assert!(p.shard_rows(0, 1000).is_err(), "more shards than tile rows");
+}
+
+#[test]
 fn tiled_prediction_matches_untiled_away_from_borders_without_seams() {
     use energymap_model::{TileOptions, predict_tiled};
     let _turn = serial();

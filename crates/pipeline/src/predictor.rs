@@ -36,6 +36,37 @@ pub trait MapPredictor {
     fn whole_map_bytes(&self, _size: (usize, usize)) -> Option<u64> {
         None
     }
+
+    /// The map rows of piece `shard` (0-based) of `of`, each piece equal to those rows of the
+    /// whole map; an error for a method that cannot make part of a map alone.
+    fn shard_rows(
+        &self,
+        _size: (usize, usize),
+        _measurements: &Measurements,
+        _shard: usize,
+        _of: usize,
+    ) -> Result<std::ops::Range<usize>> {
+        Err(PipelineError::Invalid(format!(
+            "the {} makes its map whole and cannot predict part of it: shard with the network",
+            self.name().to_uppercase()
+        )))
+    }
+
+    /// Like [`stream`](Self::stream), but the first row the writer pulls is `first_row`.
+    fn stream_from<'a>(
+        &'a self,
+        size: (usize, usize),
+        measurements: &Measurements,
+        gsd_m: f64,
+        first_row: usize,
+        read: Box<ReadWindow<'a>>,
+        progress: Box<dyn FnMut(usize, usize) + 'a>,
+    ) -> Result<Streamed<'a>> {
+        if first_row != 0 {
+            self.shard_rows(size, measurements, 1, 2)?;
+        }
+        self.stream(size, measurements, gsd_m, read, progress)
+    }
 }
 
 /// `model.bpk` inside a folder, or the path itself.
@@ -126,12 +157,36 @@ impl MapPredictor for UNetPredictor {
         &'a self,
         size: (usize, usize),
         measurements: &Measurements,
+        gsd_m: f64,
+        read: Box<ReadWindow<'a>>,
+        progress: Box<dyn FnMut(usize, usize) + 'a>,
+    ) -> Result<Streamed<'a>> {
+        self.stream_from(size, measurements, gsd_m, 0, read, progress)
+    }
+
+    fn shard_rows(
+        &self,
+        size: (usize, usize),
+        measurements: &Measurements,
+        shard: usize,
+        of: usize,
+    ) -> Result<std::ops::Range<usize>> {
+        let tiles = TilePredictor::new(&self.net, size, measurements, &self.tiles, &self.device)?;
+        Ok(tiles.shard_rows(shard, of)?)
+    }
+
+    fn stream_from<'a>(
+        &'a self,
+        size: (usize, usize),
+        measurements: &Measurements,
         _gsd_m: f64,
+        first_row: usize,
         mut read: Box<ReadWindow<'a>>,
         mut progress: Box<dyn FnMut(usize, usize) + 'a>,
     ) -> Result<Streamed<'a>> {
         let mut tiles =
             TilePredictor::new(&self.net, size, measurements, &self.tiles, &self.device)?;
+        tiles.start_at(first_row)?;
         let work = tiles.tiles();
         let detail = serde_json::json!({ "tiles": work, "scale_j_per_m": tiles.scale() });
         let fill = move |y0: usize, rows: &mut [f32]| -> Result<()> {
