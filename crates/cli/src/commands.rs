@@ -40,9 +40,9 @@ pub enum Command {
     ///
     /// Example: energymap bag-info rosbag2_2026_06_01
     BagInfo(crate::bag::BagInfoArgs),
-    /// Hand a map or a path to another tool: `export nav2` writes a Nav2 map_server map (YAML
-    /// + PGM whose cells carry the energy cost), and with --path the planned path as a
-    /// nav_msgs/Path in MCAP and as the Nav2 RViz panel's waypoint file.
+    /// Hand a map or a path to another tool: `export nav2` writes a Nav2 map_server map (a
+    /// YAML and a PGM whose cells carry the energy cost), and with --path the planned path as
+    /// a nav_msgs/Path in MCAP and as the Nav2 RViz panel's waypoint file.
     ///
     /// Example: energymap export nav2 --map energy.tif --path path.csv --out nav2/site
     Export(crate::export::ExportArgs),

@@ -53,12 +53,250 @@ enum Fixture {
         rows: usize,
         bad: &'static str,
     },
+    /// A ROS 2 recording (file or folder) from $ENERGYMAP_ROS_FIXTURES, which `.ci/run`
+    /// writes with independent writers; cases needing one are skipped outside CI without it.
+    Ros(&'static str),
+}
+
+/// `ingest --bag @/<fixture>` of a 40x30 image at 0.1 m/px, then `extra`.
+macro_rules! bag_case {
+    ($name:expr, $fixture:expr, [$($extra:expr),*], $names:expr) => {
+        Case {
+            name: $name,
+            files: &[($fixture, Fixture::Ros($fixture)), ("img.png", Fixture::Image)],
+            args: &["ingest", "--bag", concat!("@/", $fixture), "--image", "@/img.png", "--gsd", "0.1",
+                "--out", "@/m.csv" $(, $extra)*],
+            names: $names,
+        }
+    };
 }
 
 const CLASSES: &str =
     "[[class]]\nname = \"dirt\"\nrgb = [10, 20, 30]\ntraversable = true\nrover = 117.0\n";
 
 const CASES: &[Case] = &[
+    bag_case!(
+        "bag not an MCAP",
+        "not_a_bag.mcap",
+        [],
+        &["bag", "corrupt or truncated MCAP"]
+    ),
+    bag_case!(
+        "bag truncated",
+        "truncated.mcap",
+        [],
+        &["truncated.mcap", "ended in the middle of a record"]
+    ),
+    bag_case!(
+        "bag not a database",
+        "not_a_bag.db3",
+        [],
+        &["bag", "sqlite3"]
+    ),
+    bag_case!(
+        "bag without a position topic",
+        "no_pose_mcap",
+        [],
+        &["no position topic", "/chatter"]
+    ),
+    bag_case!(
+        "bag topic without messages",
+        "empty_pose_sqlite3",
+        [],
+        &["/odom", "no messages"]
+    ),
+    bag_case!(
+        "bag clock backwards",
+        "backwards_mcap",
+        [],
+        &[
+            "/battery",
+            "backwards",
+            "message 601",
+            "12.103456974 s -> 1734500006.123"
+        ]
+    ),
+    bag_case!(
+        "bag two battery topics",
+        "two_power_mcap",
+        [],
+        &["/battery2", "--power-topic"]
+    ),
+    bag_case!(
+        "bag topic of an unknown type",
+        "drive_mcap",
+        ["--pose-topic", "/chatter"],
+        &["/chatter", "std_msgs/msg/String", "not a position type"]
+    ),
+    bag_case!(
+        "bag topic missing",
+        "drive_mcap",
+        ["--power-topic", "/nope"],
+        &["--power-topic /nope", "/battery"]
+    ),
+    bag_case!(
+        "bag GPS fixes read as metres",
+        "gps_mcap",
+        [],
+        &["/gps/fix", "--units lonlat"]
+    ),
+    bag_case!(
+        "bag odometry read as lonlat",
+        "drive_mcap",
+        ["--units", "lonlat"],
+        &["--units lonlat"]
+    ),
+    Case {
+        name: "bag-info of a text file",
+        files: &[("notes.txt", Fixture::Text("hello"))],
+        args: &["bag-info", "@/notes.txt"],
+        names: &["notes.txt", ".mcap or .db3"],
+    },
+    Case {
+        name: "bag and telemetry together",
+        files: &[
+            (
+                "log.csv",
+                Fixture::Log {
+                    seconds_per_unit: 1.0,
+                },
+            ),
+            ("img.png", Fixture::Image),
+        ],
+        args: &[
+            "ingest",
+            "--bag",
+            "@/log.csv",
+            "--telemetry",
+            "@/log.csv",
+            "--image",
+            "@/img.png",
+            "--out",
+            "@/m.csv",
+        ],
+        names: &["--bag", "--telemetry"],
+    },
+    Case {
+        name: "export nav2 of a rotated-free map, negative top cost",
+        files: &[(
+            "map.tif",
+            Fixture::Map {
+                wall: true,
+                hole: false,
+            },
+        )],
+        args: &[
+            "export",
+            "nav2",
+            "--map",
+            "@/map.tif",
+            "--out",
+            "@/nav",
+            "--top-cost",
+            "-5",
+        ],
+        names: &["--top-cost"],
+    },
+    Case {
+        name: "export nav2 path off the map",
+        files: &[
+            (
+                "map.tif",
+                Fixture::Map {
+                    wall: false,
+                    hole: false,
+                },
+            ),
+            ("p.csv", Fixture::Text("x_px,y_px\n5,5\n50,5\n")),
+            ("p.waypoints.csv", Fixture::Text("index,x_px,y_px\n0,5,5\n")),
+        ],
+        args: &[
+            "export",
+            "nav2",
+            "--map",
+            "@/map.tif",
+            "--path",
+            "@/p.csv",
+            "--out",
+            "@/nav",
+        ],
+        names: &["p.csv", "row 2", "outside the 40x30 map"],
+    },
+    Case {
+        name: "export nav2 of an infinite cost",
+        files: &[("map.npy", Fixture::Bytes(b"not npy"))],
+        args: &["export", "nav2", "--map", "@/map.npy", "--out", "@/nav"],
+        names: &["map.npy"],
+    },
+    Case {
+        name: "predict shard out of range",
+        files: &[
+            ("img.png", Fixture::Image),
+            ("m.csv", Fixture::Text("x_px,y_px,e_j_per_m\n1,1,150\n")),
+        ],
+        args: &[
+            "predict",
+            "--method",
+            "gp",
+            "--image",
+            "@/img.png",
+            "--measurements",
+            "@/m.csv",
+            "--out",
+            "@/e.tif",
+            "--shard",
+            "4/4",
+        ],
+        names: &["--shard", "4/4"],
+    },
+    Case {
+        name: "predict shard with the GP",
+        files: &[
+            ("img.png", Fixture::Image),
+            ("m.csv", Fixture::Text("x_px,y_px,e_j_per_m\n1,1,150\n")),
+        ],
+        args: &[
+            "predict",
+            "--method",
+            "gp",
+            "--image",
+            "@/img.png",
+            "--measurements",
+            "@/m.csv",
+            "--out",
+            "@/e.tif",
+            "--shard",
+            "1/4",
+        ],
+        names: &["GP", "shard"],
+    },
+    Case {
+        name: "mosaic of a piece without its manifest",
+        files: &[(
+            "p0.tif",
+            Fixture::Map {
+                wall: false,
+                hole: false,
+            },
+        )],
+        args: &["mosaic", "--out", "@/all.tif", "@/p0.tif"],
+        names: &["p0.tif", "p0.shard.json"],
+    },
+    Case {
+        name: "mosaic of a broken manifest",
+        files: &[
+            (
+                "p0.tif",
+                Fixture::Map {
+                    wall: false,
+                    hole: false,
+                },
+            ),
+            ("p0.shard.json", Fixture::Text("{\"shard\": 0}")),
+        ],
+        args: &["mosaic", "--out", "@/all.tif", "@/p0.tif"],
+        names: &["p0.shard.json", "not a shard manifest"],
+    },
     // --- plan: energy maps, endpoints, numeric flags, outputs
     Case {
         name: "npy whose declared shape overflows when multiplied",
@@ -1188,7 +1426,13 @@ const CASES: &[Case] = &[
 #[test]
 fn every_bad_input_is_one_line_exit_1_and_writes_nothing() {
     let mut failures = Vec::new();
+    let ros = ros_fixtures();
     for case in CASES {
+        let needs_ros = case.files.iter().any(|(_, f)| matches!(f, Fixture::Ros(_)));
+        if needs_ros && ros.is_none() {
+            eprintln!("{}: skipped (no ROS fixtures)", case.name);
+            continue;
+        }
         let dir = tempfile::tempdir().unwrap();
         for (name, fixture) in case.files {
             lay_out(&dir.path().join(name), *fixture);
@@ -1317,6 +1561,12 @@ fn lay_out(path: &Path, fixture: Fixture) {
                 .unwrap();
             std::fs::write(path.join("classes.toml"), classes).unwrap();
         }
+        Fixture::Ros(name) => {
+            let from = ros_fixtures()
+                .expect("checked before laying out")
+                .join(name);
+            copy_tree(&from, path);
+        }
         Fixture::ManyRows { rows, bad } => {
             let mut csv = String::from("x_px,y_px,e_j_per_m\n");
             for k in 0..rows {
@@ -1326,6 +1576,27 @@ fn lay_out(path: &Path, fixture: Fixture) {
             csv.push('\n');
             std::fs::write(path, csv).unwrap();
         }
+    }
+}
+
+/// $ENERGYMAP_ROS_FIXTURES, required under CI.
+fn ros_fixtures() -> Option<PathBuf> {
+    match std::env::var_os("ENERGYMAP_ROS_FIXTURES") {
+        Some(d) => Some(PathBuf::from(d)),
+        None if std::env::var_os("CI").is_none() => None,
+        None => panic!("ENERGYMAP_ROS_FIXTURES is required under CI (.ci/run writes it)"),
+    }
+}
+
+fn copy_tree(from: &Path, to: &Path) {
+    if from.is_dir() {
+        std::fs::create_dir_all(to).unwrap();
+        for e in std::fs::read_dir(from).unwrap() {
+            let e = e.unwrap();
+            copy_tree(&e.path(), &to.join(e.file_name()));
+        }
+    } else {
+        std::fs::copy(from, to).unwrap();
     }
 }
 

@@ -248,6 +248,10 @@ fn split_index(p: &Path) -> (u64, String) {
     (n, stem.to_string())
 }
 
+/// The longest MCAP record read (bytes): far above any chunk a recorder writes (rosbag2's
+/// default is 768 KiB) and any message of the types read here.
+const MAX_RECORD: usize = 256 << 20;
+
 fn for_each_mcap<E: From<RosError>>(
     path: &Path,
     f: &mut impl FnMut(Message<'_>) -> std::result::Result<(), E>,
@@ -260,7 +264,14 @@ fn for_each_mcap<E: From<RosError>>(
         path: path.to_path_buf(),
         message: e.to_string(),
     };
-    for message in mcap::io::MessageReader::new(BufReader::with_capacity(1 << 16, file)) {
+    // A damaged length field must not become an allocation of gigabytes: no record (nor any
+    // chunk, compressed or not) beyond MAX_RECORD, and chunks checked against their CRC before
+    // any message of theirs is read.
+    let options = mcap::sans_io::LinearReaderOptions::default()
+        .with_record_length_limit(MAX_RECORD)
+        .with_prevalidate_chunk_crcs(true);
+    let source = BufReader::with_capacity(1 << 16, file);
+    for message in mcap::io::MessageReader::new_with_options(source, options) {
         let m = message.map_err(mcap_error)?;
         let type_name = m.channel.schema.as_ref().map_or("", |s| s.name.as_str());
         let log_time_ns = i64::try_from(m.log_time).unwrap_or(i64::MAX);

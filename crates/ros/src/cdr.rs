@@ -144,6 +144,15 @@ impl CdrWriter {
         self.out.resize(4 + body.div_ceil(n) * n, 0);
     }
 
+    pub fn u8(&mut self, v: u8) {
+        self.out.push(v);
+    }
+
+    pub fn f32(&mut self, v: f32) {
+        self.align(4);
+        self.out.extend_from_slice(&v.to_le_bytes());
+    }
+
     pub fn u32(&mut self, v: u32) {
         self.align(4);
         self.out.extend_from_slice(&v.to_le_bytes());

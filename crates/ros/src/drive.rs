@@ -101,7 +101,7 @@ pub fn read_drive<E: From<RosError>>(
     mut sink: impl FnMut(DriveSample) -> Result<(), E>,
 ) -> Result<DriveReport, E> {
     let (power, pose) = (&drive.power, &drive.pose);
-    let mut join = Join::new(bag.path().to_path_buf(), &power.topic, &pose.topic);
+    let mut join = StampJoin::new(bag.path().to_path_buf(), &power.topic, &pose.topic);
     bag.for_each(|m| -> Result<(), E> {
         let bad = |index: usize, e: crate::cdr::CdrError| RosError::BadMessage {
             path: bag.path().to_path_buf(),
@@ -231,8 +231,10 @@ fn list(items: impl Iterator<Item = String>) -> String {
     }
 }
 
-/// The streaming join of battery readings to positions.
-struct Join {
+/// The streaming join of battery readings to positions, fed message by message in the
+/// recording's order (each topic's stamps strictly increasing, the two topics interleaved
+/// however the bag received them).
+pub struct StampJoin {
     path: PathBuf,
     power_topic: String,
     pose_topic: String,
@@ -250,8 +252,9 @@ struct Join {
     no_fix: usize,
 }
 
-impl Join {
-    fn new(path: PathBuf, power_topic: &str, pose_topic: &str) -> Self {
+impl StampJoin {
+    /// A join for the recording at `path` (named in errors) of the two topics.
+    pub fn new(path: PathBuf, power_topic: &str, pose_topic: &str) -> Self {
         Self {
             path,
             power_topic: power_topic.into(),
@@ -279,7 +282,8 @@ impl Join {
         }
     }
 
-    fn power<E: From<RosError>>(
+    /// The next battery reading.
+    pub fn power<E: From<RosError>>(
         &mut self,
         p: msgs::Power,
         sink: &mut impl FnMut(DriveSample) -> Result<(), E>,
@@ -306,7 +310,8 @@ impl Join {
         }
     }
 
-    fn pose<E: From<RosError>>(
+    /// The next position.
+    pub fn pose<E: From<RosError>>(
         &mut self,
         p: msgs::Position,
         sink: &mut impl FnMut(DriveSample) -> Result<(), E>,
@@ -334,6 +339,11 @@ impl Join {
             self.place(reading, sink)?;
         }
         Ok(())
+    }
+
+    /// Samples handed on, and readings before the first position and (so far) after the last.
+    pub fn counts(&self) -> (usize, usize, usize) {
+        (self.samples, self.before, self.pending.len())
     }
 
     /// Hands on a reading stamped no later than the newest position.

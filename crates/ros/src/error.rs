@@ -32,8 +32,9 @@ pub enum RosError {
     #[error("{path}: {message}")]
     NoTopic { path: PathBuf, message: String },
     #[error(
-        "{path}: topic {topic}: header stamp jumps backwards at message {index} ({from_s:.9} s -> {to_s:.9} s); \
-         a clock reset splits the drive: record or cut it as two bags"
+        "{path}: topic {topic}: message {index}: header stamp {from_s:.9} s -> {to_s:.9} s, not \
+         forward (the clock jumped backwards or repeated a stamp); a clock reset splits the \
+         drive: record or cut it as two bags"
     )]
     ClockBackwards {
         path: PathBuf,

@@ -27,7 +27,8 @@ pub mod nav2;
 
 pub use bag::{BagInfo, Recording, Storage, TopicInfo};
 pub use drive::{
-    Drive, DriveReport, DriveSample, DriveTopics, PoseUnits, TopicChoice, choose_drive, read_drive,
+    Drive, DriveReport, DriveSample, DriveTopics, PoseUnits, StampJoin, TopicChoice, choose_drive,
+    read_drive,
 };
 pub use error::{Result, RosError};
 pub use msgs::MessageType;

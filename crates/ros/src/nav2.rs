@@ -95,7 +95,7 @@ pub fn nav2_map(
     if let Some((i, v)) = values
         .iter()
         .enumerate()
-        .find(|&(_, &v)| !v.is_nan() && !blocked(v) && !(v.is_finite() && v >= 0.0))
+        .find(|&(_, &v)| !(v.is_nan() || blocked(v) || (v.is_finite() && v >= 0.0)))
     {
         return Err(export(format!(
             "pixel ({}, {}) holds e = {v}, not a finite non-negative J/m (give a threshold to \
