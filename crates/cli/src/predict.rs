@@ -259,7 +259,7 @@ fn predict_one(
         Some((i, n)) => method.shard_rows((w, h), &measurements, i, n)?,
         None => 0..h,
     };
-    let piece_georef = georef.as_ref().map(|g| piece_georef(g, rows.start));
+    let piece_georef = georef.as_ref().map(|g| g.rows_from(rows.start));
     let manifest = a.shard.map(|(i, n)| {
         let path = crate::mosaic::manifest_of(&job.out);
         let text = serde_json::to_string_pretty(&crate::mosaic::Manifest {
@@ -322,15 +322,6 @@ fn predict_one(
         "seconds": start.elapsed().as_secs_f64(),
         "detail": detail,
     }))
-}
-
-/// The georeferencing of the map rows from `first_row` on: the same, moved down that many rows.
-fn piece_georef(g: &Georef, first_row: usize) -> Georef {
-    let mut t = g.transform;
-    let r = first_row as f64;
-    t.0[0] += r * t.0[2];
-    t.0[3] += r * t.0[5];
-    Georef::from_transform(t, g.crs.clone())
 }
 
 /// The ground sample distance: the georeferencing's for a placed image (where --gsd would

@@ -39,6 +39,18 @@ fn python() -> Option<PathBuf> {
     }
 }
 
+/// Runs a GDAL tool: `false` where GDAL is not installed (a failure under CI).
+fn gdal(args: &[String]) -> bool {
+    match Process::new(&args[0]).args(&args[1..]).output() {
+        Ok(o) => {
+            assert!(o.status.success(), "{args:?}: {}", String::from_utf8_lossy(&o.stderr));
+            true
+        }
+        Err(_) if std::env::var_os("CI").is_none() => false,
+        Err(e) => panic!("{} (gdal-bin) is required under CI: {e}", args[0]),
+    }
+}
+
 fn json_of(out: &std::process::Output) -> serde_json::Value {
     assert!(
         out.status.success(),
@@ -451,6 +463,14 @@ fn four_shards_join_to_the_single_run_bit_for_bit() {
     };
     assert_eq!(bits(&single), bits(&joined));
     assert_eq!(single.georef, joined.georef);
+    // GDAL puts the pieces together by their own placement, to the same map.
+    let vrt = d("pieces.vrt");
+    let mut build = vec!["gdalbuildvrt".to_string(), "-q".into(), vrt.clone()];
+    build.extend(pieces.iter().cloned());
+    if gdal(&build) {
+        assert!(gdal(&["gdal_translate".into(), "-q".into(), vrt, d("vrt.tif")]));
+        assert_eq!(bits(&read(&d("vrt.tif"))), bits(&single));
+    }
     // A missing piece is named.
     let o = energymap()
         .args([

@@ -160,6 +160,26 @@ impl Georef {
         })
     }
 
+    /// The georeferencing of the image's rows from `first_row` on (a piece of a larger map):
+    /// the same CRS and keys, the placement moved down that many rows.
+    pub fn rows_from(&self, first_row: usize) -> Self {
+        let r = first_row as f64;
+        let mut out = self.clone();
+        let t = &mut out.transform.0;
+        t[0] += r * t[2];
+        t[3] += r * t[5];
+        let tags = &mut out.tags;
+        if tags.transformation.len() >= 16 {
+            let m = &mut tags.transformation;
+            m[3] += r * m[1];
+            m[7] += r * m[5];
+        } else if tags.tiepoints.len() >= 6 {
+            // The same tie point, at a raster row `first_row` higher up.
+            tags.tiepoints[1] -= r;
+        }
+        out
+    }
+
     /// Georeferencing from a world file's transform and an optional .prj (WKT), as GeoTIFF tags
     /// so maps written from it carry it inside.
     pub fn from_transform(transform: GeoTransform, crs: Crs) -> Self {
@@ -400,6 +420,23 @@ mod tests {
         assert!((c - 10.0).abs() < 1e-9 && (r - 20.0).abs() < 1e-9);
         assert_eq!(t.pixel_size(), (0.5, 0.5));
         assert!(GeoTransform([0.0; 6]).invert(1.0, 1.0).is_none());
+    }
+
+    #[test]
+    fn a_piece_keeps_the_keys_and_moves_its_placement_down() {
+        let crs = Crs::epsg(32640).unwrap();
+        let north_up = GeoTransform::north_up(300_000.0, 2_780_000.0, 0.5);
+        let rotated = GeoTransform([10.0, 0.1, 0.02, 20.0, 0.02, -0.1]);
+        for t in [north_up, rotated] {
+            let g = Georef::from_transform(t, crs.clone());
+            let piece = g.rows_from(40);
+            assert_eq!(piece.tags().key_directory, g.tags().key_directory);
+            let back = Georef::from_tags(piece.tags().clone()).unwrap();
+            let (x, y) = g.transform.apply(3.0, 45.0);
+            let (px, py) = back.transform.apply(3.0, 5.0);
+            assert!((x - px).abs() < 1e-6 && (y - py).abs() < 1e-6, "{t:?}");
+            assert_eq!(back.transform, piece.transform);
+        }
     }
 
     #[test]
