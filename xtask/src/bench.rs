@@ -355,19 +355,28 @@ fn status(cmd: &mut Command) -> Result<()> {
 
 /// Replaces the text between the markers; fails, changing nothing, if they are missing.
 fn update_readme(path: &Path, table: &str) -> Result<()> {
+    replace_between(path, BEGIN, END, table)
+}
+
+/// Replaces what lies between the markers `begin` and `end` in the file at `path` (a generated
+/// table) with `table`, atomically.
+pub(crate) fn replace_between(path: &Path, begin: &str, end: &str, table: &str) -> Result<()> {
     let text = fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    let (Some(a), Some(b)) = (text.find(BEGIN), text.find(END)) else {
-        bail!("{} has no '{BEGIN}' ... '{END}' markers", path.display());
+    let (Some(a), Some(b)) = (text.find(begin), text.find(end)) else {
+        bail!("{} has no '{begin}' ... '{end}' markers", path.display());
     };
     if b < a {
-        bail!(
-            "{}: the speed table's markers are out of order",
-            path.display()
-        );
+        bail!("{}: the table's markers are out of order", path.display());
     }
-    let updated = format!("{}{BEGIN}\n{table}{}", &text[..a], &text[b..]);
+    let updated = format!("{}{begin}\n{table}{}", &text[..a], &text[b..]);
     energymap_formats::io::write_text(path, &updated)?;
     Ok(())
+}
+
+/// The machine in one line: CPU model and cores.
+pub(crate) fn machine_line() -> String {
+    let m = Machine::detect();
+    format!("{} ({} cores)", m.model, m.cores)
 }
 
 #[cfg(test)]

@@ -7,6 +7,7 @@ mod bench;
 mod field_run;
 mod orthophoto;
 mod reproduce;
+mod ros_bench;
 mod vendor;
 
 #[global_allocator]
@@ -35,6 +36,10 @@ enum Command {
     /// GeoTIFF into a tiled GeoTIFF map; writes its time and peak memory to
     /// experiments/results/orthophoto.json.
     Orthophoto(orthophoto::Args),
+    /// The ROS 2 figures beside their peers: an hour-long recording ingested against its CSV,
+    /// and a sharded prediction against one process; writes experiments/results/ros_bench.json
+    /// and the table in docs/ros.md.
+    RosBench(ros_bench::Args),
     /// Write the inputs of README's field run in map coordinates: a Dubai orthophoto as a UTM
     /// GeoTIFF and GPS logs of simulated drives over it.
     FieldRun {
@@ -68,6 +73,7 @@ fn main() -> Result<()> {
         Command::Reproduce(args) => reproduce::run(&args),
         Command::Bench(args) => bench::run(&args, &workspace_root()),
         Command::Orthophoto(args) => orthophoto::run(&args, &workspace_root()),
+        Command::RosBench(args) => ros_bench::run(&args, &workspace_root()),
         Command::FieldRun { out } => field_run::run(&workspace_root(), &out),
         Command::Samples { out, seed } => {
             let root = workspace_root();

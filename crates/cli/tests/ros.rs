@@ -43,7 +43,11 @@ fn python() -> Option<PathBuf> {
 fn gdal(args: &[String]) -> bool {
     match Process::new(&args[0]).args(&args[1..]).output() {
         Ok(o) => {
-            assert!(o.status.success(), "{args:?}: {}", String::from_utf8_lossy(&o.stderr));
+            assert!(
+                o.status.success(),
+                "{args:?}: {}",
+                String::from_utf8_lossy(&o.stderr)
+            );
             true
         }
         Err(_) if std::env::var_os("CI").is_none() => false,
@@ -468,7 +472,12 @@ fn four_shards_join_to_the_single_run_bit_for_bit() {
     let mut build = vec!["gdalbuildvrt".to_string(), "-q".into(), vrt.clone()];
     build.extend(pieces.iter().cloned());
     if gdal(&build) {
-        assert!(gdal(&["gdal_translate".into(), "-q".into(), vrt, d("vrt.tif")]));
+        assert!(gdal(&[
+            "gdal_translate".into(),
+            "-q".into(),
+            vrt,
+            d("vrt.tif")
+        ]));
         assert_eq!(bits(&read(&d("vrt.tif"))), bits(&single));
     }
     // A missing piece is named.

@@ -319,8 +319,9 @@ fn for_each_sqlite<E: From<RosError>>(
 ) -> std::result::Result<(), E> {
     let db = open_sqlite(path)?;
     let topics = sqlite_topics(&db, path)?;
+    // rosbag2 indexes the timestamp, so rows stream in order (ties by row id) without a sort.
     let mut stmt = db
-        .prepare("SELECT topic_id, timestamp, data FROM messages ORDER BY timestamp, id")
+        .prepare("SELECT topic_id, timestamp, data FROM messages ORDER BY timestamp")
         .map_err(|e| sqlite_error(path, e))?;
     let mut rows = stmt.query([]).map_err(|e| sqlite_error(path, e))?;
     while let Some(row) = rows.next().map_err(|e| sqlite_error(path, e))? {
