@@ -175,21 +175,21 @@ pub struct IngestArgs {
     max_memory_mib: u64,
     /// Unit of the time column; a log whose samples then lie implausibly far apart (more
     /// than a minute) or close (under 10 us) is refused as having the wrong unit.
-    #[arg(long, value_enum, default_value_t = TimeUnitArg::S)]
+    #[arg(long, value_enum, default_value_t = TimeUnitArg::S, conflicts_with = "bag")]
     time_unit: TimeUnitArg,
     /// Measurements CSV to write; a PNG with the same stem is written beside it (both or
     /// neither).
     #[arg(long)]
     out: PathBuf,
-    #[arg(long, default_value = "time")]
+    #[arg(long, default_value = "time", conflicts_with = "bag")]
     time_col: String,
-    #[arg(long, default_value = "x")]
+    #[arg(long, default_value = "x", conflicts_with = "bag")]
     x_col: String,
-    #[arg(long, default_value = "y")]
+    #[arg(long, default_value = "y", conflicts_with = "bag")]
     y_col: String,
-    #[arg(long, default_value = "voltage")]
+    #[arg(long, default_value = "voltage", conflicts_with = "bag")]
     voltage_col: String,
-    #[arg(long, default_value = "current")]
+    #[arg(long, default_value = "current", conflicts_with = "bag")]
     current_col: String,
     /// Drop segments where the robot did not move instead of failing on them.
     #[arg(long)]

@@ -177,7 +177,7 @@ const CASES: &[Case] = &[
         names: &["--bag", "--telemetry"],
     },
     Case {
-        name: "export nav2 of a rotated-free map, negative top cost",
+        name: "export nav2 with a negative top cost",
         files: &[(
             "map.tif",
             Fixture::Map {
@@ -223,7 +223,7 @@ const CASES: &[Case] = &[
         names: &["p.csv", "row 2", "outside the 40x30 map"],
     },
     Case {
-        name: "export nav2 of an infinite cost",
+        name: "export nav2 of a corrupt map",
         files: &[("map.npy", Fixture::Bytes(b"not npy"))],
         args: &["export", "nav2", "--map", "@/map.npy", "--out", "@/nav"],
         names: &["map.npy"],

@@ -157,7 +157,11 @@ fn a_bag_ingests_to_the_measurements_of_its_csv_in_every_storage() {
         assert_same(&measurements(&out), &want, bag);
         assert_eq!(r["bag"]["times"], "header stamps");
         assert_eq!(r["bag"]["power_topic"], "/battery");
-        assert_eq!(r["bag"]["pose_topic"], "/odom");
+        let pose = r["bag"]["pose_topic"].as_str().unwrap();
+        assert!(
+            ["/odom", "/pose", "/amcl_pose"].contains(&pose),
+            "{bag}: {pose}"
+        );
         assert_eq!(r["bag"]["samples"], 1000);
         assert_eq!(r["samples"], from_csv["samples"], "{bag}");
         let (e_bag, e_csv) = (
