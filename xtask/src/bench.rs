@@ -3,8 +3,8 @@
 //! (`experiments/unet_torch.py` and `experiments/efficientnet_torch.py bench`, the same
 //! architectures),
 //! installed from PyPI into a virtual environment under the target folder when the machine's
-//! Python lacks it; then burn. Writes `experiments/results/speed.{md,json}` and the table in
-//! README's speed section.
+//! Python lacks it; then burn. Writes `experiments/results/speed.{md,json}` and the speed
+//! table of docs/performance.md.
 
 use std::fs;
 use std::path::{Path, PathBuf};
@@ -32,12 +32,12 @@ pub struct Args {
     /// Python with PyTorch; by default `python3`, or a virtual environment made for it.
     #[arg(long)]
     python: Option<PathBuf>,
-    /// Leave README.md as it is.
+    /// Leave docs/performance.md as it is.
     #[arg(long)]
     no_readme: bool,
 }
 
-/// Markers around the generated table in README.md.
+/// Markers around the generated table in docs/performance.md.
 const BEGIN: &str = "<!-- speed table: cargo xtask bench -->";
 const END: &str = "<!-- end of speed table -->";
 const BATCH: usize = 4;
@@ -94,8 +94,8 @@ pub fn run(args: &Args, root: &Path) -> Result<()> {
     )?;
     println!("{table}");
     if !args.no_readme {
-        update_readme(&root.join("README.md"), &table)?;
-        println!("README.md: speed table replaced");
+        update_readme(&root.join("docs/performance.md"), &table)?;
+        println!("docs/performance.md: speed table replaced");
     }
     Ok(())
 }

@@ -1,4 +1,4 @@
-//! Makes the inputs of README's field run in map coordinates, as a field team would bring them:
+//! Makes the inputs of the field run in docs/cli.md in map coordinates, as a field team would bring them:
 //! an orthophoto GeoTIFF in UTM zone 40N and GPS logs of a Rover's drives across it (WGS84
 //! longitude/latitude, time in ms, the battery manager's current negative while driving).
 //!

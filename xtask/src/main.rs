@@ -1,5 +1,5 @@
 //! Project tasks: `cargo xtask reproduce` (the study), `cargo xtask bench` (speed beside
-//! PyTorch), `cargo xtask samples` (README pictures) and `cargo xtask vendor` (the patched
+//! PyTorch), `cargo xtask samples` (the scene pictures) and `cargo xtask vendor` (the patched
 //! burn-flex). A thin layer over the library
 //! crates.
 
@@ -30,7 +30,7 @@ enum Command {
     /// Regenerate the study's tables and figures into experiments/results/<profile>/.
     Reproduce(reproduce::Args),
     /// Time training and inference of the U-Net beside PyTorch's, in one run; writes
-    /// experiments/results/speed.{md,json} and README's speed table.
+    /// experiments/results/speed.{md,json} and the speed table of docs/performance.md.
     Bench(bench::Args),
     /// Predict an orthophoto too large to hold (32,768 px square by default) from a tiled
     /// GeoTIFF into a tiled GeoTIFF map; writes its time and peak memory to
@@ -40,13 +40,16 @@ enum Command {
     /// and a sharded prediction against one process; writes experiments/results/ros_bench.json
     /// and the table in docs/ros.md.
     RosBench(ros_bench::Args),
-    /// Write the inputs of README's field run in map coordinates: a Dubai orthophoto as a UTM
+    /// Write the inputs of the CLI guide's field run in map coordinates: a Dubai orthophoto as a UTM
     /// GeoTIFF and GPS logs of simulated drives over it.
     FieldRun {
         #[arg(long, default_value = "target/field-run")]
         out: PathBuf,
     },
-    /// Regenerate the README's sample scene pictures.
+    /// Rewrite docs/results.md from the last quick and full runs' summary.json (reproduce
+    /// does it after every run).
+    Results,
+    /// Regenerate the sample scene pictures of docs/method.md.
     Samples {
         #[arg(long, default_value = "docs/images")]
         out: PathBuf,
@@ -74,6 +77,11 @@ fn main() -> Result<()> {
         Command::Bench(args) => bench::run(&args, &workspace_root()),
         Command::Orthophoto(args) => orthophoto::run(&args, &workspace_root()),
         Command::RosBench(args) => ros_bench::run(&args, &workspace_root()),
+        Command::Results => {
+            energymap_study::results_page::write_results_page(&workspace_root())?;
+            println!("wrote {}", energymap_study::results_page::PAGE);
+            Ok(())
+        }
         Command::FieldRun { out } => field_run::run(&workspace_root(), &out),
         Command::Samples { out, seed } => {
             let root = workspace_root();

@@ -193,7 +193,7 @@ struct ScheduleArgs {
 }
 
 /// Fine-tuning's schedule: the defaults are the best setting measured by `cargo xtask
-/// reproduce`'s `finetune_options` (README, "Fine-tuning"), sized to finish within 5 minutes on
+/// reproduce`'s `finetune_options` (docs/journal/2026-12-15-fine-tuning.md), sized to finish within 5 minutes on
 /// 2 CPU cores at 256 px.
 #[derive(Args)]
 struct FinetuneScheduleArgs {
@@ -240,7 +240,7 @@ struct FinetuneScheduleArgs {
     #[arg(long, default_value_t = 4, allow_negative_numbers = true, value_parser = crate::flags::int_in(1..=1024))]
     batch: usize,
     /// Adam step size (a positive number), reached after --warmup steps (6e-4 beat 3e-4 and
-    /// 1e-4 on both of the study's full-profile sites; see README, "Fine-tuning").
+    /// 1e-4 on both of the study's full-profile sites; see docs/journal/2026-12-15-fine-tuning.md).
     #[arg(long, default_value_t = 6e-4, allow_negative_numbers = true, value_parser = crate::flags::positive_f64)]
     lr: f64,
     /// Steps of a linear warm-up to --lr (0: the full step size from the first step, which

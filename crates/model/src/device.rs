@@ -75,7 +75,7 @@ pub fn devices(names: &str) -> Result<Vec<Device>> {
 /// mmap threshold, so each one was mapped, page-faulted in zeroed and unmapped again (with
 /// TLB shootdowns on both cores): 14 % of a training step's samples were in the kernel.
 /// Serving them from the heap instead trains about 20 % more images/s at widths 16 and 32
-/// (19 and 21 %; inference 22 and 26 %) with the same peak memory (README, the network's
+/// (19 and 21 %; inference 22 and 26 %) with the same peak memory (docs/performance.md, the network's
 /// speed section). Idempotent; it does nothing where the C library is not glibc.
 pub fn keep_freed_memory() {
     #[cfg(all(target_os = "linux", target_env = "gnu"))]

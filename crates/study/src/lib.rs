@@ -11,6 +11,7 @@ mod planning;
 mod real;
 mod report;
 pub mod results;
+pub mod results_page;
 mod scale_change;
 mod scaling;
 
@@ -209,10 +210,13 @@ pub fn run(args: &Options) -> Result<()> {
             dubai_finetuned: model("dubai"),
         },
         seconds: started.elapsed().as_secs_f64(),
+        commit: results_page::commit(&root),
+        machine: results_page::machine(),
     };
     let text = serde_json::to_string_pretty(&summary)? + "\n";
     write_text(&out.join("summary.json"), &text)?;
     report::write_report(&out, &summary)?;
+    results_page::write_results_page(&root)?;
     println!(
         "results in {} ({:.0} s)",
         out.display(),
@@ -285,6 +289,11 @@ pub(crate) struct Summary {
     pub models: Models,
     /// Wall time of this run (the stages it kept cost nothing).
     pub seconds: f64,
+    /// The commit and the machine it ran at (absent in summaries of earlier runs).
+    #[serde(default)]
+    pub commit: Option<String>,
+    #[serde(default)]
+    pub machine: Option<String>,
 }
 
 /// The checkpoints the study wrote, by role.
