@@ -71,6 +71,8 @@ enum Command {
 }
 
 fn main() -> Result<()> {
+    // As the CLI does: the CPU backend's freed activations stay in the heap for the next step.
+    energymap_model::keep_freed_memory();
     let cli = Cli::parse();
     match cli.command {
         Command::Reproduce(args) => reproduce::run(&args),

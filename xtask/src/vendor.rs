@@ -264,7 +264,18 @@ mod tests {
     #[test]
     fn vendored_burn_flex_is_the_release_plus_the_patches() {
         let root = crate::workspace_root();
-        let patches = check(&root).unwrap();
+        // The release comes from static.crates.io once (then from the target folder): offline
+        // and without it, the check says so and skips, except under CI.
+        let patches = match check(&root) {
+            Err(e)
+                if std::env::var_os("CI").is_none()
+                    && e.chain().any(|c| c.to_string().starts_with("downloading")) =>
+            {
+                eprintln!("burn-flex release not downloadable here: vendor check skipped ({e:#})");
+                return;
+            }
+            other => other.unwrap(),
+        };
         assert!(!patches.is_empty(), "the patch series is empty");
     }
 }

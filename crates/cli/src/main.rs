@@ -1,16 +1,14 @@
 //! `energymap`: from a drone orthophoto and robot logs to an energy map and a planned path.
 //! A thin layer over the library crates; every failure is one line naming what is wrong.
 
-mod bag;
+mod args;
 mod commands;
-mod export;
 mod flags;
+mod gsd;
 mod maps;
-mod model;
-mod mosaic;
-mod plan;
-mod predict;
-mod weights;
+mod outputs;
+mod shards;
+mod training;
 
 use std::process::ExitCode;
 
@@ -39,6 +37,9 @@ struct Cli {
 }
 
 fn main() -> ExitCode {
+    // The CPU backend's activations are freed and allocated again every step: keep them in
+    // the heap (docs/performance.md, "The allocator").
+    energymap_model::keep_freed_memory();
     let cli = match Cli::try_parse() {
         Ok(cli) => cli,
         Err(e) => return usage_error(e),

@@ -12,7 +12,8 @@ fn help_lists_every_subcommand() {
     let out = energymap().arg("--help").assert().success();
     let text = String::from_utf8(out.get_output().stdout.clone()).unwrap();
     for sub in [
-        "dataset", "ingest", "train", "finetune", "predict", "plan", "eval",
+        "dataset", "ingest", "train", "finetune", "predict", "plan", "eval", "truth", "weights",
+        "bag-info", "export", "mosaic",
     ] {
         assert!(text.contains(sub), "--help lacks {sub}");
     }
@@ -290,4 +291,93 @@ fn plan_rejects_bad_endpoints_and_maps() {
     energymap_formats::io::write_f32_tiff(&walled_path, &walled).unwrap();
     assert!(fail("0,0", "4,4", &walled_path).contains("unreachable"));
     assert!(!out.exists());
+}
+
+/// One JSON object from a successful run.
+fn json_run(args: &[&str]) -> serde_json::Value {
+    let out = energymap().args(args).assert().success();
+    serde_json::from_slice(&out.get_output().stdout).expect("one JSON object")
+}
+
+#[test]
+fn ingest_predict_and_plan_take_a_plain_image_at_one_default_gsd() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = |n: &str| dir.path().join(n).display().to_string();
+    image::RgbImage::from_pixel(40, 30, image::Rgb([90, 120, 60]))
+        .save(d("img.png"))
+        .unwrap();
+    // 2 m along row 10 at 0.2 m/s, 150 J/m: 30 J/s.
+    let mut log = String::from("time,x,y,voltage,current\n");
+    for k in 0..=20 {
+        log.push_str(&format!(
+            "{},{},1.05,24,1.25\n",
+            k as f64 * 0.5,
+            0.5 + k as f64 * 0.1
+        ));
+    }
+    std::fs::write(d("log.csv"), log).unwrap();
+    let i = json_run(&[
+        "ingest",
+        "--json",
+        "--telemetry",
+        &d("log.csv"),
+        "--image",
+        &d("img.png"),
+        "--out",
+        &d("m.csv"),
+    ]);
+    let p = json_run(&[
+        "predict",
+        "--json",
+        "--method",
+        "gp",
+        "--image",
+        &d("img.png"),
+        "--measurements",
+        &d("m.csv"),
+        "--out",
+        &d("e.tif"),
+    ]);
+    let q = json_run(&[
+        "plan",
+        "--json",
+        "--map",
+        &d("e.tif"),
+        "--from",
+        "1,1",
+        "--to",
+        "30,20",
+        "--out",
+        &d("p.csv"),
+    ]);
+    for (what, v) in [("ingest", &i), ("predict", &p), ("plan", &q)] {
+        assert_eq!(v["gsd_m"], 0.1, "{what}: {v}");
+        assert_eq!(v["gsd_source"], "default", "{what}");
+    }
+    // 2 m of drive at 0.1 m/px lie over 20 pixels of row 10 (columns 5 to 24).
+    assert!(
+        (i["distance_m"].as_f64().unwrap() - 2.0).abs() < 1e-9,
+        "{i}"
+    );
+    assert_eq!(i["measured_pixels"], 20);
+    let flagged = json_run(&[
+        "plan",
+        "--json",
+        "--map",
+        &d("e.tif"),
+        "--gsd",
+        "0.5",
+        "--from",
+        "1,1",
+        "--to",
+        "30,20",
+        "--out",
+        &d("p2.csv"),
+    ]);
+    assert_eq!(flagged["gsd_source"], "--gsd");
+    let ratio = flagged["length_m"].as_f64().unwrap() / q["length_m"].as_f64().unwrap();
+    assert!(
+        (ratio - 5.0).abs() < 1e-9,
+        "lengths scale with the GSD: {ratio}"
+    );
 }

@@ -10,6 +10,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 fn main() -> anyhow::Result<()> {
+    energymap_model::keep_freed_memory();
     let args: Vec<String> = std::env::args().skip(1).collect();
     let model = args
         .first()

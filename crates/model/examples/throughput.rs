@@ -6,6 +6,7 @@
 use energymap_model::{Backbone, Fusion, UNetConfig, measure_throughput};
 
 fn main() -> anyhow::Result<()> {
+    energymap_model::keep_freed_memory();
     let raw: Vec<String> = std::env::args().skip(1).collect();
     let args: Vec<usize> = raw.iter().filter_map(|a| a.parse().ok()).collect();
     let encoder = match raw.iter().find(|a| a.parse::<usize>().is_err()) {

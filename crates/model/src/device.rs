@@ -42,10 +42,7 @@ pub fn device(name: &str) -> Result<Device> {
         return Err(unknown(name, "only cuda devices take an index"));
     }
     match kind {
-        "cpu" | "flex" => {
-            keep_freed_memory();
-            Ok(Device::flex())
-        }
+        "cpu" | "flex" => Ok(Device::flex()),
         #[cfg(feature = "ndarray")]
         "ndarray" =>
         {
@@ -76,7 +73,9 @@ pub fn devices(names: &str) -> Result<Vec<Device>> {
 /// TLB shootdowns on both cores): 14 % of a training step's samples were in the kernel.
 /// Serving them from the heap instead trains about 20 % more images/s at widths 16 and 32
 /// (19 and 21 %; inference 22 and 26 %) with the same peak memory (docs/performance.md, the network's
-/// speed section). Idempotent; it does nothing where the C library is not glibc.
+/// speed section). A process-wide setting is the application's to make: the binaries and
+/// examples call it first thing in `main`; the library never does. Idempotent; it does nothing
+/// where the C library is not glibc.
 pub fn keep_freed_memory() {
     #[cfg(all(target_os = "linux", target_env = "gnu"))]
     {

@@ -14,6 +14,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 fn main() -> anyhow::Result<()> {
+    energymap_model::keep_freed_memory();
     // A 256 px cornfield scene, measured by the Rover along 6-16 random transects.
     let robot = RobotProfile::builtin("rover").expect("a built-in robot");
     let sample = SampleConfig::default();

@@ -2,19 +2,19 @@
 //! (streamed tile row by tile row, so an orthophoto of any size fits in memory) or the GP.
 //! Georeferenced images give georeferenced maps; a folder of images gives a map each.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use energymap_data::Measurements;
 use energymap_formats::MeasurementsCsv;
-use energymap_geo::{Georef, MemoryCap, Orthophoto};
+use energymap_geo::{MemoryCap, Orthophoto};
 use energymap_model::TileOptions;
 use energymap_pipeline::{Bar, GpPredictor, MapPredictor, UNetPredictor};
 use serde_json::{Value, json};
 
-use crate::model::{CommonArgs, Method};
+use crate::args::{CommonArgs, Method};
 
 #[derive(Args)]
 pub struct PredictArgs {
@@ -37,8 +37,8 @@ pub struct PredictArgs {
     /// unet: the network; gp: Gaussian-process regression from the measurements alone.
     #[arg(long, value_enum, default_value_t = Method::Unet)]
     method: Method,
-    /// Ground sample distance (m/px) of a plain image (the GP's length scales are in metres;
-    /// default 0.1); a georeferenced image states its own.
+    /// Ground sample distance (m/px) of a plain image (default 0.1; the GP's length scales
+    /// are in metres); a georeferenced image states its own.
     #[arg(long, allow_negative_numbers = true, value_parser = crate::flags::positive_f64)]
     gsd: Option<f64>,
     /// Tile side (px) for large images (16 to 8192).
@@ -136,7 +136,7 @@ struct Job {
 fn jobs(a: &PredictArgs) -> Result<Vec<Job>> {
     if !a.image.is_dir() {
         crate::maps::check_out(&a.out)?;
-        let png = crate::commands::picture_beside(&a.out, "energy map")?;
+        let png = crate::outputs::picture_beside(&a.out, "energy map")?;
         return Ok(vec![Job {
             image: a.image.clone(),
             measurements: a.measurements.clone(),
@@ -196,7 +196,7 @@ fn jobs(a: &PredictArgs) -> Result<Vec<Job>> {
             );
         }
         let out = a.out.join(format!("{stem}.tif"));
-        let png = crate::commands::picture_beside(&out, "energy map")?;
+        let png = crate::outputs::picture_beside(&out, "energy map")?;
         jobs.push(Job {
             image,
             measurements,
@@ -238,7 +238,7 @@ fn predict_one(
     let mut ortho = Orthophoto::open(&job.image, cap)?;
     let (w, h) = ortho.size();
     let georef = ortho.georef().cloned();
-    let gsd = ground_sample_distance(a.gsd, georef.as_ref(), &job.image, (w, h))?;
+    let (gsd, gsd_source) = crate::gsd::resolve(a.gsd, georef.as_ref(), &job.image, (w, h))?;
     let measurements = Measurements::read_csv(&job.measurements, w, h)?;
     if measurements.is_empty() {
         bail!(
@@ -261,8 +261,8 @@ fn predict_one(
     };
     let piece_georef = georef.as_ref().map(|g| g.rows_from(rows.start));
     let manifest = a.shard.map(|(i, n)| {
-        let path = crate::mosaic::manifest_of(&job.out);
-        let text = serde_json::to_string_pretty(&crate::mosaic::Manifest {
+        let path = crate::shards::manifest_of(&job.out);
+        let text = serde_json::to_string_pretty(&crate::shards::Manifest {
             shard: i,
             of: n,
             rows: (rows.start, rows.end),
@@ -315,6 +315,7 @@ fn predict_one(
         "rows": [rows.start, rows.end],
         "shard": a.shard.map(|(i, n)| json!({ "index": i, "of": n })),
         "gsd_m": gsd,
+        "gsd_source": gsd_source.name(),
         "crs": georef.as_ref().map(|g| g.crs.name()),
         "measurements": measurements.len(),
         "e_min_j_per_m": lo,
@@ -322,29 +323,4 @@ fn predict_one(
         "seconds": start.elapsed().as_secs_f64(),
         "detail": detail,
     }))
-}
-
-/// The ground sample distance: the georeferencing's for a placed image (where --gsd would
-/// contradict it), --gsd or 0.1 m/px for a plain one.
-pub fn ground_sample_distance(
-    flag: Option<f64>,
-    georef: Option<&Georef>,
-    image: &Path,
-    (w, h): (usize, usize),
-) -> Result<f64> {
-    match (georef, flag) {
-        (Some(g), Some(gsd)) => {
-            let own = g.gsd_m(w, h);
-            if (own - gsd).abs() > 0.01 * own {
-                bail!(
-                    "--gsd {gsd}: {} is georeferenced at {own:.4} m/px; leave --gsd out",
-                    image.display()
-                );
-            }
-            Ok(own)
-        }
-        (Some(g), None) => Ok(g.gsd_m(w, h)),
-        (None, Some(gsd)) => Ok(gsd),
-        (None, None) => Ok(0.1),
-    }
 }

@@ -48,8 +48,8 @@ struct Nav2Args {
     /// (unknown).
     #[arg(long, value_enum, default_value_t = NanArg::Occupied)]
     nan: NanArg,
-    /// Cell size (m) of a map without georeferencing (default 1); a georeferenced map states
-    /// its own.
+    /// Cell size (m) of a map without georeferencing (default 0.1, as `predict` takes a plain
+    /// image); a georeferenced map states its own.
     #[arg(long, allow_negative_numbers = true, value_parser = crate::flags::positive_f64)]
     gsd: Option<f64>,
     /// The map frame's name in the path's headers.
@@ -93,7 +93,8 @@ fn nav2_export(a: &Nav2Args, quiet: bool) -> Result<()> {
     OutputSet::check(&outputs)?;
     let placed = crate::maps::read(&a.map, MemoryCap::mib(a.max_memory_mib))?;
     let (w, h) = (placed.map.width(), placed.map.height());
-    let frame = map_frame(&a.map, placed.georef.as_ref(), a.gsd, (w, h))?;
+    let (gsd, _) = crate::gsd::resolve(a.gsd, placed.georef.as_ref(), &a.map, (w, h))?;
+    let frame = map_frame(&a.map, placed.georef.as_ref(), gsd, (w, h))?;
     let scaling = CostScaling {
         top_j_per_m: a.top_cost,
         threshold_j_per_m: a.threshold,
@@ -163,12 +164,12 @@ fn nav2_export(a: &Nav2Args, quiet: bool) -> Result<()> {
 fn map_frame(
     path: &Path,
     georef: Option<&Georef>,
-    gsd: Option<f64>,
+    gsd: f64,
     (w, h): (usize, usize),
 ) -> Result<MapFrame> {
     let Some(g) = georef else {
         return Ok(MapFrame {
-            resolution_m: gsd.unwrap_or(1.0),
+            resolution_m: gsd,
             origin: (0.0, 0.0),
             width: w,
             height: h,
@@ -188,13 +189,6 @@ fn map_frame(
             path.display(),
             t[1],
             -t[5]
-        );
-    }
-    if gsd.is_some_and(|s| (s - t[1]).abs() > 0.01 * t[1]) {
-        bail!(
-            "--gsd: {} is georeferenced at {} m/px; leave --gsd out",
-            path.display(),
-            t[1]
         );
     }
     Ok(MapFrame {

@@ -35,8 +35,8 @@ pub struct PlanArgs {
     /// --from and --to are pixels (column, row), even on a georeferenced map.
     #[arg(long)]
     pixels: bool,
-    /// Ground sample distance (m/px) of a map without georeferencing (default 1); a
-    /// georeferenced map states its own.
+    /// Ground sample distance (m/px) of a map without georeferencing (default 0.1, as
+    /// `predict` and `ingest` take a plain image); a georeferenced map states its own.
     #[arg(long, allow_negative_numbers = true, value_parser = crate::flags::positive_f64)]
     gsd: Option<f64>,
     /// Waypoints are the fewest path vertices that keep the path within this distance (m) of
@@ -151,7 +151,7 @@ fn parse_point(s: &str) -> Result<(f64, f64), String> {
 }
 
 pub fn run(a: &PlanArgs) -> Result<()> {
-    let png = crate::commands::picture_beside(&a.out, "path CSV")?;
+    let png = crate::outputs::picture_beside(&a.out, "path CSV")?;
     let waypoints_csv = a.out.with_extension("waypoints.csv");
     let geojson = a.out.with_extension("geojson");
     OutputSet::check(&[&a.out, &png, &waypoints_csv, &geojson])?;
@@ -160,16 +160,12 @@ pub fn run(a: &PlanArgs) -> Result<()> {
     }
     let placed = crate::maps::read(&a.map, MemoryCap::mib(a.max_memory_mib))?;
     let (grid, georef) = (placed.map, placed.georef);
-    // A plain map without --gsd is planned in pixels (1 m/px), as before georeferencing.
-    let gsd = match (&georef, a.gsd) {
-        (None, None) => 1.0,
-        _ => crate::predict::ground_sample_distance(
-            a.gsd,
-            georef.as_ref(),
-            &a.map,
-            (grid.width(), grid.height()),
-        )?,
-    };
+    let (gsd, gsd_source) = crate::gsd::resolve(
+        a.gsd,
+        georef.as_ref(),
+        &a.map,
+        (grid.width(), grid.height()),
+    )?;
     // Every input is checked before the search, and the search before anything is written.
     let background = a
         .image
@@ -196,6 +192,8 @@ pub fn run(a: &PlanArgs) -> Result<()> {
     summary["shortest_energy_j"] = json!(shortest_energy);
     summary["savings_pct"] = json!(savings);
     summary["path_csv"] = json!(a.out.display().to_string());
+    summary["gsd_m"] = json!(gsd);
+    summary["gsd_source"] = json!(gsd_source.name());
     let frame = Frame {
         gsd,
         georef: georef.as_ref(),
@@ -280,7 +278,12 @@ pub fn run(a: &PlanArgs) -> Result<()> {
                 100.0 * gap
             );
         }
-        println!("wrote {} and {}", a.out.display(), png.display());
+        println!(
+            "wrote {} and {}{}",
+            a.out.display(),
+            png.display(),
+            crate::gsd::note(gsd_source)
+        );
     }
     Ok(())
 }

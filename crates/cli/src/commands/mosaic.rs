@@ -2,12 +2,12 @@
 //! whole map rows computed with every tile they need, so the joined map equals the single
 //! run's to the last bit; the mosaic only checks that the pieces fit and copies rows.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
+use crate::shards::{Manifest, manifest_of};
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use energymap_geo::{Georef, MemoryCap};
-use serde::{Deserialize, Serialize};
 
 #[derive(Args)]
 pub struct MosaicArgs {
@@ -23,28 +23,9 @@ pub struct MosaicArgs {
     max_memory_mib: u64,
 }
 
-/// What a piece is: written beside it by `predict --shard`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Manifest {
-    pub shard: usize,
-    pub of: usize,
-    /// Rows [start, end) of the whole map.
-    pub rows: (usize, usize),
-    /// The whole map's size.
-    pub width: usize,
-    pub height: usize,
-    /// The orthophoto the map is of.
-    pub image: String,
-}
-
-/// The manifest beside a piece: `<stem>.shard.json`.
-pub fn manifest_of(piece: &Path) -> PathBuf {
-    piece.with_extension("shard.json")
-}
-
 pub fn run(a: &MosaicArgs, quiet: bool) -> Result<()> {
     crate::maps::check_out(&a.out)?;
-    let png = crate::commands::picture_beside(&a.out, "energy map")?;
+    let png = crate::outputs::picture_beside(&a.out, "energy map")?;
     let pieces = pieces(&a.pieces)?;
     let first = &pieces[0].1;
     let (w, h) = (first.width, first.height);
