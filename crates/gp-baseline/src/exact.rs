@@ -127,7 +127,9 @@ pub fn lml_gradient(observations: &Observations, params: &GpParams) -> Result<Lm
     let kinv = llt.inverse();
     let p = *params;
     let [lx, ly] = p.length_scale;
-    let g = (0..n)
+    // Each column's terms in parallel, summed in column order: a parallel reduce would add
+    // them in an order that changes with the threads' timing, and the fit with it.
+    let columns: Vec<[f64; 4]> = (0..n)
         .into_par_iter()
         .map(|j| {
             let col = kinv.col_as_slice(j);
@@ -148,10 +150,10 @@ pub fn lml_gradient(observations: &Observations, params: &GpParams) -> Result<Lm
             }
             acc
         })
-        .reduce(
-            || [0.0; 4],
-            |a, b| [a[0] + b[0], a[1] + b[1], a[2] + b[2], a[3] + b[3]],
-        );
+        .collect();
+    let g = columns.iter().fold([0.0; 4], |a, b| {
+        [a[0] + b[0], a[1] + b[1], a[2] + b[2], a[3] + b[3]]
+    });
     Ok(LmlGradient {
         lml,
         gradient: g.map(|v| 0.5 * v),

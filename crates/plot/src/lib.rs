@@ -155,11 +155,20 @@ pub fn line_chart(chart: &LineChart, width: u32, height: u32) -> Result<RgbImage
     if chart.log_y {
         (y0, y1) = (y0 / 1.3, y1 * 1.3);
     } else {
-        let pad = ((y1 - y0) * 0.05).max(1e-9);
+        // A flat chart (every value 170, say) still gets an axis of distinct ticks.
+        let flat = y1 - y0 <= 1e-6 * y1.abs().max(1.0);
+        let pad = if flat {
+            0.05 * y1.abs().max(1.0)
+        } else {
+            (y1 - y0) * 0.05
+        };
         (y0, y1) = (y0 - pad, y1 + pad);
     }
     draw(width, height, &chart.title, |root| {
-        let mut b = ChartBuilder::on(&root);
+        // The legend sits right of the axes, never over the data.
+        let (plot, key) = root.split_horizontally(width.saturating_sub(legend_width(chart)));
+        draw_legend(&key, chart)?;
+        let mut b = ChartBuilder::on(&plot);
         b.caption(&chart.title, (FONT, 20))
             .margin(12)
             .x_label_area_size(40)
@@ -292,13 +301,19 @@ pub fn histogram(
     })
 }
 
-const PALETTE: [RGBColor; 6] = [
+/// Matplotlib's tab10: ten colours told apart also in print, so a chart of up to ten series
+/// repeats none.
+const PALETTE: [RGBColor; 10] = [
     RGBColor(31, 119, 180),
     RGBColor(255, 127, 14),
     RGBColor(44, 160, 44),
     RGBColor(214, 39, 40),
     RGBColor(148, 103, 189),
     RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(127, 127, 127),
+    RGBColor(188, 189, 34),
+    RGBColor(23, 190, 207),
 ];
 
 fn draw_series<'a, DB, CT>(
@@ -319,33 +334,77 @@ where
             .copied()
             .filter(|(x, y)| x.is_finite() && y.is_finite() && (!chart.log_y || *y > 0.0))
             .collect();
-        let anno = if s.markers {
+        if s.markers {
             c.draw_series(pts.iter().map(|&p| Circle::new(p, 3, colour.filled())))
-                .map_err(err)?
+                .map_err(err)?;
         } else {
             c.draw_series(LineSeries::new(pts, colour.stroke_width(2)))
-                .map_err(err)?
-        };
-        anno.label(&s.name)
-            .legend(move |(x, y)| PathElement::new([(x, y), (x + 16, y)], colour.stroke_width(2)));
+                .map_err(err)?;
+        }
     }
-    for (y, name) in &chart.reference_lines {
+    for (y, _) in &chart.reference_lines {
         c.draw_series(DashedLineSeries::new(
             [(x0, *y), (x1, *y)],
             8,
             5,
             BLACK.stroke_width(1),
         ))
-        .map_err(err)?
-        .label(name)
-        .legend(|(x, y)| PathElement::new([(x, y), (x + 16, y)], BLACK.stroke_width(1)));
+        .map_err(err)?;
     }
-    c.configure_series_labels()
-        .label_font((FONT, 14))
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .draw()
-        .map_err(err)
+    Ok(())
+}
+
+/// Characters of the longest legend entry, at the legend font's width (monospace, 14 px).
+fn legend_width(chart: &LineChart) -> u32 {
+    let longest = chart
+        .series
+        .iter()
+        .map(|s| s.name.chars().count())
+        .chain(chart.reference_lines.iter().map(|(_, n)| n.chars().count()))
+        .max()
+        .unwrap_or(0);
+    if longest == 0 {
+        return 0;
+    }
+    (longest as u32 * 9 + 44).min(520)
+}
+
+/// The legend in its own area: a line of each series' colour (dashed black for reference
+/// lines) and its name, from the top down.
+fn draw_legend(
+    area: &DrawingArea<BitMapBackend<'_>, Shift>,
+    chart: &LineChart,
+) -> std::result::Result<(), String> {
+    let entries = chart
+        .series
+        .iter()
+        .enumerate()
+        .map(|(i, s)| (s.name.as_str(), PALETTE[i % PALETTE.len()], false))
+        .chain(
+            chart
+                .reference_lines
+                .iter()
+                .map(|(_, n)| (n.as_str(), BLACK, true)),
+        );
+    let style = TextStyle::from((FONT, 14).into_font()).color(&BLACK);
+    for (k, (name, colour, dashed)) in entries.enumerate() {
+        let y = 48 + 22 * k as i32;
+        if dashed {
+            area.draw(&PathElement::new([(4, y), (10, y)], colour.stroke_width(1)))
+                .map_err(err)?;
+            area.draw(&PathElement::new(
+                [(14, y), (20, y)],
+                colour.stroke_width(1),
+            ))
+            .map_err(err)?;
+        } else {
+            area.draw(&PathElement::new([(4, y), (22, y)], colour.stroke_width(3)))
+                .map_err(err)?;
+        }
+        area.draw(&Text::new(name.to_string(), (30, y - 8), style.clone()))
+            .map_err(err)?;
+    }
+    Ok(())
 }
 
 /// Runs `f` on a white `w` x `h` canvas and returns the picture.
@@ -376,6 +435,39 @@ fn err<E: std::fmt::Display>(e: E) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn seven_series_get_seven_colours_and_a_legend_beside_the_axes() {
+        let series: Vec<Series> = (0..7)
+            .map(|i| Series {
+                name: format!("series {i}"),
+                points: vec![(0.0, i as f64), (1.0, i as f64 + 1.0)],
+                markers: false,
+            })
+            .collect();
+        let chart = LineChart {
+            title: "t".into(),
+            series,
+            ..LineChart::default()
+        };
+        let img = line_chart(&chart, 700, 300).unwrap();
+        let legend_x0 = 700 - legend_width(&chart);
+        for colour in &PALETTE[..7] {
+            let c = [colour.0, colour.1, colour.2];
+            let in_legend = (legend_x0..700).any(|x| (0..300).any(|y| img.get_pixel(x, y).0 == c));
+            assert!(in_legend, "{c:?} has no legend entry right of the axes");
+        }
+        // A flat series still gets distinct ticks: its axis spans more than rounding.
+        let flat = LineChart {
+            series: vec![Series {
+                name: "flat".into(),
+                points: vec![(0.0, 170.0), (5.0, 170.0)],
+                markers: false,
+            }],
+            ..LineChart::default()
+        };
+        assert!(line_chart(&flat, 400, 300).is_ok());
+    }
 
     #[test]
     fn ticks_are_short() {

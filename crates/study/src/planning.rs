@@ -68,8 +68,9 @@ pub fn path_planning(cx: &mut Context) -> Result<Outcome> {
             let gsd = cx.dataset.sample.logging.gsd_m as f64;
             let mut rng = ChaCha8Rng::seed_from_u64(cx.seed ^ 0x7061_7468 ^ scene.len() as u64);
             let mut tries = 0;
-            // The figure shows the pair that saves most: where the map matters.
-            let mut best_figure: Option<(f64, image::RgbImage)> = None;
+            // The figure shows the pair where the true map offers most over the shortest path
+            // (then where the predicted map saves most): a pair on uniform ground shows nothing.
+            let mut best_figure: Option<((f64, f64), image::RgbImage)> = None;
             let planned = |results: &Vec<(Backbone, PairResult)>| {
                 results
                     .iter()
@@ -84,8 +85,9 @@ pub fn path_planning(cx: &mut Context) -> Result<Outcome> {
                     continue;
                 };
                 let (r, img) = r;
-                if best_figure.as_ref().is_none_or(|(v, _)| r.savings_pct > *v) {
-                    best_figure = Some((r.savings_pct, img));
+                let score = (r.possible_pct, r.savings_pct);
+                if best_figure.as_ref().is_none_or(|(v, _)| score > *v) {
+                    best_figure = Some((score, img));
                 }
                 results.push((encoder, r));
             }
@@ -304,6 +306,10 @@ fn plan_pair(
             (best.path.cells.as_slice(), [0, 200, 255]),
             (optimal.path.cells.as_slice(), [230, 20, 20]),
         ];
+        // Each path outlined in black first, so white and cyan show on light ground too.
+        for &(cells, _) in &paths {
+            draw_paths(&mut img, &[(cells, [0, 0, 0])], 1);
+        }
         draw_paths(&mut img, &paths, 0);
         let img = image::imageops::resize(
             &img,
