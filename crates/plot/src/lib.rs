@@ -126,7 +126,7 @@ pub fn titled(picture: &RgbImage, title: &str) -> Result<RgbImage> {
     Ok(out)
 }
 
-/// A line chart of `width` x `height` px.
+/// A line chart whose axes take `width` x `height` px, its legend in rows below them.
 pub fn line_chart(chart: &LineChart, width: u32, height: u32) -> Result<RgbImage> {
     let all: Vec<(f64, f64)> = chart
         .series
@@ -164,10 +164,12 @@ pub fn line_chart(chart: &LineChart, width: u32, height: u32) -> Result<RgbImage
         };
         (y0, y1) = (y0 - pad, y1 + pad);
     }
-    draw(width, height, &chart.title, |root| {
-        // The legend sits right of the axes, never over the data.
-        let (plot, key) = root.split_horizontally(width.saturating_sub(legend_width(chart)));
-        draw_legend(&key, chart)?;
+    // The legend goes below the axes, never over the data: the picture grows by its rows, so
+    // the axes keep the size asked for.
+    let layout = legend_layout(chart, width);
+    draw(width, height + layout.height, &chart.title, |root| {
+        let (plot, key) = root.split_vertically(height);
+        draw_legend(&key, chart, &layout)?;
         let mut b = ChartBuilder::on(&plot);
         b.caption(&chart.title, (FONT, 20))
             .margin(12)
@@ -354,26 +356,51 @@ where
     Ok(())
 }
 
-/// Characters of the longest legend entry, at the legend font's width (monospace, 14 px).
-fn legend_width(chart: &LineChart) -> u32 {
-    let longest = chart
+/// Where the legend's entries go: in one or two columns of `column` px, `height` px in all.
+struct LegendLayout {
+    columns: usize,
+    column: u32,
+    height: u32,
+}
+
+/// Legend rows height.
+const LEGEND_ROW: u32 = 22;
+
+fn legend_layout(chart: &LineChart, width: u32) -> LegendLayout {
+    let names = chart
         .series
         .iter()
         .map(|s| s.name.chars().count())
-        .chain(chart.reference_lines.iter().map(|(_, n)| n.chars().count()))
-        .max()
-        .unwrap_or(0);
-    if longest == 0 {
-        return 0;
+        .chain(chart.reference_lines.iter().map(|(_, n)| n.chars().count()));
+    let (count, longest) = names.fold((0usize, 0usize), |(n, l), c| (n + 1, l.max(c)));
+    if count == 0 {
+        return LegendLayout {
+            columns: 1,
+            column: width,
+            height: 0,
+        };
     }
-    (longest as u32 * 9 + 44).min(520)
+    // Monospace at 14 px is about 9 px a character, after a 40 px line sample.
+    let column = longest as u32 * 9 + 48;
+    let columns = if count > 1 && 2 * column + 64 <= width {
+        2
+    } else {
+        1
+    };
+    let rows = count.div_ceil(columns) as u32;
+    LegendLayout {
+        columns,
+        column,
+        height: rows * LEGEND_ROW + 12,
+    }
 }
 
-/// The legend in its own area: a line of each series' colour (dashed black for reference
-/// lines) and its name, from the top down.
+/// The legend in its own area under the axes: a line of each series' colour (dashed black
+/// for reference lines) and its name, row by row.
 fn draw_legend(
     area: &DrawingArea<BitMapBackend<'_>, Shift>,
     chart: &LineChart,
+    layout: &LegendLayout,
 ) -> std::result::Result<(), String> {
     let entries = chart
         .series
@@ -388,20 +415,19 @@ fn draw_legend(
         );
     let style = TextStyle::from((FONT, 14).into_font()).color(&BLACK);
     for (k, (name, colour, dashed)) in entries.enumerate() {
-        let y = 48 + 22 * k as i32;
+        let (row, col) = (k / layout.columns, k % layout.columns);
+        let x = 64 + (col as u32 * layout.column) as i32;
+        let y = (row as u32 * LEGEND_ROW + LEGEND_ROW / 2 + 4) as i32;
+        let line = |from: i32, to: i32, width: u32| {
+            PathElement::new([(x + from, y), (x + to, y)], colour.stroke_width(width))
+        };
         if dashed {
-            area.draw(&PathElement::new([(4, y), (10, y)], colour.stroke_width(1)))
-                .map_err(err)?;
-            area.draw(&PathElement::new(
-                [(14, y), (20, y)],
-                colour.stroke_width(1),
-            ))
-            .map_err(err)?;
+            area.draw(&line(0, 8, 1)).map_err(err)?;
+            area.draw(&line(14, 22, 1)).map_err(err)?;
         } else {
-            area.draw(&PathElement::new([(4, y), (22, y)], colour.stroke_width(3)))
-                .map_err(err)?;
+            area.draw(&line(0, 22, 3)).map_err(err)?;
         }
-        area.draw(&Text::new(name.to_string(), (30, y - 8), style.clone()))
+        area.draw(&Text::new(name.to_string(), (x + 30, y - 8), style.clone()))
             .map_err(err)?;
     }
     Ok(())
@@ -437,7 +463,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn seven_series_get_seven_colours_and_a_legend_beside_the_axes() {
+    fn seven_series_get_seven_colours_and_a_legend_below_the_axes() {
         let series: Vec<Series> = (0..7)
             .map(|i| Series {
                 name: format!("series {i}"),
@@ -451,11 +477,13 @@ mod tests {
             ..LineChart::default()
         };
         let img = line_chart(&chart, 700, 300).unwrap();
-        let legend_x0 = 700 - legend_width(&chart);
+        // Two columns of four rows below the 300 px of axes.
+        assert_eq!(img.height(), 300 + 4 * LEGEND_ROW + 12);
         for colour in &PALETTE[..7] {
             let c = [colour.0, colour.1, colour.2];
-            let in_legend = (legend_x0..700).any(|x| (0..300).any(|y| img.get_pixel(x, y).0 == c));
-            assert!(in_legend, "{c:?} has no legend entry right of the axes");
+            let in_legend =
+                (0..700).any(|x| (300..img.height()).any(|y| img.get_pixel(x, y).0 == c));
+            assert!(in_legend, "{c:?} has no legend entry below the axes");
         }
         // A flat series still gets distinct ticks: its axis spans more than rounding.
         let flat = LineChart {
@@ -511,7 +539,8 @@ mod tests {
             log_y: true,
         };
         let img = line_chart(&chart, 400, 300).unwrap();
-        assert_eq!(img.dimensions(), (400, 300));
+        // The axes keep 400 x 300; the legend's one row (two entries side by side) is added.
+        assert_eq!(img.dimensions(), (400, 300 + LEGEND_ROW + 12));
         assert!(img.pixels().any(|p| p.0 != [255, 255, 255]));
         let empty = LineChart {
             series: vec![],
