@@ -3,17 +3,17 @@
 //! the report. An application over the pipeline crate (its errors are `anyhow`'s); a library
 //! so that its stage logic is tested and the xtask stays a command line.
 
-mod adaptation;
 pub mod alloc;
-mod network;
+mod context;
+mod experiments;
+mod figures;
 pub mod orthophoto;
-mod planning;
+mod profile;
 mod real;
 mod report;
 pub mod results;
 pub mod results_page;
 mod scale_change;
-mod scaling;
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -49,41 +49,104 @@ pub struct Options {
     pub head: Option<energymap_model::Head>,
 }
 
-/// An experiment of the study and the trained networks it reads (`models/<name>`): they are
-/// part of its stage inputs, so retraining one reruns the experiments that read it.
+/// An experiment of the study, the trained networks it reads (`models/<name>`) and how it
+/// runs. The networks are part of its stage inputs, so retraining one reruns the experiments
+/// that read it.
 pub struct Experiment {
     pub name: &'static str,
     pub models: &'static [&'static str],
+    run: fn(&mut Run<'_>) -> Result<Outcome>,
 }
 
-const fn experiment(name: &'static str, models: &'static [&'static str]) -> Experiment {
-    Experiment { name, models }
+/// What an experiment's run sees: the shared context, the flags, the output folder, and the
+/// dataset's splits (the `dataset` experiment leaves them for the next ones).
+struct Run<'a> {
+    cx: &'a mut context::Context,
+    args: &'a Options,
+    out: &'a Path,
+    splits: &'a mut Option<Vec<SplitSummary>>,
+    data_dir: &'a Path,
+}
+
+const fn experiment(
+    name: &'static str,
+    models: &'static [&'static str],
+    run: fn(&mut Run<'_>) -> Result<Outcome>,
+) -> Experiment {
+    Experiment { name, models, run }
 }
 
 /// Every experiment of the study, in run order.
 pub const EXPERIMENTS: [Experiment; 16] = [
-    experiment("dataset", &[]),
-    experiment("transect_coverage", &[]),
-    experiment("scene_samples", &[]),
-    experiment("gp_sampling", &[]),
+    experiment("dataset", &[], |r| {
+        *r.splits = Some(dataset_stage(r.data_dir, &r.cx.dataset, r.args.force)?);
+        Ok(Outcome::Files)
+    }),
+    experiment("transect_coverage", &[], |r| {
+        let s = r.splits.as_deref().context("dataset stage did not run")?;
+        let draws = if r.args.full { 4000 } else { 1000 };
+        let mean = transect_coverage(r.out, s, r.args.seed, draws)?;
+        Ok(Outcome::TransectCoverage(results::TransectCoverage {
+            mean,
+        }))
+    }),
+    experiment("scene_samples", &[], |r| {
+        let paths = write_scene_samples(&r.out.join("figures"), r.args.seed, true)?;
+        println!("[scene_samples] wrote {} figures", paths.len());
+        Ok(Outcome::Files)
+    }),
+    experiment("gp_sampling", &[], |r| {
+        let maps = if r.args.full { 20 } else { 4 };
+        let (uniform_mare, transect_mare) = gp_sampling(r.out, r.args.seed, maps)?;
+        Ok(Outcome::GpSampling(results::GpSampling {
+            uniform_mare,
+            transect_mare,
+        }))
+    }),
     experiment(
         "map_building",
         &["early", "lite-early", "lite-early-unfrozen"],
+        |r| experiments::map_building::map_building(r.cx),
     ),
-    experiment("heldout_transects", &["early"]),
-    experiment("similar_area", &["early"]),
-    experiment("finetune_new_robot", &["early", "lite-early-unfrozen"]),
-    experiment("finetune_options", &["early"]),
-    experiment("measurement_ablation", &["early"]),
+    experiment("heldout_transects", &["early"], |r| {
+        experiments::heldout_transects::heldout_transects(r.cx)
+    }),
+    experiment("similar_area", &["early"], |r| {
+        experiments::similar_area::similar_area(r.cx)
+    }),
+    experiment(
+        "finetune_new_robot",
+        &["early", "lite-early-unfrozen"],
+        |r| experiments::finetune_new_robot::finetune_new_robot(r.cx),
+    ),
+    experiment("finetune_options", &["early"], |r| {
+        experiments::finetune_options::finetune_options(r.cx)
+    }),
+    experiment("measurement_ablation", &["early"], |r| {
+        experiments::measurement_ablation::measurement_ablation(r.cx)
+    }),
     experiment(
         "fusion_ablation",
         &["early", "late", "lite-early-unfrozen", "lite-late-unfrozen"],
+        |r| experiments::fusion_ablation::fusion_ablation(r.cx),
     ),
-    experiment("head_ablation", &["early", "direct", "pooled"]),
-    experiment("baselines", &["early"]),
+    experiment("head_ablation", &["early", "direct", "pooled"], |r| {
+        experiments::head_ablation::head_ablation(r.cx)
+    }),
+    experiment("baselines", &["early"], |r| {
+        experiments::baselines::baselines(r.cx)
+    }),
     experiment(
         "real_imagery",
         &["early", "lite-early", "lite-early-unfrozen"],
+        |r| {
+            Ok(match experiments::real_imagery::real_imagery(r.cx)? {
+                Some(found) => Outcome::RealImagery(found),
+                None => Outcome::RealImagerySkipped {
+                    reason: "the real imagery was not found".into(),
+                },
+            })
+        },
     ),
     experiment(
         "path_planning",
@@ -95,8 +158,11 @@ pub const EXPERIMENTS: [Experiment; 16] = [
             "finetuned-lite",
             "dubai-lite",
         ],
+        |r| experiments::path_planning::path_planning(r.cx),
     ),
-    experiment("scaling", &["early"]),
+    experiment("scaling", &["early"], |r| {
+        experiments::scaling::scaling(r.cx)
+    }),
 ];
 
 /// Runs the study into `experiments/results/<profile>/` of the workspace.
@@ -128,9 +194,9 @@ pub fn run(args: &Options) -> Result<()> {
         .unwrap_or_default();
     let mut splits: Option<Vec<SplitSummary>> = None;
     let mut net_profile = if args.full {
-        network::Profile::full()
+        profile::Profile::full()
     } else {
-        network::Profile::quick()
+        profile::Profile::quick()
     };
     if let Some(head) = args.head {
         net_profile.net.head = head;
@@ -146,7 +212,7 @@ pub fn run(args: &Options) -> Result<()> {
             real_dir.display()
         );
     }
-    let mut cx = network::Context::new(
+    let mut cx = context::Context::new(
         &out,
         net_profile,
         config.clone(),
@@ -184,7 +250,13 @@ pub fn run(args: &Options) -> Result<()> {
             println!("[{name}] inputs unchanged since its last run: kept (--force reruns)");
             continue;
         }
-        let outcome = run_experiment(name, &mut cx, args, &out, &mut splits, &data_dir)?;
+        let outcome = (experiment.run)(&mut Run {
+            cx: &mut cx,
+            args,
+            out: &out,
+            splits: &mut splits,
+            data_dir: &data_dir,
+        })?;
         if stage.is_some() {
             // Inputs as they stand after the run: a network this experiment trained is one.
             let inputs = stage_inputs(experiment, &out, &cx.profile, &config, args.seed, &extra);
@@ -225,65 +297,12 @@ pub fn run(args: &Options) -> Result<()> {
     Ok(())
 }
 
-/// Runs one experiment of the list; the dataset stage leaves its splits for the next ones.
-fn run_experiment(
-    name: &str,
-    cx: &mut network::Context,
-    args: &Options,
-    out: &Path,
-    splits: &mut Option<Vec<SplitSummary>>,
-    data_dir: &Path,
-) -> Result<Outcome> {
-    Ok(match name {
-        "dataset" => {
-            *splits = Some(dataset_stage(data_dir, &cx.dataset, args.force)?);
-            Outcome::Files
-        }
-        "transect_coverage" => {
-            let s = splits.as_deref().context("dataset stage did not run")?;
-            let mean = transect_coverage(out, s, args.seed, if args.full { 4000 } else { 1000 })?;
-            Outcome::TransectCoverage(results::TransectCoverage { mean })
-        }
-        "scene_samples" => {
-            let paths = write_scene_samples(&out.join("figures"), args.seed, true)?;
-            println!("[scene_samples] wrote {} figures", paths.len());
-            Outcome::Files
-        }
-        "gp_sampling" => {
-            let maps = if args.full { 20 } else { 4 };
-            let (uniform_mare, transect_mare) = gp_sampling(out, args.seed, maps)?;
-            Outcome::GpSampling(results::GpSampling {
-                uniform_mare,
-                transect_mare,
-            })
-        }
-        "map_building" => network::map_building(cx)?,
-        "heldout_transects" => network::heldout_transects(cx)?,
-        "similar_area" => network::similar_area(cx)?,
-        "finetune_new_robot" => network::finetune_new_robot(cx)?,
-        "finetune_options" => adaptation::finetune_options(cx)?,
-        "measurement_ablation" => network::measurement_ablation(cx)?,
-        "fusion_ablation" => network::fusion_ablation(cx)?,
-        "head_ablation" => network::head_ablation(cx)?,
-        "baselines" => network::baselines(cx)?,
-        "path_planning" => planning::path_planning(cx)?,
-        "real_imagery" => match network::real_imagery(cx)? {
-            Some(found) => Outcome::RealImagery(found),
-            None => Outcome::RealImagerySkipped {
-                reason: "the real imagery was not found".into(),
-            },
-        },
-        "scaling" => scaling::scaling(cx)?,
-        _ => unreachable!("every experiment has a stage"),
-    })
-}
-
 /// `summary.json`: the run's settings, every experiment's results and the networks written.
 #[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub(crate) struct Summary {
     pub profile: String,
     pub seed: u64,
-    pub network_profile: network::Profile,
+    pub network_profile: profile::Profile,
     pub device: String,
     pub results: Results,
     pub models: Models,
@@ -328,7 +347,7 @@ fn kept_outcome(stage: &Stage, force: bool) -> Option<Outcome> {
 fn stage_inputs(
     experiment: &Experiment,
     out: &Path,
-    profile: &network::Profile,
+    profile: &profile::Profile,
     dataset: &DatasetConfig,
     seed: u64,
     extra: &serde_json::Value,
@@ -582,7 +601,7 @@ mod tests {
             std::fs::create_dir_all(models.join(m)).unwrap();
             std::fs::write(models.join(m).join("model.bpk"), b"weights").unwrap();
         }
-        let (profile, dataset) = (network::Profile::quick(), DatasetConfig::quick(0));
+        let (profile, dataset) = (profile::Profile::quick(), DatasetConfig::quick(0));
         let extra = json!({ "device": "cpu" });
         let stage_of = |name: &str| {
             let e = experiment_named(name);
@@ -612,7 +631,7 @@ mod tests {
             StageState::Done(_)
         ));
         // Another profile reruns everything.
-        let mut full = network::Profile::quick();
+        let mut full = profile::Profile::quick();
         full.train_steps += 1;
         let e = experiment_named("gp_sampling");
         let inputs = stage_inputs(e, out.path(), &full, &dataset, 0, &extra);

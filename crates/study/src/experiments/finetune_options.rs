@@ -7,57 +7,16 @@
 use std::time::Instant;
 
 use anyhow::{Context as _, Result};
-use energymap_data::{RobotProfile, Scene};
 use energymap_formats::io::write_png;
 use energymap_model::{
-    Augment, CostRandomisation, Example, FinetunePlan, LrDecay, NewSite, SceneSource, Schedule,
-    TrainConfig, Trainable, Trainer, evaluate, measured_samples, run,
+    Example, LrDecay, SceneSource, Schedule, TrainConfig, Trainable, Trainer, evaluate, run,
 };
 use energymap_plot::{LineChart, Series, line_chart};
-use energymap_synthetic::{Sample, SampleConfig};
 use polars::prelude::*;
 use serde_json::json;
 
-use super::network::Context;
+use crate::context::*;
 use crate::results::{FinetuneOptions, Outcome, SiteOptions};
-
-/// A new site and robot to adapt to: a few labelled images (the crops of each) and a test set.
-pub struct Site {
-    pub name: &'static str,
-    /// `garden` or `dubai`: where its figures go in the results.
-    pub key: &'static str,
-    /// The seed of the study's own fine-tuning here (`finetune_new_robot` on the garden,
-    /// `real_imagery` on the Dubai tiles); `finetune_options` checks with it too.
-    pub seed: u64,
-    pub images: Vec<Vec<Scene>>,
-    pub robot: RobotProfile,
-    pub sample: SampleConfig,
-    pub test: Vec<Example>,
-    /// The measured samples of `test`, in the same order (truth, labels, transects).
-    pub samples: Vec<Sample>,
-}
-
-impl Site {
-    /// The site as the model crate's fine-tuning takes it.
-    pub fn new_site(&self) -> NewSite<'_> {
-        NewSite {
-            images: &self.images,
-            robot: &self.robot,
-            sample: &self.sample,
-        }
-    }
-
-    /// Fine-tuning's examples: the site's images, re-measured by its robot as given.
-    pub fn source(&self) -> SceneSource {
-        SceneSource {
-            scenes: self.images.iter().flatten().cloned().collect(),
-            robot: self.robot.clone(),
-            costs: CostRandomisation::none(),
-            sample: self.sample.clone(),
-            augment: Augment::geometric(),
-        }
-    }
-}
 
 /// One way of fine-tuning, as compared here.
 pub struct Option_ {
@@ -66,9 +25,6 @@ pub struct Option_ {
     /// Steps of the step size's linear warm-up (0: the full step size from the first).
     pub warmup_steps: u64,
 }
-
-/// The step size fine-tuning used before the warm-up (the options' reference).
-const EARLIER_STEP_SIZE: f64 = 3e-4;
 
 /// The options compared: the earlier step size without a warm-up, then the study's own.
 pub fn options(cx: &Context) -> Vec<Option_> {
@@ -124,107 +80,6 @@ pub fn options(cx: &Context) -> Vec<Option_> {
             warmup_steps: planned.warmup_steps,
         },
     ]
-}
-
-/// [`plan`] for the network on `encoder`: a pretrained encoder stays as pretraining left it
-/// ([`crate::network::Profile::lite_trainable`]), so a few images of one site move only the
-/// decoder and the head.
-pub fn plan_for(cx: &Context, seed: u64, encoder: energymap_model::Backbone) -> FinetunePlan {
-    let mut plan = plan(cx, seed);
-    if encoder == energymap_model::Backbone::EfficientNetLite0 {
-        plan.train.trainable = cx.profile.lite_trainable;
-    }
-    plan
-}
-
-/// The plan the study fine-tunes with: the held-out check over the best option measured.
-pub fn plan(cx: &Context, seed: u64) -> FinetunePlan {
-    FinetunePlan {
-        train: TrainConfig {
-            learning_rate: cx.profile.finetune_learning_rate,
-            batch_size: cx.profile.batch,
-            freeze_batch_norm: true,
-            ..TrainConfig::default()
-        },
-        max_steps: cx.profile.finetune_steps,
-        check_every: (cx.profile.finetune_steps / 4).max(1),
-        folds: 2,
-        holdout_draws: 2,
-        costs: CostRandomisation::none(),
-        warmup_steps: (cx.profile.finetune_steps / 4).max(1),
-        min_gain: energymap_model::DEFAULT_MIN_GAIN,
-        seed,
-        stop: Default::default(),
-    }
-}
-
-/// The garden with the Husky: the garden-train images and the garden-test split.
-pub fn garden(cx: &Context) -> Result<Site> {
-    let robot = cx.dataset.robot_of("garden-train")?;
-    let (samples, test) = cx.samples_and_examples("garden-test")?;
-    let images = cx
-        .dataset
-        .samples("garden-train")?
-        .into_iter()
-        .map(|s| vec![s.scene])
-        .collect();
-    Ok(Site {
-        name: "garden (Husky)",
-        key: "garden",
-        seed: cx.seed ^ 0x6761,
-        images,
-        robot,
-        // Random crops of the pretraining's size: the quick profile's 128 px cost a quarter of
-        // its 256 px images per step.
-        sample: SampleConfig {
-            size: cx.profile.train_size,
-            ..cx.dataset.sample.clone()
-        },
-        test,
-        samples,
-    })
-}
-
-/// The real site held out from pretraining (tiles 5 and 6 of the Dubai imagery) with Husky
-/// costs: 4 of its images to adapt on, the others' crops to test on. `None` without the
-/// real imagery.
-pub fn dubai(cx: &Context) -> Result<Option<Site>> {
-    let Some(real) = &cx.real else {
-        return Ok(None);
-    };
-    let robot = RobotProfile::resolve("husky", Some(real.folder.classes()))?;
-    let size = cx.profile.train_size;
-    let (adapt, test_images) = real.held_out();
-    let images = adapt
-        .iter()
-        .map(|&i| Ok(vec![real.folder.scene(i)?]))
-        .collect::<Result<Vec<_>>>()?;
-    let mut test_scenes = Vec::new();
-    for &i in &test_images {
-        test_scenes.extend(real.folder.tiled_scenes(
-            i,
-            size,
-            0,
-            cx.profile.real_crops_per_image,
-        )?);
-    }
-    let sample = SampleConfig {
-        size,
-        ..cx.dataset.sample.clone()
-    };
-    let (samples, test) = measured_samples(&test_scenes, &robot, &sample, cx.seed ^ 0x7265)?
-        .into_iter()
-        .unzip();
-    Ok(Some(Site {
-        name: "Dubai held-out tiles 5-6 (Husky)",
-        key: "dubai",
-        seed: cx.seed ^ 0x6475,
-        images,
-        robot,
-        sample,
-        test,
-        samples,
-    }))
 }
 
 /// The options on every site, one table (`tables/finetune_options.csv`) and one figure of
@@ -372,7 +227,7 @@ pub fn finetune_options(cx: &mut Context) -> Result<Outcome> {
 
 /// One option's test-error curve (step, %) from the pretrained network (`before`, its error)
 /// over the profile's fine-tuning steps, and its wall time.
-fn option_curve(
+pub(crate) fn option_curve(
     cx: &Context,
     pretrained: &energymap_model::EnergyNet,
     option: &Option_,
@@ -423,17 +278,17 @@ fn option_curve(
 }
 
 /// One row of `tables/finetune_options.csv`.
-struct Row {
-    site: &'static str,
-    option: String,
-    steps: u64,
-    seconds: f64,
-    before: f64,
-    after: f64,
-    best: f64,
+pub(crate) struct Row {
+    pub(crate) site: &'static str,
+    pub(crate) option: String,
+    pub(crate) steps: u64,
+    pub(crate) seconds: f64,
+    pub(crate) before: f64,
+    pub(crate) after: f64,
+    pub(crate) best: f64,
 }
 
-fn frame(rows: &[Row]) -> Result<DataFrame> {
+pub(crate) fn frame(rows: &[Row]) -> Result<DataFrame> {
     let col = |f: fn(&Row) -> f64| rows.iter().map(f).collect::<Vec<f64>>();
     Ok(df!(
         "site" => rows.iter().map(|r| r.site).collect::<Vec<_>>(),

@@ -19,7 +19,7 @@ use polars::prelude::*;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use super::network::{Context, predicted_maps, real_maps};
+use crate::context::{Context, predicted_maps, real_maps};
 use crate::results::{Outcome, PathPlanning, PathsOnEncoder, RealPaths};
 use energymap_model::Backbone;
 

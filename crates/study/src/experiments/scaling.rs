@@ -12,8 +12,8 @@ use energymap_planner::{CostMap, Untraversable};
 use energymap_plot::{LineChart, Series, line_chart};
 use polars::prelude::*;
 
-use super::network::Context;
 use crate::alloc::{peak_since, reset_peak};
+use crate::context::Context;
 use crate::results::{Outcome, Scaling};
 
 pub fn scaling(cx: &mut Context) -> Result<Outcome> {

@@ -1,0 +1,85 @@
+//! The `head_ablation` experiment.
+
+use anyhow::Result;
+use energymap_data::Grid;
+use energymap_eval::MetricsAccumulator;
+use energymap_model::{Head, UNetConfig, truth_of};
+use polars::prelude::*;
+
+use crate::context::*;
+use crate::results::{HeadAblation, HeadScores, Outcome};
+
+/// The pooled head against the reference's direct head, same data and step budget, with the
+/// validation error split into class-boundary pixels (within 1 px of another class) and the
+/// rest: the pooled head's gain is in the class values, what is left is mostly boundaries.
+pub fn head_ablation(cx: &mut Context) -> Result<Outcome> {
+    // The profile's network is one of the two (pooled unless `--head direct`).
+    let mut of_head = |head: Head, name: &str| {
+        if cx.profile.net.head == head {
+            cx.pretrained()
+        } else {
+            let config = UNetConfig {
+                head,
+                ..cx.profile.net.clone()
+            };
+            cx.train_fresh(name, &config)
+        }
+    };
+    let pooled = of_head(Head::Pooled, "pooled")?;
+    let direct = of_head(Head::Direct, "direct")?;
+    let cost = cx.rover()?.untraversable_cost;
+    let (samples, examples) = cx.samples_and_examples("cornfield-val")?;
+    let mut rows = Vec::new();
+    for t in [&pooled, &direct] {
+        let preds = cx.predict(&t.net, &examples, cost)?;
+        let mut acc = [MetricsAccumulator::default(); 3];
+        for ((pred, ex), s) in preds.iter().zip(&examples).zip(&samples) {
+            let (truth, evaluated) = truth_of(ex, cost)?;
+            let edge = energymap_eval::boundary_mask(&s.scene.labels, 1);
+            let pick = |on_edge: Option<bool>| {
+                Grid::from_fn(ex.width, ex.height, |x, y| {
+                    let i = y * ex.width + x;
+                    evaluated.as_slice()[i] && on_edge.is_none_or(|e| edge.as_slice()[i] == e)
+                })
+            };
+            for (a, which) in acc.iter_mut().zip([None, Some(true), Some(false)]) {
+                a.add(pred, &truth, Some(&pick(which)))?;
+            }
+        }
+        let [all, edge, interior] = acc.map(|a| a.finish());
+        rows.push((t, all?, edge?, interior?));
+    }
+    let mut df = df!(
+        "head" => ["pooled", "direct"],
+        "parameters" => rows.iter().map(|r| r.0.net.num_params() as u64).collect::<Vec<_>>(),
+        "train_seconds" => rows.iter().map(|r| r.0.seconds).collect::<Vec<_>>(),
+        "steps" => rows.iter().map(|r| r.0.steps).collect::<Vec<_>>(),
+        "val_mae_j_per_m" => rows.iter().map(|r| r.1.mae_j_per_m).collect::<Vec<_>>(),
+        "val_mare" => rows.iter().map(|r| r.1.mare).collect::<Vec<_>>(),
+        "val_mare_boundary" => rows.iter().map(|r| r.2.mare).collect::<Vec<_>>(),
+        "val_mare_interior" => rows.iter().map(|r| r.3.mare).collect::<Vec<_>>(),
+        "boundary_pixel_share" => rows
+            .iter()
+            .map(|r| r.2.pixels as f64 / r.1.pixels as f64)
+            .collect::<Vec<_>>(),
+    )?;
+    energymap_formats::table::write_csv(&cx.out.join("tables/head_ablation.csv"), &mut df)?;
+    println!(
+        "[head_ablation] pooled {:.2} % (boundary {:.2} %, interior {:.2} %), direct {:.2} % (boundary {:.2} %, interior {:.2} %)",
+        100.0 * rows[0].1.mare,
+        100.0 * rows[0].2.mare,
+        100.0 * rows[0].3.mare,
+        100.0 * rows[1].1.mare,
+        100.0 * rows[1].2.mare,
+        100.0 * rows[1].3.mare,
+    );
+    let scores = |i: usize| HeadScores {
+        mare: rows[i].1.mare,
+        mare_boundary: rows[i].2.mare,
+        mare_interior: rows[i].3.mare,
+    };
+    Ok(Outcome::HeadAblation(HeadAblation {
+        pooled: scores(0),
+        direct: scores(1),
+    }))
+}

@@ -1,0 +1,592 @@
+//! The `real_imagery` experiment.
+
+use std::path::Path;
+use std::time::Instant;
+
+use anyhow::Result;
+use energymap_data::Grid;
+use energymap_eval::{BreakdownAccumulator, ErrorBreakdown, MapMetrics, MetricsAccumulator};
+use energymap_formats::io::write_png;
+use energymap_formats::viz::stacked;
+use energymap_model::{Backbone, EnergyNet, truth_of};
+use energymap_pipeline::predict_batched;
+use polars::prelude::*;
+
+use crate::context::*;
+use crate::figures::*;
+use crate::results::{RealEncoder, RealImagery};
+
+/// The pipeline on the real site held out from pretraining (tiles 5 and 6): the pretrained
+/// network applied directly, fine-tuned on 4 of the site's images (Husky costs of its
+/// classes.toml) by the held-out check, and the GP from the same transects, on the crops of
+/// the site's other 14 images; where each one's error lies; a figure of a few crops. `None`
+/// without the real imagery.
+pub fn real_imagery(cx: &mut Context) -> Result<Option<RealImagery>> {
+    let Some(site) = crate::context::dubai(cx)? else {
+        return Ok(None);
+    };
+    let t = cx.pretrained()?;
+    let test = &site.test;
+    let plan = crate::context::plan(cx, site.seed);
+    let dir_out = cx.out.join("models/dubai");
+    let _ = std::fs::remove_dir_all(&dir_out);
+    std::fs::create_dir_all(&dir_out)?;
+    println!(
+        "[real_imagery] {}: fine-tuning on {} images, testing on {} crops of {} px",
+        site.name,
+        site.images.len(),
+        test.len(),
+        site.sample.size
+    );
+    let mut progress = step_progress(plan.max_steps);
+    let (choice, _) = cx.held_out_check(&site, &plan, Backbone::Scratch, &mut progress)?;
+    let adapted = energymap_model::finetune_chosen(
+        t.net.clone(),
+        site.new_site(),
+        &plan,
+        choice,
+        test,
+        Some(&dir_out),
+        &cx.device,
+        &mut progress,
+    )?;
+    if adapted.choice.kept_pretrained() {
+        println!("[real_imagery] no step beat the pretrained network on held-out images: kept it");
+    }
+    let cost = site.robot.untraversable_cost;
+    let started = Instant::now();
+    let direct = cx.predict(&t.net, test, f32::NAN)?;
+    let direct_seconds = started.elapsed().as_secs_f64();
+    let finetuned = cx.predict(&adapted.net, test, f32::NAN)?;
+    // The GP fits its hyperparameters per crop (about a second each here): it runs on an
+    // even spread of the crops, and the networks are scored on those too, like for like.
+    let every = test.len().div_ceil(cx.profile.gp_test_crops.max(1)).max(1);
+    let gp_crops: Vec<usize> = (0..test.len()).step_by(every).collect();
+    let all_crops: Vec<usize> = (0..test.len()).collect();
+    let started = Instant::now();
+    let gsd = site.sample.logging.gsd_m as f64;
+    let gp = gp_crops
+        .iter()
+        .map(|&k| gp_map(&site.samples[k].measurements, gsd, cx.seed))
+        .collect::<Result<Vec<_>>>()?;
+    let gp_seconds = started.elapsed().as_secs_f64();
+    // Test-time averaging over the 8 turns and mirrorings, on the GP's crops (8 passes each).
+    let averaged = |net: &EnergyNet| -> Result<(Vec<Grid<f32>>, f64)> {
+        let started = Instant::now();
+        let crops = gp_crops.iter().map(|&k| &test[k]);
+        let maps = predict_batched(net, crops, f32::NAN, cx.profile.batch, true, &cx.device)?;
+        Ok((maps, started.elapsed().as_secs_f64()))
+    };
+    let (direct_averaged, direct_averaged_seconds) = averaged(&t.net)?;
+    let (tuned_averaged, tuned_averaged_seconds) = averaged(&adapted.net)?;
+    // The same on the ImageNet-pretrained encoder: its own held-out check and fine-tuning.
+    let lite = cx.pretrained_on(Backbone::EfficientNetLite0)?;
+    let lite_adapted = cx.adapted_on(
+        &site,
+        Backbone::EfficientNetLite0,
+        test,
+        "models/dubai-lite",
+        &mut progress,
+    )?;
+    let started = Instant::now();
+    let lite_direct = cx.predict(&lite.net, test, f32::NAN)?;
+    let lite_direct_seconds = started.elapsed().as_secs_f64();
+    let frozen = cx.lite_frozen()?;
+    let frozen_direct = cx.predict(&frozen.net, test, f32::NAN)?;
+    let lite_tuned = cx.predict(&lite_adapted.net, test, f32::NAN)?;
+    let lr = &lite_adapted.report;
+    let lite_tuned_seconds = lr.seconds + lite_adapted.choice.seconds;
+    let r = &adapted.report;
+    let tuned_seconds = r.seconds + adapted.choice.seconds;
+    fn on<'a>(maps: &'a [Grid<f32>], crops: &[usize]) -> Vec<&'a Grid<f32>> {
+        crops.iter().map(|&k| &maps[k]).collect()
+    }
+    let tuned = "fine-tuned on 4 images of the site";
+    let (lite_name, lite_tuned_name) = (
+        "pretrained encoder (EfficientNet-Lite0), applied directly",
+        "pretrained encoder (EfficientNet-Lite0), fine-tuned on 4 images",
+    );
+    let rows: [ScoredMaps; 12] = [
+        (
+            "pretrained, applied directly",
+            "all",
+            direct.iter().collect(),
+            &all_crops,
+            0,
+            direct_seconds,
+        ),
+        (
+            tuned,
+            "all",
+            finetuned.iter().collect(),
+            &all_crops,
+            r.steps,
+            tuned_seconds,
+        ),
+        (
+            "pretrained, applied directly",
+            "the GP's",
+            on(&direct, &gp_crops),
+            &gp_crops,
+            0,
+            direct_seconds,
+        ),
+        (
+            tuned,
+            "the GP's",
+            on(&finetuned, &gp_crops),
+            &gp_crops,
+            r.steps,
+            tuned_seconds,
+        ),
+        (
+            "GP from the same transects",
+            "the GP's",
+            gp.iter().collect(),
+            &gp_crops,
+            0,
+            gp_seconds,
+        ),
+        (
+            "pretrained, averaged over 8 turns and mirrorings",
+            "the GP's",
+            direct_averaged.iter().collect(),
+            &gp_crops,
+            0,
+            direct_averaged_seconds,
+        ),
+        (
+            "fine-tuned, averaged over 8 turns and mirrorings",
+            "the GP's",
+            tuned_averaged.iter().collect(),
+            &gp_crops,
+            r.steps,
+            tuned_seconds + tuned_averaged_seconds,
+        ),
+        (
+            lite_name,
+            "all",
+            lite_direct.iter().collect(),
+            &all_crops,
+            0,
+            lite_direct_seconds,
+        ),
+        (
+            lite_tuned_name,
+            "all",
+            lite_tuned.iter().collect(),
+            &all_crops,
+            lr.steps,
+            lite_tuned_seconds,
+        ),
+        (
+            lite_name,
+            "the GP's",
+            on(&lite_direct, &gp_crops),
+            &gp_crops,
+            0,
+            lite_direct_seconds,
+        ),
+        (
+            lite_tuned_name,
+            "the GP's",
+            on(&lite_tuned, &gp_crops),
+            &gp_crops,
+            lr.steps,
+            lite_tuned_seconds,
+        ),
+        (
+            "pretrained encoder, first phase alone (encoder frozen), applied directly",
+            "all",
+            frozen_direct.iter().collect(),
+            &all_crops,
+            0,
+            lite_direct_seconds,
+        ),
+    ];
+    let mut scores = Vec::new();
+    for (_, _, maps, crops, _, _) in &rows {
+        scores.push(real_scores(&site, maps, crops, cost)?);
+    }
+    write_real_tables(&cx.out, &rows, &scores)?;
+    let maps = [&direct, &finetuned, &lite_direct, &lite_tuned, &gp];
+    write_real_figure(&cx.out, &site, &gp_crops, maps, cost)?;
+    print_real(
+        &scores,
+        (test.len(), gp_crops.len()),
+        r.steps,
+        tuned_seconds,
+        gp_seconds,
+    );
+    let scale_change = crate::scale_change::scale_change(
+        cx,
+        &site,
+        &cx.real.as_ref().map(|r| r.held_out().1).unwrap_or_default(),
+        &[
+            ("scratch encoder, applied directly", &t.net),
+            ("scratch encoder, fine-tuned", &adapted.net),
+            ("EfficientNet-Lite0, applied directly", &lite.net),
+            ("EfficientNet-Lite0, fine-tuned", &lite_adapted.net),
+        ],
+    )?;
+    print_scale_change(&scale_change);
+    let [d, f, dg, fg, g, da, fa, ld, lf, ldg, lfg, fd] =
+        [0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11].map(|i| &scores[i]);
+    let wrong = |s: &RealScores| {
+        s.parts.missed_untraversable.error_share + s.parts.false_untraversable.error_share
+    };
+    let wrong_pixels = wrong_traversability;
+    println!(
+        "[real_imagery] on the pretrained encoder: applied directly {:.2} % (first phase alone {:.2} %, traversability wrong on {:.1} % of pixels), fine-tuned {:.2} % ({} steps, {:.0} s); on the GP's crops {:.2} %, {:.2} %; traversability wrong on {:.1} % / {:.1} % of pixels (scratch encoder {:.1} % / {:.1} %)",
+        100.0 * ld.all.mare,
+        100.0 * fd.all.mare,
+        100.0 * wrong_pixels(fd),
+        100.0 * lf.all.mare,
+        lr.steps,
+        lite_tuned_seconds,
+        100.0 * ldg.all.mare,
+        100.0 * lfg.all.mare,
+        100.0 * wrong_pixels(ld),
+        100.0 * wrong_pixels(lf),
+        100.0 * wrong_pixels(d),
+        100.0 * wrong_pixels(f),
+    );
+    Ok(Some(RealImagery {
+        test_crops: test.len(),
+        gp_crops: gp_crops.len(),
+        mare_before: d.all.mare,
+        mare_after: f.all.mare,
+        mare_before_gp_crops: dg.all.mare,
+        mare_after_gp_crops: fg.all.mare,
+        mare_gp: g.all.mare,
+        mare_before_averaged_gp_crops: da.all.mare,
+        mare_after_averaged_gp_crops: fa.all.mare,
+        mare_traversable_before: d.traversable.mare,
+        mare_traversable_after: f.traversable.mare,
+        mare_traversable_after_gp_crops: fg.traversable.mare,
+        mare_traversable_gp: g.traversable.mare,
+        finetune_steps: r.steps,
+        finetune_seconds: tuned_seconds,
+        error_share_traversability_before: wrong(d),
+        error_share_traversability_after: wrong(f),
+        error_share_boundary_after: f.parts.boundary.error_share,
+        error_share_interior_after: f.parts.interior.error_share,
+        measured_blocked_before: d.measured_blocked,
+        measured_blocked_after: f.measured_blocked,
+        wrong_traversability_pixels_before: Some(wrong_pixels(d)),
+        wrong_traversability_pixels_after: Some(wrong_pixels(f)),
+        lite: Some(RealEncoder {
+            mare_before: ld.all.mare,
+            mare_after: lf.all.mare,
+            mare_before_gp_crops: ldg.all.mare,
+            mare_after_gp_crops: lfg.all.mare,
+            finetune_steps: lr.steps,
+            finetune_seconds: lite_tuned_seconds,
+            error_share_traversability_before: wrong(ld),
+            error_share_traversability_after: wrong(lf),
+            wrong_traversability_pixels_before: wrong_pixels(ld),
+            wrong_traversability_pixels_after: wrong_pixels(lf),
+            frozen_mare_before: Some(fd.all.mare),
+            frozen_wrong_traversability_pixels_before: Some(wrong_pixels(fd)),
+        }),
+        scale_change,
+    }))
+}
+
+/// The scale-change lines of the log: each network's error at each factor.
+pub(crate) fn print_scale_change(rows: &[crate::results::ScaleChange]) {
+    for name in crate::scale_change::networks(rows) {
+        let errors: Vec<String> = rows
+            .iter()
+            .filter(|r| r.network == name)
+            .map(|r| format!("{:.2}x {:.2} %", r.factor, 100.0 * r.mare))
+            .collect();
+        println!(
+            "[real_imagery] at another scale, {name}: {}",
+            errors.join(", ")
+        );
+    }
+}
+
+/// The real-imagery line of the log: errors by method and crop set, and where they lie.
+pub(crate) fn print_real(
+    scores: &[RealScores],
+    crops: (usize, usize),
+    steps: u64,
+    tuned_seconds: f64,
+    gp_seconds: f64,
+) {
+    let [d, f, dg, fg, g] = [&scores[0], &scores[1], &scores[2], &scores[3], &scores[4]];
+    println!(
+        "[real_imagery] error on {} crops: applied directly {:.2} %, fine-tuned {:.2} % ({} steps, {:.0} s); on the GP's {}: {:.2} %, {:.2} %, GP {:.2} % ({:.0} s), averaged over 8 views {:.2} %, {:.2} %; traversability wrong on {:.1} % / {:.1} % of pixels, {:.1} % / {:.1} % of the measured ones called untraversable",
+        crops.0,
+        100.0 * d.all.mare,
+        100.0 * f.all.mare,
+        steps,
+        tuned_seconds,
+        crops.1,
+        100.0 * dg.all.mare,
+        100.0 * fg.all.mare,
+        100.0 * g.all.mare,
+        gp_seconds,
+        100.0 * scores[5].all.mare,
+        100.0 * scores[6].all.mare,
+        100.0 * d.parts.missed_untraversable.pixel_share
+            + 100.0 * d.parts.false_untraversable.pixel_share,
+        100.0 * f.parts.missed_untraversable.pixel_share
+            + 100.0 * f.parts.false_untraversable.pixel_share,
+        100.0 * d.measured_blocked,
+        100.0 * f.measured_blocked,
+    );
+}
+
+/// `tables/real_imagery.csv` (a row per method and crop set) and its error breakdown.
+pub(crate) fn write_real_tables(
+    out: &Path,
+    rows: &[ScoredMaps],
+    scores: &[RealScores],
+) -> Result<()> {
+    let col = |f: fn(&RealScores) -> f64| scores.iter().map(f).collect::<Vec<_>>();
+    let mut df = df!(
+        "method" => rows.iter().map(|m| m.0).collect::<Vec<_>>(),
+        "crops" => rows.iter().map(|m| m.1).collect::<Vec<_>>(),
+        "test_crops" => rows.iter().map(|m| m.3.len() as u32).collect::<Vec<_>>(),
+        "steps" => rows.iter().map(|m| m.4).collect::<Vec<_>>(),
+        "seconds" => rows.iter().map(|m| m.5).collect::<Vec<_>>(),
+        "mae_j_per_m" => col(|s| s.all.mae_j_per_m),
+        "rmse_j_per_m" => col(|s| s.all.rmse_j_per_m),
+        "mare" => col(|s| s.all.mare),
+        "mare_traversable" => col(|s| s.traversable.mare),
+        "measured_pixels_called_untraversable" => col(|s| s.measured_blocked),
+    )?;
+    energymap_formats::table::write_csv(&out.join("tables/real_imagery.csv"), &mut df)?;
+    // Both encoders' networks, applied directly and fine-tuned, and the GP.
+    let broken_down = [0, 1, 7, 8, 4];
+    let methods = broken_down.map(|i| format!("{} ({} crops)", rows[i].0, rows[i].1));
+    write_breakdown(
+        &out.join("tables/real_imagery_breakdown.csv"),
+        &methods,
+        &broken_down.map(|i| scores[i].parts),
+    )?;
+    write_class_table(
+        &out.join("tables/real_imagery_classes.csv"),
+        &methods,
+        &broken_down.map(|i| &scores[i]),
+    )?;
+    Ok(())
+}
+
+/// A few of the GP's crops with the three maps side by side (`maps`: applied directly and
+/// fine-tuned, by test crop; the GP's, by GP crop).
+pub(crate) fn write_real_figure(
+    out: &Path,
+    site: &crate::context::Site,
+    gp_crops: &[usize],
+    [direct, finetuned, lite_direct, lite_tuned, gp]: [&Vec<Grid<f32>>; 5],
+    cost: f32,
+) -> Result<()> {
+    let mut figure = Vec::new();
+    for j in (0..3).map(|i| i * gp_crops.len() / 3) {
+        let k = gp_crops[j];
+        let (truth, mask) = truth_of(&site.test[k], cost)?;
+        let maps: Vec<(&str, Grid<f32>)> = [
+            ("applied directly", &direct[k]),
+            ("fine-tuned", &finetuned[k]),
+            ("Lite0, applied directly", &lite_direct[k]),
+            ("Lite0, fine-tuned", &lite_tuned[k]),
+            ("GP, same transects", &gp[j]),
+        ]
+        .into_iter()
+        .map(|(name, m)| (name, priced(m, cost)))
+        .collect();
+        figure.push(comparison_row(&site.samples[k], &maps, &truth, &mask)?);
+    }
+    write_png(&out.join("figures/real_imagery.png"), &stacked(&figure, 8))?;
+    Ok(())
+}
+
+/// One row of `real_imagery`: a method, the crops it was scored on (by name and index),
+/// its maps of them, its steps and seconds.
+pub(crate) type ScoredMaps<'a> = (
+    &'static str,
+    &'static str,
+    Vec<&'a Grid<f32>>,
+    &'a [usize],
+    u64,
+    f64,
+);
+
+/// One method's errors on the real test crops: every evaluated pixel (untraversable at the
+/// fixed cost), traversable pixels only, and where the error lies.
+pub(crate) struct RealScores {
+    pub(crate) all: MapMetrics,
+    pub(crate) traversable: MapMetrics,
+    pub(crate) parts: ErrorBreakdown,
+    /// Share of the measured pixels the map calls untraversable, though the robot drove them.
+    pub(crate) measured_blocked: f64,
+    /// The error by true class, in the site's class order (classes with no evaluated pixel
+    /// left out).
+    pub(crate) classes: Vec<ClassScore>,
+}
+
+/// One true class's pixels in a method's maps: which of them the map calls untraversable,
+/// and their error (untraversable ones at the fixed cost, as in the study's MARE).
+pub(crate) struct ClassScore {
+    pub(crate) name: String,
+    pub(crate) pixels: usize,
+    pub(crate) called_untraversable: usize,
+    pub(crate) relative_error: f64,
+}
+
+/// `net` applied directly to every test crop of `site`, scored as [`real_scores`] does.
+pub(crate) fn real_scores_of(
+    cx: &Context,
+    site: &crate::context::Site,
+    net: &EnergyNet,
+    cost: f32,
+) -> Result<RealScores> {
+    let maps = cx.predict(net, &site.test, f32::NAN)?;
+    let crops: Vec<usize> = (0..maps.len()).collect();
+    real_scores(site, &maps.iter().collect::<Vec<_>>(), &crops, cost)
+}
+
+/// The share of evaluated pixels whose traversability a map gets wrong, either way.
+pub(crate) fn wrong_traversability(s: &RealScores) -> f64 {
+    s.parts.missed_untraversable.pixel_share + s.parts.false_untraversable.pixel_share
+}
+
+/// `maps` are NaN where the method calls the ground untraversable (the GP never does).
+/// `maps[j]` is the map of test crop `crops[j]`.
+pub(crate) fn real_scores(
+    site: &crate::context::Site,
+    maps: &[&Grid<f32>],
+    crops: &[usize],
+    cost: f32,
+) -> Result<RealScores> {
+    let mut all = MetricsAccumulator::default();
+    let mut traversable = MetricsAccumulator::default();
+    let mut parts = BreakdownAccumulator::default();
+    let mut measured = (0usize, 0usize);
+    let table = site.samples.first().map(|s| &s.scene.classes);
+    let mut classes: Vec<ClassScore> = table
+        .into_iter()
+        .flat_map(|t| t.iter())
+        .map(|c| ClassScore {
+            name: c.name.clone(),
+            pixels: 0,
+            called_untraversable: 0,
+            relative_error: 0.0,
+        })
+        .collect();
+    for (&k, pred) in crops.iter().zip(maps) {
+        let (ex, s) = (&site.test[k], &site.samples[k]);
+        let (truth, evaluated) = truth_of(ex, cost)?;
+        let measurable = s.scene.classes.measurable_mask(&s.scene.labels);
+        let pred_priced = priced(pred, cost);
+        all.add(&pred_priced, &truth, Some(&evaluated))?;
+        traversable.add(&pred_priced, &truth, Some(&measurable))?;
+        let blocked_truth = Grid::from_fn(truth.width(), truth.height(), |x, y| {
+            if *measurable.get(x, y) {
+                *truth.get(x, y)
+            } else {
+                f32::NAN
+            }
+        });
+        // A traversable class the transects never crossed has no truth: not evaluated.
+        let known = Grid::from_fn(truth.width(), truth.height(), |x, y| {
+            *evaluated.get(x, y) && truth.get(x, y).is_finite()
+        });
+        let edge = energymap_eval::boundary_mask(&s.scene.labels, 1);
+        parts.add(pred, &blocked_truth, &known, &edge, cost)?;
+        let pixels = pred.as_slice().iter().zip(blocked_truth.as_slice());
+        for ((&p, &t), (&label, &counted)) in
+            pixels.zip(s.scene.labels.as_slice().iter().zip(known.as_slice()))
+        {
+            let Some(c) = classes.get_mut(label as usize).filter(|_| counted) else {
+                continue;
+            };
+            let value = |v: f32| if v.is_nan() { cost } else { v } as f64;
+            c.pixels += 1;
+            c.called_untraversable += usize::from(p.is_nan());
+            c.relative_error += (value(p) - value(t)).abs() / value(t);
+        }
+        for m in s.measurements.points() {
+            measured.0 += usize::from(pred.get(m.x, m.y).is_nan());
+            measured.1 += 1;
+        }
+    }
+    Ok(RealScores {
+        all: all.finish()?,
+        traversable: traversable.finish()?,
+        parts: parts.finish()?,
+        measured_blocked: measured.0 as f64 / measured.1.max(1) as f64,
+        classes: classes.into_iter().filter(|c| c.pixels > 0).collect(),
+    })
+}
+
+/// `tables/<name>_classes.csv`: per method and true class, the share of the evaluated pixels,
+/// how many of them the map calls untraversable, their MARE and their share of the error.
+pub(crate) fn write_class_table(
+    path: &Path,
+    methods: &[String],
+    scores: &[&RealScores],
+) -> Result<()> {
+    let (mut method, mut class, mut pixels, mut blocked, mut mare, mut error) =
+        (vec![], vec![], vec![], vec![], vec![], vec![]);
+    for (m, s) in methods.iter().zip(scores) {
+        let total_px: usize = s.classes.iter().map(|c| c.pixels).sum();
+        let total_err: f64 = s.classes.iter().map(|c| c.relative_error).sum();
+        for c in &s.classes {
+            method.push(m.clone());
+            class.push(c.name.clone());
+            pixels.push(c.pixels as f64 / total_px.max(1) as f64);
+            blocked.push(c.called_untraversable as f64 / c.pixels as f64);
+            mare.push(c.relative_error / c.pixels as f64);
+            error.push(if total_err > 0.0 {
+                c.relative_error / total_err
+            } else {
+                0.0
+            });
+        }
+    }
+    let mut df = df!(
+        "method" => method,
+        "class" => class,
+        "pixel_share" => pixels,
+        "called_untraversable" => blocked,
+        "mare" => mare,
+        "error_share" => error,
+    )?;
+    energymap_formats::table::write_csv(path, &mut df)?;
+    Ok(())
+}
+
+/// `tables/<name>_breakdown.csv`: per method, the four kinds of pixel of its error.
+pub(crate) fn write_breakdown(
+    path: &Path,
+    methods: &[String],
+    parts: &[ErrorBreakdown],
+) -> Result<()> {
+    let (mut method, mut part, mut pixels, mut error, mut mare) =
+        (vec![], vec![], vec![], vec![], vec![]);
+    for (m, b) in methods.iter().zip(parts) {
+        for (name, p) in [
+            ("untraversable called traversable", b.missed_untraversable),
+            ("traversable called untraversable", b.false_untraversable),
+            ("class boundary (traversability right)", b.boundary),
+            ("interior (traversability right)", b.interior),
+        ] {
+            method.push(m.to_string());
+            part.push(name);
+            pixels.push(p.pixel_share);
+            error.push(p.error_share);
+            mare.push(p.mare);
+        }
+    }
+    let mut df = df!(
+        "method" => method, "pixels" => part, "pixel_share" => pixels,
+        "error_share" => error, "mare" => mare,
+    )?;
+    energymap_formats::table::write_csv(path, &mut df)?;
+    Ok(())
+}
