@@ -215,25 +215,14 @@ fn write_drive(work: &Path, minutes: u64) -> Result<(PathBuf, PathBuf)> {
         let e = 150.0 + 50.0 * (x / 7.0).sin() * (y / 11.0).cos();
         let volts = (24.0 + 0.2 * (k as f64 / 7.0).sin()) as f32;
         let amps = (-(e * 0.3) / volts as f64) as f32;
-        let mut w = CdrWriter::new();
-        stamp(&mut w, t, "battery");
-        for v in [volts, 25.0, amps, 10.0, 20.0, 20.0, 0.5] {
-            w.f32(v);
-        }
-        for b in [2, 1, 3, 1] {
-            w.u8(b);
-        }
-        w.u32(0);
-        w.u32(0);
-        w.string("base");
-        w.string("EM-1");
+        let battery_msg = energymap_ros::msgs::battery_cdr(t, volts, amps);
         let header = |channel_id, sequence, time: i64| mcap::records::MessageHeader {
             channel_id,
             sequence,
             log_time: time as u64,
             publish_time: time as u64,
         };
-        writer.write_to_known_channel(&header(battery, k as u32, t + 3_000_000), &w.finish())?;
+        writer.write_to_known_channel(&header(battery, k as u32, t + 3_000_000), &battery_msg)?;
         // Odometry stamped at the same instant, received 5 ms later.
         let mut w = CdrWriter::new();
         stamp(&mut w, t, "odom");

@@ -122,6 +122,26 @@ pub fn position(ty: MessageType, data: &[u8]) -> Result<Position, CdrError> {
     Ok(Position { stamp_ns, xy })
 }
 
+/// A `sensor_msgs/msg/BatteryState` in CDR, as a driver publishes it (the fields energymap
+/// does not read at fixed values): for benchmarks and tests that need many recordings fast.
+pub fn battery_cdr(stamp_ns: StampNs, voltage_v: f32, current_a: f32) -> Vec<u8> {
+    let mut w = crate::cdr::CdrWriter::new();
+    w.i32(stamp_ns.div_euclid(1_000_000_000) as i32);
+    w.u32(stamp_ns.rem_euclid(1_000_000_000) as u32);
+    w.string("battery");
+    for v in [voltage_v, 25.0, current_a, 10.0, 20.0, 20.0, 0.5] {
+        w.f32(v);
+    }
+    for b in [2, 1, 3, 1] {
+        w.u8(b);
+    }
+    w.u32(0);
+    w.u32(0);
+    w.string("base");
+    w.string("EM-1");
+    w.finish()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

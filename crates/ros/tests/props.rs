@@ -4,7 +4,6 @@
 
 use std::path::PathBuf;
 
-use energymap_ros::cdr::CdrWriter;
 use energymap_ros::msgs::{self, MessageType, Position, Power};
 use energymap_ros::nav2::{Pose2, path_mcap};
 use energymap_ros::{Recording, RosError, StampJoin};
@@ -12,21 +11,7 @@ use proptest::prelude::*;
 
 /// A `sensor_msgs/msg/BatteryState` as ROS 2 serialises it.
 fn battery(sec: i32, nanosec: u32, volts: f32, amps: f32) -> Vec<u8> {
-    let mut w = CdrWriter::new();
-    w.i32(sec);
-    w.u32(nanosec);
-    w.string("battery");
-    for v in [volts, 25.0, amps, 1.0, 2.0, 2.0, 0.5] {
-        w.f32(v);
-    }
-    for b in [2, 1, 3, 1] {
-        w.u8(b);
-    }
-    w.u32(0);
-    w.u32(0);
-    w.string("base");
-    w.string("EM-1");
-    w.finish()
+    msgs::battery_cdr(sec as i64 * 1_000_000_000 + nanosec as i64, volts, amps)
 }
 
 /// Errors of the tests' own sink: there are none.

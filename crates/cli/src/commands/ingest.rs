@@ -131,25 +131,26 @@ pub fn run(a: &IngestArgs) -> Result<()> {
         (Some(g), Units::Lonlat) => Some(energymap_geo::Projector::from_wgs84(&g.crs)?),
         _ => None,
     };
+    // Map coordinates or longitude/latitude to the image's pixels.
+    let from_crs = |x: f64, y: f64| -> std::result::Result<(f64, f64), String> {
+        let g = georef.as_ref().ok_or("the image has no georeferencing")?;
+        let (mx, my) = match &projector {
+            Some(p) => p.project(x, y).map_err(|e| e.to_string())?,
+            None => (x, y),
+        };
+        g.transform
+            .invert(mx, my)
+            .ok_or_else(|| "the image's transform cannot be inverted".to_string())
+    };
     let mut points = Vec::new();
     let mut report = IngestReport::default();
     let mut bag_report = None;
     if let Some(bag) = &a.bag {
-        let place = |x: f64, y: f64| -> std::result::Result<(f64, f64), String> {
-            match (&georef, a.units) {
-                (Some(g), Units::Map | Units::Lonlat) => {
-                    let (mx, my) = match &projector {
-                        Some(p) => p.project(x, y).map_err(|e| e.to_string())?,
-                        None => (x, y),
-                    };
-                    g.transform
-                        .invert(mx, my)
-                        .ok_or_else(|| "the image's transform cannot be inverted".to_string())
-                }
-                (_, Units::Pixels) => Ok((x, y)),
-                // As a CSV log in metres is read: times the pixels per metre.
-                _ => Ok((x * (1.0 / gsd), y * (1.0 / gsd))),
-            }
+        let place = |x: f64, y: f64| match a.units {
+            Units::Map | Units::Lonlat => from_crs(x, y),
+            Units::Pixels => Ok((x, y)),
+            // As a CSV log in metres is read: times the pixels per metre.
+            Units::Metres => Ok((x * (1.0 / gsd), y * (1.0 / gsd))),
         };
         let (m, r, b) = measure_bag(a, bag, &config, (w, h), &place)?;
         points.extend_from_slice(m.points());
@@ -158,16 +159,8 @@ pub fn run(a: &IngestArgs) -> Result<()> {
     }
     for path in &a.telemetry {
         let mut log = Telemetry::read(path, &config)?;
-        if let (Some(g), true) = (&georef, in_crs) {
-            log.reproject(|x, y| {
-                let (mx, my) = match &projector {
-                    Some(p) => p.project(x, y).map_err(|e| e.to_string())?,
-                    None => (x, y),
-                };
-                g.transform
-                    .invert(mx, my)
-                    .ok_or_else(|| "the image's transform cannot be inverted".to_string())
-            })?;
+        if in_crs {
+            log.reproject(from_crs)?;
         }
         let (m, r) = log.to_measurements(w, h)?;
         points.extend_from_slice(m.points());
