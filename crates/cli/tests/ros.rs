@@ -105,6 +105,22 @@ fn ingest(args: &[&str], out: &Path) -> serde_json::Value {
     json_of(&o)
 }
 
+/// `ingest` of a fixture's CSV: times in ns since the first reading, discharge negative, as
+/// write_bags.py writes them; `rest` names the image and its placement.
+fn ingest_csv(csv: &Path, rest: &[&str], out: &Path) -> serde_json::Value {
+    let csv = csv.display().to_string();
+    let mut args = vec![
+        "--telemetry",
+        &csv,
+        "--time-unit",
+        "ns",
+        "--current-sign",
+        "draw-negative",
+    ];
+    args.extend_from_slice(rest);
+    ingest(&args, out)
+}
+
 fn assert_same(a: &BTreeMap<(u32, u32), f64>, b: &BTreeMap<(u32, u32), f64>, what: &str) {
     assert_eq!(
         a.keys().collect::<Vec<_>>(),
@@ -127,22 +143,8 @@ fn a_bag_ingests_to_the_measurements_of_its_csv_in_every_storage() {
     let img = plain_image(dir.path());
     let img = img.display().to_string();
     let csv_out = dir.path().join("csv.csv");
-    let csv = fx.join("drive.csv").display().to_string();
-    let from_csv = ingest(
-        &[
-            "--telemetry",
-            &csv,
-            "--image",
-            &img,
-            "--gsd",
-            "0.1",
-            "--time-unit",
-            "ns",
-            "--current-sign",
-            "draw-negative",
-        ],
-        &csv_out,
-    );
+    let csv = fx.join("drive.csv");
+    let from_csv = ingest_csv(&csv, &["--image", &img, "--gsd", "0.1"], &csv_out);
     let want = measurements(&csv_out);
     assert!(want.len() > 50, "{} pixels", want.len());
     for bag in [
@@ -182,22 +184,8 @@ fn positions_are_interpolated_at_the_battery_stamps_and_gps_fixes_placed() {
     let img = plain_image(dir.path()).display().to_string();
     // Odometry at 20 Hz, 7 ms after the battery's 50 Hz: numpy interpolated the CSV.
     let (a, b) = (dir.path().join("a.csv"), dir.path().join("b.csv"));
-    let csv = fx.join("offset.csv").display().to_string();
-    ingest(
-        &[
-            "--telemetry",
-            &csv,
-            "--image",
-            &img,
-            "--gsd",
-            "0.1",
-            "--time-unit",
-            "ns",
-            "--current-sign",
-            "draw-negative",
-        ],
-        &a,
-    );
+    let csv = fx.join("offset.csv");
+    ingest_csv(&csv, &["--image", &img, "--gsd", "0.1"], &a);
     let bag = fx.join("offset_mcap").display().to_string();
     let r = ingest(&["--bag", &bag, "--image", &img, "--gsd", "0.1"], &b);
     assert_same(&measurements(&b), &measurements(&a), "offset");
@@ -206,23 +194,11 @@ fn positions_are_interpolated_at_the_battery_stamps_and_gps_fixes_placed() {
     assert!(r["bag"]["after_last_pose"].as_u64().unwrap() > 0);
     // GPS fixes (one without a position) on the UTM orthophoto.
     let ortho = utm_ortho().display().to_string();
-    let csv = fx.join("gps.csv").display().to_string();
-    ingest(
+    let csv = fx.join("gps.csv");
+    ingest_csv(
+        &csv,
         &[
-            "--telemetry",
-            &csv,
-            "--image",
-            &ortho,
-            "--units",
-            "lonlat",
-            "--x-col",
-            "lon",
-            "--y-col",
-            "lat",
-            "--time-unit",
-            "ns",
-            "--current-sign",
-            "draw-negative",
+            "--image", &ortho, "--units", "lonlat", "--x-col", "lon", "--y-col", "lat",
         ],
         &a,
     );
