@@ -210,40 +210,16 @@ impl Telemetry {
         samples: Vec<Sample>,
         config: &TelemetryConfig,
     ) -> Result<Self> {
-        let bad = |row: usize, message: String| Error::BadRow {
-            path: source.to_path_buf(),
-            row,
-            message,
-        };
         if samples.len() < 2 {
-            return Err(Error::Table {
-                path: source.to_path_buf(),
-                message: format!("a log needs at least 2 samples, found {}", samples.len()),
-            });
+            return Err(too_few_samples(source, samples.len()));
         }
         let c = &config.columns;
+        let columns =
+            [&c.time, &c.x, &c.y, &c.voltage, &c.current].map(|n| format!("column '{n}'"));
+        let names = columns.each_ref().map(String::as_str);
         for (k, s) in samples.iter().enumerate() {
-            for (name, value) in [
-                (&c.time, s.time_s),
-                (&c.x, s.x_px),
-                (&c.y, s.y_px),
-                (&c.voltage, s.voltage_v),
-                (&c.current, s.current_a),
-            ] {
-                if !value.is_finite() {
-                    return Err(bad(k + 1, format!("column '{name}' is {value}")));
-                }
-            }
-            if k > 0 && s.time_s <= samples[k - 1].time_s {
-                return Err(bad(
-                    k + 1,
-                    format!(
-                        "time {} s does not increase (previous row: {} s)",
-                        s.time_s,
-                        samples[k - 1].time_s
-                    ),
-                ));
-            }
+            let previous = k.checked_sub(1).map(|p| (&samples[p], "previous row"));
+            check_sample(source, k + 1, s, previous, names)?;
         }
         check_sample_rate(source, &samples)?;
         Ok(Self {
@@ -339,10 +315,9 @@ pub struct StreamedDrive {
     raster: Raster,
     last: Option<Sample>,
     intervals: IntervalHistogram,
+    /// Its distance and energy summed as [`Telemetry::to_measurements`] sums them: segment by
+    /// segment, in order.
     report: IngestReport,
-    /// Sums kept as [`Telemetry::to_measurements`] makes them: over the segment list, in order.
-    distance_m: f64,
-    energy_j: f64,
 }
 
 impl StreamedDrive {
@@ -362,38 +337,17 @@ impl StreamedDrive {
             last: None,
             intervals: IntervalHistogram::default(),
             report: IngestReport::default(),
-            distance_m: 0.0,
-            energy_j: 0.0,
         })
     }
 
     /// Adds the next sample (positions in pixels); `row` (1-based) names it in errors.
     pub fn push(&mut self, row: usize, s: Sample) -> Result<()> {
-        for (name, value) in [
-            ("time", s.time_s),
-            ("x", s.x_px),
-            ("y", s.y_px),
-            ("voltage", s.voltage_v),
-            ("current", s.current_a),
-        ] {
-            if !value.is_finite() {
-                return Err(bad_row(&self.source, row, format!("{name} is {value}")));
-            }
-        }
+        let previous = self.last.as_ref().map(|p| (p, "previous sample"));
+        check_sample(&self.source, row, &s, previous, STREAM_NAMES)?;
         self.report.samples += 1;
         let Some(last) = self.last.replace(s) else {
             return Ok(());
         };
-        if s.time_s <= last.time_s {
-            return Err(bad_row(
-                &self.source,
-                row,
-                format!(
-                    "time {} s does not increase (previous sample: {} s)",
-                    s.time_s, last.time_s
-                ),
-            ));
-        }
         self.intervals.add(s.time_s - last.time_s);
         match segment_of(
             &self.source,
@@ -405,8 +359,8 @@ impl StreamedDrive {
             Some(segment) => {
                 self.raster.add(&segment)?;
                 self.report.segments += 1;
-                self.distance_m += segment.length_m;
-                self.energy_j += segment.energy_j;
+                self.report.distance_m += segment.length_m;
+                self.report.energy_j += segment.energy_j;
             }
             None => self.report.stationary_segments += 1,
         }
@@ -416,13 +370,7 @@ impl StreamedDrive {
     /// The measurements, once every sample is in.
     pub fn finish(self) -> Result<(Measurements, IngestReport)> {
         if self.report.samples < 2 {
-            return Err(Error::Table {
-                path: self.source,
-                message: format!(
-                    "a log needs at least 2 samples, found {}",
-                    self.report.samples
-                ),
-            });
+            return Err(too_few_samples(&self.source, self.report.samples));
         }
         if let Some(median) = self.intervals.median() {
             check_median_interval(&self.source, median)?;
@@ -430,12 +378,7 @@ impl StreamedDrive {
         if self.report.segments == 0 {
             return Err(never_moved(&self.source));
         }
-        let report = IngestReport {
-            distance_m: self.distance_m,
-            energy_j: self.energy_j,
-            ..self.report
-        };
-        Ok(self.raster.finish(report, self.gsd_m))
+        Ok(self.raster.finish(self.report, self.gsd_m))
     }
 }
 
@@ -483,6 +426,42 @@ fn segment_of(
         energy_j,
         length_m,
     }))
+}
+
+/// What [`StreamedDrive`] calls a sample's values in errors (a log names its columns).
+const STREAM_NAMES: [&str; 5] = ["time", "x", "y", "voltage", "current"];
+
+/// Refuses a sample with a value that is not finite (`names` in the order time, x, y,
+/// voltage, current), or one whose time does not follow `previous`'s (named as given).
+fn check_sample(
+    source: &Path,
+    row: usize,
+    s: &Sample,
+    previous: Option<(&Sample, &str)>,
+    names: [&str; 5],
+) -> Result<()> {
+    let values = [s.time_s, s.x_px, s.y_px, s.voltage_v, s.current_a];
+    if let Some((name, value)) = names.iter().zip(values).find(|(_, v)| !v.is_finite()) {
+        return Err(bad_row(source, row, format!("{name} is {value}")));
+    }
+    match previous {
+        Some((p, what)) if s.time_s <= p.time_s => Err(bad_row(
+            source,
+            row,
+            format!(
+                "time {} s does not increase ({what}: {} s)",
+                s.time_s, p.time_s
+            ),
+        )),
+        _ => Ok(()),
+    }
+}
+
+fn too_few_samples(source: &Path, n: usize) -> Error {
+    Error::Table {
+        path: source.to_path_buf(),
+        message: format!("a log needs at least 2 samples, found {n}"),
+    }
 }
 
 fn bad_row(source: &Path, row: usize, message: String) -> Error {

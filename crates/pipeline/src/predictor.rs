@@ -46,10 +46,7 @@ pub trait MapPredictor {
         _shard: usize,
         _of: usize,
     ) -> Result<std::ops::Range<usize>> {
-        Err(PipelineError::Invalid(format!(
-            "the {} makes its map whole and cannot predict part of it: shard with the network",
-            self.name().to_uppercase()
-        )))
+        Err(whole_map_only(self.name()))
     }
 
     /// Like [`stream`](Self::stream), but the first row the writer pulls is `first_row`.
@@ -63,10 +60,18 @@ pub trait MapPredictor {
         progress: Box<dyn FnMut(usize, usize) + 'a>,
     ) -> Result<Streamed<'a>> {
         if first_row != 0 {
-            self.shard_rows(size, measurements, 1, 2)?;
+            return Err(whole_map_only(self.name()));
         }
         self.stream(size, measurements, gsd_m, read, progress)
     }
+}
+
+/// The error of a method asked for part of a map it can only make whole.
+fn whole_map_only(name: &str) -> PipelineError {
+    PipelineError::Invalid(format!(
+        "the {} makes its map whole and cannot predict part of it: shard with the network",
+        name.to_uppercase()
+    ))
 }
 
 /// `model.bpk` inside a folder, or the path itself.

@@ -48,6 +48,20 @@ pub struct TopicInfo {
     pub last_ns: Option<i64>,
 }
 
+impl TopicInfo {
+    /// A topic before any of its messages is counted.
+    fn unseen(name: String, type_name: String, encoding: String) -> Self {
+        Self {
+            name,
+            type_name,
+            encoding,
+            count: 0,
+            first_ns: None,
+            last_ns: None,
+        }
+    }
+}
+
 /// What `ros2 bag info` tells: storage, files, size, span and topics.
 #[derive(Debug, Clone, PartialEq)]
 pub struct BagInfo {
@@ -141,28 +155,16 @@ impl Recording {
         let mut index: HashMap<String, usize> = HashMap::new();
         for (name, type_name, encoding) in self.declared_topics()? {
             index.insert(name.clone(), topics.len());
-            topics.push(TopicInfo {
-                name,
-                type_name,
-                encoding,
-                count: 0,
-                first_ns: None,
-                last_ns: None,
-            });
+            topics.push(TopicInfo::unseen(name, type_name, encoding));
         }
         self.for_each(|m| -> Result<()> {
             let k = match index.get(m.topic) {
                 Some(&k) => k,
                 None => {
                     index.insert(m.topic.to_string(), topics.len());
-                    topics.push(TopicInfo {
-                        name: m.topic.into(),
-                        type_name: m.type_name.into(),
-                        encoding: m.encoding.into(),
-                        count: 0,
-                        first_ns: None,
-                        last_ns: None,
-                    });
+                    let t =
+                        TopicInfo::unseen(m.topic.into(), m.type_name.into(), m.encoding.into());
+                    topics.push(t);
                     topics.len() - 1
                 }
             };
