@@ -62,7 +62,14 @@ pub fn run(args: &Args, root: &Path) -> Result<()> {
                 ..UNetConfig::default()
             };
             eprintln!("burn, {} width {width}", encoder.name());
-            let burn = measure_throughput(&config, BATCH, SIZE, args.steps, &device)?;
+            let burn = measure_throughput(
+                energymap_synthetic::generate,
+                &config,
+                BATCH,
+                SIZE,
+                args.steps,
+                &device,
+            )?;
             let peer = torch
                 .rows
                 .iter()

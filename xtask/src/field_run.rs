@@ -11,9 +11,10 @@
 use std::path::Path;
 
 use anyhow::{Context, Result};
-use energymap_data::{Grid, RobotProfile};
+use energymap_data::RobotProfile;
 use energymap_formats::LabelledFolder;
 use energymap_geo::{Crs, GeoTransform, Georef, MapLayout, Projector};
+use energymap_grid::Grid;
 
 /// The image the walk uses, from the tiles the study never trains on.
 const IMAGE: &str = "tile5_part007";

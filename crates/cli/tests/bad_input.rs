@@ -1531,7 +1531,7 @@ fn lay_out(path: &Path, fixture: Fixture) {
             std::fs::write(path, bytes).unwrap();
         }
         Fixture::Map { wall, hole } => {
-            let map = energymap_data::Grid::from_fn(40, 30, |x, y| {
+            let map = energymap_grid::Grid::from_fn(40, 30, |x, y| {
                 if (wall && x == 20) || (hole && (x, y) == (2, 2)) {
                     f32::NAN
                 } else {

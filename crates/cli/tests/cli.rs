@@ -150,7 +150,7 @@ fn bad_inputs_fail_with_one_line_naming_the_problem() {
 fn plan_compares_energy_optimal_and_shortest_paths() {
     let dir = tempfile::tempdir().unwrap();
     // Costly band across the middle, cheap gap on the left: the energy path detours.
-    let map = energymap_data::Grid::from_fn(12, 11, |x, y| {
+    let map = energymap_grid::Grid::from_fn(12, 11, |x, y| {
         if (4..=6).contains(&y) && x > 0 {
             1000.0f32
         } else {
@@ -226,7 +226,7 @@ fn plan_compares_energy_optimal_and_shortest_paths() {
 fn plan_refuses_an_infinite_e_unless_a_threshold_prices_walls() {
     let dir = tempfile::tempdir().unwrap();
     // A wall of infinity across the middle but for the gap at x = 0.
-    let map = energymap_data::Grid::from_fn(5, 5, |x, y| {
+    let map = energymap_grid::Grid::from_fn(5, 5, |x, y| {
         if y == 2 && x > 0 {
             f32::INFINITY
         } else {
@@ -263,7 +263,7 @@ fn plan_refuses_an_infinite_e_unless_a_threshold_prices_walls() {
 #[test]
 fn plan_rejects_bad_endpoints_and_maps() {
     let dir = tempfile::tempdir().unwrap();
-    let mut map = energymap_data::Grid::filled(5, 5, 100.0f32);
+    let mut map = energymap_grid::Grid::filled(5, 5, 100.0f32);
     map.set(2, 2, f32::NAN);
     let map_path = dir.path().join("map.npy");
     energymap_formats::io::write_energy_map(&map_path, &map).unwrap();
@@ -283,7 +283,7 @@ fn plan_rejects_bad_endpoints_and_maps() {
     let corrupt = dir.path().join("bad.tif");
     std::fs::write(&corrupt, b"not a tiff").unwrap();
     assert!(fail("0,0", "4,4", &corrupt).contains("bad.tif"));
-    let mut walled = energymap_data::Grid::filled(5, 5, 100.0f32);
+    let mut walled = energymap_grid::Grid::filled(5, 5, 100.0f32);
     for y in 0..5 {
         walled.set(2, y, f32::NAN);
     }

@@ -265,7 +265,7 @@ fn bag_info_lists_topics_types_counts_and_span() {
 /// for rows 10..12, 200 J/m in the lower half.
 fn placed_map(dir: &Path) -> PathBuf {
     let p = dir.join("energy.tif");
-    let map = energymap_data::Grid::from_fn(40, 30, |x, y| {
+    let map = energymap_grid::Grid::from_fn(40, 30, |x, y| {
         if x == 20 && !(10..12).contains(&y) {
             f32::NAN
         } else if y >= 15 {

@@ -6,7 +6,7 @@ use std::path::Path;
 use serde::Serialize;
 
 use crate::error::{Error, Result};
-use crate::raster::Grid;
+use energymap_grid::Grid;
 
 /// Per-pixel class indices into a [`ClassTable`].
 pub type LabelMap = Grid<u8>;

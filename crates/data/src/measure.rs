@@ -6,8 +6,8 @@ use rand_distr::{Distribution, Normal};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
-use crate::raster::Grid;
 use crate::transect::Transect;
+use energymap_grid::Grid;
 
 /// Header of a measurements CSV.
 pub const MEASUREMENT_COLUMNS: [&str; 3] = ["x_px", "y_px", "e_j_per_m"];

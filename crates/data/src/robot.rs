@@ -7,7 +7,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::classes::{ClassInfo, ClassTable, LabelMap};
 use crate::error::{Error, Result};
-use crate::raster::Grid;
+use energymap_grid::Grid;
 
 /// The reference's cost of terrain a robot cannot drive on (J/m).
 pub const DEFAULT_UNTRAVERSABLE_COST: f32 = 250.0;

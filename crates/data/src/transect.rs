@@ -6,7 +6,7 @@ use rand::Rng;
 use rand::seq::index;
 use serde::{Deserialize, Serialize};
 
-use crate::raster::Grid;
+use energymap_grid::Grid;
 
 /// Direction of a transect.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]

@@ -6,8 +6,8 @@ use serde::{Deserialize, Serialize};
 use crate::classes::{ClassTable, LabelMap};
 use crate::error::{Error, Result};
 use crate::measure::Measurements;
-use crate::raster::Grid;
 use crate::robot::RobotProfile;
+use energymap_grid::Grid;
 
 /// What a traversable class that occurs in the image but was never measured gets.
 #[derive(Debug, Clone, Copy)]

@@ -2,9 +2,10 @@
 
 use energymap_data::measure::{Measurement, Measurements};
 use energymap_data::{
-    ClassInfo, ClassTable, Grid, Orientation, TransectConfig, TransectSet, Unmeasured,
+    ClassInfo, ClassTable, Orientation, TransectConfig, TransectSet, Unmeasured,
     interpolate_ground_truth,
 };
+use energymap_grid::Grid;
 use proptest::prelude::*;
 use proptest::test_runner::RngSeed;
 use rand::SeedableRng;

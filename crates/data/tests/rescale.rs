@@ -1,7 +1,9 @@
 //! Putting a scene at another scale: the sides follow the factor, labels stay classes of the
 //! scene (never a blend), and a factor that leaves no pixel is refused.
 
-use energymap_data::{ClassInfo, ClassTable, Grid, Scene};
+use energymap_data::{ClassInfo, ClassTable, Scene};
+
+use energymap_grid::Grid;
 
 fn striped(w: usize, h: usize) -> Scene {
     let classes = ClassTable::new(vec![

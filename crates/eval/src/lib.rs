@@ -1,8 +1,8 @@
 //! Error metrics between predicted and ground-truth energy maps, over evaluated pixels only
 //! (pixels of `ignore` classes, and NaN truth, never count).
 
-use energymap_data::Grid;
 use energymap_grid::EnergyMap;
+use energymap_grid::Grid;
 use serde::{Deserialize, Serialize};
 
 /// Errors of one prediction, or of many pooled together.
@@ -112,7 +112,7 @@ impl MetricsAccumulator {
 /// Metrics of one predicted map against its ground truth.
 ///
 /// ```
-/// use energymap_data::Grid;
+/// use energymap_grid::Grid;
 /// let truth = Grid::from_vec(2, 1, vec![100.0f32, 200.0]).unwrap();
 /// let pred = Grid::from_vec(2, 1, vec![110.0f32, 180.0]).unwrap();
 /// let m = energymap_eval::map_metrics(&pred, &truth, None).unwrap();

@@ -5,7 +5,7 @@ use std::io::{BufReader, BufWriter, Write};
 use std::path::{Path, PathBuf};
 
 use energymap_data::error::{Error, Result};
-use energymap_data::raster::Grid;
+use energymap_grid::Grid;
 
 /// Writes `path` through a temporary file in the same folder, synced to disk, and renames it
 /// into place, so an interrupted run or a power cut never leaves a half-written (or empty)

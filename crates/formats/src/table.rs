@@ -71,6 +71,45 @@ pub fn write_csv(path: &Path, df: &mut DataFrame) -> Result<()> {
     crate::io::write_atomic(path, |w| encode_csv(w, path, df))
 }
 
+/// One named column of [`write_columns`]: enough for a crate that writes a small table of
+/// figures (a training run's metrics) without depending on the table engine itself.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Column {
+    /// Counts (epochs, steps).
+    U64(Vec<u64>),
+    /// Measured values.
+    F64(Vec<f64>),
+    /// Values that some rows lack: an empty cell there.
+    OptionalF64(Vec<Option<f64>>),
+}
+
+/// Writes named columns of equal length as CSV with a header, atomically.
+pub fn write_columns(path: &Path, columns: Vec<(&str, Column)>) -> Result<()> {
+    let columns = columns
+        .into_iter()
+        .map(|(name, c)| match c {
+            Column::U64(v) => Series::new(name.into(), v).into(),
+            Column::F64(v) => Series::new(name.into(), v).into(),
+            Column::OptionalF64(v) => Series::new(name.into(), v).into(),
+        })
+        .collect();
+    let mut df = DataFrame::new_infer_height(columns).map_err(|e| Error::Table {
+        path: path.to_path_buf(),
+        message: one_line(&e.to_string()),
+    })?;
+    write_csv(path, &mut df)
+}
+
+/// A column as optional `f64` values: `None` for an empty or non-numeric cell, and for every
+/// row when the column is absent (a file from before the column existed).
+pub fn optional_f64_column(df: &DataFrame, name: &str) -> Vec<Option<f64>> {
+    df.column(name)
+        .ok()
+        .and_then(|c| c.cast(&DataType::Float64).ok())
+        .and_then(|c| c.f64().ok().map(|ca| ca.iter().collect()))
+        .unwrap_or_else(|| vec![None; df.height()])
+}
+
 /// Encodes a table as CSV with a header into `w` (`path` names it in errors).
 pub fn encode_csv(w: &mut impl std::io::Write, path: &Path, df: &mut DataFrame) -> Result<()> {
     CsvWriter::new(w)

@@ -11,8 +11,8 @@ use serde::{Deserialize, Serialize};
 use crate::table::{f64_column, read_table};
 use energymap_data::error::{Error, Result};
 use energymap_data::measure::{LoggingConfig, Measurements};
-use energymap_data::raster::Grid;
 use energymap_data::transect::Transect;
+use energymap_grid::Grid;
 
 /// Column names of a log.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]

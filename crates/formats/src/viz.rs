@@ -1,7 +1,7 @@
 //! Pictures for checking data by eye: colour-mapped energy maps and measurements over images.
 
 use energymap_data::measure::Measurements;
-use energymap_data::raster::Grid;
+use energymap_grid::Grid;
 
 /// The colour of value `v` on a `[lo, hi]` viridis scale.
 pub fn viridis(v: f32, lo: f32, hi: f32) -> image::Rgb<u8> {

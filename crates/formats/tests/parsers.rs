@@ -4,10 +4,12 @@
 
 use std::path::Path;
 
-use energymap_data::{ClassTable, Grid, Measurements, RobotProfile};
+use energymap_data::{ClassTable, Measurements, RobotProfile};
+
 use energymap_formats::MeasurementsCsv;
 use energymap_formats::io::{read_energy_map, write_f32_tiff, write_npy};
 use energymap_formats::{Telemetry, TelemetryConfig};
+use energymap_grid::Grid;
 use proptest::prelude::*;
 
 fn config() -> ProptestConfig {

@@ -8,8 +8,11 @@ use crate::georef::Crs;
 
 /// One line feature: its vertices in map coordinates and its properties.
 pub struct LineFeature<'a> {
+    /// Written as the `name` property, over any `name` in `properties`.
     pub name: &'a str,
+    /// Vertices (x, y) in the map's CRS units (easting and northing for UTM).
     pub points: &'a [(f64, f64)],
+    /// The feature's other properties: a JSON object (`name` is added only to an object).
     pub properties: Value,
 }
 

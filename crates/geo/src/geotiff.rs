@@ -6,7 +6,7 @@ use std::fs::File;
 use std::io::{BufReader, Read, Seek, Write};
 use std::path::{Path, PathBuf};
 
-use energymap_data::Grid;
+use energymap_grid::Grid;
 use rayon::prelude::*;
 use tiff::decoder::{Decoder, DecodingResult, Limits};
 use tiff::encoder::{TiffEncoder, TiffKind};
@@ -30,6 +30,8 @@ pub struct MapLayout {
     pub nodata: Option<f32>,
     /// BigTIFF (64-bit offsets): `None` picks it when the uncompressed map would pass 4 GiB.
     pub big: Option<bool>,
+    /// Where the map lies, written as GeoTIFF tags (tiepoint and pixel scale or a
+    /// transformation, and the GeoKey directory); `None` writes an unplaced TIFF.
     pub georef: Option<Georef>,
 }
 
@@ -181,7 +183,9 @@ pub fn write_grid<W: Write + Seek>(
 /// A map read back: values (NaN where the file says nodata) and where it lies.
 #[derive(Debug, Clone)]
 pub struct PlacedMap {
+    /// The values (a float64 map rounded to `f32`), NaN where the file holds its GDAL_NODATA value.
     pub map: Grid<f32>,
+    /// Where it lies, from its GeoTIFF tags; `None` for a TIFF without them.
     pub georef: Option<Georef>,
 }
 

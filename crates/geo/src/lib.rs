@@ -35,14 +35,17 @@ impl Default for MemoryCap {
 }
 
 impl MemoryCap {
+    /// A cap of `mib` MiB (2^20 bytes each).
     pub fn mib(mib: u64) -> Self {
         Self(mib << 20)
     }
 
+    /// A cap of exactly `bytes` bytes.
     pub fn from_bytes(bytes: u64) -> Self {
         Self(bytes)
     }
 
+    /// The cap in bytes.
     pub fn bytes(self) -> u64 {
         self.0
     }

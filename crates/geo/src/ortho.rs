@@ -87,10 +87,12 @@ impl Orthophoto {
         self.size
     }
 
+    /// Where the image lies: its GeoTIFF tags, else a world file beside it; `None` if neither.
     pub fn georef(&self) -> Option<&Georef> {
         self.georef.as_ref()
     }
 
+    /// The file it was opened from.
     pub fn path(&self) -> &Path {
         &self.path
     }

@@ -6,8 +6,8 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use energymap_data::Grid;
 use energymap_geo::{MapLayout, MemoryCap, Orthophoto, georef_of, read_map, write_grid};
+use energymap_grid::Grid;
 
 fn fixture() -> PathBuf {
     manifest_dir().join("tests/data/ortho_utm40n.tif")

@@ -3,8 +3,9 @@
 
 use energymap_data::measure::{simulate_points, simulate_transects};
 use energymap_data::transect::uniform_samples;
-use energymap_data::{Grid, LoggingConfig, Measurements, TransectConfig, TransectSet};
+use energymap_data::{LoggingConfig, Measurements, TransectConfig, TransectSet};
 use energymap_eval::{MapMetrics, MetricsAccumulator};
+use energymap_grid::Grid;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -23,21 +24,31 @@ pub struct SamplingCase {
     pub evaluate: Option<Grid<bool>>,
 }
 
+/// How a case's measurements are drawn: the two arms of the comparison.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Sampling {
+    /// Single pixels drawn uniformly from the measurable ground, a
+    /// [`CompareOptions::uniform_fraction`] of the map.
     Uniform,
+    /// The reference's straight transects, split where they cross untraversable ground and
+    /// logged as the robot drives them.
     Transects,
 }
 
+/// How [`compare_sampling`] samples, simulates and reconstructs each case.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CompareOptions {
     /// Fraction of the pixels sampled uniformly (the reference: 1 %).
     pub uniform_fraction: f64,
+    /// How transects are drawn (the reference's 6 to 16 of 60 to 120 px by default).
     pub transects: TransectConfig,
+    /// How the robot logs along a transect; its `gsd_m` is also the ground sample distance the
+    /// maps are reconstructed at.
     pub logging: LoggingConfig,
     /// Standard deviation of the measurement noise (J/m).
     pub noise_std: f32,
+    /// Reconstruction settings; their `seed` is replaced per case by `seed + case index`.
     pub reconstruct: ReconstructOptions,
     /// Keep every case's measurements and reconstruction (for figures).
     pub keep_maps: bool,
@@ -59,18 +70,25 @@ impl Default for CompareOptions {
 /// Errors of one sampling over all cases (pooled over pixels).
 #[derive(Debug, Clone, PartialEq)]
 pub struct SamplingResult {
+    /// Which arm these figures are for.
     pub sampling: Sampling,
+    /// Errors of the reconstructed mean maps against the truth, pooled over the evaluated pixels
+    /// of every case.
     pub metrics: MapMetrics,
     /// Mean measured pixels per map, and as a fraction of the pixels.
     pub measured_pixels: f64,
+    /// Measured pixels over all pixels, pooled over the cases.
     pub measured_fraction: f64,
     /// Per case, when kept: the measurements and the reconstructed map.
     pub maps: Vec<(Measurements, Grid<f32>)>,
 }
 
+/// Both arms of the comparison on the same cases, as [`compare_sampling`] returns them.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SamplingComparison {
+    /// Reconstruction from uniform samples.
     pub uniform: SamplingResult,
+    /// Reconstruction from transects.
     pub transects: SamplingResult,
 }
 

@@ -34,7 +34,9 @@ pub struct ExactGp {
 /// `[ln signal_variance, ln length_scale_x, ln length_scale_y, ln noise_variance]`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LmlGradient {
+    /// The log marginal likelihood `ln p(y | X, theta)`.
     pub lml: f64,
+    /// Its derivatives, in the order of the log parameters above.
     pub gradient: [f64; 4],
     /// Jitter added to the diagonal to make the matrix positive definite (0 when none).
     pub jitter: f64,
@@ -71,10 +73,12 @@ impl ExactGp {
         self.jitter
     }
 
+    /// Number of observations the GP is conditioned on.
     pub fn len(&self) -> usize {
         self.points.len()
     }
 
+    /// Always false for a fitted GP, which needs at least two observations.
     pub fn is_empty(&self) -> bool {
         self.points.is_empty()
     }

@@ -16,8 +16,11 @@ use crate::kernel::{GpParams, Kernel, Observations};
 /// Bounds of the search (natural units, not logs).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Bounds {
+    /// (low, high) of the signal variance (J^2/m^2).
     pub signal_variance: (f64, f64),
+    /// (low, high) of each length scale (m); both axes share them.
     pub length_scale: (f64, f64),
+    /// (low, high) of the noise variance (J^2/m^2); the low end must be positive.
     pub noise_variance: (f64, f64),
 }
 
@@ -39,6 +42,7 @@ impl Bounds {
 /// How to fit hyperparameters.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FitOptions {
+    /// Kernel family to fit; it replaces the kernel of `initial`.
     pub kernel: Kernel,
     /// One length scale for both axes.
     pub isotropic: bool,
@@ -52,6 +56,7 @@ pub struct FitOptions {
     /// Further starts at 1/4, 4, 1/16 and 16 times the first length scale (at most 4); the best
     /// likelihood wins.
     pub restarts: usize,
+    /// Most L-BFGS iterations per start.
     pub max_iters: u64,
 }
 
@@ -71,13 +76,16 @@ impl Default for FitOptions {
 /// The fitted hyperparameters and how the search went.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FitReport {
+    /// The hyperparameters with the highest likelihood over all starts.
     pub params: GpParams,
+    /// Their log marginal likelihood on the observations fitted.
     pub log_marginal_likelihood: f64,
     /// L-BFGS iterations over the starts that finished (a start whose likelihood could not be
     /// evaluated is dropped whole).
     pub iterations: u64,
     /// Likelihood evaluations (each one Cholesky) over all starts.
     pub evaluations: usize,
+    /// Starts tried: `restarts + 1`, at most 5.
     pub starts: usize,
 }
 

@@ -45,6 +45,7 @@ impl Kernel {
         }
     }
 
+    /// The short name, `rbf` or `matern52`, that `str::parse` reads back.
     pub fn name(self) -> &'static str {
         match self {
             Self::SquaredExponential => "rbf",
@@ -73,7 +74,9 @@ impl FromStr for Kernel {
 /// noise. Units: J^2/m^2 and metres.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct GpParams {
+    /// The correlation family.
     pub kernel: Kernel,
+    /// Prior variance of the latent map (J^2/m^2): the covariance at zero distance.
     pub signal_variance: f64,
     /// Length scales along x and y (m).
     pub length_scale: [f64; 2],
@@ -82,6 +85,7 @@ pub struct GpParams {
 }
 
 impl GpParams {
+    /// Parameters with one length scale (m) for both axes.
     pub fn isotropic(
         kernel: Kernel,
         signal_variance: f64,
@@ -96,6 +100,9 @@ impl GpParams {
         }
     }
 
+    /// Checks that the signal variance and both length scales are positive and finite and the
+    /// noise variance non-negative and finite; [`GpError::InvalidParameter`] names the first that
+    /// is not.
     pub fn validate(&self) -> Result<()> {
         let positive = |name: &str, v: f64| {
             if v.is_finite() && v > 0.0 {
@@ -186,18 +193,22 @@ impl Observations {
         Self::new(points, values)
     }
 
+    /// Positions (m), one per value.
     pub fn points(&self) -> &[[f64; 2]] {
         &self.points
     }
 
+    /// Values (J/m), in the order of the positions.
     pub fn values(&self) -> &[f64] {
         &self.values
     }
 
+    /// Number of observations (at least 2).
     pub fn len(&self) -> usize {
         self.points.len()
     }
 
+    /// Always false: construction needs at least two observations.
     pub fn is_empty(&self) -> bool {
         self.points.is_empty()
     }
@@ -253,6 +264,8 @@ pub struct GridSpec {
 const MAX_SIDE: usize = 1 << 20;
 
 impl GridSpec {
+    /// A `width` x `height` pixel grid at `gsd_m` m/px; [`GpError::InvalidGrid`] for a zero side,
+    /// a side over 2^20 px or a ground sample distance that is not positive and finite.
     pub fn new(width: usize, height: usize, gsd_m: f64) -> Result<Self> {
         if width == 0
             || height == 0
@@ -273,14 +286,17 @@ impl GridSpec {
         })
     }
 
+    /// Width in pixels.
     pub fn width(&self) -> usize {
         self.width
     }
 
+    /// Height in pixels.
     pub fn height(&self) -> usize {
         self.height
     }
 
+    /// Ground sample distance (m/px).
     pub fn gsd_m(&self) -> f64 {
         self.gsd_m
     }

@@ -1,7 +1,7 @@
 //! What every fitted GP offers: predictive mean and variance at points and over whole pixel
 //! grids, in blocks of bounded size.
 
-use energymap_data::Grid;
+use energymap_grid::Grid;
 use faer::{Accum, Mat, MatRef, Par};
 
 use crate::cross::{self, GridBlocks};
@@ -20,7 +20,10 @@ pub struct Prediction {
 /// A predicted map.
 #[derive(Debug, Clone, PartialEq)]
 pub struct MapPrediction {
+    /// Posterior mean per pixel (J/m).
     pub mean: Grid<f32>,
+    /// Posterior variance of the latent map per pixel (J^2/m^2), when asked for; add the noise
+    /// variance for that of a new measurement.
     pub variance: Option<Grid<f32>>,
 }
 

@@ -18,7 +18,10 @@ use crate::sparse::{Approximation, Inducing, SparseGp};
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Hyperparameters {
+    /// Used as given, with no fitting.
     Fixed(GpParams),
+    /// Fitted by maximum likelihood with these options, on at most
+    /// [`ReconstructOptions::fit_subsample`] measurements drawn at random.
     Fit(FitOptions),
 }
 
@@ -29,16 +32,24 @@ pub enum Method {
     /// Exact up to [`ReconstructOptions::exact_limit`] measurements, else VFE on k-means
     /// inducing points.
     Auto,
+    /// The exact GP on every measurement; more than [`MAX_EXACT`](crate::MAX_EXACT) is an error.
     Exact,
+    /// An inducing-point approximation, whatever the number of measurements.
     Sparse {
+        /// Where the inducing points go.
         inducing: Inducing,
+        /// Which low-rank approximation of the prior (VFE or FITC).
         approximation: Approximation,
     },
 }
 
+/// How [`reconstruct`] makes a map. The default fits an isotropic squared-exponential kernel
+/// on at most 1,500 measurements and solves exactly up to 3,000.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ReconstructOptions {
+    /// Given, or fitted on the measurements.
     pub hyperparameters: Hyperparameters,
+    /// Exact, sparse, or chosen by the number of measurements.
     pub method: Method,
     /// Most measurements `Method::Auto` solves exactly (3,000: about a second per Cholesky).
     pub exact_limit: usize,
@@ -48,6 +59,7 @@ pub struct ReconstructOptions {
     pub auto_inducing: usize,
     /// Also predict the variance (O(m^2) or O(n^2) per pixel; off for big maps).
     pub variance: bool,
+    /// Seeds the fit subsample and the k-means inducing points of `Method::Auto`.
     pub seed: u64,
 }
 
@@ -69,12 +81,16 @@ impl Default for ReconstructOptions {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum MethodUsed {
+    /// The exact GP.
     Exact,
+    /// Sparse, variational free energy (Titsias 2009).
     Vfe,
+    /// Sparse, fully independent training conditional (Snelson and Ghahramani 2006).
     Fitc,
 }
 
 impl MethodUsed {
+    /// The lower-case name, `exact`, `vfe` or `fitc`, as serde writes it too.
     pub fn name(self) -> &'static str {
         match self {
             Self::Exact => "exact",
@@ -87,13 +103,17 @@ impl MethodUsed {
 /// A reconstructed map and how it was made.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Reconstruction {
+    /// Mean, and variance when [`ReconstructOptions::variance`] is set, at every pixel.
     pub map: MapPrediction,
+    /// The hyperparameters the map was predicted with, fitted or given.
     pub params: GpParams,
     /// `None` with fixed hyperparameters.
     pub fit: Option<FitReport>,
+    /// Which regression ran.
     pub method: MethodUsed,
     /// Inducing points (0 for the exact GP).
     pub inducing: usize,
+    /// Measurements the GP was conditioned on (one per measured pixel).
     pub measurements: usize,
     /// Jitter added to the diagonal (0 when the matrix was positive definite).
     pub jitter: f64,

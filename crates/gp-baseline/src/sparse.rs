@@ -43,12 +43,20 @@ pub enum Approximation {
 #[serde(rename_all = "kebab-case")]
 pub enum Inducing {
     /// A regular `nx x ny` lattice over the observations' bounding box: right for uniform samples.
-    Grid { nx: usize, ny: usize },
+    Grid {
+        /// Lattice columns, along x (one where the data do not span x).
+        nx: usize,
+        /// Lattice rows, along y (one where the data do not span y).
+        ny: usize,
+    },
     /// k-means centres of the observation positions (k-means++ start, Lloyd iterations, seeded):
     /// right for transects, where the data lie on a few lines.
     KMeans {
+        /// Number of centres (fewer where there are fewer distinct positions).
         count: usize,
+        /// Lloyd iterations after the k-means++ start.
         iterations: usize,
+        /// Seeds the k-means++ start, and the 20,000 positions it runs on when there are more.
         seed: u64,
     },
     /// Given positions (m).
@@ -69,6 +77,9 @@ pub struct SparseGp {
 }
 
 impl SparseGp {
+    /// Conditions the prior on the observations through the inducing points, with the
+    /// observations' mean as constant mean: O(n m^2) time and O(m^2) memory. More than
+    /// [`MAX_INDUCING`] inducing points is [`GpError::TooLarge`].
     pub fn fit(
         observations: &Observations,
         params: &GpParams,
@@ -183,10 +194,12 @@ impl SparseGp {
         })
     }
 
+    /// The inducing positions (m) in use.
     pub fn inducing_points(&self) -> &[[f64; 2]] {
         &self.inducing
     }
 
+    /// The approximation it was fitted with.
     pub fn approximation(&self) -> Approximation {
         self.approximation
     }
@@ -245,6 +258,7 @@ pub struct SparseError {
     pub max_abs_j_per_m: f64,
     /// RMSE over the standard deviation of the exact map: the share of the map's contrast lost.
     pub relative_to_spread: f64,
+    /// Inducing points the sparse GP used (k-means may place fewer than asked for).
     pub inducing: usize,
 }
 

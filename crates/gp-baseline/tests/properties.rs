@@ -1,12 +1,12 @@
 //! Properties of the GP: interpolation, variance, the likelihood gradient, the sparse
 //! approximations against the exact GP, bad input, and the reference's sampling finding.
 
+use energymap_data::SampleConfig;
 use energymap_data::{Environment, RobotProfile};
 use energymap_gp_baseline::{
     Approximation, CompareOptions, ExactGp, GpError, GpParams, GridSpec, Inducing, Kernel,
     Observations, Posterior, SamplingCase, SparseGp, compare_sampling, lml_gradient, sparse_error,
 };
-use energymap_synthetic::{Sample, SampleConfig};
 use proptest::prelude::*;
 use proptest::test_runner::RngSeed;
 
@@ -228,7 +228,13 @@ fn uniform_samples_beat_transects_on_piecewise_constant_maps() {
     let config = SampleConfig::default();
     let cases: Vec<SamplingCase> = (0..2)
         .map(|seed| {
-            let s = Sample::generate(Environment::Cornfield, &robot, &config, 40 + seed).unwrap();
+            let s = energymap_synthetic::generate_sample(
+                Environment::Cornfield,
+                &robot,
+                &config,
+                40 + seed,
+            )
+            .unwrap();
             let measurable = s.scene.classes.measurable_mask(&s.scene.labels);
             SamplingCase {
                 truth: s.true_energy,

@@ -78,18 +78,22 @@ impl EnergyMap {
         self
     }
 
+    /// Width in pixels (columns, the range of `x`).
     pub fn width(&self) -> usize {
         self.values.width()
     }
 
+    /// Height in pixels (rows, the range of `y`).
     pub fn height(&self) -> usize {
         self.values.height()
     }
 
+    /// Ground sample distance: metres of ground per pixel side.
     pub fn gsd_m(&self) -> f64 {
         self.gsd_m
     }
 
+    /// Where the map lies on the ground; `None` for a map of an image that was not placed.
     pub fn georef(&self) -> Option<&Georef> {
         self.georef.as_ref()
     }
@@ -104,6 +108,8 @@ impl EnergyMap {
         }
     }
 
+    /// Whether the robot can drive on pixel (x, y), which must lie on the map (see
+    /// [`Grid::get`]).
     pub fn is_traversable(&self, x: usize, y: usize) -> bool {
         !self.values.get(x, y).is_nan()
     }
@@ -127,6 +133,7 @@ impl EnergyMap {
         blocked as f64 / n as f64
     }
 
+    /// The per-pixel e (J/m), NaN where untraversable, without a copy.
     pub fn into_values(self) -> Grid<f32> {
         self.values
     }

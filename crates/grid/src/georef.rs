@@ -100,7 +100,9 @@ pub struct GeoTags {
 /// An image's georeferencing: where each pixel lies and in which CRS.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Georef {
+    /// Pixel to map coordinates (corner-based, GDAL's order).
     pub transform: GeoTransform,
+    /// The CRS the map coordinates are in.
     pub crs: Crs,
     tags: GeoTags,
 }

@@ -63,10 +63,12 @@ impl<T> Grid<T> {
         }
     }
 
+    /// Number of columns (the range of `x`).
     pub fn width(&self) -> usize {
         self.width
     }
 
+    /// Number of rows (the range of `y`).
     pub fn height(&self) -> usize {
         self.height
     }
@@ -76,6 +78,7 @@ impl<T> Grid<T> {
         self.data.len()
     }
 
+    /// Whether the grid has no pixels (a zero width or height).
     pub fn is_empty(&self) -> bool {
         self.data.is_empty()
     }
@@ -92,31 +95,39 @@ impl<T> Grid<T> {
         y * self.width + x
     }
 
+    /// The value at `(x, y)`, which must lie inside the grid: that is checked only in debug
+    /// builds, and in release an `x` past the width may read a pixel of the next row instead of
+    /// panicking.
     #[inline]
     pub fn get(&self, x: usize, y: usize) -> &T {
         &self.data[self.index(x, y)]
     }
 
+    /// The value at `(x, y)`, to change in place; bounds as for [`Grid::get`].
     #[inline]
     pub fn get_mut(&mut self, x: usize, y: usize) -> &mut T {
         let i = self.index(x, y);
         &mut self.data[i]
     }
 
+    /// Overwrites the value at `(x, y)`; bounds as for [`Grid::get`].
     #[inline]
     pub fn set(&mut self, x: usize, y: usize, value: T) {
         let i = self.index(x, y);
         self.data[i] = value;
     }
 
+    /// Every value in row-major order: pixel `(x, y)` is at `y * width + x`.
     pub fn as_slice(&self) -> &[T] {
         &self.data
     }
 
+    /// Every value in row-major order, to change in place.
     pub fn as_mut_slice(&mut self) -> &mut [T] {
         &mut self.data
     }
 
+    /// The row-major values, giving up the grid without a copy.
     pub fn into_vec(self) -> Vec<T> {
         self.data
     }

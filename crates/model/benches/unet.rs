@@ -8,12 +8,12 @@ use std::hint::black_box;
 use std::time::Duration;
 
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
+use energymap_data::SampleConfig;
 use energymap_data::{Environment, RobotProfile};
 use energymap_model::{
     CostRandomisation, EnergyNet, ExampleSource, Fusion, SyntheticSource, TrainConfig, Trainer,
     UNetConfig,
 };
-use energymap_synthetic::SampleConfig;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -22,6 +22,7 @@ const BATCH: usize = 4;
 fn benches(c: &mut Criterion) {
     let device = energymap_model::device("cpu").expect("the CPU device");
     let mut source = SyntheticSource {
+        generate: energymap_synthetic::generate,
         environment: Environment::Cornfield,
         robot: RobotProfile::builtin("rover").expect("built-in"),
         costs: CostRandomisation::default(),

@@ -24,7 +24,14 @@ fn main() -> anyhow::Result<()> {
         encoder,
         ..UNetConfig::default()
     };
-    let t = measure_throughput(&config, batch, size, steps, &device)?;
+    let t = measure_throughput(
+        energymap_synthetic::generate,
+        &config,
+        batch,
+        size,
+        steps,
+        &device,
+    )?;
     println!("params: {}", t.params);
     println!(
         "{} width {width} batch {batch} size {size}: train {:.3} images/s, infer {:.3} images/s",

@@ -4,12 +4,12 @@
 
 use std::time::Duration;
 
+use energymap_data::SampleConfig;
 use energymap_data::{Environment, RobotProfile};
 use energymap_model::{
     CostRandomisation, EnergyNet, ExampleSource, Fusion, Schedule, SyntheticSource, TrainConfig,
     Trainer, UNetConfig, run,
 };
-use energymap_synthetic::SampleConfig;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -29,6 +29,7 @@ fn main() -> anyhow::Result<()> {
         ..SampleConfig::default()
     };
     let mut source = SyntheticSource {
+        generate: energymap_synthetic::generate,
         environment: Environment::Cornfield,
         robot: robot.clone(),
         costs: CostRandomisation::default(),

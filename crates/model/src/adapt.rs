@@ -8,8 +8,8 @@ use std::path::Path;
 use std::time::Instant;
 
 use burn::tensor::Device;
+use energymap_data::SampleConfig;
 use energymap_data::{RobotProfile, Scene};
-use energymap_synthetic::SampleConfig;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{ModelError, Result};

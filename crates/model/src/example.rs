@@ -7,7 +7,9 @@
 //! constant wherever the network sees no reason for contrast. Untraversable terrain, whose
 //! fixed cost does not scale with the robot, is a separate output: a logit per pixel.
 
-use energymap_data::{ClassTable, Grid, LabelMap, Measurements};
+use energymap_data::{ClassTable, LabelMap, Measurements};
+
+use energymap_grid::Grid;
 use image::RgbImage;
 
 use crate::error::{ModelError, Result};

@@ -7,7 +7,7 @@ use burn::module::Module;
 use burn::store::{BurnpackStore, ModuleSnapshot};
 use burn::tensor::activation::sigmoid;
 use burn::tensor::{Device, Tensor, TensorData};
-use energymap_data::Grid;
+use energymap_grid::Grid;
 use serde::{Deserialize, Serialize};
 
 use crate::config::{Backbone, UNetConfig};
@@ -563,7 +563,7 @@ mod tests {
     use crate::config::{Fusion, Head};
     use crate::tiled::{TileOptions, predict_tiled};
     use energymap_data::{Environment, RobotProfile};
-    use energymap_synthetic::{Sample, SampleConfig};
+    use energymap_data::{Sample, SampleConfig};
 
     /// A network whose logit calls every pixel untraversable still leaves the measured ones
     /// traversable, whole or tiled.
@@ -687,6 +687,6 @@ mod tests {
             size,
             ..SampleConfig::default()
         };
-        Sample::generate(Environment::Cornfield, &robot, &config, seed).unwrap()
+        energymap_synthetic::generate_sample(Environment::Cornfield, &robot, &config, seed).unwrap()
     }
 }

@@ -10,7 +10,6 @@ use std::time::{Duration, Instant};
 
 use burn::tensor::Device;
 use energymap_eval::MapMetrics;
-use polars::prelude::*;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -419,7 +418,7 @@ fn draw_step(
 }
 
 fn step_seed(seed: u64, step: u64) -> u64 {
-    energymap_synthetic::image_seed(seed, 0x0074_7261_696e, step)
+    energymap_data::image_seed(seed, 0x0074_7261_696e, step)
 }
 
 fn write_records(path: &Path, records: &[EpochRecord]) -> Result<()> {
@@ -430,17 +429,31 @@ fn write_records(path: &Path, records: &[EpochRecord]) -> Result<()> {
             .map(|r| r.val.as_ref().map(f))
             .collect::<Vec<Option<f64>>>()
     };
-    let mut df = df!(
-        "epoch" => records.iter().map(|r| r.epoch).collect::<Vec<u64>>(),
-        "step" => records.iter().map(|r| r.step).collect::<Vec<u64>>(),
-        "seconds" => col(&|r| r.seconds),
-        "train_loss" => col(&|r| r.train_loss),
-        "val_mae_j_per_m" => val(|m| m.mae_j_per_m),
-        "val_rmse_j_per_m" => val(|m| m.rmse_j_per_m),
-        "val_mare" => val(|m| m.mare),
-    )
-    .map_err(|e| ModelError::Io(format!("{}: {e}", path.display())))?;
-    energymap_formats::table::write_csv(path, &mut df)?;
+    use energymap_formats::table::{Column, write_columns};
+    write_columns(
+        path,
+        vec![
+            (
+                "epoch",
+                Column::U64(records.iter().map(|r| r.epoch).collect()),
+            ),
+            (
+                "step",
+                Column::U64(records.iter().map(|r| r.step).collect()),
+            ),
+            ("seconds", Column::F64(col(&|r| r.seconds))),
+            ("train_loss", Column::F64(col(&|r| r.train_loss))),
+            (
+                "val_mae_j_per_m",
+                Column::OptionalF64(val(|m| m.mae_j_per_m)),
+            ),
+            (
+                "val_rmse_j_per_m",
+                Column::OptionalF64(val(|m| m.rmse_j_per_m)),
+            ),
+            ("val_mare", Column::OptionalF64(val(|m| m.mare))),
+        ],
+    )?;
     Ok(())
 }
 
@@ -457,13 +470,7 @@ pub fn read_records(path: &Path) -> Result<Vec<EpochRecord>> {
         get("seconds")?,
         get("train_loss")?,
     );
-    let opt = |name: &str| -> Vec<Option<f64>> {
-        df.column(name)
-            .ok()
-            .and_then(|c| c.cast(&DataType::Float64).ok())
-            .and_then(|c| c.f64().ok().map(|ca| ca.iter().collect()))
-            .unwrap_or_else(|| vec![None; df.height()])
-    };
+    let opt = |name: &str| energymap_formats::table::optional_f64_column(&df, name);
     let (mae, rmse, mare) = (
         opt("val_mae_j_per_m"),
         opt("val_rmse_j_per_m"),

@@ -4,7 +4,7 @@
 //! as real cameras and flights vary; and mixtures of both.
 
 use energymap_data::{Environment, RobotProfile, Scene};
-use energymap_synthetic::{Sample, SampleConfig};
+use energymap_data::{Sample, SampleConfig, SceneGenerator};
 use image::RgbImage;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -72,6 +72,8 @@ pub trait ExampleSource: Send {
 /// randomised robot, randomly rotated and mirrored.
 #[derive(Debug, Clone)]
 pub struct SyntheticSource {
+    /// `energymap_synthetic::generate`, or any other maker of scenes.
+    pub generate: SceneGenerator,
     pub environment: Environment,
     pub robot: RobotProfile,
     pub costs: CostRandomisation,
@@ -89,7 +91,13 @@ impl ExampleSource for SyntheticSource {
                 loop {
                     let robot = self.costs.apply(&self.robot, rng);
                     let seed = rng.random::<u64>();
-                    let sample = Sample::generate(self.environment, &robot, &self.sample, seed)?;
+                    let sample = Sample::generate_with(
+                        self.generate,
+                        self.environment,
+                        &robot,
+                        &self.sample,
+                        seed,
+                    )?;
                     match example_of(&sample, self.augment, rng) {
                         Err(ModelError::NoMeasurements) if tries < 20 => tries += 1,
                         other => return other,

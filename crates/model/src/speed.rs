@@ -5,7 +5,7 @@ use std::time::Instant;
 
 use burn::tensor::Device;
 use energymap_data::{Environment, RobotProfile};
-use energymap_synthetic::SampleConfig;
+use energymap_data::{SampleConfig, SceneGenerator};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -26,8 +26,10 @@ pub struct Throughput {
 }
 
 /// Times `steps` training steps (forward, backward, Adam) and `steps` batched predictions of
-/// a network of `config` on `batch` synthetic `size`-pixel examples.
+/// a network of `config` on `batch` `size`-pixel examples of cornfield scenes from `generate`
+/// (`energymap_synthetic::generate`).
 pub fn measure_throughput(
+    generate: SceneGenerator,
     config: &UNetConfig,
     batch: usize,
     size: usize,
@@ -35,6 +37,7 @@ pub fn measure_throughput(
     device: &Device,
 ) -> Result<Throughput> {
     let mut source = SyntheticSource {
+        generate,
         environment: Environment::Cornfield,
         robot: RobotProfile::builtin("rover").expect("a built-in robot"),
         costs: CostRandomisation::default(),

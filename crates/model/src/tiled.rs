@@ -8,7 +8,8 @@
 //! without a measurement still predict on the image's scale and neighbours agree.
 
 use burn::tensor::Device;
-use energymap_data::{Grid, Measurements};
+use energymap_data::Measurements;
+use energymap_grid::Grid;
 use image::RgbImage;
 use serde::{Deserialize, Serialize};
 

@@ -360,7 +360,7 @@ pub fn evaluate(
 pub fn truth_of(
     ex: &Example,
     untraversable_cost: f32,
-) -> Result<(energymap_data::Grid<f32>, energymap_data::Grid<bool>)> {
+) -> Result<(energymap_grid::Grid<f32>, energymap_grid::Grid<bool>)> {
     let t = ex.target.as_ref().ok_or(ModelError::BadBatch)?;
     let n = ex.width * ex.height;
     let truth: Vec<f32> = (0..n)
@@ -375,10 +375,10 @@ pub fn truth_of(
         })
         .collect();
     let mask: Vec<bool> = (0..n).map(|i| t.evaluated[i] > 0.5).collect();
-    let g = |v| energymap_data::Grid::from_vec(ex.width, ex.height, v).expect("one per pixel");
+    let g = |v| energymap_grid::Grid::from_vec(ex.width, ex.height, v).expect("one per pixel");
     Ok((
         g(truth),
-        energymap_data::Grid::from_vec(ex.width, ex.height, mask).expect("one per pixel"),
+        energymap_grid::Grid::from_vec(ex.width, ex.height, mask).expect("one per pixel"),
     ))
 }
 

@@ -173,11 +173,11 @@ fn lite_config(fusion: Fusion, head: Head) -> UNetConfig {
 /// A measured `size` px cornfield scene (the Rover).
 fn scene(size: usize) -> (image::RgbImage, energymap_data::Measurements) {
     let robot = energymap_data::RobotProfile::builtin("rover").unwrap();
-    let config = energymap_synthetic::SampleConfig {
+    let config = energymap_data::SampleConfig {
         size,
-        ..energymap_synthetic::SampleConfig::default()
+        ..energymap_data::SampleConfig::default()
     };
-    let sample = energymap_synthetic::Sample::generate(
+    let sample = energymap_synthetic::generate_sample(
         energymap_data::Environment::Cornfield,
         &robot,
         &config,

@@ -1,12 +1,12 @@
 //! Shapes, checkpoints, training and the scale behaviour of the network, on tiny sizes.
 
 use burn::tensor::Device;
+use energymap_data::SampleConfig;
 use energymap_data::{Environment, Measurement, Measurements, RobotProfile};
 use energymap_model::{
     CostRandomisation, EnergyNet, Example, ExampleSource, Fusion, Head, ModelError,
     SyntheticSource, TrainConfig, Trainer, UNetConfig,
 };
-use energymap_synthetic::SampleConfig;
 use image::RgbImage;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -207,6 +207,7 @@ fn checkpoints_round_trip_and_refuse_other_architectures() {
 
 fn source() -> SyntheticSource {
     SyntheticSource {
+        generate: energymap_synthetic::generate,
         environment: Environment::Garden,
         robot: RobotProfile::builtin("husky").unwrap(),
         costs: CostRandomisation::default(),
@@ -397,7 +398,7 @@ fn finetuning_reports_errors_before_and_after() {
 }
 
 /// A tiny untrained network and a 160 px cornfield sample to predict.
-fn tiny_net_and_scene(seed: u64) -> (Device, EnergyNet, energymap_synthetic::Sample) {
+fn tiny_net_and_scene(seed: u64) -> (Device, EnergyNet, energymap_data::Sample) {
     let device = Device::flex();
     let net = EnergyNet::new(&tiny(Fusion::Early), &device, 5).unwrap();
     let robot = RobotProfile::builtin("rover").unwrap();
@@ -406,7 +407,7 @@ fn tiny_net_and_scene(seed: u64) -> (Device, EnergyNet, energymap_synthetic::Sam
         ..SampleConfig::default()
     };
     let sample =
-        energymap_synthetic::Sample::generate(Environment::Cornfield, &robot, &config, seed)
+        energymap_synthetic::generate_sample(Environment::Cornfield, &robot, &config, seed)
             .unwrap();
     (device, net, sample)
 }
@@ -515,7 +516,7 @@ fn tiled_prediction_matches_untiled_away_from_borders_without_seams() {
     assert!(worst_inner < 1e-3, "interior differs by {worst_inner} J/m");
     // Across the blend zone, neighbouring pixels of the tiled map differ no more than those of
     // the untiled one (no seam), and both maps stay close.
-    let step = |g: &energymap_data::Grid<f32>, x: usize, y: usize| {
+    let step = |g: &energymap_grid::Grid<f32>, x: usize, y: usize| {
         let (p, q) = (*g.get(x, y), *g.get(x + 1, y));
         (p < 250.0 && q < 250.0).then(|| (p - q).abs())
     };

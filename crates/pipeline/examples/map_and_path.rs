@@ -6,10 +6,10 @@
 //! baseline does, which needs no training.
 
 use energymap_data::{Environment, RobotProfile};
+use energymap_data::{Sample, SampleConfig};
 use energymap_pipeline::{GpPredictor, MapPredictor, UNetPredictor, drive, measured};
 use energymap_planner::{Algorithm, BlockedPolicy, CostMap};
 use energymap_synthetic::generate;
-use energymap_synthetic::{Sample, SampleConfig};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 

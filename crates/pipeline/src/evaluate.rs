@@ -2,10 +2,10 @@
 //! transects, mapped by a predictor and scored against the robot's ground truth.
 
 use energymap_data::RobotProfile;
+use energymap_data::SampleConfig;
 use energymap_eval::{MapMetrics, MetricsAccumulator};
 use energymap_formats::LabelledFolder;
 use energymap_model::truth_of;
-use energymap_synthetic::SampleConfig;
 use serde::Serialize;
 
 use crate::error::{PipelineError, Result};
@@ -54,7 +54,7 @@ pub fn evaluate_folder(
     for i in 0..folder.len() {
         let scenes = folder.scenes(Some(i..i + 1), sample.size)?;
         let crops = measure_each(scenes, robot, sample, |k| {
-            energymap_synthetic::image_seed(seed, i as u64, k as u64)
+            energymap_data::image_seed(seed, i as u64, k as u64)
         })?;
         skipped += crops.skipped;
         let maps = predictor.predict(&crops, gsd)?;

@@ -3,9 +3,11 @@
 
 use std::path::Path;
 
-use energymap_data::{Grid, LoggingConfig, RobotProfile};
+use energymap_data::{LoggingConfig, RobotProfile};
+
 use energymap_formats::telemetry::simulate_path;
 use energymap_formats::{Telemetry, TelemetryConfig};
+use energymap_grid::Grid;
 use image::RgbImage;
 use rand_chacha::ChaCha8Rng;
 

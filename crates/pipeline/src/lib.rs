@@ -10,7 +10,7 @@
 //! let unet = UNetPredictor::load("model.bpk".as_ref(), &device, 250.0)?;
 //! let folder = energymap_formats::LabelledFolder::open("garden".as_ref())?;
 //! let robot = energymap_data::RobotProfile::resolve("husky", Some(folder.classes()))?;
-//! let sample = energymap_synthetic::SampleConfig::default();
+//! let sample = energymap_data::SampleConfig::default();
 //! let scores = evaluate_folder(&folder, &robot, &sample, &unet, 0, &mut |_| {})?;
 //! println!("{}: {:.2} % error", unet.name(), 100.0 * scores.total.mare);
 //! # Ok(()) }

@@ -1,8 +1,8 @@
 //! Measured crops: what every evaluation and prediction of labelled imagery starts from.
 
 use energymap_data::{RobotProfile, Scene};
+use energymap_data::{Sample, SampleConfig};
 use energymap_model::{Example, measured_example};
-use energymap_synthetic::{Sample, SampleConfig};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 

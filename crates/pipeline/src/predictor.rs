@@ -3,9 +3,11 @@
 
 use std::path::{Path, PathBuf};
 
-use energymap_data::{Grid, Measurements};
+use energymap_data::Measurements;
+
 use energymap_gp_baseline::{GpError, ReconstructOptions, reconstruct};
 use energymap_grid::EnergyMap;
+use energymap_grid::Grid;
 use energymap_model::{Device, EnergyNet, Example, ReadWindow, TileOptions, TilePredictor};
 
 use crate::error::{PipelineError, Result};

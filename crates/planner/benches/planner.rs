@@ -11,7 +11,7 @@ use std::hint::black_box;
 use std::time::Duration;
 
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
-use energymap_data::Grid;
+use energymap_grid::Grid;
 use energymap_planner::{Algorithm, CostMap, DIRECTIONS, STEP_PX, Untraversable};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;

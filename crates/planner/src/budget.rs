@@ -13,7 +13,9 @@ use crate::search::search;
 /// A budget-constrained path and how close to optimal it is known to be.
 #[derive(Debug, Clone, PartialEq)]
 pub struct BudgetPath {
+    /// The path with its length and energy; its `cost` is the length (m), the objective here.
     pub planned: PlannedPath,
+    /// The energy budget (J) it was planned within.
     pub budget_j: f64,
     /// A proven lower bound on the shortest feasible length (m).
     pub lower_bound_m: f64,

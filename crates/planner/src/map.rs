@@ -53,6 +53,7 @@ impl Default for Untraversable {
 /// Untraversable pixels are either removed from the graph or kept at a high cost.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum BlockedPolicy {
+    /// Left out of the graph: no path enters them.
     Blocked,
     /// Drivable at this cost (J/m), the way the reference assigns 250 J/m.
     HighCost(f32),
@@ -153,14 +154,17 @@ impl CostMap {
         })
     }
 
+    /// Map width in pixels (columns).
     pub fn width(&self) -> usize {
         self.width
     }
 
+    /// Map height in pixels (rows).
     pub fn height(&self) -> usize {
         self.height
     }
 
+    /// Ground sample distance (m/px) that turns steps into metres.
     pub fn gsd_m(&self) -> f64 {
         self.gsd_m
     }

@@ -8,20 +8,25 @@ use crate::map::{CostMap, STEP_PX};
 /// A path as the pixels it visits, each a neighbour of the one before.
 #[derive(Debug, Clone, PartialEq, Eq, Default, Serialize, Deserialize)]
 pub struct Path {
+    /// Pixels (x = column, y = row) from start to goal, both included.
     pub cells: Vec<(usize, usize)>,
 }
 
 /// What a path costs on a map.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct PathStats {
+    /// Length (m): steps of 1 or sqrt(2) pixels times the ground sample distance.
     pub length_m: f64,
+    /// Energy (J): each step's length times the mean e of its two pixels.
     pub energy_j: f64,
 }
 
 /// A planned path with its figures on the map it was planned on.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PlannedPath {
+    /// The pixels visited, start to goal.
     pub path: Path,
+    /// Length and energy re-evaluated by [`CostMap::evaluate`] (turns excluded).
     pub stats: PathStats,
     /// The search's own objective at the goal (energy in J, or length in m for the shortest
     /// path); equals the re-evaluated figure up to rounding.
@@ -33,7 +38,10 @@ pub struct PlannedPath {
 /// One point of an energy profile: distance along the path and e there.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct ProfilePoint {
+    /// Distance driven from the start (m).
     pub distance_m: f64,
+    /// e of this pixel (J/m) as the map holds it: a priced untraversable pixel shows its high
+    /// cost.
     pub e_j_per_m: f64,
     /// Energy spent from the start up to here (J).
     pub cumulative_j: f64,

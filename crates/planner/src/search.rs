@@ -12,6 +12,7 @@ use crate::path::{Path, PlannedPath};
 /// Search strategy for a start-to-goal query; both return the same optimal energy.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Algorithm {
+    /// Plain Dijkstra, no heuristic: the same optimal energy as A*, with more nodes settled.
     Dijkstra,
     /// A* with the octile distance x the map's minimum e: admissible and consistent.
     #[default]
@@ -108,6 +109,7 @@ impl CostMap {
 }
 
 impl CostField {
+    /// The pixel the field was computed from.
     pub fn start(&self) -> (usize, usize) {
         self.start
     }

@@ -13,9 +13,11 @@ use crate::path::{Path, PathStats, PlannedPath};
 /// A path's figures including turns.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct TurnStats {
+    /// Path length (m), as [`CostMap::evaluate`] gives it.
     pub length_m: f64,
     /// Driving plus turning energy (J).
     pub energy_j: f64,
+    /// The turning part of `energy_j` (J): `turns_45` times the turn cost.
     pub turn_energy_j: f64,
     /// Total heading change in 45-degree steps.
     pub turns_45: u32,

@@ -1,6 +1,6 @@
 //! Property tests of the planner against its own guarantees and a brute-force reference.
 
-use energymap_data::Grid;
+use energymap_grid::Grid;
 use energymap_planner::{Algorithm, BlockedPolicy, CostMap, PlanError, Untraversable};
 use proptest::prelude::*;
 use proptest::test_runner::RngSeed;

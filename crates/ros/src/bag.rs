@@ -13,11 +13,14 @@ use crate::error::{Result, RosError};
 /// The storage plugin a recording was written with.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Storage {
+    /// MCAP (`.mcap`), rosbag2's default since Iron; zstd and lz4 chunks are read as they are.
     Mcap,
+    /// sqlite3 (`.db3`), the default before Iron.
     Sqlite3,
 }
 
 impl Storage {
+    /// The storage identifier as `metadata.yaml` and `ros2 bag record -s` spell it.
     pub fn name(self) -> &'static str {
         match self {
             Storage::Mcap => "mcap",
@@ -37,14 +40,17 @@ pub struct Recording {
 /// A topic as the recording declares it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TopicInfo {
+    /// The topic's name as recorded, e.g. `/battery_state`.
     pub name: String,
     /// The ROS 2 type name, e.g. `sensor_msgs/msg/BatteryState`.
     pub type_name: String,
     /// The serialisation, `cdr` for every ROS 2 recording.
     pub encoding: String,
+    /// Messages recorded on it.
     pub count: u64,
     /// Receive times (the bag's own clock) of the first and last message (ns).
     pub first_ns: Option<i64>,
+    /// Receive time of the last message (ns, the bag's clock); `None` when there is none.
     pub last_ns: Option<i64>,
 }
 
@@ -65,12 +71,19 @@ impl TopicInfo {
 /// What `ros2 bag info` tells: storage, files, size, span and topics.
 #[derive(Debug, Clone, PartialEq)]
 pub struct BagInfo {
+    /// The folder or file the recording was opened from.
     pub path: PathBuf,
+    /// The storage its files are in.
     pub storage: Storage,
+    /// Its storage files, in split order.
     pub files: Vec<PathBuf>,
+    /// Those files' total size in bytes.
     pub bytes: u64,
+    /// Messages on all topics.
     pub messages: u64,
+    /// The earliest receive time (ns, the bag's clock); `None` for an empty recording.
     pub start_ns: Option<i64>,
+    /// The latest receive time (ns, the bag's clock); `None` for an empty recording.
     pub end_ns: Option<i64>,
     /// In the order the recording declares them.
     pub topics: Vec<TopicInfo>,
@@ -78,10 +91,15 @@ pub struct BagInfo {
 
 /// One recorded message: its topic, its receive time (ns) and its serialised bytes.
 pub struct Message<'a> {
+    /// The topic's name.
     pub topic: &'a str,
+    /// The ROS 2 type name; empty for an MCAP channel without a schema.
     pub type_name: &'a str,
+    /// The serialisation, `cdr` for every ROS 2 recording.
     pub encoding: &'a str,
+    /// When the bag received it (ns, the bag's clock), not the header stamp inside `data`.
     pub log_time_ns: i64,
+    /// The serialised message: for CDR, the 4-byte encapsulation header then the fields.
     pub data: &'a [u8],
 }
 
@@ -137,14 +155,17 @@ impl Recording {
         })
     }
 
+    /// The folder or file it was opened from.
     pub fn path(&self) -> &Path {
         &self.path
     }
 
+    /// The storage its files are in (one for all of them).
     pub fn storage(&self) -> Storage {
         self.storage
     }
 
+    /// Its storage files in split order (`<bag>_<n>` by n), or the one file given.
     pub fn files(&self) -> &[PathBuf] {
         &self.files
     }

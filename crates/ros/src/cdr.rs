@@ -12,8 +12,17 @@ pub struct CdrReader<'a> {
 /// Why a message could not be read.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum CdrError {
-    Truncated { field: &'static str, at: usize },
+    /// When the message ends before a field (or the encapsulation header) is complete.
+    Truncated {
+        /// The field being read, as the decoder names it (`header.stamp.sec`, ...).
+        field: &'static str,
+        /// The message's length in bytes, header included: where it ended.
+        at: usize,
+    },
+    /// When the encapsulation id is not plain CDR (`00 00` big-endian, `00 01` little-endian),
+    /// e.g. XCDR2 or parameter-list CDR; holds the id's two bytes.
     Encapsulation([u8; 2]),
+    /// When a string is not NUL-terminated, not UTF-8, or its length overflows.
     BadString,
 }
 
@@ -76,30 +85,37 @@ impl<'a> CdrReader<'a> {
         })
     }
 
+    /// A `uint8` (also `bool`, `byte`, `char`), unaligned; `field` names it in errors.
     pub fn u8(&mut self, field: &'static str) -> Result<u8, CdrError> {
         Ok(self.take::<1>(field)?[0])
     }
 
+    /// An `int8`, unaligned; `field` names it in errors.
     pub fn i8(&mut self, field: &'static str) -> Result<i8, CdrError> {
         Ok(self.take::<1>(field)?[0] as i8)
     }
 
+    /// A `uint16`, 2-byte aligned; `field` names it in errors.
     pub fn u16(&mut self, field: &'static str) -> Result<u16, CdrError> {
         Ok(u16::from_le_bytes(self.take(field)?))
     }
 
+    /// A `uint32`, 4-byte aligned; `field` names it in errors.
     pub fn u32(&mut self, field: &'static str) -> Result<u32, CdrError> {
         Ok(u32::from_le_bytes(self.take(field)?))
     }
 
+    /// An `int32`, 4-byte aligned; `field` names it in errors.
     pub fn i32(&mut self, field: &'static str) -> Result<i32, CdrError> {
         Ok(i32::from_le_bytes(self.take(field)?))
     }
 
+    /// A `float32`, 4-byte aligned; `field` names it in errors.
     pub fn f32(&mut self, field: &'static str) -> Result<f32, CdrError> {
         Ok(f32::from_le_bytes(self.take(field)?))
     }
 
+    /// A `float64`, 8-byte aligned; `field` names it in errors.
     pub fn f64(&mut self, field: &'static str) -> Result<f64, CdrError> {
         Ok(f64::from_le_bytes(self.take(field)?))
     }
@@ -133,6 +149,7 @@ impl Default for CdrWriter {
 }
 
 impl CdrWriter {
+    /// A message holding only the little-endian encapsulation header (`00 01 00 00`).
     pub fn new() -> Self {
         Self {
             out: vec![0, 1, 0, 0],
@@ -144,36 +161,43 @@ impl CdrWriter {
         self.out.resize(4 + body.div_ceil(n) * n, 0);
     }
 
+    /// A `uint8` (or `bool`, `byte`), unaligned.
     pub fn u8(&mut self, v: u8) {
         self.out.push(v);
     }
 
+    /// A `float32`, 4-byte aligned.
     pub fn f32(&mut self, v: f32) {
         self.align(4);
         self.out.extend_from_slice(&v.to_le_bytes());
     }
 
+    /// A `uint32`, 4-byte aligned (also a sequence's length).
     pub fn u32(&mut self, v: u32) {
         self.align(4);
         self.out.extend_from_slice(&v.to_le_bytes());
     }
 
+    /// An `int32`, 4-byte aligned.
     pub fn i32(&mut self, v: i32) {
         self.align(4);
         self.out.extend_from_slice(&v.to_le_bytes());
     }
 
+    /// A `float64`, 8-byte aligned.
     pub fn f64(&mut self, v: f64) {
         self.align(8);
         self.out.extend_from_slice(&v.to_le_bytes());
     }
 
+    /// A string: its length with the NUL (`uint32`), the UTF-8 bytes, the NUL.
     pub fn string(&mut self, s: &str) {
         self.u32(s.len() as u32 + 1);
         self.out.extend_from_slice(s.as_bytes());
         self.out.push(0);
     }
 
+    /// The message's bytes, encapsulation header included, as a bag or a topic carries them.
     pub fn finish(self) -> Vec<u8> {
         self.out
     }

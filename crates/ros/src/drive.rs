@@ -17,7 +17,9 @@ use crate::msgs::{self, MessageType};
 /// Which topics to read; `None` picks the one topic of a matching type.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct DriveTopics {
+    /// The battery topic (`--power-topic`), a `sensor_msgs/msg/BatteryState`.
     pub power: Option<String>,
+    /// The position topic (`--pose-topic`): odometry, a pose or a GPS fix.
     pub pose: Option<String>,
 }
 
@@ -30,6 +32,7 @@ pub struct DriveSample {
     pub x: f64,
     /// Metres in the pose topic's frame, or latitude for a GPS fix (degrees).
     pub y: f64,
+    /// Battery voltage (V).
     pub voltage_v: f64,
     /// As logged: ROS's BatteryState counts discharge as negative.
     pub current_a: f64,
@@ -49,7 +52,9 @@ pub enum PoseUnits {
 /// A topic chosen for the drive.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TopicChoice {
+    /// The topic's name.
     pub topic: String,
+    /// Its type, which decides how its messages are decoded.
     pub message_type: MessageType,
     /// Messages on it.
     pub messages: usize,
@@ -58,14 +63,19 @@ pub struct TopicChoice {
 /// What the join did.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DriveReport {
+    /// The recording read.
     pub path: PathBuf,
+    /// The battery topic.
     pub power: TopicChoice,
+    /// The position topic.
     pub pose: TopicChoice,
+    /// What the samples' x and y are.
     pub units: PoseUnits,
     /// Samples handed on: battery readings with a position.
     pub samples: usize,
     /// Battery readings stamped before the first position, or after the last.
     pub before_first_pose: usize,
+    /// Battery readings stamped after the last position, left unplaced at the end.
     pub after_last_pose: usize,
     /// Fixes without a position (status "no fix", or NaN).
     pub no_fix: usize,
@@ -76,8 +86,11 @@ pub struct DriveReport {
 /// The topics a drive is read from, chosen before reading.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Drive {
+    /// The battery topic.
     pub power: TopicChoice,
+    /// The position topic.
     pub pose: TopicChoice,
+    /// What its positions are: degrees for a GPS fix, else metres in the message's frame.
     pub units: PoseUnits,
 }
 

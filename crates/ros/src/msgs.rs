@@ -19,6 +19,7 @@ pub enum MessageType {
 }
 
 impl MessageType {
+    /// Every type read: the battery, then the position types.
     pub const ALL: [MessageType; 5] = [
         MessageType::BatteryState,
         MessageType::Odometry,
@@ -60,8 +61,11 @@ pub type StampNs = i64;
 /// A battery reading: volts and amperes as logged (ROS: current negative while discharging).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Power {
+    /// The header stamp: when the driver measured, not when the bag received it.
     pub stamp_ns: StampNs,
+    /// Battery voltage (V).
     pub voltage_v: f32,
+    /// Current (A), negative while discharging; NaN where the driver does not measure it.
     pub current_a: f32,
 }
 
@@ -69,7 +73,9 @@ pub struct Power {
 /// degrees; `None` for a fix without one (status -1 or NaN).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Position {
+    /// The header stamp: when the sensor measured, not when the bag received it.
     pub stamp_ns: StampNs,
+    /// (x, y) in metres, or (longitude, latitude) in degrees for a fix; `None` without a fix.
     pub xy: Option<(f64, f64)>,
 }
 

@@ -18,10 +18,13 @@ use crate::error::{Result, RosError};
 /// square cells.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct MapFrame {
+    /// Side of a cell (m), positive.
     pub resolution_m: f64,
     /// Map-frame coordinates of the lower-left corner of the lower-left cell.
     pub origin: (f64, f64),
+    /// Cells per row.
     pub width: usize,
+    /// Rows of cells.
     pub height: usize,
 }
 
@@ -51,23 +54,31 @@ pub struct CostScaling {
     pub top_j_per_m: Option<f32>,
     /// e at or above this is untraversable (occupied) too.
     pub threshold_j_per_m: Option<f32>,
+    /// What a NaN cell becomes.
     pub nan: NanMeans,
 }
 
 /// A map ready to write: the PGM's bytes and the YAML that names it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Nav2Map {
+    /// The binary 8-bit PGM (P5), one pixel per cell, top row first.
     pub pgm: Vec<u8>,
+    /// map_server's YAML (`mode: raw`) naming the PGM, the scale in `energymap_*` keys.
     pub yaml: String,
     /// J/m per cell level: e is about level x this.
     pub j_per_m_per_level: f64,
+    /// The e (J/m) written as 99: the one given, else the map's largest traversable e (1 when
+    /// none is positive).
     pub top_j_per_m: f32,
+    /// Cells written as occupied (100): at or above the threshold, or NaN read as occupied.
     pub occupied: usize,
+    /// Cells written as unknown (255): NaN read as no data.
     pub unknown: usize,
 }
 
 /// Occupancy values of map_server's raw mode.
 pub const OCCUPIED: u8 = 100;
+/// Unknown in map_server's raw mode, as is any value above [`OCCUPIED`].
 pub const UNKNOWN: u8 = 255;
 
 /// The map_server map of `values` (row-major, top row first), the YAML naming `image_file`.
@@ -170,8 +181,11 @@ pub fn nav2_map(
 /// A pose in the map frame: position (m) and heading (rad, from x towards y).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Pose2 {
+    /// Map-frame x (m).
     pub x: f64,
+    /// Map-frame y (m).
     pub y: f64,
+    /// Heading (rad), anticlockwise from x; written as a quaternion about z.
     pub yaw: f64,
 }
 

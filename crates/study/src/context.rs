@@ -4,8 +4,10 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::Result;
-use energymap_data::{Grid, Measurements, RobotProfile, Scene};
+use energymap_data::{Measurements, RobotProfile, Scene};
+use energymap_data::{Sample, SampleConfig};
 use energymap_grid::EnergyMap;
+use energymap_grid::Grid;
 use energymap_model::{
     Augment, Backbone, CostRandomisation, Device, EnergyNet, EpochRecord, Example, ExampleSource,
     Fusion, Mixture, RunEnv, SceneSource, Schedule, TrainConfig, Trainable, Trainer, UNetConfig,
@@ -16,7 +18,6 @@ use energymap_pipeline::{
     predict_batched,
 };
 use energymap_synthetic::DatasetConfig;
-use energymap_synthetic::{Sample, SampleConfig};
 use serde_json::json;
 
 use crate::profile::*;

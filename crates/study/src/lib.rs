@@ -19,14 +19,16 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, Result};
+use energymap_data::Sample;
 use energymap_data::transect::{TransectConfig, TransectSet};
-use energymap_data::{Environment, Grid, RobotProfile};
+use energymap_data::{Environment, RobotProfile};
 use energymap_formats::io::{write_png, write_text};
 use energymap_formats::viz::{colour_map, overlay_measurements, side_by_side, stacked};
 use energymap_gp_baseline::{CompareOptions, SamplingCase, compare_sampling};
+use energymap_grid::Grid;
 use energymap_pipeline::{Stage, StageState};
 use energymap_plot::{titled, with_colour_bar};
-use energymap_synthetic::{DatasetConfig, Sample, SplitSummary, write_dataset};
+use energymap_synthetic::{DatasetConfig, SplitSummary, write_dataset};
 use polars::prelude::*;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -444,8 +446,8 @@ fn gp_sampling(out: &Path, seed: u64, maps: usize) -> Result<(f64, f64)> {
     let robot = RobotProfile::builtin("rover").context("built-in robot")?;
     let samples: Vec<Sample> = (0..maps as u64)
         .map(|i| {
-            let image_seed = energymap_synthetic::image_seed(seed, 0x6770, i);
-            Sample::generate(
+            let image_seed = energymap_data::image_seed(seed, 0x6770, i);
+            energymap_synthetic::generate_sample(
                 Environment::Cornfield,
                 &robot,
                 &Default::default(),
@@ -536,7 +538,7 @@ pub fn write_scene_samples(dir: &Path, seed: u64, per_environment: bool) -> Resu
         (Environment::Garden, "husky"),
     ] {
         let robot = RobotProfile::builtin(robot).context("built-in robot")?;
-        let s = Sample::generate(env, &robot, &Default::default(), seed)?;
+        let s = energymap_synthetic::generate_sample(env, &robot, &Default::default(), seed)?;
         let (lo, hi) = (100.0, 250.0);
         let row = side_by_side(
             &[

@@ -7,9 +7,9 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Result;
 use energymap_data::RobotProfile;
+use energymap_data::SampleConfig;
 use energymap_formats::LabelledFolder;
 use energymap_model::{Augment, CostRandomisation, SceneSource};
-use energymap_synthetic::SampleConfig;
 use serde_json::json;
 
 /// The tiles whose images the networks pretrain on.

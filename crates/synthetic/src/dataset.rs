@@ -12,110 +12,24 @@ use serde::{Deserialize, Serialize};
 
 use crate::scene::generate;
 use energymap_data::error::{Error, Result};
-use energymap_data::measure::{LoggingConfig, Measurements, simulate_transects};
-use energymap_data::raster::Grid;
 use energymap_data::robot::RobotProfile;
-use energymap_data::scene::{Environment, Scene};
-use energymap_data::transect::{Coverage, Orientation, TransectConfig, TransectSet};
-use energymap_data::truth::{GroundTruth, Unmeasured, interpolate_ground_truth};
+use energymap_data::scene::Environment;
+use energymap_data::transect::{Orientation, TransectSet};
+use energymap_data::{Sample, SampleConfig, image_seed};
 use energymap_formats::MeasurementsCsv;
 use energymap_formats::io::{write_atomic, write_f32_tiff, write_png, write_text};
+use energymap_grid::Grid;
 
-/// One synthetic training or test sample.
-#[derive(Debug, Clone)]
-pub struct Sample {
-    pub scene: Scene,
-    /// The robot's true per-pixel e (J/m): what an ideal map would show.
-    pub true_energy: Grid<f32>,
-    pub transects: TransectSet,
-    pub coverage: Coverage,
-    pub measurements: Measurements,
-    /// The reference's ground truth (per-class E/L of the measurements).
-    pub truth: GroundTruth,
-}
-
-/// How samples are drawn.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct SampleConfig {
-    pub size: usize,
-    pub transects: TransectConfig,
-    pub logging: LoggingConfig,
-}
-
-impl Default for SampleConfig {
-    fn default() -> Self {
-        Self {
-            size: 256,
-            transects: TransectConfig::default(),
-            logging: LoggingConfig::default(),
-        }
-    }
-}
-
-impl Sample {
-    /// Generates a scene, drives the robot along fresh transects and builds the ground truth.
-    /// A traversable class the transects missed gets the robot's own cost, and is listed in
-    /// `truth.unmeasured`.
-    pub fn generate(
-        environment: Environment,
-        robot: &RobotProfile,
-        config: &SampleConfig,
-        seed: u64,
-    ) -> Result<Self> {
-        let scene = generate(environment, config.size, config.size, seed);
-        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x7a5e_c700_0000_0000);
-        Self::measure(scene, robot, config, &mut rng)
-    }
-
-    /// Measures an existing scene with transects drawn from `rng`.
-    ///
-    /// ```
-    /// use energymap_data::{Environment, RobotProfile};
-    /// use energymap_synthetic::{Sample, SampleConfig, generate};
-    /// use rand::SeedableRng;
-    /// // A generated garden, measured by the Husky along the reference's transects.
-    /// let husky = RobotProfile::builtin("husky").unwrap();
-    /// let scene = generate(Environment::Garden, 128, 128, 1);
-    /// let config = SampleConfig { size: 128, ..SampleConfig::default() };
-    /// let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
-    /// let s = Sample::measure(scene, &husky, &config, &mut rng).unwrap();
-    /// assert!(!s.measurements.is_empty());
-    /// assert!(s.measurements.points().iter().all(|m| m.e > 100.0 && m.e < 300.0));
-    /// ```
-    pub fn measure(
-        scene: Scene,
-        robot: &RobotProfile,
-        config: &SampleConfig,
-        rng: &mut ChaCha8Rng,
-    ) -> Result<Self> {
-        let true_energy = robot.energy_map(&scene.labels, &scene.classes)?;
-        let measurable = scene.classes.measurable_mask(&scene.labels);
-        let transects = TransectSet::sample(&measurable, &config.transects, rng);
-        let coverage = transects.coverage(&measurable);
-        let measurements = simulate_transects(
-            &true_energy,
-            &transects.drives,
-            robot.noise_std,
-            &config.logging,
-            rng,
-        )?;
-        let truth = interpolate_ground_truth(
-            &scene.labels,
-            &scene.classes,
-            &measurements,
-            robot.untraversable_cost,
-            config.logging.gsd_m,
-            Unmeasured::Robot(robot),
-        )?;
-        Ok(Self {
-            scene,
-            true_energy,
-            transects,
-            coverage,
-            measurements,
-            truth,
-        })
-    }
+/// A generated scene of `environment`, driven by `robot` along fresh transects, with its
+/// ground truth. A traversable class the transects missed gets the robot's own cost, and is
+/// listed in `truth.unmeasured`.
+pub fn generate_sample(
+    environment: Environment,
+    robot: &RobotProfile,
+    config: &SampleConfig,
+    seed: u64,
+) -> Result<Sample> {
+    Sample::generate_with(generate, environment, robot, config, seed)
 }
 
 /// One split of the synthetic dataset.
@@ -206,7 +120,7 @@ impl DatasetConfig {
         }
         let robot = self.robot_of(split)?;
         let seed = image_seed(self.seed, k as u64, index as u64);
-        Sample::generate(spec.environment, &robot, &self.sample, seed)
+        generate_sample(spec.environment, &robot, &self.sample, seed)
     }
 
     /// Every image of a split, regenerated.
@@ -272,7 +186,7 @@ pub fn write_dataset(
         let mut class_pixels = vec![0usize; classes.len()];
         for i in 0..split.count {
             let seed = image_seed(config.seed, split_index as u64, i as u64);
-            let sample = Sample::generate(split.environment, &robot, &config.sample, seed)?;
+            let sample = generate_sample(split.environment, &robot, &config.sample, seed)?;
             let stem = format!("{}_{i:03}", split.name);
             write_sample(&dir, &stem, &sample)?;
             write_drive_logs(&dir, &stem, &sample, &robot, &config.sample.logging, seed)?;
@@ -410,19 +324,10 @@ fn write_json(path: &Path, value: &impl Serialize) -> Result<()> {
     })
 }
 
-/// A well-mixed seed per image (splitmix64), so neighbouring images are unrelated.
-pub fn image_seed(seed: u64, split: u64, index: u64) -> u64 {
-    let mut z = seed
-        .wrapping_add(split.wrapping_mul(0x9E37_79B9_7F4A_7C15))
-        .wrapping_add(index.wrapping_mul(0xD1B5_4A32_D192_ED03));
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use energymap_data::measure::Measurements;
     use energymap_formats::folder::LabelledFolder;
     use energymap_formats::io::read_f32_tiff;
 

@@ -8,7 +8,7 @@ pub mod dataset;
 pub mod scene;
 
 pub use dataset::{
-    DatasetConfig, Sample, SampleConfig, SplitSpec, SplitSummary, image_seed, write_dataset,
-    write_drive_logs, write_sample, write_transects_csv,
+    DatasetConfig, SplitSpec, SplitSummary, generate_sample, write_dataset, write_drive_logs,
+    write_sample, write_transects_csv,
 };
 pub use scene::generate;

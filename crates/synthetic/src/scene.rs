@@ -8,7 +8,9 @@
 
 use std::f64::consts::PI;
 
-use energymap_data::{Environment, Grid, LabelMap, Scene};
+use energymap_data::{Environment, LabelMap, Scene};
+
+use energymap_grid::Grid;
 use noise::{Fbm, MultiFractal, NoiseFn, Perlin};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;

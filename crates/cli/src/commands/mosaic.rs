@@ -33,7 +33,7 @@ pub fn run(a: &MosaicArgs, quiet: bool) -> Result<()> {
     // Piece 0 starts at row 0: its placement is the whole map's (its tags alone are read here;
     // its rows when the writer reaches them).
     let georef: Option<Georef> = energymap_geo::georef_of(&pieces[0].0)?;
-    let mut current: Option<(usize, energymap_data::Grid<f32>)> = None;
+    let mut current: Option<(usize, energymap_grid::Grid<f32>)> = None;
     let written = crate::maps::write(&a.out, &png, (w, h), georef, cap, &mut |y0, band| {
         for (dy, row) in band.chunks_mut(w).enumerate() {
             let y = y0 + dy;

@@ -79,6 +79,7 @@ pub fn run(a: &TrainArgs, quiet: bool) -> Result<()> {
             let classes = env.class_table();
             let robot = RobotProfile::resolve(&a.robot.robot, Some(&classes))?;
             let source = SyntheticSource {
+                generate: energymap_synthetic::generate,
                 environment: env,
                 robot: robot.clone(),
                 costs,
@@ -120,6 +121,7 @@ pub fn run(a: &TrainArgs, quiet: bool) -> Result<()> {
         }
         (None, Some(_)) => {
             let mut val = SyntheticSource {
+                generate: energymap_synthetic::generate,
                 environment: a.synthetic.unwrap_or(Environment::Cornfield),
                 robot: robot.clone(),
                 costs: CostRandomisation::none(),

@@ -1,13 +1,14 @@
 //! The `baselines` experiment.
 
 use anyhow::{Context as _, Result};
+use energymap_data::Measurements;
+use energymap_data::image_seed;
 use energymap_data::transect::uniform_samples;
-use energymap_data::{Grid, Measurements};
 use energymap_eval::{MapMetrics, MetricsAccumulator};
 use energymap_formats::io::write_png;
 use energymap_formats::viz::stacked;
+use energymap_grid::Grid;
 use energymap_model::truth_of;
-use energymap_synthetic::image_seed;
 use polars::prelude::*;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;

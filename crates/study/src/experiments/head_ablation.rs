@@ -1,8 +1,8 @@
 //! The `head_ablation` experiment.
 
 use anyhow::Result;
-use energymap_data::Grid;
 use energymap_eval::MetricsAccumulator;
+use energymap_grid::Grid;
 use energymap_model::{Head, UNetConfig, truth_of};
 use polars::prelude::*;
 

@@ -1,12 +1,12 @@
 //! The `heldout_transects` experiment.
 
 use anyhow::Result;
+use energymap_data::image_seed;
 use energymap_data::measure::simulate_transects;
 use energymap_data::transect::TransectSet;
 use energymap_eval::heldout_consistency;
 use energymap_formats::io::write_png;
 use energymap_plot::{LineChart, Series, line_chart};
-use energymap_synthetic::image_seed;
 use polars::prelude::*;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;

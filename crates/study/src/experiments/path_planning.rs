@@ -5,6 +5,7 @@
 
 use anyhow::{Context as _, Result};
 use energymap_data::RobotProfile;
+use energymap_data::Sample;
 use energymap_eval::{median, regret_pct};
 use energymap_formats::io::write_png;
 use energymap_formats::viz::side_by_side;
@@ -14,7 +15,6 @@ use energymap_planner::{
     Algorithm, BlockedPolicy, CostMap, Path as GridPath, Untraversable, savings_pct,
 };
 use energymap_plot::{LineChart, Series, histogram, line_chart, titled};
-use energymap_synthetic::Sample;
 use polars::prelude::*;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
