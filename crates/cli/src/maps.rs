@@ -5,9 +5,9 @@ use std::path::Path;
 
 use anyhow::{Result, bail};
 use energymap_formats::io::{OutputSet, extension};
-use energymap_formats::viz::{colour_map, value_range};
 use energymap_geo::{Georef, MapLayout, MemoryCap, PlacedMap};
 use energymap_grid::Grid;
+use energymap_plot::viz::{colour_map, value_range};
 
 /// The longest side of a preview PNG: a 32,768 px map previews at 4,096 px.
 const PREVIEW_SIDE: usize = 4096;

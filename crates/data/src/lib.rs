@@ -6,6 +6,7 @@
 //! Everything random takes a seed or an `Rng`, so every result is reproducible.
 
 pub mod classes;
+pub mod drive;
 pub mod error;
 pub mod measure;
 pub mod robot;
@@ -15,6 +16,7 @@ pub mod transect;
 pub mod truth;
 
 pub use classes::{ClassInfo, ClassTable, LabelMap};
+pub use drive::{LogSample, simulate_drive, simulate_path};
 pub use error::{Error, Result, one_line};
 pub use measure::{LoggingConfig, Measurement, Measurements};
 pub use robot::RobotProfile;

@@ -1,6 +1,6 @@
 //! energymap's file formats: energy maps (.npy, float TIFF), pictures (PNG), tables (CSV and
 //! Parquet through polars), the measurements CSV, robot telemetry logs, labelled folders
-//! (`classes.toml`, `images/`, `masks/`) and the colour maps of figures. Every write is atomic
+//! (`classes.toml`, `images/`, `masks/`). Every write is atomic
 //! (a temporary file renamed into place), and every parse error names the file, row or value.
 
 pub mod folder;
@@ -8,7 +8,6 @@ pub mod io;
 pub mod measurements;
 pub mod table;
 pub mod telemetry;
-pub mod viz;
 
 pub use folder::{LabelledFolder, LabelledImage, Window};
 pub use measurements::MeasurementsCsv;

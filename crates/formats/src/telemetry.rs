@@ -4,14 +4,12 @@
 use std::path::{Path, PathBuf};
 
 use polars::prelude::*;
-use rand::Rng;
-use rand_distr::{Distribution, Normal};
 use serde::{Deserialize, Serialize};
 
 use crate::table::{f64_column, read_table};
+use energymap_data::LogSample;
 use energymap_data::error::{Error, Result};
-use energymap_data::measure::{LoggingConfig, Measurements};
-use energymap_data::transect::Transect;
+use energymap_data::measure::Measurements;
 use energymap_grid::Grid;
 
 /// Column names of a log.
@@ -124,16 +122,6 @@ impl Default for TelemetryConfig {
     }
 }
 
-/// One logged sample, position in pixels.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct Sample {
-    pub time_s: f64,
-    pub x_px: f64,
-    pub y_px: f64,
-    pub voltage_v: f64,
-    pub current_a: f64,
-}
-
 /// The stretch between two consecutive samples.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Segment {
@@ -156,7 +144,7 @@ impl Segment {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Telemetry {
     pub source: PathBuf,
-    pub samples: Vec<Sample>,
+    pub samples: Vec<LogSample>,
     pub gsd_m: f64,
     pub skip_stationary: bool,
 }
@@ -193,7 +181,7 @@ impl Telemetry {
             PositionUnit::Pixels => 1.0,
         };
         let samples = (0..t.len())
-            .map(|k| Sample {
+            .map(|k| LogSample {
                 time_s: t[k] * config.time_unit.seconds(),
                 x_px: x[k] * to_px,
                 y_px: y[k] * to_px,
@@ -207,7 +195,7 @@ impl Telemetry {
     /// Checks samples: all finite, time strictly increasing, at least two of them.
     pub fn from_samples(
         source: &Path,
-        samples: Vec<Sample>,
+        samples: Vec<LogSample>,
         config: &TelemetryConfig,
     ) -> Result<Self> {
         if samples.len() < 2 {
@@ -313,7 +301,7 @@ pub struct StreamedDrive {
     gsd_m: f64,
     skip_stationary: bool,
     raster: Raster,
-    last: Option<Sample>,
+    last: Option<LogSample>,
     intervals: IntervalHistogram,
     /// Its distance and energy summed as [`Telemetry::to_measurements`] sums them: segment by
     /// segment, in order.
@@ -341,7 +329,7 @@ impl StreamedDrive {
     }
 
     /// Adds the next sample (positions in pixels); `row` (1-based) names it in errors.
-    pub fn push(&mut self, row: usize, s: Sample) -> Result<()> {
+    pub fn push(&mut self, row: usize, s: LogSample) -> Result<()> {
         let previous = self.last.as_ref().map(|p| (p, "previous sample"));
         check_sample(&self.source, row, &s, previous, STREAM_NAMES)?;
         self.report.samples += 1;
@@ -385,7 +373,7 @@ impl StreamedDrive {
 /// The segment between two consecutive samples, `None` for a stationary one that is dropped.
 fn segment_of(
     source: &Path,
-    (a, b): (Sample, Sample),
+    (a, b): (LogSample, LogSample),
     row: usize,
     gsd_m: f64,
     skip_stationary: bool,
@@ -436,8 +424,8 @@ const STREAM_NAMES: [&str; 5] = ["time", "x", "y", "voltage", "current"];
 fn check_sample(
     source: &Path,
     row: usize,
-    s: &Sample,
-    previous: Option<(&Sample, &str)>,
+    s: &LogSample,
+    previous: Option<(&LogSample, &str)>,
     names: [&str; 5],
 ) -> Result<()> {
     let values = [s.time_s, s.x_px, s.y_px, s.voltage_v, s.current_a];
@@ -590,7 +578,7 @@ impl IntervalHistogram {
 }
 
 /// Refuses a log whose median sample interval lies outside [`PLAUSIBLE_INTERVAL_S`].
-fn check_sample_rate(source: &Path, samples: &[Sample]) -> Result<()> {
+fn check_sample_rate(source: &Path, samples: &[LogSample]) -> Result<()> {
     let mut dt: Vec<f64> = samples
         .windows(2)
         .map(|w| w[1].time_s - w[0].time_s)
@@ -614,87 +602,10 @@ fn check_median_interval(source: &Path, median: f64) -> Result<()> {
     })
 }
 
-/// Battery voltage of simulated logs (V): a 24 V pack, as on both reference robots.
-pub const SIMULATED_PACK_V: f64 = 24.0;
-
-/// The log a robot would record driving `drive` at constant speed over `energy` (J/m).
-/// See [`simulate_path`].
-pub fn simulate_drive<R: Rng + ?Sized>(
-    energy: &Grid<f32>,
-    drive: &Transect,
-    noise_std: f32,
-    logging: &LoggingConfig,
-    start_s: f64,
-    rng: &mut R,
-) -> Vec<Sample> {
-    let cells: Vec<(usize, usize)> = drive.pixels().collect();
-    simulate_path(energy, &cells, noise_std, logging, start_s, rng)
-}
-
-/// The log a robot would record driving through the centres of `cells` (neighbouring
-/// pixels) at constant speed over `energy` (J/m): one sample per logging period along the
-/// polyline, motor power e x speed with the robot's per-sample noise (J/m) on a 24 V pack,
-/// and a last sample at the end. Times start at `start_s`; positions are in pixels. This is
-/// the traversal simulator paths are judged with: ingesting the log gives the energy a robot
-/// would have spent.
-pub fn simulate_path<R: Rng + ?Sized>(
-    energy: &Grid<f32>,
-    cells: &[(usize, usize)],
-    noise_std: f32,
-    logging: &LoggingConfig,
-    start_s: f64,
-    rng: &mut R,
-) -> Vec<Sample> {
-    let step = logging.sample_length_px() as f64;
-    let noise = Normal::new(0.0, noise_std.max(0.0) as f64).ok();
-    let speed = logging.speed_m_per_s as f64;
-    let px_time = logging.gsd_m as f64 / speed;
-    let mut out = Vec::new();
-    let mut sample_at = |x: f64, y: f64, along: f64, rng: &mut R| {
-        let (ix, iy) = (x.floor() as usize, y.floor() as usize);
-        let e = *energy.get(ix.min(energy.width() - 1), iy.min(energy.height() - 1)) as f64
-            + noise.map_or(0.0, |n| n.sample(&mut *rng));
-        let power = e.max(0.0) * speed;
-        out.push(Sample {
-            time_s: start_s + along * px_time,
-            x_px: x,
-            y_px: y,
-            voltage_v: SIMULATED_PACK_V,
-            current_a: power / SIMULATED_PACK_V,
-        });
-    };
-    let Some(&(x0, y0)) = cells.first() else {
-        return out;
-    };
-    let centre = |(x, y): (usize, usize)| (x as f64 + 0.5, y as f64 + 0.5);
-    let (mut px, mut py) = centre((x0, y0));
-    sample_at(px, py, 0.0, rng);
-    // Distance travelled, and distance since the last sample.
-    let (mut along, mut since) = (0.0f64, 0.0f64);
-    for &c in &cells[1..] {
-        let (qx, qy) = centre(c);
-        let seg = (qx - px).hypot(qy - py);
-        let mut used = 0.0;
-        while step > 0.0 && since + (seg - used) >= step {
-            used += step - since;
-            since = 0.0;
-            let t = used / seg;
-            sample_at(px + t * (qx - px), py + t * (qy - py), along + used, rng);
-        }
-        since += seg - used;
-        along += seg;
-        (px, py) = (qx, qy);
-    }
-    if since > 1e-9 {
-        sample_at(px, py, along, rng);
-    }
-    out
-}
-
 /// Writes a log as CSV with the default columns (time s, x and y in metres at `gsd_m`,
 /// voltage V, current A), atomically.
-pub fn write_log_csv(path: &Path, samples: &[Sample], gsd_m: f64) -> Result<()> {
-    let col = |f: &dyn Fn(&Sample) -> f64| samples.iter().map(f).collect::<Vec<f64>>();
+pub fn write_log_csv(path: &Path, samples: &[LogSample], gsd_m: f64) -> Result<()> {
+    let col = |f: &dyn Fn(&LogSample) -> f64| samples.iter().map(f).collect::<Vec<f64>>();
     let mut df = df!(
         "time" => col(&|s| s.time_s),
         "x" => col(&|s| s.x_px * gsd_m),
@@ -883,6 +794,7 @@ mod tests {
 
     #[test]
     fn a_simulated_drive_ingests_back_to_the_map_it_drove_over() {
+        use energymap_data::measure::LoggingConfig;
         use energymap_data::transect::{Orientation, Transect};
         let mut energy = Grid::filled(40, 10, 150.0f32);
         for x in 20..40 {
@@ -896,7 +808,7 @@ mod tests {
         };
         let logging = LoggingConfig::default();
         let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(1);
-        let log = simulate_drive(&energy, &drive, 0.0, &logging, 5.0, &mut rng);
+        let log = energymap_data::simulate_drive(&energy, &drive, 0.0, &logging, 5.0, &mut rng);
         assert_eq!(log.first().unwrap().time_s, 5.0);
         assert!(log.windows(2).all(|w| w[1].time_s > w[0].time_s));
         let config = TelemetryConfig::default();

@@ -2,7 +2,8 @@
 
 use std::path::Path;
 
-use energymap_formats::telemetry::{Sample, Telemetry, TelemetryConfig};
+use energymap_data::LogSample;
+use energymap_formats::telemetry::{Telemetry, TelemetryConfig};
 use proptest::prelude::*;
 
 proptest! {
@@ -17,10 +18,10 @@ proptest! {
         let gsd = 0.1;
         let (vx, vy) = (speed * heading.cos(), speed * heading.sin());
         let voltage = 24.0;
-        let samples: Vec<Sample> = (0..n)
+        let samples: Vec<LogSample> = (0..n)
             .map(|k| {
                 let t = k as f64 / rate;
-                Sample { time_s: t, x_px: (50.0 + vx * t) / gsd, y_px: (50.0 + vy * t) / gsd, voltage_v: voltage, current_a: power / voltage }
+                LogSample { time_s: t, x_px: (50.0 + vx * t) / gsd, y_px: (50.0 + vy * t) / gsd, voltage_v: voltage, current_a: power / voltage }
             })
             .collect();
         let cfg = TelemetryConfig { gsd_m: gsd, ..Default::default() };

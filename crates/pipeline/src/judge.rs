@@ -5,7 +5,7 @@ use std::path::Path;
 
 use energymap_data::{LoggingConfig, RobotProfile};
 
-use energymap_formats::telemetry::simulate_path;
+use energymap_data::simulate_path;
 use energymap_formats::{Telemetry, TelemetryConfig};
 use energymap_grid::Grid;
 use image::RgbImage;

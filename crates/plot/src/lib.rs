@@ -2,10 +2,12 @@
 //! histograms with axes, units and legends. Drawn with plotters into memory and returned as
 //! images, so callers compose panels and write files atomically (`energymap_formats::io`).
 
-use energymap_formats::viz::viridis;
+pub mod viz;
+
 use image::RgbImage;
 use plotters::coord::Shift;
 use plotters::prelude::*;
+use viz::viridis;
 
 /// Why a figure could not be drawn.
 #[derive(Debug, thiserror::Error)]

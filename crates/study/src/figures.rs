@@ -6,9 +6,9 @@ use anyhow::{Context as _, Result};
 use energymap_data::Sample;
 use energymap_eval::map_metrics;
 use energymap_formats::io::write_png;
-use energymap_formats::viz::{colour_map, overlay_measurements, side_by_side, stacked};
 use energymap_grid::Grid;
 use energymap_model::{EnergyNet, EpochRecord, Example, truth_of};
+use energymap_plot::viz::{colour_map, overlay_measurements, side_by_side, stacked};
 use energymap_plot::{LineChart, Series, line_chart, titled, with_colour_bar};
 use polars::prelude::*;
 

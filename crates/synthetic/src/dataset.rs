@@ -246,7 +246,7 @@ pub fn write_drive_logs(
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x1095_0000_0000_0000);
     let mut t = 0.0;
     for (k, drive) in sample.transects.drives.iter().enumerate() {
-        let log = energymap_formats::telemetry::simulate_drive(
+        let log = energymap_data::simulate_drive(
             &sample.true_energy,
             drive,
             robot.noise_std,

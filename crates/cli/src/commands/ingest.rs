@@ -6,14 +6,15 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 use anyhow::{Result, bail};
 use clap::{Args, ValueEnum};
+use energymap_data::LogSample;
 use energymap_data::Measurements;
 use energymap_formats::io::OutputSet;
+use energymap_formats::telemetry::StreamedDrive;
 use energymap_formats::telemetry::{
     CurrentSign, IngestReport, PositionUnit, Telemetry, TelemetryColumns, TelemetryConfig,
 };
-use energymap_formats::telemetry::{Sample, StreamedDrive};
-use energymap_formats::viz::{overlay_measurements, value_range};
 use energymap_formats::{MeasurementsCsv, TimeUnit};
+use energymap_plot::viz::{overlay_measurements, value_range};
 use energymap_ros::{DriveTopics, PoseUnits, Recording, choose_drive, read_drive};
 use serde_json::{Value, json};
 
@@ -337,7 +338,7 @@ fn measure_bag(
         })?;
         streamed.push(
             s.message,
-            Sample {
+            LogSample {
                 time_s: s.time_s,
                 x_px,
                 y_px,

@@ -6,7 +6,6 @@ use std::path::PathBuf;
 use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
 use energymap_formats::io::{OutputSet, read_rgb};
-use energymap_formats::viz::{colour_map, value_range};
 use energymap_geo::geojson::{LineFeature, feature_collection};
 use energymap_geo::{Georef, MemoryCap};
 use energymap_grid::{EnergyMap, Grid};
@@ -14,6 +13,7 @@ use energymap_planner::{
     Algorithm, BlockedPolicy, CostMap, DEFAULT_LABEL_LIMIT, Path, PlanError, PlannedPath,
     Untraversable, savings_pct,
 };
+use energymap_plot::viz::{colour_map, value_range};
 use serde_json::json;
 
 #[derive(Args)]

@@ -2,8 +2,8 @@
 
 use anyhow::Result;
 use energymap_formats::io::write_png;
-use energymap_formats::viz::{colour_map, side_by_side, stacked};
 use energymap_model::{Backbone, EnergyNet, LrDecay, Schedule, TrainConfig, truth_of};
+use energymap_plot::viz::{colour_map, side_by_side, stacked};
 use energymap_plot::{titled, with_colour_bar};
 use polars::prelude::*;
 use serde_json::json;

@@ -219,7 +219,7 @@ pub fn finetune_options(cx: &mut Context) -> Result<Outcome> {
     energymap_formats::table::write_csv(&cx.out.join("tables/finetune_options.csv"), &mut df)?;
     write_png(
         &cx.out.join("figures/finetune_options.png"),
-        &energymap_formats::viz::side_by_side(&charts, 8),
+        &energymap_plot::viz::side_by_side(&charts, 8),
     )?;
     let garden = garden.context("the garden site is always compared")?;
     Ok(Outcome::FinetuneOptions(FinetuneOptions { garden, dubai }))

@@ -2,8 +2,8 @@
 
 use anyhow::Result;
 use energymap_formats::io::write_png;
-use energymap_formats::viz::stacked;
 use energymap_model::{Backbone, Fusion, UNetConfig, evaluate, truth_of};
+use energymap_plot::viz::stacked;
 use polars::prelude::*;
 
 use crate::context::*;

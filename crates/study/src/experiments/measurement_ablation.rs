@@ -3,8 +3,8 @@
 use anyhow::Result;
 use energymap_data::{Measurement, Measurements};
 use energymap_formats::io::write_png;
-use energymap_formats::viz::{colour_map, side_by_side};
 use energymap_model::Example;
+use energymap_plot::viz::{colour_map, side_by_side};
 use energymap_plot::{titled, with_colour_bar};
 use polars::prelude::*;
 

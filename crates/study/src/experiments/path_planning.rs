@@ -8,12 +8,12 @@ use energymap_data::RobotProfile;
 use energymap_data::Sample;
 use energymap_eval::{median, regret_pct};
 use energymap_formats::io::write_png;
-use energymap_formats::viz::side_by_side;
 use energymap_grid::EnergyMap;
 use energymap_pipeline::{draw_paths, drive};
 use energymap_planner::{
     Algorithm, BlockedPolicy, CostMap, Path as GridPath, Untraversable, savings_pct,
 };
+use energymap_plot::viz::side_by_side;
 use energymap_plot::{LineChart, Series, histogram, line_chart, titled};
 use polars::prelude::*;
 use rand::{Rng, SeedableRng};

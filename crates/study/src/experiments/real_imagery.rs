@@ -6,10 +6,10 @@ use std::time::Instant;
 use anyhow::Result;
 use energymap_eval::{BreakdownAccumulator, ErrorBreakdown, MapMetrics, MetricsAccumulator};
 use energymap_formats::io::write_png;
-use energymap_formats::viz::stacked;
 use energymap_grid::Grid;
 use energymap_model::{Backbone, EnergyNet, truth_of};
 use energymap_pipeline::predict_batched;
+use energymap_plot::viz::stacked;
 use polars::prelude::*;
 
 use crate::context::*;

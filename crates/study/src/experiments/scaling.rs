@@ -6,9 +6,9 @@ use std::time::Instant;
 
 use anyhow::{Context as _, Result};
 use energymap_formats::io::write_png;
-use energymap_formats::viz::side_by_side;
 use energymap_model::{TileOptions, predict_tiled};
 use energymap_planner::{CostMap, Untraversable};
+use energymap_plot::viz::side_by_side;
 use energymap_plot::{LineChart, Series, line_chart};
 use polars::prelude::*;
 
