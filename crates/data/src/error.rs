@@ -1,5 +1,5 @@
-//! The data layer's error type (also the formats' and the synthesis'): every variant names
-//! the file, row, column or value at fault.
+//! The data layer's error type: every variant names the file, class, robot or value at
+//! fault. Reading and writing files has its own, `energymap_formats::Error`.
 
 use std::path::PathBuf;
 
@@ -12,16 +12,6 @@ pub enum Error {
         #[source]
         source: std::io::Error,
     },
-    #[error("{path}: cannot decode image: {source}")]
-    Image {
-        path: PathBuf,
-        #[source]
-        source: image::ImageError,
-    },
-    #[error("{path}: {message}")]
-    Tiff { path: PathBuf, message: String },
-    #[error("{path}: {message}")]
-    Npy { path: PathBuf, message: String },
     #[error("{path}: invalid class table: {message}")]
     Classes { path: PathBuf, message: String },
     #[error("{path}: pixel ({x}, {y}) has colour {rgb:?}, which classes.toml does not list")]
@@ -37,20 +27,6 @@ pub enum Error {
         expected: (usize, usize),
         found: (usize, usize),
     },
-    #[error("{path}: image is {found:?} (width, height), smaller than the {tile}x{tile} tile")]
-    ImageTooSmall {
-        path: PathBuf,
-        found: (usize, usize),
-        tile: usize,
-    },
-    #[error(
-        "{path}: resampling by {factor} (its ground sample distance over the wanted one) leaves no pixel"
-    )]
-    BadScale { path: PathBuf, factor: f64 },
-    #[error("{image}: no mask of the same name in masks/")]
-    MissingMask { image: PathBuf },
-    #[error("{path}: {message}")]
-    Folder { path: PathBuf, message: String },
     #[error(
         "unknown robot '{name}': not a built-in ({builtins}), a readable TOML file, or a cost key of the class table"
     )]
@@ -65,20 +41,6 @@ pub enum Error {
         "class '{class}' occurs on traversable pixels but has no measurement, so its energy is unknown"
     )]
     UnmeasuredClass { class: String },
-    #[error("{path}: column '{column}' is missing (columns present: {present})")]
-    MissingColumn {
-        path: PathBuf,
-        column: String,
-        present: String,
-    },
-    #[error("{path}: row {row}: {message}")]
-    BadRow {
-        path: PathBuf,
-        row: usize,
-        message: String,
-    },
-    #[error("{path}: {message}")]
-    Table { path: PathBuf, message: String },
     #[error("{message}")]
     Invalid { message: String },
 }

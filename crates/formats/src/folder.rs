@@ -5,9 +5,9 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+use crate::error::{Error, Result};
 use crate::io::read_rgb;
 use energymap_data::classes::{ClassTable, LabelMap};
-use energymap_data::error::{Error, Result};
 
 const IMAGE_EXTENSIONS: [&str; 5] = ["png", "jpg", "jpeg", "tif", "tiff"];
 
@@ -116,11 +116,12 @@ impl LabelledFolder {
         let rgb = read_rgb(&entry.image)?;
         let mask = read_rgb(&entry.mask)?;
         if mask.dimensions() != rgb.dimensions() {
-            return Err(Error::SizeMismatch {
+            return Err(energymap_data::Error::SizeMismatch {
                 what: format!("{} vs {}", entry.mask.display(), entry.image.display()),
                 expected: (rgb.width() as usize, rgb.height() as usize),
                 found: (mask.width() as usize, mask.height() as usize),
-            });
+            }
+            .into());
         }
         let labels = self.classes.labels_from_mask(&mask, &entry.mask)?;
         Ok(LabelledImage {

@@ -4,7 +4,7 @@ use std::fs::File;
 use std::io::{BufReader, BufWriter, Write};
 use std::path::{Path, PathBuf};
 
-use energymap_data::error::{Error, Result};
+use crate::error::{Error, Result};
 use energymap_grid::Grid;
 
 /// Writes `path` through a temporary file in the same folder, synced to disk, and renames it

@@ -3,8 +3,9 @@
 
 use std::path::Path;
 
+use crate::error::{Error, Result};
 use energymap_data::measure::MEASUREMENT_COLUMNS;
-use energymap_data::{Error, Measurement, Measurements, Result};
+use energymap_data::{Measurement, Measurements};
 use polars::prelude::*;
 
 /// Reading and writing [`Measurements`] as CSV.
@@ -90,7 +91,7 @@ impl MeasurementsCsv for Measurements {
                 length_px: 1.0,
             });
         }
-        Measurements::new(width, height, points)
+        Ok(Measurements::new(width, height, points)?)
     }
 }
 

@@ -5,7 +5,7 @@ use std::path::Path;
 
 use polars::prelude::*;
 
-use energymap_data::error::{Error, Result};
+use crate::error::{Error, Result};
 
 /// Reads a CSV (with header) or, by extension `.parquet`/`.pq`, a Parquet file. CSV cells are
 /// read as text and parsed by [`f64_column`], so a bad cell anywhere in the file is reported

@@ -6,9 +6,9 @@ use std::path::{Path, PathBuf};
 use polars::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use crate::error::{Error, Result};
 use crate::table::{f64_column, read_table};
 use energymap_data::LogSample;
-use energymap_data::error::{Error, Result};
 use energymap_data::measure::Measurements;
 use energymap_grid::Grid;
 
@@ -471,10 +471,11 @@ fn check_gsd(gsd_m: f64) -> Result<()> {
     if gsd_m.is_finite() && gsd_m > 0.0 {
         return Ok(());
     }
-    Err(Error::InvalidValue {
+    Err(energymap_data::Error::InvalidValue {
         what: "ground sample distance (m/px)".into(),
         value: gsd_m,
-    })
+    }
+    .into())
 }
 
 /// Length-weighted sums of J/m per pixel, segment by segment.

@@ -24,7 +24,7 @@ fn config() -> ProptestConfig {
 }
 
 /// An error message on one line.
-fn one_line<T>(r: Result<T, energymap_data::Error>) -> Result<(), TestCaseError> {
+fn one_line<T>(r: Result<T, energymap_formats::Error>) -> Result<(), TestCaseError> {
     if let Err(e) = r {
         let msg = e.to_string();
         prop_assert!(!msg.contains('\n'), "multi-line error: {msg:?}");
@@ -146,12 +146,12 @@ proptest! {
         if let Ok(bot) = &r {
             prop_assert!(bot.validate().is_ok());
         }
-        one_line(r)?;
+        one_line(r.map_err(energymap_formats::Error::from))?;
     }
 
     #[test]
     fn classes_toml(text in classes_text()) {
-        one_line(ClassTable::from_toml_str(&text))?;
+        one_line(ClassTable::from_toml_str(&text).map_err(energymap_formats::Error::from))?;
     }
 
     #[test]

@@ -64,7 +64,7 @@ pub enum Error {
     /// energymap can write), proj4rs refuses the CRS, or a longitude/latitude is off the Earth.
     #[error("coordinate reference system: {0}")]
     Crs(String),
-    /// A data-layer error (reading or writing energymap's own files), passed on unchanged.
+    /// A data-layer error, passed on unchanged.
     #[error(transparent)]
     Data(#[from] energymap_data::Error),
     /// A georeferencing error, passed on unchanged: e.g. a `.prj`'s EPSG code missing from the

@@ -30,6 +30,9 @@ pub enum ModelError {
     },
     #[error(transparent)]
     Data(#[from] energymap_data::Error),
+    /// Reading or writing a file (an image, a table, a map) failed.
+    #[error(transparent)]
+    Format(#[from] energymap_formats::Error),
     #[error(transparent)]
     Weights(#[from] energymap_weights::WeightsError),
     #[error("{0}")]

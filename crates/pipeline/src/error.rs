@@ -5,6 +5,9 @@ use thiserror::Error;
 pub enum PipelineError {
     #[error(transparent)]
     Data(#[from] energymap_data::Error),
+    /// Reading or writing a file failed.
+    #[error(transparent)]
+    Format(#[from] energymap_formats::Error),
     #[error(transparent)]
     Map(#[from] energymap_grid::Error),
     #[error(transparent)]

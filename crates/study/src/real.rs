@@ -66,7 +66,7 @@ impl RealImagery {
             .pretraining_images()
             .into_iter()
             .map(|i| self.folder.scene(i))
-            .collect::<energymap_data::Result<Vec<_>>>()?;
+            .collect::<energymap_formats::Result<Vec<_>>>()?;
         Ok(SceneSource {
             scenes,
             robot: RobotProfile::resolve("rover", Some(self.folder.classes()))?,

@@ -11,13 +11,13 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::scene::generate;
-use energymap_data::error::{Error, Result};
 use energymap_data::robot::RobotProfile;
 use energymap_data::scene::Environment;
 use energymap_data::transect::{Orientation, TransectSet};
 use energymap_data::{Sample, SampleConfig, image_seed};
 use energymap_formats::MeasurementsCsv;
 use energymap_formats::io::{write_atomic, write_f32_tiff, write_png, write_text};
+use energymap_formats::{Error, Result};
 use energymap_grid::Grid;
 
 /// A generated scene of `environment`, driven by `robot` along fresh transects, with its
@@ -28,7 +28,7 @@ pub fn generate_sample(
     robot: &RobotProfile,
     config: &SampleConfig,
     seed: u64,
-) -> Result<Sample> {
+) -> energymap_data::Result<Sample> {
     Sample::generate_with(generate, environment, robot, config, seed)
 }
 
@@ -120,7 +120,12 @@ impl DatasetConfig {
         }
         let robot = self.robot_of(split)?;
         let seed = image_seed(self.seed, k as u64, index as u64);
-        generate_sample(spec.environment, &robot, &self.sample, seed)
+        Ok(generate_sample(
+            spec.environment,
+            &robot,
+            &self.sample,
+            seed,
+        )?)
     }
 
     /// Every image of a split, regenerated.
@@ -140,10 +145,13 @@ impl DatasetConfig {
             .iter()
             .find(|s| s.name == split)
             .ok_or_else(|| Error::invalid(format!("no split named '{split}'")))?;
-        RobotProfile::builtin(&spec.robot).ok_or_else(|| Error::UnknownRobot {
-            name: spec.robot.clone(),
-            builtins: energymap_data::robot::BUILTIN_ROBOTS.join(", "),
-        })
+        let robot = RobotProfile::builtin(&spec.robot).ok_or_else(|| {
+            energymap_data::Error::UnknownRobot {
+                name: spec.robot.clone(),
+                builtins: energymap_data::robot::BUILTIN_ROBOTS.join(", "),
+            }
+        })?;
+        Ok(robot)
     }
 }
 
@@ -173,10 +181,7 @@ pub fn write_dataset(
     let mut done = 0;
     let mut summaries = Vec::new();
     for (split_index, split) in config.splits.iter().enumerate() {
-        let robot = RobotProfile::builtin(&split.robot).ok_or_else(|| Error::UnknownRobot {
-            name: split.robot.clone(),
-            builtins: energymap_data::robot::BUILTIN_ROBOTS.join(", "),
-        })?;
+        let robot = config.robot_of(&split.name)?;
         let dir = out.join(&split.name);
         let classes = split.environment.class_table();
         write_text(&dir.join("classes.toml"), &classes.to_toml_string())?;

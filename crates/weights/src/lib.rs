@@ -168,7 +168,7 @@ pub enum WeightsError {
     },
     /// When an extracted checkpoint or licence cannot be written (atomically) into the folder.
     #[error(transparent)]
-    Write(#[from] energymap_data::Error),
+    Write(#[from] energymap_formats::Error),
 }
 
 /// Result of this crate's functions, with [`WeightsError`] unless told otherwise.

@@ -59,7 +59,7 @@ pub fn run(a: &FinetuneArgs, quiet: bool) -> Result<()> {
     let factors = gsd_factors(&folder, sample.logging.gsd_m)?;
     let images = (0..a.images)
         .map(|i| folder.scenes_scaled(Some(i..i + 1), sample.size, &factors))
-        .collect::<energymap_data::Result<Vec<_>>>()?;
+        .collect::<energymap_formats::Result<Vec<_>>>()?;
     let robot = RobotProfile::resolve(&a.robot.robot, Some(folder.classes()))?;
     robot.class_costs(folder.classes())?;
     let test_scenes = match &a.test {

@@ -331,7 +331,7 @@ fn measure_bag(
     let mut streamed = StreamedDrive::new(bag, w, h, config)?;
     let sign = config.current_sign;
     let report = read_drive(&recording, &drive, |s| -> Result<()> {
-        let (x_px, y_px) = place(s.x, s.y).map_err(|message| energymap_data::Error::BadRow {
+        let (x_px, y_px) = place(s.x, s.y).map_err(|message| energymap_formats::Error::BadRow {
             path: bag.to_path_buf(),
             row: s.message,
             message,
