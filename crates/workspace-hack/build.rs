@@ -1,2 +1,2 @@
-// Empty: it makes the [build-dependencies] count, so host crates (proc macros) unify too.
+//! Empty: it makes the [build-dependencies] count, so host crates (proc macros) unify too.
 fn main() {}

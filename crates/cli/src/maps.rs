@@ -4,8 +4,8 @@
 use std::path::Path;
 
 use anyhow::{Result, bail};
-use energymap_formats::io::{OutputSet, extension};
-use energymap_geo::{Georef, MapLayout, MemoryCap, PlacedMap};
+use energymap_formats::io::OutputSet;
+use energymap_geo::{Georef, MapFormat, MemoryCap, PlacedMap};
 use energymap_grid::Grid;
 use energymap_plot::viz::{colour_map, value_range};
 
@@ -15,22 +15,12 @@ const PREVIEW_SIDE: usize = 4096;
 /// Reads an energy map (.tif/.tiff with its georeferencing, or .npy), NaN on untraversable or
 /// nodata pixels.
 pub fn read(path: &Path, cap: MemoryCap) -> Result<PlacedMap> {
-    match extension(path).as_str() {
-        "tif" | "tiff" => Ok(energymap_geo::read_map(path, cap)?),
-        "npy" => Ok(PlacedMap {
-            map: energymap_formats::io::read_npy(path)?,
-            georef: None,
-        }),
-        other => bail!(
-            "{}: unknown energy-map format '.{other}' (use .tif or .npy)",
-            path.display()
-        ),
-    }
+    Ok(energymap_geo::read_energy_map(path, cap)?)
 }
 
 /// Checks an energy-map output name before any work.
 pub fn check_out(out: &Path) -> Result<()> {
-    if !["tif", "tiff", "npy"].contains(&extension(out).as_str()) {
+    if MapFormat::of(out).is_err() {
         bail!(
             "--out {}: the energy map is written as float32 GeoTIFF (.tif, .tiff) or .npy",
             out.display()
@@ -73,34 +63,18 @@ pub fn write_with(
     if let Some((path, text)) = extra {
         outputs.add_text(path, text)?;
     }
-    match extension(out).as_str() {
-        "npy" => {
-            cap.check(
-                out,
-                "a .npy map",
-                (w * h * 4) as u64,
-                "write a .tif, which streams",
-            )?;
-            let mut data = vec![0.0f32; w * h];
-            for y0 in (0..h).step_by(256) {
-                let rows = &mut data[y0 * w..(y0 + 256).min(h) * w];
-                fill(y0, rows)?;
-                preview.add(y0, rows);
-            }
-            let grid = Grid::from_vec(w, h, data).expect("one value per pixel");
-            outputs.add_energy_map(out, &grid)?;
-        }
-        _ => {
-            let layout = MapLayout::placed(georef);
-            outputs.add_with(out, |file| -> Result<()> {
-                energymap_geo::write_map(file, out, size, &layout, &mut |y0, rows| {
-                    fill(y0, rows)?;
-                    preview.add(y0, rows);
-                    Ok(())
-                })
-            })?;
-        }
-    }
+    energymap_geo::add_energy_map_rows(
+        &mut outputs,
+        out,
+        size,
+        georef.as_ref(),
+        cap,
+        &mut |y0, rows: &mut [f32]| -> Result<()> {
+            fill(y0, rows)?;
+            preview.add(y0, rows);
+            Ok(())
+        },
+    )?;
     let range = preview.range();
     outputs.add_png(png, &preview.picture()?)?;
     outputs.commit()?;

@@ -1538,7 +1538,7 @@ fn lay_out(path: &Path, fixture: Fixture) {
                     150.0
                 }
             });
-            energymap_formats::io::write_f32_tiff(path, &map).unwrap();
+            energymap_geo::write_energy_map(path, &map, None).unwrap();
         }
         Fixture::Dir => std::fs::create_dir_all(path).unwrap(),
         Fixture::Log { seconds_per_unit } => {

@@ -158,7 +158,7 @@ fn plan_compares_energy_optimal_and_shortest_paths() {
         }
     });
     let map_path = dir.path().join("map.tif");
-    energymap_formats::io::write_f32_tiff(&map_path, &map).unwrap();
+    energymap_geo::write_energy_map(&map_path, &map, None).unwrap();
     let out = dir.path().join("path.csv");
     let run = energymap()
         .args([
@@ -234,7 +234,7 @@ fn plan_refuses_an_infinite_e_unless_a_threshold_prices_walls() {
         }
     });
     let map_path = dir.path().join("map.tif");
-    energymap_formats::io::write_f32_tiff(&map_path, &map).unwrap();
+    energymap_geo::write_energy_map(&map_path, &map, None).unwrap();
     let out = dir.path().join("path.csv");
     let plan = |extra: &[&str]| {
         energymap()
@@ -266,7 +266,7 @@ fn plan_rejects_bad_endpoints_and_maps() {
     let mut map = energymap_grid::Grid::filled(5, 5, 100.0f32);
     map.set(2, 2, f32::NAN);
     let map_path = dir.path().join("map.npy");
-    energymap_formats::io::write_energy_map(&map_path, &map).unwrap();
+    energymap_geo::write_energy_map(&map_path, &map, None).unwrap();
     let out = dir.path().join("p.csv");
     let fail = |from: &str, to: &str, map: &std::path::Path| {
         let r = energymap()
@@ -288,7 +288,7 @@ fn plan_rejects_bad_endpoints_and_maps() {
         walled.set(2, y, f32::NAN);
     }
     let walled_path = dir.path().join("walled.tif");
-    energymap_formats::io::write_f32_tiff(&walled_path, &walled).unwrap();
+    energymap_geo::write_energy_map(&walled_path, &walled, None).unwrap();
     assert!(fail("0,0", "4,4", &walled_path).contains("unreachable"));
     assert!(!out.exists());
 }

@@ -130,7 +130,9 @@ fn train_resume_predict_eval_and_finetune() {
             (v["width"].as_u64(), v["height"].as_u64()),
             (Some(64), Some(64))
         );
-        let map = energymap_formats::io::read_f32_tiff(&out).unwrap();
+        let map = energymap_geo::read_energy_map(&out, energymap_geo::MemoryCap::default())
+            .unwrap()
+            .map;
         // With a number for untraversable pixels (NaN otherwise), every pixel is a cost.
         assert!(map.as_slice().iter().all(|e| e.is_finite() && *e >= 0.0));
         assert!(out.with_extension("png").is_file());
@@ -139,7 +141,12 @@ fn train_resume_predict_eval_and_finetune() {
         }
     }
     let read = |name: &str| {
-        energymap_formats::io::read_f32_tiff(&dir.path().join(format!("{name}.tif"))).unwrap()
+        energymap_geo::read_energy_map(
+            &dir.path().join(format!("{name}.tif")),
+            energymap_geo::MemoryCap::default(),
+        )
+        .unwrap()
+        .map
     };
     assert_ne!(read("unet").as_slice(), read("averaged").as_slice());
 

@@ -14,6 +14,7 @@ pub type LabelMap = Grid<u8>;
 /// One terrain class.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ClassInfo {
+    /// Unique within a table; how robot profiles' `[costs]` refer to the class (e.g. "dirt").
     pub name: String,
     /// Colour of the class in RGB masks.
     pub rgb: [u8; 3],
@@ -133,18 +134,22 @@ impl ClassTable {
         out
     }
 
+    /// Number of classes, 1 to 256.
     pub fn len(&self) -> usize {
         self.classes.len()
     }
 
+    /// Whether it has no class; never for a table from [`ClassTable::new`], which needs one.
     pub fn is_empty(&self) -> bool {
         self.classes.is_empty()
     }
 
+    /// The class with label `index`; `None` past the end of the table.
     pub fn get(&self, index: u8) -> Option<&ClassInfo> {
         self.classes.get(index as usize)
     }
 
+    /// The classes in label order: the n-th is label n.
     pub fn iter(&self) -> impl Iterator<Item = &ClassInfo> {
         self.classes.iter()
     }

@@ -14,10 +14,15 @@ use energymap_grid::Grid;
 /// One logged sample, position in pixels.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct LogSample {
+    /// Timestamp (s); a simulated log starts at the `start_s` it was given.
     pub time_s: f64,
+    /// Position across the image (px from the left edge; a pixel's centre is at +0.5).
     pub x_px: f64,
+    /// Position down the image (px from the top edge; a pixel's centre is at +0.5).
     pub y_px: f64,
+    /// Battery voltage (V); [`SIMULATED_PACK_V`] in simulated logs.
     pub voltage_v: f64,
+    /// Battery current (A): voltage times current is the motor power, e (J/m) times speed.
     pub current_a: f64,
 }
 

@@ -15,7 +15,9 @@ pub const MEASUREMENT_COLUMNS: [&str; 3] = ["x_px", "y_px", "e_j_per_m"];
 /// One measured pixel.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Measurement {
+    /// Column of the pixel (px from the left).
     pub x: usize,
+    /// Row of the pixel (px from the top).
     pub y: usize,
     /// Unit-distance energy (J/m).
     pub e: f32,
@@ -35,7 +37,9 @@ pub struct Measurements {
 /// mean unit-distance energy over the stretch driven since the previous one.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct LoggingConfig {
+    /// Constant driving speed (m/s).
     pub speed_m_per_s: f32,
+    /// Logged samples per second (Hz).
     pub rate_hz: f32,
     /// Ground sample distance (m/px).
     pub gsd_m: f32,
@@ -123,22 +127,27 @@ impl Measurements {
         }
     }
 
+    /// Width of the measured image (px).
     pub fn width(&self) -> usize {
         self.width
     }
 
+    /// Height of the measured image (px).
     pub fn height(&self) -> usize {
         self.height
     }
 
+    /// The measured pixels, at most one per pixel, row-major (by row, then column).
     pub fn points(&self) -> &[Measurement] {
         &self.points
     }
 
+    /// Number of measured pixels.
     pub fn len(&self) -> usize {
         self.points.len()
     }
 
+    /// Whether no pixel is measured.
     pub fn is_empty(&self) -> bool {
         self.points.is_empty()
     }

@@ -42,6 +42,7 @@ pub fn reference_cost(robot: &str, class: &str) -> Option<f32> {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RobotProfile {
+    /// Names the robot in messages and outputs: a built-in's, a cost key, or the TOML's `name`.
     pub name: String,
     /// Unit-distance energy (J/m) by class name.
     pub costs: BTreeMap<String, f32>,

@@ -17,11 +17,15 @@ use energymap_grid::Grid;
 /// metric consumes, whether its scene was generated or read from a labelled folder.
 #[derive(Debug, Clone)]
 pub struct Sample {
+    /// The image, its per-pixel labels and its class table.
     pub scene: Scene,
     /// The robot's true per-pixel e (J/m): what an ideal map would show.
     pub true_energy: Grid<f32>,
+    /// The transects as planned, and the traversable pieces of them that were driven.
     pub transects: TransectSet,
+    /// Share of the pixels planned and measured (the reference: about 1.5 % at 256x256).
     pub coverage: Coverage,
+    /// The simulated logs along the driven pieces, per pixel (J/m): the sparse input.
     pub measurements: Measurements,
     /// The reference's ground truth (per-class E/L of the measurements).
     pub truth: GroundTruth,
@@ -30,8 +34,12 @@ pub struct Sample {
 /// How samples are drawn.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SampleConfig {
+    /// Side of generated scenes, which are square (px; the reference: 256).
+    /// [`Sample::measure`] keeps the scene's own size.
     pub size: usize,
+    /// How many transects and how long (the reference: 6 to 16, of 60 to 120 px).
     pub transects: TransectConfig,
+    /// The simulated robot's speed, logging rate and ground sample distance (m/px).
     pub logging: LoggingConfig,
 }
 

@@ -20,8 +20,10 @@ pub enum Environment {
 }
 
 impl Environment {
+    /// Every family, in declaration order.
     pub const ALL: [Environment; 3] = [Self::Cornfield, Self::SimilarCornfield, Self::Garden];
 
+    /// The kebab-case name used on the command line and in files, as `from_str` parses it.
     pub fn name(&self) -> &'static str {
         match self {
             Self::Cornfield => "cornfield",
@@ -85,8 +87,11 @@ impl std::str::FromStr for Environment {
 pub struct Scene {
     /// The generator's family; `None` for a real labelled image.
     pub environment: Option<Environment>,
+    /// The aerial image, the same size as `labels`.
     pub rgb: image::RgbImage,
+    /// Class index per pixel, into `classes`.
     pub labels: LabelMap,
+    /// The classes the labels index: names, colours, traversability and costs.
     pub classes: ClassTable,
 }
 

@@ -12,7 +12,9 @@ use energymap_grid::Grid;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Orientation {
+    /// Runs right from its start, along a row (increasing x).
     Horizontal,
+    /// Runs down from its start, along a column (increasing y).
     Vertical,
 }
 
@@ -20,9 +22,13 @@ pub enum Orientation {
 /// (horizontal) or down (vertical); always inside the image it was drawn for.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Transect {
+    /// Column of the first pixel (px from the left).
     pub x: usize,
+    /// Row of the first pixel (px from the top).
     pub y: usize,
+    /// Whether it runs right or down.
     pub orientation: Orientation,
+    /// Pixels covered (the reference draws 60 to 120); 0 never fits an image.
     pub length: usize,
 }
 
@@ -109,6 +115,7 @@ pub struct Coverage {
     pub planned_pixels: usize,
     /// Distinct pixels actually measured (traversable ones).
     pub measured_pixels: usize,
+    /// All pixels of the image (width x height).
     pub total_pixels: usize,
 }
 

@@ -23,6 +23,7 @@ pub enum Unmeasured<'a> {
 /// One class's E/L estimate.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ClassEstimate {
+    /// The class's name, as in the class table.
     pub class: String,
     /// Pixels of the class in the image.
     pub pixels: usize,
@@ -39,6 +40,7 @@ pub struct ClassEstimate {
 pub struct GroundTruth {
     /// J/m per pixel; NaN on ignored classes (and on unmeasured ones under [`Unmeasured::Nan`]).
     pub map: Grid<f32>,
+    /// One estimate per class of the table, in label order.
     pub classes: Vec<ClassEstimate>,
     /// Traversable classes present in the image that no measurement covered.
     pub unmeasured: Vec<String>,

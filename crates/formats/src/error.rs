@@ -20,8 +20,6 @@ pub enum Error {
         source: image::ImageError,
     },
     #[error("{path}: {message}")]
-    Tiff { path: PathBuf, message: String },
-    #[error("{path}: {message}")]
     Npy { path: PathBuf, message: String },
     #[error("{path}: image is {found:?} (width, height), smaller than the {tile}x{tile} tile")]
     ImageTooSmall {

@@ -1,7 +1,8 @@
-//! File formats every crate shares: atomic writes, float32 TIFF energy maps, PNG images.
+//! File formats every crate shares: atomic writes, PNG images, and the `.npy` codec that
+//! `energymap_geo::map_file` reads and writes energy maps with.
 
 use std::fs::File;
-use std::io::{BufReader, BufWriter, Write};
+use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
 use crate::error::{Error, Result};
@@ -108,14 +109,6 @@ impl OutputSet {
         self.add(path, |w| encode_png(w, path, img))
     }
 
-    /// Adds an energy map by extension (`.tif`/`.tiff` or `.npy`).
-    pub fn add_energy_map(&mut self, path: &Path, map: &Grid<f32>) -> Result<()> {
-        match MapFormat::of(path)? {
-            MapFormat::Tiff => self.add(path, |w| encode_f32_tiff(w, path, map)),
-            MapFormat::Npy => self.add(path, |w| encode_npy(w, path, map)),
-        }
-    }
-
     /// The final paths of the members so far.
     pub fn paths(&self) -> impl Iterator<Item = &Path> {
         self.pending.iter().map(|(p, _)| p.as_path())
@@ -145,21 +138,22 @@ impl OutputSet {
 /// Fills a new folder `out` through `write`, which writes into a temporary folder beside it;
 /// the folder appears under its name only once complete. An existing non-empty `out` is an
 /// error unless `replace`, and is then swapped out for the new one only at the end.
-pub fn write_dir_atomic<T>(
+pub fn write_dir_atomic<T, E: From<Error>>(
     out: &Path,
     replace: bool,
-    write: impl FnOnce(&Path) -> Result<T>,
-) -> Result<T> {
+    write: impl FnOnce(&Path) -> std::result::Result<T, E>,
+) -> std::result::Result<T, E> {
     let occupied = match std::fs::read_dir(out) {
         Ok(mut entries) => entries.next().is_some(),
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => false,
-        Err(e) => return Err(Error::io(out, e)),
+        Err(e) => return Err(Error::io(out, e).into()),
     };
     if occupied && !replace {
         return Err(Error::Folder {
             path: out.to_path_buf(),
             message: "exists and is not empty; choose another folder, or replace it".into(),
-        });
+        }
+        .into());
     }
     let parent = parent_dir(out);
     std::fs::create_dir_all(parent).map_err(|e| Error::io(parent, e))?;
@@ -194,7 +188,7 @@ pub fn write_dir_atomic<T>(
             let _ = std::fs::rename(aside, out);
         }
         let _ = std::fs::remove_dir_all(&staged);
-        return Err(Error::io(out, e));
+        return Err(Error::io(out, e).into());
     }
     if let Some(aside) = old {
         std::fs::remove_dir_all(&aside).map_err(|e| Error::io(&aside, e))?;
@@ -230,172 +224,12 @@ pub fn read_rgb(path: &Path) -> Result<image::RgbImage> {
     Ok(img.to_rgb8())
 }
 
-/// Writes an energy map (J/m) as a single-band float32 TIFF, readable by GDAL, QGIS, rasterio
-/// and tifffile; NaN marks pixels without a value.
-pub fn write_f32_tiff(path: &Path, map: &Grid<f32>) -> Result<()> {
-    write_atomic(path, |w| encode_f32_tiff(w, path, map))
-}
-
-/// Reads a single-band float32 TIFF written by [`write_f32_tiff`] or a GIS tool.
-pub fn read_f32_tiff(path: &Path) -> Result<Grid<f32>> {
-    let tiff_err = |message: String| Error::Tiff {
-        path: path.to_path_buf(),
-        message: crate::table::one_line(&message),
-    };
-    let file = File::open(path).map_err(|e| Error::io(path, e))?;
-    let mut dec = tiff::decoder::Decoder::new(BufReader::new(file))
-        .map_err(|e| tiff_err(format!("not a readable TIFF: {e}")))?;
-    let (w, h) = dec.dimensions().map_err(|e| tiff_err(e.to_string()))?;
-    match dec.colortype().map_err(|e| tiff_err(e.to_string()))? {
-        tiff::ColorType::Gray(32) => {}
-        other => {
-            return Err(tiff_err(format!(
-                "expected a single-band float32 map, found colour type {other:?}"
-            )));
-        }
-    }
-    let data = match dec.read_image().map_err(|e| tiff_err(e.to_string()))? {
-        tiff::decoder::DecodingResult::F32(v) => v,
-        _ => return Err(tiff_err("expected float32 samples".into())),
-    };
-    Grid::from_vec(w as usize, h as usize, data)
-        .ok_or_else(|| tiff_err("pixel count does not match the image size".into()))
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn tiff_round_trip_keeps_nan_and_values() {
-        let dir = tempfile::tempdir().unwrap();
-        let p = dir.path().join("sub/map.tif");
-        let map = Grid::from_fn(7, 5, |x, y| {
-            if x == 2 {
-                f32::NAN
-            } else {
-                (x * 10 + y) as f32
-            }
-        });
-        write_f32_tiff(&p, &map).unwrap();
-        let back = read_f32_tiff(&p).unwrap();
-        assert_eq!((back.width(), back.height()), (7, 5));
-        for (a, b) in map.as_slice().iter().zip(back.as_slice()) {
-            assert!(a == b || (a.is_nan() && b.is_nan()));
-        }
-        let leftovers: Vec<_> = std::fs::read_dir(p.parent().unwrap()).unwrap().collect();
-        assert_eq!(leftovers.len(), 1, "no temporary file left behind");
-    }
-
-    #[test]
-    fn corrupt_tiff_is_an_error_naming_the_file() {
-        let dir = tempfile::tempdir().unwrap();
-        let p = dir.path().join("bad.tif");
-        std::fs::write(&p, b"II*\0garbage").unwrap();
-        let e = read_f32_tiff(&p).unwrap_err().to_string();
-        assert!(e.contains("bad.tif"), "{e}");
-    }
-
-    #[test]
-    fn a_set_is_written_whole_or_not_at_all() {
-        let dir = tempfile::tempdir().unwrap();
-        let (a, b) = (dir.path().join("a.csv"), dir.path().join("a.png"));
-        write_text(&a, "old").unwrap();
-        let mut set = OutputSet::new();
-        set.add_text(&a, "new").unwrap();
-        assert!(set.add(&b, |_| Err(Error::invalid("boom"))).is_err());
-        drop(set);
-        assert_eq!(std::fs::read_to_string(&a).unwrap(), "old");
-        assert!(!b.exists());
-        assert_eq!(
-            std::fs::read_dir(dir.path()).unwrap().count(),
-            1,
-            "no temporary left"
-        );
-
-        let mut set = OutputSet::new();
-        set.add_text(&a, "new").unwrap();
-        let e = set.add_text(&dir.path().join("./a.csv"), "x").unwrap_err();
-        assert!(e.to_string().contains("two outputs"), "{e}");
-        std::fs::create_dir(&b).unwrap();
-        let e = set.add_text(&b, "x").unwrap_err();
-        assert!(e.to_string().contains("is a folder"), "{e}");
-        set.commit().unwrap();
-        assert_eq!(std::fs::read_to_string(&a).unwrap(), "new");
-    }
-
-    #[test]
-    fn a_folder_appears_whole_and_replaces_only_when_asked() {
-        let root = tempfile::tempdir().unwrap();
-        let out = root.path().join("ds");
-        write_dir_atomic(&out, false, |d| write_text(&d.join("one.txt"), "1")).unwrap();
-        assert!(out.join("one.txt").is_file());
-        let e = write_dir_atomic(&out, false, |_| Ok(())).unwrap_err();
-        assert!(e.to_string().contains("not empty"), "{e}");
-        // A failed replacement leaves the old folder as it was.
-        let r = write_dir_atomic(&out, true, |d| {
-            write_text(&d.join("two.txt"), "2")?;
-            Err::<(), _>(Error::invalid("boom"))
-        });
-        assert!(r.is_err());
-        assert!(out.join("one.txt").is_file() && !out.join("two.txt").exists());
-        write_dir_atomic(&out, true, |d| write_text(&d.join("two.txt"), "2")).unwrap();
-        assert!(out.join("two.txt").is_file() && !out.join("one.txt").exists());
-        let names: Vec<_> = std::fs::read_dir(root.path()).unwrap().collect();
-        assert_eq!(names.len(), 1, "no staging folder left: {names:?}");
-    }
-
-    #[test]
-    fn failed_write_keeps_the_old_file() {
-        let dir = tempfile::tempdir().unwrap();
-        let p = dir.path().join("a.txt");
-        write_text(&p, "old").unwrap();
-        let r = write_atomic(&p, |_| Err(Error::invalid("boom")));
-        assert!(r.is_err());
-        assert_eq!(std::fs::read_to_string(&p).unwrap(), "old");
-    }
-}
-
-/// Reads an energy map by extension: `.tif`/`.tiff` (single-band float32) or `.npy`
-/// (2-D float32 or float64, C order).
-pub fn read_energy_map(path: &Path) -> Result<Grid<f32>> {
-    match MapFormat::of(path)? {
-        MapFormat::Tiff => read_f32_tiff(path),
-        MapFormat::Npy => read_npy(path),
-    }
-}
-
-/// Writes an energy map by extension (`.tif`/`.tiff` or `.npy`), atomically.
-pub fn write_energy_map(path: &Path, map: &Grid<f32>) -> Result<()> {
-    let mut set = OutputSet::new();
-    set.add_energy_map(path, map)?;
-    set.commit()
-}
-
 /// The lower-cased extension of a path ("" when it has none).
 pub fn extension(path: &Path) -> String {
     path.extension()
         .and_then(|e| e.to_str())
         .unwrap_or("")
         .to_ascii_lowercase()
-}
-
-enum MapFormat {
-    Tiff,
-    Npy,
-}
-
-impl MapFormat {
-    fn of(path: &Path) -> Result<Self> {
-        match extension(path).as_str() {
-            "tif" | "tiff" => Ok(Self::Tiff),
-            "npy" => Ok(Self::Npy),
-            other => Err(Error::invalid(format!(
-                "{}: unknown energy-map format '.{other}' (use .tif or .npy)",
-                path.display()
-            ))),
-        }
-    }
 }
 
 /// Reads a 2-D float32 or float64 `.npy` array (rows = y) as a map.
@@ -521,43 +355,6 @@ pub fn write_npy(path: &Path, map: &Grid<f32>) -> Result<()> {
     write_atomic(path, |w| encode_npy(w, path, map))
 }
 
-#[cfg(test)]
-mod map_file_tests {
-    use super::*;
-
-    #[test]
-    fn npy_and_tiff_maps_round_trip_by_extension() {
-        let dir = tempfile::tempdir().unwrap();
-        let map = Grid::from_fn(5, 3, |x, y| {
-            if (x, y) == (1, 1) {
-                f32::NAN
-            } else {
-                (x + 7 * y) as f32
-            }
-        });
-        for name in ["m.npy", "m.tif"] {
-            let p = dir.path().join(name);
-            write_energy_map(&p, &map).unwrap();
-            let back = read_energy_map(&p).unwrap();
-            assert_eq!((back.width(), back.height()), (5, 3));
-            assert_eq!(back.get(4, 2), map.get(4, 2));
-            assert!(back.get(1, 1).is_nan());
-        }
-        let e = read_energy_map(&dir.path().join("m.png"))
-            .unwrap_err()
-            .to_string();
-        assert!(e.contains("unknown energy-map format"), "{e}");
-        let bad = dir.path().join("bad.npy");
-        std::fs::write(&bad, b"\x93NUMPY garbage").unwrap();
-        assert!(
-            read_energy_map(&bad)
-                .unwrap_err()
-                .to_string()
-                .contains("bad.npy")
-        );
-    }
-}
-
 /// Encodes a PNG into `w` (`path` names it in errors).
 pub fn encode_png(w: &mut impl std::io::Write, path: &Path, img: &image::RgbImage) -> Result<()> {
     let mut bytes = std::io::Cursor::new(Vec::new());
@@ -569,27 +366,9 @@ pub fn encode_png(w: &mut impl std::io::Write, path: &Path, img: &image::RgbImag
     w.write_all(bytes.get_ref()).map_err(|e| Error::io(path, e))
 }
 
-/// Encodes a single-band float32 TIFF into `w`.
-fn encode_f32_tiff(
-    w: &mut (impl std::io::Write + std::io::Seek),
-    path: &Path,
-    map: &Grid<f32>,
-) -> Result<()> {
-    let tiff_err = |e: tiff::TiffError| Error::Tiff {
-        path: path.to_path_buf(),
-        message: e.to_string(),
-    };
-    let mut enc = tiff::encoder::TiffEncoder::new(w).map_err(tiff_err)?;
-    enc.write_image::<tiff::encoder::colortype::Gray32Float>(
-        map.width() as u32,
-        map.height() as u32,
-        map.as_slice(),
-    )
-    .map_err(tiff_err)
-}
-
 /// Encodes a 2-D float32 `.npy` array into `w`.
-fn encode_npy(w: &mut impl std::io::Write, path: &Path, map: &Grid<f32>) -> Result<()> {
+/// Encodes a map as a 2-D float32 `.npy` array into `w` (`path` names it in errors).
+pub fn encode_npy(w: &mut impl std::io::Write, path: &Path, map: &Grid<f32>) -> Result<()> {
     use npyz::WriterBuilder;
     let mut writer = npyz::WriteOptions::<f32>::new()
         .default_dtype()
@@ -621,4 +400,68 @@ fn same_path(a: &Path, b: &Path) -> bool {
             .zip(p.file_name().map(|n| n.to_os_string()))
     };
     matches!((canonical(a), canonical(b)), (Some(x), Some(y)) if x == y)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_set_is_written_whole_or_not_at_all() {
+        let dir = tempfile::tempdir().unwrap();
+        let (a, b) = (dir.path().join("a.csv"), dir.path().join("a.png"));
+        write_text(&a, "old").unwrap();
+        let mut set = OutputSet::new();
+        set.add_text(&a, "new").unwrap();
+        assert!(set.add(&b, |_| Err(Error::invalid("boom"))).is_err());
+        drop(set);
+        assert_eq!(std::fs::read_to_string(&a).unwrap(), "old");
+        assert!(!b.exists());
+        assert_eq!(
+            std::fs::read_dir(dir.path()).unwrap().count(),
+            1,
+            "no temporary left"
+        );
+
+        let mut set = OutputSet::new();
+        set.add_text(&a, "new").unwrap();
+        let e = set.add_text(&dir.path().join("./a.csv"), "x").unwrap_err();
+        assert!(e.to_string().contains("two outputs"), "{e}");
+        std::fs::create_dir(&b).unwrap();
+        let e = set.add_text(&b, "x").unwrap_err();
+        assert!(e.to_string().contains("is a folder"), "{e}");
+        set.commit().unwrap();
+        assert_eq!(std::fs::read_to_string(&a).unwrap(), "new");
+    }
+
+    #[test]
+    fn a_folder_appears_whole_and_replaces_only_when_asked() {
+        let root = tempfile::tempdir().unwrap();
+        let out = root.path().join("ds");
+        write_dir_atomic(&out, false, |d| write_text(&d.join("one.txt"), "1")).unwrap();
+        assert!(out.join("one.txt").is_file());
+        let e = write_dir_atomic(&out, false, |_| Ok::<(), Error>(())).unwrap_err();
+        assert!(e.to_string().contains("not empty"), "{e}");
+        // A failed replacement leaves the old folder as it was.
+        let r = write_dir_atomic(&out, true, |d| {
+            write_text(&d.join("two.txt"), "2")?;
+            Err::<(), _>(Error::invalid("boom"))
+        });
+        assert!(r.is_err());
+        assert!(out.join("one.txt").is_file() && !out.join("two.txt").exists());
+        write_dir_atomic(&out, true, |d| write_text(&d.join("two.txt"), "2")).unwrap();
+        assert!(out.join("two.txt").is_file() && !out.join("one.txt").exists());
+        let names: Vec<_> = std::fs::read_dir(root.path()).unwrap().collect();
+        assert_eq!(names.len(), 1, "no staging folder left: {names:?}");
+    }
+
+    #[test]
+    fn failed_write_keeps_the_old_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("a.txt");
+        write_text(&p, "old").unwrap();
+        let r = write_atomic(&p, |_| Err(Error::invalid("boom")));
+        assert!(r.is_err());
+        assert_eq!(std::fs::read_to_string(&p).unwrap(), "old");
+    }
 }

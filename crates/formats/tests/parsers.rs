@@ -7,7 +7,7 @@ use std::path::Path;
 use energymap_data::{ClassTable, Measurements, RobotProfile};
 
 use energymap_formats::MeasurementsCsv;
-use energymap_formats::io::{read_energy_map, write_f32_tiff, write_npy};
+use energymap_formats::io::{read_npy, write_npy};
 use energymap_formats::{Telemetry, TelemetryConfig};
 use energymap_grid::Grid;
 use proptest::prelude::*;
@@ -83,13 +83,6 @@ fn write(dir: &Path, name: &str, bytes: &[u8]) -> std::path::PathBuf {
     p
 }
 
-fn valid_tiff() -> Vec<u8> {
-    let dir = tempfile::tempdir().unwrap();
-    let p = dir.path().join("m.tif");
-    write_f32_tiff(&p, &Grid::from_fn(6, 5, |x, y| (x * y) as f32)).unwrap();
-    std::fs::read(p).unwrap()
-}
-
 fn valid_npy() -> Vec<u8> {
     let dir = tempfile::tempdir().unwrap();
     let p = dir.path().join("m.npy");
@@ -155,17 +148,10 @@ proptest! {
     }
 
     #[test]
-    fn float_tiff(bytes in mutated(valid_tiff())) {
-        let dir = tempfile::tempdir().unwrap();
-        let p = write(dir.path(), "m.tif", &bytes);
-        one_line(read_energy_map(&p))?;
-    }
-
-    #[test]
     fn npy(bytes in mutated(valid_npy())) {
         let dir = tempfile::tempdir().unwrap();
         let p = write(dir.path(), "m.npy", &bytes);
-        one_line(read_energy_map(&p))?;
+        one_line(read_npy(&p))?;
     }
 
     #[test]
@@ -182,7 +168,7 @@ proptest! {
         bytes.extend_from_slice(header.as_bytes());
         bytes.extend(std::iter::repeat_n(0u8, data));
         let p = write(dir.path(), "m.npy", &bytes);
-        one_line(read_energy_map(&p))?;
+        one_line(read_npy(&p))?;
     }
 }
 

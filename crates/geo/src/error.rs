@@ -67,6 +67,9 @@ pub enum Error {
     /// A data-layer error, passed on unchanged.
     #[error(transparent)]
     Data(#[from] energymap_data::Error),
+    /// Writing an output set or reading a `.npy` map failed, passed on unchanged.
+    #[error(transparent)]
+    Format(#[from] energymap_formats::Error),
     /// A georeferencing error, passed on unchanged: e.g. a `.prj`'s EPSG code missing from the
     /// EPSG table.
     #[error(transparent)]

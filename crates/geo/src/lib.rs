@@ -3,6 +3,7 @@
 //! - [`georef`]: pixel to map coordinates and the CRS, from GeoTIFF keys or a world file;
 //! - [`geotiff`]: energy maps as tiled, Deflate-compressed GeoTIFF (BigTIFF past 4 GiB), written
 //!   band by band, with the orthophoto's georeferencing and a GDAL_NODATA tag;
+//! - [`map_file`]: the energy-map files every crate reads and writes (GeoTIFF or `.npy`);
 //! - [`ortho`]: orthophotos of any size read by windows;
 //! - [`project`]: WGS84 longitude/latitude to the map's CRS;
 //! - [`geojson`]: planned paths and waypoints as GeoJSON in the map's CRS.
@@ -10,6 +11,7 @@
 pub mod error;
 pub mod geojson;
 pub mod geotiff;
+pub mod map_file;
 pub mod ortho;
 pub mod project;
 
@@ -17,6 +19,9 @@ pub use energymap_grid::georef;
 pub use error::{Error, Result};
 pub use georef::{Crs, GeoTransform, Georef};
 pub use geotiff::{MapLayout, PlacedMap, georef_of, read_map, write_grid, write_map, write_rgb};
+pub use map_file::{
+    MapFormat, add_energy_map, add_energy_map_rows, read_energy_map, write_energy_map,
+};
 pub use ortho::Orthophoto;
 pub use project::Projector;
 

@@ -12,8 +12,16 @@ use viz::viridis;
 /// Why a figure could not be drawn.
 #[derive(Debug, thiserror::Error)]
 pub enum PlotError {
+    /// plotters failed to draw part of a figure.
     #[error("drawing {what}: {message}")]
-    Draw { what: String, message: String },
+    Draw {
+        /// The part: "title", "colour bar", or the chart's title.
+        what: String,
+        /// plotters' error.
+        message: String,
+    },
+    /// A chart or histogram has no finite value to draw (on a log axis, no positive one);
+    /// holds its title.
     #[error("{0}: nothing to plot")]
     Empty(String),
 }
@@ -22,12 +30,15 @@ pub enum PlotError {
 /// bearing (DejaVu Sans loses "J", DejaVu Serif "j"); monospace glyphs have none.
 const FONT: &str = "monospace";
 
+/// A figure or why it could not be drawn.
 pub type Result<T, E = PlotError> = std::result::Result<T, E>;
 
 /// One line (or set of markers) of a chart.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Series {
+    /// Its legend entry.
     pub name: String,
+    /// (x, y) in the axes' units; non-finite points (and y <= 0 on a log axis) are skipped.
     pub points: Vec<(f64, f64)>,
     /// Markers instead of a line.
     pub markers: bool,
@@ -36,12 +47,17 @@ pub struct Series {
 /// A chart of lines over shared axes.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct LineChart {
+    /// Caption above the axes; also names the chart in errors.
     pub title: String,
+    /// Description of the x axis, with its unit.
     pub x_label: String,
+    /// Description of the y axis, with its unit (e.g. "e (J/m)").
     pub y_label: String,
+    /// The lines, coloured in order from matplotlib's ten-colour tab10 palette.
     pub series: Vec<Series>,
     /// Dashed horizontal reference lines with their legend entries (a target error, say).
     pub reference_lines: Vec<(f64, String)>,
+    /// Logarithmic y axis; points with y <= 0 are then left out.
     pub log_y: bool,
 }
 

@@ -10,14 +10,15 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
+use crate::error::{Error, Result};
 use crate::scene::generate;
 use energymap_data::robot::RobotProfile;
 use energymap_data::scene::Environment;
 use energymap_data::transect::{Orientation, TransectSet};
 use energymap_data::{Sample, SampleConfig, image_seed};
+use energymap_formats::Error as FormatError;
 use energymap_formats::MeasurementsCsv;
-use energymap_formats::io::{write_atomic, write_f32_tiff, write_png, write_text};
-use energymap_formats::{Error, Result};
+use energymap_formats::io::{write_atomic, write_png, write_text};
 use energymap_grid::Grid;
 
 /// A generated scene of `environment`, driven by `robot` along fresh transects, with its
@@ -111,9 +112,9 @@ impl DatasetConfig {
             .iter()
             .enumerate()
             .find(|(_, s)| s.name == split)
-            .ok_or_else(|| Error::invalid(format!("no split named '{split}'")))?;
+            .ok_or_else(|| Error::Invalid(format!("no split named '{split}'")))?;
         if index >= spec.count {
-            return Err(Error::invalid(format!(
+            return Err(Error::Invalid(format!(
                 "split '{split}' has {} images, asked for image {index}",
                 spec.count
             )));
@@ -144,7 +145,7 @@ impl DatasetConfig {
             .splits
             .iter()
             .find(|s| s.name == split)
-            .ok_or_else(|| Error::invalid(format!("no split named '{split}'")))?;
+            .ok_or_else(|| Error::Invalid(format!("no split named '{split}'")))?;
         let robot = RobotProfile::builtin(&spec.robot).ok_or_else(|| {
             energymap_data::Error::UnknownRobot {
                 name: spec.robot.clone(),
@@ -283,7 +284,7 @@ pub fn write_sample(dir: &Path, stem: &str, sample: &Sample) -> Result<()> {
     sample
         .measurements
         .write_csv(&path("measurements", "csv"))?;
-    write_f32_tiff(&path("truth", "tif"), &truth_file(sample))?;
+    energymap_geo::write_energy_map(&path("truth", "tif"), &truth_file(sample), None)?;
     write_transects_csv(&path("transects", "csv"), &sample.transects)
 }
 
@@ -303,7 +304,7 @@ fn truth_file(sample: &Sample) -> Grid<f32> {
 
 /// Transect geometry: one row per planned transect (`x_px,y_px,orientation,length_px`).
 pub fn write_transects_csv(path: &Path, set: &TransectSet) -> Result<()> {
-    let table_err = |e: PolarsError| Error::Table {
+    let table_err = |e: PolarsError| FormatError::Table {
         path: path.to_path_buf(),
         message: e.to_string(),
     };
@@ -318,15 +319,16 @@ pub fn write_transects_csv(path: &Path, set: &TransectSet) -> Result<()> {
         "length_px" => t.iter().map(|t| t.length as u32).collect::<Vec<_>>(),
     )
     .map_err(table_err)?;
-    energymap_formats::table::write_csv(path, &mut df)
+    Ok(energymap_formats::table::write_csv(path, &mut df)?)
 }
 
 fn write_json(path: &Path, value: &impl Serialize) -> Result<()> {
     write_atomic(path, |w| {
         serde_json::to_writer_pretty(&mut *w, value)
-            .map_err(|e| Error::invalid(format!("{}: {e}", path.display())))?;
-        w.write_all(b"\n").map_err(|e| Error::io(path, e))
-    })
+            .map_err(|e| FormatError::invalid(format!("{}: {e}", path.display())))?;
+        w.write_all(b"\n").map_err(|e| FormatError::io(path, e))
+    })?;
+    Ok(())
 }
 
 #[cfg(test)]
@@ -334,7 +336,7 @@ mod tests {
     use super::*;
     use energymap_data::measure::Measurements;
     use energymap_formats::folder::LabelledFolder;
-    use energymap_formats::io::read_f32_tiff;
+    use energymap_geo::{MemoryCap, read_energy_map};
 
     #[test]
     fn written_split_reads_back_as_a_labelled_folder() {
@@ -349,8 +351,12 @@ mod tests {
         assert_eq!(folder.len(), 2);
         let img = folder.load(0).unwrap();
         let stem = &folder.entries()[0].stem;
-        let truth =
-            read_f32_tiff(&dir.path().join(format!("cornfield-train/truth/{stem}.tif"))).unwrap();
+        let truth = read_energy_map(
+            &dir.path().join(format!("cornfield-train/truth/{stem}.tif")),
+            MemoryCap::default(),
+        )
+        .unwrap()
+        .map;
         assert_eq!((truth.width(), truth.height()), (64, 64));
         // NaN exactly where the robot cannot drive; the reference's E/L elsewhere.
         for (x, y, &e) in truth.iter_xy() {

@@ -5,10 +5,12 @@
 //! The same seed always gives the same scene and dataset.
 
 pub mod dataset;
+pub mod error;
 pub mod scene;
 
 pub use dataset::{
     DatasetConfig, SplitSpec, SplitSummary, generate_sample, write_dataset, write_drive_logs,
     write_sample, write_transects_csv,
 };
+pub use error::{Error, Result};
 pub use scene::generate;

@@ -59,7 +59,9 @@ pub fn run(a: &DatasetArgs, quiet: bool) -> Result<()> {
         write_dataset(dir, &config, |done, _| bar.set(done as u64, String::new))
     })
     .map_err(|e| match e {
-        energymap_formats::Error::Folder { path, message } if path == a.out => {
+        energymap_synthetic::Error::Format(energymap_formats::Error::Folder { path, message })
+            if path == a.out =>
+        {
             anyhow::anyhow!("--out {}: {message} (--replace)", path.display())
         }
         other => {
