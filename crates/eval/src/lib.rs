@@ -18,6 +18,58 @@ pub struct MapMetrics {
     pub pixels: usize,
 }
 
+/// The reference a map is scored against: the truth (J/m, NaN where there is none) and the
+/// pixels that count.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Truth {
+    /// J/m: the robot's fixed cost on untraversable ground, E/L on measured classes.
+    pub map: Grid<f32>,
+    /// The pixels scored (not an `ignore` class).
+    pub evaluated: Grid<bool>,
+}
+
+/// One image's training target as row-major planes (1.0 for yes, 0.0 for no), the form the
+/// network learns from: what [`truth_of`] scores maps against.
+#[derive(Debug, Clone, Copy)]
+pub struct TargetPlanes<'a> {
+    /// Image width (px).
+    pub width: usize,
+    /// Image height (px).
+    pub height: usize,
+    /// True e over `scale` where `e_weight` is 1.
+    pub e: &'a [f32],
+    /// 1 on evaluated traversable pixels.
+    pub e_weight: &'a [f32],
+    /// 1 on untraversable pixels.
+    pub untraversable: &'a [f32],
+    /// 1 on evaluated pixels.
+    pub evaluated: &'a [f32],
+    /// J/m per unit of `e` (the image's measurement scale).
+    pub scale: f32,
+}
+
+/// The truth of a target, as the reference scores maps: untraversable pixels at
+/// `untraversable_cost`, evaluated traversable pixels at e x scale, NaN (no truth) elsewhere.
+pub fn truth_of(t: &TargetPlanes<'_>, untraversable_cost: f32) -> Truth {
+    let n = t.width * t.height;
+    let map = (0..n)
+        .map(|i| {
+            if t.untraversable[i] > 0.5 {
+                untraversable_cost
+            } else if t.e_weight[i] > 0.5 {
+                t.e[i] * t.scale
+            } else {
+                f32::NAN
+            }
+        })
+        .collect();
+    let evaluated = (0..n).map(|i| t.evaluated[i] > 0.5).collect();
+    Truth {
+        map: Grid::from_vec(t.width, t.height, map).expect("one value per pixel"),
+        evaluated: Grid::from_vec(t.width, t.height, evaluated).expect("one flag per pixel"),
+    }
+}
+
 /// Why metrics could not be computed.
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum MetricsError {

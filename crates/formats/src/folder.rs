@@ -22,25 +22,35 @@ pub struct LabelledFolder {
 /// One image/mask pair of a folder.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Entry {
+    /// The image's file name without its extension, which the mask shares.
     pub stem: String,
+    /// The image, under `images/`.
     pub image: PathBuf,
+    /// Its colour mask, `masks/<stem>.png`.
     pub mask: PathBuf,
 }
 
 /// A decoded image with its per-pixel labels.
 #[derive(Debug, Clone)]
 pub struct LabelledImage {
+    /// The entry's stem; a crop appends `_x<x>_y<y>`, its top-left corner in pixels.
     pub stem: String,
+    /// The image's pixels.
     pub rgb: image::RgbImage,
+    /// The class of each pixel, as an index into the folder's class table; same size as `rgb`.
     pub labels: LabelMap,
 }
 
 /// A window into an image: top-left corner and size, in pixels.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Window {
+    /// Left edge: pixels from the image's left.
     pub x: usize,
+    /// Top edge: pixels from the image's top.
     pub y: usize,
+    /// Width (px).
     pub width: usize,
+    /// Height (px).
     pub height: usize,
 }
 
@@ -85,22 +95,28 @@ impl LabelledFolder {
         })
     }
 
+    /// The folder as opened: the one holding `classes.toml`, `images/` and `masks/`.
     pub fn root(&self) -> &Path {
         &self.root
     }
 
+    /// The classes of its `classes.toml`, which the masks' colours map to.
     pub fn classes(&self) -> &ClassTable {
         &self.classes
     }
 
+    /// Its image/mask pairs, sorted by stem; an index into these is what [`Self::load`] takes.
     pub fn entries(&self) -> &[Entry] {
         &self.entries
     }
 
+    /// Number of images.
     pub fn len(&self) -> usize {
         self.entries.len()
     }
 
+    /// Whether it has no images: never, once opened, since [`Self::open`] refuses an empty
+    /// folder.
     pub fn is_empty(&self) -> bool {
         self.entries.is_empty()
     }

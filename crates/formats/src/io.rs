@@ -30,6 +30,7 @@ pub struct OutputSet {
 }
 
 impl OutputSet {
+    /// An empty set: nothing staged, so committing it writes nothing.
     pub fn new() -> Self {
         Self::default()
     }

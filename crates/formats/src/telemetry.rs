@@ -15,10 +15,17 @@ use energymap_grid::Grid;
 /// Column names of a log.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct TelemetryColumns {
+    /// Time stamps, in [`TelemetryConfig::time_unit`], strictly increasing.
     pub time: String,
+    /// Position rightwards from the image's left edge in [`TelemetryConfig::unit`] (or a map
+    /// x, for [`Telemetry::reproject`]).
     pub x: String,
+    /// Position downwards from the image's top edge in [`TelemetryConfig::unit`] (or a map y,
+    /// for [`Telemetry::reproject`]).
     pub y: String,
+    /// Battery voltage (V).
     pub voltage: String,
+    /// Battery current (A), with the sign of [`TelemetryConfig::current_sign`].
     pub current: String,
 }
 
@@ -38,7 +45,10 @@ impl Default for TelemetryColumns {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum PositionUnit {
+    /// Metres from the image's top-left corner, turned into pixels by
+    /// [`TelemetryConfig::gsd_m`].
     Metres,
+    /// Pixels, taken as logged (also the unit for positions to be reprojected afterwards).
     Pixels,
 }
 
@@ -47,8 +57,11 @@ pub enum PositionUnit {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum CurrentSign {
+    /// Current drawn by the motors is logged positive (the default).
     #[default]
     DrawPositive,
+    /// Current drawn is logged negative, as many battery management systems log discharge;
+    /// flipped on reading.
     DrawNegative,
 }
 
@@ -66,10 +79,14 @@ impl CurrentSign {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum TimeUnit {
+    /// Seconds (the default).
     #[default]
     S,
+    /// Milliseconds.
     Ms,
+    /// Microseconds.
     Us,
+    /// Nanoseconds.
     Ns,
 }
 
@@ -94,7 +111,9 @@ pub const PLAUSIBLE_INTERVAL_S: (f64, f64) = (1e-5, 60.0);
 /// How to read a log.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TelemetryConfig {
+    /// Which columns hold the time, position, voltage and current.
     pub columns: TelemetryColumns,
+    /// Unit of the x and y columns.
     pub unit: PositionUnit,
     /// Unit of the time column.
     #[serde(default)]
@@ -127,9 +146,13 @@ impl Default for TelemetryConfig {
 pub struct Segment {
     /// 1-based row of the segment's first sample.
     pub row: usize,
+    /// Where it starts, (x, y) in pixels of the image.
     pub from_px: (f64, f64),
+    /// Where it ends, (x, y) in pixels of the image.
     pub to_px: (f64, f64),
+    /// Energy drawn (J): the trapezoidal integral of voltage times current over its time.
     pub energy_j: f64,
+    /// Distance driven (m): the straight line between its samples, always positive.
     pub length_m: f64,
 }
 
@@ -143,22 +166,32 @@ impl Segment {
 /// A validated log.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Telemetry {
+    /// The log's path, which errors name.
     pub source: PathBuf,
+    /// The samples in log order: time in seconds, positions in pixels, current drawn positive.
     pub samples: Vec<LogSample>,
+    /// Ground sample distance of the image (m/px), turning pixel lengths into metres.
     pub gsd_m: f64,
+    /// Whether segments without movement are dropped (and counted) rather than refused.
     pub skip_stationary: bool,
 }
 
 /// What ingestion did with a log.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct IngestReport {
+    /// Samples in the log.
     pub samples: usize,
+    /// Moving segments measured.
     pub segments: usize,
+    /// Segments dropped because the robot did not move (only with `skip_stationary`).
     pub stationary_segments: usize,
+    /// Length of the measured segments (m), inside the image or not.
     pub distance_m: f64,
+    /// Energy of the measured segments (J); over `distance_m`, the drive's mean J/m.
     pub energy_j: f64,
     /// Distance driven outside the image (not measured).
     pub outside_m: f64,
+    /// Pixels of the image that got a measurement.
     pub measured_pixels: usize,
 }
 

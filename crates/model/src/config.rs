@@ -201,6 +201,21 @@ impl UNetConfig {
     }
 }
 
+/// Which parts of the network a training run updates.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Trainable {
+    /// Every weight.
+    #[default]
+    All,
+    /// The decoder and the head; the encoder (both encoders with late fusion) keeps its weights.
+    /// A pretrained encoder keeps its batch norm's ImageNet statistics too, and the parts new
+    /// beside it (its full-resolution level, a late-fusion measurement encoder) learn.
+    Decoder,
+    /// The 1x1 head alone.
+    Head,
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -8,6 +8,7 @@
 //! fixed cost does not scale with the robot, is a separate output: a logit per pixel.
 
 use energymap_data::{ClassTable, LabelMap, Measurements};
+use energymap_eval::{TargetPlanes, Truth, truth_of};
 
 use energymap_grid::Grid;
 use image::RgbImage;
@@ -44,6 +45,22 @@ pub struct Target {
 }
 
 impl Example {
+    /// The truth (J/m) and scored pixels of an example with targets: see
+    /// [`energymap_eval::truth_of`].
+    pub fn truth(&self, untraversable_cost: f32) -> Result<Truth> {
+        let t = self.target.as_ref().ok_or(ModelError::BadBatch)?;
+        let planes = TargetPlanes {
+            width: self.width,
+            height: self.height,
+            e: &t.e,
+            e_weight: &t.e_weight,
+            untraversable: &t.untraversable,
+            evaluated: &t.evaluated,
+            scale: self.scale,
+        };
+        Ok(truth_of(&planes, untraversable_cost))
+    }
+
     /// Input of one image with its measurements.
     pub fn new(rgb: &RgbImage, measurements: &Measurements) -> Result<Self> {
         let (w, h) = (rgb.width() as usize, rgb.height() as usize);

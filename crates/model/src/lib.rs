@@ -22,7 +22,7 @@ pub use adapt::{
     finetune_chosen,
 };
 pub use burn::tensor::Device;
-pub use config::{Backbone, ConfigError, Fusion, Head, LITE0_DEPTH, UNetConfig};
+pub use config::{Backbone, ConfigError, Fusion, Head, LITE0_DEPTH, Trainable, UNetConfig};
 pub use device::{available_devices, device, devices, keep_freed_memory};
 pub use error::{ModelError, Result};
 pub use example::{Example, RGB_MEAN, RGB_STD, Target};
@@ -37,5 +37,5 @@ pub use source::{
 };
 pub use speed::{Throughput, measure_throughput};
 pub use tiled::{BoxError, ReadWindow, TileOptions, TilePredictor, TiledPrediction, predict_tiled};
-pub use train::{StepLoss, TrainConfig, Trainable, Trainer, evaluate, truth_of};
+pub use train::{StepLoss, TrainConfig, Trainer, evaluate};
 pub use unet::{OUTPUT_CHANNELS, SEGMENTS, UNet};

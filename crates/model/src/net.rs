@@ -107,6 +107,30 @@ impl EnergyNet {
         Ok(maps_of(examples, &e, &p, untraversable_cost))
     }
 
+    /// Maps of any number of examples, `batch` per forward pass, each from the mean over its
+    /// 8 views when `average_views` ([`Self::predict_averaged`]): the one prediction path of
+    /// [`evaluate`](crate::evaluate), the pipeline's predictor and the study.
+    pub fn predict_batched<'a>(
+        &self,
+        examples: impl IntoIterator<Item = &'a Example>,
+        untraversable_cost: f32,
+        batch: usize,
+        average_views: bool,
+        device: &Device,
+    ) -> Result<Vec<Grid<f32>>> {
+        let mut out = Vec::new();
+        let mut examples = examples.into_iter().peekable();
+        while examples.peek().is_some() {
+            let refs: Vec<&Example> = examples.by_ref().take(batch.max(1)).collect();
+            out.extend(if average_views {
+                self.predict_averaged(&refs, untraversable_cost, device)?
+            } else {
+                self.predict(&refs, untraversable_cost, device)?
+            });
+        }
+        Ok(out)
+    }
+
     /// [`Self::predict`] from the mean output over the 8 turns and mirrorings of each example
     /// (test-time averaging): training saw its crops turned and mirrored at random, so each
     /// view is as valid as the image itself, and the mean e and untraversable probability

@@ -13,6 +13,7 @@ use burn::tensor::{Device, Tensor, TensorData};
 use energymap_eval::{MapMetrics, MetricsAccumulator};
 use serde::{Deserialize, Serialize};
 
+use crate::config::Trainable;
 use crate::error::{ModelError, Result};
 use crate::example::Example;
 use crate::net::{EnergyNet, check_batch, input_tensor, to_vec};
@@ -47,21 +48,6 @@ pub struct TrainConfig {
     /// weights, which bounds how far a few images can take them: about step size / pull).
     #[serde(default)]
     pub pull_to_start: f64,
-}
-
-/// Which parts of the network a training run updates.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Trainable {
-    /// Every weight.
-    #[default]
-    All,
-    /// The decoder and the head; the encoder (both encoders with late fusion) keeps its weights.
-    /// A pretrained encoder keeps its batch norm's ImageNet statistics too, and the parts new
-    /// beside it (its full-resolution level, a late-fusion measurement encoder) learn.
-    Decoder,
-    /// The 1x1 head alone.
-    Head,
 }
 
 /// [`TrainConfig::segment_purity_weight`]'s default: as much as the e loss, both being mean
@@ -344,42 +330,13 @@ pub fn evaluate(
     device: &Device,
 ) -> Result<MapMetrics> {
     let mut acc = MetricsAccumulator::default();
-    for chunk in examples.chunks(batch_size.max(1)) {
-        let refs: Vec<&Example> = chunk.iter().collect();
-        let preds = net.predict(&refs, untraversable_cost, device)?;
-        for (ex, pred) in chunk.iter().zip(preds) {
-            let (truth, mask) = truth_of(ex, untraversable_cost)?;
-            acc.add(&pred, &truth, Some(&mask))
-                .map_err(|e| ModelError::Io(e.to_string()))?;
-        }
+    let preds = net.predict_batched(examples, untraversable_cost, batch_size, false, device)?;
+    for (ex, pred) in examples.iter().zip(preds) {
+        let truth = ex.truth(untraversable_cost)?;
+        acc.add(&pred, &truth.map, Some(&truth.evaluated))
+            .map_err(|e| ModelError::Io(e.to_string()))?;
     }
     acc.finish().map_err(|e| ModelError::Io(e.to_string()))
-}
-
-/// Truth (J/m) and evaluated mask of an example with targets.
-pub fn truth_of(
-    ex: &Example,
-    untraversable_cost: f32,
-) -> Result<(energymap_grid::Grid<f32>, energymap_grid::Grid<bool>)> {
-    let t = ex.target.as_ref().ok_or(ModelError::BadBatch)?;
-    let n = ex.width * ex.height;
-    let truth: Vec<f32> = (0..n)
-        .map(|i| {
-            if t.untraversable[i] > 0.5 {
-                untraversable_cost
-            } else if t.e_weight[i] > 0.5 {
-                t.e[i] * ex.scale
-            } else {
-                f32::NAN
-            }
-        })
-        .collect();
-    let mask: Vec<bool> = (0..n).map(|i| t.evaluated[i] > 0.5).collect();
-    let g = |v| energymap_grid::Grid::from_vec(ex.width, ex.height, v).expect("one per pixel");
-    Ok((
-        g(truth),
-        energymap_grid::Grid::from_vec(ex.width, ex.height, mask).expect("one per pixel"),
-    ))
 }
 
 /// The loss of `net` on a batch (training-mode forward) on `device`.

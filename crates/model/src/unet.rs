@@ -25,10 +25,9 @@ use burn::tensor::module::conv2d;
 use burn::tensor::ops::ConvOptions;
 use burn::tensor::{Device, Tensor};
 
-use crate::config::{Backbone, Fusion, Head, UNetConfig};
+use crate::config::{Backbone, Fusion, Head, Trainable, UNetConfig};
 use crate::efficientnet::{EfficientNetLite0, IMAGENET_MEAN, IMAGENET_STD, LITE0_FEATURES};
 use crate::example::{RGB_MEAN, RGB_STD};
-use crate::train::Trainable;
 
 /// Two 3x3 convolutions, each followed by batch norm and ReLU.
 #[derive(Module, Debug)]

@@ -5,7 +5,6 @@ use energymap_data::RobotProfile;
 use energymap_data::SampleConfig;
 use energymap_eval::{MapMetrics, MetricsAccumulator};
 use energymap_formats::LabelledFolder;
-use energymap_model::truth_of;
 use serde::Serialize;
 
 use crate::error::{PipelineError, Result};
@@ -61,7 +60,10 @@ pub fn evaluate_folder(
         let mut image = MetricsAccumulator::default();
         for (ex, map) in crops.examples.iter().zip(&maps) {
             // Scored as the reference scores: untraversable ground at the robot's fixed cost.
-            let (truth, mask) = truth_of(ex, cost)?;
+            let energymap_eval::Truth {
+                map: truth,
+                evaluated: mask,
+            } = ex.truth(cost)?;
             image.add_map(map, &truth, cost, Some(&mask))?;
             total.add_map(map, &truth, cost, Some(&mask))?;
         }

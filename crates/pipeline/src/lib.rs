@@ -29,9 +29,7 @@ pub use error::{PipelineError, Result};
 pub use evaluate::{FolderScores, ImageScore, evaluate_folder};
 pub use judge::{DrawnPath, Drive, draw_paths, drive};
 pub use measured::{Measured, measure_each, measured};
-pub use predictor::{
-    GpPredictor, MapPredictor, MapRows, Streamed, UNetPredictor, checkpoint_path, predict_batched,
-};
+pub use predictor::{GpPredictor, MapPredictor, MapRows, Streamed, UNetPredictor, checkpoint_path};
 pub use progress::Bar;
 pub use stage::{Stage, StageRecord, StageState};
 pub use training::{TrainingRun, finished_records, has_checkpoint, open_trainer};

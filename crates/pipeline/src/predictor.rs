@@ -129,14 +129,13 @@ impl UNetPredictor {
     /// Maps of network inputs, `batch_size` at a time.
     pub fn predict_examples(&self, examples: &[Example]) -> Result<Vec<Grid<f32>>> {
         let t = &self.tiles;
-        predict_batched(
-            &self.net,
+        Ok(self.net.predict_batched(
             examples,
             t.untraversable_cost,
             t.batch_size,
             t.average_views,
             &self.device,
-        )
+        )?)
     }
 }
 
@@ -147,8 +146,7 @@ impl MapPredictor for UNetPredictor {
 
     fn predict(&self, crops: &Measured, gsd_m: f64) -> Result<Vec<EnergyMap>> {
         let t = &self.tiles;
-        let maps = predict_batched(
-            &self.net,
+        let maps = self.net.predict_batched(
             &crops.examples,
             f32::NAN,
             t.batch_size,
@@ -206,30 +204,6 @@ impl MapPredictor for UNetPredictor {
             detail,
         })
     }
-}
-
-/// Maps of network inputs by `net`, `batch` at a time, `untraversable_cost` where it calls the
-/// ground untraversable; with `average_views`, each the mean over the 8 turns and mirrorings
-/// ([`EnergyNet::predict_averaged`], 8 passes per batch).
-pub fn predict_batched<'a>(
-    net: &EnergyNet,
-    examples: impl IntoIterator<Item = &'a Example>,
-    untraversable_cost: f32,
-    batch: usize,
-    average_views: bool,
-    device: &Device,
-) -> Result<Vec<Grid<f32>>> {
-    let mut out = Vec::new();
-    let mut examples = examples.into_iter().peekable();
-    while examples.peek().is_some() {
-        let refs: Vec<&Example> = examples.by_ref().take(batch.max(1)).collect();
-        out.extend(if average_views {
-            net.predict_averaged(&refs, untraversable_cost, device)?
-        } else {
-            net.predict(&refs, untraversable_cost, device)?
-        });
-    }
-    Ok(out)
 }
 
 /// The GP baseline: a reconstruction from the measurements alone, the image unused.

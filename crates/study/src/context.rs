@@ -15,7 +15,6 @@ use energymap_model::{
 use energymap_model::{FinetunePlan, NewSite, measured_samples};
 use energymap_pipeline::{
     Bar, GpPredictor, Stage, StageState, TrainingRun, finished_records, measured, open_trainer,
-    predict_batched,
 };
 use energymap_synthetic::DatasetConfig;
 use serde_json::json;
@@ -475,14 +474,7 @@ impl Context {
         cost: f32,
     ) -> Result<Vec<Grid<f32>>> {
         let batch = self.profile.batch;
-        Ok(predict_batched(
-            net,
-            examples,
-            cost,
-            batch,
-            false,
-            &self.device,
-        )?)
+        Ok(net.predict_batched(examples, cost, batch, false, &self.device)?)
     }
 }
 

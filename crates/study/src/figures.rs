@@ -7,7 +7,7 @@ use energymap_data::Sample;
 use energymap_eval::map_metrics;
 use energymap_formats::io::write_png;
 use energymap_grid::Grid;
-use energymap_model::{EnergyNet, EpochRecord, Example, truth_of};
+use energymap_model::{EnergyNet, EpochRecord, Example};
 use energymap_plot::viz::{colour_map, overlay_measurements, side_by_side, stacked};
 use energymap_plot::{LineChart, Series, line_chart, titled, with_colour_bar};
 use polars::prelude::*;
@@ -28,7 +28,10 @@ pub(crate) fn write_map_figure(
     let preds = cx.predict(net, &examples[..k], cost)?;
     let mut figure = Vec::new();
     for ((s, ex), pred) in samples.iter().zip(examples).zip(&preds) {
-        let (truth, mask) = truth_of(ex, cost)?;
+        let energymap_eval::Truth {
+            map: truth,
+            evaluated: mask,
+        } = ex.truth(cost)?;
         figure.push(map_row(s, pred, &truth, &mask)?);
     }
     write_png(&cx.out.join(path), &stacked(&figure, 8))?;

@@ -38,17 +38,22 @@ pub fn generate_sample(
 pub struct SplitSpec {
     /// Folder name under the dataset root.
     pub name: String,
+    /// The kind of scene its images show.
     pub environment: Environment,
     /// A built-in robot name.
     pub robot: String,
+    /// Number of images.
     pub count: usize,
 }
 
 /// The whole dataset: splits, sizes and seed.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct DatasetConfig {
+    /// Master seed: each image's own seed mixes it with its split's position and its index.
     pub seed: u64,
+    /// Scene size, transects and simulated logging, shared by every split.
     pub sample: SampleConfig,
+    /// The splits, in order: an image's seed depends on its split's position here.
     pub splits: Vec<SplitSpec>,
 }
 
@@ -159,14 +164,22 @@ impl DatasetConfig {
 /// Per-split figures written to `split.json`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SplitSummary {
+    /// The split's folder name.
     pub name: String,
+    /// The kind of scene its images show.
     pub environment: Environment,
+    /// The built-in robot that drove its transects.
     pub robot: String,
+    /// Number of images.
     pub images: usize,
+    /// Mean fraction of an image's pixels that the transects planned to cross (the reference:
+    /// 1.5 %).
     pub mean_planned_coverage: f64,
+    /// Mean fraction of an image's pixels that got a measurement.
     pub mean_measured_coverage: f64,
     /// Images where some traversable class got no measurement (its truth is the robot's cost).
     pub images_with_unmeasured_class: usize,
+    /// Each class's name and its fraction of the split's pixels, in class-table order.
     pub class_pixel_share: Vec<(String, f64)>,
 }
 

@@ -7,7 +7,6 @@ use energymap_data::transect::uniform_samples;
 use energymap_eval::{MapMetrics, MetricsAccumulator};
 use energymap_formats::io::write_png;
 use energymap_grid::Grid;
-use energymap_model::truth_of;
 use energymap_plot::viz::stacked;
 use polars::prelude::*;
 use rand::SeedableRng;
@@ -47,7 +46,10 @@ pub fn baselines(cx: &mut Context) -> Result<Outcome> {
     let mut figure = Vec::new();
     let mut rng = ChaCha8Rng::seed_from_u64(image_seed(cx.seed, 0x6261, 0));
     for (k, (s, ex)) in samples.iter().zip(&examples).enumerate() {
-        let (truth, evaluated) = truth_of(ex, cost)?;
+        let energymap_eval::Truth {
+            map: truth,
+            evaluated,
+        } = ex.truth(cost)?;
         let measurable = s.scene.classes.measurable_mask(&s.scene.labels);
         let pixels = uniform_samples(&measurable, 0.01, &mut rng);
         let uniform = energymap_data::measure::simulate_points(

@@ -2,7 +2,7 @@
 
 use anyhow::Result;
 use energymap_formats::io::write_png;
-use energymap_model::{Backbone, EnergyNet, LrDecay, Schedule, TrainConfig, truth_of};
+use energymap_model::{Backbone, EnergyNet, LrDecay, Schedule, TrainConfig};
 use energymap_plot::viz::{colour_map, side_by_side, stacked};
 use energymap_plot::{titled, with_colour_bar};
 use polars::prelude::*;
@@ -147,7 +147,7 @@ pub fn finetune_new_robot(cx: &mut Context) -> Result<Outcome> {
     let after = cx.predict(&tuned, &test[..k], cost)?;
     let mut figure = Vec::new();
     for i in 0..k {
-        let (truth, _) = truth_of(&test[i], cost)?;
+        let truth = test[i].truth(cost)?.map;
         let (lo, hi) = (100.0, 250.0);
         figure.push(side_by_side(
             &[

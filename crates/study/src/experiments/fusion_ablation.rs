@@ -2,7 +2,7 @@
 
 use anyhow::Result;
 use energymap_formats::io::write_png;
-use energymap_model::{Backbone, Fusion, UNetConfig, evaluate, truth_of};
+use energymap_model::{Backbone, Fusion, UNetConfig, evaluate};
 use energymap_plot::viz::stacked;
 use polars::prelude::*;
 
@@ -51,7 +51,10 @@ pub fn fusion_ablation(cx: &mut Context) -> Result<Outcome> {
     );
     let mut figure = Vec::new();
     for (k, ex) in shown.iter().enumerate() {
-        let (truth, mask) = truth_of(ex, cost)?;
+        let energymap_eval::Truth {
+            map: truth,
+            evaluated: mask,
+        } = ex.truth(cost)?;
         let maps = [
             ("early fusion", pe[k].clone()),
             ("late fusion", pl[k].clone()),

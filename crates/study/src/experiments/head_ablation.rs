@@ -3,7 +3,7 @@
 use anyhow::Result;
 use energymap_eval::MetricsAccumulator;
 use energymap_grid::Grid;
-use energymap_model::{Head, UNetConfig, truth_of};
+use energymap_model::{Head, UNetConfig};
 use polars::prelude::*;
 
 use crate::context::*;
@@ -34,7 +34,10 @@ pub fn head_ablation(cx: &mut Context) -> Result<Outcome> {
         let preds = cx.predict(&t.net, &examples, cost)?;
         let mut acc = [MetricsAccumulator::default(); 3];
         for ((pred, ex), s) in preds.iter().zip(&examples).zip(&samples) {
-            let (truth, evaluated) = truth_of(ex, cost)?;
+            let energymap_eval::Truth {
+                map: truth,
+                evaluated,
+            } = ex.truth(cost)?;
             let edge = energymap_eval::boundary_mask(&s.scene.labels, 1);
             let pick = |on_edge: Option<bool>| {
                 Grid::from_fn(ex.width, ex.height, |x, y| {

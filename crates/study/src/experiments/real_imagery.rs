@@ -7,8 +7,7 @@ use anyhow::Result;
 use energymap_eval::{BreakdownAccumulator, ErrorBreakdown, MapMetrics, MetricsAccumulator};
 use energymap_formats::io::write_png;
 use energymap_grid::Grid;
-use energymap_model::{Backbone, EnergyNet, truth_of};
-use energymap_pipeline::predict_batched;
+use energymap_model::{Backbone, EnergyNet};
 use energymap_plot::viz::stacked;
 use polars::prelude::*;
 
@@ -74,7 +73,7 @@ pub fn real_imagery(cx: &mut Context) -> Result<Option<RealImagery>> {
     let averaged = |net: &EnergyNet| -> Result<(Vec<Grid<f32>>, f64)> {
         let started = Instant::now();
         let crops = gp_crops.iter().map(|&k| &test[k]);
-        let maps = predict_batched(net, crops, f32::NAN, cx.profile.batch, true, &cx.device)?;
+        let maps = net.predict_batched(crops, f32::NAN, cx.profile.batch, true, &cx.device)?;
         Ok((maps, started.elapsed().as_secs_f64()))
     };
     let (direct_averaged, direct_averaged_seconds) = averaged(&t.net)?;
@@ -388,7 +387,10 @@ pub(crate) fn write_real_figure(
     let mut figure = Vec::new();
     for j in (0..3).map(|i| i * gp_crops.len() / 3) {
         let k = gp_crops[j];
-        let (truth, mask) = truth_of(&site.test[k], cost)?;
+        let energymap_eval::Truth {
+            map: truth,
+            evaluated: mask,
+        } = site.test[k].truth(cost)?;
         let maps: Vec<(&str, Grid<f32>)> = [
             ("applied directly", &direct[k]),
             ("fine-tuned", &finetuned[k]),
@@ -480,7 +482,10 @@ pub(crate) fn real_scores(
         .collect();
     for (&k, pred) in crops.iter().zip(maps) {
         let (ex, s) = (&site.test[k], &site.samples[k]);
-        let (truth, evaluated) = truth_of(ex, cost)?;
+        let energymap_eval::Truth {
+            map: truth,
+            evaluated,
+        } = ex.truth(cost)?;
         let measurable = s.scene.classes.measurable_mask(&s.scene.labels);
         let pred_priced = priced(pred, cost);
         all.add(&pred_priced, &truth, Some(&evaluated))?;
