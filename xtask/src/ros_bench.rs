@@ -269,7 +269,7 @@ fn shards(args: &Args, bin: &Path, work: &Path) -> Result<Value> {
         base_width: args.width,
         ..UNetConfig::default()
     };
-    let model = work.join("net/model.bpk");
+    let model = work.join("net").join(energymap_model::WEIGHTS_FILE);
     std::fs::create_dir_all(model.parent().unwrap_or(work))?;
     EnergyNet::new(&config, &device, 0)?.save(&model, 0, json!({ "bench": "ros-bench" }))?;
     let m = work.join("m.csv");

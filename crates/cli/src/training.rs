@@ -11,8 +11,8 @@ use energymap_data::SampleConfig;
 use energymap_data::{ClassTable, Scene};
 use energymap_eval::MapMetrics;
 use energymap_formats::LabelledFolder;
+use energymap_model::has_checkpoint;
 use energymap_model::{LrDecay, Schedule, StopFlag, TrainConfig};
-use energymap_pipeline::has_checkpoint;
 
 /// The crops of a labelled folder's images (`range` of them, all when `None`) as scenes, and
 /// the folder's classes; images at `sample`'s GSD ([`gsd_factors`]).

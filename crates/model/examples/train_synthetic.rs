@@ -53,7 +53,7 @@ fn main() -> anyhow::Result<()> {
         batch_size: 4,
         ..TrainConfig::default()
     };
-    let mut trainer = if out.join("model.bpk").is_file() {
+    let mut trainer = if energymap_model::has_checkpoint(&out) {
         Trainer::resume(&out, Some(&config), train, &device)?
     } else {
         Trainer::new(EnergyNet::new(&config, &device, 0)?, train, &device)

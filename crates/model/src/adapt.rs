@@ -289,7 +289,7 @@ pub fn finetune_chosen(
         let before = evaluate(&net, test, cost, plan.train.batch_size, device)?;
         if let Some(dir) = out_dir {
             let notes = serde_json::json!({ "kept_pretrained": true, "check": choice });
-            net.save(&dir.join("model.bpk"), 0, notes)?;
+            net.save(&dir.join(crate::WEIGHTS_FILE), 0, notes)?;
         }
         return Ok(Adapted {
             net,

@@ -2,6 +2,7 @@
 //! channel, with early or late fusion, and its training, fine-tuning and checkpoints.
 
 mod adapt;
+pub mod checkpoint;
 mod config;
 mod device;
 pub mod efficientnet;
@@ -22,11 +23,15 @@ pub use adapt::{
     finetune_chosen,
 };
 pub use burn::tensor::Device;
+pub use checkpoint::{
+    CheckpointMeta, OPTIMIZER_FILE, WEIGHTS_FILE, checkpoint_exists, has_checkpoint, meta_path,
+    read_meta, weights_path,
+};
 pub use config::{Backbone, ConfigError, Fusion, Head, LITE0_DEPTH, Trainable, UNetConfig};
 pub use device::{available_devices, device, devices, keep_freed_memory};
 pub use error::{ModelError, Result};
 pub use example::{Example, RGB_MEAN, RGB_STD, Target};
-pub use net::{CheckpointMeta, EnergyNet, checkpoint_exists, encoder_change, meta_path, read_meta};
+pub use net::{EnergyNet, encoder_change};
 pub use run::{
     EpochRecord, FinetuneReport, LrDecay, Progress, RunEnv, Schedule, StopFlag, finetune,
     finetune_from, read_records, run,

@@ -191,7 +191,8 @@ pub fn run(
     // row of a partial epoch (a run stopped by its time limit) is continued, not repeated.
     records.retain(|r| r.step <= trainer.steps() && r.step.is_multiple_of(per_epoch));
     // The checkpoint's description, read once (resolving it checksums the weights).
-    let earlier = resumed.and_then(|dir| crate::net::read_meta(&dir.join("model.bpk")).ok());
+    let earlier =
+        resumed.and_then(|dir| crate::checkpoint::read_meta(&dir.join(crate::WEIGHTS_FILE)).ok());
     // The losses of the epoch under way at the checkpoint, so its row averages all its steps.
     let (mut loss_sum, mut loss_n) = earlier
         .as_ref()
@@ -394,7 +395,7 @@ pub fn finetune_from(
 }
 
 /// The epoch-loss sums a checkpoint at `step` recorded (zero when absent or of another step).
-fn epoch_loss_of(meta: &crate::net::CheckpointMeta, step: u64) -> (f64, u64) {
+fn epoch_loss_of(meta: &crate::checkpoint::CheckpointMeta, step: u64) -> (f64, u64) {
     Some(&meta.notes["epoch_loss"])
         .filter(|e| e["step"].as_u64() == Some(step))
         .map_or((0.0, 0), |e| {

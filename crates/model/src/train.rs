@@ -13,6 +13,7 @@ use burn::tensor::{Device, Tensor, TensorData};
 use energymap_eval::{MapMetrics, MetricsAccumulator};
 use serde::{Deserialize, Serialize};
 
+use crate::checkpoint::{OPTIMIZER_FILE, WEIGHTS_FILE};
 use crate::config::Trainable;
 use crate::error::{ModelError, Result};
 use crate::example::Example;
@@ -259,9 +260,9 @@ impl Trainer {
 
     /// Writes `dir/optimizer.bpk`, `dir/model.bpk` and its `.json` (the step) as one
     /// checkpoint: a save cut short leaves the previous one whole
-    /// ([`crate::net::write_checkpoint`]).
+    /// ([`crate::checkpoint::write_checkpoint`]).
     pub fn save(&self, dir: &Path, notes: serde_json::Value) -> Result<()> {
-        let path = dir.join("optimizer.bpk");
+        let path = dir.join(OPTIMIZER_FILE);
         let bytes = self
             .optim
             .into_bytes()
@@ -269,13 +270,13 @@ impl Trainer {
                 path: path.clone(),
                 reason: e.to_string(),
             })?;
-        let weights = dir.join("model.bpk");
+        let weights = dir.join(WEIGHTS_FILE);
         let net = self.snapshot();
         // Weights gone NaN or infinite are a diverged run, not a checkpoint worth keeping.
         if !net.all_finite() {
             return Err(ModelError::NonFiniteWeights { step: self.step });
         }
-        crate::net::write_checkpoint(
+        crate::checkpoint::write_checkpoint(
             &weights,
             &net.to_bytes(&weights)?,
             self.step,
@@ -295,16 +296,16 @@ impl Trainer {
         device: &Device,
     ) -> Result<Self> {
         let plain = device.clone().without_autodiff();
-        let set = crate::net::resolve_checkpoint(
-            &dir.join("model.bpk"),
-            Some(&dir.join("optimizer.bpk")),
+        let set = crate::checkpoint::resolve_checkpoint(
+            &dir.join(WEIGHTS_FILE),
+            Some(&dir.join(OPTIMIZER_FILE)),
         )?;
         let optimizer = set.optimizer.clone();
-        let (net, meta) = EnergyNet::load_set(&dir.join("model.bpk"), set, expected, &plain)?;
+        let (net, meta) = EnergyNet::load_set(&dir.join(WEIGHTS_FILE), set, expected, &plain)?;
         let mut t = Self::new(net, train, device);
         if optimizer.is_none() && meta.step > 0 {
             return Err(ModelError::Checkpoint {
-                path: dir.join("optimizer.bpk"),
+                path: dir.join(OPTIMIZER_FILE),
                 reason: "missing: the optimiser state of a run that took steps".into(),
             });
         }

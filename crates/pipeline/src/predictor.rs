@@ -1,7 +1,7 @@
 //! Map predictors: the U-Net and the GP baseline behind one trait, for measured crops
 //! (batched) and for whole images of any size (the U-Net tile by tile).
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use energymap_data::Measurements;
 
@@ -76,15 +76,6 @@ fn whole_map_only(name: &str) -> PipelineError {
     ))
 }
 
-/// `model.bpk` inside a folder, or the path itself.
-pub fn checkpoint_path(p: &Path) -> PathBuf {
-    if p.is_dir() {
-        p.join("model.bpk")
-    } else {
-        p.to_path_buf()
-    }
-}
-
 /// Fills map rows in order: `fill(y0, rows)` writes the rows from `y0` on into `rows` (whole
 /// rows), each call starting where the last ended.
 pub type MapRows<'a> = Box<dyn FnMut(usize, &mut [f32]) -> Result<()> + 'a>;
@@ -122,7 +113,7 @@ impl UNetPredictor {
 
     /// A checkpoint (`model.bpk`, or the folder holding it), loaded onto `device`.
     pub fn load(path: &Path, device: &Device, untraversable_cost: f32) -> Result<Self> {
-        let (net, _) = EnergyNet::load(&checkpoint_path(path), None, device)?;
+        let (net, _) = EnergyNet::load(&energymap_model::weights_path(path), None, device)?;
         Ok(Self::new(net, device, untraversable_cost))
     }
 

@@ -6,7 +6,7 @@ use std::path::Path;
 
 use energymap_model::{
     Device, EnergyNet, EpochRecord, ExampleSource, RunEnv, Schedule, TrainConfig, Trainer,
-    UNetConfig, checkpoint_exists, read_records,
+    UNetConfig, read_records,
 };
 
 use crate::error::Result;
@@ -27,12 +27,6 @@ pub fn open_trainer(
     } else {
         Trainer::new(EnergyNet::new(config, device, seed)?, train, device)
     })
-}
-
-/// Whether `dir` holds a checkpoint (`model.bpk` and its description) to continue.
-pub fn has_checkpoint(dir: &Path) -> bool {
-    let weights = dir.join("model.bpk");
-    weights.is_file() || checkpoint_exists(&weights)
 }
 
 /// One run of a trainer over a schedule, shown on a bar.

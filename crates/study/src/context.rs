@@ -3,7 +3,7 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::Result;
+use anyhow::{Context as _, Result};
 use energymap_data::{Measurements, RobotProfile, Scene};
 use energymap_data::{Sample, SampleConfig};
 use energymap_grid::EnergyMap;
@@ -19,6 +19,7 @@ use energymap_pipeline::{
 use energymap_synthetic::DatasetConfig;
 use serde_json::json;
 
+use crate::models::Model;
 use crate::profile::*;
 
 /// What the network experiments share: the device, the dataset, the trained networks.
@@ -141,7 +142,7 @@ impl Context {
             return Ok(t.clone());
         }
         let config = self.profile.net.clone();
-        let t = self.train_fresh("early", &config)?;
+        let t = self.train_fresh(Model::Early, &config)?;
         self.pretrained = Some(t.clone());
         Ok(t)
     }
@@ -156,7 +157,7 @@ impl Context {
                     return Ok(t.clone());
                 }
                 let config = self.profile.lite_net.clone();
-                let (frozen, both) = self.train_lite("lite-early", &config)?;
+                let (frozen, both) = self.train_lite(Model::LiteEarly, &config)?;
                 self.lite_frozen = Some(frozen);
                 self.lite = Some(both.clone());
                 Ok(both)
@@ -175,22 +176,26 @@ impl Context {
     }
 
     /// A network of `config` from the seed, every weight learning, as the profile pretrains.
-    pub(crate) fn train_fresh(&self, name: &str, config: &UNetConfig) -> Result<Trained> {
+    pub(crate) fn train_fresh(&self, model: Model, config: &UNetConfig) -> Result<Trained> {
         self.train(
-            name,
+            model,
             config,
             &Phase::first(&self.profile, Trainable::All),
             None,
         )
     }
 
-    /// A network on the pretrained encoder in the profile's two phases, into `models/<name>/`
-    /// and `models/<name>-unfrozen/`: the first phase's network and the final one (the same
-    /// without a second phase).
-    pub(crate) fn train_lite(&self, name: &str, config: &UNetConfig) -> Result<(Trained, Trained)> {
+    /// A network on the pretrained encoder in the profile's two phases, into `model`'s
+    /// folder and its [`Model::unfrozen`] one's: the first phase's network and the final one
+    /// (the same without a second phase).
+    pub(crate) fn train_lite(
+        &self,
+        model: Model,
+        config: &UNetConfig,
+    ) -> Result<(Trained, Trained)> {
         let p = &self.profile;
         let first = Phase::first(p, p.lite_trainable);
-        let frozen = self.train(name, config, &first, None)?;
+        let frozen = self.train(model, config, &first, None)?;
         if p.lite_unfrozen_steps == 0 {
             return Ok((frozen.clone(), frozen));
         }
@@ -200,9 +205,12 @@ impl Context {
             untraversable_weight: p.lite_unfrozen_untraversable_weight,
             learning_rate: p.lite_unfrozen_learning_rate,
             steps: p.lite_unfrozen_steps,
-            after: Some((name, &first)),
+            after: Some((model.name(), &first)),
         };
-        let next = self.train(&format!("{name}-unfrozen"), config, &second, Some(&frozen))?;
+        let unfrozen = model
+            .unfrozen()
+            .context("a second phase needs a network to make")?;
+        let next = self.train(unfrozen, config, &second, Some(&frozen))?;
         Ok((frozen.clone(), frozen.followed_by(next)))
     }
 
@@ -231,18 +239,18 @@ impl Context {
 
     /// The pretrained network on `encoder` fine-tuned on `site` as the study fine-tunes
     /// ([`crate::context::plan_for`]): the held-out check (once per site, seed and encoder),
-    /// then the steps it chose, scored on `test`, with its checkpoint under `relative` (emptied
-    /// first).
+    /// then the steps it chose, scored on `test`, with its checkpoint in `model`'s folder
+    /// (emptied first).
     pub fn adapted_on(
         &mut self,
         site: &crate::context::Site,
         encoder: Backbone,
         test: &[Example],
-        relative: &str,
+        model: Model,
         progress: &mut dyn FnMut(energymap_model::Progress),
     ) -> Result<energymap_model::Adapted> {
         let net = self.pretrained_on(encoder)?.net;
-        let dir = self.out.join(relative);
+        let dir = model.dir(&self.out);
         let _ = std::fs::remove_dir_all(&dir);
         std::fs::create_dir_all(&dir)?;
         let plan = crate::context::plan_for(self, site.seed, encoder);
@@ -265,7 +273,7 @@ impl Context {
         if let Some(n) = &self.finetuned {
             return Ok(n.clone());
         }
-        self.saved_or_pretrained("models/finetuned/model.bpk")
+        self.saved_or_pretrained(Model::Finetuned)
     }
 
     /// [`Self::garden_net`] on `encoder`: the pretrained-encoder network as
@@ -274,19 +282,15 @@ impl Context {
         match encoder {
             Backbone::Scratch => self.garden_net(),
             Backbone::EfficientNetLite0 => {
-                self.saved_or_pretrained_on("models/finetuned-lite/model.bpk", encoder)
+                self.saved_or_pretrained_on(Model::FinetunedLite, encoder)
             }
         }
     }
 
-    /// The network on `encoder` an earlier experiment saved at `relative` (under the
-    /// output), or the pretrained one when that experiment did not run.
-    pub fn saved_or_pretrained_on(
-        &mut self,
-        relative: &str,
-        encoder: Backbone,
-    ) -> Result<EnergyNet> {
-        let saved = self.out.join(relative);
+    /// The network `model` on `encoder` that an earlier experiment saved, or the pretrained
+    /// one when that experiment did not run.
+    pub fn saved_or_pretrained_on(&mut self, model: Model, encoder: Backbone) -> Result<EnergyNet> {
+        let saved = model.checkpoint(&self.out);
         if energymap_model::checkpoint_exists(&saved) {
             let config = match encoder {
                 Backbone::Scratch => &self.profile.net,
@@ -297,10 +301,10 @@ impl Context {
         Ok(self.pretrained_on(encoder)?.net)
     }
 
-    /// The network an earlier experiment saved at `relative` (under the output), or the
-    /// pretrained one when that experiment did not run.
-    pub fn saved_or_pretrained(&mut self, relative: &str) -> Result<EnergyNet> {
-        let saved = self.out.join(relative);
+    /// The network `model` that an earlier experiment saved, or the pretrained one when that
+    /// experiment did not run.
+    pub fn saved_or_pretrained(&mut self, model: Model) -> Result<EnergyNet> {
+        let saved = model.checkpoint(&self.out);
         if energymap_model::checkpoint_exists(&saved) {
             return Ok(EnergyNet::load(&saved, Some(&self.profile.net), &self.device)?.0);
         }
@@ -313,16 +317,16 @@ impl Context {
 
     /// Trains a network of `config` on the cornfield-train split mixed with the real
     /// pretraining tiles (randomised Rover costs on both), validated on `cornfield-val`, into
-    /// `models/<name>/`, as `phase` says: from the seed, or continuing `start` (the network of
+    /// `model`'s folder, as `phase` says: from the seed, or continuing `start` (the network of
     /// the phase before); resumes a run cut short.
     pub(crate) fn train(
         &self,
-        name: &str,
+        model: Model,
         config: &UNetConfig,
         phase: &Phase<'_>,
         start: Option<&Trained>,
     ) -> Result<Trained> {
-        let dir = self.out.join("models").join(name);
+        let (dir, name) = (model.dir(&self.out), model.name());
         let p = &self.profile;
         let train = phase.train_config(p.batch);
         let inputs = self.phase_inputs(config, phase);
@@ -334,7 +338,7 @@ impl Context {
         std::fs::create_dir_all(&dir)?;
         let robot = self.rover()?;
         let validation = self.examples("cornfield-val")?;
-        let resume = energymap_model::checkpoint_exists(&dir.join("model.bpk"));
+        let resume = energymap_model::checkpoint_exists(&model.checkpoint(&self.out));
         let mut trainer = match start {
             Some(from) if !resume => Trainer::new(from.net.clone(), train, &self.device),
             _ => open_trainer(&dir, resume, config, self.seed, train, &self.device)?,
@@ -501,8 +505,8 @@ pub fn real_maps(cx: &mut Context, encoder: Backbone) -> Result<Option<SiteMaps>
         return Ok(None);
     };
     let saved = match encoder {
-        Backbone::Scratch => "models/dubai/model.bpk",
-        Backbone::EfficientNetLite0 => "models/dubai-lite/model.bpk",
+        Backbone::Scratch => Model::Dubai,
+        Backbone::EfficientNetLite0 => Model::DubaiLite,
     };
     let net = cx.saved_or_pretrained_on(saved, encoder)?;
     let gsd = f64::from(site.sample.logging.gsd_m);

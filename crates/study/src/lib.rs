@@ -7,6 +7,7 @@ pub mod alloc;
 mod context;
 mod experiments;
 mod figures;
+pub mod models;
 pub mod orthophoto;
 mod profile;
 mod real;
@@ -29,6 +30,7 @@ use energymap_pipeline::{Stage, StageState};
 use energymap_plot::viz::{colour_map, overlay_measurements, side_by_side, stacked};
 use energymap_plot::{titled, with_colour_bar};
 use energymap_synthetic::{DatasetConfig, SplitSummary, write_dataset};
+pub use models::Model;
 use polars::prelude::*;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -56,7 +58,7 @@ pub struct Options {
 /// that read it.
 pub struct Experiment {
     pub name: &'static str,
-    pub models: &'static [&'static str],
+    pub models: &'static [Model],
     run: fn(&mut Run<'_>) -> Result<Outcome>,
 }
 
@@ -72,7 +74,7 @@ struct Run<'a> {
 
 const fn experiment(
     name: &'static str,
-    models: &'static [&'static str],
+    models: &'static [Model],
     run: fn(&mut Run<'_>) -> Result<Outcome>,
 ) -> Experiment {
     Experiment { name, models, run }
@@ -107,40 +109,47 @@ pub const EXPERIMENTS: [Experiment; 16] = [
     }),
     experiment(
         "map_building",
-        &["early", "lite-early", "lite-early-unfrozen"],
+        &[Model::Early, Model::LiteEarly, Model::LiteEarlyUnfrozen],
         |r| experiments::map_building::map_building(r.cx),
     ),
-    experiment("heldout_transects", &["early"], |r| {
+    experiment("heldout_transects", &[Model::Early], |r| {
         experiments::heldout_transects::heldout_transects(r.cx)
     }),
-    experiment("similar_area", &["early"], |r| {
+    experiment("similar_area", &[Model::Early], |r| {
         experiments::similar_area::similar_area(r.cx)
     }),
     experiment(
         "finetune_new_robot",
-        &["early", "lite-early-unfrozen"],
+        &[Model::Early, Model::LiteEarlyUnfrozen],
         |r| experiments::finetune_new_robot::finetune_new_robot(r.cx),
     ),
-    experiment("finetune_options", &["early"], |r| {
+    experiment("finetune_options", &[Model::Early], |r| {
         experiments::finetune_options::finetune_options(r.cx)
     }),
-    experiment("measurement_ablation", &["early"], |r| {
+    experiment("measurement_ablation", &[Model::Early], |r| {
         experiments::measurement_ablation::measurement_ablation(r.cx)
     }),
     experiment(
         "fusion_ablation",
-        &["early", "late", "lite-early-unfrozen", "lite-late-unfrozen"],
+        &[
+            Model::Early,
+            Model::Late,
+            Model::LiteEarlyUnfrozen,
+            Model::LiteLateUnfrozen,
+        ],
         |r| experiments::fusion_ablation::fusion_ablation(r.cx),
     ),
-    experiment("head_ablation", &["early", "direct", "pooled"], |r| {
-        experiments::head_ablation::head_ablation(r.cx)
-    }),
-    experiment("baselines", &["early"], |r| {
+    experiment(
+        "head_ablation",
+        &[Model::Early, Model::Direct, Model::Pooled],
+        |r| experiments::head_ablation::head_ablation(r.cx),
+    ),
+    experiment("baselines", &[Model::Early], |r| {
         experiments::baselines::baselines(r.cx)
     }),
     experiment(
         "real_imagery",
-        &["early", "lite-early", "lite-early-unfrozen"],
+        &[Model::Early, Model::LiteEarly, Model::LiteEarlyUnfrozen],
         |r| {
             Ok(match experiments::real_imagery::real_imagery(r.cx)? {
                 Some(found) => Outcome::RealImagery(found),
@@ -153,16 +162,16 @@ pub const EXPERIMENTS: [Experiment; 16] = [
     experiment(
         "path_planning",
         &[
-            "early",
-            "finetuned",
-            "dubai",
-            "lite-early-unfrozen",
-            "finetuned-lite",
-            "dubai-lite",
+            Model::Early,
+            Model::Finetuned,
+            Model::Dubai,
+            Model::LiteEarlyUnfrozen,
+            Model::FinetunedLite,
+            Model::DubaiLite,
         ],
         |r| experiments::path_planning::path_planning(r.cx),
     ),
-    experiment("scaling", &["early"], |r| {
+    experiment("scaling", &[Model::Early], |r| {
         experiments::scaling::scaling(r.cx)
     }),
 ];
@@ -267,8 +276,8 @@ pub fn run(args: &Options) -> Result<()> {
         results.record(outcome);
         println!("[{name}] done in {:.1} s", t.elapsed().as_secs_f64());
     }
-    let model = |p: &str| {
-        let path = out.join("models").join(p).join("model.bpk");
+    let model = |m: Model| {
+        let path = m.checkpoint(&out);
         path.is_file().then_some(path)
     };
     let summary = Summary {
@@ -278,10 +287,10 @@ pub fn run(args: &Options) -> Result<()> {
         device: args.device.clone(),
         results,
         models: Models {
-            pretrained: model("early"),
-            late_fusion: model("late"),
-            finetuned: model("finetuned"),
-            dubai_finetuned: model("dubai"),
+            pretrained: model(Model::Early),
+            late_fusion: model(Model::Late),
+            finetuned: model(Model::Finetuned),
+            dubai_finetuned: model(Model::Dubai),
         },
         seconds: started.elapsed().as_secs_f64(),
         commit: results_page::commit(&root),
@@ -369,8 +378,8 @@ fn stage_inputs(
         .models
         .iter()
         .map(|m| {
-            let id = file_id(&out.join("models").join(m).join("model.bpk"));
-            (m.to_string(), json!(id))
+            let id = file_id(&m.checkpoint(out));
+            (m.name().to_string(), json!(id))
         })
         .collect();
     let inputs = json!({
@@ -661,26 +670,10 @@ mod tests {
     }
 
     #[test]
-    fn every_experiment_is_listed_once_and_reads_only_networks_the_study_trains() {
-        let trained = [
-            "early",
-            "late",
-            "direct",
-            "pooled",
-            "finetuned",
-            "dubai",
-            "lite-early",
-            "lite-early-unfrozen",
-            "lite-late-unfrozen",
-            "finetuned-lite",
-            "dubai-lite",
-        ];
+    fn every_experiment_is_listed_once() {
         let mut names: Vec<&str> = EXPERIMENTS.iter().map(|e| e.name).collect();
         names.sort_unstable();
         names.dedup();
         assert_eq!(names.len(), EXPERIMENTS.len());
-        for e in &EXPERIMENTS {
-            assert!(e.models.iter().all(|m| trained.contains(m)), "{}", e.name);
-        }
     }
 }

@@ -11,7 +11,8 @@ use energymap_formats::LabelledFolder;
 use energymap_model::{
     CostRandomisation, EnergyNet, FinetunePlan, LrDecay, Trainer, measured_examples,
 };
-use energymap_pipeline::{Bar, checkpoint_path};
+use energymap_model::{WEIGHTS_FILE, weights_path};
+use energymap_pipeline::Bar;
 use serde_json::json;
 
 #[derive(Args)]
@@ -51,7 +52,7 @@ pub struct FinetuneArgs {
 pub fn run(a: &FinetuneArgs, quiet: bool) -> Result<()> {
     let device = energymap_model::device(&a.common.device)?;
     let sample = sample_config(&a.sampling)?;
-    let model = checkpoint_path(&a.model);
+    let model = weights_path(&a.model);
     let (net, meta) = EnergyNet::load(&model, None, &device)?;
     let folder = LabelledFolder::open(&a.data)?;
     check_image_count(a, &folder)?;
@@ -103,7 +104,7 @@ pub fn run(a: &FinetuneArgs, quiet: bool) -> Result<()> {
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
     // How many steps: what the interrupted run's check chose, or this run's check.
     let (steps, check) = if resume {
-        let meta = energymap_model::read_meta(&a.out.join("model.bpk"))?;
+        let meta = energymap_model::read_meta(&a.out.join(WEIGHTS_FILE))?;
         let chosen = meta.notes["run"]["check"]["steps"].as_u64();
         (chosen.unwrap_or(plan.max_steps), None)
     } else if plan.folds == 0 {
@@ -128,7 +129,11 @@ pub fn run(a: &FinetuneArgs, quiet: bool) -> Result<()> {
     });
     let (report, kept) = if steps == 0 {
         // No step beat the pretrained network on held-out images: its weights are the result.
-        net.save(&a.out.join("model.bpk"), meta.step, json!({ "run": notes }))?;
+        net.save(
+            &a.out.join(WEIGHTS_FILE),
+            meta.step,
+            json!({ "run": notes }),
+        )?;
         (energymap_model::FinetuneReport::unchanged(before), true)
     } else {
         let trainer = if resume {
@@ -191,7 +196,7 @@ fn print_finetune(a: &FinetuneArgs, o: &Tuned<'_>, quiet: bool) {
         println!(
             "{}",
             json!({
-                "model": a.out.join("model.bpk").display().to_string(),
+                "model": a.out.join(WEIGHTS_FILE).display().to_string(),
                 "before": o.report.before,
                 "after": o.report.after,
                 "seconds": o.seconds,
@@ -235,7 +240,7 @@ fn print_finetune(a: &FinetuneArgs, o: &Tuned<'_>, quiet: bool) {
                 a.images, o.report.steps, o.seconds, o.test_crops
             );
         }
-        println!("wrote {}", a.out.join("model.bpk").display());
+        println!("wrote {}", a.out.join(WEIGHTS_FILE).display());
     }
 }
 

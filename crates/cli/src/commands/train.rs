@@ -162,7 +162,7 @@ pub fn run(a: &TrainArgs, quiet: bool) -> Result<()> {
     let records = run.run(&mut trainer, source.as_mut())?;
     interrupted(&schedule, trainer.steps(), &a.out)?;
     let last = records.last();
-    let model = a.out.join("model.bpk");
+    let model = a.out.join(energymap_model::WEIGHTS_FILE);
     if a.common.json {
         println!(
             "{}",

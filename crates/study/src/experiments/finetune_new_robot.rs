@@ -1,5 +1,6 @@
 //! The `finetune_new_robot` experiment.
 
+use crate::models::Model;
 use anyhow::Result;
 use energymap_formats::io::write_png;
 use energymap_model::{Backbone, EnergyNet, LrDecay, Schedule, TrainConfig};
@@ -27,7 +28,7 @@ pub fn finetune_new_robot(cx: &mut Context) -> Result<Outcome> {
     // The new robot's own costs, batch norm frozen, steps chosen on held-out garden images
     // (see `finetune_options` for the options measured side by side).
     let plan = crate::context::plan(cx, site.seed);
-    let dir = cx.out.join("models/finetuned");
+    let dir = Model::Finetuned.dir(&cx.out);
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir)?;
     println!(
@@ -58,7 +59,7 @@ pub fn finetune_new_robot(cx: &mut Context) -> Result<Outcome> {
         &site,
         Backbone::EfficientNetLite0,
         test,
-        "models/finetuned-lite",
+        Model::FinetunedLite,
         &mut progress,
     )?;
     let lite_report = &lite_adapted.report;

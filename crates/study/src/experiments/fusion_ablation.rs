@@ -1,5 +1,6 @@
 //! The `fusion_ablation` experiment.
 
+use crate::models::Model;
 use anyhow::Result;
 use energymap_formats::io::write_png;
 use energymap_model::{Backbone, Fusion, UNetConfig, evaluate};
@@ -17,13 +18,13 @@ pub fn fusion_ablation(cx: &mut Context) -> Result<Outcome> {
         fusion: Fusion::Late,
         ..cx.profile.net.clone()
     };
-    let late = cx.train_fresh("late", &late_config)?;
+    let late = cx.train_fresh(Model::Late, &late_config)?;
     let lite_early = cx.pretrained_on(Backbone::EfficientNetLite0)?;
     let lite_late_config = UNetConfig {
         fusion: Fusion::Late,
         ..cx.profile.lite_net.clone()
     };
-    let (_, lite_late) = cx.train_lite("lite-late", &lite_late_config)?;
+    let (_, lite_late) = cx.train_lite(Model::LiteLate, &lite_late_config)?;
     let cost = cx.rover()?.untraversable_cost;
     let val = cx.examples("cornfield-val")?;
     let runs = [&early, &late, &lite_early, &lite_late];

@@ -1,5 +1,6 @@
 //! The `head_ablation` experiment.
 
+use crate::models::Model;
 use anyhow::Result;
 use energymap_eval::MetricsAccumulator;
 use energymap_grid::Grid;
@@ -14,7 +15,7 @@ use crate::results::{HeadAblation, HeadScores, Outcome};
 /// rest: the pooled head's gain is in the class values, what is left is mostly boundaries.
 pub fn head_ablation(cx: &mut Context) -> Result<Outcome> {
     // The profile's network is one of the two (pooled unless `--head direct`).
-    let mut of_head = |head: Head, name: &str| {
+    let mut of_head = |head: Head, model: Model| {
         if cx.profile.net.head == head {
             cx.pretrained()
         } else {
@@ -22,11 +23,11 @@ pub fn head_ablation(cx: &mut Context) -> Result<Outcome> {
                 head,
                 ..cx.profile.net.clone()
             };
-            cx.train_fresh(name, &config)
+            cx.train_fresh(model, &config)
         }
     };
-    let pooled = of_head(Head::Pooled, "pooled")?;
-    let direct = of_head(Head::Direct, "direct")?;
+    let pooled = of_head(Head::Pooled, Model::Pooled)?;
+    let direct = of_head(Head::Direct, Model::Direct)?;
     let cost = cx.rover()?.untraversable_cost;
     let (samples, examples) = cx.samples_and_examples("cornfield-val")?;
     let mut rows = Vec::new();

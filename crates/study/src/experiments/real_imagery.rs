@@ -1,5 +1,6 @@
 //! The `real_imagery` experiment.
 
+use crate::models::Model;
 use std::path::Path;
 use std::time::Instant;
 
@@ -27,7 +28,7 @@ pub fn real_imagery(cx: &mut Context) -> Result<Option<RealImagery>> {
     let t = cx.pretrained()?;
     let test = &site.test;
     let plan = crate::context::plan(cx, site.seed);
-    let dir_out = cx.out.join("models/dubai");
+    let dir_out = Model::Dubai.dir(&cx.out);
     let _ = std::fs::remove_dir_all(&dir_out);
     std::fs::create_dir_all(&dir_out)?;
     println!(
@@ -84,7 +85,7 @@ pub fn real_imagery(cx: &mut Context) -> Result<Option<RealImagery>> {
         &site,
         Backbone::EfficientNetLite0,
         test,
-        "models/dubai-lite",
+        Model::DubaiLite,
         &mut progress,
     )?;
     let started = Instant::now();
