@@ -20,20 +20,11 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, Result};
-use energymap_data::Sample;
-use energymap_data::transect::{TransectConfig, TransectSet};
-use energymap_data::{Environment, RobotProfile};
-use energymap_formats::io::{write_png, write_text};
-use energymap_gp_baseline::{CompareOptions, SamplingCase, compare_sampling};
-use energymap_grid::Grid;
+use energymap_formats::io::write_text;
 use energymap_pipeline::{Stage, StageState};
-use energymap_plot::viz::{colour_map, overlay_measurements, side_by_side, stacked};
-use energymap_plot::{titled, with_colour_bar};
-use energymap_synthetic::{DatasetConfig, SplitSummary, write_dataset};
+use energymap_synthetic::{DatasetConfig, SplitSummary};
+pub use experiments::scene_samples::write_scene_samples;
 pub use models::Model;
-use polars::prelude::*;
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
 use results::{Outcome, Results};
 use serde_json::json;
 
@@ -83,13 +74,17 @@ const fn experiment(
 /// Every experiment of the study, in run order.
 pub const EXPERIMENTS: [Experiment; 16] = [
     experiment("dataset", &[], |r| {
-        *r.splits = Some(dataset_stage(r.data_dir, &r.cx.dataset, r.args.force)?);
+        *r.splits = Some(experiments::dataset::dataset_stage(
+            r.data_dir,
+            &r.cx.dataset,
+            r.args.force,
+        )?);
         Ok(Outcome::Files)
     }),
     experiment("transect_coverage", &[], |r| {
         let s = r.splits.as_deref().context("dataset stage did not run")?;
         let draws = if r.args.full { 4000 } else { 1000 };
-        let mean = transect_coverage(r.out, s, r.args.seed, draws)?;
+        let mean = experiments::transect_coverage::transect_coverage(r.out, s, r.args.seed, draws)?;
         Ok(Outcome::TransectCoverage(results::TransectCoverage {
             mean,
         }))
@@ -101,7 +96,8 @@ pub const EXPERIMENTS: [Experiment; 16] = [
     }),
     experiment("gp_sampling", &[], |r| {
         let maps = if r.args.full { 20 } else { 4 };
-        let (uniform_mare, transect_mare) = gp_sampling(r.out, r.args.seed, maps)?;
+        let (uniform_mare, transect_mare) =
+            experiments::gp_sampling::gp_sampling(r.out, r.args.seed, maps)?;
         Ok(Outcome::GpSampling(results::GpSampling {
             uniform_mare,
             transect_mare,
@@ -387,194 +383,6 @@ fn stage_inputs(
         "extra": extra,
     });
     inputs
-}
-
-/// Writes the synthetic dataset unless one with the same configuration is already there.
-fn dataset_stage(dir: &Path, config: &DatasetConfig, force: bool) -> Result<Vec<SplitSummary>> {
-    let manifest = dir.join("dataset.json");
-    if !force && let Ok(text) = std::fs::read_to_string(&manifest) {
-        let old: serde_json::Value = serde_json::from_str(&text)?;
-        // Compared as written: f32 fields read back from text differ from a direct conversion.
-        let now: serde_json::Value = serde_json::from_str(&serde_json::to_string(config)?)?;
-        if old["config"] == now {
-            println!("[dataset] unchanged, kept {}", dir.display());
-            return Ok(serde_json::from_value(old["splits"].clone())?);
-        }
-    }
-    let total = config.total();
-    let summaries = write_dataset(dir, config, |done, _| {
-        if done % 10 == 0 || done == total {
-            println!("[dataset] {done}/{total} images");
-        }
-    })?;
-    Ok(summaries)
-}
-
-/// The reference's ~1.5 % coverage, checked two ways: a Monte Carlo of transects over fully
-/// traversable 256x256 images, and the measured coverage of every dataset split.
-fn transect_coverage(out: &Path, splits: &[SplitSummary], seed: u64, draws: usize) -> Result<f64> {
-    let open = Grid::filled(256, 256, true);
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let fractions: Vec<f64> = (0..draws)
-        .map(|_| TransectSet::sample(&open, &TransectConfig::default(), &mut rng).coverage(&open))
-        .map(|c| c.fraction() * 100.0)
-        .collect();
-    let mean = fractions.iter().sum::<f64>() / draws as f64;
-    let sd = (fractions.iter().map(|f| (f - mean).powi(2)).sum::<f64>() / draws as f64).sqrt();
-    let mut setting = vec!["all-traversable 256x256 (Monte Carlo)".to_string()];
-    let mut images = vec![draws as u32];
-    let mut planned = vec![mean];
-    let mut measured = vec![mean];
-    for s in splits {
-        setting.push(format!("{} ({})", s.name, s.robot));
-        images.push(s.images as u32);
-        planned.push(s.mean_planned_coverage * 100.0);
-        measured.push(s.mean_measured_coverage * 100.0);
-    }
-    let reference = vec![1.5f64; setting.len()];
-    let mut df = df!(
-        "setting" => setting,
-        "images" => images,
-        "planned_coverage_pct" => planned,
-        "measured_coverage_pct" => measured,
-        "reference_pct" => reference,
-    )?;
-    let path = out.join("tables/transect_coverage.csv");
-    energymap_formats::table::write_csv(&path, &mut df)?;
-
-    println!(
-        "[transect_coverage] mean {mean:.3} % (sd {sd:.3} %) over {draws} draws; reference ~1.5 %"
-    );
-    Ok(mean / 100.0)
-}
-
-/// The reference's Fig. 2: GP reconstruction of cornfield maps (Rover costs) from 1 % uniform
-/// samples and from transects, on the same maps. Errors over traversable pixels, where samples
-/// can fall. Returns the two mean absolute relative errors.
-fn gp_sampling(out: &Path, seed: u64, maps: usize) -> Result<(f64, f64)> {
-    let robot = RobotProfile::builtin("rover").context("built-in robot")?;
-    let samples: Vec<Sample> = (0..maps as u64)
-        .map(|i| {
-            let image_seed = energymap_data::image_seed(seed, 0x6770, i);
-            energymap_synthetic::generate_sample(
-                Environment::Cornfield,
-                &robot,
-                &Default::default(),
-                image_seed,
-            )
-        })
-        .collect::<energymap_data::Result<_>>()?;
-    let cases: Vec<SamplingCase> = samples
-        .iter()
-        .map(|s| {
-            let measurable = s.scene.classes.measurable_mask(&s.scene.labels);
-            SamplingCase {
-                truth: s.truth.map.clone(),
-                evaluate: Some(measurable.clone()),
-                measurable,
-            }
-        })
-        .collect();
-    let options = CompareOptions {
-        noise_std: robot.noise_std,
-        keep_maps: true,
-        ..CompareOptions::default()
-    };
-    let r = compare_sampling(&cases, &options, seed)?;
-    let rows = [&r.uniform, &r.transects];
-    let mut df = df!(
-        "sampling" => ["1 % uniform", "transects"],
-        "maps" => [maps as u32, maps as u32],
-        "measured_pixels_per_map" => rows.map(|x| x.measured_pixels),
-        "measured_pct" => rows.map(|x| 100.0 * x.measured_fraction),
-        "rmse_j_per_m" => rows.map(|x| x.metrics.rmse_j_per_m),
-        "mae_j_per_m" => rows.map(|x| x.metrics.mae_j_per_m),
-        "mare" => rows.map(|x| x.metrics.mare),
-    )?;
-    energymap_formats::table::write_csv(&out.join("tables/gp_sampling.csv"), &mut df)?;
-
-    // Figure: per map, truth | uniform samples | GP | transects | GP.
-    let (lo, hi) = (100.0, 250.0);
-    let figure_rows: Vec<_> = samples
-        .iter()
-        .zip(r.uniform.maps.iter().zip(&r.transects.maps))
-        .take(3)
-        .map(|(s, ((um, up), (tm, tp)))| -> Result<_> {
-            Ok(side_by_side(
-                &[
-                    titled(&colour_map(&s.truth.map, lo, hi), "ground truth")?,
-                    titled(
-                        &overlay_measurements(&s.scene.rgb, um, lo, hi, 1),
-                        "1 % uniform samples",
-                    )?,
-                    titled(&colour_map(up, lo, hi), "GP from the samples")?,
-                    titled(
-                        &overlay_measurements(&s.scene.rgb, tm, lo, hi, 1),
-                        "transects",
-                    )?,
-                    titled(
-                        &with_colour_bar(&colour_map(tp, lo, hi), lo, hi, "e (J/m)")?,
-                        "GP from the transects",
-                    )?,
-                ],
-                6,
-            ))
-        })
-        .collect::<Result<_>>()?;
-    write_png(
-        &out.join("figures/gp_sampling.png"),
-        &stacked(&figure_rows, 6),
-    )?;
-    println!(
-        "[gp_sampling] {maps} maps: uniform 1 % MARE {:.1} % (RMSE {:.1} J/m), transects {:.1} % \
-         (RMSE {:.1} J/m)",
-        100.0 * r.uniform.metrics.mare,
-        r.uniform.metrics.rmse_j_per_m,
-        100.0 * r.transects.metrics.mare,
-        r.transects.metrics.rmse_j_per_m
-    );
-    Ok((r.uniform.metrics.mare, r.transects.metrics.mare))
-}
-
-/// One picture per environment: image | mask | transect measurements | ground truth, and all
-/// three stacked in `scenes.png`.
-pub fn write_scene_samples(dir: &Path, seed: u64, per_environment: bool) -> Result<Vec<PathBuf>> {
-    let mut rows = Vec::new();
-    let mut paths = Vec::new();
-    for (env, robot) in [
-        (Environment::Cornfield, "rover"),
-        (Environment::SimilarCornfield, "rover"),
-        (Environment::Garden, "husky"),
-    ] {
-        let robot = RobotProfile::builtin(robot).context("built-in robot")?;
-        let s = energymap_synthetic::generate_sample(env, &robot, &Default::default(), seed)?;
-        let (lo, hi) = (100.0, 250.0);
-        let row = side_by_side(
-            &[
-                titled(&s.scene.rgb, &format!("{} image", env.name()))?,
-                titled(&s.scene.classes.colourise(&s.scene.labels), "labels")?,
-                titled(
-                    &overlay_measurements(&s.scene.rgb, &s.measurements, lo, hi, 2),
-                    "transect measurements",
-                )?,
-                titled(
-                    &with_colour_bar(&colour_map(&s.truth.map, lo, hi), lo, hi, "e (J/m)")?,
-                    "ground truth (class E/L)",
-                )?,
-            ],
-            6,
-        );
-        if per_environment {
-            let path = dir.join(format!("{}.png", env.name()));
-            write_png(&path, &row)?;
-            paths.push(path);
-        }
-        rows.push(row);
-    }
-    let path = dir.join("scenes.png");
-    write_png(&path, &stacked(&rows, 6))?;
-    paths.push(path);
-    Ok(paths)
 }
 
 /// The workspace root, so the study runs from any directory: the first folder holding a

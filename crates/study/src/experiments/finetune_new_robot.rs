@@ -2,6 +2,7 @@
 
 use crate::models::Model;
 use anyhow::Result;
+use energymap_eval::MapMetrics;
 use energymap_formats::io::write_png;
 use energymap_model::{Backbone, EnergyNet, LrDecay, Schedule, TrainConfig};
 use energymap_plot::viz::{colour_map, side_by_side, stacked};
@@ -96,35 +97,35 @@ pub fn finetune_new_robot(cx: &mut Context) -> Result<Outcome> {
         &mut step_progress(cx.profile.finetune_steps),
     )?;
     let rows = [
-        (
+        Condition::new(
             "pretrained (cornfield, Rover), applied directly",
             0u32,
             0.0,
             0u64,
             report.before,
         ),
-        (
+        Condition::new(
             "fine-tuned on the garden images",
             n_images as u32,
             report.seconds,
             report.steps,
             report.after,
         ),
-        (
+        Condition::new(
             "trained from scratch on the garden images",
             n_images as u32,
             scratch.seconds,
             scratch.steps,
             scratch.after,
         ),
-        (
+        Condition::new(
             "pretrained encoder (EfficientNet-Lite0), applied directly",
             0u32,
             0.0,
             0u64,
             lite_report.before,
         ),
-        (
+        Condition::new(
             "pretrained encoder (EfficientNet-Lite0), fine-tuned on the garden images",
             n_images as u32,
             lite_seconds,
@@ -133,13 +134,13 @@ pub fn finetune_new_robot(cx: &mut Context) -> Result<Outcome> {
         ),
     ];
     let mut df = df!(
-        "condition" => rows.iter().map(|r| r.0).collect::<Vec<_>>(),
-        "images" => rows.iter().map(|r| r.1).collect::<Vec<_>>(),
-        "seconds" => rows.iter().map(|r| r.2).collect::<Vec<_>>(),
-        "steps" => rows.iter().map(|r| r.3).collect::<Vec<_>>(),
-        "mae_j_per_m" => rows.iter().map(|r| r.4.mae_j_per_m).collect::<Vec<_>>(),
-        "rmse_j_per_m" => rows.iter().map(|r| r.4.rmse_j_per_m).collect::<Vec<_>>(),
-        "mare" => rows.iter().map(|r| r.4.mare).collect::<Vec<_>>(),
+        "condition" => rows.iter().map(|r| r.name).collect::<Vec<_>>(),
+        "images" => rows.iter().map(|r| r.images).collect::<Vec<_>>(),
+        "seconds" => rows.iter().map(|r| r.seconds).collect::<Vec<_>>(),
+        "steps" => rows.iter().map(|r| r.steps).collect::<Vec<_>>(),
+        "mae_j_per_m" => rows.iter().map(|r| r.metrics.mae_j_per_m).collect::<Vec<_>>(),
+        "rmse_j_per_m" => rows.iter().map(|r| r.metrics.rmse_j_per_m).collect::<Vec<_>>(),
+        "mare" => rows.iter().map(|r| r.metrics.mare).collect::<Vec<_>>(),
     )?;
     energymap_formats::table::write_csv(&cx.out.join("tables/finetune_new_robot.csv"), &mut df)?;
     // Figure: image | truth | pretrained | fine-tuned.
@@ -194,4 +195,27 @@ pub fn finetune_new_robot(cx: &mut Context) -> Result<Outcome> {
         lite_mare_after: Some(lite_report.after.mare),
         lite_seconds: Some(lite_seconds),
     }))
+}
+
+/// One row of `finetune_new_robot`'s table: a network, what it learnt the garden from, and its
+/// error on the garden test images.
+struct Condition {
+    name: &'static str,
+    /// Garden images it was fine-tuned or trained on (0: applied directly).
+    images: u32,
+    seconds: f64,
+    steps: u64,
+    metrics: MapMetrics,
+}
+
+impl Condition {
+    fn new(name: &'static str, images: u32, seconds: f64, steps: u64, metrics: MapMetrics) -> Self {
+        Self {
+            name,
+            images,
+            seconds,
+            steps,
+            metrics,
+        }
+    }
 }

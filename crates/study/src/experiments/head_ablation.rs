@@ -9,6 +9,7 @@ use polars::prelude::*;
 
 use crate::context::*;
 use crate::results::{HeadAblation, HeadScores, Outcome};
+use energymap_eval::MapMetrics;
 
 /// The pooled head against the reference's direct head, same data and step budget, with the
 /// validation error split into class-boundary pixels (within 1 px of another class) and the
@@ -51,39 +52,53 @@ pub fn head_ablation(cx: &mut Context) -> Result<Outcome> {
             }
         }
         let [all, edge, interior] = acc.map(|a| a.finish());
-        rows.push((t, all?, edge?, interior?));
+        rows.push(HeadRow {
+            trained: t,
+            all: all?,
+            edge: edge?,
+            interior: interior?,
+        });
     }
     let mut df = df!(
         "head" => ["pooled", "direct"],
-        "parameters" => rows.iter().map(|r| r.0.net.num_params() as u64).collect::<Vec<_>>(),
-        "train_seconds" => rows.iter().map(|r| r.0.seconds).collect::<Vec<_>>(),
-        "steps" => rows.iter().map(|r| r.0.steps).collect::<Vec<_>>(),
-        "val_mae_j_per_m" => rows.iter().map(|r| r.1.mae_j_per_m).collect::<Vec<_>>(),
-        "val_mare" => rows.iter().map(|r| r.1.mare).collect::<Vec<_>>(),
-        "val_mare_boundary" => rows.iter().map(|r| r.2.mare).collect::<Vec<_>>(),
-        "val_mare_interior" => rows.iter().map(|r| r.3.mare).collect::<Vec<_>>(),
+        "parameters" => rows.iter().map(|r| r.trained.net.num_params() as u64).collect::<Vec<_>>(),
+        "train_seconds" => rows.iter().map(|r| r.trained.seconds).collect::<Vec<_>>(),
+        "steps" => rows.iter().map(|r| r.trained.steps).collect::<Vec<_>>(),
+        "val_mae_j_per_m" => rows.iter().map(|r| r.all.mae_j_per_m).collect::<Vec<_>>(),
+        "val_mare" => rows.iter().map(|r| r.all.mare).collect::<Vec<_>>(),
+        "val_mare_boundary" => rows.iter().map(|r| r.edge.mare).collect::<Vec<_>>(),
+        "val_mare_interior" => rows.iter().map(|r| r.interior.mare).collect::<Vec<_>>(),
         "boundary_pixel_share" => rows
             .iter()
-            .map(|r| r.2.pixels as f64 / r.1.pixels as f64)
+            .map(|r| r.edge.pixels as f64 / r.all.pixels as f64)
             .collect::<Vec<_>>(),
     )?;
     energymap_formats::table::write_csv(&cx.out.join("tables/head_ablation.csv"), &mut df)?;
     println!(
         "[head_ablation] pooled {:.2} % (boundary {:.2} %, interior {:.2} %), direct {:.2} % (boundary {:.2} %, interior {:.2} %)",
-        100.0 * rows[0].1.mare,
-        100.0 * rows[0].2.mare,
-        100.0 * rows[0].3.mare,
-        100.0 * rows[1].1.mare,
-        100.0 * rows[1].2.mare,
-        100.0 * rows[1].3.mare,
+        100.0 * rows[0].all.mare,
+        100.0 * rows[0].edge.mare,
+        100.0 * rows[0].interior.mare,
+        100.0 * rows[1].all.mare,
+        100.0 * rows[1].edge.mare,
+        100.0 * rows[1].interior.mare,
     );
     let scores = |i: usize| HeadScores {
-        mare: rows[i].1.mare,
-        mare_boundary: rows[i].2.mare,
-        mare_interior: rows[i].3.mare,
+        mare: rows[i].all.mare,
+        mare_boundary: rows[i].edge.mare,
+        mare_interior: rows[i].interior.mare,
     };
     Ok(Outcome::HeadAblation(HeadAblation {
         pooled: scores(0),
         direct: scores(1),
     }))
+}
+
+/// One head's validation errors: over every evaluated pixel, those within 1 px of another
+/// class, and the rest.
+struct HeadRow<'a> {
+    trained: &'a crate::context::Trained,
+    all: MapMetrics,
+    edge: MapMetrics,
+    interior: MapMetrics,
 }

@@ -1,10 +1,12 @@
-//! One file per experiment of the study (the dataset, transect coverage, scene samples and
-//! the GP's sampling comparison stay in the crate root, which the table of experiments names).
+//! One file per experiment of the study, in the order of the table of experiments
+//! ([`crate::EXPERIMENTS`]) that names them.
 
 pub(crate) mod baselines;
+pub(crate) mod dataset;
 pub(crate) mod finetune_new_robot;
 pub(crate) mod finetune_options;
 pub(crate) mod fusion_ablation;
+pub(crate) mod gp_sampling;
 pub(crate) mod head_ablation;
 pub(crate) mod heldout_transects;
 pub(crate) mod map_building;
@@ -12,4 +14,6 @@ pub(crate) mod measurement_ablation;
 pub(crate) mod path_planning;
 pub(crate) mod real_imagery;
 pub(crate) mod scaling;
+pub(crate) mod scene_samples;
 pub(crate) mod similar_area;
+pub(crate) mod transect_coverage;

@@ -107,7 +107,7 @@ pub fn real_imagery(cx: &mut Context) -> Result<Option<RealImagery>> {
         "pretrained encoder (EfficientNet-Lite0), fine-tuned on 4 images",
     );
     let rows: [ScoredMaps; 12] = [
-        (
+        ScoredMaps::new(
             "pretrained, applied directly",
             "all",
             direct.iter().collect(),
@@ -115,7 +115,7 @@ pub fn real_imagery(cx: &mut Context) -> Result<Option<RealImagery>> {
             0,
             direct_seconds,
         ),
-        (
+        ScoredMaps::new(
             tuned,
             "all",
             finetuned.iter().collect(),
@@ -123,7 +123,7 @@ pub fn real_imagery(cx: &mut Context) -> Result<Option<RealImagery>> {
             r.steps,
             tuned_seconds,
         ),
-        (
+        ScoredMaps::new(
             "pretrained, applied directly",
             "the GP's",
             on(&direct, &gp_crops),
@@ -131,7 +131,7 @@ pub fn real_imagery(cx: &mut Context) -> Result<Option<RealImagery>> {
             0,
             direct_seconds,
         ),
-        (
+        ScoredMaps::new(
             tuned,
             "the GP's",
             on(&finetuned, &gp_crops),
@@ -139,7 +139,7 @@ pub fn real_imagery(cx: &mut Context) -> Result<Option<RealImagery>> {
             r.steps,
             tuned_seconds,
         ),
-        (
+        ScoredMaps::new(
             "GP from the same transects",
             "the GP's",
             gp.iter().collect(),
@@ -147,7 +147,7 @@ pub fn real_imagery(cx: &mut Context) -> Result<Option<RealImagery>> {
             0,
             gp_seconds,
         ),
-        (
+        ScoredMaps::new(
             "pretrained, averaged over 8 turns and mirrorings",
             "the GP's",
             direct_averaged.iter().collect(),
@@ -155,7 +155,7 @@ pub fn real_imagery(cx: &mut Context) -> Result<Option<RealImagery>> {
             0,
             direct_averaged_seconds,
         ),
-        (
+        ScoredMaps::new(
             "fine-tuned, averaged over 8 turns and mirrorings",
             "the GP's",
             tuned_averaged.iter().collect(),
@@ -163,7 +163,7 @@ pub fn real_imagery(cx: &mut Context) -> Result<Option<RealImagery>> {
             r.steps,
             tuned_seconds + tuned_averaged_seconds,
         ),
-        (
+        ScoredMaps::new(
             lite_name,
             "all",
             lite_direct.iter().collect(),
@@ -171,7 +171,7 @@ pub fn real_imagery(cx: &mut Context) -> Result<Option<RealImagery>> {
             0,
             lite_direct_seconds,
         ),
-        (
+        ScoredMaps::new(
             lite_tuned_name,
             "all",
             lite_tuned.iter().collect(),
@@ -179,7 +179,7 @@ pub fn real_imagery(cx: &mut Context) -> Result<Option<RealImagery>> {
             lr.steps,
             lite_tuned_seconds,
         ),
-        (
+        ScoredMaps::new(
             lite_name,
             "the GP's",
             on(&lite_direct, &gp_crops),
@@ -187,7 +187,7 @@ pub fn real_imagery(cx: &mut Context) -> Result<Option<RealImagery>> {
             0,
             lite_direct_seconds,
         ),
-        (
+        ScoredMaps::new(
             lite_tuned_name,
             "the GP's",
             on(&lite_tuned, &gp_crops),
@@ -195,7 +195,7 @@ pub fn real_imagery(cx: &mut Context) -> Result<Option<RealImagery>> {
             lr.steps,
             lite_tuned_seconds,
         ),
-        (
+        ScoredMaps::new(
             "pretrained encoder, first phase alone (encoder frozen), applied directly",
             "all",
             frozen_direct.iter().collect(),
@@ -205,8 +205,8 @@ pub fn real_imagery(cx: &mut Context) -> Result<Option<RealImagery>> {
         ),
     ];
     let mut scores = Vec::new();
-    for (_, _, maps, crops, _, _) in &rows {
-        scores.push(real_scores(&site, maps, crops, cost)?);
+    for row in &rows {
+        scores.push(real_scores(&site, &row.maps, row.crops, cost)?);
     }
     write_real_tables(&cx.out, &rows, &scores)?;
     let maps = [&direct, &finetuned, &lite_direct, &lite_tuned, &gp];
@@ -348,11 +348,11 @@ pub(crate) fn write_real_tables(
 ) -> Result<()> {
     let col = |f: fn(&RealScores) -> f64| scores.iter().map(f).collect::<Vec<_>>();
     let mut df = df!(
-        "method" => rows.iter().map(|m| m.0).collect::<Vec<_>>(),
-        "crops" => rows.iter().map(|m| m.1).collect::<Vec<_>>(),
-        "test_crops" => rows.iter().map(|m| m.3.len() as u32).collect::<Vec<_>>(),
-        "steps" => rows.iter().map(|m| m.4).collect::<Vec<_>>(),
-        "seconds" => rows.iter().map(|m| m.5).collect::<Vec<_>>(),
+        "method" => rows.iter().map(|m| m.method).collect::<Vec<_>>(),
+        "crops" => rows.iter().map(|m| m.crop_set).collect::<Vec<_>>(),
+        "test_crops" => rows.iter().map(|m| m.crops.len() as u32).collect::<Vec<_>>(),
+        "steps" => rows.iter().map(|m| m.steps).collect::<Vec<_>>(),
+        "seconds" => rows.iter().map(|m| m.seconds).collect::<Vec<_>>(),
         "mae_j_per_m" => col(|s| s.all.mae_j_per_m),
         "rmse_j_per_m" => col(|s| s.all.rmse_j_per_m),
         "mare" => col(|s| s.all.mare),
@@ -362,7 +362,7 @@ pub(crate) fn write_real_tables(
     energymap_formats::table::write_csv(&out.join("tables/real_imagery.csv"), &mut df)?;
     // Both encoders' networks, applied directly and fine-tuned, and the GP.
     let broken_down = [0, 1, 7, 8, 4];
-    let methods = broken_down.map(|i| format!("{} ({} crops)", rows[i].0, rows[i].1));
+    let methods = broken_down.map(|i| format!("{} ({} crops)", rows[i].method, rows[i].crop_set));
     write_breakdown(
         &out.join("tables/real_imagery_breakdown.csv"),
         &methods,
@@ -408,16 +408,40 @@ pub(crate) fn write_real_figure(
     Ok(())
 }
 
-/// One row of `real_imagery`: a method, the crops it was scored on (by name and index),
-/// its maps of them, its steps and seconds.
-pub(crate) type ScoredMaps<'a> = (
-    &'static str,
-    &'static str,
-    Vec<&'a Grid<f32>>,
-    &'a [usize],
-    u64,
-    f64,
-);
+/// One row of `real_imagery`: a method and its maps of the test crops it was scored on.
+pub(crate) struct ScoredMaps<'a> {
+    /// The method, as the table names it.
+    pub(crate) method: &'static str,
+    /// Which crops: "all", or "the GP's" (those the GP could be fitted on).
+    pub(crate) crop_set: &'static str,
+    /// `maps[j]` is the method's map of test crop `crops[j]`.
+    pub(crate) maps: Vec<&'a Grid<f32>>,
+    pub(crate) crops: &'a [usize],
+    /// Fine-tuning steps taken (0 when applied directly).
+    pub(crate) steps: u64,
+    /// Its wall time: fine-tuning and prediction.
+    pub(crate) seconds: f64,
+}
+
+impl<'a> ScoredMaps<'a> {
+    fn new(
+        method: &'static str,
+        crop_set: &'static str,
+        maps: Vec<&'a Grid<f32>>,
+        crops: &'a [usize],
+        steps: u64,
+        seconds: f64,
+    ) -> Self {
+        Self {
+            method,
+            crop_set,
+            maps,
+            crops,
+            steps,
+            seconds,
+        }
+    }
+}
 
 /// One method's errors on the real test crops: every evaluated pixel (untraversable at the
 /// fixed cost), traversable pixels only, and where the error lies.
