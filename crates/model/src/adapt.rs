@@ -163,22 +163,8 @@ pub fn choose_steps(
             .iter()
             .enumerate()
             .partition(|(i, _)| i % folds == fold);
-        let held_scenes: Vec<Scene> = held
-            .iter()
-            .flat_map(|(_, scenes)| {
-                let tiles: Vec<Scene> = scenes.iter().flat_map(|s| tiles(s, sample.size)).collect();
-                let stride = tiles.len().div_ceil(HELD_OUT_TILES_PER_IMAGE).max(1);
-                tiles.into_iter().step_by(stride)
-            })
-            .collect();
-        let mut holdout = Vec::new();
-        for draw in 0..plan.holdout_draws.max(1) as u64 {
-            let seed = plan.seed ^ (0x686f_6c64 + 97 * fold as u64 + draw);
-            holdout.extend(measured_examples(&held_scenes, robot, sample, seed)?);
-        }
-        if holdout.is_empty() {
-            return Err(ModelError::NoMeasurements);
-        }
+        let held: Vec<&Vec<Scene>> = held.into_iter().map(|(_, scenes)| scenes).collect();
+        let holdout = holdout_examples(&held, plan, fold, robot, sample)?;
         let scenes = train.into_iter().flat_map(|(_, s)| s.clone()).collect();
         let mut source = plan.source(scenes, robot, sample);
         let before = evaluate(net, &holdout, cost, plan.train.batch_size, device)?;
@@ -253,6 +239,34 @@ pub fn choose_steps(
         folds: fold_curves,
         seconds: start.elapsed().as_secs_f64(),
     })
+}
+
+/// The held-out examples of one fold: a spread of tiles of each held-out image, measured
+/// along `plan.holdout_draws` sets of transects.
+fn holdout_examples(
+    held: &[&Vec<Scene>],
+    plan: &FinetunePlan,
+    fold: usize,
+    robot: &RobotProfile,
+    sample: &SampleConfig,
+) -> Result<Vec<Example>> {
+    let held_scenes: Vec<Scene> = held
+        .iter()
+        .flat_map(|scenes| {
+            let tiles: Vec<Scene> = scenes.iter().flat_map(|s| tiles(s, sample.size)).collect();
+            let stride = tiles.len().div_ceil(HELD_OUT_TILES_PER_IMAGE).max(1);
+            tiles.into_iter().step_by(stride)
+        })
+        .collect();
+    let mut holdout = Vec::new();
+    for draw in 0..plan.holdout_draws.max(1) as u64 {
+        let seed = plan.seed ^ (0x686f_6c64 + 97 * fold as u64 + draw);
+        holdout.extend(measured_examples(&held_scenes, robot, sample, seed)?);
+    }
+    if holdout.is_empty() {
+        return Err(ModelError::NoMeasurements);
+    }
+    Ok(holdout)
 }
 
 /// Fine-tunes `net` on the site's images for as many steps as the held-out check chooses (or

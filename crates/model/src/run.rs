@@ -18,7 +18,7 @@ use crate::error::{ModelError, Result};
 use crate::example::Example;
 use crate::net::EnergyNet;
 use crate::source::ExampleSource;
-use crate::train::{TrainConfig, Trainer, evaluate};
+use crate::train::{StepLoss, TrainConfig, Trainer, evaluate};
 
 /// How long to train and how often to look.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -182,28 +182,13 @@ pub fn run(
     trainer.train_config().validate()?;
     let start = Instant::now();
     let per_epoch = schedule.steps_per_epoch.max(1);
-    let resumed = out_dir.filter(|_| trainer.steps() > 0);
-    let mut records = match resumed {
-        Some(dir) => read_records(&dir.join("metrics.csv"))?,
-        None => Vec::new(),
-    };
-    // Rows written after the checkpoint a resume starts from describe steps it will redo; a
-    // row of a partial epoch (a run stopped by its time limit) is continued, not repeated.
-    records.retain(|r| r.step <= trainer.steps() && r.step.is_multiple_of(per_epoch));
-    // The checkpoint's description, read once (resolving it checksums the weights).
-    let earlier =
-        resumed.and_then(|dir| crate::checkpoint::read_meta(&dir.join(crate::WEIGHTS_FILE)).ok());
-    // The losses of the epoch under way at the checkpoint, so its row averages all its steps.
-    let (mut loss_sum, mut loss_n) = earlier
-        .as_ref()
-        .map_or((0.0f64, 0u64), |m| epoch_loss_of(m, trainer.steps()));
-    let earlier_seconds = match resumed {
-        Some(_) => earlier
-            .as_ref()
-            .and_then(|m| m.notes["seconds"].as_f64())
-            .unwrap_or_else(|| records.last().map_or(0.0, |r| r.seconds)),
-        None => 0.0,
-    };
+    let Resumed {
+        mut records,
+        earlier,
+        mut loss_sum,
+        mut loss_n,
+        earlier_seconds,
+    } = resumed(trainer, out_dir, per_epoch)?;
     let batch = trainer.train_config().batch_size.max(1);
     let base_lr = trainer.train_config().learning_rate;
     // The step sizes of a resumed run follow from these: say so when they changed.
@@ -230,17 +215,7 @@ pub fn run(
             None => draw_step(source, batch, schedule.seed, step)?,
         };
         trainer.set_learning_rate(base_lr * schedule.decay.factor(step, schedule.steps));
-        let next = step + 1;
-        let (loss, next_examples) = std::thread::scope(|s| {
-            let ahead = (next < schedule.steps)
-                .then(|| s.spawn(|| draw_step(source, batch, schedule.seed, next)));
-            let loss = trainer.step(&examples);
-            let drawn = ahead.map(|h| {
-                h.join()
-                    .unwrap_or_else(|_| Err(ModelError::Io("drawing examples panicked".into())))
-            });
-            (loss, drawn)
-        });
+        let (loss, next_examples) = step_drawing_ahead(trainer, source, &examples, schedule, batch);
         trainer.set_learning_rate(base_lr);
         let loss = loss?;
         drawn = next_examples;
@@ -308,6 +283,71 @@ pub fn run(
         }
     }
     Ok(records)
+}
+
+/// Where a run resumed from its output folder stands: the epoch rows so far, the checkpoint's
+/// description, the losses of the epoch under way, and the seconds already spent.
+struct Resumed {
+    records: Vec<EpochRecord>,
+    earlier: Option<crate::checkpoint::CheckpointMeta>,
+    loss_sum: f64,
+    loss_n: u64,
+    earlier_seconds: f64,
+}
+
+/// [`Resumed`] for `trainer` and `out_dir` (nothing when it starts afresh).
+fn resumed(trainer: &Trainer, out_dir: Option<&Path>, per_epoch: u64) -> Result<Resumed> {
+    let resumed = out_dir.filter(|_| trainer.steps() > 0);
+    let mut records = match resumed {
+        Some(dir) => read_records(&dir.join("metrics.csv"))?,
+        None => Vec::new(),
+    };
+    // Rows written after the checkpoint a resume starts from describe steps it will redo; a
+    // row of a partial epoch (a run stopped by its time limit) is continued, not repeated.
+    records.retain(|r| r.step <= trainer.steps() && r.step.is_multiple_of(per_epoch));
+    // The checkpoint's description, read once (resolving it checksums the weights).
+    let earlier =
+        resumed.and_then(|dir| crate::checkpoint::read_meta(&dir.join(crate::WEIGHTS_FILE)).ok());
+    // The losses of the epoch under way at the checkpoint, so its row averages all its steps.
+    let (loss_sum, loss_n) = earlier
+        .as_ref()
+        .map_or((0.0f64, 0u64), |m| epoch_loss_of(m, trainer.steps()));
+    let earlier_seconds = match resumed {
+        Some(_) => earlier
+            .as_ref()
+            .and_then(|m| m.notes["seconds"].as_f64())
+            .unwrap_or_else(|| records.last().map_or(0.0, |r| r.seconds)),
+        None => 0.0,
+    };
+    Ok(Resumed {
+        records,
+        earlier,
+        loss_sum,
+        loss_n,
+        earlier_seconds,
+    })
+}
+
+/// One training step on `examples`, with the next step's examples drawn on a second thread
+/// meanwhile (none after the last step).
+fn step_drawing_ahead(
+    trainer: &mut Trainer,
+    source: &mut dyn ExampleSource,
+    examples: &[Example],
+    schedule: &Schedule,
+    batch: usize,
+) -> (Result<StepLoss>, Option<Result<Vec<Example>>>) {
+    let next = trainer.steps() + 1;
+    std::thread::scope(|s| {
+        let ahead = (next < schedule.steps)
+            .then(|| s.spawn(|| draw_step(source, batch, schedule.seed, next)));
+        let loss = trainer.step(examples);
+        let drawn = ahead.map(|h| {
+            h.join()
+                .unwrap_or_else(|_| Err(ModelError::Io("drawing examples panicked".into())))
+        });
+        (loss, drawn)
+    })
 }
 
 /// Errors before and after fine-tuning, and what it cost.

@@ -1161,20 +1161,7 @@ fn the_held_out_check_keeps_the_pretrained_network_when_no_step_helps() {
         .collect();
     let mut rng = ChaCha8Rng::seed_from_u64(37);
     let test = source().draw(2, &mut rng).unwrap();
-    // Pretrained a little on the garden, so that it is worth keeping.
-    let mut trainer = Trainer::new(
-        EnergyNet::new(&tiny_with(Fusion::Early, Head::Pooled), &device, 6).unwrap(),
-        TrainConfig {
-            learning_rate: 3e-3,
-            ..TrainConfig::default()
-        },
-        &device,
-    );
-    for _ in 0..10 {
-        let batch = source().draw(2, &mut rng).unwrap();
-        trainer.step(&batch).unwrap();
-    }
-    let net = trainer.snapshot();
+    let net = pretrained_a_little(&device, &mut rng);
     let plan = FinetunePlan {
         train: TrainConfig {
             learning_rate: 1.0,
@@ -1264,4 +1251,21 @@ fn the_held_out_check_keeps_the_pretrained_network_when_no_step_helps() {
         &mut |_| {},
     );
     assert!(matches!(one, Err(ModelError::InvalidTraining(m)) if m.contains("two")));
+}
+
+/// A tiny network pretrained a little on the garden (10 steps), so that it is worth keeping.
+fn pretrained_a_little(device: &Device, rng: &mut ChaCha8Rng) -> EnergyNet {
+    let mut trainer = Trainer::new(
+        EnergyNet::new(&tiny_with(Fusion::Early, Head::Pooled), device, 6).unwrap(),
+        TrainConfig {
+            learning_rate: 3e-3,
+            ..TrainConfig::default()
+        },
+        device,
+    );
+    for _ in 0..10 {
+        let batch = source().draw(2, rng).unwrap();
+        trainer.step(&batch).unwrap();
+    }
+    trainer.snapshot()
 }

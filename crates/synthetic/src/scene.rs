@@ -436,63 +436,129 @@ struct Shrub {
 }
 
 fn garden(ctx: &Ctx, rng: &mut ChaCha8Rng) -> (LabelMap, Grid<Rgb>, Grid<f32>) {
-    let af = ctx.area_factor();
-    let count = |rng: &mut ChaCha8Rng, lo: f64, hi: f64| (rng.random_range(lo..hi) * af).round();
-    let stripe_angle = rng.random_range(0.0..PI);
-    let stripe_period = rng.random_range(14.0..28.0);
-    let road = rng.random_bool(0.95).then(|| {
-        let a = rng.random_range(0.0..PI);
-        let (width, meander) = (rng.random_range(10.0..18.0), rng.random_range(5.0..25.0));
-        Band::random(ctx, rng, a, width, meander)
-    });
-    let grid_angle = rng.random_range(0.0..PI);
-    let paths: Vec<Band> = (0..count(rng, 1.0, 3.6).max(1.0) as usize)
-        .map(|_| {
-            let a = grid_angle + if rng.random_bool(0.5) { 0.0 } else { PI / 2.0 };
-            let width = rng.random_range(5.0..11.0);
-            Band::random(ctx, rng, a, width, 0.0)
-        })
-        .collect();
-    let patios: Vec<Rect> = (0..count(rng, 0.0, 1.6) as usize)
-        .map(|_| Rect::random(ctx, rng, (18.0, 45.0)))
-        .collect();
-    let buildings: Vec<Rect> = (0..count(rng, 0.0, 2.4) as usize)
-        .map(|_| Rect::random(ctx, rng, (28.0, 70.0)))
-        .collect();
-    let shrubs: Vec<Shrub> = (0..count(rng, 6.0, 18.0) as usize)
-        .map(|_| Shrub {
-            x: rng.random_range(0.0..1.0) * ctx.w as f64,
-            y: rng.random_range(0.0..1.0) * ctx.h as f64,
-            r: rng.random_range(4.0..13.0),
-            lobes: rng.random_range(3.0..7.0f64).round(),
-            phase: rng.random_range(0.0..2.0 * PI),
-        })
-        .collect();
-    let roof = [
-        [168.0, 86.0, 62.0],
-        [122.0, 122.0, 128.0],
-        [74.0, 72.0, 82.0],
-        [196.0, 190.0, 176.0],
-    ];
-    let roofs: Vec<Rgb> = buildings
-        .iter()
-        .map(|_| {
-            let base = roof[rng.random_range(0..roof.len())];
-            jitter(rng, base, 0.08)
-        })
-        .collect();
-    let building_h: Vec<f32> = buildings
-        .iter()
-        .map(|_| rng.random_range(8.0..16.0))
-        .collect();
-    let lawn = jitter(rng, [86.0, 138.0, 60.0], 0.08);
-    let lawn_dry = jitter(rng, [126.0, 146.0, 74.0], 0.08);
-    let concrete = jitter(rng, [178.0, 176.0, 170.0], 0.06);
-    let dirt = jitter(rng, [160.0, 128.0, 92.0], 0.07);
-    let leaf = jitter(rng, [40.0, 76.0, 36.0], 0.08);
-    let leaf_lit = jitter(rng, [74.0, 112.0, 50.0], 0.08);
-    let joint = rng.random_range(10.0..16.0);
+    let layout = GardenLayout::random(ctx, rng);
+    paint_garden(ctx, layout)
+}
 
+/// What a garden holds and its colours, drawn before any pixel is painted.
+struct GardenLayout {
+    stripe_angle: f64,
+    stripe_period: f64,
+    road: Option<Band>,
+    paths: Vec<Band>,
+    patios: Vec<Rect>,
+    buildings: Vec<Rect>,
+    shrubs: Vec<Shrub>,
+    roofs: Vec<Rgb>,
+    building_h: Vec<f32>,
+    lawn: Rgb,
+    lawn_dry: Rgb,
+    concrete: Rgb,
+    dirt: Rgb,
+    leaf: Rgb,
+    leaf_lit: Rgb,
+    joint: f64,
+}
+
+impl GardenLayout {
+    fn random(ctx: &Ctx, rng: &mut ChaCha8Rng) -> Self {
+        let af = ctx.area_factor();
+        let count =
+            |rng: &mut ChaCha8Rng, lo: f64, hi: f64| (rng.random_range(lo..hi) * af).round();
+        let stripe_angle = rng.random_range(0.0..PI);
+        let stripe_period = rng.random_range(14.0..28.0);
+        let road = rng.random_bool(0.95).then(|| {
+            let a = rng.random_range(0.0..PI);
+            let (width, meander) = (rng.random_range(10.0..18.0), rng.random_range(5.0..25.0));
+            Band::random(ctx, rng, a, width, meander)
+        });
+        let grid_angle = rng.random_range(0.0..PI);
+        let paths: Vec<Band> = (0..count(rng, 1.0, 3.6).max(1.0) as usize)
+            .map(|_| {
+                let a = grid_angle + if rng.random_bool(0.5) { 0.0 } else { PI / 2.0 };
+                let width = rng.random_range(5.0..11.0);
+                Band::random(ctx, rng, a, width, 0.0)
+            })
+            .collect();
+        let patios: Vec<Rect> = (0..count(rng, 0.0, 1.6) as usize)
+            .map(|_| Rect::random(ctx, rng, (18.0, 45.0)))
+            .collect();
+        let buildings: Vec<Rect> = (0..count(rng, 0.0, 2.4) as usize)
+            .map(|_| Rect::random(ctx, rng, (28.0, 70.0)))
+            .collect();
+        let shrubs: Vec<Shrub> = (0..count(rng, 6.0, 18.0) as usize)
+            .map(|_| Shrub {
+                x: rng.random_range(0.0..1.0) * ctx.w as f64,
+                y: rng.random_range(0.0..1.0) * ctx.h as f64,
+                r: rng.random_range(4.0..13.0),
+                lobes: rng.random_range(3.0..7.0f64).round(),
+                phase: rng.random_range(0.0..2.0 * PI),
+            })
+            .collect();
+        let roof = [
+            [168.0, 86.0, 62.0],
+            [122.0, 122.0, 128.0],
+            [74.0, 72.0, 82.0],
+            [196.0, 190.0, 176.0],
+        ];
+        let roofs: Vec<Rgb> = buildings
+            .iter()
+            .map(|_| {
+                let base = roof[rng.random_range(0..roof.len())];
+                jitter(rng, base, 0.08)
+            })
+            .collect();
+        let building_h: Vec<f32> = buildings
+            .iter()
+            .map(|_| rng.random_range(8.0..16.0))
+            .collect();
+        let lawn = jitter(rng, [86.0, 138.0, 60.0], 0.08);
+        let lawn_dry = jitter(rng, [126.0, 146.0, 74.0], 0.08);
+        let concrete = jitter(rng, [178.0, 176.0, 170.0], 0.06);
+        let dirt = jitter(rng, [160.0, 128.0, 92.0], 0.07);
+        let leaf = jitter(rng, [40.0, 76.0, 36.0], 0.08);
+        let leaf_lit = jitter(rng, [74.0, 112.0, 50.0], 0.08);
+        let joint = rng.random_range(10.0..16.0);
+        Self {
+            stripe_angle,
+            stripe_period,
+            road,
+            paths,
+            patios,
+            buildings,
+            shrubs,
+            roofs,
+            building_h,
+            lawn,
+            lawn_dry,
+            concrete,
+            dirt,
+            leaf,
+            leaf_lit,
+            joint,
+        }
+    }
+}
+
+fn paint_garden(ctx: &Ctx, layout: GardenLayout) -> (LabelMap, Grid<Rgb>, Grid<f32>) {
+    let GardenLayout {
+        stripe_angle,
+        stripe_period,
+        road,
+        paths,
+        patios,
+        buildings,
+        shrubs,
+        roofs,
+        building_h,
+        lawn,
+        lawn_dry,
+        concrete,
+        dirt,
+        leaf,
+        leaf_lit,
+        joint,
+    } = layout;
     let mut labels = Grid::filled(ctx.w, ctx.h, LAWN);
     let mut rgb = Grid::filled(ctx.w, ctx.h, [0.0f32; 3]);
     let mut height = Grid::filled(ctx.w, ctx.h, 0.0f32);
