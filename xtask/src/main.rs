@@ -1,10 +1,12 @@
 //! Project tasks: `cargo xtask reproduce` (the study), `cargo xtask bench` (speed beside
-//! PyTorch), `cargo xtask samples` (the scene pictures) and `cargo xtask vendor` (the patched
+//! PyTorch), `cargo xtask hygiene` (the sources' shape), `cargo xtask samples` (the scene
+//! pictures) and `cargo xtask vendor` (the patched
 //! burn-flex). A thin layer over the library
 //! crates.
 
 mod bench;
 mod field_run;
+mod hygiene;
 mod orthophoto;
 mod reproduce;
 mod ros_bench;
@@ -46,6 +48,9 @@ enum Command {
         #[arg(long, default_value = "target/field-run")]
         out: PathBuf,
     },
+    /// Check the shape rules of the sources: files of at most 700 lines, functions of at most
+    /// 120, no circle of imports inside a crate.
+    Hygiene,
     /// Rewrite docs/results.md from the last quick and full runs' summary.json (reproduce
     /// does it after every run).
     Results,
@@ -77,6 +82,7 @@ fn main() -> Result<()> {
     match cli.command {
         Command::Reproduce(args) => reproduce::run(&args),
         Command::Bench(args) => bench::run(&args, &workspace_root()),
+        Command::Hygiene => hygiene::run(&workspace_root()),
         Command::Orthophoto(args) => orthophoto::run(&args, &workspace_root()),
         Command::RosBench(args) => ros_bench::run(&args, &workspace_root()),
         Command::Results => {

@@ -237,7 +237,7 @@ pub fn extension(path: &Path) -> String {
 pub fn read_npy(path: &Path) -> Result<Grid<f32>> {
     let npy_err = |message: String| Error::Npy {
         path: path.to_path_buf(),
-        message: crate::table::one_line(&message),
+        message: energymap_data::one_line(&message),
     };
     let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
     // npyz multiplies the header's dimensions unchecked: vet them before it sees the file.
