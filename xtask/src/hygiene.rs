@@ -458,11 +458,10 @@ fn ident_before(chars: &[char], i: usize) -> bool {
 
 /// Whether the quote at `i` opens a character literal (`'a'`, `'\n'`, `'{'`), not a lifetime.
 fn is_char_literal(chars: &[char], i: usize) -> bool {
-    match (chars.get(i + 1), chars.get(i + 2)) {
-        (Some('\\'), _) => true,
-        (Some(_), Some('\'')) => true,
-        _ => false,
-    }
+    matches!(
+        (chars.get(i + 1), chars.get(i + 2)),
+        (Some('\\'), _) | (Some(_), Some('\''))
+    )
 }
 
 fn char_literal_end(chars: &[char], i: usize) -> usize {

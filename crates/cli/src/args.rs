@@ -4,8 +4,6 @@
 use clap::{Args, ValueEnum};
 use energymap_model::{Backbone, Fusion, Head, TrainConfig, Trainable};
 
-use crate::training::train_config;
-
 #[derive(Args)]
 pub(crate) struct RobotArg {
     /// A built-in profile (rover, husky), a profile TOML file, or a cost key of the labelled
@@ -76,6 +74,17 @@ pub(crate) struct ScheduleArgs {
     /// (a run stopped early by --minutes stops partway down), `constant` keeps it.
     #[arg(long, value_enum, default_value_t = Decay::Cosine)]
     pub(crate) lr_decay: Decay,
+}
+
+impl ScheduleArgs {
+    /// The training configuration these flags set (the rest as [`TrainConfig::default`]).
+    pub(crate) fn train_config(&self) -> TrainConfig {
+        TrainConfig {
+            learning_rate: self.lr,
+            batch_size: self.batch.max(1),
+            ..TrainConfig::default()
+        }
+    }
 }
 
 /// Fine-tuning's schedule: the defaults are the best setting measured by `cargo xtask
@@ -157,7 +166,7 @@ impl FinetuneScheduleArgs {
                 TrainableArg::Head => Trainable::Head,
             },
             pull_to_start: self.pull,
-            ..train_config(&self.schedule_args())
+            ..self.schedule_args().train_config()
         }
     }
 }

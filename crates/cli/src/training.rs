@@ -12,7 +12,7 @@ use energymap_data::{ClassTable, Scene};
 use energymap_eval::MapMetrics;
 use energymap_formats::LabelledFolder;
 use energymap_model::has_checkpoint;
-use energymap_model::{LrDecay, Schedule, StopFlag, TrainConfig};
+use energymap_model::{LrDecay, Schedule, StopFlag};
 
 /// The crops of a labelled folder's images (`range` of them, all when `None`) as scenes, and
 /// the folder's classes; images at `sample`'s GSD ([`gsd_factors`]).
@@ -79,14 +79,6 @@ pub(crate) fn sample_config(a: &SamplingArgs) -> Result<SampleConfig> {
         s.transects.length = (a.size / 4).max(1)..=(a.size / 2).max(1);
     }
     Ok(s)
-}
-
-pub(crate) fn train_config(a: &ScheduleArgs) -> TrainConfig {
-    TrainConfig {
-        learning_rate: a.lr,
-        batch_size: a.batch.max(1),
-        ..TrainConfig::default()
-    }
 }
 
 pub(crate) fn schedule(a: &ScheduleArgs, seed: u64, notes: serde_json::Value) -> Schedule {

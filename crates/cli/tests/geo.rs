@@ -73,7 +73,16 @@ fn gps_log(dir: &Path) -> PathBuf {
 #[test]
 fn a_gps_log_on_a_utm_orthophoto_gives_a_placed_map_and_a_geojson_path() {
     let dir = tempfile::tempdir().unwrap();
-    let measurements = dir.path().join("m.csv");
+    let measurements = ingest_gps_log(dir.path());
+    let map = predict_placed_map(dir.path(), &measurements);
+    plan_between_utm_points(dir.path(), &map);
+    plan_refuses_points_outside_the_map(dir.path(), &map);
+}
+
+/// `ingest` of the GPS log: the drive's length, and one measurement per pixel of its row at
+/// the drawn 150 J/m. Returns the measurements CSV.
+fn ingest_gps_log(dir: &Path) -> PathBuf {
+    let measurements = dir.join("m.csv");
     let a = energymap()
         .args([
             "ingest", "--json", "--units", "lonlat", "--x-col", "lon", "--y-col", "lat",
@@ -87,7 +96,7 @@ fn a_gps_log_on_a_utm_orthophoto_gives_a_placed_map_and_a_geojson_path() {
             "draw-negative",
         ])
         .arg("--telemetry")
-        .arg(gps_log(dir.path()))
+        .arg(gps_log(dir))
         .arg("--image")
         .arg(ortho())
         .arg("--out")
@@ -108,13 +117,18 @@ fn a_gps_log_on_a_utm_orthophoto_gives_a_placed_map_and_a_geojson_path() {
         assert!((v[2] - 150.0).abs() < 0.5, "{line}");
     }
 
-    // The map: GP from the measurements (no network needed), placed like the orthophoto.
-    let map = dir.path().join("energy.tif");
+    measurements
+}
+
+/// The map: GP from the measurements (no network needed), placed like the orthophoto.
+/// Returns the map GeoTIFF.
+fn predict_placed_map(dir: &Path, measurements: &Path) -> PathBuf {
+    let map = dir.join("energy.tif");
     let a = energymap()
         .args(["predict", "--method", "gp", "--json", "--image"])
         .arg(ortho())
         .arg("--measurements")
-        .arg(&measurements)
+        .arg(measurements)
         .arg("--out")
         .arg(&map)
         .assert()
@@ -131,11 +145,15 @@ fn a_gps_log_on_a_utm_orthophoto_gives_a_placed_map_and_a_geojson_path() {
         assert_eq!(out["bands"][0]["noDataValue"], "NaN");
     }
 
-    // A path between two points given in UTM metres.
-    let path = dir.path().join("path.csv");
+    map
+}
+
+/// A path between two points given in UTM metres: its CSV, GeoJSON and waypoints.
+fn plan_between_utm_points(dir: &Path, map: &Path) {
+    let path = dir.join("path.csv");
     let a = energymap()
         .args(["plan", "--json", "--map"])
-        .arg(&map)
+        .arg(map)
         .args([
             "--from",
             "325703.05,2788785.45",
@@ -161,7 +179,7 @@ fn a_gps_log_on_a_utm_orthophoto_gives_a_placed_map_and_a_geojson_path() {
     // --from falls in pixel (10, 48): its centre is 325703.15, 2788785.45.
     assert_eq!((first[0], first[1]), (10.0, 48.0));
     assert!((first[4] - 325_703.15).abs() < 1e-3 && (first[5] - 2_788_785.45).abs() < 1e-3);
-    let geojson = dir.path().join("path.geojson");
+    let geojson = dir.join("path.geojson");
     let fc: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&geojson).unwrap()).unwrap();
     assert_eq!(
@@ -171,7 +189,7 @@ fn a_gps_log_on_a_utm_orthophoto_gives_a_placed_map_and_a_geojson_path() {
     let feature = &fc["features"][0];
     assert_eq!(feature["geometry"]["type"], "LineString");
     assert_eq!(feature["properties"]["energy_j"], summary["energy_j"]);
-    let waypoints = std::fs::read_to_string(dir.path().join("path.waypoints.csv")).unwrap();
+    let waypoints = std::fs::read_to_string(dir.join("path.waypoints.csv")).unwrap();
     assert_eq!(
         waypoints.lines().count() - 1,
         summary["waypoints"].as_u64().unwrap() as usize
@@ -186,13 +204,15 @@ fn a_gps_log_on_a_utm_orthophoto_gives_a_placed_map_and_a_geojson_path() {
         assert!(info.contains("Feature Count: 3"), "{info}");
         assert!(info.contains("UTM zone 40N"), "{info}");
     }
+}
 
-    // Outside the map in UTM: named with the map's extent and the --pixels hint.
+/// Outside the map in UTM: named with the map's extent and the --pixels hint.
+fn plan_refuses_points_outside_the_map(dir: &Path, map: &Path) {
     let out = energymap()
         .args(["plan", "--map"])
-        .arg(&map)
+        .arg(map)
         .args(["--from", "10,48", "--to", "80,48", "--out"])
-        .arg(dir.path().join("p2.csv"))
+        .arg(dir.join("p2.csv"))
         .assert()
         .failure();
     let err = String::from_utf8_lossy(&out.get_output().stderr).into_owned();

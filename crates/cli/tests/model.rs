@@ -68,7 +68,16 @@ fn train_resume_predict_eval_and_finetune() {
     let dir = tempfile::tempdir().unwrap();
     let data = dataset(dir.path());
     let run = dir.path().join("run");
-    train(&data, &run, &["--steps", "4"]).success();
+    train_and_resume(&data, &run);
+    predict_both_methods(dir.path(), &data, &run);
+    eval_both_methods(&data, &run);
+    finetune_on_garden(dir.path(), &data, &run);
+}
+
+/// `train` writes its checkpoint and metrics, refuses to overwrite a run without --resume,
+/// continues with it, and refuses to resume into another architecture.
+fn train_and_resume(data: &Path, run: &Path) {
+    train(data, run, &["--steps", "4"]).success();
     for f in [
         "model.bpk",
         "model.bpk.json",
@@ -86,10 +95,10 @@ fn train_resume_predict_eval_and_finetune() {
             .args(["--depth", "2", "--data"])
             .arg(data.join("cornfield-train"))
             .arg("--out")
-            .arg(&run),
+            .arg(run),
         "--resume",
     );
-    let a = train(&data, &run, &["--steps", "6", "--resume", "--json"]).success();
+    let a = train(data, run, &["--steps", "6", "--resume", "--json"]).success();
     let v = json_of(&a);
     assert_eq!(v["steps"], 6);
     assert!(v["val"]["mare"].as_f64().unwrap().is_finite());
@@ -102,18 +111,20 @@ fn train_resume_predict_eval_and_finetune() {
     .args(["--steps", "8", "--resume", "--data"])
     .arg(data.join("cornfield-train"))
     .arg("--out")
-    .arg(&run);
+    .arg(run);
     fails_with(&mut cmd, "base width 4");
+}
 
-    // predict: the network and the GP, each a float32 TIFF and a colour PNG; the network
-    // again with test-time averaging (the same tiles, another map of the same kind).
+/// `predict`: the network and the GP, each a float32 TIFF and a colour PNG; the network
+/// again with test-time averaging (the same tiles, another map of the same kind).
+fn predict_both_methods(dir: &Path, data: &Path, run: &Path) {
     let image = data.join("cornfield-val/images/cornfield-val_000.png");
     let m = data.join("cornfield-val/measurements/cornfield-val_000.csv");
     for (name, method) in [("unet", "unet"), ("gp", "gp"), ("averaged", "unet")] {
-        let out = dir.path().join(format!("{name}.tif"));
+        let out = dir.join(format!("{name}.tif"));
         let mut cmd = energymap();
         cmd.args(["predict", "--method", method, "--model"])
-            .arg(&run)
+            .arg(run)
             .arg("--image")
             .arg(&image)
             .arg("--measurements")
@@ -142,15 +153,17 @@ fn train_resume_predict_eval_and_finetune() {
     }
     let read = |name: &str| {
         energymap_geo::read_energy_map(
-            &dir.path().join(format!("{name}.tif")),
+            &dir.join(format!("{name}.tif")),
             energymap_geo::MemoryCap::default(),
         )
         .unwrap()
         .map
     };
     assert_ne!(read("unet").as_slice(), read("averaged").as_slice());
+}
 
-    // eval: the same keys for both methods, on the same transects.
+/// `eval`: the same keys for both methods, on the same transects.
+fn eval_both_methods(data: &Path, run: &Path) {
     let mut results = Vec::new();
     for method in ["unet", "gp"] {
         let a = energymap()
@@ -158,7 +171,7 @@ fn train_resume_predict_eval_and_finetune() {
                 "eval", "--robot", "rover", "--size", "64", "--method", method, "--json",
             ])
             .arg("--model")
-            .arg(&run)
+            .arg(run)
             .arg("--data")
             .arg(data.join("cornfield-val"))
             .assert()
@@ -171,9 +184,11 @@ fn train_resume_predict_eval_and_finetune() {
         results.push(v);
     }
     assert_eq!(results[0]["pixels"], results[1]["pixels"]);
+}
 
-    // finetune: 4 garden images with the Husky, tested on the fifth.
-    let tuned = dir.path().join("tuned");
+/// `finetune`: 4 garden images with the Husky, tested on the fifth.
+fn finetune_on_garden(dir: &Path, data: &Path, run: &Path) {
+    let tuned = dir.join("tuned");
     let a = energymap()
         .args([
             "finetune", "--robot", "husky", "--size", "64", "--steps", "4", "--json",

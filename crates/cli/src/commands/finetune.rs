@@ -6,10 +6,11 @@ use crate::args::*;
 use crate::training::*;
 use anyhow::{Context, Result, bail};
 use clap::Args;
-use energymap_data::RobotProfile;
+use energymap_data::{RobotProfile, SampleConfig, Scene};
 use energymap_formats::LabelledFolder;
 use energymap_model::{
-    CostRandomisation, EnergyNet, FinetunePlan, LrDecay, Trainer, measured_examples,
+    CostRandomisation, EnergyNet, Example, FinetunePlan, LrDecay, StopFlag, Trainer,
+    measured_examples,
 };
 use energymap_model::{WEIGHTS_FILE, weights_path};
 use energymap_pipeline::Bar;
@@ -54,24 +55,11 @@ pub fn run(a: &FinetuneArgs, quiet: bool) -> Result<()> {
     let sample = sample_config(&a.sampling)?;
     let model = weights_path(&a.model);
     let (net, meta) = EnergyNet::load(&model, None, &device)?;
-    let folder = LabelledFolder::open(&a.data)?;
-    check_image_count(a, &folder)?;
-    // One group of crops per image: the held-out check holds out whole images.
-    let factors = gsd_factors(&folder, sample.logging.gsd_m)?;
-    let images = (0..a.images)
-        .map(|i| folder.scenes_scaled(Some(i..i + 1), sample.size, &factors))
-        .collect::<energymap_formats::Result<Vec<_>>>()?;
-    let robot = RobotProfile::resolve(&a.robot.robot, Some(folder.classes()))?;
-    robot.class_costs(folder.classes())?;
-    let test_scenes = match &a.test {
-        Some(dir) => folder_scenes(dir, None, &sample)?.0,
-        None => folder.scenes_scaled(Some(a.images..folder.len()), sample.size, &factors)?,
-    };
-    let test = measured_examples(&test_scenes, &robot, &sample, a.common.seed ^ 0x7465_7374)?;
-    let costs = match a.costs {
-        Costs::Randomised => CostRandomisation::default(),
-        Costs::Fixed => CostRandomisation::none(),
-    };
+    let Site {
+        images,
+        robot,
+        test,
+    } = read_site(a, &sample)?;
     if a.schedule.folds > 0 && a.images < 2 && !a.resume {
         bail!(
             "the held-out check needs at least 2 labelled --images to hold some out, got {}; \
@@ -81,18 +69,7 @@ pub fn run(a: &FinetuneArgs, quiet: bool) -> Result<()> {
     }
     let resume = resuming(&a.out, a.resume)?;
     let stop = stop_on_signals()?;
-    let plan = FinetunePlan {
-        train: a.schedule.train_config(),
-        max_steps: a.schedule.steps,
-        check_every: a.schedule.check_every,
-        folds: a.schedule.folds,
-        holdout_draws: a.schedule.holdout_draws,
-        costs,
-        warmup_steps: a.schedule.warmup,
-        min_gain: a.schedule.min_gain,
-        seed: a.common.seed,
-        stop: stop.clone(),
-    };
+    let plan = finetune_plan(a, stop.clone());
     // The pretrained network's error is the bar fine-tuning is judged against, resumed or not.
     let before = energymap_model::evaluate(
         &net,
@@ -102,22 +79,12 @@ pub fn run(a: &FinetuneArgs, quiet: bool) -> Result<()> {
         &device,
     )?;
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
-    // How many steps: what the interrupted run's check chose, or this run's check.
-    let (steps, check) = if resume {
-        let meta = energymap_model::read_meta(&a.out.join(WEIGHTS_FILE))?;
-        let chosen = meta.notes["run"]["check"]["steps"].as_u64();
-        (chosen.unwrap_or(plan.max_steps), None)
-    } else if plan.folds == 0 {
-        (plan.max_steps, None)
-    } else {
-        let site = energymap_model::NewSite {
-            images: &images,
-            robot: &robot,
-            sample: &sample,
-        };
-        let choice = held_out_check(&net, site, &plan, &device, quiet)?;
-        (choice.steps, Some(choice))
+    let site = energymap_model::NewSite {
+        images: &images,
+        robot: &robot,
+        sample: &sample,
     };
+    let (steps, check) = step_count(a, resume, &net, site, &plan, &device, quiet)?;
     let notes = json!({
         "finetuned_from": model.display().to_string(),
         "from_step": meta.step,
@@ -180,6 +147,79 @@ pub fn run(a: &FinetuneArgs, quiet: bool) -> Result<()> {
     };
     print_finetune(a, &outcome, quiet);
     Ok(())
+}
+
+/// The new site as `finetune` uses it: the first `--images` images, each its own group of
+/// crops (the held-out check holds out whole images), the robot, and the test examples.
+struct Site {
+    images: Vec<Vec<Scene>>,
+    robot: RobotProfile,
+    test: Vec<Example>,
+}
+
+/// The new site from `--data` (and `--test`), its images scaled to the sampling's GSD.
+fn read_site(a: &FinetuneArgs, sample: &SampleConfig) -> Result<Site> {
+    let folder = LabelledFolder::open(&a.data)?;
+    check_image_count(a, &folder)?;
+    let factors = gsd_factors(&folder, sample.logging.gsd_m)?;
+    let images = (0..a.images)
+        .map(|i| folder.scenes_scaled(Some(i..i + 1), sample.size, &factors))
+        .collect::<energymap_formats::Result<Vec<_>>>()?;
+    let robot = RobotProfile::resolve(&a.robot.robot, Some(folder.classes()))?;
+    robot.class_costs(folder.classes())?;
+    let test_scenes = match &a.test {
+        Some(dir) => folder_scenes(dir, None, sample)?.0,
+        None => folder.scenes_scaled(Some(a.images..folder.len()), sample.size, &factors)?,
+    };
+    let test = measured_examples(&test_scenes, &robot, sample, a.common.seed ^ 0x7465_7374)?;
+    Ok(Site {
+        images,
+        robot,
+        test,
+    })
+}
+
+/// The fine-tuning as the flags set it, stopped by `stop`.
+fn finetune_plan(a: &FinetuneArgs, stop: StopFlag) -> FinetunePlan {
+    let costs = match a.costs {
+        Costs::Randomised => CostRandomisation::default(),
+        Costs::Fixed => CostRandomisation::none(),
+    };
+    FinetunePlan {
+        train: a.schedule.train_config(),
+        max_steps: a.schedule.steps,
+        check_every: a.schedule.check_every,
+        folds: a.schedule.folds,
+        holdout_draws: a.schedule.holdout_draws,
+        costs,
+        warmup_steps: a.schedule.warmup,
+        min_gain: a.schedule.min_gain,
+        seed: a.common.seed,
+        stop,
+    }
+}
+
+/// How many steps to fine-tune: what the interrupted run's check chose (so a resumed run
+/// ends where it would have), all of them without a check, or this run's check, with it.
+fn step_count(
+    a: &FinetuneArgs,
+    resume: bool,
+    net: &EnergyNet,
+    site: energymap_model::NewSite<'_>,
+    plan: &FinetunePlan,
+    device: &energymap_model::Device,
+    quiet: bool,
+) -> Result<(u64, Option<energymap_model::StepChoice>)> {
+    Ok(if resume {
+        let meta = energymap_model::read_meta(&a.out.join(WEIGHTS_FILE))?;
+        let chosen = meta.notes["run"]["check"]["steps"].as_u64();
+        (chosen.unwrap_or(plan.max_steps), None)
+    } else if plan.folds == 0 {
+        (plan.max_steps, None)
+    } else {
+        let choice = held_out_check(net, site, plan, device, quiet)?;
+        (choice.steps, Some(choice))
+    })
 }
 
 /// What a fine-tuning did, for its report.

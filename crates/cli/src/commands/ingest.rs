@@ -14,6 +14,7 @@ use energymap_formats::telemetry::{
     CurrentSign, IngestReport, PositionUnit, Telemetry, TelemetryColumns, TelemetryConfig,
 };
 use energymap_formats::{MeasurementsCsv, TimeUnit};
+use energymap_geo::Georef;
 use energymap_plot::viz::{overlay_measurements, value_range};
 use energymap_ros::{DriveTopics, PoseUnits, Recording, choose_drive, read_drive};
 use serde_json::{Value, json};
@@ -113,8 +114,7 @@ pub fn run(a: &IngestArgs) -> Result<()> {
     let mut ortho = energymap_geo::Orthophoto::open(&a.image, cap)?;
     let (w, h) = ortho.size();
     let georef = ortho.georef().cloned();
-    let in_crs = matches!(a.units, Units::Map | Units::Lonlat);
-    if in_crs && georef.is_none() {
+    if in_crs(a.units) && georef.is_none() {
         bail!(
             "--units {}: {} has no georeferencing (GeoTIFF tags or a world file), so positions \
              in map coordinates cannot be placed on it",
@@ -127,14 +127,44 @@ pub fn run(a: &IngestArgs) -> Result<()> {
         );
     }
     let (gsd, gsd_source) = crate::gsd::resolve(a.gsd, georef.as_ref(), &a.image, (w, h))?;
+    let (measurements, report, bag) = measure(a, georef.as_ref(), gsd, (w, h))?;
+    let range = write_outputs(a, &mut ortho, &measurements, &png)?;
+    print_report(
+        a,
+        &Ingested {
+            report,
+            bag,
+            png,
+            range,
+            gsd,
+            gsd_source,
+        },
+    )
+}
+
+/// Whether the logged positions are map coordinates (or longitude/latitude), which only a
+/// georeferenced image can place.
+fn in_crs(units: Units) -> bool {
+    matches!(units, Units::Map | Units::Lonlat)
+}
+
+/// Every log's measurements on the `(w, h)` image at `gsd` m/px, their reports summed (and
+/// the recording's summary, from a bag). Refused when no position falls inside the image, so
+/// nothing is written for a drive placed wrongly.
+fn measure(
+    a: &IngestArgs,
+    georef: Option<&Georef>,
+    gsd: f64,
+    (w, h): (usize, usize),
+) -> Result<(Measurements, IngestReport, Option<Value>)> {
     let config = telemetry_config(a, gsd);
-    let projector = match (&georef, a.units) {
+    let projector = match (georef, a.units) {
         (Some(g), Units::Lonlat) => Some(energymap_geo::Projector::from_wgs84(&g.crs)?),
         _ => None,
     };
     // Map coordinates or longitude/latitude to the image's pixels.
     let from_crs = |x: f64, y: f64| -> std::result::Result<(f64, f64), String> {
-        let g = georef.as_ref().ok_or("the image has no georeferencing")?;
+        let g = georef.ok_or("the image has no georeferencing")?;
         let (mx, my) = match &projector {
             Some(p) => p.project(x, y).map_err(|e| e.to_string())?,
             None => (x, y),
@@ -160,7 +190,7 @@ pub fn run(a: &IngestArgs) -> Result<()> {
     }
     for path in &a.telemetry {
         let mut log = Telemetry::read(path, &config)?;
-        if in_crs {
+        if in_crs(a.units) {
             log.reproject(from_crs)?;
         }
         let (m, r) = log.to_measurements(w, h)?;
@@ -176,28 +206,50 @@ pub fn run(a: &IngestArgs) -> Result<()> {
     let measurements = Measurements::new(w, h, points)?;
     report.measured_pixels = measurements.len();
     if measurements.is_empty() {
-        bail!(
-            "{}: no logged position falls inside {} ({w}x{h} px at {gsd} m/px{}); check --gsd \
-             and --units",
-            a.telemetry
-                .iter()
-                .chain(&a.bag)
-                .map(|p| p.display().to_string())
-                .collect::<Vec<_>>()
-                .join(", "),
-            a.image.display(),
-            match &georef {
-                Some(g) => {
-                    let (x0, y0, x1, y1) = g.extent(w, h);
-                    format!(
-                        ", spanning {x0:.1}..{x1:.1} by {y0:.1}..{y1:.1} in {}",
-                        g.crs.name()
-                    )
-                }
-                None => String::new(),
-            }
-        );
+        return Err(nothing_inside(a, georef, gsd, (w, h)));
     }
+    Ok((measurements, report, bag_report))
+}
+
+/// The error for logs that miss the image: the image's size and scale, and where a placed
+/// image lies, so the user can see which of --gsd and --units is wrong.
+fn nothing_inside(
+    a: &IngestArgs,
+    georef: Option<&Georef>,
+    gsd: f64,
+    (w, h): (usize, usize),
+) -> anyhow::Error {
+    anyhow::anyhow!(
+        "{}: no logged position falls inside {} ({w}x{h} px at {gsd} m/px{}); check --gsd \
+         and --units",
+        a.telemetry
+            .iter()
+            .chain(&a.bag)
+            .map(|p| p.display().to_string())
+            .collect::<Vec<_>>()
+            .join(", "),
+        a.image.display(),
+        match georef {
+            Some(g) => {
+                let (x0, y0, x1, y1) = g.extent(w, h);
+                format!(
+                    ", spanning {x0:.1}..{x1:.1} by {y0:.1}..{y1:.1} in {}",
+                    g.crs.name()
+                )
+            }
+            None => String::new(),
+        }
+    )
+}
+
+/// Writes the CSV and the picture of it over the image (both or neither), and returns the
+/// range of e (J/m) the picture's colours span.
+fn write_outputs(
+    a: &IngestArgs,
+    ortho: &mut energymap_geo::Orthophoto,
+    measurements: &Measurements,
+    png: &Path,
+) -> Result<(f32, f32)> {
     // The picture of an orthophoto too large to hold is a shrunk copy, measurements with it.
     let (image, step) = ortho.preview(PICTURE_SIDE)?;
     let shown = if step == 1 {
@@ -215,27 +267,46 @@ pub fn run(a: &IngestArgs) -> Result<()> {
             .collect();
         Measurements::new(pw, ph, points)?
     };
-    // Not empty (checked above), so the range exists.
+    // Not empty (checked by `measure`), so the range exists.
     let (lo, hi) = value_range(measurements.points().iter().map(|p| p.e)).unwrap_or((0.0, 1.0));
     let dot = (image.width().max(image.height()) / 256).clamp(1, 8);
     let mut outputs = OutputSet::new();
     outputs.add(&a.out, |w| measurements.write_csv_to(w, &a.out))?;
-    outputs.add_png(&png, &overlay_measurements(&image, &shown, lo, hi, dot))?;
+    outputs.add_png(png, &overlay_measurements(&image, &shown, lo, hi, dot))?;
     outputs.commit()?;
+    Ok((lo, hi))
+}
+
+/// What an ingestion read and wrote, for its report.
+struct Ingested {
+    report: IngestReport,
+    /// The recording's summary, when the drive came from a bag.
+    bag: Option<Value>,
+    png: PathBuf,
+    /// The range of e (J/m) the picture's colours span.
+    range: (f32, f32),
+    gsd: f64,
+    gsd_source: crate::gsd::Source,
+}
+
+/// The report: one JSON object under --json, else a few lines for a person.
+fn print_report(a: &IngestArgs, o: &Ingested) -> Result<()> {
+    let report = &o.report;
+    let (lo, hi) = o.range;
     if a.json {
         let mut v = serde_json::to_value(report)?;
         v["measurements_csv"] = path_json(&a.out);
-        v["overlay_png"] = path_json(&png);
+        v["overlay_png"] = path_json(&o.png);
         v["e_min_j_per_m"] = lo.into();
         v["e_max_j_per_m"] = hi.into();
-        v["gsd_m"] = gsd.into();
-        v["gsd_source"] = gsd_source.name().into();
-        if let Some(b) = &bag_report {
+        v["gsd_m"] = o.gsd.into();
+        v["gsd_source"] = o.gsd_source.name().into();
+        if let Some(b) = &o.bag {
             v["bag"] = b.clone();
         }
         println!("{v}");
     } else {
-        if let Some(b) = &bag_report {
+        if let Some(b) = &o.bag {
             println!("{}", describe_bag(b));
         }
         println!(
@@ -255,8 +326,8 @@ pub fn run(a: &IngestArgs) -> Result<()> {
         println!(
             "wrote {} and {}{}",
             a.out.display(),
-            png.display(),
-            crate::gsd::note(gsd_source)
+            o.png.display(),
+            crate::gsd::note(o.gsd_source)
         );
     }
     Ok(())
@@ -377,7 +448,7 @@ fn measure_bag(
     Ok((m, ingest, summary))
 }
 
-/// One line on what `measure` read.
+/// One line on what `measure_bag` read.
 fn describe_bag(b: &Value) -> String {
     let dropped =
         b["before_first_pose"].as_u64().unwrap_or(0) + b["after_last_pose"].as_u64().unwrap_or(0);

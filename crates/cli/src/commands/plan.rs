@@ -185,12 +185,18 @@ pub fn run(a: &PlanArgs) -> Result<()> {
     let (planned, energies) = search(a, &map, (start, goal), &shortest, algorithm, &mut summary)?;
     let (energy, shortest_energy) =
         energies.unwrap_or((planned.stats.energy_j, shortest.stats.energy_j));
-    let savings = savings_pct(shortest_energy, energy);
-    summary["length_m"] = json!(planned.stats.length_m);
-    summary["energy_j"] = json!(energy);
-    summary["shortest_length_m"] = json!(shortest.stats.length_m);
-    summary["shortest_energy_j"] = json!(shortest_energy);
-    summary["savings_pct"] = json!(savings);
+    let compared = Compared {
+        length_m: planned.stats.length_m,
+        energy_j: energy,
+        shortest_length_m: shortest.stats.length_m,
+        shortest_energy_j: shortest_energy,
+        savings_pct: savings_pct(shortest_energy, energy),
+    };
+    summary["length_m"] = json!(compared.length_m);
+    summary["energy_j"] = json!(compared.energy_j);
+    summary["shortest_length_m"] = json!(compared.shortest_length_m);
+    summary["shortest_energy_j"] = json!(compared.shortest_energy_j);
+    summary["savings_pct"] = json!(compared.savings_pct);
     summary["path_csv"] = json!(a.out.display().to_string());
     summary["gsd_m"] = json!(gsd);
     summary["gsd_source"] = json!(gsd_source.name());
@@ -210,41 +216,8 @@ pub fn run(a: &PlanArgs) -> Result<()> {
     outputs.add_text(&a.out, &path_csv(&frame, &map, &planned.path)?)?;
     outputs.add_text(&waypoints_csv, &waypoint_csv(&frame, &waypoints))?;
     if let Some(g) = frame.georef {
-        let centres = |cells: &[(usize, usize)]| -> Vec<(f64, f64)> {
-            cells.iter().map(|&(x, y)| g.centre_of(x, y)).collect()
-        };
-        let (planned_xy, shortest_xy, waypoint_xy) = (
-            centres(&planned.path.cells),
-            centres(&shortest.path.cells),
-            centres(&waypoints),
-        );
-        let fc = feature_collection(
-            &g.crs,
-            &[
-                LineFeature {
-                    name: "energy-optimal",
-                    points: &planned_xy,
-                    properties: json!({
-                        "length_m": planned.stats.length_m,
-                        "energy_j": energy,
-                        "savings_pct": savings,
-                    }),
-                },
-                LineFeature {
-                    name: "shortest",
-                    points: &shortest_xy,
-                    properties: json!({
-                        "length_m": shortest.stats.length_m,
-                        "energy_j": shortest_energy,
-                    }),
-                },
-            ],
-            &[LineFeature {
-                name: "waypoints",
-                points: &waypoint_xy,
-                properties: json!({ "tolerance_m": a.waypoint_tolerance }),
-            }],
-        );
+        let paths = (&planned.path, &shortest.path);
+        let fc = geojson_of(a, g, paths, &waypoints, &compared);
         outputs.add_text(&geojson, &format!("{fc:#}\n"))?;
         summary["geojson"] = json!(geojson.display().to_string());
         summary["crs"] = json!(g.crs.name());
@@ -256,36 +229,103 @@ pub fn run(a: &PlanArgs) -> Result<()> {
     if a.json {
         println!("{summary}");
     } else {
-        let label = if a.budget.is_some() {
-            "within budget: "
-        } else {
-            "energy-optimal:"
-        };
-        let turns = if a.turn_cost.is_some() {
-            " (with turns)"
-        } else {
-            ""
-        };
-        println!(
-            "{label} {:.2} m, {:.1} J{turns}\nshortest:       {:.2} m, {:.1} J{turns}\nsavings:        {savings:.1} % energy",
-            planned.stats.length_m, energy, shortest.stats.length_m, shortest_energy,
-        );
-        if let Some(gap) = summary.get("optimality_gap").and_then(|g| g.as_f64()) {
-            println!(
-                "budget:         {} J ({}, gap {:.2} %)",
-                a.budget.unwrap_or(0.0),
-                summary["budget_method"].as_str().unwrap_or(""),
-                100.0 * gap
-            );
-        }
-        println!(
-            "wrote {} and {}{}",
-            a.out.display(),
-            png.display(),
-            crate::gsd::note(gsd_source)
-        );
+        print_text(a, &compared, &summary, &png, gsd_source);
     }
     Ok(())
+}
+
+/// The planned and the shortest path's figures, as reported: with --turn-cost, each path's
+/// energy includes its turns.
+struct Compared {
+    length_m: f64,
+    energy_j: f64,
+    shortest_length_m: f64,
+    shortest_energy_j: f64,
+    savings_pct: f64,
+}
+
+/// Both paths and the waypoints in the map's CRS, for GIS tools.
+fn geojson_of(
+    a: &PlanArgs,
+    g: &Georef,
+    (planned, shortest): (&Path, &Path),
+    waypoints: &[(usize, usize)],
+    c: &Compared,
+) -> serde_json::Value {
+    let centres = |cells: &[(usize, usize)]| -> Vec<(f64, f64)> {
+        cells.iter().map(|&(x, y)| g.centre_of(x, y)).collect()
+    };
+    let (planned_xy, shortest_xy, waypoint_xy) = (
+        centres(&planned.cells),
+        centres(&shortest.cells),
+        centres(waypoints),
+    );
+    feature_collection(
+        &g.crs,
+        &[
+            LineFeature {
+                name: "energy-optimal",
+                points: &planned_xy,
+                properties: json!({
+                    "length_m": c.length_m,
+                    "energy_j": c.energy_j,
+                    "savings_pct": c.savings_pct,
+                }),
+            },
+            LineFeature {
+                name: "shortest",
+                points: &shortest_xy,
+                properties: json!({
+                    "length_m": c.shortest_length_m,
+                    "energy_j": c.shortest_energy_j,
+                }),
+            },
+        ],
+        &[LineFeature {
+            name: "waypoints",
+            points: &waypoint_xy,
+            properties: json!({ "tolerance_m": a.waypoint_tolerance }),
+        }],
+    )
+}
+
+/// The summary for a person: both paths, the budget's method and gap when one was given,
+/// and what was written.
+fn print_text(
+    a: &PlanArgs,
+    c: &Compared,
+    summary: &serde_json::Value,
+    png: &std::path::Path,
+    gsd_source: crate::gsd::Source,
+) {
+    let label = if a.budget.is_some() {
+        "within budget: "
+    } else {
+        "energy-optimal:"
+    };
+    let turns = if a.turn_cost.is_some() {
+        " (with turns)"
+    } else {
+        ""
+    };
+    println!(
+        "{label} {:.2} m, {:.1} J{turns}\nshortest:       {:.2} m, {:.1} J{turns}\nsavings:        {:.1} % energy",
+        c.length_m, c.energy_j, c.shortest_length_m, c.shortest_energy_j, c.savings_pct,
+    );
+    if let Some(gap) = summary.get("optimality_gap").and_then(|g| g.as_f64()) {
+        println!(
+            "budget:         {} J ({}, gap {:.2} %)",
+            a.budget.unwrap_or(0.0),
+            summary["budget_method"].as_str().unwrap_or(""),
+            100.0 * gap
+        );
+    }
+    println!(
+        "wrote {} and {}{}",
+        a.out.display(),
+        png.display(),
+        crate::gsd::note(gsd_source)
+    );
 }
 
 /// Where path cells lie: metres from the top-left corner, and map coordinates when placed.

@@ -7,10 +7,10 @@ use crate::args::*;
 use crate::training::*;
 use anyhow::{Context, Result};
 use clap::Args;
-use energymap_data::{Environment, RobotProfile};
+use energymap_data::{ClassTable, Environment, RobotProfile, SampleConfig};
 use energymap_model::{
-    CostRandomisation, ExampleSource, RunEnv, SceneSource, SyntheticSource, UNetConfig,
-    measured_examples,
+    CostRandomisation, EpochRecord, Example, ExampleSource, RunEnv, SceneSource, SyntheticSource,
+    UNetConfig, measured_examples,
 };
 use energymap_pipeline::{Bar, TrainingRun, open_trainer};
 use rand::SeedableRng;
@@ -74,69 +74,17 @@ pub fn run(a: &TrainArgs, quiet: bool) -> Result<()> {
         Costs::Randomised => CostRandomisation::default(),
         Costs::Fixed => CostRandomisation::none(),
     };
-    let (mut source, robot, classes, what): (Box<dyn ExampleSource>, _, _, String) =
-        if let Some(env) = a.synthetic {
-            let classes = env.class_table();
-            let robot = RobotProfile::resolve(&a.robot.robot, Some(&classes))?;
-            let source = SyntheticSource {
-                generate: energymap_synthetic::generate,
-                environment: env,
-                robot: robot.clone(),
-                costs,
-                sample: sample.clone(),
-                augment: true,
-            };
-            (Box::new(source), robot, classes, env.name().to_string())
-        } else {
-            let mut scenes = Vec::new();
-            let mut classes = None;
-            for dir in &a.data {
-                let (s, c) = folder_scenes(dir, None, &sample)?;
-                scenes.extend(s);
-                classes.get_or_insert(c);
-            }
-            let classes = classes.context("--data names no folder")?;
-            let robot = RobotProfile::resolve(&a.robot.robot, Some(&classes))?;
-            let source = SceneSource {
-                scenes,
-                robot: robot.clone(),
-                costs,
-                sample: sample.clone(),
-                augment: a.augment.into(),
-            };
-            let what = a
-                .data
-                .iter()
-                .map(|d| d.display().to_string())
-                .collect::<Vec<_>>()
-                .join(", ");
-            (Box::new(source), robot, classes, what)
-        };
+    let Training {
+        mut source,
+        robot,
+        classes,
+        what,
+    } = training_source(a, &sample, costs)?;
     robot.validate()?;
     robot.class_costs(&classes)?;
-    let validation = match (&a.val, a.synthetic) {
-        (Some(dir), _) => {
-            let (scenes, _) = folder_scenes(dir, None, &sample)?;
-            measured_examples(&scenes, &robot, &sample, a.common.seed ^ 0x0076_616c)?
-        }
-        (None, Some(_)) => {
-            let mut val = SyntheticSource {
-                generate: energymap_synthetic::generate,
-                environment: a.synthetic.unwrap_or(Environment::Cornfield),
-                robot: robot.clone(),
-                costs: CostRandomisation::none(),
-                sample: sample.clone(),
-                augment: false,
-            };
-            val.draw(
-                16,
-                &mut ChaCha8Rng::seed_from_u64(a.common.seed ^ 0x0076_616c),
-            )?
-        }
-        (None, None) => Vec::new(),
-    };
+    let validation = validation_examples(a, &robot, &sample)?;
 
-    let train = train_config(&a.schedule);
+    let train = a.schedule.train_config();
     let resume = resuming(&a.out, a.resume)?;
     let mut trainer = open_trainer(&a.out, resume, &config, a.common.seed, train, &device)?
         .with_data_parallel(&devices);
@@ -161,14 +109,119 @@ pub fn run(a: &TrainArgs, quiet: bool) -> Result<()> {
     };
     let records = run.run(&mut trainer, source.as_mut())?;
     interrupted(&schedule, trainer.steps(), &a.out)?;
-    let last = records.last();
+    print_report(a, trainer.steps(), start, records.last(), quiet);
+    Ok(())
+}
+
+/// What `train` learns from: the examples, the robot resolved against their classes, and
+/// what they are, for the run's notes.
+struct Training {
+    source: Box<dyn ExampleSource>,
+    robot: RobotProfile,
+    classes: ClassTable,
+    what: String,
+}
+
+/// Fresh scenes of `--synthetic`'s environment, or crops of the `--data` folders (the
+/// first folder's classes naming the robot's costs).
+fn training_source(
+    a: &TrainArgs,
+    sample: &SampleConfig,
+    costs: CostRandomisation,
+) -> Result<Training> {
+    if let Some(env) = a.synthetic {
+        let classes = env.class_table();
+        let robot = RobotProfile::resolve(&a.robot.robot, Some(&classes))?;
+        let source = SyntheticSource {
+            generate: energymap_synthetic::generate,
+            environment: env,
+            robot: robot.clone(),
+            costs,
+            sample: sample.clone(),
+            augment: true,
+        };
+        return Ok(Training {
+            source: Box::new(source),
+            robot,
+            classes,
+            what: env.name().to_string(),
+        });
+    }
+    let mut scenes = Vec::new();
+    let mut classes = None;
+    for dir in &a.data {
+        let (s, c) = folder_scenes(dir, None, sample)?;
+        scenes.extend(s);
+        classes.get_or_insert(c);
+    }
+    let classes = classes.context("--data names no folder")?;
+    let robot = RobotProfile::resolve(&a.robot.robot, Some(&classes))?;
+    let source = SceneSource {
+        scenes,
+        robot: robot.clone(),
+        costs,
+        sample: sample.clone(),
+        augment: a.augment.into(),
+    };
+    let what = a
+        .data
+        .iter()
+        .map(|d| d.display().to_string())
+        .collect::<Vec<_>>()
+        .join(", ");
+    Ok(Training {
+        source: Box::new(source),
+        robot,
+        classes,
+        what,
+    })
+}
+
+/// The examples validated on after every epoch: `--val`'s folder, 16 fixed procedural scenes
+/// with --synthetic, or none; measured on a seed of their own, apart from training's.
+fn validation_examples(
+    a: &TrainArgs,
+    robot: &RobotProfile,
+    sample: &SampleConfig,
+) -> Result<Vec<Example>> {
+    Ok(match (&a.val, a.synthetic) {
+        (Some(dir), _) => {
+            let (scenes, _) = folder_scenes(dir, None, sample)?;
+            measured_examples(&scenes, robot, sample, a.common.seed ^ 0x0076_616c)?
+        }
+        (None, Some(_)) => {
+            let mut val = SyntheticSource {
+                generate: energymap_synthetic::generate,
+                environment: a.synthetic.unwrap_or(Environment::Cornfield),
+                robot: robot.clone(),
+                costs: CostRandomisation::none(),
+                sample: sample.clone(),
+                augment: false,
+            };
+            val.draw(
+                16,
+                &mut ChaCha8Rng::seed_from_u64(a.common.seed ^ 0x0076_616c),
+            )?
+        }
+        (None, None) => Vec::new(),
+    })
+}
+
+/// The run's result: one JSON object under --json, else two lines unless quiet.
+fn print_report(
+    a: &TrainArgs,
+    steps: u64,
+    start: Instant,
+    last: Option<&EpochRecord>,
+    quiet: bool,
+) {
     let model = a.out.join(energymap_model::WEIGHTS_FILE);
     if a.common.json {
         println!(
             "{}",
             json!({
                 "model": model.display().to_string(),
-                "steps": trainer.steps(),
+                "steps": steps,
                 "seconds": start.elapsed().as_secs_f64(),
                 "train_loss": last.map(|r| r.train_loss),
                 "val": last.and_then(|r| r.val),
@@ -178,7 +231,7 @@ pub fn run(a: &TrainArgs, quiet: bool) -> Result<()> {
     } else if !quiet {
         println!(
             "{} steps in {:.1} s, last loss {:.4}{}",
-            trainer.steps(),
+            steps,
             start.elapsed().as_secs_f64(),
             last.map_or(f64::NAN, |r| r.train_loss),
             last.and_then(|r| r.val)
@@ -190,5 +243,4 @@ pub fn run(a: &TrainArgs, quiet: bool) -> Result<()> {
             a.out.join("metrics.csv").display()
         );
     }
-    Ok(())
 }
