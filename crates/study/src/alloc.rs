@@ -3,6 +3,8 @@
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
+/// The global allocator the xtask installs: the system's, counting the heap in use and its
+/// peak for [`reset_peak`] and [`peak_since`].
 pub struct Counting;
 
 static CURRENT: AtomicUsize = AtomicUsize::new(0);

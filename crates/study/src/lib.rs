@@ -35,6 +35,7 @@ pub struct Options {
     pub full: bool,
     /// Only these experiments (all when empty).
     pub only: Vec<String>,
+    /// Seeds the dataset, the trainings and every random draw: a seed gives the same tables.
     pub seed: u64,
     /// Rerun stages even when their inputs are unchanged.
     pub force: bool,
@@ -48,7 +49,9 @@ pub struct Options {
 /// runs. The networks are part of its stage inputs, so retraining one reruns the experiments
 /// that read it.
 pub struct Experiment {
+    /// Its `--only` name, its stage record's (`stages/<name>.json`) and its log lines' prefix.
     pub name: &'static str,
+    /// The networks it reads, their checkpoints among its stage inputs.
     pub models: &'static [Model],
     run: fn(&mut Run<'_>) -> Result<Outcome>,
 }
@@ -178,20 +181,12 @@ pub fn run(args: &Options) -> Result<()> {
     let root = workspace_root();
     let out = root.join("experiments/results").join(profile);
     let data_dir = root.join("datasets/synthetic").join(profile);
-    let names: Vec<&str> = EXPERIMENTS.iter().map(|e| e.name).collect();
-    for only in &args.only {
-        anyhow::ensure!(
-            names.contains(&only.as_str()),
-            "unknown experiment '{only}'; known: {}",
-            names.join(", ")
-        );
-    }
+    check_only(args)?;
     let config = if args.full {
         DatasetConfig::paper(args.seed)
     } else {
         DatasetConfig::quick(args.seed)
     };
-    let wanted = |name: &str| args.only.is_empty() || args.only.iter().any(|o| o == name);
     let started = Instant::now();
     // Results of earlier runs stay when `--only` reruns one experiment.
     let mut results = std::fs::read_to_string(out.join("summary.json"))
@@ -199,36 +194,7 @@ pub fn run(args: &Options) -> Result<()> {
         .and_then(|t| serde_json::from_str::<Summary>(&t).ok())
         .map(|s| s.results)
         .unwrap_or_default();
-    let mut splits: Option<Vec<SplitSummary>> = None;
-    let mut net_profile = if args.full {
-        profile::Profile::full()
-    } else {
-        profile::Profile::quick()
-    };
-    if let Some(head) = args.head {
-        net_profile.net.head = head;
-    }
-    let device = energymap_model::device(&args.device)?;
-    let real_dir = std::env::var_os("ENERGYMAP_DUBAI_DIR")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| root.join("datasets/dubai-aerial"));
-    let real = real::RealImagery::open(&real_dir)?;
-    if real.is_none() {
-        println!(
-            "[real imagery] {} not found: pretraining on synthetic scenes alone, real-imagery experiments skipped",
-            real_dir.display()
-        );
-    }
-    let mut cx = context::Context::new(
-        &out,
-        net_profile,
-        config.clone(),
-        args.seed,
-        args.force,
-        device,
-        real,
-    );
-
+    let (mut cx, real_dir) = open_context(args, &root, &out, &config)?;
     // Inputs beyond the profile: the device (timings depend on it) and the real imagery.
     let extra = json!({
         "device": args.device,
@@ -239,39 +205,14 @@ pub fn run(args: &Options) -> Result<()> {
             .and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok())
             .map(|d| d.as_nanos().to_string()),
     });
-    for experiment in &EXPERIMENTS {
-        let name = experiment.name;
-        // Every experiment but the scene pictures reads the dataset, so `--only` keeps it.
-        let input_of_only = name == "dataset" && args.only.iter().any(|o| o != "scene_samples");
-        if !(wanted(name) || input_of_only) {
-            continue;
-        }
-        let t = Instant::now();
-        let record = out.join("stages").join(format!("{name}.json"));
-        let stage = (name != "dataset").then(|| {
-            let inputs = stage_inputs(experiment, &out, &cx.profile, &config, args.seed, &extra);
-            Stage::new(&record, &inputs)
-        });
-        if let Some(kept) = stage.as_ref().and_then(|s| kept_outcome(s, args.force)) {
-            results.record(kept);
-            println!("[{name}] inputs unchanged since its last run: kept (--force reruns)");
-            continue;
-        }
-        let outcome = (experiment.run)(&mut Run {
-            cx: &mut cx,
-            args,
-            out: &out,
-            splits: &mut splits,
-            data_dir: &data_dir,
-        })?;
-        if stage.is_some() {
-            // Inputs as they stand after the run: a network this experiment trained is one.
-            let inputs = stage_inputs(experiment, &out, &cx.profile, &config, args.seed, &extra);
-            Stage::new(&record, &inputs).finished(outcome_record(&outcome)?)?;
-        }
-        results.record(outcome);
-        println!("[{name}] done in {:.1} s", t.elapsed().as_secs_f64());
-    }
+    let inputs = StudyInputs {
+        args,
+        config: &config,
+        extra: &extra,
+        out: &out,
+        data_dir: &data_dir,
+    };
+    run_experiments(&inputs, &mut cx, &mut results)?;
     let model = |m: Model| {
         let path = m.checkpoint(&out);
         path.is_file().then_some(path)
@@ -301,6 +242,120 @@ pub fn run(args: &Options) -> Result<()> {
         out.display(),
         started.elapsed().as_secs_f64()
     );
+    Ok(())
+}
+
+/// Fails on an `--only` name no experiment has, before anything runs.
+fn check_only(args: &Options) -> Result<()> {
+    let names: Vec<&str> = EXPERIMENTS.iter().map(|e| e.name).collect();
+    for only in &args.only {
+        anyhow::ensure!(
+            names.contains(&only.as_str()),
+            "unknown experiment '{only}'; known: {}",
+            names.join(", ")
+        );
+    }
+    Ok(())
+}
+
+/// The experiments' shared context for `args`, and the real imagery's folder (read whether
+/// or not it is there: the stages depend on it).
+fn open_context(
+    args: &Options,
+    root: &Path,
+    out: &Path,
+    config: &DatasetConfig,
+) -> Result<(context::Context, PathBuf)> {
+    let mut net_profile = if args.full {
+        profile::Profile::full()
+    } else {
+        profile::Profile::quick()
+    };
+    if let Some(head) = args.head {
+        net_profile.net.head = head;
+    }
+    let device = energymap_model::device(&args.device)?;
+    let real_dir = std::env::var_os("ENERGYMAP_DUBAI_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| root.join("datasets/dubai-aerial"));
+    let real = real::RealImagery::open(&real_dir)?;
+    if real.is_none() {
+        println!(
+            "[real imagery] {} not found: pretraining on synthetic scenes alone, real-imagery experiments skipped",
+            real_dir.display()
+        );
+    }
+    let cx = context::Context::new(
+        out,
+        net_profile,
+        config.clone(),
+        args.seed,
+        args.force,
+        device,
+        real,
+    );
+    Ok((cx, real_dir))
+}
+
+/// What every experiment's stage reads, beyond the shared context.
+struct StudyInputs<'a> {
+    args: &'a Options,
+    config: &'a DatasetConfig,
+    /// Inputs beyond the profile (see [`stage_inputs`]).
+    extra: &'a serde_json::Value,
+    out: &'a Path,
+    data_dir: &'a Path,
+}
+
+/// Every wanted experiment in order, into `results`: kept while its stage's inputs are
+/// unchanged, else run and its stage recorded.
+fn run_experiments(
+    inputs: &StudyInputs<'_>,
+    cx: &mut context::Context,
+    results: &mut Results,
+) -> Result<()> {
+    let StudyInputs {
+        args,
+        config,
+        extra,
+        out,
+        data_dir,
+    } = *inputs;
+    let wanted = |name: &str| args.only.is_empty() || args.only.iter().any(|o| o == name);
+    let mut splits: Option<Vec<SplitSummary>> = None;
+    for experiment in &EXPERIMENTS {
+        let name = experiment.name;
+        // Every experiment but the scene pictures reads the dataset, so `--only` keeps it.
+        let input_of_only = name == "dataset" && args.only.iter().any(|o| o != "scene_samples");
+        if !(wanted(name) || input_of_only) {
+            continue;
+        }
+        let t = Instant::now();
+        let record = out.join("stages").join(format!("{name}.json"));
+        let stage = (name != "dataset").then(|| {
+            let inputs = stage_inputs(experiment, out, &cx.profile, config, args.seed, extra);
+            Stage::new(&record, &inputs)
+        });
+        if let Some(kept) = stage.as_ref().and_then(|s| kept_outcome(s, args.force)) {
+            results.record(kept);
+            println!("[{name}] inputs unchanged since its last run: kept (--force reruns)");
+            continue;
+        }
+        let outcome = (experiment.run)(&mut Run {
+            cx,
+            args,
+            out,
+            splits: &mut splits,
+            data_dir,
+        })?;
+        if stage.is_some() {
+            // Inputs as they stand after the run: a network this experiment trained is one.
+            let inputs = stage_inputs(experiment, out, &cx.profile, config, args.seed, extra);
+            Stage::new(&record, &inputs).finished(outcome_record(&outcome)?)?;
+        }
+        results.record(outcome);
+        println!("[{name}] done in {:.1} s", t.elapsed().as_secs_f64());
+    }
     Ok(())
 }
 

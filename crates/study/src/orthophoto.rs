@@ -20,17 +20,25 @@ use crate::alloc::{peak_since, reset_peak};
 /// What one streamed prediction took.
 #[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
 pub struct Figures {
+    /// The orthophoto's side (px, square).
     pub side_px: usize,
+    /// Tiles predicted.
     pub tiles: usize,
+    /// Measured pixels: the scene's transects repeated in every copy of the mosaic.
     pub measurements: usize,
+    /// Wall time of the prediction, from opening the orthophoto to the map written (s).
     pub predict_seconds: f64,
+    /// Tiles predicted per second of `predict_seconds`.
     pub tiles_per_second: f64,
     /// Heap held above what was held before the prediction.
     pub peak_heap_mib: f64,
     /// The process's resident-set high-water mark during the prediction, and its growth.
     pub peak_rss_mib: Option<f64>,
+    /// How much the resident set grew over the prediction (MiB).
     pub rss_growth_mib: Option<f64>,
+    /// The orthophoto's GeoTIFF on disk (MiB).
     pub orthophoto_mib: f64,
+    /// The map's GeoTIFF on disk (MiB).
     pub map_mib: f64,
     /// Seconds to write the synthetic orthophoto (not part of the prediction).
     pub write_orthophoto_seconds: f64,

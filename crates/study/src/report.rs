@@ -38,6 +38,7 @@ pub(crate) fn write_report(out: &Path, s: &Summary) -> Result<()> {
     synthetic_and_training(&mut r);
     transfer_and_ablations(&mut r);
     baselines_and_planning(&mut r);
+    real_imagery_and_scaling(&mut r);
     pretrained_encoder(&mut r);
     write_text(&out.join("report.md"), &r.md)?;
     Ok(())
@@ -237,12 +238,11 @@ fn transfer_and_ablations(r: &mut Report) {
     );
 }
 
+/// The head ablation, the baselines and the path planning.
 fn baselines_and_planning(r: &mut Report) {
     let heads = r.s.head_ablation.as_ref();
     let paths = r.s.path_planning.as_ref();
     let real_paths = paths.and_then(|p| p.real.as_ref());
-    let real = r.s.real_imagery.as_ref();
-    let ortho = r.s.scaling.as_ref().map(|s| &s.orthophoto);
     r.section(
         "Pooled head against the direct head",
         &[],
@@ -306,6 +306,12 @@ fn baselines_and_planning(r: &mut Report) {
             num(real_paths.map(|p| p.savings_pct_median), 1)
         ),
     );
+}
+
+/// The real held-out site and the scaling of inference and planning, after the planning.
+fn real_imagery_and_scaling(r: &mut Report) {
+    let real = r.s.real_imagery.as_ref();
+    let ortho = r.s.scaling.as_ref().map(|s| &s.orthophoto);
     r.section(
         "Real imagery: the held-out Dubai tiles (CC0)",
         &["figures/real_imagery.png"],

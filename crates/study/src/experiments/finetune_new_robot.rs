@@ -2,9 +2,12 @@
 
 use crate::models::Model;
 use anyhow::Result;
+use energymap_data::Sample;
 use energymap_eval::MapMetrics;
 use energymap_formats::io::write_png;
-use energymap_model::{Backbone, EnergyNet, LrDecay, Schedule, TrainConfig};
+use energymap_model::{
+    Backbone, EnergyNet, Example, FinetuneReport, LrDecay, Schedule, TrainConfig,
+};
 use energymap_plot::viz::{colour_map, side_by_side, stacked};
 use energymap_plot::{titled, with_colour_bar};
 use polars::prelude::*;
@@ -19,11 +22,7 @@ use crate::results::{FinetuneNewRobot, Outcome};
 pub fn finetune_new_robot(cx: &mut Context) -> Result<Outcome> {
     let t = cx.pretrained()?;
     let site = crate::context::garden(cx)?;
-    let (robot, cost, n_images) = (
-        site.robot.clone(),
-        site.robot.untraversable_cost,
-        site.images.len(),
-    );
+    let (cost, n_images) = (site.robot.untraversable_cost, site.images.len());
     let (test_samples, test) = cx.samples_and_examples("garden-test")?;
     let test = &test;
     // The new robot's own costs, batch norm frozen, steps chosen on held-out garden images
@@ -65,109 +64,16 @@ pub fn finetune_new_robot(cx: &mut Context) -> Result<Outcome> {
     )?;
     let lite_report = &lite_adapted.report;
     let lite_seconds = lite_report.seconds + lite_adapted.choice.seconds;
-    let source = site.source();
-    let schedule = Schedule {
-        steps: cx.profile.finetune_steps,
-        steps_per_epoch: 10,
-        checkpoint_every: 0,
-        time_limit: None,
-        seed: cx.seed ^ 0x6761,
-        notes: json!({ "experiment": "finetune_new_robot", "robot": robot.name }),
-        decay: LrDecay::Constant,
-        stop: Default::default(),
-    };
-    // The same images and budget from random weights (a fair learning rate for a fresh net).
-    println!("[finetune_new_robot] training from scratch on the same images and budget");
-    let fresh = EnergyNet::new(&cx.profile.net, &cx.device, cx.seed ^ 0x5c)?;
-    let (_, scratch) = energymap_model::finetune(
-        fresh,
-        &mut source.clone(),
-        TrainConfig {
-            learning_rate: cx.profile.learning_rate,
-            batch_size: cx.profile.batch,
-            ..TrainConfig::default()
-        },
-        &schedule,
-        energymap_model::RunEnv {
-            examples: test,
-            untraversable_cost: cost,
-            out_dir: None,
-            device: &cx.device,
-        },
-        &mut step_progress(cx.profile.finetune_steps),
-    )?;
-    let rows = [
-        Condition::new(
-            "pretrained (cornfield, Rover), applied directly",
-            0u32,
-            0.0,
-            0u64,
-            report.before,
-        ),
-        Condition::new(
-            "fine-tuned on the garden images",
-            n_images as u32,
-            report.seconds,
-            report.steps,
-            report.after,
-        ),
-        Condition::new(
-            "trained from scratch on the garden images",
-            n_images as u32,
-            scratch.seconds,
-            scratch.steps,
-            scratch.after,
-        ),
-        Condition::new(
-            "pretrained encoder (EfficientNet-Lite0), applied directly",
-            0u32,
-            0.0,
-            0u64,
-            lite_report.before,
-        ),
-        Condition::new(
-            "pretrained encoder (EfficientNet-Lite0), fine-tuned on the garden images",
-            n_images as u32,
-            lite_seconds,
-            lite_report.steps,
-            lite_report.after,
-        ),
-    ];
-    let mut df = df!(
-        "condition" => rows.iter().map(|r| r.name).collect::<Vec<_>>(),
-        "images" => rows.iter().map(|r| r.images).collect::<Vec<_>>(),
-        "seconds" => rows.iter().map(|r| r.seconds).collect::<Vec<_>>(),
-        "steps" => rows.iter().map(|r| r.steps).collect::<Vec<_>>(),
-        "mae_j_per_m" => rows.iter().map(|r| r.metrics.mae_j_per_m).collect::<Vec<_>>(),
-        "rmse_j_per_m" => rows.iter().map(|r| r.metrics.rmse_j_per_m).collect::<Vec<_>>(),
-        "mare" => rows.iter().map(|r| r.metrics.mare).collect::<Vec<_>>(),
-    )?;
-    energymap_formats::table::write_csv(&cx.out.join("tables/finetune_new_robot.csv"), &mut df)?;
-    // Figure: image | truth | pretrained | fine-tuned.
-    let k = test.len().min(2);
-    let before = cx.predict(&t.net, &test[..k], cost)?;
-    let after = cx.predict(&tuned, &test[..k], cost)?;
-    let mut figure = Vec::new();
-    for i in 0..k {
-        let truth = test[i].truth(cost)?.map;
-        let (lo, hi) = (100.0, 250.0);
-        figure.push(side_by_side(
-            &[
-                titled(&test_samples[i].scene.rgb, "garden image")?,
-                titled(&colour_map(&truth, lo, hi), "ground truth")?,
-                titled(&colour_map(&before[i], lo, hi), "pretrained")?,
-                titled(
-                    &with_colour_bar(&colour_map(&after[i], lo, hi), lo, hi, "e (J/m)")?,
-                    "fine-tuned",
-                )?,
-            ],
-            8,
-        ));
-    }
-    write_png(
-        &cx.out.join("figures/finetune_new_robot.png"),
-        &stacked(&figure, 8),
-    )?;
+    let scratch = train_from_scratch(cx, &site, test)?;
+    let rows = conditions(
+        n_images as u32,
+        &report,
+        &scratch,
+        lite_report,
+        lite_seconds,
+    );
+    write_table(cx, &rows)?;
+    write_figure(cx, [&t.net, &tuned], test, &test_samples, cost)?;
     cx.finetuned = Some(tuned);
     println!(
         "[finetune_new_robot] error {:.2} % -> {:.2} % in {:.0} s ({} steps; {:.0} s with the held-out check); from scratch {:.2} %",
@@ -195,6 +101,141 @@ pub fn finetune_new_robot(cx: &mut Context) -> Result<Outcome> {
         lite_mare_after: Some(lite_report.after.mare),
         lite_seconds: Some(lite_seconds),
     }))
+}
+
+/// The same images and budget from random weights: what the pretraining is worth.
+fn train_from_scratch(cx: &Context, site: &Site, test: &[Example]) -> Result<FinetuneReport> {
+    let source = site.source();
+    let schedule = Schedule {
+        steps: cx.profile.finetune_steps,
+        steps_per_epoch: 10,
+        checkpoint_every: 0,
+        time_limit: None,
+        seed: cx.seed ^ 0x6761,
+        notes: json!({ "experiment": "finetune_new_robot", "robot": site.robot.name }),
+        decay: LrDecay::Constant,
+        stop: Default::default(),
+    };
+    // The same images and budget from random weights (a fair learning rate for a fresh net).
+    println!("[finetune_new_robot] training from scratch on the same images and budget");
+    let fresh = EnergyNet::new(&cx.profile.net, &cx.device, cx.seed ^ 0x5c)?;
+    let (_, scratch) = energymap_model::finetune(
+        fresh,
+        &mut source.clone(),
+        TrainConfig {
+            learning_rate: cx.profile.learning_rate,
+            batch_size: cx.profile.batch,
+            ..TrainConfig::default()
+        },
+        &schedule,
+        energymap_model::RunEnv {
+            examples: test,
+            untraversable_cost: site.robot.untraversable_cost,
+            out_dir: None,
+            device: &cx.device,
+        },
+        &mut step_progress(cx.profile.finetune_steps),
+    )?;
+    Ok(scratch)
+}
+
+/// The table's rows: pretrained, fine-tuned and from scratch, then the pretrained encoder's
+/// two (`n_images`: the garden images learnt from).
+fn conditions(
+    n_images: u32,
+    report: &FinetuneReport,
+    scratch: &FinetuneReport,
+    lite_report: &FinetuneReport,
+    lite_seconds: f64,
+) -> [Condition; 5] {
+    [
+        Condition::new(
+            "pretrained (cornfield, Rover), applied directly",
+            0u32,
+            0.0,
+            0u64,
+            report.before,
+        ),
+        Condition::new(
+            "fine-tuned on the garden images",
+            n_images,
+            report.seconds,
+            report.steps,
+            report.after,
+        ),
+        Condition::new(
+            "trained from scratch on the garden images",
+            n_images,
+            scratch.seconds,
+            scratch.steps,
+            scratch.after,
+        ),
+        Condition::new(
+            "pretrained encoder (EfficientNet-Lite0), applied directly",
+            0u32,
+            0.0,
+            0u64,
+            lite_report.before,
+        ),
+        Condition::new(
+            "pretrained encoder (EfficientNet-Lite0), fine-tuned on the garden images",
+            n_images,
+            lite_seconds,
+            lite_report.steps,
+            lite_report.after,
+        ),
+    ]
+}
+
+/// `tables/finetune_new_robot.csv`.
+fn write_table(cx: &Context, rows: &[Condition]) -> Result<()> {
+    let mut df = df!(
+        "condition" => rows.iter().map(|r| r.name).collect::<Vec<_>>(),
+        "images" => rows.iter().map(|r| r.images).collect::<Vec<_>>(),
+        "seconds" => rows.iter().map(|r| r.seconds).collect::<Vec<_>>(),
+        "steps" => rows.iter().map(|r| r.steps).collect::<Vec<_>>(),
+        "mae_j_per_m" => rows.iter().map(|r| r.metrics.mae_j_per_m).collect::<Vec<_>>(),
+        "rmse_j_per_m" => rows.iter().map(|r| r.metrics.rmse_j_per_m).collect::<Vec<_>>(),
+        "mare" => rows.iter().map(|r| r.metrics.mare).collect::<Vec<_>>(),
+    )?;
+    energymap_formats::table::write_csv(&cx.out.join("tables/finetune_new_robot.csv"), &mut df)?;
+    Ok(())
+}
+
+/// `figures/finetune_new_robot.png`: image | truth | pretrained | fine-tuned, on the first
+/// two test images.
+fn write_figure(
+    cx: &Context,
+    [pretrained, tuned]: [&EnergyNet; 2],
+    test: &[Example],
+    test_samples: &[Sample],
+    cost: f32,
+) -> Result<()> {
+    let k = test.len().min(2);
+    let before = cx.predict(pretrained, &test[..k], cost)?;
+    let after = cx.predict(tuned, &test[..k], cost)?;
+    let mut figure = Vec::new();
+    for i in 0..k {
+        let truth = test[i].truth(cost)?.map;
+        let (lo, hi) = (100.0, 250.0);
+        figure.push(side_by_side(
+            &[
+                titled(&test_samples[i].scene.rgb, "garden image")?,
+                titled(&colour_map(&truth, lo, hi), "ground truth")?,
+                titled(&colour_map(&before[i], lo, hi), "pretrained")?,
+                titled(
+                    &with_colour_bar(&colour_map(&after[i], lo, hi), lo, hi, "e (J/m)")?,
+                    "fine-tuned",
+                )?,
+            ],
+            8,
+        ));
+    }
+    write_png(
+        &cx.out.join("figures/finetune_new_robot.png"),
+        &stacked(&figure, 8),
+    )?;
+    Ok(())
 }
 
 /// One row of `finetune_new_robot`'s table: a network, what it learnt the garden from, and its

@@ -9,7 +9,8 @@ use std::time::Instant;
 use anyhow::{Context as _, Result};
 use energymap_formats::io::write_png;
 use energymap_model::{
-    Example, LrDecay, SceneSource, Schedule, TrainConfig, Trainable, Trainer, evaluate, run,
+    EnergyNet, Example, LrDecay, SceneSource, Schedule, TrainConfig, Trainable, Trainer, evaluate,
+    run,
 };
 use energymap_plot::{LineChart, Series, line_chart};
 use polars::prelude::*;
@@ -88,132 +89,17 @@ pub fn finetune_options(cx: &mut Context) -> Result<Outcome> {
     let pretrained = cx.pretrained()?.net;
     let mut sites = vec![garden(cx)?];
     sites.extend(dubai(cx)?);
-    let steps = cx.profile.finetune_steps;
     let compared = options(cx);
     let mut rows = Vec::new();
     let mut charts = Vec::new();
     let (mut garden, mut dubai) = (None, None);
     for site in &sites {
-        // The curve's test set: a few dozen crops, so that looking every few steps stays cheap.
-        let stride = site
-            .test
-            .len()
-            .div_ceil(cx.profile.options_test_crops)
-            .max(1);
-        let test: Vec<Example> = site.test.iter().step_by(stride).cloned().collect();
-        let cost = site.robot.untraversable_cost;
-        let before = evaluate(&pretrained, &test, cost, cx.profile.batch, &cx.device)?;
-        let mut series = Vec::new();
-        let mut as_before = f64::NAN;
-        let source = site.source();
-        for (k, option) in compared.iter().enumerate() {
-            let (curve, seconds) =
-                option_curve(cx, &pretrained, option, source.clone(), &test, before.mare)?;
-            let after = curve.last().map_or(f64::NAN, |p| p.1 / 100.0);
-            let best = curve.iter().map(|p| p.1).fold(f64::INFINITY, f64::min) / 100.0;
-            println!(
-                "[finetune_options] {}: {} -> {:.2} % after {steps} steps (best {:.2} %), {:.0} s",
-                site.name,
-                option.name,
-                100.0 * after,
-                100.0 * best,
-                seconds
-            );
-            rows.push(Row {
-                site: site.name,
-                option: option.name.to_string(),
-                steps,
-                seconds,
-                before: before.mare,
-                after,
-                best,
-            });
-            if k == 0 {
-                as_before = after;
-            }
-            series.push(Series {
-                name: option.name.to_string(),
-                points: curve,
-                markers: false,
-            });
-        }
-        // The held-out check, as the study's fine-tuning runs it on this site (the same seed:
-        // the very choice `finetune_new_robot` and `real_imagery` make, run once).
-        let plan = plan(cx, site.seed);
-        let (choice, reused) =
-            cx.held_out_check(site, &plan, energymap_model::Backbone::Scratch, &mut |_| {})?;
-        // The test error of the plan's own option at the chosen step (same images and steps;
-        // the check itself never sees the test).
-        let planned = compared
-            .iter()
-            .position(|o| o.train == plan.train && o.warmup_steps == plan.warmup_steps);
-        let planned_curve = planned.and_then(|i| series.get(i)).map(|s| &s.points);
-        let chosen = planned_curve
-            .and_then(|c| c.iter().find(|p| p.0 as u64 == choice.steps))
-            .map_or(f64::NAN, |p| p.1 / 100.0);
-        let planned_after = planned_curve
-            .and_then(|c| c.last())
-            .map_or(f64::NAN, |p| p.1 / 100.0);
-        println!(
-            "[finetune_options] {}: the held-out check ({} folds; held-out error by step {}) chose {} steps ({}), test {:.2} %, in {:.0} s{}",
-            site.name,
-            plan.folds,
-            choice
-                .curve
-                .iter()
-                .map(|(s, e)| format!("{s}: {:.2} %", 100.0 * e))
-                .collect::<Vec<_>>()
-                .join(", "),
-            choice.steps,
-            if choice.kept_pretrained() {
-                "kept the pretrained network"
-            } else {
-                "fine-tunes"
-            },
-            100.0 * chosen,
-            choice.seconds,
-            if reused {
-                " (run once, for the study's own fine-tuning)"
-            } else {
-                ""
-            }
-        );
-        rows.push(Row {
-            site: site.name,
-            option: format!(
-                "held-out check ({} folds) over \"{}\"",
-                plan.folds,
-                planned.map_or("?", |i| compared[i].name)
-            ),
-            steps: choice.steps,
-            seconds: choice.seconds,
-            before: before.mare,
-            after: chosen,
-            best: chosen,
-        });
-        let found = Some(SiteOptions {
-            before: before.mare,
-            as_before,
-            planned: planned_after,
-            checked: chosen,
-            checked_steps: choice.steps,
-        });
+        let (found, chart) = compare_on_site(cx, &pretrained, &compared, site, &mut rows)?;
         match site.key {
-            "garden" => garden = found,
-            _ => dubai = found,
+            "garden" => garden = Some(found),
+            _ => dubai = Some(found),
         }
-        charts.push(line_chart(
-            &LineChart {
-                title: format!("{}: test error while fine-tuning", site.name),
-                x_label: "fine-tuning step".into(),
-                y_label: "mean absolute relative error (%)".into(),
-                series,
-                reference_lines: vec![(100.0 * before.mare, "pretrained, applied directly".into())],
-                log_y: false,
-            },
-            720,
-            440,
-        )?);
+        charts.push(chart);
     }
     let mut df = frame(&rows)?;
     energymap_formats::table::write_csv(&cx.out.join("tables/finetune_options.csv"), &mut df)?;
@@ -223,6 +109,179 @@ pub fn finetune_options(cx: &mut Context) -> Result<Outcome> {
     )?;
     let garden = garden.context("the garden site is always compared")?;
     Ok(Outcome::FinetuneOptions(FinetuneOptions { garden, dubai }))
+}
+
+/// Every option on `site`, then the held-out check, their rows into `rows`: the site's
+/// results and its chart of test error over the steps.
+fn compare_on_site(
+    cx: &mut Context,
+    pretrained: &EnergyNet,
+    compared: &[Option_],
+    site: &Site,
+    rows: &mut Vec<Row>,
+) -> Result<(SiteOptions, image::RgbImage)> {
+    // The curve's test set: a few dozen crops, so that looking every few steps stays cheap.
+    let stride = site
+        .test
+        .len()
+        .div_ceil(cx.profile.options_test_crops)
+        .max(1);
+    let test: Vec<Example> = site.test.iter().step_by(stride).cloned().collect();
+    let cost = site.robot.untraversable_cost;
+    let before = evaluate(pretrained, &test, cost, cx.profile.batch, &cx.device)?;
+    let (series, as_before) =
+        option_curves(cx, pretrained, compared, site, &test, before.mare, rows)?;
+    let checked = check_on_site(cx, compared, site, &series, before.mare, rows)?;
+    let found = SiteOptions {
+        before: before.mare,
+        as_before,
+        planned: checked.planned_after,
+        checked: checked.chosen,
+        checked_steps: checked.steps,
+    };
+    let chart = line_chart(
+        &LineChart {
+            title: format!("{}: test error while fine-tuning", site.name),
+            x_label: "fine-tuning step".into(),
+            y_label: "mean absolute relative error (%)".into(),
+            series,
+            reference_lines: vec![(100.0 * before.mare, "pretrained, applied directly".into())],
+            log_y: false,
+        },
+        720,
+        440,
+    )?;
+    Ok((found, chart))
+}
+
+/// Each option's curve on `test` (`before`: the pretrained network's error there), a row
+/// each into `rows`: the curves, and the error after the first option (as before).
+fn option_curves(
+    cx: &Context,
+    pretrained: &EnergyNet,
+    compared: &[Option_],
+    site: &Site,
+    test: &[Example],
+    before: f64,
+    rows: &mut Vec<Row>,
+) -> Result<(Vec<Series>, f64)> {
+    let steps = cx.profile.finetune_steps;
+    let mut series = Vec::new();
+    let mut as_before = f64::NAN;
+    let source = site.source();
+    for (k, option) in compared.iter().enumerate() {
+        let (curve, seconds) = option_curve(cx, pretrained, option, source.clone(), test, before)?;
+        let after = curve.last().map_or(f64::NAN, |p| p.1 / 100.0);
+        let best = curve.iter().map(|p| p.1).fold(f64::INFINITY, f64::min) / 100.0;
+        println!(
+            "[finetune_options] {}: {} -> {:.2} % after {steps} steps (best {:.2} %), {:.0} s",
+            site.name,
+            option.name,
+            100.0 * after,
+            100.0 * best,
+            seconds
+        );
+        rows.push(Row {
+            site: site.name,
+            option: option.name.to_string(),
+            steps,
+            seconds,
+            before,
+            after,
+            best,
+        });
+        if k == 0 {
+            as_before = after;
+        }
+        series.push(Series {
+            name: option.name.to_string(),
+            points: curve,
+            markers: false,
+        });
+    }
+    Ok((series, as_before))
+}
+
+/// What the held-out check chose on a site, and the test errors (fractions) of the plan's own
+/// option there.
+struct Checked {
+    /// At the chosen step.
+    chosen: f64,
+    /// After all the steps.
+    planned_after: f64,
+    /// The steps chosen.
+    steps: u64,
+}
+
+/// The held-out check, as the study's fine-tuning runs it on `site`, scored on the curve of
+/// the plan's own option among `series`; its row into `rows`.
+fn check_on_site(
+    cx: &mut Context,
+    compared: &[Option_],
+    site: &Site,
+    series: &[Series],
+    before: f64,
+    rows: &mut Vec<Row>,
+) -> Result<Checked> {
+    // The held-out check, as the study's fine-tuning runs it on this site (the same seed:
+    // the very choice `finetune_new_robot` and `real_imagery` make, run once).
+    let plan = plan(cx, site.seed);
+    let (choice, reused) =
+        cx.held_out_check(site, &plan, energymap_model::Backbone::Scratch, &mut |_| {})?;
+    // The test error of the plan's own option at the chosen step (same images and steps;
+    // the check itself never sees the test).
+    let planned = compared
+        .iter()
+        .position(|o| o.train == plan.train && o.warmup_steps == plan.warmup_steps);
+    let planned_curve = planned.and_then(|i| series.get(i)).map(|s| &s.points);
+    let chosen = planned_curve
+        .and_then(|c| c.iter().find(|p| p.0 as u64 == choice.steps))
+        .map_or(f64::NAN, |p| p.1 / 100.0);
+    let planned_after = planned_curve
+        .and_then(|c| c.last())
+        .map_or(f64::NAN, |p| p.1 / 100.0);
+    println!(
+        "[finetune_options] {}: the held-out check ({} folds; held-out error by step {}) chose {} steps ({}), test {:.2} %, in {:.0} s{}",
+        site.name,
+        plan.folds,
+        choice
+            .curve
+            .iter()
+            .map(|(s, e)| format!("{s}: {:.2} %", 100.0 * e))
+            .collect::<Vec<_>>()
+            .join(", "),
+        choice.steps,
+        if choice.kept_pretrained() {
+            "kept the pretrained network"
+        } else {
+            "fine-tunes"
+        },
+        100.0 * chosen,
+        choice.seconds,
+        if reused {
+            " (run once, for the study's own fine-tuning)"
+        } else {
+            ""
+        }
+    );
+    rows.push(Row {
+        site: site.name,
+        option: format!(
+            "held-out check ({} folds) over \"{}\"",
+            plan.folds,
+            planned.map_or("?", |i| compared[i].name)
+        ),
+        steps: choice.steps,
+        seconds: choice.seconds,
+        before,
+        after: chosen,
+        best: chosen,
+    });
+    Ok(Checked {
+        chosen,
+        planned_after,
+        steps: choice.steps,
+    })
 }
 
 /// One option's test-error curve (step, %) from the pretrained network (`before`, its error)

@@ -49,50 +49,12 @@ pub fn path_planning(cx: &mut Context) -> Result<Outcome> {
     let mut figures = Vec::new();
     let mut scenes: Vec<&str> = Vec::new();
     for encoder in [Backbone::Scratch, Backbone::EfficientNetLite0] {
-        let pretrained = cx.pretrained_on(encoder)?.net;
-        let garden = cx.garden_net_on(encoder)?;
-        let mut sets = Vec::new();
-        for (scene, split, net) in [
-            ("cornfield", "cornfield-val", &pretrained),
-            ("garden", "garden-test", &garden),
-        ] {
-            let (samples, maps) = predicted_maps(cx, split, net)?;
-            sets.push((scene, samples, maps, cx.dataset.robot_of(split)?));
-        }
-        if let Some((samples, maps, robot)) = real_maps(cx, encoder)? {
-            sets.push(("real", samples, maps, robot));
-        }
+        let sets = scene_sets(cx, encoder)?;
         scenes = sets.iter().map(|s| s.0).collect();
         for (scene, samples, maps, robot) in &sets {
-            let scene = *scene;
-            let gsd = cx.dataset.sample.logging.gsd_m as f64;
-            let mut rng = ChaCha8Rng::seed_from_u64(cx.seed ^ 0x7061_7468 ^ scene.len() as u64);
-            let mut tries = 0;
-            // The figure shows the pair where the true map offers most over the shortest path
-            // (then where the predicted map saves most): a pair on uniform ground shows nothing.
-            let mut best_figure: Option<((f64, f64), image::RgbImage)> = None;
-            let planned = |results: &Vec<(Backbone, PairResult)>| {
-                results
-                    .iter()
-                    .filter(|(e, r)| r.scene == scene && *e == encoder)
-                    .count()
-            };
-            while planned(&results) < cx.profile.path_pairs && tries < 50 * cx.profile.path_pairs {
-                tries += 1;
-                let k = rng.random_range(0..samples.len());
-                let s = &samples[k];
-                let Some(r) = plan_pair(scene, k, s, &maps[k], robot, gsd, &mut rng)? else {
-                    continue;
-                };
-                let (r, img) = r;
-                let score = (r.possible_pct, r.savings_pct);
-                if best_figure.as_ref().is_none_or(|(v, _)| score > *v) {
-                    best_figure = Some((score, img));
-                }
-                results.push((encoder, r));
-            }
+            let figure = plan_scene(cx, encoder, scene, samples, maps, robot, &mut results)?;
             // The figures stay those of the scratch-encoder maps they always showed.
-            if let (Backbone::Scratch, Some((_, img))) = (encoder, best_figure) {
+            if let (Backbone::Scratch, Some(img)) = (encoder, figure) {
                 figures.push((format!("path_planning_{scene}"), img));
             }
         }
@@ -100,9 +62,84 @@ pub fn path_planning(cx: &mut Context) -> Result<Outcome> {
     anyhow::ensure!(!results.is_empty(), "no start/goal pair could be planned");
     let encoders: Vec<&str> = results.iter().map(|(e, _)| e.name()).collect();
     let results: Vec<&PairResult> = results.iter().map(|(_, r)| r).collect();
+    write_pairs_table(cx, &results, &encoders)?;
+    // Summary per encoder and scene.
+    let summary = Summary::of(&results, &encoders, &scenes);
+    summary.write(cx)?;
+    write_distribution(cx, &results, &encoders)?;
+    for (name, img) in figures {
+        write_png(&cx.out.join(format!("figures/{name}.png")), &img)?;
+    }
+    Ok(summary.outcome(&scenes))
+}
+
+/// A scene's test images, the maps of the network on `encoder` and the robot measuring them.
+type SceneSet = (&'static str, Vec<Sample>, Vec<EnergyMap>, RobotProfile);
+
+/// The scenes planned on with `encoder`'s maps: the cornfield (pretrained), the garden and,
+/// when the real imagery is there, the real site (both fine-tuned there).
+fn scene_sets(cx: &mut Context, encoder: Backbone) -> Result<Vec<SceneSet>> {
+    let pretrained = cx.pretrained_on(encoder)?.net;
+    let garden = cx.garden_net_on(encoder)?;
+    let mut sets = Vec::new();
+    for (scene, split, net) in [
+        ("cornfield", "cornfield-val", &pretrained),
+        ("garden", "garden-test", &garden),
+    ] {
+        let (samples, maps) = predicted_maps(cx, split, net)?;
+        sets.push((scene, samples, maps, cx.dataset.robot_of(split)?));
+    }
+    if let Some((samples, maps, robot)) = real_maps(cx, encoder)? {
+        sets.push(("real", samples, maps, robot));
+    }
+    Ok(sets)
+}
+
+/// Draws pairs on one scene until the profile's count is planned (or too many draws failed),
+/// into `results`; the pair the figure shows.
+fn plan_scene(
+    cx: &Context,
+    encoder: Backbone,
+    scene: &str,
+    samples: &[Sample],
+    maps: &[EnergyMap],
+    robot: &RobotProfile,
+    results: &mut Vec<(Backbone, PairResult)>,
+) -> Result<Option<image::RgbImage>> {
+    let gsd = cx.dataset.sample.logging.gsd_m as f64;
+    let mut rng = ChaCha8Rng::seed_from_u64(cx.seed ^ 0x7061_7468 ^ scene.len() as u64);
+    let mut tries = 0;
+    // The figure shows the pair where the true map offers most over the shortest path
+    // (then where the predicted map saves most): a pair on uniform ground shows nothing.
+    let mut best_figure: Option<((f64, f64), image::RgbImage)> = None;
+    let planned = |results: &Vec<(Backbone, PairResult)>| {
+        results
+            .iter()
+            .filter(|(e, r)| r.scene == scene && *e == encoder)
+            .count()
+    };
+    while planned(results) < cx.profile.path_pairs && tries < 50 * cx.profile.path_pairs {
+        tries += 1;
+        let k = rng.random_range(0..samples.len());
+        let s = &samples[k];
+        let Some(r) = plan_pair(scene, k, s, &maps[k], robot, gsd, &mut rng)? else {
+            continue;
+        };
+        let (r, img) = r;
+        let score = (r.possible_pct, r.savings_pct);
+        if best_figure.as_ref().is_none_or(|(v, _)| score > *v) {
+            best_figure = Some((score, img));
+        }
+        results.push((encoder, r));
+    }
+    Ok(best_figure.map(|(_, img)| img))
+}
+
+/// `tables/path_planning.csv`: every pair planned, with the encoder of its map.
+fn write_pairs_table(cx: &Context, results: &[&PairResult], encoders: &[&str]) -> Result<()> {
     let col = |f: fn(&PairResult) -> f64| results.iter().map(|r| f(r)).collect::<Vec<f64>>();
     let mut df = df!(
-        "encoder" => encoders.clone(),
+        "encoder" => encoders.to_vec(),
         "scene" => results.iter().map(|r| r.scene.clone()).collect::<Vec<_>>(),
         "image" => results.iter().map(|r| r.image as u32).collect::<Vec<_>>(),
         "start_x" => results.iter().map(|r| r.start.0 as u32).collect::<Vec<_>>(),
@@ -119,31 +156,14 @@ pub fn path_planning(cx: &mut Context) -> Result<Outcome> {
         "regret_pct" => col(|r| r.regret_pct),
     )?;
     energymap_formats::table::write_csv(&cx.out.join("tables/path_planning.csv"), &mut df)?;
-    // Summary per encoder and scene.
-    let mut summary = Summary::default();
-    for encoder in [Backbone::Scratch, Backbone::EfficientNetLite0] {
-        for scene in scenes.iter().copied().chain(["all"]) {
-            let rs: Vec<&PairResult> = results
-                .iter()
-                .zip(&encoders)
-                .filter(|(r, e)| **e == encoder.name() && (scene == "all" || r.scene == scene))
-                .map(|(r, _)| *r)
-                .collect();
-            summary.push(encoder, scene, &rs);
-        }
-    }
-    let mut df = df!(
-        "encoder" => summary.encoder.iter().map(|e| e.name()).collect::<Vec<_>>(),
-        "scene" => summary.scene.clone(), "pairs" => summary.pairs.clone(),
-        "median_savings_pct" => summary.savings.clone(),
-        "mean_savings_pct" => summary.mean_savings.clone(),
-        "median_true_map_savings_pct" => summary.possible.clone(),
-        "median_regret_pct" => summary.regret.clone(),
-    )?;
-    energymap_formats::table::write_csv(&cx.out.join("tables/path_planning_summary.csv"), &mut df)?;
+    Ok(())
+}
+
+/// `figures/path_distribution.png`: the savings and regrets of the scratch encoder's pairs.
+fn write_distribution(cx: &Context, results: &[&PairResult], encoders: &[&str]) -> Result<()> {
     let scratch: Vec<&PairResult> = results
         .iter()
-        .zip(&encoders)
+        .zip(encoders)
         .filter(|(_, e)| **e == Backbone::Scratch.name())
         .map(|(r, _)| *r)
         .collect();
@@ -173,44 +193,7 @@ pub fn path_planning(cx: &mut Context) -> Result<Outcome> {
             8,
         ),
     )?;
-    for (name, img) in figures {
-        write_png(&cx.out.join(format!("figures/{name}.png")), &img)?;
-    }
-    let row = |encoder: Backbone, scene: &str| summary.index(encoder, scene);
-    // Every encoder has its "all" row, pushed above.
-    let all = row(Backbone::Scratch, "all").unwrap_or(0);
-    let lite = row(Backbone::EfficientNetLite0, "all").unwrap_or(0);
-    println!(
-        "[path_planning] {} pairs: median savings {:.1} % (planning on the true map: {:.1} %), median regret {:.1} %; on the pretrained encoder's maps ({} pairs) savings {:.1} %, regret {:.1} %",
-        summary.pairs[all],
-        summary.savings[all],
-        summary.possible[all],
-        summary.regret[all],
-        summary.pairs[lite],
-        summary.savings[lite],
-        summary.regret[lite],
-    );
-    let real_of = |encoder| {
-        row(encoder, "real")
-            .filter(|_| scenes.contains(&"real"))
-            .map(|i| RealPaths {
-                regret_pct_median: summary.regret[i],
-                savings_pct_median: summary.savings[i],
-            })
-    };
-    Ok(Outcome::PathPlanning(PathPlanning {
-        pairs: summary.pairs[all] as usize,
-        savings_pct_median: summary.savings[all],
-        regret_pct_median: summary.regret[all],
-        true_map_savings_pct_median: summary.possible[all],
-        real: real_of(Backbone::Scratch),
-        lite: Some(PathsOnEncoder {
-            pairs: summary.pairs[lite] as usize,
-            savings_pct_median: summary.savings[lite],
-            regret_pct_median: summary.regret[lite],
-            real: real_of(Backbone::EfficientNetLite0),
-        }),
-    }))
+    Ok(())
 }
 
 /// The summary table's columns, a row per encoder and scene.
@@ -226,6 +209,23 @@ struct Summary {
 }
 
 impl Summary {
+    /// A row per encoder and scene of `scenes`, then one over all its scenes.
+    fn of(results: &[&PairResult], encoders: &[&str], scenes: &[&str]) -> Self {
+        let mut summary = Summary::default();
+        for encoder in [Backbone::Scratch, Backbone::EfficientNetLite0] {
+            for scene in scenes.iter().copied().chain(["all"]) {
+                let rs: Vec<&PairResult> = results
+                    .iter()
+                    .zip(encoders)
+                    .filter(|(r, e)| **e == encoder.name() && (scene == "all" || r.scene == scene))
+                    .map(|(r, _)| *r)
+                    .collect();
+                summary.push(encoder, scene, &rs);
+            }
+        }
+        summary
+    }
+
     fn push(&mut self, encoder: Backbone, scene: &str, rs: &[&PairResult]) {
         let of = |f: fn(&PairResult) -> f64| rs.iter().map(|r| f(r)).collect::<Vec<f64>>();
         let s = of(|r| r.savings_pct);
@@ -244,6 +244,62 @@ impl Summary {
     fn index(&self, encoder: Backbone, scene: &str) -> Option<usize> {
         (0..self.scene.len()).find(|&i| self.encoder[i] == encoder && self.scene[i] == scene)
     }
+
+    /// `tables/path_planning_summary.csv`.
+    fn write(&self, cx: &Context) -> Result<()> {
+        let mut df = df!(
+            "encoder" => self.encoder.iter().map(|e| e.name()).collect::<Vec<_>>(),
+            "scene" => self.scene.clone(), "pairs" => self.pairs.clone(),
+            "median_savings_pct" => self.savings.clone(),
+            "mean_savings_pct" => self.mean_savings.clone(),
+            "median_true_map_savings_pct" => self.possible.clone(),
+            "median_regret_pct" => self.regret.clone(),
+        )?;
+        energymap_formats::table::write_csv(
+            &cx.out.join("tables/path_planning_summary.csv"),
+            &mut df,
+        )?;
+        Ok(())
+    }
+
+    /// The log's line and the experiment's results (the real site's when `scenes` has it).
+    fn outcome(&self, scenes: &[&str]) -> Outcome {
+        let row = |encoder: Backbone, scene: &str| self.index(encoder, scene);
+        // Every encoder has its "all" row, pushed by `Summary::of`.
+        let all = row(Backbone::Scratch, "all").unwrap_or(0);
+        let lite = row(Backbone::EfficientNetLite0, "all").unwrap_or(0);
+        println!(
+            "[path_planning] {} pairs: median savings {:.1} % (planning on the true map: {:.1} %), median regret {:.1} %; on the pretrained encoder's maps ({} pairs) savings {:.1} %, regret {:.1} %",
+            self.pairs[all],
+            self.savings[all],
+            self.possible[all],
+            self.regret[all],
+            self.pairs[lite],
+            self.savings[lite],
+            self.regret[lite],
+        );
+        let real_of = |encoder| {
+            row(encoder, "real")
+                .filter(|_| scenes.contains(&"real"))
+                .map(|i| RealPaths {
+                    regret_pct_median: self.regret[i],
+                    savings_pct_median: self.savings[i],
+                })
+        };
+        Outcome::PathPlanning(PathPlanning {
+            pairs: self.pairs[all] as usize,
+            savings_pct_median: self.savings[all],
+            regret_pct_median: self.regret[all],
+            true_map_savings_pct_median: self.possible[all],
+            real: real_of(Backbone::Scratch),
+            lite: Some(PathsOnEncoder {
+                pairs: self.pairs[lite] as usize,
+                savings_pct_median: self.savings[lite],
+                regret_pct_median: self.regret[lite],
+                real: real_of(Backbone::EfficientNetLite0),
+            }),
+        })
+    }
 }
 
 /// A judged pair and its figure.
@@ -261,7 +317,7 @@ fn plan_pair(
     gsd: f64,
     rng: &mut ChaCha8Rng,
 ) -> Result<Option<JudgedPair>> {
-    let (truth, rgb) = (&sample.true_energy, &sample.scene.rgb);
+    let truth = &sample.true_energy;
     let (w, h) = (truth.width(), truth.height());
     let blocked = Untraversable {
         nan: true,
@@ -299,64 +355,8 @@ fn plan_pair(
     let (ol, oj) = judge(&optimal.path, rng)?;
     let (sl, sj) = judge(&shortest.path, rng)?;
     let (_, bj) = judge(&best.path, rng)?;
-    let figure = {
-        let mut img = rgb.clone();
-        let paths = [
-            (shortest.path.cells.as_slice(), [255, 255, 255]),
-            (best.path.cells.as_slice(), [0, 200, 255]),
-            (optimal.path.cells.as_slice(), [230, 20, 20]),
-        ];
-        // Each path outlined in black first, so white and cyan show on light ground too.
-        for &(cells, _) in &paths {
-            draw_paths(&mut img, &[(cells, [0, 0, 0])], 1);
-        }
-        draw_paths(&mut img, &paths, 0);
-        let img = image::imageops::resize(
-            &img,
-            img.width() * 2,
-            img.height() * 2,
-            image::imageops::FilterType::Nearest,
-        );
-        // The true map priced as the judge prices it, so every path has a profile.
-        let priced = CostMap::new(
-            truth,
-            gsd,
-            Untraversable {
-                policy: BlockedPolicy::HighCost(robot.untraversable_cost),
-                ..blocked
-            },
-        )?;
-        let profile = |p: &GridPath, name: &str| -> Result<Series> {
-            Ok(Series {
-                name: name.into(),
-                points: priced
-                    .profile(p)?
-                    .iter()
-                    .map(|q| (q.distance_m, q.e_j_per_m))
-                    .collect(),
-                markers: false,
-            })
-        };
-        let chart = LineChart {
-            title: format!("true e along the paths ({scene})"),
-            x_label: "distance from the start (m)".into(),
-            y_label: "e (J/m)".into(),
-            series: vec![
-                profile(&optimal.path, "energy-optimal on the predicted map")?,
-                profile(&shortest.path, "shortest")?,
-                profile(&best.path, "energy-optimal on the true map")?,
-            ],
-            reference_lines: vec![],
-            log_y: false,
-        };
-        side_by_side(
-            &[
-                titled(&img, "red: on prediction, white: shortest, cyan: on truth")?,
-                line_chart(&chart, 720, img.height().max(360))?,
-            ],
-            8,
-        )
-    };
+    let paths = [&optimal.path, &shortest.path, &best.path];
+    let figure = pair_figure(scene, sample, robot, gsd, blocked, paths)?;
     Ok(Some((
         PairResult {
             scene: scene.into(),
@@ -374,4 +374,74 @@ fn plan_pair(
         },
         figure,
     )))
+}
+
+/// The pair's figure: the `[optimal, shortest, best]` paths over the sample's image, beside
+/// the true e along each (untraversable ground priced as the judge prices it, `blocked`
+/// otherwise).
+fn pair_figure(
+    scene: &str,
+    sample: &Sample,
+    robot: &RobotProfile,
+    gsd: f64,
+    blocked: Untraversable,
+    [optimal, shortest, best]: [&GridPath; 3],
+) -> Result<image::RgbImage> {
+    let (truth, rgb) = (&sample.true_energy, &sample.scene.rgb);
+    let mut img = rgb.clone();
+    let paths = [
+        (shortest.cells.as_slice(), [255, 255, 255]),
+        (best.cells.as_slice(), [0, 200, 255]),
+        (optimal.cells.as_slice(), [230, 20, 20]),
+    ];
+    // Each path outlined in black first, so white and cyan show on light ground too.
+    for &(cells, _) in &paths {
+        draw_paths(&mut img, &[(cells, [0, 0, 0])], 1);
+    }
+    draw_paths(&mut img, &paths, 0);
+    let img = image::imageops::resize(
+        &img,
+        img.width() * 2,
+        img.height() * 2,
+        image::imageops::FilterType::Nearest,
+    );
+    // The true map priced as the judge prices it, so every path has a profile.
+    let priced = CostMap::new(
+        truth,
+        gsd,
+        Untraversable {
+            policy: BlockedPolicy::HighCost(robot.untraversable_cost),
+            ..blocked
+        },
+    )?;
+    let profile = |p: &GridPath, name: &str| -> Result<Series> {
+        Ok(Series {
+            name: name.into(),
+            points: priced
+                .profile(p)?
+                .iter()
+                .map(|q| (q.distance_m, q.e_j_per_m))
+                .collect(),
+            markers: false,
+        })
+    };
+    let chart = LineChart {
+        title: format!("true e along the paths ({scene})"),
+        x_label: "distance from the start (m)".into(),
+        y_label: "e (J/m)".into(),
+        series: vec![
+            profile(optimal, "energy-optimal on the predicted map")?,
+            profile(shortest, "shortest")?,
+            profile(best, "energy-optimal on the true map")?,
+        ],
+        reference_lines: vec![],
+        log_y: false,
+    };
+    Ok(side_by_side(
+        &[
+            titled(&img, "red: on prediction, white: shortest, cyan: on truth")?,
+            line_chart(&chart, 720, img.height().max(360))?,
+        ],
+        8,
+    ))
 }
