@@ -49,6 +49,24 @@ pub fn read_energy_map(path: &Path, cap: MemoryCap) -> Result<PlacedMap> {
 
 /// Writes an in-memory energy map, placed like `georef` when the format can carry it,
 /// atomically.
+///
+/// ```
+/// use energymap_geo::{Crs, GeoTransform, Georef, MemoryCap, read_energy_map, write_energy_map};
+/// use energymap_grid::Grid;
+/// let dir = tempfile::tempdir().unwrap();
+/// let path = dir.path().join("map.tif");
+/// // 0.5 m pixels in UTM zone 40N; NaN where the robot cannot drive.
+/// let georef = Georef::from_transform(
+///     GeoTransform::north_up(500_000.0, 2_800_000.0, 0.5),
+///     Crs::epsg(32640).unwrap(),
+/// );
+/// let map = Grid::from_fn(64, 32, |x, _| if x < 8 { f32::NAN } else { 150.0 });
+/// write_energy_map(&path, &map, Some(&georef)).unwrap();
+/// let back = read_energy_map(&path, MemoryCap::default()).unwrap();
+/// assert!(back.map.get(0, 0).is_nan());
+/// assert_eq!(*back.map.get(10, 0), 150.0);
+/// assert_eq!(back.georef.unwrap().crs.epsg, Some(32640));
+/// ```
 pub fn write_energy_map(path: &Path, map: &Grid<f32>, georef: Option<&Georef>) -> Result<()> {
     let mut set = OutputSet::new();
     add_energy_map(&mut set, path, map, georef)?;

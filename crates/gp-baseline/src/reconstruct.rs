@@ -120,6 +120,22 @@ pub struct Reconstruction {
 }
 
 /// Reconstructs a `width x height` map (the measurements' image size) at `gsd_m` m/px.
+///
+/// ```
+/// use energymap_data::{Measurement, Measurements};
+/// use energymap_gp_baseline::{ReconstructOptions, reconstruct};
+/// // Two transects across a 40 x 40 px image: dirt (120 J/m) on the left, grass (180 J/m) on
+/// // the right.
+/// let points = (0..40)
+///     .flat_map(|i| [(i, 10), (20, i)])
+///     .map(|(x, y)| Measurement { x, y, e: if x < 20 { 120.0 } else { 180.0 }, length_px: 1.0 })
+///     .collect();
+/// let m = Measurements::new(40, 40, points).unwrap();
+/// let r = reconstruct(&m, 0.1, &ReconstructOptions::default()).unwrap();
+/// let (left, right) = (*r.map.mean.get(5, 11), *r.map.mean.get(35, 11));
+/// assert!(left < right, "{left} {right}");
+/// assert_eq!(r.method.name(), "exact");
+/// ```
 pub fn reconstruct(
     measurements: &Measurements,
     gsd_m: f64,

@@ -64,6 +64,14 @@ pub struct LineChart {
 /// `picture` with a vertical colour bar on its right: viridis over `[lo, hi]`, ticks in the
 /// unit named by `label` (e.g. "e (J/m)").
 /// Pictures under 256 px are enlarged by a whole factor (nearest neighbour) to stay legible.
+///
+/// ```
+/// use energymap_grid::Grid;
+/// use energymap_plot::{viz::colour_map, with_colour_bar};
+/// let map = Grid::from_fn(300, 200, |x, _| 100.0 + x as f32 / 2.0);
+/// let picture = with_colour_bar(&colour_map(&map, 100.0, 250.0), 100.0, 250.0, "e (J/m)").unwrap();
+/// assert!(picture.width() > 300 && picture.height() >= 200);
+/// ```
 pub fn with_colour_bar(picture: &RgbImage, lo: f32, hi: f32, label: &str) -> Result<RgbImage> {
     let side = picture.width().max(picture.height()).max(1);
     let enlarged;
@@ -145,6 +153,26 @@ pub fn titled(picture: &RgbImage, title: &str) -> Result<RgbImage> {
 }
 
 /// A line chart whose axes take `width` x `height` px, its legend in rows below them.
+///
+/// ```
+/// use energymap_plot::{LineChart, Series, line_chart};
+/// let chart = LineChart {
+///     title: "Validation error".into(),
+///     x_label: "step".into(),
+///     y_label: "error (%)".into(),
+///     series: vec![Series {
+///         name: "early fusion".into(),
+///         points: vec![(0.0, 20.0), (500.0, 4.0), (1000.0, 2.5)],
+///         markers: false,
+///     }],
+///     reference_lines: vec![(2.0, "the reference's 2 %".into())],
+///     log_y: false,
+/// };
+/// let picture = line_chart(&chart, 480, 320).unwrap();
+/// // The legend sits below the axes, so the picture is taller than they are.
+/// assert_eq!(picture.width(), 480);
+/// assert!(picture.height() > 320);
+/// ```
 pub fn line_chart(chart: &LineChart, width: u32, height: u32) -> Result<RgbImage> {
     let all: Vec<(f64, f64)> = chart
         .series

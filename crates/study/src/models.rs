@@ -6,6 +6,19 @@ use std::path::{Path, PathBuf};
 use energymap_model::WEIGHTS_FILE;
 
 /// A network of the study, by what it is trained for.
+///
+/// ```
+/// use std::path::Path;
+/// use energymap_study::{EXPERIMENTS, Model};
+/// let out = Path::new("experiments/results/quick");
+/// assert_eq!(
+///     Model::Early.checkpoint(out),
+///     Path::new("experiments/results/quick/models/early/model.bpk")
+/// );
+/// // Every experiment names the networks it reads, so retraining one reruns just those.
+/// let fusion = EXPERIMENTS.iter().find(|e| e.name == "fusion_ablation").unwrap();
+/// assert!(fusion.models.contains(&Model::Late));
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Model {
     /// The early-fusion network pretrained on the cornfield and the real pretraining tiles.

@@ -24,6 +24,21 @@ use energymap_grid::Grid;
 /// A generated scene of `environment`, driven by `robot` along fresh transects, with its
 /// ground truth. A traversable class the transects missed gets the robot's own cost, and is
 /// listed in `truth.unmeasured`.
+///
+/// ```
+/// use energymap_data::{Environment, RobotProfile, SampleConfig};
+/// use energymap_synthetic::generate_sample;
+/// let rover = RobotProfile::builtin("rover").unwrap();
+/// let config = SampleConfig { size: 128, ..SampleConfig::default() };
+/// let s = generate_sample(Environment::Cornfield, &rover, &config, 3).unwrap();
+/// // The reference's sparse transects: a few percent of the pixels at most.
+/// assert!(s.coverage.fraction() < 0.05);
+/// // Each measured class gets its E/L; the Rover's dirt is cheaper than its grass.
+/// let e = |name| s.truth.classes.iter().find(|c| c.class == name).and_then(|c| c.value);
+/// if let (Some(dirt), Some(grass)) = (e("dirt"), e("grass")) {
+///     assert!(dirt < grass);
+/// }
+/// ```
 pub fn generate_sample(
     environment: Environment,
     robot: &RobotProfile,

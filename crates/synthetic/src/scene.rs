@@ -17,6 +17,16 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 
 /// Generates a `width` x `height` scene; the same arguments always give the same scene.
+///
+/// ```
+/// use energymap_data::Environment;
+/// use energymap_synthetic::generate;
+/// let a = generate(Environment::Cornfield, 96, 64, 7);
+/// assert_eq!(a.rgb.dimensions(), (96, 64));
+/// assert_eq!((a.labels.width(), a.labels.height()), (96, 64));
+/// // Deterministic given the seed.
+/// assert_eq!(a.rgb, generate(Environment::Cornfield, 96, 64, 7).rgb);
+/// ```
 pub fn generate(environment: Environment, width: usize, height: usize, seed: u64) -> Scene {
     // Each environment draws from its own stream, so equal seeds give unrelated layouts.
     let salt = match environment {

@@ -1,1 +1,1 @@
-//! Feature unification for the workspace's binaries; no code. See `Cargo.toml`.
+//! Feature unification for the workspace (cargo-hakari); no code. See `Cargo.toml`.
