@@ -14,7 +14,6 @@ mod real;
 mod report;
 pub mod results;
 pub mod results_page;
-mod scale_change;
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;

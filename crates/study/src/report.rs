@@ -460,8 +460,8 @@ fn pretrained_encoder(r: &mut Report) {
 
 /// The real held-out error by test-imagery scale, a row per network.
 fn scale_table(rows: &[crate::results::ScaleChange]) -> String {
-    let factors: Vec<f64> = crate::scale_change::FACTORS.to_vec();
-    let names = crate::scale_change::networks(rows);
+    let factors: Vec<f64> = crate::experiments::real_imagery::scale_change::FACTORS.to_vec();
+    let names = crate::experiments::real_imagery::scale_change::networks(rows);
     if names.is_empty() {
         return String::new();
     }

@@ -375,7 +375,7 @@ pub struct RealImagery {
     /// The same site on the network with the ImageNet-pretrained encoder.
     #[serde(default)]
     pub lite: Option<RealEncoder>,
-    /// The networks on the held-out test images resampled by [`crate::scale_change::FACTORS`].
+    /// The networks on the held-out test images resampled by [`crate::experiments::real_imagery::scale_change::FACTORS`].
     #[serde(default)]
     pub scale_change: Vec<ScaleChange>,
 }

@@ -8,9 +8,9 @@ use energymap_model::{EnergyNet, measured_samples};
 use energymap_plot::{LineChart, Series, line_chart};
 use polars::prelude::*;
 
+use super::scores::{real_scores_of, wrong_traversability};
 use crate::context::Context;
 use crate::context::Site;
-use crate::experiments::real_imagery::{real_scores_of, wrong_traversability};
 use crate::results::ScaleChange;
 
 /// Resampling factors of the test images' pixel size (2: twice the pixels per ground metre,
