@@ -73,13 +73,26 @@ pub fn truth_of(t: &TargetPlanes<'_>, untraversable_cost: f32) -> Truth {
 /// Why metrics could not be computed.
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum MetricsError {
+    /// The prediction, or a mask, is not the size of the ground truth (or of the held-out
+    /// measurements).
     #[error("prediction is {pred:?} but ground truth is {truth:?} (width, height)")]
     SizeMismatch {
+        /// (width, height) of the offending grid (px): the prediction, or a mask.
         pred: (usize, usize),
+        /// (width, height) of the reference (px).
         truth: (usize, usize),
     },
+    /// The prediction is NaN or infinite at an evaluated pixel with a valid truth.
     #[error("prediction has a non-finite value {value} at ({x}, {y})")]
-    NonFinitePrediction { x: usize, y: usize, value: f32 },
+    NonFinitePrediction {
+        /// Column (px).
+        x: usize,
+        /// Row (px).
+        y: usize,
+        /// The offending value.
+        value: f32,
+    },
+    /// Nothing was scored: every pixel was masked out, had no valid truth or was skipped.
     #[error("no pixel to evaluate: every pixel is masked out or has no ground truth")]
     Empty,
 }
@@ -294,6 +307,7 @@ impl BreakdownAccumulator {
         Ok(())
     }
 
+    /// The pooled breakdown; [`MetricsError::Empty`] when no pixel was added.
     pub fn finish(&self) -> Result<ErrorBreakdown, MetricsError> {
         let n: usize = self.parts.iter().map(|p| p.0).sum();
         if n == 0 {
@@ -325,6 +339,7 @@ pub struct HeldoutMetrics {
     pub mean_relative_error: f64,
     /// Mean |pred - measured| (J/m).
     pub mean_abs_error_j_per_m: f64,
+    /// Held-out pixels compared (after skipping).
     pub pixels: usize,
 }
 

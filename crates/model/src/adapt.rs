@@ -22,6 +22,7 @@ use crate::train::{TrainConfig, Trainer, evaluate};
 /// How to fine-tune a pretrained network on a few labelled images.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FinetunePlan {
+    /// Optimisation settings of every fine-tuning, in the check and on all images alike.
     pub train: TrainConfig,
     /// The most steps taken on all images.
     pub max_steps: u64,
@@ -45,6 +46,7 @@ pub struct FinetunePlan {
     /// taken: a gain smaller than the check's own noise is no evidence that fine-tuning helps.
     #[serde(default = "default_min_gain")]
     pub min_gain: f64,
+    /// Seeds the check's folds, their held-out transects and the run on all images.
     pub seed: u64,
     /// Ends the check after the current step (a Ctrl-C handler's flag), as an
     /// [`ModelError::Interrupted`] error.
@@ -99,6 +101,7 @@ impl FinetunePlan {
 }
 
 impl StepChoice {
+    /// Whether no step count beat the pretrained network, so its weights are kept.
     pub fn kept_pretrained(&self) -> bool {
         self.steps == 0
     }
@@ -107,7 +110,9 @@ impl StepChoice {
 /// A network adapted by [`finetune_checked`]: what the check chose and how it did on the test.
 #[derive(Debug, Clone)]
 pub struct Adapted {
+    /// Fine-tuned for `choice.steps` on all images, or the pretrained network when kept.
     pub net: EnergyNet,
+    /// What the held-out check found.
     pub choice: StepChoice,
     /// Before and after on the test examples; `after` equals `before` when the pretrained
     /// weights were kept.
@@ -119,7 +124,9 @@ pub struct Adapted {
 pub struct NewSite<'a> {
     /// Each the crops of one labelled image: the held-out check holds out whole images.
     pub images: &'a [Vec<Scene>],
+    /// The site's robot: its costs measure the images (and are randomised as the plan says).
     pub robot: &'a RobotProfile,
+    /// Crop size, transects and logging of the measurements.
     pub sample: &'a SampleConfig,
 }
 

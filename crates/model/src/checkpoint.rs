@@ -41,6 +41,7 @@ pub fn has_checkpoint(dir: &Path) -> bool {
 pub struct CheckpointMeta {
     /// Always "energymap-unet".
     pub format: String,
+    /// The architecture the weights are loaded into.
     pub config: UNetConfig,
     /// Optimiser steps taken when it was written.
     pub step: u64,
@@ -51,6 +52,7 @@ pub struct CheckpointMeta {
     /// saved with it: the files of one checkpoint are found by these after an interrupted save.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub weights_crc32: Option<u32>,
+    /// CRC-32 of `optimizer.bpk` saved with these weights; `None` when none was saved.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub optimizer_crc32: Option<u32>,
 }

@@ -98,6 +98,7 @@ pub struct UNetConfig {
     pub base_width: usize,
     /// Number of 2x down-samplings.
     pub depth: usize,
+    /// Where the measurement channel joins the image.
     pub fusion: Fusion,
     /// Checkpoints from before the field read as [`Head::Direct`], which they are.
     #[serde(default)]
@@ -122,27 +123,45 @@ impl Default for UNetConfig {
 /// A configuration or input the network cannot take.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum ConfigError {
+    /// A fusion name other than `early` or `late`.
     #[error("unknown fusion '{0}' (early, late)")]
     UnknownFusion(String),
+    /// A head name other than `direct` or `pooled`.
     #[error("unknown head '{0}' (direct, pooled)")]
     UnknownHead(String),
+    /// An encoder name other than `scratch` or `efficientnet-lite0`.
     #[error("unknown encoder '{0}' (scratch, efficientnet-lite0)")]
     UnknownEncoder(String),
+    /// A pretrained encoder asked for at a depth other than its own.
     #[error("the {encoder} encoder has depth {want} (strides 2 to 32), got depth {got}")]
     EncoderDepth {
+        /// The encoder's name, as `--encoder` takes it.
         encoder: &'static str,
+        /// The only depth it takes.
         want: usize,
+        /// The depth asked for.
         got: usize,
     },
+    /// Base width, depth or bottleneck out of range (see [`UNetConfig::validate`]).
     #[error(
         "base width must be 1 to 512, depth 1 to 10 and the bottleneck (width x 2^depth) at most {MAX_BOTTLENECK} channels, got width {width}, depth {depth}"
     )]
-    Degenerate { width: usize, depth: usize },
+    Degenerate {
+        /// The base width asked for (channels).
+        width: usize,
+        /// The depth asked for.
+        depth: usize,
+    },
+    /// An input that is empty, or whose sides are not multiples of 2^depth.
     #[error("input {width}x{height} is not divisible by 2^{depth} = {multiple}")]
     Indivisible {
+        /// Input width (px).
         width: usize,
+        /// Input height (px).
         height: usize,
+        /// The network's depth.
         depth: usize,
+        /// 2^depth: what both sides must be multiples of (px).
         multiple: usize,
     },
 }

@@ -17,17 +17,21 @@ use crate::error::{ModelError, Result};
 
 /// RGB is mapped to `(v / 255 - 0.5) / 0.25`, about [-2, 2].
 pub const RGB_MEAN: f32 = 0.5;
+/// The divisor of that mapping (see [`RGB_MEAN`]).
 pub const RGB_STD: f32 = 0.25;
 
 /// One image's network input, and its targets when it is for training.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Example {
+    /// Image width (px).
     pub width: usize,
+    /// Image height (px).
     pub height: usize,
     /// Channel-major planes: R, G, B (normalised), then measurements / scale (0 unmeasured).
     pub input: Vec<f32>,
     /// Mean measured e of the image (J/m).
     pub scale: f32,
+    /// The training targets; `None` for an input to predict from.
     pub target: Option<Target>,
 }
 

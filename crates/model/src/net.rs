@@ -39,10 +39,12 @@ impl EnergyNet {
         })
     }
 
+    /// The architecture it was built from (or its checkpoint recorded).
     pub fn config(&self) -> &UNetConfig {
         &self.config
     }
 
+    /// The burn module itself.
     pub fn unet(&self) -> &UNet {
         &self.net
     }

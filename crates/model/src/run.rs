@@ -31,6 +31,7 @@ pub struct Schedule {
     pub checkpoint_every: u64,
     /// Stop early, after the current step, once this much wall time has passed.
     pub time_limit: Option<Duration>,
+    /// With the step number, seeds each step's examples, so a resumed run draws the same.
     pub seed: u64,
     /// Stored in every checkpoint's JSON under `run` (the data and robot used, say).
     #[serde(default)]
@@ -50,10 +51,12 @@ pub struct Schedule {
 pub struct StopFlag(Arc<AtomicBool>);
 
 impl StopFlag {
+    /// Asks the run to stop after its current step (from any thread).
     pub fn request(&self) {
         self.0.store(true, Ordering::SeqCst);
     }
 
+    /// Whether a stop has been asked for, by this flag or any clone of it.
     pub fn is_requested(&self) -> bool {
         self.0.load(Ordering::SeqCst)
     }
@@ -82,12 +85,18 @@ pub enum LrDecay {
     /// so a run ends on settled weights rather than wherever its last large step left them
     /// (measured: at a constant 1e-3 the validation error of one quick run went 5.3 % -> 10.9 %
     /// over its last epoch).
-    Cosine { floor: f64 },
+    Cosine {
+        /// The last step's share of the configured step size (clamped to 0 to 1).
+        floor: f64,
+    },
     /// A linear ramp over the first `steps` steps up to the configured step size, then that
     /// size. For fine-tuning: Adam's first steps move every weight by about the full step
     /// size whatever its gradient, which knocks a trained network off course before the
     /// moment estimates settle.
-    Warmup { steps: u64 },
+    Warmup {
+        /// Steps of the ramp.
+        steps: u64,
+    },
 }
 
 impl LrDecay {
@@ -116,7 +125,9 @@ impl LrDecay {
 /// One row of `metrics.csv`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct EpochRecord {
+    /// 1-based; a run that stops mid-epoch writes a row for that partial epoch.
     pub epoch: u64,
+    /// Optimiser steps taken when the row was written.
     pub step: u64,
     /// Wall time of the training so far, over all resumed runs (s).
     pub seconds: f64,
@@ -129,9 +140,14 @@ pub struct EpochRecord {
 /// What a progress callback sees after every step.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Progress {
+    /// Optimiser steps taken, this one included.
     pub step: u64,
+    /// Steps the schedule runs to.
     pub steps: u64,
+    /// This step's total loss.
     pub loss: f32,
+    /// Validation MARE (a fraction) of the last epoch; `None` before the first or without
+    /// validation examples.
     pub last_val_mare: Option<f64>,
 }
 
@@ -147,6 +163,7 @@ pub struct RunEnv<'a> {
     /// Where `model.bpk` (+ `.json`), `optimizer.bpk` and `metrics.csv` go; `None` writes
     /// nothing.
     pub out_dir: Option<&'a Path>,
+    /// Where the evaluations run.
     pub device: &'a Device,
 }
 
@@ -353,11 +370,15 @@ fn step_drawing_ahead(
 /// Errors before and after fine-tuning, and what it cost.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FinetuneReport {
+    /// On the test examples before the first step.
     pub before: MapMetrics,
+    /// On the test examples after the last step.
     pub after: MapMetrics,
     /// Wall time of the fine-tuning itself (s), evaluation excluded.
     pub seconds: f64,
+    /// Optimiser steps of the network, those before a resume included.
     pub steps: u64,
+    /// The fine-tuning's `metrics.csv` rows (no validation: `val` is `None`).
     pub records: Vec<EpochRecord>,
 }
 

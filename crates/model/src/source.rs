@@ -45,6 +45,7 @@ impl CostRandomisation {
         }
     }
 
+    /// `robot` with costs drawn anew; its untraversable cost stays.
     pub fn apply<R: Rng + ?Sized>(&self, robot: &RobotProfile, rng: &mut R) -> RobotProfile {
         let k = uniform_in(rng, self.scale);
         let uniform = self.uniform > 0.0 && rng.random_bool(self.uniform.clamp(0.0, 1.0));
@@ -74,10 +75,15 @@ pub trait ExampleSource: Send {
 pub struct SyntheticSource {
     /// `energymap_synthetic::generate`, or any other maker of scenes.
     pub generate: SceneGenerator,
+    /// The kind of scene generated.
     pub environment: Environment,
+    /// The robot whose costs are randomised for each scene.
     pub robot: RobotProfile,
+    /// How its costs are randomised.
     pub costs: CostRandomisation,
+    /// Scene size, transects and logging.
     pub sample: SampleConfig,
+    /// Random quarter turns and mirroring.
     pub augment: bool,
 }
 
@@ -112,10 +118,15 @@ impl ExampleSource for SyntheticSource {
 /// on every draw; a scene larger than `sample.size` gives a random crop of that size.
 #[derive(Debug, Clone)]
 pub struct SceneSource {
+    /// The labelled scenes, each drawn with equal chance; none is an error on drawing.
     pub scenes: Vec<Scene>,
+    /// The robot whose costs are randomised for each draw.
     pub robot: RobotProfile,
+    /// How its costs are randomised.
     pub costs: CostRandomisation,
+    /// Crop size, transects and logging.
     pub sample: SampleConfig,
+    /// How each crop is varied.
     pub augment: Augment,
 }
 
@@ -174,9 +185,11 @@ pub struct Photometric {
     pub channel_gain: f32,
     /// Chance of a Gaussian blur, and its sigma range (px): focus, motion, resampling.
     pub blur_chance: f64,
+    /// Range of the blur's sigma (px), drawn uniformly.
     pub blur_sigma: (f32, f32),
     /// Chance of a JPEG round trip, and its quality range: the artefacts of compressed tiles.
     pub jpeg_chance: f64,
+    /// Range of the JPEG quality (1 to 100), drawn uniformly.
     pub jpeg_quality: (u8, u8),
 }
 
@@ -268,6 +281,7 @@ impl ExampleSource for SceneSource {
 /// Examples from several sources, each example from one picked at random by its weight:
 /// synthetic scenes and real labelled tiles in one pretraining, say.
 pub struct Mixture {
+    /// Each source with its weight (relative; negative counts as 0).
     pub parts: Vec<(f64, Box<dyn ExampleSource>)>,
 }
 

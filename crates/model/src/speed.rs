@@ -17,11 +17,17 @@ use crate::{
 /// One throughput measurement: `steps` timed calls after one untimed warm-up of each.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Throughput {
+    /// The network's base width (channels of its first level).
     pub width: usize,
+    /// Learnable parameters.
     pub params: usize,
+    /// Examples per step.
     pub batch: usize,
+    /// Side of the square examples (px).
     pub size: usize,
+    /// Images per second through training steps (forward, backward, Adam).
     pub train_images_per_s: f64,
+    /// Images per second through batched predictions.
     pub infer_images_per_s: f64,
 }
 

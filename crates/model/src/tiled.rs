@@ -52,6 +52,7 @@ impl Default for TileOptions {
 pub struct TiledPrediction {
     /// e (J/m) per pixel.
     pub map: Grid<f32>,
+    /// Tiles run.
     pub tiles: usize,
     /// The normalisation scale: the mean measured e (J/m).
     pub scale: f32,

@@ -25,6 +25,7 @@ use crate::unet::UNet;
 pub struct TrainConfig {
     /// Adam step size (the reference: 1e-4).
     pub learning_rate: f64,
+    /// Examples per optimiser step (split over the devices with data parallelism).
     pub batch_size: usize,
     /// Weight of the untraversable cross-entropy against the e loss.
     pub untraversable_weight: f32,
@@ -108,9 +109,11 @@ impl TrainConfig {
 /// Losses of one step.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct StepLoss {
+    /// The loss minimised: `e_mse` plus the weighted cross-entropy and segment purity.
     pub total: f32,
     /// MSE of e / scale over evaluated traversable pixels.
     pub e_mse: f32,
+    /// Binary cross-entropy of the untraversable logit over evaluated pixels (unweighted).
     pub untraversable_bce: f32,
     /// Mean within-segment variance of e / scale (0 with the direct head).
     #[serde(default)]
@@ -197,6 +200,7 @@ impl Trainer {
         self.shards.len().max(1)
     }
 
+    /// Optimiser steps taken, those before a resume included.
     pub fn steps(&self) -> u64 {
         self.step
     }
@@ -206,6 +210,7 @@ impl Trainer {
         self.train.learning_rate = learning_rate;
     }
 
+    /// The settings it trains with.
     pub fn train_config(&self) -> &TrainConfig {
         &self.train
     }

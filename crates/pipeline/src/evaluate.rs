@@ -14,7 +14,9 @@ use crate::predictor::MapPredictor;
 /// A folder's scores: per image and over all its crops.
 #[derive(Debug, Clone, Serialize)]
 pub struct FolderScores {
+    /// Images with at least one scored crop, in folder order.
     pub per_image: Vec<ImageScore>,
+    /// Pooled over every scored pixel of every crop, not averaged over images.
     pub total: MapMetrics,
     /// Crops whose transects all fell on untraversable ground (nothing to predict from).
     pub skipped: usize,
@@ -23,12 +25,16 @@ pub struct FolderScores {
 /// One image's score over its crops.
 #[derive(Debug, Clone, Serialize)]
 pub struct ImageScore {
+    /// The image's file stem in the folder.
     pub image: String,
+    /// Crops mapped (skipped crops not counted).
     pub crops: usize,
+    /// Pooled over the image's crops.
     pub metrics: MapMetrics,
 }
 
 impl FolderScores {
+    /// Crops scored over all images (skipped crops and images with none not counted).
     pub fn crops(&self) -> usize {
         self.per_image.iter().map(|s| s.crops).sum()
     }

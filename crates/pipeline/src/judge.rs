@@ -16,7 +16,9 @@ use crate::error::Result;
 /// What driving a path cost, from the simulated log.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Drive {
+    /// Distance driven (m), summed over the log's segments.
     pub length_m: f64,
+    /// Energy drawn (J), untraversable cells at the robot's fixed cost.
     pub energy_j: f64,
 }
 

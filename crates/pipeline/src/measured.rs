@@ -13,16 +13,21 @@ use crate::error::Result;
 /// `skipped`, not kept.
 #[derive(Debug, Clone, Default)]
 pub struct Measured {
+    /// The kept crops with their truth and measurements, one per example.
     pub samples: Vec<Sample>,
+    /// The network inputs of `samples`, in the same order.
     pub examples: Vec<Example>,
+    /// Crops dropped because every transect fell on untraversable ground.
     pub skipped: usize,
 }
 
 impl Measured {
+    /// Crops kept.
     pub fn len(&self) -> usize {
         self.examples.len()
     }
 
+    /// Whether no crop was kept.
     pub fn is_empty(&self) -> bool {
         self.examples.is_empty()
     }

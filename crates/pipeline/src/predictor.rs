@@ -82,6 +82,7 @@ pub type MapRows<'a> = Box<dyn FnMut(usize, &mut [f32]) -> Result<()> + 'a>;
 
 /// A map being streamed, and what the method says of how it is made.
 pub struct Streamed<'a> {
+    /// Pulls the map's rows (J/m) in order.
     pub fill: MapRows<'a>,
     /// Work units `progress` counts to (tiles for the U-Net).
     pub work: usize,
@@ -91,7 +92,9 @@ pub struct Streamed<'a> {
 
 /// The network, predicting crops in batches and whole images in overlapping tiles.
 pub struct UNetPredictor {
+    /// The trained network.
     pub net: EnergyNet,
+    /// Where its forward passes run.
     pub device: Device,
     /// Crops per forward pass, and the tiling of whole images.
     pub tiles: TileOptions,
@@ -199,10 +202,12 @@ impl MapPredictor for UNetPredictor {
 
 /// The GP baseline: a reconstruction from the measurements alone, the image unused.
 pub struct GpPredictor {
+    /// How the GP is fitted and solved.
     pub options: ReconstructOptions,
 }
 
 impl GpPredictor {
+    /// The default reconstruction, its fit subsample and inducing points drawn from `seed`.
     pub fn new(seed: u64) -> Self {
         Self {
             options: ReconstructOptions {

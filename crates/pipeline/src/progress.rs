@@ -63,10 +63,12 @@ impl Bar {
         }
     }
 
+    /// Moves on by `n` units.
     pub fn inc(&self, n: u64) {
         self.bar.inc(n);
     }
 
+    /// Changes the total, once it is known.
     pub fn set_length(&self, total: u64) {
         self.bar.set_length(total);
     }

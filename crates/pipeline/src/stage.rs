@@ -12,6 +12,7 @@ use crate::error::Result;
 /// A step's record on disk.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct StageRecord {
+    /// What the step ran with; any change reruns it.
     pub inputs: Value,
     /// Records written before this field were written at the end of their step.
     #[serde(default = "finished_by_default")]
@@ -53,6 +54,7 @@ impl Stage {
         }
     }
 
+    /// The inputs now, as they are compared with the record's.
     pub fn inputs(&self) -> &Value {
         &self.inputs
     }

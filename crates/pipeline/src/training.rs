@@ -31,8 +31,11 @@ pub fn open_trainer(
 
 /// One run of a trainer over a schedule, shown on a bar.
 pub struct TrainingRun<'a> {
+    /// When the run ends (steps, time limit, stop flag).
     pub schedule: &'a Schedule,
+    /// What it validates on, where it writes and on which device.
     pub env: RunEnv<'a>,
+    /// Shows the step, the loss and the last validation error.
     pub bar: &'a Bar,
 }
 
