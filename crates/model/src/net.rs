@@ -13,6 +13,28 @@ use crate::unet::UNet;
 use energymap_weights::Network;
 
 /// A U-Net and the configuration it was built from.
+///
+/// ```
+/// use energymap_data::{Measurement, Measurements};
+/// use energymap_model::{EnergyNet, Example, Fusion, UNetConfig, device};
+/// let device = device("cpu").unwrap();
+/// // A tiny early-fusion network (untrained: the map's values mean nothing yet).
+/// let config = UNetConfig { base_width: 4, depth: 2, fusion: Fusion::Early, ..UNetConfig::default() };
+/// let net = EnergyNet::new(&config, &device, 1).unwrap();
+/// // An image with one measured transect: 150 J/m along row 8.
+/// let rgb = image::RgbImage::from_pixel(32, 32, image::Rgb([90, 140, 60]));
+/// let points = (0..32).map(|x| Measurement { x, y: 8, e: 150.0, length_px: 1.0 }).collect();
+/// let example = Example::new(&rgb, &Measurements::new(32, 32, points).unwrap()).unwrap();
+/// let maps = net.predict_batched([&example], 250.0, 4, true, &device).unwrap();
+/// assert_eq!((maps[0].width(), maps[0].height()), (32, 32));
+/// // Checkpoints round-trip: the same weights give the same map.
+/// let dir = tempfile::tempdir().unwrap();
+/// let path = dir.path().join(energymap_model::WEIGHTS_FILE);
+/// net.save(&path, 0, serde_json::Value::Null).unwrap();
+/// let (back, meta) = EnergyNet::load(&path, Some(&config), &device).unwrap();
+/// assert_eq!(meta.config, config);
+/// assert_eq!(back.predict_batched([&example], 250.0, 4, true, &device).unwrap(), maps);
+/// ```
 #[derive(Debug, Clone)]
 pub struct EnergyNet {
     pub(crate) config: UNetConfig,

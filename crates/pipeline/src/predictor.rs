@@ -101,7 +101,7 @@ pub struct UNetPredictor {
 }
 
 impl UNetPredictor {
-    /// A network in batches of 4 and tiles of 256 px overlapping by 32; `untraversable_cost`
+    /// A network in batches of 4 and tiles of 256 px overlapping by 64; `untraversable_cost`
     /// is written where it calls the ground untraversable (NaN to leave it unpriced).
     pub fn new(net: EnergyNet, device: &Device, untraversable_cost: f32) -> Self {
         Self {
