@@ -314,8 +314,13 @@ pub fn histogram(
             .y_label_area_size(56)
             .build_cartesian_2d(lo..hi, 0f64..top)
             .map_err(err)?;
+        // What a legend box would say, under the axis: a box inside the axes hides bars.
+        let x_desc = format!(
+            "{x_label}  ({} cases; dashed: the median, {median:.2})",
+            v.len()
+        );
         c.configure_mesh()
-            .x_desc(x_label)
+            .x_desc(x_desc)
             .y_desc("count")
             .x_label_formatter(&|v| tick(*v))
             .y_label_formatter(&|v| tick(*v))
@@ -328,24 +333,15 @@ pub fn histogram(
             let a = lo + i as f64 * bw;
             Rectangle::new([(a, 0.0), (a + bw, n as f64)], BLUE.mix(0.6).filled())
         }))
-        .map_err(err)?
-        .label(format!("{} cases", v.len()))
-        .legend(|(x, y)| Rectangle::new([(x, y - 5), (x + 14, y + 5)], BLUE.mix(0.6).filled()));
+        .map_err(err)?;
         c.draw_series(DashedLineSeries::new(
             [(median, 0.0), (median, top)],
             6,
             4,
             RED.stroke_width(2),
         ))
-        .map_err(err)?
-        .label(format!("median {median:.2}"))
-        .legend(|(x, y)| PathElement::new([(x, y), (x + 14, y)], RED.stroke_width(2)));
-        c.configure_series_labels()
-            .label_font((FONT, 14))
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .draw()
-            .map_err(err)
+        .map_err(err)?;
+        Ok(())
     })
 }
 
@@ -374,6 +370,8 @@ where
     DB: DrawingBackend + 'a,
     CT: plotters::coord::CoordTranslate<From = (f64, f64)>,
 {
+    let lines = chart.series.iter().filter(|s| !s.markers).count();
+    let mut drawn = 0;
     for (i, s) in chart.series.iter().enumerate() {
         let colour = PALETTE[i % PALETTE.len()];
         let pts: Vec<(f64, f64)> = s
@@ -386,7 +384,11 @@ where
             c.draw_series(pts.iter().map(|&p| Circle::new(p, 3, colour.filled())))
                 .map_err(err)?;
         } else {
-            c.draw_series(LineSeries::new(pts, colour.stroke_width(2)))
+            // Each line a little narrower than the ones before it, which it is drawn over: two
+            // series that coincide (a path planned the same on both maps) both stay visible.
+            let after = (lines - drawn - 1).min(2) as u32;
+            drawn += 1;
+            c.draw_series(LineSeries::new(pts, colour.stroke_width(2 + 2 * after)))
                 .map_err(err)?;
         }
     }

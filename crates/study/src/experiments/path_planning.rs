@@ -38,6 +38,9 @@ struct PairResult {
     /// What planning on the true map saves over the shortest path: the most any map can.
     possible_pct: f64,
     regret_pct: f64,
+    /// Highest less lowest true e (J/m) on the traversable cells of the three paths: 0 where
+    /// they cross ground of one cost, which a figure of e along the paths cannot show.
+    true_e_spread: f64,
 }
 
 /// Pairs planned on the maps of the network on either encoder (pretrained on the cornfield,
@@ -109,9 +112,10 @@ fn plan_scene(
     let gsd = cx.dataset.sample.logging.gsd_m as f64;
     let mut rng = ChaCha8Rng::seed_from_u64(cx.seed ^ 0x7061_7468 ^ scene.len() as u64);
     let mut tries = 0;
-    // The figure shows the pair where the true map offers most over the shortest path
-    // (then where the predicted map saves most): a pair on uniform ground shows nothing.
-    let mut best_figure: Option<((f64, f64), image::RgbImage)> = None;
+    // The figure shows a pair whose paths cross ground of more than one cost (a pair on
+    // uniform ground shows a flat line), and among those the one where the true map offers
+    // most over the shortest path, then where the predicted map saves most.
+    let mut best_figure: Option<((bool, f64, f64), image::RgbImage)> = None;
     let planned = |results: &Vec<(Backbone, PairResult)>| {
         results
             .iter()
@@ -126,7 +130,7 @@ fn plan_scene(
             continue;
         };
         let (r, img) = r;
-        let score = (r.possible_pct, r.savings_pct);
+        let score = (r.true_e_spread > 1.0, r.possible_pct, r.savings_pct);
         if best_figure.as_ref().is_none_or(|(v, _)| score > *v) {
             best_figure = Some((score, img));
         }
@@ -356,6 +360,13 @@ fn plan_pair(
     let (sl, sj) = judge(&shortest.path, rng)?;
     let (_, bj) = judge(&best.path, rng)?;
     let paths = [&optimal.path, &shortest.path, &best.path];
+    let on_paths = paths.iter().flat_map(|p| p.cells.iter());
+    let (lo, hi) = on_paths
+        .map(|&(x, y)| *truth.get(x, y))
+        .filter(|e| e.is_finite() && *e < robot.untraversable_cost)
+        .fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), e| {
+            (a.min(e), b.max(e))
+        });
     let figure = pair_figure(scene, sample, robot, gsd, blocked, paths)?;
     Ok(Some((
         PairResult {
@@ -371,6 +382,7 @@ fn plan_pair(
             savings_pct: savings_pct(sj, oj),
             possible_pct: savings_pct(sj, bj),
             regret_pct: regret_pct(bj, oj),
+            true_e_spread: f64::from(hi - lo).max(0.0),
         },
         figure,
     )))
