@@ -1,6 +1,13 @@
 //! Error metrics between predicted and ground-truth energy maps, over evaluated pixels only
 //! (pixels of `ignore` classes, and NaN truth, never count).
 
+pub mod uncertainty;
+
+pub use uncertainty::{
+    IntervalCalibration, ReliabilityBin, Scored, Sparsified, gaussian_coverage, reliability,
+    sparsification,
+};
+
 use energymap_grid::EnergyMap;
 use energymap_grid::Grid;
 use serde::{Deserialize, Serialize};

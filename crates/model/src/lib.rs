@@ -31,7 +31,7 @@ pub use config::{Backbone, ConfigError, Fusion, Head, LITE0_DEPTH, Trainable, UN
 pub use device::{available_devices, device, devices, keep_freed_memory};
 pub use error::{ModelError, Result};
 pub use example::{Example, RGB_MEAN, RGB_STD, Target};
-pub use net::{EnergyNet, encoder_change};
+pub use net::{EnergyNet, UncertainMap, encoder_change};
 pub use run::{
     EpochRecord, FinetuneReport, LrDecay, Progress, RunEnv, Schedule, StopFlag, finetune,
     finetune_from, read_records, run,

@@ -144,6 +144,45 @@ impl EnergyNet {
         Ok(maps_of(examples, &e, &p, untraversable_cost))
     }
 
+    /// Maps of any number of examples as [`Self::predict_batched`] gives them with view
+    /// averaging, each with its uncertainty: the spread of e over the 8 views and the mean
+    /// probability of being untraversable. The spread says how much the network's answer
+    /// hangs on the view; it is no interval until calibrated on images with a known truth
+    /// (`energymap_eval::IntervalCalibration`).
+    pub fn predict_uncertain<'a>(
+        &self,
+        examples: impl IntoIterator<Item = &'a Example>,
+        untraversable_cost: f32,
+        batch: usize,
+        device: &Device,
+    ) -> Result<Vec<UncertainMap>> {
+        let mut out = Vec::new();
+        let mut examples = examples.into_iter().peekable();
+        while examples.peek().is_some() {
+            let refs: Vec<&Example> = examples.by_ref().take(batch.max(1)).collect();
+            let views = self.raw_views(&refs, device)?;
+            let maps = maps_of(&refs, &views.e_mean, &views.p_mean, untraversable_cost);
+            let n = refs.first().map_or(0, |ex| ex.width * ex.height);
+            for (k, (ex, map)) in refs.iter().zip(maps).enumerate() {
+                let at = |v: &[f32], i: usize| v[k * n + i];
+                let spread = (0..n)
+                    .map(|i| {
+                        let (m, sq) = (at(&views.e_mean, i), at(&views.e_sq_mean, i));
+                        (sq - m * m).max(0.0).sqrt() * ex.scale
+                    })
+                    .collect();
+                let untraversable = (0..n).map(|i| at(&views.p_mean, i)).collect();
+                let grid = |v| Grid::from_vec(ex.width, ex.height, v).expect("one per pixel");
+                out.push(UncertainMap {
+                    map,
+                    spread: grid(spread),
+                    untraversable: grid(untraversable),
+                });
+            }
+        }
+        Ok(out)
+    }
+
     /// [`Self::raw`] averaged over the 8 turns and mirrorings of each example, each view's
     /// output put back in place before it is summed.
     pub(crate) fn raw_averaged(
@@ -151,10 +190,18 @@ impl EnergyNet {
         examples: &[&Example],
         device: &Device,
     ) -> Result<(Vec<f32>, Vec<f32>)> {
+        let views = self.raw_views(examples, device)?;
+        Ok((views.e_mean, views.p_mean))
+    }
+
+    /// The mean e, mean squared e (normalised) and mean untraversable probability over the 8
+    /// turns and mirrorings of each example, each view's output put back in place first.
+    fn raw_views(&self, examples: &[&Example], device: &Device) -> Result<ViewMoments> {
         const VIEWS: u8 = 8;
         let (w, h) = check_batch(examples)?;
         let n = w * h;
         let mut e_sum = vec![0.0f32; examples.len() * n];
+        let mut e_sq_sum = e_sum.clone();
         let mut p_sum = e_sum.clone();
         for view in 0..VIEWS {
             let (turns, flip) = (view / 2, view % 2 == 1);
@@ -166,14 +213,20 @@ impl EnergyNet {
             let (_, _, source) = crate::example::view_source(w, h, turns, flip);
             for k in 0..examples.len() {
                 for (j, &i) in source.iter().enumerate() {
-                    e_sum[k * n + i] += e[k * n + j];
+                    let v = e[k * n + j];
+                    e_sum[k * n + i] += v;
+                    e_sq_sum[k * n + i] += v * v;
                     p_sum[k * n + i] += p[k * n + j];
                 }
             }
         }
         let mean =
             |v: Vec<f32>| -> Vec<f32> { v.into_iter().map(|x| x / f32::from(VIEWS)).collect() };
-        Ok((mean(e_sum), mean(p_sum)))
+        Ok(ViewMoments {
+            e_mean: mean(e_sum),
+            e_sq_mean: mean(e_sq_sum),
+            p_mean: mean(p_sum),
+        })
     }
 
     /// The normalised e and the untraversable probability of every pixel of a batch, image
@@ -221,6 +274,24 @@ pub fn encoder_change(before: &EnergyNet, after: &EnergyNet) -> (f32, f32) {
         _ => 0.0,
     };
     (dist(a0, b0), m)
+}
+
+/// A predicted map with its uncertainty ([`EnergyNet::predict_uncertain`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct UncertainMap {
+    /// e (J/m), the mean over the 8 views, priced as [`EnergyNet::predict`] prices it.
+    pub map: Grid<f32>,
+    /// Standard deviation of e over the 8 views (J/m).
+    pub spread: Grid<f32>,
+    /// Mean probability over the views that the pixel is untraversable.
+    pub untraversable: Grid<f32>,
+}
+
+/// Per-pixel moments over the 8 views of a batch, image after image, row-major.
+struct ViewMoments {
+    e_mean: Vec<f32>,
+    e_sq_mean: Vec<f32>,
+    p_mean: Vec<f32>,
 }
 
 /// `[batch, 4, h, w]` from same-size examples.
@@ -348,6 +419,22 @@ mod tests {
 
     /// Test-time averaging sees the same 8 views of an image and of any of its turns or
     /// mirrorings, so the averaged map of a turned image is the turned averaged map.
+    #[test]
+    fn the_uncertain_map_is_the_averaged_one_with_a_spread() {
+        let (device, net) = tiny_pooled(4);
+        let sample = cornfield(32, 2);
+        let ex = Example::new(&sample.scene.rgb, &sample.measurements).unwrap();
+        let averaged = net.predict_averaged(&[&ex], 250.0, &device).unwrap();
+        let uncertain = net.predict_uncertain([&ex], 250.0, 2, &device).unwrap();
+        assert_eq!(uncertain[0].map, averaged[0]);
+        let spread = uncertain[0].spread.as_slice();
+        assert!(spread.iter().all(|s| s.is_finite() && *s >= 0.0));
+        // An untrained network's views disagree somewhere.
+        assert!(spread.iter().any(|s| *s > 0.0));
+        let p = uncertain[0].untraversable.as_slice();
+        assert!(p.iter().all(|p| (0.0..=1.0).contains(p)));
+    }
+
     #[test]
     fn the_averaged_map_turns_with_the_image() {
         let (device, net) = tiny_pooled(4);

@@ -74,7 +74,7 @@ const fn experiment(
 }
 
 /// Every experiment of the study, in run order.
-pub const EXPERIMENTS: [Experiment; 16] = [
+pub const EXPERIMENTS: [Experiment; 17] = [
     experiment("dataset", &[], |r| {
         *r.splits = Some(experiments::dataset::dataset_stage(
             r.data_dir,
@@ -145,6 +145,11 @@ pub const EXPERIMENTS: [Experiment; 16] = [
     experiment("baselines", &[Model::Early], |r| {
         experiments::baselines::baselines(r.cx)
     }),
+    experiment(
+        "uncertainty",
+        &[Model::Early, Model::LiteEarly, Model::LiteEarlyUnfrozen],
+        |r| experiments::uncertainty::uncertainty(r.cx),
+    ),
     experiment(
         "real_imagery",
         &[Model::Early, Model::LiteEarly, Model::LiteEarlyUnfrozen],

@@ -1,0 +1,204 @@
+//! How far a map's stated uncertainty can be trusted: intervals calibrated on some images and
+//! checked on others (the share of true values inside), the sparsification curve (error left
+//! as the most uncertain pixels are dropped, against the oracle that drops the worst), and the
+//! reliability of a predicted probability of being untraversable.
+
+use serde::{Deserialize, Serialize};
+
+/// One pixel's prediction with its uncertainty, and the truth.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Scored {
+    /// Predicted e (J/m).
+    pub predicted: f32,
+    /// Its stated spread (J/m): a standard deviation, or what stands for one.
+    pub spread: f32,
+    /// True e (J/m), positive.
+    pub truth: f32,
+}
+
+/// Symmetric intervals `predicted ± q (spread + floor)`, with `q` chosen on calibration pixels
+/// so that the wanted share of them falls inside (split conformal prediction). The floor keeps
+/// a pixel whose spread is nil from claiming certainty.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct IntervalCalibration {
+    /// J/m added to every spread.
+    pub floor: f32,
+    /// Multiplier of the 50 % interval.
+    pub q50: f32,
+    /// Multiplier of the 90 % interval.
+    pub q90: f32,
+}
+
+impl IntervalCalibration {
+    /// Calibrated on `pixels`; `None` without any.
+    pub fn fit(pixels: &[Scored], floor: f32) -> Option<Self> {
+        let mut r: Vec<f32> = pixels
+            .iter()
+            .map(|p| (p.truth - p.predicted).abs() / (p.spread.max(0.0) + floor))
+            .filter(|r| r.is_finite())
+            .collect();
+        if r.is_empty() {
+            return None;
+        }
+        r.sort_by(f32::total_cmp);
+        Some(Self {
+            floor,
+            q50: conformal_quantile(&r, 0.5),
+            q90: conformal_quantile(&r, 0.9),
+        })
+    }
+
+    /// The shares of `pixels` whose truth lies inside the 50 % and the 90 % interval.
+    pub fn coverage(&self, pixels: &[Scored]) -> (f64, f64) {
+        if pixels.is_empty() {
+            return (f64::NAN, f64::NAN);
+        }
+        let inside = |q: f32| {
+            pixels
+                .iter()
+                .filter(|p| (p.truth - p.predicted).abs() <= q * (p.spread.max(0.0) + self.floor))
+                .count() as f64
+                / pixels.len() as f64
+        };
+        (inside(self.q50), inside(self.q90))
+    }
+}
+
+/// The share of Gaussian intervals `predicted ± z spread` holding the truth, for the 50 % and
+/// 90 % intervals (z = 0.674, 1.645): how a posterior standard deviation (the GP's) is read.
+pub fn gaussian_coverage(pixels: &[Scored]) -> (f64, f64) {
+    if pixels.is_empty() {
+        return (f64::NAN, f64::NAN);
+    }
+    let inside = |z: f32| {
+        pixels
+            .iter()
+            .filter(|p| (p.truth - p.predicted).abs() <= z * p.spread.max(0.0))
+            .count() as f64
+            / pixels.len() as f64
+    };
+    (inside(0.674_49), inside(1.644_85))
+}
+
+/// One point of a sparsification curve.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Sparsified {
+    /// Share of the pixels dropped, most uncertain first.
+    pub dropped: f64,
+    /// Mean absolute relative error of the rest, as a fraction.
+    pub mare: f64,
+    /// The same when the pixels with the largest error are dropped first: the best any
+    /// ordering can do.
+    pub oracle_mare: f64,
+}
+
+/// The error of what is left as the `steps` shares 0, 1/steps, ... of the most uncertain
+/// pixels are dropped. A useful uncertainty gives a falling curve, below the flat one of a
+/// random order (the first point) everywhere.
+pub fn sparsification(pixels: &[Scored], steps: usize) -> Vec<Sparsified> {
+    let rel = |p: &Scored| f64::from((p.truth - p.predicted).abs() / p.truth);
+    let mut by_spread: Vec<&Scored> = pixels.iter().collect();
+    by_spread.sort_by(|a, b| b.spread.total_cmp(&a.spread));
+    let mut by_error: Vec<f64> = pixels.iter().map(rel).collect();
+    by_error.sort_by(|a, b| b.total_cmp(a));
+    let by_spread: Vec<f64> = by_spread.into_iter().map(rel).collect();
+    let n = pixels.len();
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
+    (0..steps.max(1))
+        .map(|k| {
+            let dropped = k as f64 / steps.max(1) as f64;
+            let cut = ((dropped * n as f64) as usize).min(n.saturating_sub(1));
+            Sparsified {
+                dropped,
+                mare: mean(&by_spread[cut..]),
+                oracle_mare: mean(&by_error[cut..]),
+            }
+        })
+        .collect()
+}
+
+/// One bin of a reliability table.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ReliabilityBin {
+    /// Mean predicted probability in the bin.
+    pub predicted: f64,
+    /// Share of its pixels that are truly untraversable.
+    pub observed: f64,
+    /// Pixels in the bin.
+    pub pixels: usize,
+}
+
+/// Predicted probabilities of being untraversable against how often the ground truly is, in
+/// `bins` equal bins of probability; empty bins left out. `pairs` are (probability, truly
+/// untraversable).
+pub fn reliability(pairs: &[(f32, bool)], bins: usize) -> Vec<ReliabilityBin> {
+    let bins = bins.max(1);
+    let mut sums = vec![(0.0f64, 0usize, 0usize); bins];
+    for &(p, truly) in pairs {
+        if !p.is_finite() {
+            continue;
+        }
+        let b = ((p.clamp(0.0, 1.0) * bins as f32) as usize).min(bins - 1);
+        sums[b].0 += f64::from(p);
+        sums[b].1 += usize::from(truly);
+        sums[b].2 += 1;
+    }
+    sums.into_iter()
+        .filter(|s| s.2 > 0)
+        .map(|(p, t, n)| ReliabilityBin {
+            predicted: p / n as f64,
+            observed: t as f64 / n as f64,
+            pixels: n,
+        })
+        .collect()
+}
+
+/// The `level` quantile of sorted scores with split conformal's finite-sample correction: the
+/// ceil((n + 1) level)-th smallest, so that a new pixel from the same distribution falls
+/// inside with probability at least `level`.
+fn conformal_quantile(sorted: &[f32], level: f64) -> f32 {
+    let n = sorted.len();
+    let k = (((n + 1) as f64 * level).ceil() as usize).clamp(1, n);
+    sorted[k - 1]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn calibrated_intervals_cover_as_asked_and_sparsification_falls() {
+        // Errors that grow with the spread: the spread is informative.
+        let pixels: Vec<Scored> = (0..2000)
+            .map(|i| {
+                let spread = 1.0 + (i % 20) as f32;
+                let u = ((i * 7919) % 1000) as f32 / 1000.0 - 0.5;
+                Scored {
+                    predicted: 150.0 + 2.0 * spread * u,
+                    spread,
+                    truth: 150.0,
+                }
+            })
+            .collect();
+        let (calibrate, test) = pixels.split_at(1000);
+        let c = IntervalCalibration::fit(calibrate, 1.0).unwrap();
+        let (c50, c90) = c.coverage(test);
+        assert!((c50 - 0.5).abs() < 0.05, "{c50}");
+        assert!((c90 - 0.9).abs() < 0.05, "{c90}");
+        let curve = sparsification(&pixels, 10);
+        assert_eq!(curve.len(), 10);
+        assert!(curve.windows(2).all(|w| w[1].mare <= w[0].mare + 1e-12));
+        assert!(curve.iter().all(|p| p.oracle_mare <= p.mare + 1e-12));
+        assert!(curve[9].mare < curve[0].mare);
+    }
+
+    #[test]
+    fn reliability_bins_what_it_is_given() {
+        let pairs = [(0.05, false), (0.1, false), (0.95, true), (0.9, false)];
+        let bins = reliability(&pairs, 2);
+        assert_eq!(bins.len(), 2);
+        assert_eq!((bins[0].pixels, bins[0].observed), (2, 0.0));
+        assert_eq!((bins[1].pixels, bins[1].observed), (2, 0.5));
+        assert!(IntervalCalibration::fit(&[], 1.0).is_none());
+    }
+}

@@ -1,0 +1,377 @@
+//! How far the maps' stated uncertainty can be trusted, on images no network trained on: the
+//! network's spread over its 8 views and the GP's posterior standard deviation, turned into
+//! 50 % and 90 % intervals and checked on other images; the error left as the most uncertain
+//! pixels are dropped (sparsification, against the oracle); and how often ground called
+//! untraversable with probability p truly is.
+//!
+//! Synthetic: calibrated on cornfield-val, checked on similar-area. Real: calibrated on the 4
+//! labelled images of the held-out site (those fine-tuning would use), checked on its test
+//! crops, which come from other images.
+
+use anyhow::Result;
+use energymap_data::{RobotProfile, Sample, Scene};
+use energymap_eval::{
+    IntervalCalibration, Scored, Sparsified, gaussian_coverage, reliability, sparsification,
+};
+use energymap_formats::io::write_png;
+use energymap_gp_baseline::{ReconstructOptions, reconstruct};
+use energymap_model::{Backbone, EnergyNet, Example, measured_samples};
+use energymap_plot::viz::side_by_side;
+use energymap_plot::{LineChart, Series, line_chart};
+use polars::prelude::*;
+
+use crate::context::Context;
+use crate::results::Outcome;
+
+/// J/m added to every spread before it is scaled into an interval: a pixel on which the 8
+/// views agree exactly still has the error of the class value itself.
+const SPREAD_FLOOR: f32 = 2.0;
+/// Crops the GP is fitted on per set (an exact GP per crop costs about a second here).
+const GP_CROPS: usize = 8;
+/// Points of the sparsification curve.
+const STEPS: usize = 10;
+
+/// The `uncertainty` experiment: `tables/uncertainty.csv` (coverage of the intervals),
+/// `tables/uncertainty_sparsification.csv`, `tables/uncertainty_reliability.csv` and
+/// `figures/uncertainty.png`.
+pub fn uncertainty(cx: &mut Context) -> Result<Outcome> {
+    let mut rows = Vec::new();
+    let rover = cx.rover()?;
+    let (cal_samples, cal) = cx.samples_and_examples("cornfield-val")?;
+    let (test_samples, test) = cx.samples_and_examples("similar-area")?;
+    let synthetic = Sets {
+        site: "synthetic (cornfield-val -> similar-area)",
+        calibrate: (&cal_samples, &cal),
+        test: (&test_samples, &test),
+        robot: &rover,
+        gsd: f64::from(cx.dataset.sample.logging.gsd_m),
+    };
+    score_site(cx, &synthetic, &mut rows)?;
+    if let Some(site) = crate::context::dubai(cx)? {
+        let crops: Vec<Scene> = site
+            .images
+            .iter()
+            .flatten()
+            .flat_map(|s| grid_crops(s, site.sample.size))
+            .collect();
+        let (cal_samples, cal): (Vec<_>, Vec<_>) =
+            measured_samples(&crops, &site.robot, &site.sample, cx.seed ^ 0x7563)?
+                .into_iter()
+                .unzip();
+        let real = Sets {
+            site: "real (4 images of tiles 5-6 -> their test crops)",
+            calibrate: (&cal_samples, &cal),
+            test: (&site.samples, &site.test),
+            robot: &site.robot,
+            gsd: f64::from(site.sample.logging.gsd_m),
+        };
+        score_site(cx, &real, &mut rows)?;
+    }
+    write_tables(cx, &rows)?;
+    write_figure(cx, &rows)?;
+    for r in &rows {
+        println!(
+            "[uncertainty] {}, {}: 50 % interval holds {:.1} %, 90 % holds {:.1} % of {} test pixels; sparsification {}",
+            r.site,
+            r.method,
+            100.0 * r.coverage.0,
+            100.0 * r.coverage.1,
+            r.test_pixels,
+            if below_random(&r.curve) {
+                "below random everywhere"
+            } else {
+                "NOT below random everywhere"
+            },
+        );
+    }
+    Ok(Outcome::Files)
+}
+
+/// The images one site is calibrated and checked on.
+struct Sets<'a> {
+    site: &'static str,
+    calibrate: (&'a [Sample], &'a [Example]),
+    test: (&'a [Sample], &'a [Example]),
+    robot: &'a RobotProfile,
+    gsd: f64,
+}
+
+/// One method's uncertainty on one site's test images.
+struct Row {
+    site: &'static str,
+    method: String,
+    /// How its intervals are made: calibrated on the calibration images, or Gaussian.
+    intervals: &'static str,
+    calibration: Option<IntervalCalibration>,
+    /// Shares inside the 50 % and 90 % intervals.
+    coverage: (f64, f64),
+    test_pixels: usize,
+    curve: Vec<Sparsified>,
+    reliability: Vec<energymap_eval::ReliabilityBin>,
+}
+
+/// Both encoders' networks and the GP on one site, into `rows`.
+fn score_site(cx: &mut Context, sets: &Sets<'_>, rows: &mut Vec<Row>) -> Result<()> {
+    let cost = sets.robot.untraversable_cost;
+    for encoder in [Backbone::Scratch, Backbone::EfficientNetLite0] {
+        let net = cx.pretrained_on(encoder)?.net;
+        let (cal, _) = network_pixels(cx, &net, sets.calibrate.1, cost)?;
+        let (test, traversability) = network_pixels(cx, &net, sets.test.1, cost)?;
+        let calibration = IntervalCalibration::fit(&cal, SPREAD_FLOOR);
+        rows.push(Row {
+            site: sets.site,
+            method: format!("network ({} encoder), spread over 8 views", encoder.name()),
+            intervals: "calibrated",
+            calibration,
+            coverage: calibration.map_or((f64::NAN, f64::NAN), |c| c.coverage(&test)),
+            test_pixels: test.len(),
+            curve: sparsification(&test, STEPS),
+            reliability: reliability(&traversability, 10),
+        });
+    }
+    let cal = gp_pixels(sets.calibrate, sets.gsd, cost, cx.seed)?;
+    let test = gp_pixels(sets.test, sets.gsd, cost, cx.seed)?;
+    let calibration = IntervalCalibration::fit(&cal, SPREAD_FLOOR);
+    let curve = sparsification(&test, STEPS);
+    for (intervals, calibration, coverage) in [
+        ("gaussian", None, gaussian_coverage(&test)),
+        (
+            "calibrated",
+            calibration,
+            calibration.map_or((f64::NAN, f64::NAN), |c| c.coverage(&test)),
+        ),
+    ] {
+        rows.push(Row {
+            site: sets.site,
+            method: format!("GP, posterior sd ({GP_CROPS} crops)"),
+            intervals,
+            calibration,
+            coverage,
+            test_pixels: test.len(),
+            curve: curve.clone(),
+            reliability: Vec::new(),
+        });
+    }
+    Ok(())
+}
+
+/// Each evaluated pixel's predicted probability of being untraversable, and whether it is.
+type Traversability = Vec<(f32, bool)>;
+
+/// The network's truly traversable evaluated pixels with their spread, and every evaluated
+/// pixel's probability of being untraversable with what it truly is.
+fn network_pixels(
+    cx: &Context,
+    net: &EnergyNet,
+    examples: &[Example],
+    cost: f32,
+) -> Result<(Vec<Scored>, Traversability)> {
+    let maps = net.predict_uncertain(examples, cost, cx.profile.batch, &cx.device)?;
+    let mut pixels = Vec::new();
+    let mut traversability = Vec::new();
+    for (ex, m) in examples.iter().zip(&maps) {
+        let truth = ex.truth(cost)?;
+        for i in 0..ex.width * ex.height {
+            if !truth.evaluated.as_slice()[i] {
+                continue;
+            }
+            let t = truth.map.as_slice()[i];
+            let blocked = t >= cost;
+            traversability.push((m.untraversable.as_slice()[i], blocked));
+            if t.is_finite() && !blocked {
+                pixels.push(Scored {
+                    predicted: m.map.as_slice()[i],
+                    spread: m.spread.as_slice()[i],
+                    truth: t,
+                });
+            }
+        }
+    }
+    Ok((pixels, traversability))
+}
+
+/// The GP's posterior mean and standard deviation on the truly traversable pixels of the
+/// first [`GP_CROPS`] crops (a crop too sparsely measured to fit is skipped).
+fn gp_pixels(
+    (samples, examples): (&[Sample], &[Example]),
+    gsd: f64,
+    cost: f32,
+    seed: u64,
+) -> Result<Vec<Scored>> {
+    let options = ReconstructOptions {
+        variance: true,
+        seed,
+        ..ReconstructOptions::default()
+    };
+    let mut pixels = Vec::new();
+    for (s, ex) in samples.iter().zip(examples).take(GP_CROPS) {
+        let Ok(r) = reconstruct(&s.measurements, gsd, &options) else {
+            continue;
+        };
+        let Some(variance) = &r.map.variance else {
+            continue;
+        };
+        let truth = ex.truth(cost)?;
+        for i in 0..ex.width * ex.height {
+            let t = truth.map.as_slice()[i];
+            if truth.evaluated.as_slice()[i] && t.is_finite() && t < cost {
+                pixels.push(Scored {
+                    predicted: r.map.mean.as_slice()[i],
+                    spread: variance.as_slice()[i].max(0.0).sqrt(),
+                    truth: t,
+                });
+            }
+        }
+    }
+    Ok(pixels)
+}
+
+/// Non-overlapping `size` px crops of a scene (none when it is smaller).
+fn grid_crops(scene: &Scene, size: usize) -> Vec<Scene> {
+    let (w, h) = (scene.labels.width(), scene.labels.height());
+    let mut out = Vec::new();
+    for y in (0..h.saturating_sub(size) + 1).step_by(size.max(1)) {
+        for x in (0..w.saturating_sub(size) + 1).step_by(size.max(1)) {
+            out.extend(scene.crop(x, y, size, size));
+        }
+    }
+    out
+}
+
+/// Whether every point of the curve past the first lies below the first (a random order's
+/// error, which dropping pixels at random leaves where it is).
+fn below_random(curve: &[Sparsified]) -> bool {
+    let random = curve.first().map_or(f64::NAN, |p| p.mare);
+    curve.iter().skip(1).all(|p| p.mare < random)
+}
+
+fn write_tables(cx: &Context, rows: &[Row]) -> Result<()> {
+    let q = |f: fn(&IntervalCalibration) -> f32| {
+        rows.iter()
+            .map(|r| r.calibration.map(|c| f64::from(f(&c))))
+            .collect::<Vec<_>>()
+    };
+    let mut df = df!(
+        "site" => rows.iter().map(|r| r.site).collect::<Vec<_>>(),
+        "method" => rows.iter().map(|r| r.method.clone()).collect::<Vec<_>>(),
+        "intervals" => rows.iter().map(|r| r.intervals).collect::<Vec<_>>(),
+        "test_pixels" => rows.iter().map(|r| r.test_pixels as u64).collect::<Vec<_>>(),
+        "q50" => q(|c| c.q50),
+        "q90" => q(|c| c.q90),
+        "inside_50_pct" => rows.iter().map(|r| 100.0 * r.coverage.0).collect::<Vec<_>>(),
+        "inside_90_pct" => rows.iter().map(|r| 100.0 * r.coverage.1).collect::<Vec<_>>(),
+        "sparsification_below_random" => rows.iter().map(|r| below_random(&r.curve)).collect::<Vec<_>>(),
+    )?;
+    energymap_formats::table::write_csv(&cx.out.join("tables/uncertainty.csv"), &mut df)?;
+    let curves: Vec<(&Row, &Sparsified)> = rows
+        .iter()
+        .filter(|r| r.intervals == "calibrated")
+        .flat_map(|r| r.curve.iter().map(move |p| (r, p)))
+        .collect();
+    let mut df = df!(
+        "site" => curves.iter().map(|(r, _)| r.site).collect::<Vec<_>>(),
+        "method" => curves.iter().map(|(r, _)| r.method.clone()).collect::<Vec<_>>(),
+        "dropped" => curves.iter().map(|(_, p)| p.dropped).collect::<Vec<_>>(),
+        "mare" => curves.iter().map(|(_, p)| p.mare).collect::<Vec<_>>(),
+        "oracle_mare" => curves.iter().map(|(_, p)| p.oracle_mare).collect::<Vec<_>>(),
+    )?;
+    let path = cx.out.join("tables/uncertainty_sparsification.csv");
+    energymap_formats::table::write_csv(&path, &mut df)?;
+    let bins: Vec<(&Row, &energymap_eval::ReliabilityBin)> = rows
+        .iter()
+        .flat_map(|r| r.reliability.iter().map(move |b| (r, b)))
+        .collect();
+    let mut df = df!(
+        "site" => bins.iter().map(|(r, _)| r.site).collect::<Vec<_>>(),
+        "method" => bins.iter().map(|(r, _)| r.method.clone()).collect::<Vec<_>>(),
+        "predicted_untraversable" => bins.iter().map(|(_, b)| b.predicted).collect::<Vec<_>>(),
+        "observed_untraversable" => bins.iter().map(|(_, b)| b.observed).collect::<Vec<_>>(),
+        "pixels" => bins.iter().map(|(_, b)| b.pixels as u64).collect::<Vec<_>>(),
+    )?;
+    let path = cx.out.join("tables/uncertainty_reliability.csv");
+    energymap_formats::table::write_csv(&path, &mut df)?;
+    Ok(())
+}
+
+/// Per site: the sparsification curves (with the oracle and a random order), and the
+/// reliability of the untraversable probability.
+fn write_figure(cx: &Context, rows: &[Row]) -> Result<()> {
+    let mut sites: Vec<&str> = rows.iter().map(|r| r.site).collect();
+    sites.dedup();
+    let mut panels = Vec::new();
+    for site in sites {
+        let of_site: Vec<&Row> = rows
+            .iter()
+            .filter(|r| r.site == site && r.intervals == "calibrated")
+            .collect();
+        let pct = |v: f64| 100.0 * v;
+        let mut series: Vec<Series> = of_site
+            .iter()
+            .map(|r| Series {
+                name: r.method.clone(),
+                points: r
+                    .curve
+                    .iter()
+                    .map(|p| (pct(p.dropped), pct(p.mare)))
+                    .collect(),
+                markers: false,
+            })
+            .collect();
+        series.extend(of_site.first().map(|r| {
+            Series {
+                name: "oracle (largest errors first), first network".into(),
+                points: r
+                    .curve
+                    .iter()
+                    .map(|p| (pct(p.dropped), pct(p.oracle_mare)))
+                    .collect(),
+                markers: false,
+            }
+        }));
+        let sparsified = line_chart(
+            &LineChart {
+                title: format!("error left, {site}"),
+                x_label: "pixels dropped, most uncertain first (%)".into(),
+                y_label: "mean absolute relative error (%)".into(),
+                series,
+                reference_lines: Vec::new(),
+                log_y: false,
+            },
+            520,
+            320,
+        )?;
+        let reliable = line_chart(
+            &LineChart {
+                title: "untraversable: predicted against observed".into(),
+                x_label: "predicted probability".into(),
+                y_label: "observed share".into(),
+                series: of_site
+                    .iter()
+                    .filter(|r| !r.reliability.is_empty())
+                    .map(|r| Series {
+                        name: r.method.clone(),
+                        points: r
+                            .reliability
+                            .iter()
+                            .map(|b| (b.predicted, b.observed))
+                            .collect(),
+                        markers: false,
+                    })
+                    .chain([Series {
+                        name: "perfectly calibrated".into(),
+                        points: vec![(0.0, 0.0), (1.0, 1.0)],
+                        markers: false,
+                    }])
+                    .collect(),
+                reference_lines: Vec::new(),
+                log_y: false,
+            },
+            420,
+            320,
+        )?;
+        panels.push(side_by_side(&[sparsified, reliable], 8));
+    }
+    let figure = energymap_plot::viz::stacked(&panels, 8);
+    write_png(&cx.out.join("figures/uncertainty.png"), &figure)?;
+    Ok(())
+}
