@@ -41,6 +41,7 @@ pub fn uncertainty(cx: &mut Context) -> Result<Outcome> {
     let (test_samples, test) = cx.samples_and_examples("similar-area")?;
     let synthetic = Sets {
         site: "synthetic (cornfield-val -> similar-area)",
+        short: "synthetic",
         calibrate: (&cal_samples, &cal),
         test: (&test_samples, &test),
         robot: &rover,
@@ -60,6 +61,7 @@ pub fn uncertainty(cx: &mut Context) -> Result<Outcome> {
                 .unzip();
         let real = Sets {
             site: "real (4 images of tiles 5-6 -> their test crops)",
+            short: "real",
             calibrate: (&cal_samples, &cal),
             test: (&site.samples, &site.test),
             robot: &site.robot,
@@ -90,6 +92,8 @@ pub fn uncertainty(cx: &mut Context) -> Result<Outcome> {
 /// The images one site is calibrated and checked on.
 struct Sets<'a> {
     site: &'static str,
+    /// The site in a figure's title.
+    short: &'static str,
     calibrate: (&'a [Sample], &'a [Example]),
     test: (&'a [Sample], &'a [Example]),
     robot: &'a RobotProfile,
@@ -99,6 +103,7 @@ struct Sets<'a> {
 /// One method's uncertainty on one site's test images.
 struct Row {
     site: &'static str,
+    short: &'static str,
     method: String,
     /// How its intervals are made: calibrated on the calibration images, or Gaussian.
     intervals: &'static str,
@@ -120,6 +125,7 @@ fn score_site(cx: &mut Context, sets: &Sets<'_>, rows: &mut Vec<Row>) -> Result<
         let calibration = IntervalCalibration::fit(&cal, SPREAD_FLOOR);
         rows.push(Row {
             site: sets.site,
+            short: sets.short,
             method: format!("network ({} encoder), spread over 8 views", encoder.name()),
             intervals: "calibrated",
             calibration,
@@ -143,7 +149,8 @@ fn score_site(cx: &mut Context, sets: &Sets<'_>, rows: &mut Vec<Row>) -> Result<
     ] {
         rows.push(Row {
             site: sets.site,
-            method: format!("GP, posterior sd ({GP_CROPS} crops)"),
+            short: sets.short,
+            method: format!("GP, posterior sd (on its own {GP_CROPS} crops)"),
             intervals,
             calibration,
             coverage,
@@ -328,9 +335,10 @@ fn write_figure(cx: &Context, rows: &[Row]) -> Result<()> {
                 markers: false,
             }
         }));
+        let short = of_site.first().map_or(site, |r| r.short);
         let sparsified = line_chart(
             &LineChart {
-                title: format!("error left, {site}"),
+                title: format!("error left as uncertain pixels go ({short})"),
                 x_label: "pixels dropped, most uncertain first (%)".into(),
                 y_label: "mean absolute relative error (%)".into(),
                 series,
@@ -342,7 +350,7 @@ fn write_figure(cx: &Context, rows: &[Row]) -> Result<()> {
         )?;
         let reliable = line_chart(
             &LineChart {
-                title: "untraversable: predicted against observed".into(),
+                title: format!("untraversable, predicted and observed ({short})"),
                 x_label: "predicted probability".into(),
                 y_label: "observed share".into(),
                 series: of_site
@@ -366,7 +374,7 @@ fn write_figure(cx: &Context, rows: &[Row]) -> Result<()> {
                 reference_lines: Vec::new(),
                 log_y: false,
             },
-            420,
+            520,
             320,
         )?;
         panels.push(side_by_side(&[sparsified, reliable], 8));
