@@ -139,11 +139,19 @@ fn fn_name(line: &str) -> Option<String> {
     None
 }
 
-/// Lines before the first top-level `#[cfg(test)]` (all of them without one).
+/// Lines before the file's test module: a top-level `#[cfg(test)]` on a `mod` (all of them
+/// without one). A `#[cfg(test)]` on anything else (an `impl` of test helpers) counts.
 fn lines_before_tests(code: &str) -> usize {
-    code.lines()
-        .position(|l| l.starts_with("#[cfg(test)]"))
-        .unwrap_or_else(|| code.lines().count())
+    let lines: Vec<&str> = code.lines().collect();
+    (0..lines.len())
+        .find(|&i| {
+            lines[i].starts_with("#[cfg(test)]")
+                && lines[i + 1..]
+                    .iter()
+                    .find(|l| !l.trim_start().starts_with("#["))
+                    .is_some_and(|l| l.starts_with("mod ") || l.starts_with("pub mod "))
+        })
+        .unwrap_or(lines.len())
 }
 
 /// Circles among the modules of the crate whose `src` is given, each as the module names
@@ -200,7 +208,9 @@ fn import_circles(src: &Path) -> Result<Vec<Vec<String>>> {
     Ok(circles)
 }
 
-/// The module paths a module's code names, resolved from `crate::`, `super::` and `self::`.
+/// The module paths a module's code names, resolved from `crate::` and `super::`. A name
+/// re-exported at the crate root (`crate::Trainer`) names no module and gives no edge, and
+/// `super::` inside an inline `mod` is read from the file's module: both can hide a circle.
 fn references(code: &str, from: &[String]) -> Vec<Vec<String>> {
     let mut out = Vec::new();
     let bytes = code.as_bytes();
@@ -234,30 +244,39 @@ fn references(code: &str, from: &[String]) -> Vec<Vec<String>> {
     out
 }
 
-/// The paths a `use` tail names: `a::b::C` gives [a, b, C]; `{a, b::c}` gives both.
+/// The paths a `use` tail names: `a::b::C` gives [a, b, C]; `{a, b::{c, d}}` gives
+/// [a], [b, c] and [b, d].
 fn path_heads(tail: &str) -> Vec<Vec<String>> {
+    let mut out = Vec::new();
+    heads_into(tail.trim_start(), Vec::new(), &mut out);
+    out
+}
+
+/// [`path_heads`] below `prefix`; returns the rest of `tail` after what it read.
+fn heads_into<'t>(tail: &'t str, prefix: Vec<String>, out: &mut Vec<Vec<String>>) -> &'t str {
     let ident = |s: &str| -> String {
         s.chars()
             .take_while(|c| c.is_alphanumeric() || *c == '_')
             .collect()
     };
-    if let Some(inner) = tail.strip_prefix('{') {
-        // One level of grouping is enough for rustfmt's imports.
-        let end = inner.find('}').unwrap_or(inner.len());
-        return inner[..end]
-            .split(',')
-            .map(|part| {
-                part.trim()
-                    .split("::")
-                    .map(ident)
-                    .take_while(|s| !s.is_empty())
-                    .collect()
-            })
-            .collect();
-    }
-    let mut path = Vec::new();
+    let mut path = prefix;
     let mut rest = tail;
     loop {
+        if let Some(inner) = rest.strip_prefix('{') {
+            // A group: each comma-separated item below the path so far, groups nested.
+            let mut r = inner;
+            loop {
+                r = heads_into(r.trim_start(), path.clone(), out).trim_start();
+                match r.chars().next() {
+                    Some(',') => r = &r[1..],
+                    Some('}') => return &r[1..],
+                    _ => return r,
+                }
+                if r.trim_start().starts_with('}') {
+                    return &r.trim_start()[1..];
+                }
+            }
+        }
         let id = ident(rest);
         if id.is_empty() {
             break;
@@ -265,11 +284,18 @@ fn path_heads(tail: &str) -> Vec<Vec<String>> {
         rest = &rest[id.len()..];
         path.push(id);
         match rest.strip_prefix("::") {
-            Some(r) if !r.starts_with('{') => rest = r,
-            _ => break,
+            Some(r) => rest = r,
+            None => break,
         }
     }
-    vec![path]
+    // `self` inside a group names the group's own path.
+    if path.last().is_some_and(|p| p == "self") {
+        path.pop();
+    }
+    if !path.is_empty() {
+        out.push(path);
+    }
+    rest
 }
 
 /// The longest prefix of `path` that is a module of the crate.
@@ -398,7 +424,7 @@ fn blank_comments_and_strings(code: &str) -> String {
                     i += 1;
                 }
             }
-        } else if c == 'r' && (next == Some('#') || next == Some('"')) && !ident_before(&chars, i) {
+        } else if c == 'r' && (next == Some('#') || next == Some('"')) && raw_string_at(&chars, i) {
             // A raw string: r"..." or r#"..."#.
             let mut j = i + 1;
             let mut hashes = 0;
@@ -452,8 +478,15 @@ fn blank_comments_and_strings(code: &str) -> String {
     out
 }
 
-fn ident_before(chars: &[char], i: usize) -> bool {
-    i > 0 && (chars[i - 1].is_alphanumeric() || chars[i - 1] == '_')
+/// Whether the `r` at `i` opens a raw string (`r"`, `r#"`, or a byte string's `br"`), not the
+/// end of an identifier.
+fn raw_string_at(chars: &[char], i: usize) -> bool {
+    let ident = |c: char| c.is_alphanumeric() || c == '_';
+    match i.checked_sub(1).map(|j| chars[j]) {
+        None => true,
+        Some('b') => i < 2 || !ident(chars[i - 2]),
+        Some(c) => !ident(c),
+    }
 }
 
 /// Whether the quote at `i` opens a character literal (`'a'`, `'\n'`, `'{'`), not a lifetime.
@@ -506,6 +539,18 @@ mod tests {
         // Braces in strings and comments count for nothing.
         let tricky = blank_comments_and_strings("fn f() { let s = \"}}\"; // }\n let c = '}'; }");
         assert_eq!(tricky.matches('}').count(), 1, "{tricky}");
+        let raw = blank_comments_and_strings("let b = br#\"}\"#; }");
+        assert_eq!(raw.matches('}').count(), 1, "{raw}");
+        assert_eq!(
+            path_heads("{b, c::{self, a::{X, Y}}};"),
+            [
+                vec!["b"],
+                vec!["c"],
+                vec!["c", "a", "X"],
+                vec!["c", "a", "Y"]
+            ]
+            .map(|p| p.into_iter().map(String::from).collect::<Vec<_>>())
+        );
 
         let dir = tempfile::tempdir().unwrap();
         let src = dir.path();

@@ -36,7 +36,8 @@ impl MapFormat {
 }
 
 /// Reads an energy map (J/m), NaN where the file has no value, with its georeferencing when
-/// it is a GeoTIFF that carries some. At most `cap` bytes are decoded.
+/// it is a GeoTIFF that carries some. A GeoTIFF decodes at most `cap` bytes; a `.npy` is read
+/// whole.
 pub fn read_energy_map(path: &Path, cap: MemoryCap) -> Result<PlacedMap> {
     match MapFormat::of(path)? {
         MapFormat::GeoTiff => read_map(path, cap),

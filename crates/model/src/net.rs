@@ -417,8 +417,6 @@ mod tests {
         }
     }
 
-    /// Test-time averaging sees the same 8 views of an image and of any of its turns or
-    /// mirrorings, so the averaged map of a turned image is the turned averaged map.
     #[test]
     fn the_uncertain_map_is_the_averaged_one_with_a_spread() {
         let (device, net) = tiny_pooled(4);
@@ -435,6 +433,8 @@ mod tests {
         assert!(p.iter().all(|p| (0.0..=1.0).contains(p)));
     }
 
+    /// Test-time averaging sees the same 8 views of an image and of any of its turns or
+    /// mirrorings, so the averaged map of a turned image is the turned averaged map.
     #[test]
     fn the_averaged_map_turns_with_the_image() {
         let (device, net) = tiny_pooled(4);

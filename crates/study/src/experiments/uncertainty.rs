@@ -8,13 +8,13 @@
 //! labelled images of the held-out site (those fine-tuning would use), checked on its test
 //! crops, which come from other images.
 
-use anyhow::Result;
+use anyhow::{Context as _, Result};
 use energymap_data::{RobotProfile, Sample, Scene};
 use energymap_eval::{
     IntervalCalibration, Scored, Sparsified, gaussian_coverage, reliability, sparsification,
 };
 use energymap_formats::io::write_png;
-use energymap_gp_baseline::{ReconstructOptions, reconstruct};
+use energymap_gp_baseline::{GpError, ReconstructOptions, reconstruct};
 use energymap_model::{Backbone, EnergyNet, Example, measured_samples};
 use energymap_plot::viz::side_by_side;
 use energymap_plot::{LineChart, Series, line_chart};
@@ -26,7 +26,8 @@ use crate::results::Outcome;
 /// J/m added to every spread before it is scaled into an interval: a pixel on which the 8
 /// views agree exactly still has the error of the class value itself.
 const SPREAD_FLOOR: f32 = 2.0;
-/// Crops the GP is fitted on per set (an exact GP per crop costs about a second here).
+/// Crops the GP is fitted on per set, spread over it (an exact GP per crop costs about a
+/// second here).
 const GP_CROPS: usize = 8;
 /// Points of the sparsification curve.
 const STEPS: usize = 10;
@@ -150,7 +151,7 @@ fn score_site(cx: &mut Context, sets: &Sets<'_>, rows: &mut Vec<Row>) -> Result<
         rows.push(Row {
             site: sets.site,
             short: sets.short,
-            method: format!("GP, posterior sd (on its own {GP_CROPS} crops)"),
+            method: format!("GP, posterior sd (on {GP_CROPS} crops of its own)"),
             intervals,
             calibration,
             coverage,
@@ -165,8 +166,11 @@ fn score_site(cx: &mut Context, sets: &Sets<'_>, rows: &mut Vec<Row>) -> Result<
 /// Each evaluated pixel's predicted probability of being untraversable, and whether it is.
 type Traversability = Vec<(f32, bool)>;
 
-/// The network's truly traversable evaluated pixels with their spread, and every evaluated
-/// pixel's probability of being untraversable with what it truly is.
+/// The network's evaluated pixels that are truly traversable and that it calls traversable,
+/// with their spread; and every evaluated pixel's probability of being untraversable with
+/// what it truly is. Where the map says untraversable, its value is the fixed cost, not an e
+/// the spread describes: such a pixel's uncertainty is its probability, which the
+/// reliability table scores.
 fn network_pixels(
     cx: &Context,
     net: &EnergyNet,
@@ -178,14 +182,16 @@ fn network_pixels(
     let mut traversability = Vec::new();
     for (ex, m) in examples.iter().zip(&maps) {
         let truth = ex.truth(cost)?;
-        for i in 0..ex.width * ex.height {
+        let blocked = truly_untraversable(ex)?;
+        for (i, &blocked) in blocked.iter().enumerate() {
             if !truth.evaluated.as_slice()[i] {
                 continue;
             }
             let t = truth.map.as_slice()[i];
-            let blocked = t >= cost;
-            traversability.push((m.untraversable.as_slice()[i], blocked));
-            if t.is_finite() && !blocked {
+            let p = m.untraversable.as_slice()[i];
+            traversability.push((p, blocked));
+            let called_traversable = m.map.as_slice()[i] < cost;
+            if t.is_finite() && !blocked && called_traversable {
                 pixels.push(Scored {
                     predicted: m.map.as_slice()[i],
                     spread: m.spread.as_slice()[i],
@@ -197,8 +203,15 @@ fn network_pixels(
     Ok((pixels, traversability))
 }
 
-/// The GP's posterior mean and standard deviation on the truly traversable pixels of the
-/// first [`GP_CROPS`] crops (a crop too sparsely measured to fit is skipped).
+/// Whether each pixel of an example is untraversable, from its target.
+fn truly_untraversable(ex: &Example) -> Result<Vec<bool>> {
+    let target = ex.target.as_ref().context("an example without a target")?;
+    Ok(target.untraversable.iter().map(|&u| u > 0.5).collect())
+}
+
+/// The GP's posterior mean and standard deviation on the truly traversable pixels of
+/// [`GP_CROPS`] crops spread evenly over the set (a crop too sparsely measured to fit is
+/// skipped).
 fn gp_pixels(
     (samples, examples): (&[Sample], &[Example]),
     gsd: f64,
@@ -211,17 +224,21 @@ fn gp_pixels(
         ..ReconstructOptions::default()
     };
     let mut pixels = Vec::new();
-    for (s, ex) in samples.iter().zip(examples).take(GP_CROPS) {
-        let Ok(r) = reconstruct(&s.measurements, gsd, &options) else {
-            continue;
+    let every = samples.len().div_ceil(GP_CROPS).max(1);
+    for (s, ex) in samples.iter().zip(examples).step_by(every) {
+        let r = match reconstruct(&s.measurements, gsd, &options) {
+            Ok(r) => r,
+            Err(GpError::TooFewMeasurements(_)) => continue,
+            Err(e) => return Err(e.into()),
         };
         let Some(variance) = &r.map.variance else {
             continue;
         };
         let truth = ex.truth(cost)?;
-        for i in 0..ex.width * ex.height {
+        let blocked = truly_untraversable(ex)?;
+        for (i, &blocked) in blocked.iter().enumerate() {
             let t = truth.map.as_slice()[i];
-            if truth.evaluated.as_slice()[i] && t.is_finite() && t < cost {
+            if truth.evaluated.as_slice()[i] && t.is_finite() && !blocked {
                 pixels.push(Scored {
                     predicted: r.map.mean.as_slice()[i],
                     spread: variance.as_slice()[i].max(0.0).sqrt(),
