@@ -28,24 +28,17 @@ pub fn finetune_new_robot(cx: &mut Context) -> Result<Outcome> {
     // The new robot's own costs, batch norm frozen, steps chosen on held-out garden images
     // (see `finetune_options` for the options measured side by side).
     let plan = crate::context::plan(cx, site.seed);
-    let dir = Model::Finetuned.dir(&cx.out);
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir)?;
     println!(
         "[finetune_new_robot] fine-tuning on {n_images} garden images, up to {} steps \
          (chosen on held-out images, {} folds)",
         plan.max_steps, plan.folds
     );
     let mut progress = step_progress(plan.max_steps);
-    let (choice, _) = cx.held_out_check(&site, &plan, Backbone::Scratch, &mut progress)?;
-    let adapted = energymap_model::finetune_chosen(
-        t.net.clone(),
-        site.new_site(),
-        &plan,
-        choice,
+    let adapted = cx.adapted_on(
+        &site,
+        Backbone::Scratch,
         test,
-        Some(&dir),
-        &cx.device,
+        Model::Finetuned,
         &mut progress,
     )?;
     let (tuned, report) = (adapted.net, adapted.report);

@@ -28,9 +28,6 @@ pub fn real_imagery(cx: &mut Context) -> Result<Option<RealImagery>> {
     let t = cx.pretrained()?;
     let test = &site.test;
     let plan = crate::context::plan(cx, site.seed);
-    let dir_out = Model::Dubai.dir(&cx.out);
-    let _ = std::fs::remove_dir_all(&dir_out);
-    std::fs::create_dir_all(&dir_out)?;
     println!(
         "[real_imagery] {}: fine-tuning on {} images, testing on {} crops of {} px",
         site.name,
@@ -39,17 +36,7 @@ pub fn real_imagery(cx: &mut Context) -> Result<Option<RealImagery>> {
         site.sample.size
     );
     let mut progress = step_progress(plan.max_steps);
-    let (choice, _) = cx.held_out_check(&site, &plan, Backbone::Scratch, &mut progress)?;
-    let adapted = energymap_model::finetune_chosen(
-        t.net.clone(),
-        site.new_site(),
-        &plan,
-        choice,
-        test,
-        Some(&dir_out),
-        &cx.device,
-        &mut progress,
-    )?;
+    let adapted = cx.adapted_on(&site, Backbone::Scratch, test, Model::Dubai, &mut progress)?;
     if adapted.choice.kept_pretrained() {
         println!("[real_imagery] no step beat the pretrained network on held-out images: kept it");
     }
