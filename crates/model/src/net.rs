@@ -118,9 +118,7 @@ impl EnergyNet {
         device: &Device,
     ) -> Result<Vec<Grid<f32>>> {
         let mut out = Vec::new();
-        let mut examples = examples.into_iter().peekable();
-        while examples.peek().is_some() {
-            let refs: Vec<&Example> = examples.by_ref().take(batch.max(1)).collect();
+        for refs in batches(examples, batch) {
             out.extend(if average_views {
                 self.predict_averaged(&refs, untraversable_cost, device)?
             } else {
@@ -157,9 +155,7 @@ impl EnergyNet {
         device: &Device,
     ) -> Result<Vec<UncertainMap>> {
         let mut out = Vec::new();
-        let mut examples = examples.into_iter().peekable();
-        while examples.peek().is_some() {
-            let refs: Vec<&Example> = examples.by_ref().take(batch.max(1)).collect();
+        for refs in batches(examples, batch) {
             let views = self.raw_views(&refs, device)?;
             let maps = maps_of(&refs, &views.e_mean, &views.p_mean, untraversable_cost);
             let n = refs.first().map_or(0, |ex| ex.width * ex.height);
@@ -292,6 +288,18 @@ struct ViewMoments {
     e_mean: Vec<f32>,
     e_sq_mean: Vec<f32>,
     p_mean: Vec<f32>,
+}
+
+/// `examples` in batches of `batch` (at least 1), the last one shorter.
+fn batches<'a>(
+    examples: impl IntoIterator<Item = &'a Example>,
+    batch: usize,
+) -> impl Iterator<Item = Vec<&'a Example>> {
+    let mut examples = examples.into_iter().peekable();
+    std::iter::from_fn(move || {
+        examples.peek()?;
+        Some(examples.by_ref().take(batch.max(1)).collect())
+    })
 }
 
 /// `[batch, 4, h, w]` from same-size examples.
