@@ -1,6 +1,7 @@
 //! Energy-map files for `predict` and `plan`: GeoTIFF (placed like the orthophoto, written band
 //! by band) or .npy, each with a colour PNG preview.
 
+use std::io::{Read, Seek, SeekFrom, Write};
 use std::path::Path;
 
 use anyhow::{Result, bail};
@@ -81,6 +82,107 @@ pub fn write_with(
     Ok(Written { range })
 }
 
+/// Where a map's uncertainty is written beside it: the half-width of the 90 % interval of e
+/// (J/m) and the probability of being untraversable, as maps, and a picture of the first.
+pub struct UncertaintyOut {
+    pub half_width: std::path::PathBuf,
+    pub untraversable: std::path::PathBuf,
+    pub png: std::path::PathBuf,
+}
+
+impl UncertaintyOut {
+    /// The names beside `out` (`<stem>.e90.<ext>`, `<stem>.untraversable.<ext>`,
+    /// `<stem>.uncertainty.png`), checked before any work.
+    pub fn beside(out: &Path) -> Result<Self> {
+        let stem = out
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        let ext = energymap_formats::io::extension(out);
+        let named = |tail: &str| out.with_file_name(format!("{stem}.{tail}"));
+        let this = Self {
+            half_width: named(&format!("e90.{ext}")),
+            untraversable: named(&format!("untraversable.{ext}")),
+            png: named("uncertainty.png"),
+        };
+        OutputSet::check(&[&this.half_width, &this.untraversable, &this.png])?;
+        Ok(this)
+    }
+}
+
+/// Fills rows of a map and of its two uncertainty planes together: `(y0, map, half_width,
+/// untraversable)`.
+pub type UncertainFill<'f> =
+    dyn FnMut(usize, &mut [f32], &mut [f32], &mut [f32]) -> Result<()> + 'f;
+
+/// [`write_with`] for a map with its uncertainty: the map streams to its file while the two
+/// uncertainty planes spool to anonymous temporary files (memory stays one band), which are
+/// then written as maps of their own; all files land together or none.
+pub fn write_uncertain(
+    out: &Path,
+    png: &Path,
+    unc: &UncertaintyOut,
+    size: (usize, usize),
+    georef: Option<Georef>,
+    cap: MemoryCap,
+    fill: &mut UncertainFill<'_>,
+) -> Result<(Written, Written)> {
+    let (w, h) = size;
+    let mut preview = Preview::new(w, h);
+    let mut half_preview = Preview::new(w, h);
+    let mut spools = [tempfile::tempfile()?, tempfile::tempfile()?];
+    let mut outputs = OutputSet::new();
+    energymap_geo::add_energy_map_rows(
+        &mut outputs,
+        out,
+        size,
+        georef.as_ref(),
+        cap,
+        &mut |y0, rows: &mut [f32]| -> Result<()> {
+            let (mut half, mut p) = (vec![0.0f32; rows.len()], vec![0.0f32; rows.len()]);
+            fill(y0, rows, &mut half, &mut p)?;
+            preview.add(y0, rows);
+            half_preview.add(y0, &half);
+            for (spool, plane) in spools.iter_mut().zip([&half, &p]) {
+                spool.write_all(&f32_bytes(plane))?;
+            }
+            Ok(())
+        },
+    )?;
+    let range = preview.range();
+    outputs.add_png(png, &preview.picture()?)?;
+    for (spool, path) in spools.iter_mut().zip([&unc.half_width, &unc.untraversable]) {
+        spool.seek(SeekFrom::Start(0))?;
+        let mut reader = std::io::BufReader::new(&*spool);
+        energymap_geo::add_energy_map_rows(
+            &mut outputs,
+            path,
+            size,
+            georef.as_ref(),
+            cap,
+            &mut |_, rows: &mut [f32]| -> Result<()> {
+                let mut bytes = vec![0u8; rows.len() * 4];
+                reader.read_exact(&mut bytes)?;
+                for (v, b) in rows.iter_mut().zip(bytes.chunks_exact(4)) {
+                    *v = f32::from_le_bytes([b[0], b[1], b[2], b[3]]);
+                }
+                Ok(())
+            },
+        )?;
+    }
+    let half_range = half_preview.range();
+    outputs.add_png(
+        &unc.png,
+        &half_preview.picture_labelled("90 % half-width of e (J/m)")?,
+    )?;
+    outputs.commit()?;
+    Ok((Written { range }, Written { range: half_range }))
+}
+
+fn f32_bytes(v: &[f32]) -> Vec<u8> {
+    v.iter().flat_map(|x| x.to_le_bytes()).collect()
+}
+
 /// A map's preview gathered while it streams past: every k-th pixel of every k-th row, so the
 /// longest side stays within [`PREVIEW_SIDE`], and the value range over every pixel.
 struct Preview {
@@ -123,12 +225,16 @@ impl Preview {
     }
 
     fn picture(&self) -> Result<image::RgbImage> {
+        self.picture_labelled("e (J/m)")
+    }
+
+    fn picture_labelled(&self, label: &str) -> Result<image::RgbImage> {
         let (lo, hi) = self.range.unwrap_or((0.0, 1.0));
         Ok(energymap_plot::with_colour_bar(
             &colour_map(&self.grid, lo, hi),
             lo,
             hi,
-            "e (J/m)",
+            label,
         )?)
     }
 }

@@ -71,6 +71,7 @@ fn train_resume_predict_eval_and_finetune() {
     train_and_resume(&data, &run);
     predict_both_methods(dir.path(), &data, &run);
     eval_both_methods(&data, &run);
+    calibrate_and_predict_uncertainty(dir.path(), &data, &run);
     finetune_on_garden(dir.path(), &data, &run);
 }
 
@@ -184,6 +185,69 @@ fn eval_both_methods(data: &Path, run: &Path) {
         results.push(v);
     }
     assert_eq!(results[0]["pixels"], results[1]["pixels"]);
+}
+
+/// `calibrate` stores the intervals in the checkpoint; `predict --uncertainty` then writes
+/// calibrated 90 % half-widths and probabilities beside the map (the GP its posterior sd, read
+/// as a Gaussian).
+fn calibrate_and_predict_uncertainty(dir: &Path, data: &Path, run: &Path) {
+    let a = energymap()
+        .args([
+            "calibrate",
+            "--robot",
+            "rover",
+            "--size",
+            "64",
+            "--json",
+            "--model",
+        ])
+        .arg(run)
+        .arg("--data")
+        .arg(data.join("cornfield-val"))
+        .arg("--check")
+        .arg(data.join("similar-area"))
+        .assert()
+        .success();
+    let v = json_of(&a);
+    assert!(
+        v["calibration"]["interval"]["q90"].as_f64().unwrap() > 0.0,
+        "{v}"
+    );
+    assert!(v["check"]["inside_90_pct"].as_f64().is_some(), "{v}");
+    let meta = std::fs::read_to_string(run.join("model.bpk.json")).unwrap();
+    assert!(meta.contains("\"calibration\""), "stored: {meta}");
+    let image = data.join("cornfield-val/images/cornfield-val_000.png");
+    let m = data.join("cornfield-val/measurements/cornfield-val_000.csv");
+    for method in ["unet", "gp"] {
+        let out = dir.join(format!("unc-{method}.tif"));
+        let a = energymap()
+            .args(["predict", "--uncertainty", "--method", method, "--model"])
+            .arg(run)
+            .arg("--image")
+            .arg(&image)
+            .arg("--measurements")
+            .arg(&m)
+            .arg("--out")
+            .arg(&out)
+            .args(["--tile", "32", "--overlap", "8", "--json"])
+            .assert()
+            .success();
+        let v = json_of(&a);
+        assert_eq!(v["uncertainty"]["calibrated"], method == "unet", "{v}");
+        let read = |name: &str| {
+            let p = dir.join(format!("unc-{method}.{name}.tif"));
+            energymap_geo::read_energy_map(&p, energymap_geo::MemoryCap::default())
+                .unwrap()
+                .map
+        };
+        let half = read("e90");
+        let p = read("untraversable");
+        assert_eq!((half.width(), half.height()), (64, 64));
+        assert!(half.as_slice().iter().all(|h| h.is_finite() && *h >= 0.0));
+        assert!(half.as_slice().iter().any(|h| *h > 0.0));
+        assert!(p.as_slice().iter().all(|p| (0.0..=1.0).contains(p)));
+        assert!(dir.join(format!("unc-{method}.uncertainty.png")).is_file());
+    }
 }
 
 /// `finetune`: 4 garden images with the Husky, tested on the fifth.

@@ -9,7 +9,7 @@ use crate::error::Result;
 use crate::measure::{LoggingConfig, Measurements, simulate_transects};
 use crate::robot::RobotProfile;
 use crate::scene::{Environment, Scene};
-use crate::transect::{Coverage, TransectConfig, TransectSet};
+use crate::transect::{Coverage, Transect, TransectConfig, TransectSet};
 use crate::truth::{GroundTruth, Unmeasured, interpolate_ground_truth};
 use energymap_grid::Grid;
 
@@ -100,9 +100,25 @@ impl Sample {
         config: &SampleConfig,
         rng: &mut ChaCha8Rng,
     ) -> Result<Self> {
-        let true_energy = robot.energy_map(&scene.labels, &scene.classes)?;
         let measurable = scene.classes.measurable_mask(&scene.labels);
         let transects = TransectSet::sample(&measurable, &config.transects, rng);
+        Self::measure_along(scene, robot, config, transects.transects, rng)
+    }
+
+    /// Measures an existing scene along `planned` transects (a drive plan's, say): the robot
+    /// drives their traversable pieces, in order, logging with noise from `rng`. Transects
+    /// appended to a plan leave the logs of the earlier ones as they were for the same `rng`
+    /// state, since each transect draws its noise in turn.
+    pub fn measure_along(
+        scene: Scene,
+        robot: &RobotProfile,
+        config: &SampleConfig,
+        planned: Vec<Transect>,
+        rng: &mut ChaCha8Rng,
+    ) -> Result<Self> {
+        let true_energy = robot.energy_map(&scene.labels, &scene.classes)?;
+        let measurable = scene.classes.measurable_mask(&scene.labels);
+        let transects = TransectSet::from_transects(planned, &measurable);
         let coverage = transects.coverage(&measurable);
         let measurements = simulate_transects(
             &true_energy,

@@ -4,8 +4,8 @@
 pub mod uncertainty;
 
 pub use uncertainty::{
-    IntervalCalibration, ReliabilityBin, Scored, Sparsified, gaussian_coverage, reliability,
-    sparsification,
+    Calibration, IntervalCalibration, ReliabilityBin, Scored, Sparsified, fit_temperature,
+    gaussian_coverage, reliability, sparsification,
 };
 
 use energymap_grid::EnergyMap;

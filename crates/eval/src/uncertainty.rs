@@ -64,6 +64,82 @@ impl IntervalCalibration {
     }
 }
 
+/// A network's calibration as its checkpoint keeps it: the e-intervals and the temperature of
+/// its untraversable probability, with what they were fitted on.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Calibration {
+    /// The e-intervals `map ± q (spread + floor)`.
+    pub interval: IntervalCalibration,
+    /// The untraversable probability is read as `sigmoid(logit(p) / temperature)`.
+    pub temperature: f32,
+    /// Pixels the intervals were fitted on.
+    pub pixels: u64,
+    /// Images (crops) they came from.
+    pub images: usize,
+    /// What the images were (a folder, a site).
+    pub data: String,
+}
+
+impl Calibration {
+    /// The half-width (J/m) of the 90 % interval of e at a pixel of this spread.
+    pub fn half_width_90(&self, spread: f32) -> f32 {
+        self.interval.q90 * (spread.max(0.0) + self.interval.floor)
+    }
+
+    /// The calibrated probability of being untraversable.
+    pub fn probability(&self, p: f32) -> f32 {
+        tempered(p, self.temperature)
+    }
+}
+
+/// The temperature T that makes `sigmoid(logit(p) / T)` most likely on `pairs` (probability,
+/// truly untraversable): below 1 sharpens an under-confident probability, above 1 softens an
+/// over-confident one. 1 without pairs of both kinds.
+pub fn fit_temperature(pairs: &[(f32, bool)]) -> f32 {
+    let (pos, neg) = pairs.iter().fold(
+        (0, 0),
+        |(a, b), &(_, t)| if t { (a + 1, b) } else { (a, b + 1) },
+    );
+    if pos == 0 || neg == 0 {
+        return 1.0;
+    }
+    let nll = |log_t: f64| {
+        let t = log_t.exp() as f32;
+        pairs
+            .iter()
+            .filter(|(p, _)| p.is_finite())
+            .map(|&(p, truly)| {
+                let q = f64::from(tempered(p, t)).clamp(1e-7, 1.0 - 1e-7);
+                -(if truly { q.ln() } else { (1.0 - q).ln() })
+            })
+            .sum::<f64>()
+    };
+    // Golden-section search on log T over [1/20, 20]: the likelihood is unimodal in T.
+    let (mut a, mut b) = ((0.05f64).ln(), 20f64.ln());
+    let g = (5f64.sqrt() - 1.0) / 2.0;
+    let (mut c, mut d) = (b - g * (b - a), a + g * (b - a));
+    let (mut fc, mut fd) = (nll(c), nll(d));
+    for _ in 0..40 {
+        if fc < fd {
+            (b, d, fd) = (d, c, fc);
+            c = b - g * (b - a);
+            fc = nll(c);
+        } else {
+            (a, c, fc) = (c, d, fd);
+            d = a + g * (b - a);
+            fd = nll(d);
+        }
+    }
+    (((a + b) / 2.0).exp()) as f32
+}
+
+/// `sigmoid(logit(p) / temperature)`.
+fn tempered(p: f32, temperature: f32) -> f32 {
+    let p = p.clamp(1e-6, 1.0 - 1e-6);
+    let logit = (p / (1.0 - p)).ln() / temperature.max(1e-3);
+    1.0 / (1.0 + (-logit).exp())
+}
+
 /// The share of Gaussian intervals `predicted ± z spread` holding the truth, for the 50 % and
 /// 90 % intervals (z = 0.674, 1.645): how a posterior standard deviation (the GP's) is read.
 pub fn gaussian_coverage(pixels: &[Scored]) -> (f64, f64) {
@@ -190,6 +266,44 @@ mod tests {
         assert!(curve.windows(2).all(|w| w[1].mare <= w[0].mare + 1e-12));
         assert!(curve.iter().all(|p| p.oracle_mare <= p.mare + 1e-12));
         assert!(curve[9].mare < curve[0].mare);
+    }
+
+    #[test]
+    fn the_temperature_sharpens_an_under_confident_probability() {
+        // Ground called 0.3 is untraversable 10 % of the time, ground called 0.7 90 %: the
+        // truth is sharper than the probability, so T < 1, and the tempered ones come close.
+        let pairs: Vec<(f32, bool)> = (0..1000)
+            .map(|i| {
+                if i < 500 {
+                    (0.3, i % 10 == 0)
+                } else {
+                    (0.7, i % 10 != 0)
+                }
+            })
+            .collect();
+        let t = fit_temperature(&pairs);
+        assert!(t < 0.6, "{t}");
+        let logit = |p: f32| (p / (1.0 - p)).ln();
+        assert!(
+            (tempered(0.7, t) - 0.9).abs() < 0.01,
+            "{}",
+            tempered(0.7, t)
+        );
+        assert!((logit(tempered(0.3, t)) + logit(0.9)).abs() < 0.05);
+        assert_eq!(fit_temperature(&[(0.2, false), (0.4, false)]), 1.0);
+        let c = Calibration {
+            interval: IntervalCalibration {
+                floor: 2.0,
+                q50: 0.5,
+                q90: 1.5,
+            },
+            temperature: t,
+            pixels: 1000,
+            images: 1,
+            data: "test".into(),
+        };
+        assert_eq!(c.half_width_90(4.0), 9.0);
+        assert!(c.probability(0.7) > 0.85);
     }
 
     #[test]

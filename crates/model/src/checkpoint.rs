@@ -9,6 +9,8 @@ use burn::store::{BurnpackStore, ModuleSnapshot};
 use burn::tensor::Device;
 use serde::{Deserialize, Serialize};
 
+use energymap_eval::Calibration;
+
 use crate::config::{Backbone, UNetConfig};
 use crate::error::{ModelError, Result};
 use crate::net::EnergyNet;
@@ -55,6 +57,11 @@ pub struct CheckpointMeta {
     /// CRC-32 of `optimizer.bpk` saved with these weights; `None` when none was saved.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub optimizer_crc32: Option<u32>,
+    /// How far these weights' uncertainty can be trusted, fitted on labelled images after
+    /// training (`energymap calibrate`); any new save of the weights drops it, since new
+    /// weights need a new calibration.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub calibration: Option<Calibration>,
 }
 
 const FORMAT: &str = "energymap-unet";
@@ -143,6 +150,21 @@ pub fn read_meta(path: &Path) -> Result<CheckpointMeta> {
     Ok(resolve_checkpoint(path, None)?.meta)
 }
 
+/// Stores `calibration` in the checkpoint at `path` (its JSON rewritten atomically, the
+/// weights untouched). The JSON written is the one the weights were found by, so a checkpoint
+/// whose save was cut short is completed rather than mixed.
+pub fn set_calibration(path: &Path, calibration: Calibration) -> Result<()> {
+    let set = resolve_checkpoint(path, None)?;
+    let meta = CheckpointMeta {
+        calibration: Some(calibration),
+        ..set.meta
+    };
+    let json =
+        serde_json::to_string_pretty(&meta).map_err(|e| checkpoint_error(path, e.to_string()))?;
+    energymap_formats::io::write_text(&set.json, &json)?;
+    Ok(())
+}
+
 /// The files of one complete checkpoint, found by [`resolve_checkpoint`].
 #[derive(Debug, Clone)]
 pub(crate) struct CheckpointSet {
@@ -171,6 +193,7 @@ pub(crate) fn write_checkpoint(
         notes,
         weights_crc32: Some(crc32fast::hash(weights)),
         optimizer_crc32: optimizer.map(|(_, b)| crc32fast::hash(b)),
+        calibration: None,
     };
     let json =
         serde_json::to_string_pretty(&meta).map_err(|e| checkpoint_error(path, e.to_string()))?;

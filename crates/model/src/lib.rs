@@ -25,7 +25,7 @@ pub use adapt::{
 pub use burn::tensor::Device;
 pub use checkpoint::{
     CheckpointMeta, OPTIMIZER_FILE, WEIGHTS_FILE, checkpoint_exists, has_checkpoint, meta_path,
-    read_meta, weights_path,
+    read_meta, set_calibration, weights_path,
 };
 pub use config::{Backbone, ConfigError, Fusion, Head, LITE0_DEPTH, Trainable, UNetConfig};
 pub use device::{available_devices, device, devices, keep_freed_memory};
@@ -41,6 +41,8 @@ pub use source::{
     example_of, measured_example, measured_examples, measured_samples,
 };
 pub use speed::{Throughput, measure_throughput};
-pub use tiled::{BoxError, ReadWindow, TileOptions, TilePredictor, TiledPrediction, predict_tiled};
+pub use tiled::{
+    BoxError, ReadWindow, TileOptions, TilePredictor, TiledPrediction, UncertainRows, predict_tiled,
+};
 pub use train::{StepLoss, TrainConfig, Trainer, evaluate};
 pub use unet::{OUTPUT_CHANNELS, SEGMENTS, UNet};

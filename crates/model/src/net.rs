@@ -162,10 +162,7 @@ impl EnergyNet {
             for (k, (ex, map)) in refs.iter().zip(maps).enumerate() {
                 let at = |v: &[f32], i: usize| v[k * n + i];
                 let spread = (0..n)
-                    .map(|i| {
-                        let (m, sq) = (at(&views.e_mean, i), at(&views.e_sq_mean, i));
-                        (sq - m * m).max(0.0).sqrt() * ex.scale
-                    })
+                    .map(|i| at(&views.e_var, i).max(0.0).sqrt() * ex.scale)
                     .collect();
                 let untraversable = (0..n).map(|i| at(&views.p_mean, i)).collect();
                 let grid = |v| Grid::from_vec(ex.width, ex.height, v).expect("one per pixel");
@@ -190,15 +187,17 @@ impl EnergyNet {
         Ok((views.e_mean, views.p_mean))
     }
 
-    /// The mean e, mean squared e (normalised) and mean untraversable probability over the 8
-    /// turns and mirrorings of each example, each view's output put back in place first.
-    fn raw_views(&self, examples: &[&Example], device: &Device) -> Result<ViewMoments> {
+    /// The mean e, its variance (normalised) and the mean untraversable probability over the 8
+    /// turns and mirrorings of each example, each view's output put back in place first. The
+    /// variance takes a second pass over the views, since the mean of squares less the squared
+    /// mean loses a small spread to rounding in f32.
+    pub(crate) fn raw_views(&self, examples: &[&Example], device: &Device) -> Result<ViewMoments> {
         const VIEWS: u8 = 8;
         let (w, h) = check_batch(examples)?;
         let n = w * h;
         let mut e_sum = vec![0.0f32; examples.len() * n];
-        let mut e_sq_sum = e_sum.clone();
         let mut p_sum = e_sum.clone();
+        let mut views = Vec::with_capacity(usize::from(VIEWS));
         for view in 0..VIEWS {
             let (turns, flip) = (view / 2, view % 2 == 1);
             let turned: Vec<Example> = examples
@@ -207,20 +206,29 @@ impl EnergyNet {
                 .collect();
             let (e, p) = self.raw(&turned.iter().collect::<Vec<_>>(), device)?;
             let (_, _, source) = crate::example::view_source(w, h, turns, flip);
+            let mut placed = vec![0.0f32; e.len()];
             for k in 0..examples.len() {
                 for (j, &i) in source.iter().enumerate() {
                     let v = e[k * n + j];
                     e_sum[k * n + i] += v;
-                    e_sq_sum[k * n + i] += v * v;
+                    placed[k * n + i] = v;
                     p_sum[k * n + i] += p[k * n + j];
                 }
             }
+            views.push(placed);
         }
         let mean =
             |v: Vec<f32>| -> Vec<f32> { v.into_iter().map(|x| x / f32::from(VIEWS)).collect() };
+        let e_mean = mean(e_sum);
+        let mut e_var = vec![0.0f32; e_mean.len()];
+        for view in &views {
+            for ((var, &m), &v) in e_var.iter_mut().zip(&e_mean).zip(view) {
+                *var += (v - m) * (v - m);
+            }
+        }
         Ok(ViewMoments {
-            e_mean: mean(e_sum),
-            e_sq_mean: mean(e_sq_sum),
+            e_mean,
+            e_var: mean(e_var),
             p_mean: mean(p_sum),
         })
     }
@@ -284,10 +292,10 @@ pub struct UncertainMap {
 }
 
 /// Per-pixel moments over the 8 views of a batch, image after image, row-major.
-struct ViewMoments {
-    e_mean: Vec<f32>,
-    e_sq_mean: Vec<f32>,
-    p_mean: Vec<f32>,
+pub(crate) struct ViewMoments {
+    pub e_mean: Vec<f32>,
+    pub e_var: Vec<f32>,
+    pub p_mean: Vec<f32>,
 }
 
 /// `examples` in batches of `batch` (at least 1), the last one shorter.
@@ -370,7 +378,7 @@ pub(crate) fn to_vec<const D: usize>(t: Tensor<D>) -> Result<Vec<f32>> {
 mod tests {
     use super::*;
     use crate::config::{Fusion, Head};
-    use crate::tiled::{TileOptions, predict_tiled};
+    use crate::tiled::{TileOptions, TilePredictor, UncertainRows, predict_tiled};
     use energymap_data::{Environment, RobotProfile};
     use energymap_data::{Sample, SampleConfig};
 
@@ -489,6 +497,67 @@ mod tests {
                 );
             }
         }
+    }
+
+    /// One tile covering the image: the streamed uncertainty is [`EnergyNet::predict_uncertain`]'s;
+    /// two overlapping tiles still give a finite, non-negative spread everywhere.
+    #[test]
+    fn the_tiled_uncertainty_is_the_views_spread() {
+        let (device, net) = tiny_pooled(5);
+        let sample = cornfield(32, 3);
+        let (rgb, m) = (&sample.scene.rgb, &sample.measurements);
+        let ex = Example::new(rgb, m).unwrap();
+        let want = net
+            .predict_uncertain([&ex], 250.0, 1, &device)
+            .unwrap()
+            .remove(0);
+        let read_whole = |tile: usize, overlap: usize| {
+            let options = TileOptions {
+                tile,
+                overlap,
+                batch_size: 2,
+                untraversable_cost: 250.0,
+                average_views: false,
+            };
+            let mut tiles = TilePredictor::new(&net, (32, 32), m, &options, &device)
+                .unwrap()
+                .uncertain();
+            let (mut map, mut spread, mut p) =
+                (vec![0.0; 32 * 32], vec![0.0; 32 * 32], vec![0.0; 32 * 32]);
+            let mut read = |x0: usize, y0: usize, w: usize, h: usize| {
+                Ok(
+                    image::imageops::crop_imm(rgb, x0 as u32, y0 as u32, w as u32, h as u32)
+                        .to_image(),
+                )
+            };
+            let rows = UncertainRows {
+                spread: &mut spread,
+                untraversable: &mut p,
+            };
+            tiles
+                .rows_uncertain(&mut read, 0, &mut map, rows, &mut |_, _| {})
+                .unwrap();
+            (map, spread, p)
+        };
+        let (map, spread, p) = read_whole(32, 0);
+        let close = |a: f32, b: f32| (a - b).abs() <= 1e-3 * b.abs().max(1.0);
+        for i in 0..32 * 32 {
+            assert!(close(map[i], want.map.as_slice()[i]), "map {i}");
+            assert!(
+                close(spread[i], want.spread.as_slice()[i]),
+                "spread {i}: {} {}",
+                spread[i],
+                want.spread.as_slice()[i]
+            );
+            assert!(close(p[i], want.untraversable.as_slice()[i]), "p {i}");
+        }
+        assert!(
+            spread.iter().any(|&s| s > 0.0),
+            "the views disagree somewhere"
+        );
+        let (_, spread, p) = read_whole(16, 8);
+        assert!(spread.iter().all(|s| s.is_finite() && *s >= 0.0));
+        assert!(p.iter().all(|p| (0.0..=1.0).contains(p)));
     }
 
     /// A width-4, depth-2 pooled-head network on the flex device.

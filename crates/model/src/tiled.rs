@@ -92,7 +92,8 @@ pub fn predict_tiled(
 
 /// A prediction made band by band: [`rows`](Self::rows) hands out finished map rows in order,
 /// running only the tile rows they need. Memory: the image band and three float planes of
-/// about two tile heights, whatever the image's height.
+/// about two tile heights (five with [`uncertain`](Self::uncertain)), whatever the image's
+/// height.
 pub struct TilePredictor<'a> {
     net: &'a EnergyNet,
     device: &'a Device,
@@ -111,7 +112,22 @@ pub struct TilePredictor<'a> {
     /// Weighted sums for rows `acc_y0..`: e, untraversable probability, weight.
     acc_y0: usize,
     sums: [Vec<f32>; 3],
+    /// With uncertainty, per pixel over the tiles so far: the weighted mean of the views'
+    /// mean e (unclamped, J/m) and the weighted sum of squared deviations, pooled as West's
+    /// weighted update does (each tile adding its weight times its views' variance, and the
+    /// deviation of its mean), which keeps a small spread that a sum of squares would round
+    /// away.
+    moments: Option<[Vec<f32>; 2]>,
     tiles_done: usize,
+}
+
+/// Rows of a map's uncertainty ([`TilePredictor::rows_uncertain`]), the same rows as the map's.
+pub struct UncertainRows<'r> {
+    /// Standard deviation of e (J/m) over the 8 views of every tile covering the pixel,
+    /// pooled with the blend's weights.
+    pub spread: &'r mut [f32],
+    /// Probability of being untraversable: the views' mean, blended.
+    pub untraversable: &'r mut [f32],
 }
 
 impl<'a> TilePredictor<'a> {
@@ -152,8 +168,18 @@ impl<'a> TilePredictor<'a> {
             ramps: (ramp(tw, overlap), ramp(th, overlap)),
             acc_y0: 0,
             sums: [Vec::new(), Vec::new(), Vec::new()],
+            moments: None,
             tiles_done: 0,
         })
+    }
+
+    /// Also measures each pixel's uncertainty, for [`rows_uncertain`](Self::rows_uncertain):
+    /// every tile runs its 8 turns and mirrorings (as `average_views` does, so the map is the
+    /// view-averaged one) and their spread is kept.
+    pub fn uncertain(mut self) -> Self {
+        self.average_views = true;
+        self.moments = Some([Vec::new(), Vec::new()]);
+        self
     }
 
     /// Tiles in the whole image.
@@ -212,6 +238,43 @@ impl<'a> TilePredictor<'a> {
         out: &mut [f32],
         progress: &mut dyn FnMut(usize, usize),
     ) -> Result<()> {
+        self.fill_rows(read, y0, out, None, progress)
+    }
+
+    /// [`rows`](Self::rows), and the same rows of the uncertainty; only for a predictor made
+    /// [`uncertain`](Self::uncertain).
+    pub fn rows_uncertain(
+        &mut self,
+        read: &mut ReadWindow,
+        y0: usize,
+        out: &mut [f32],
+        uncertainty: UncertainRows<'_>,
+        progress: &mut dyn FnMut(usize, usize),
+    ) -> Result<()> {
+        if self.moments.is_none() {
+            return Err(ModelError::Io(
+                "uncertainty asked of a tile predictor not made uncertain".into(),
+            ));
+        }
+        if uncertainty.spread.len() != out.len() || uncertainty.untraversable.len() != out.len() {
+            return Err(ModelError::Io(format!(
+                "uncertainty rows of {} and {} values for {} map values",
+                uncertainty.spread.len(),
+                uncertainty.untraversable.len(),
+                out.len()
+            )));
+        }
+        self.fill_rows(read, y0, out, Some(uncertainty), progress)
+    }
+
+    fn fill_rows(
+        &mut self,
+        read: &mut ReadWindow,
+        y0: usize,
+        out: &mut [f32],
+        uncertainty: Option<UncertainRows<'_>>,
+        progress: &mut dyn FnMut(usize, usize),
+    ) -> Result<()> {
         let (w, h) = self.size;
         let n = out.len() / w;
         if y0 != self.acc_y0 || out.len() != n * w || y0 + n > h {
@@ -241,7 +304,14 @@ impl<'a> TilePredictor<'a> {
             let i = (y - y0) * w + x;
             out[i] = e[i] / wt[i];
         }
-        for s in &mut self.sums {
+        if let (Some(u), Some([_, m2])) = (uncertainty, &self.moments) {
+            for i in 0..out.len() {
+                u.spread[i] = (m2[i] / wt[i]).max(0.0).sqrt();
+                u.untraversable[i] = p[i] / wt[i];
+            }
+        }
+        let moments = self.moments.iter_mut().flatten();
+        for s in self.sums.iter_mut().chain(moments) {
             s.drain(..(n * w).min(s.len()));
         }
         self.acc_y0 = y0 + n;
@@ -269,7 +339,11 @@ impl<'a> TilePredictor<'a> {
             });
         }
         let needed = (y0 + rows - self.acc_y0) * w;
-        for s in &mut self.sums {
+        for s in self
+            .sums
+            .iter_mut()
+            .chain(self.moments.iter_mut().flatten())
+        {
             if s.len() < needed {
                 s.resize(needed, 0.0);
             }
@@ -283,20 +357,33 @@ impl<'a> TilePredictor<'a> {
                 .collect();
             let refs: Vec<&Example> = examples.iter().collect();
             let b = chunk.len();
-            let (e, p) = if self.average_views {
-                self.net.raw_averaged(&refs, self.device)?
+            let (e, p, e_var) = if self.moments.is_some() {
+                let v = self.net.raw_views(&refs, self.device)?;
+                (v.e_mean, v.p_mean, Some(v.e_var))
+            } else if self.average_views {
+                let (e, p) = self.net.raw_averaged(&refs, self.device)?;
+                (e, p, None)
             } else {
-                self.net.raw(&refs, self.device)?
+                let (e, p) = self.net.raw(&refs, self.device)?;
+                (e, p, None)
             };
             let (wx, wy) = &self.ramps;
             let [sum_e, sum_p, sum_w] = &mut self.sums;
+            let scale = self.scale;
             for (k, &x0) in chunk.iter().enumerate() {
                 for (ty, &wt_y) in wy.iter().enumerate().take(rows).skip(skip) {
                     let row = (y0 + ty - self.acc_y0) * w + x0;
                     for (tx, &wt_x) in wx.iter().enumerate().take(tw.min(w - x0)) {
                         let weight = wt_x * wt_y;
                         let i = k * n + ty * tw + tx;
-                        sum_e[row + tx] += weight * (e[i] * self.scale).max(0.0);
+                        if let (Some(var), Some([mean, m2])) = (&e_var, &mut self.moments) {
+                            let (before, after) = (sum_w[row + tx], sum_w[row + tx] + weight);
+                            let delta = e[i] * scale - mean[row + tx];
+                            mean[row + tx] += delta * weight / after;
+                            m2[row + tx] += weight * var[i] * scale * scale
+                                + delta * delta * before * weight / after;
+                        }
+                        sum_e[row + tx] += weight * (e[i] * scale).max(0.0);
                         sum_p[row + tx] += weight * p[i];
                         sum_w[row + tx] += weight;
                     }

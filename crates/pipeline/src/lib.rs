@@ -24,6 +24,7 @@ mod predictor;
 mod progress;
 mod stage;
 mod training;
+mod uncertainty;
 
 pub use error::{PipelineError, Result};
 pub use evaluate::{FolderScores, ImageScore, evaluate_folder};
@@ -33,3 +34,4 @@ pub use predictor::{GpPredictor, MapPredictor, MapRows, Streamed, UNetPredictor}
 pub use progress::Bar;
 pub use stage::{Stage, StageRecord, StageState};
 pub use training::{TrainingRun, finished_records, open_trainer};
+pub use uncertainty::{SPREAD_FLOOR, UncertainPixels, fit_calibration, uncertain_pixels};

@@ -5,10 +5,13 @@ use std::path::Path;
 
 use energymap_data::Measurements;
 
+use energymap_eval::Calibration;
 use energymap_gp_baseline::{GpError, ReconstructOptions, reconstruct};
 use energymap_grid::EnergyMap;
 use energymap_grid::Grid;
-use energymap_model::{Device, EnergyNet, Example, ReadWindow, TileOptions, TilePredictor};
+use energymap_model::{
+    Device, EnergyNet, Example, ReadWindow, TileOptions, TilePredictor, UncertainRows,
+};
 
 use crate::error::{PipelineError, Result};
 use crate::measured::Measured;
@@ -51,6 +54,29 @@ pub trait MapPredictor {
         Err(whole_map_only(self.name()))
     }
 
+    /// Like [`stream_from`](Self::stream_from), but every fill also writes the rows'
+    /// uncertainty (a standard deviation of e, and the probability of being untraversable);
+    /// an error for a method that states none.
+    fn stream_uncertain_from<'a>(
+        &'a self,
+        _size: (usize, usize),
+        _measurements: &Measurements,
+        _gsd_m: f64,
+        _first_row: usize,
+        _read: Box<ReadWindow<'a>>,
+        _progress: Box<dyn FnMut(usize, usize) + 'a>,
+    ) -> Result<Streamed<'a>> {
+        Err(PipelineError::Invalid(format!(
+            "the {} states no uncertainty",
+            self.name().to_uppercase()
+        )))
+    }
+
+    /// How far the method's uncertainty was found to hold, when it was calibrated.
+    fn calibration(&self) -> Option<&Calibration> {
+        None
+    }
+
     /// Like [`stream`](Self::stream), but the first row the writer pulls is `first_row`.
     fn stream_from<'a>(
         &'a self,
@@ -76,9 +102,11 @@ fn whole_map_only(name: &str) -> PipelineError {
     ))
 }
 
-/// Fills map rows in order: `fill(y0, rows)` writes the rows from `y0` on into `rows` (whole
-/// rows), each call starting where the last ended.
-pub type MapRows<'a> = Box<dyn FnMut(usize, &mut [f32]) -> Result<()> + 'a>;
+/// Fills map rows in order: `fill(y0, rows, uncertainty)` writes the rows from `y0` on into
+/// `rows` (whole rows), and their uncertainty where the stream was opened for it, each call
+/// starting where the last ended.
+pub type MapRows<'a> =
+    Box<dyn for<'r> FnMut(usize, &mut [f32], Option<UncertainRows<'r>>) -> Result<()> + 'a>;
 
 /// A map being streamed, and what the method says of how it is made.
 pub struct Streamed<'a> {
@@ -98,6 +126,8 @@ pub struct UNetPredictor {
     pub device: Device,
     /// Crops per forward pass, and the tiling of whole images.
     pub tiles: TileOptions,
+    /// The checkpoint's calibration of its uncertainty, when it has one.
+    pub calibration: Option<Calibration>,
 }
 
 impl UNetPredictor {
@@ -111,13 +141,17 @@ impl UNetPredictor {
                 untraversable_cost,
                 ..TileOptions::default()
             },
+            calibration: None,
         }
     }
 
     /// A checkpoint (`model.bpk`, or the folder holding it), loaded onto `device`.
     pub fn load(path: &Path, device: &Device, untraversable_cost: f32) -> Result<Self> {
-        let (net, _) = EnergyNet::load(&energymap_model::weights_path(path), None, device)?;
-        Ok(Self::new(net, device, untraversable_cost))
+        let (net, meta) = EnergyNet::load(&energymap_model::weights_path(path), None, device)?;
+        Ok(Self {
+            calibration: meta.calibration,
+            ..Self::new(net, device, untraversable_cost)
+        })
     }
 
     /// Maps of network inputs, `batch_size` at a time.
@@ -180,16 +214,48 @@ impl MapPredictor for UNetPredictor {
         measurements: &Measurements,
         _gsd_m: f64,
         first_row: usize,
+        read: Box<ReadWindow<'a>>,
+        progress: Box<dyn FnMut(usize, usize) + 'a>,
+    ) -> Result<Streamed<'a>> {
+        let tiles = TilePredictor::new(&self.net, size, measurements, &self.tiles, &self.device)?;
+        self.stream_tiles(tiles, first_row, read, progress)
+    }
+
+    fn stream_uncertain_from<'a>(
+        &'a self,
+        size: (usize, usize),
+        measurements: &Measurements,
+        _gsd_m: f64,
+        first_row: usize,
+        read: Box<ReadWindow<'a>>,
+        progress: Box<dyn FnMut(usize, usize) + 'a>,
+    ) -> Result<Streamed<'a>> {
+        let tiles = TilePredictor::new(&self.net, size, measurements, &self.tiles, &self.device)?;
+        self.stream_tiles(tiles.uncertain(), first_row, read, progress)
+    }
+
+    fn calibration(&self) -> Option<&Calibration> {
+        self.calibration.as_ref()
+    }
+}
+
+impl UNetPredictor {
+    /// Streams the rows of `tiles` from `first_row` on, with their uncertainty when asked.
+    fn stream_tiles<'a>(
+        &'a self,
+        mut tiles: TilePredictor<'a>,
+        first_row: usize,
         mut read: Box<ReadWindow<'a>>,
         mut progress: Box<dyn FnMut(usize, usize) + 'a>,
     ) -> Result<Streamed<'a>> {
-        let mut tiles =
-            TilePredictor::new(&self.net, size, measurements, &self.tiles, &self.device)?;
         tiles.start_at(first_row)?;
         let work = tiles.tiles();
         let detail = serde_json::json!({ "tiles": work, "scale_j_per_m": tiles.scale() });
-        let fill = move |y0: usize, rows: &mut [f32]| -> Result<()> {
-            tiles.rows(read.as_mut(), y0, rows, progress.as_mut())?;
+        let fill = move |y0: usize, rows: &mut [f32], u: Option<UncertainRows<'_>>| -> Result<()> {
+            match u {
+                Some(u) => tiles.rows_uncertain(read.as_mut(), y0, rows, u, progress.as_mut())?,
+                None => tiles.rows(read.as_mut(), y0, rows, progress.as_mut())?,
+            }
             Ok(())
         };
         Ok(Streamed {
@@ -262,30 +328,75 @@ impl MapPredictor for GpPredictor {
 
     fn stream<'a>(
         &'a self,
-        (w, _): (usize, usize),
+        size: (usize, usize),
         measurements: &Measurements,
         gsd_m: f64,
         _read: Box<ReadWindow<'a>>,
+        progress: Box<dyn FnMut(usize, usize) + 'a>,
+    ) -> Result<Streamed<'a>> {
+        self.stream_whole(size, measurements, gsd_m, false, progress)
+    }
+
+    /// The posterior standard deviation of the latent map (noise left out: the map's
+    /// uncertainty, not a new measurement's); the GP never calls ground untraversable.
+    fn stream_uncertain_from<'a>(
+        &'a self,
+        size: (usize, usize),
+        measurements: &Measurements,
+        gsd_m: f64,
+        first_row: usize,
+        _read: Box<ReadWindow<'a>>,
+        progress: Box<dyn FnMut(usize, usize) + 'a>,
+    ) -> Result<Streamed<'a>> {
+        if first_row != 0 {
+            return Err(whole_map_only(self.name()));
+        }
+        self.stream_whole(size, measurements, gsd_m, true, progress)
+    }
+}
+
+impl GpPredictor {
+    /// The GP's map (and its variance) made whole, then handed out row by row.
+    fn stream_whole<'a>(
+        &'a self,
+        (w, _): (usize, usize),
+        measurements: &Measurements,
+        gsd_m: f64,
+        variance: bool,
         mut progress: Box<dyn FnMut(usize, usize) + 'a>,
     ) -> Result<Streamed<'a>> {
-        // The GP's map is whole (mean, variance and its working planes).
-        let r = reconstruct(measurements, gsd_m, &self.options)?;
+        let options = ReconstructOptions {
+            variance,
+            ..self.options.clone()
+        };
+        let r = reconstruct(measurements, gsd_m, &options)?;
         progress(1, 1);
         let detail = serde_json::json!({
             "gp": r.method.name(),
             "inducing": r.inducing,
             "length_scale_m": r.params.length_scale,
         });
-        let map = r.map.mean;
-        let fill = move |y0: usize, rows: &mut [f32]| -> Result<()> {
+        let (map, var) = (r.map.mean, r.map.variance);
+        let fill = move |y0: usize, rows: &mut [f32], u: Option<UncertainRows<'_>>| -> Result<()> {
             let from = y0 * w;
-            let band = map.as_slice().get(from..from + rows.len()).ok_or_else(|| {
+            let band = from..from + rows.len();
+            let beyond = || {
                 PipelineError::Invalid(format!(
                     "map rows from {y0} asked for beyond the map's {} rows",
                     map.height()
                 ))
-            })?;
-            rows.copy_from_slice(band);
+            };
+            rows.copy_from_slice(map.as_slice().get(band.clone()).ok_or_else(beyond)?);
+            if let Some(u) = u {
+                let var = var.as_ref().ok_or_else(|| {
+                    PipelineError::Invalid("the GP's map was made without its variance".into())
+                })?;
+                let v = var.as_slice().get(band).ok_or_else(beyond)?;
+                for (s, &v) in u.spread.iter_mut().zip(v) {
+                    *s = v.max(0.0).sqrt();
+                }
+                u.untraversable.fill(0.0);
+            }
             Ok(())
         };
         Ok(Streamed {

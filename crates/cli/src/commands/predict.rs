@@ -8,9 +8,10 @@ use std::time::Instant;
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use energymap_data::Measurements;
+use energymap_eval::Calibration;
 use energymap_formats::MeasurementsCsv;
 use energymap_geo::{MemoryCap, Orthophoto};
-use energymap_model::TileOptions;
+use energymap_model::{TileOptions, UncertainRows};
 use energymap_pipeline::{Bar, GpPredictor, MapPredictor, UNetPredictor};
 use serde_json::{Value, json};
 
@@ -69,6 +70,14 @@ pub struct PredictArgs {
     /// single run writes, bit for bit. One job of a Slurm array or a Kubernetes indexed Job.
     #[arg(long, value_parser = crate::flags::shard)]
     shard: Option<(usize, usize)>,
+    /// Also write the map's uncertainty beside it: <out stem>.e90.<ext>, the half-width of the
+    /// 90 % interval of e (J/m; calibrated when the checkpoint was, by `energymap calibrate`,
+    /// else read from the spread as a Gaussian), <out stem>.untraversable.<ext>, the
+    /// probability of being untraversable, and <out stem>.uncertainty.png. The network runs
+    /// each tile's 8 turns and mirrorings (so the map is the view-averaged one); the GP gives
+    /// its posterior standard deviation.
+    #[arg(long, conflicts_with = "shard")]
+    uncertainty: bool,
     #[command(flatten)]
     common: CommonArgs,
 }
@@ -111,6 +120,19 @@ pub fn run(a: &PredictArgs, quiet: bool) -> Result<()> {
                 }
             );
             println!("wrote {} and {}", job.out.display(), job.png.display());
+            if let Some(u) = &job.uncertainty {
+                println!(
+                    "wrote {}, {} and {} ({})",
+                    u.half_width.display(),
+                    u.untraversable.display(),
+                    u.png.display(),
+                    if report["uncertainty"]["calibrated"] == true {
+                        "calibrated"
+                    } else {
+                        "not calibrated: the spread read as a Gaussian; see `energymap calibrate`"
+                    }
+                );
+            }
         }
         reports.push(report);
     }
@@ -130,6 +152,7 @@ struct Job {
     measurements: PathBuf,
     out: PathBuf,
     png: PathBuf,
+    uncertainty: Option<crate::maps::UncertaintyOut>,
 }
 
 /// The images to predict, every input found and every output name checked before any work.
@@ -142,6 +165,7 @@ fn jobs(a: &PredictArgs) -> Result<Vec<Job>> {
             measurements: a.measurements.clone(),
             out: a.out.clone(),
             png,
+            uncertainty: uncertainty_out(a, &a.out)?,
         }]);
     }
     if !a.measurements.is_dir() {
@@ -197,14 +221,26 @@ fn jobs(a: &PredictArgs) -> Result<Vec<Job>> {
         }
         let out = a.out.join(format!("{stem}.tif"));
         let png = crate::outputs::picture_beside(&out, "energy map")?;
+        let uncertainty = uncertainty_out(a, &out)?;
         jobs.push(Job {
             image,
             measurements,
             out,
             png,
+            uncertainty,
         });
     }
     Ok(jobs)
+}
+
+/// The uncertainty files beside `out`, when asked for.
+fn uncertainty_out(
+    a: &PredictArgs,
+    out: &std::path::Path,
+) -> Result<Option<crate::maps::UncertaintyOut>> {
+    a.uncertainty
+        .then(|| crate::maps::UncertaintyOut::beside(out))
+        .transpose()
 }
 
 /// The method, loaded once for every image.
@@ -282,26 +318,62 @@ fn predict_one(
     // its whole map.
     let read = Box::new(|x0, y0, w, h| Ok(ortho.window(x0, y0, w, h)?));
     let progress = Box::new(|done: usize, _| bar.set(done as u64, String::new));
-    let mut streamed = method
-        .stream_from((w, h), &measurements, gsd, rows.start, read, progress)
-        .with_context(|| {
-            format!(
-                "the map of {} from {}",
-                job.image.display(),
-                job.measurements.display()
-            )
-        })?;
+    let streamed = match job.uncertainty {
+        Some(_) => {
+            method.stream_uncertain_from((w, h), &measurements, gsd, rows.start, read, progress)
+        }
+        None => method.stream_from((w, h), &measurements, gsd, rows.start, read, progress),
+    };
+    let mut streamed = streamed.with_context(|| {
+        format!(
+            "the map of {} from {}",
+            job.image.display(),
+            job.measurements.display()
+        )
+    })?;
     bar.set_length(streamed.work as u64);
     let first = rows.start;
-    let written = crate::maps::write_with(
-        &job.out,
-        &job.png,
-        (w, rows.len()),
-        piece_georef,
-        cap,
-        &mut |y0, band| Ok((streamed.fill)(first + y0, band)?),
-        manifest.as_ref().map(|(p, t)| (p.as_path(), t.as_str())),
-    )?;
+    let mut uncertainty_report = Value::Null;
+    let written = match &job.uncertainty {
+        None => crate::maps::write_with(
+            &job.out,
+            &job.png,
+            (w, rows.len()),
+            piece_georef,
+            cap,
+            &mut |y0, band| Ok((streamed.fill)(first + y0, band, None)?),
+            manifest.as_ref().map(|(p, t)| (p.as_path(), t.as_str())),
+        )?,
+        Some(unc) => {
+            let calibration = method.calibration().cloned();
+            let (written, half) = crate::maps::write_uncertain(
+                &job.out,
+                &job.png,
+                unc,
+                (w, rows.len()),
+                piece_georef,
+                cap,
+                &mut |y0, band, half, p| {
+                    let rows = UncertainRows {
+                        spread: half,
+                        untraversable: p,
+                    };
+                    (streamed.fill)(first + y0, band, Some(rows))?;
+                    calibrate_rows(calibration.as_ref(), half, p);
+                    Ok(())
+                },
+            )?;
+            uncertainty_report = json!({
+                "e90": unc.half_width.display().to_string(),
+                "untraversable": unc.untraversable.display().to_string(),
+                "png": unc.png.display().to_string(),
+                "calibrated": calibration.is_some(),
+                "calibration": calibration,
+                "e90_range_j_per_m": half.range.map(|(lo, hi)| [lo, hi]),
+            });
+            written
+        }
+    };
     let detail = std::mem::take(&mut streamed.detail);
     drop(streamed);
     bar.finish();
@@ -322,5 +394,21 @@ fn predict_one(
         "e_max_j_per_m": hi,
         "seconds": start.elapsed().as_secs_f64(),
         "detail": detail,
+        "uncertainty": uncertainty_report,
     }))
 }
+
+/// The spread rows as the 90 % half-width, and the probability tempered, by the method's
+/// calibration; without one the spread is read as a Gaussian standard deviation.
+fn calibrate_rows(calibration: Option<&Calibration>, half: &mut [f32], p: &mut [f32]) {
+    match calibration {
+        Some(c) => {
+            half.iter_mut().for_each(|s| *s = c.half_width_90(*s));
+            p.iter_mut().for_each(|v| *v = c.probability(*v));
+        }
+        None => half.iter_mut().for_each(|s| *s *= GAUSSIAN_Z90),
+    }
+}
+
+/// The 95th percentile of the standard normal: a Gaussian's 90 % interval is ± this many sd.
+const GAUSSIAN_Z90: f32 = 1.644_854;

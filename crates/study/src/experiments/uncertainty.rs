@@ -9,13 +9,15 @@
 //! crops, which come from other images.
 
 use anyhow::{Context as _, Result};
-use energymap_data::{RobotProfile, Sample, Scene};
+use energymap_data::{RobotProfile, Sample, SampleConfig, Scene};
 use energymap_eval::{
-    IntervalCalibration, Scored, Sparsified, gaussian_coverage, reliability, sparsification,
+    Calibration, IntervalCalibration, ReliabilityBin, Scored, Sparsified, gaussian_coverage,
+    reliability, sparsification,
 };
 use energymap_formats::io::write_png;
 use energymap_gp_baseline::{GpError, ReconstructOptions, reconstruct};
-use energymap_model::{Backbone, EnergyNet, Example, measured_samples};
+use energymap_model::{Backbone, Example, measured_samples};
+use energymap_pipeline::{SPREAD_FLOOR, fit_calibration, uncertain_pixels};
 use energymap_plot::viz::side_by_side;
 use energymap_plot::{LineChart, Series, line_chart};
 use polars::prelude::*;
@@ -23,9 +25,6 @@ use polars::prelude::*;
 use crate::context::Context;
 use crate::results::Outcome;
 
-/// J/m added to every spread before it is scaled into an interval: a pixel on which the 8
-/// views agree exactly still has the error of the class value itself.
-const SPREAD_FLOOR: f32 = 2.0;
 /// Crops the GP is fitted on per set, spread over it (an exact GP per crop costs about a
 /// second here).
 const GP_CROPS: usize = 8;
@@ -37,38 +36,8 @@ const STEPS: usize = 10;
 /// `figures/uncertainty.png`.
 pub fn uncertainty(cx: &mut Context) -> Result<Outcome> {
     let mut rows = Vec::new();
-    let rover = cx.rover()?;
-    let (cal_samples, cal) = cx.samples_and_examples("cornfield-val")?;
-    let (test_samples, test) = cx.samples_and_examples("similar-area")?;
-    let synthetic = Sets {
-        site: "synthetic (cornfield-val -> similar-area)",
-        short: "synthetic",
-        calibrate: (&cal_samples, &cal),
-        test: (&test_samples, &test),
-        robot: &rover,
-        gsd: f64::from(cx.dataset.sample.logging.gsd_m),
-    };
-    score_site(cx, &synthetic, &mut rows)?;
-    if let Some(site) = crate::context::dubai(cx)? {
-        let crops: Vec<Scene> = site
-            .images
-            .iter()
-            .flatten()
-            .flat_map(|s| grid_crops(s, site.sample.size))
-            .collect();
-        let (cal_samples, cal): (Vec<_>, Vec<_>) =
-            measured_samples(&crops, &site.robot, &site.sample, cx.seed ^ 0x7563)?
-                .into_iter()
-                .unzip();
-        let real = Sets {
-            site: "real (4 images of tiles 5-6 -> their test crops)",
-            short: "real",
-            calibrate: (&cal_samples, &cal),
-            test: (&site.samples, &site.test),
-            robot: &site.robot,
-            gsd: f64::from(site.sample.logging.gsd_m),
-        };
-        score_site(cx, &real, &mut rows)?;
+    for sets in sites(cx)? {
+        score_site(cx, &sets, &mut rows)?;
     }
     write_tables(cx, &rows)?;
     write_figure(cx, &rows)?;
@@ -91,14 +60,52 @@ pub fn uncertainty(cx: &mut Context) -> Result<Outcome> {
 }
 
 /// The images one site is calibrated and checked on.
-struct Sets<'a> {
-    site: &'static str,
+pub(crate) struct Sets {
+    pub site: &'static str,
     /// The site in a figure's title.
-    short: &'static str,
-    calibrate: (&'a [Sample], &'a [Example]),
-    test: (&'a [Sample], &'a [Example]),
-    robot: &'a RobotProfile,
-    gsd: f64,
+    pub short: &'static str,
+    pub calibrate: (Vec<Sample>, Vec<Example>),
+    pub test: (Vec<Sample>, Vec<Example>),
+    pub robot: RobotProfile,
+    pub sample: SampleConfig,
+    pub gsd: f64,
+}
+
+/// The sites whose uncertainty is checked, on images no network trained on. Synthetic:
+/// calibrated on cornfield-val, checked on similar-area. Real (when found): calibrated on
+/// crops of the 4 labelled images of the held-out tiles, checked on the test crops of the
+/// others.
+pub(crate) fn sites(cx: &Context) -> Result<Vec<Sets>> {
+    let mut out = vec![Sets {
+        site: "synthetic (cornfield-val -> similar-area)",
+        short: "synthetic",
+        calibrate: cx.samples_and_examples("cornfield-val")?,
+        test: cx.samples_and_examples("similar-area")?,
+        robot: cx.rover()?,
+        sample: cx.dataset.sample.clone(),
+        gsd: f64::from(cx.dataset.sample.logging.gsd_m),
+    }];
+    if let Some(site) = crate::context::dubai(cx)? {
+        let crops: Vec<Scene> = site
+            .images
+            .iter()
+            .flatten()
+            .flat_map(|s| grid_crops(s, site.sample.size))
+            .collect();
+        let calibrate = measured_samples(&crops, &site.robot, &site.sample, cx.seed ^ 0x7563)?
+            .into_iter()
+            .unzip();
+        out.push(Sets {
+            site: "real (4 images of tiles 5-6 -> their test crops)",
+            short: "real",
+            calibrate,
+            test: (site.samples, site.test),
+            gsd: f64::from(site.sample.logging.gsd_m),
+            robot: site.robot,
+            sample: site.sample,
+        });
+    }
+    Ok(out)
 }
 
 /// One method's uncertainty on one site's test images.
@@ -109,35 +116,49 @@ struct Row {
     /// How its intervals are made: calibrated on the calibration images, or Gaussian.
     intervals: &'static str,
     calibration: Option<IntervalCalibration>,
+    /// The untraversable probability's temperature, fitted on the calibration images.
+    temperature: Option<f32>,
     /// Shares inside the 50 % and 90 % intervals.
     coverage: (f64, f64),
     test_pixels: usize,
     curve: Vec<Sparsified>,
-    reliability: Vec<energymap_eval::ReliabilityBin>,
+    reliability: Vec<ReliabilityBin>,
+    /// The same after the temperature.
+    reliability_tempered: Vec<ReliabilityBin>,
 }
 
 /// Both encoders' networks and the GP on one site, into `rows`.
-fn score_site(cx: &mut Context, sets: &Sets<'_>, rows: &mut Vec<Row>) -> Result<()> {
+fn score_site(cx: &mut Context, sets: &Sets, rows: &mut Vec<Row>) -> Result<()> {
     let cost = sets.robot.untraversable_cost;
     for encoder in [Backbone::Scratch, Backbone::EfficientNetLite0] {
         let net = cx.pretrained_on(encoder)?.net;
-        let (cal, _) = network_pixels(cx, &net, sets.calibrate.1, cost)?;
-        let (test, traversability) = network_pixels(cx, &net, sets.test.1, cost)?;
-        let calibration = IntervalCalibration::fit(&cal, SPREAD_FLOOR);
+        let (batch, device) = (cx.profile.batch, &cx.device);
+        let cal = uncertain_pixels(&net, &sets.calibrate.1, cost, batch, device)?;
+        let test = uncertain_pixels(&net, &sets.test.1, cost, batch, device)?;
+        let calibration = fit_calibration(&cal, sets.site).ok();
+        let tempered: Vec<(f32, bool)> = test
+            .traversability
+            .iter()
+            .map(|&(p, t)| (calibration.as_ref().map_or(p, |c| c.probability(p)), t))
+            .collect();
         rows.push(Row {
             site: sets.site,
             short: sets.short,
             method: format!("network ({} encoder), spread over 8 views", encoder.name()),
             intervals: "calibrated",
-            calibration,
-            coverage: calibration.map_or((f64::NAN, f64::NAN), |c| c.coverage(&test)),
-            test_pixels: test.len(),
-            curve: sparsification(&test, STEPS),
-            reliability: reliability(&traversability, 10),
+            calibration: calibration.as_ref().map(|c| c.interval),
+            temperature: calibration.as_ref().map(|c: &Calibration| c.temperature),
+            coverage: calibration
+                .as_ref()
+                .map_or((f64::NAN, f64::NAN), |c| c.interval.coverage(&test.scored)),
+            test_pixels: test.scored.len(),
+            curve: sparsification(&test.scored, STEPS),
+            reliability: reliability(&test.traversability, 10),
+            reliability_tempered: reliability(&tempered, 10),
         });
     }
-    let cal = gp_pixels(sets.calibrate, sets.gsd, cost, cx.seed)?;
-    let test = gp_pixels(sets.test, sets.gsd, cost, cx.seed)?;
+    let cal = gp_pixels(&sets.calibrate, sets.gsd, cost, cx.seed)?;
+    let test = gp_pixels(&sets.test, sets.gsd, cost, cx.seed)?;
     let calibration = IntervalCalibration::fit(&cal, SPREAD_FLOOR);
     let curve = sparsification(&test, STEPS);
     for (intervals, calibration, coverage) in [
@@ -157,50 +178,12 @@ fn score_site(cx: &mut Context, sets: &Sets<'_>, rows: &mut Vec<Row>) -> Result<
             coverage,
             test_pixels: test.len(),
             curve: curve.clone(),
+            temperature: None,
             reliability: Vec::new(),
+            reliability_tempered: Vec::new(),
         });
     }
     Ok(())
-}
-
-/// Each evaluated pixel's predicted probability of being untraversable, and whether it is.
-type Traversability = Vec<(f32, bool)>;
-
-/// The network's evaluated pixels that are truly traversable and that it calls traversable,
-/// with their spread; and every evaluated pixel's probability of being untraversable with
-/// what it truly is. Where the map says untraversable, its value is the fixed cost, not an e
-/// the spread describes: such a pixel's uncertainty is its probability, which the
-/// reliability table scores.
-fn network_pixels(
-    cx: &Context,
-    net: &EnergyNet,
-    examples: &[Example],
-    cost: f32,
-) -> Result<(Vec<Scored>, Traversability)> {
-    let maps = net.predict_uncertain(examples, cost, cx.profile.batch, &cx.device)?;
-    let mut pixels = Vec::new();
-    let mut traversability = Vec::new();
-    for (ex, m) in examples.iter().zip(&maps) {
-        let truth = ex.truth(cost)?;
-        let blocked = truly_untraversable(ex)?;
-        for (i, &blocked) in blocked.iter().enumerate() {
-            if !truth.evaluated.as_slice()[i] {
-                continue;
-            }
-            let t = truth.map.as_slice()[i];
-            let p = m.untraversable.as_slice()[i];
-            traversability.push((p, blocked));
-            let called_traversable = m.map.as_slice()[i] < cost;
-            if t.is_finite() && !blocked && called_traversable {
-                pixels.push(Scored {
-                    predicted: m.map.as_slice()[i],
-                    spread: m.spread.as_slice()[i],
-                    truth: t,
-                });
-            }
-        }
-    }
-    Ok((pixels, traversability))
 }
 
 /// Whether each pixel of an example is untraversable, from its target.
@@ -213,7 +196,7 @@ fn truly_untraversable(ex: &Example) -> Result<Vec<bool>> {
 /// [`GP_CROPS`] crops spread evenly over the set (a crop too sparsely measured to fit is
 /// skipped).
 fn gp_pixels(
-    (samples, examples): (&[Sample], &[Example]),
+    (samples, examples): &(Vec<Sample>, Vec<Example>),
     gsd: f64,
     cost: f32,
     seed: u64,
@@ -282,6 +265,7 @@ fn write_tables(cx: &Context, rows: &[Row]) -> Result<()> {
         "test_pixels" => rows.iter().map(|r| r.test_pixels as u64).collect::<Vec<_>>(),
         "q50" => q(|c| c.q50),
         "q90" => q(|c| c.q90),
+        "temperature" => rows.iter().map(|r| r.temperature.map(f64::from)).collect::<Vec<_>>(),
         "inside_50_pct" => rows.iter().map(|r| 100.0 * r.coverage.0).collect::<Vec<_>>(),
         "inside_90_pct" => rows.iter().map(|r| 100.0 * r.coverage.1).collect::<Vec<_>>(),
         "sparsification_below_random" => rows.iter().map(|r| below_random(&r.curve)).collect::<Vec<_>>(),
@@ -301,16 +285,24 @@ fn write_tables(cx: &Context, rows: &[Row]) -> Result<()> {
     )?;
     let path = cx.out.join("tables/uncertainty_sparsification.csv");
     energymap_formats::table::write_csv(&path, &mut df)?;
-    let bins: Vec<(&Row, &energymap_eval::ReliabilityBin)> = rows
+    let bins: Vec<(&Row, &str, &ReliabilityBin)> = rows
         .iter()
-        .flat_map(|r| r.reliability.iter().map(move |b| (r, b)))
+        .flat_map(|r| {
+            let raw = r.reliability.iter().map(move |b| (r, "raw", b));
+            raw.chain(
+                r.reliability_tempered
+                    .iter()
+                    .map(move |b| (r, "tempered", b)),
+            )
+        })
         .collect();
     let mut df = df!(
-        "site" => bins.iter().map(|(r, _)| r.site).collect::<Vec<_>>(),
-        "method" => bins.iter().map(|(r, _)| r.method.clone()).collect::<Vec<_>>(),
-        "predicted_untraversable" => bins.iter().map(|(_, b)| b.predicted).collect::<Vec<_>>(),
-        "observed_untraversable" => bins.iter().map(|(_, b)| b.observed).collect::<Vec<_>>(),
-        "pixels" => bins.iter().map(|(_, b)| b.pixels as u64).collect::<Vec<_>>(),
+        "site" => bins.iter().map(|(r, _, _)| r.site).collect::<Vec<_>>(),
+        "method" => bins.iter().map(|(r, _, _)| r.method.clone()).collect::<Vec<_>>(),
+        "probability" => bins.iter().map(|(_, k, _)| *k).collect::<Vec<_>>(),
+        "predicted_untraversable" => bins.iter().map(|(_, _, b)| b.predicted).collect::<Vec<_>>(),
+        "observed_untraversable" => bins.iter().map(|(_, _, b)| b.observed).collect::<Vec<_>>(),
+        "pixels" => bins.iter().map(|(_, _, b)| b.pixels as u64).collect::<Vec<_>>(),
     )?;
     let path = cx.out.join("tables/uncertainty_reliability.csv");
     energymap_formats::table::write_csv(&path, &mut df)?;
@@ -373,14 +365,16 @@ fn write_figure(cx: &Context, rows: &[Row]) -> Result<()> {
                 series: of_site
                     .iter()
                     .filter(|r| !r.reliability.is_empty())
-                    .map(|r| Series {
-                        name: r.method.clone(),
-                        points: r
-                            .reliability
-                            .iter()
-                            .map(|b| (b.predicted, b.observed))
-                            .collect(),
-                        markers: false,
+                    .flat_map(|r| {
+                        [
+                            ("", &r.reliability),
+                            (", tempered", &r.reliability_tempered),
+                        ]
+                        .map(|(kind, bins)| Series {
+                            name: format!("{}{kind}", r.method),
+                            points: bins.iter().map(|b| (b.predicted, b.observed)).collect(),
+                            markers: false,
+                        })
                     })
                     .chain([Series {
                         name: "perfectly calibrated".into(),

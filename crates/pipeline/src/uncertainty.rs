@@ -1,0 +1,82 @@
+//! The network's uncertainty scored against the truth, pixel by pixel: what calibration is
+//! fitted on (`energymap calibrate`) and what the study checks it with.
+
+use energymap_eval::{Calibration, IntervalCalibration, Scored, fit_temperature};
+use energymap_model::{Device, EnergyNet, Example};
+
+use crate::error::{PipelineError, Result};
+
+/// J/m added to every spread before it is scaled into an interval: a pixel on which the 8
+/// views agree exactly still has the error of the class value itself.
+pub const SPREAD_FLOOR: f32 = 2.0;
+
+/// A network's uncertainty on labelled examples, pixel by pixel.
+#[derive(Debug, Clone, Default)]
+pub struct UncertainPixels {
+    /// Evaluated pixels that are truly traversable and that the map calls traversable, with
+    /// their spread. Where the map says untraversable its value is the fixed cost, not an e
+    /// the spread describes: such a pixel's uncertainty is its probability.
+    pub scored: Vec<Scored>,
+    /// Every evaluated pixel's probability of being untraversable, and whether it truly is.
+    pub traversability: Vec<(f32, bool)>,
+    /// Examples they came from.
+    pub images: usize,
+}
+
+/// Scores `net`'s 8-view uncertainty on labelled `examples` (the robot's `cost` on
+/// untraversable ground), `batch` at a time.
+pub fn uncertain_pixels(
+    net: &EnergyNet,
+    examples: &[Example],
+    cost: f32,
+    batch: usize,
+    device: &Device,
+) -> Result<UncertainPixels> {
+    let maps = net.predict_uncertain(examples, cost, batch, device)?;
+    let mut out = UncertainPixels {
+        images: examples.len(),
+        ..UncertainPixels::default()
+    };
+    for (ex, m) in examples.iter().zip(&maps) {
+        let truth = ex.truth(cost)?;
+        let target = ex.target.as_ref().ok_or_else(|| {
+            PipelineError::Invalid("an example without a target cannot be scored".into())
+        })?;
+        for (i, &u) in target.untraversable.iter().enumerate() {
+            if !truth.evaluated.as_slice()[i] {
+                continue;
+            }
+            let blocked = u > 0.5;
+            let t = truth.map.as_slice()[i];
+            out.traversability
+                .push((m.untraversable.as_slice()[i], blocked));
+            let called_traversable = m.map.as_slice()[i] < cost;
+            if t.is_finite() && !blocked && called_traversable {
+                out.scored.push(Scored {
+                    predicted: m.map.as_slice()[i],
+                    spread: m.spread.as_slice()[i],
+                    truth: t,
+                });
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// The calibration these pixels give: split-conformal intervals over [`SPREAD_FLOOR`] and
+/// the probability's temperature; `data` says what they were. An error without a scored
+/// pixel.
+pub fn fit_calibration(pixels: &UncertainPixels, data: &str) -> Result<Calibration> {
+    let interval = IntervalCalibration::fit(&pixels.scored, SPREAD_FLOOR).ok_or_else(|| {
+        PipelineError::Invalid(format!(
+            "{data}: no evaluated traversable pixel to calibrate the intervals on"
+        ))
+    })?;
+    Ok(Calibration {
+        interval,
+        temperature: fit_temperature(&pixels.traversability),
+        pixels: pixels.scored.len() as u64,
+        images: pixels.images,
+        data: data.to_string(),
+    })
+}
