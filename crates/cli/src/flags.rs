@@ -119,3 +119,16 @@ pub fn shard(s: &str) -> Result<(usize, usize), String> {
     }
     Ok((i, n))
 }
+
+/// `X,Y`: two numbers.
+pub fn point(s: &str) -> Result<(f64, f64), String> {
+    let (x, y) = s
+        .split_once(',')
+        .ok_or_else(|| format!("'{s}' is not X,Y"))?;
+    let num = |v: &str| {
+        v.trim()
+            .parse::<f64>()
+            .map_err(|_| format!("'{v}' in '{s}' is not a number"))
+    };
+    Ok((num(x)?, num(y)?))
+}

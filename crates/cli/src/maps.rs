@@ -5,6 +5,7 @@ use std::io::{Read, Seek, SeekFrom, Write};
 use std::path::Path;
 
 use anyhow::{Result, bail};
+use energymap_eval::Calibration;
 use energymap_formats::io::OutputSet;
 use energymap_geo::{Georef, MapFormat, MemoryCap, PlacedMap};
 use energymap_grid::Grid;
@@ -94,19 +95,24 @@ impl UncertaintyOut {
     /// The names beside `out` (`<stem>.e90.<ext>`, `<stem>.untraversable.<ext>`,
     /// `<stem>.uncertainty.png`), checked before any work.
     pub fn beside(out: &Path) -> Result<Self> {
+        let this = Self::named(out);
+        OutputSet::check(&[&this.half_width, &this.untraversable, &this.png])?;
+        Ok(this)
+    }
+
+    /// The names beside `out`, unchecked (to read them back).
+    pub fn named(out: &Path) -> Self {
         let stem = out
             .file_stem()
             .map(|s| s.to_string_lossy().into_owned())
             .unwrap_or_default();
         let ext = energymap_formats::io::extension(out);
         let named = |tail: &str| out.with_file_name(format!("{stem}.{tail}"));
-        let this = Self {
+        Self {
             half_width: named(&format!("e90.{ext}")),
             untraversable: named(&format!("untraversable.{ext}")),
             png: named("uncertainty.png"),
-        };
-        OutputSet::check(&[&this.half_width, &this.untraversable, &this.png])?;
-        Ok(this)
+        }
     }
 }
 
@@ -182,6 +188,21 @@ pub fn write_uncertain(
 fn f32_bytes(v: &[f32]) -> Vec<u8> {
     v.iter().flat_map(|x| x.to_le_bytes()).collect()
 }
+
+/// The spread rows as the 90 % half-width, and the probability tempered, by the method's
+/// calibration; without one the spread is read as a Gaussian standard deviation.
+pub fn calibrate_rows(calibration: Option<&Calibration>, half: &mut [f32], p: &mut [f32]) {
+    match calibration {
+        Some(c) => {
+            half.iter_mut().for_each(|s| *s = c.half_width_90(*s));
+            p.iter_mut().for_each(|v| *v = c.probability(*v));
+        }
+        None => half.iter_mut().for_each(|s| *s *= GAUSSIAN_Z90),
+    }
+}
+
+/// The 95th percentile of the standard normal: a Gaussian's 90 % interval is ± this many sd.
+const GAUSSIAN_Z90: f32 = 1.644_854;
 
 /// A map's preview gathered while it streams past: every k-th pixel of every k-th row, so the
 /// longest side stays within [`PREVIEW_SIDE`], and the value range over every pixel.

@@ -248,6 +248,44 @@ fn calibrate_and_predict_uncertainty(dir: &Path, data: &Path, run: &Path) {
         assert!(p.as_slice().iter().all(|p| (0.0..=1.0).contains(p)));
         assert!(dir.join(format!("unc-{method}.uncertainty.png")).is_file());
     }
+    // `suggest` predicts the map and its uncertainty with the network itself, from where the
+    // robot measured last. A network of 4 steps may call every run of ground untraversable:
+    // then the answer is that one line, and nothing is written.
+    let out = dir.join("next.csv");
+    let csv = std::fs::read_to_string(&m).unwrap();
+    let last: Vec<&str> = csv.lines().last().unwrap().split(',').collect();
+    let from = format!("{},{}", last[0], last[1]);
+    let output = energymap()
+        .args(["suggest", "--json", "--model"])
+        .arg(run)
+        .arg("--image")
+        .arg(&image)
+        .arg("--measurements")
+        .arg(&m)
+        .args([
+            "--from",
+            &from,
+            "--pixels",
+            "--budget-m",
+            "15",
+            "--count",
+            "2",
+        ])
+        .args(["--lengths", "8,12", "--stride", "2", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    if output.status.success() {
+        let v: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap();
+        assert_eq!(v["calibrated"], true, "{v}");
+        assert!(v["metres"].as_f64().unwrap() <= 15.0 + 1e-9, "{v}");
+        assert!(out.is_file() && out.with_extension("png").is_file());
+    } else {
+        let err = String::from_utf8_lossy(&output.stderr);
+        assert!(err.contains("no candidate transect"), "{err}");
+        assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+        assert!(!out.exists() && !out.with_extension("png").exists());
+    }
 }
 
 /// `finetune`: 4 garden images with the Husky, tested on the fifth.

@@ -74,7 +74,7 @@ const fn experiment(
 }
 
 /// Every experiment of the study, in run order.
-pub const EXPERIMENTS: [Experiment; 17] = [
+pub const EXPERIMENTS: [Experiment; 18] = [
     experiment("dataset", &[], |r| {
         *r.splits = Some(experiments::dataset::dataset_stage(
             r.data_dir,
@@ -150,6 +150,9 @@ pub const EXPERIMENTS: [Experiment; 17] = [
         &[Model::Early, Model::LiteEarly, Model::LiteEarlyUnfrozen],
         |r| experiments::uncertainty::uncertainty(r.cx),
     ),
+    experiment("active_sampling", &[Model::Early], |r| {
+        experiments::active_sampling::active_sampling(r.cx)
+    }),
     experiment(
         "real_imagery",
         &[Model::Early, Model::LiteEarly, Model::LiteEarlyUnfrozen],

@@ -53,6 +53,19 @@ pub struct Profile {
     pub options_test_crops: usize,
     /// Real test crops the GP reconstructs at most (an even spread).
     pub gp_test_crops: usize,
+    /// Test images per site in `active_sampling`, and its rounds of 2 transects each.
+    #[serde(default = "active_images")]
+    pub active_images: usize,
+    #[serde(default = "active_rounds")]
+    pub active_rounds: usize,
+}
+
+fn active_images() -> usize {
+    4
+}
+
+fn active_rounds() -> usize {
+    5
 }
 
 impl Profile {
@@ -84,6 +97,8 @@ impl Profile {
             real_crops_per_image: 16,
             options_test_crops: 32,
             gp_test_crops: 48,
+            active_images: active_images(),
+            active_rounds: active_rounds(),
         }
     }
 
@@ -124,6 +139,9 @@ impl Profile {
             real_crops_per_image: usize::MAX,
             options_test_crops: 96,
             gp_test_crops: 96,
+            // 2 to 16 transects: the reference draws 6 to 16.
+            active_images: 12,
+            active_rounds: 7,
         }
     }
 }

@@ -14,6 +14,7 @@ mod ingest;
 mod mosaic;
 mod plan;
 mod predict;
+mod suggest;
 mod train;
 mod truth;
 mod weights;
@@ -73,6 +74,15 @@ pub enum Command {
     /// Example: energymap predict --model runs/rover --image ortho.png --measurements m.csv
     ///   --out energy.tif
     Predict(predict::PredictArgs),
+    /// Propose the next transects to drive and the route that drives them: the ones that
+    /// remove the most expected map error per metre (or joule) within the budget, from the
+    /// network's map and uncertainty of the orthophoto. Writes a CSV of the transects in
+    /// driving order, the route's cells, a picture over the orthophoto and, when it is
+    /// georeferenced, a GeoJSON in its CRS.
+    ///
+    /// Example: energymap suggest --model runs/rover --image ortho.tif --measurements m.csv
+    ///   --from 10,20 --pixels --budget-m 150 --count 4 --out next.csv
+    Suggest(suggest::SuggestArgs),
     /// Plan the energy-optimal path on an energy map and compare it with the shortest path.
     ///
     /// Writes the path as CSV (x_px,y_px,x_m,y_m,e_j_per_m,cumulative_j) and a PNG of both
@@ -117,6 +127,7 @@ pub fn run(command: Command, quiet: bool) -> Result<()> {
         Command::Finetune(a) => finetune::run(&a, quiet),
         Command::Predict(a) => predict::run(&a, quiet),
         Command::Plan(a) => plan::run(&a),
+        Command::Suggest(a) => suggest::run(&a, quiet),
         Command::Truth(a) => truth::run(&a, quiet),
         Command::Eval(a) => eval::run(&a, quiet),
         Command::Calibrate(a) => calibrate::run(&a, quiet),

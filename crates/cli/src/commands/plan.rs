@@ -24,10 +24,10 @@ pub struct PlanArgs {
     map: PathBuf,
     /// Start as X,Y: on a georeferenced map, easting,northing in its CRS; otherwise x =
     /// column, y = row in pixels (see --pixels, --metres).
-    #[arg(long, allow_hyphen_values = true, value_parser = parse_point)]
+    #[arg(long, allow_hyphen_values = true, value_parser = crate::flags::point)]
     from: (f64, f64),
     /// Goal as X,Y, like --from.
-    #[arg(long, allow_hyphen_values = true, value_parser = parse_point)]
+    #[arg(long, allow_hyphen_values = true, value_parser = crate::flags::point)]
     to: (f64, f64),
     /// --from and --to are in metres from the top-left corner (divided by the GSD).
     #[arg(long, conflicts_with = "pixels")]
@@ -136,18 +136,6 @@ fn short(v: f64) -> String {
     } else {
         v.to_string()
     }
-}
-
-fn parse_point(s: &str) -> Result<(f64, f64), String> {
-    let (x, y) = s
-        .split_once(',')
-        .ok_or_else(|| format!("'{s}' is not X,Y"))?;
-    let num = |v: &str| {
-        v.trim()
-            .parse::<f64>()
-            .map_err(|_| format!("'{v}' in '{s}' is not a number"))
-    };
-    Ok((num(x)?, num(y)?))
 }
 
 pub fn run(a: &PlanArgs) -> Result<()> {

@@ -8,7 +8,6 @@ use std::time::Instant;
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use energymap_data::Measurements;
-use energymap_eval::Calibration;
 use energymap_formats::MeasurementsCsv;
 use energymap_geo::{MemoryCap, Orthophoto};
 use energymap_model::{TileOptions, UncertainRows};
@@ -233,6 +232,46 @@ fn jobs(a: &PredictArgs) -> Result<Vec<Job>> {
     Ok(jobs)
 }
 
+/// The map with its uncertainty beside it (calibrated by the method's calibration when it has
+/// one), and what the report says of them.
+fn write_uncertain(
+    job: &Job,
+    unc: &crate::maps::UncertaintyOut,
+    method: &dyn MapPredictor,
+    size: (usize, usize),
+    georef: Option<energymap_geo::Georef>,
+    cap: MemoryCap,
+    (fill, first): (&mut energymap_pipeline::MapRows<'_>, usize),
+) -> Result<(crate::maps::Written, Value)> {
+    let calibration = method.calibration().cloned();
+    let (written, half) = crate::maps::write_uncertain(
+        &job.out,
+        &job.png,
+        unc,
+        size,
+        georef,
+        cap,
+        &mut |y0, band, half, p| {
+            let rows = UncertainRows {
+                spread: half,
+                untraversable: p,
+            };
+            fill(first + y0, band, Some(rows))?;
+            crate::maps::calibrate_rows(calibration.as_ref(), half, p);
+            Ok(())
+        },
+    )?;
+    let report = json!({
+        "e90": unc.half_width.display().to_string(),
+        "untraversable": unc.untraversable.display().to_string(),
+        "png": unc.png.display().to_string(),
+        "calibrated": calibration.is_some(),
+        "calibration": calibration,
+        "e90_range_j_per_m": half.range.map(|(lo, hi)| [lo, hi]),
+    });
+    Ok((written, report))
+}
+
 /// The uncertainty files beside `out`, when asked for.
 fn uncertainty_out(
     a: &PredictArgs,
@@ -345,32 +384,17 @@ fn predict_one(
             manifest.as_ref().map(|(p, t)| (p.as_path(), t.as_str())),
         )?,
         Some(unc) => {
-            let calibration = method.calibration().cloned();
-            let (written, half) = crate::maps::write_uncertain(
-                &job.out,
-                &job.png,
+            let size = (w, rows.len());
+            let (written, report) = write_uncertain(
+                job,
                 unc,
-                (w, rows.len()),
+                method,
+                size,
                 piece_georef,
                 cap,
-                &mut |y0, band, half, p| {
-                    let rows = UncertainRows {
-                        spread: half,
-                        untraversable: p,
-                    };
-                    (streamed.fill)(first + y0, band, Some(rows))?;
-                    calibrate_rows(calibration.as_ref(), half, p);
-                    Ok(())
-                },
+                (&mut streamed.fill, first),
             )?;
-            uncertainty_report = json!({
-                "e90": unc.half_width.display().to_string(),
-                "untraversable": unc.untraversable.display().to_string(),
-                "png": unc.png.display().to_string(),
-                "calibrated": calibration.is_some(),
-                "calibration": calibration,
-                "e90_range_j_per_m": half.range.map(|(lo, hi)| [lo, hi]),
-            });
+            uncertainty_report = report;
             written
         }
     };
@@ -397,18 +421,3 @@ fn predict_one(
         "uncertainty": uncertainty_report,
     }))
 }
-
-/// The spread rows as the 90 % half-width, and the probability tempered, by the method's
-/// calibration; without one the spread is read as a Gaussian standard deviation.
-fn calibrate_rows(calibration: Option<&Calibration>, half: &mut [f32], p: &mut [f32]) {
-    match calibration {
-        Some(c) => {
-            half.iter_mut().for_each(|s| *s = c.half_width_90(*s));
-            p.iter_mut().for_each(|v| *v = c.probability(*v));
-        }
-        None => half.iter_mut().for_each(|s| *s *= GAUSSIAN_Z90),
-    }
-}
-
-/// The 95th percentile of the standard normal: a Gaussian's 90 % interval is ± this many sd.
-const GAUSSIAN_Z90: f32 = 1.644_854;

@@ -1,6 +1,7 @@
 //! One file per experiment of the study, in the order of the table of experiments
 //! ([`crate::EXPERIMENTS`]) that names them.
 
+pub(crate) mod active_sampling;
 pub(crate) mod baselines;
 pub(crate) mod dataset;
 pub(crate) mod finetune_new_robot;
