@@ -89,6 +89,7 @@ fn bench(c: &mut Criterion) {
             transect_ok: &s.ok,
             expected_error: &s.error,
             gsd_m: GSD_M,
+            groups: None,
         };
         let budget = Budget::Metres(0.5 * n as f64);
         let run = || suggest(&belief, &s.measured, s.start, budget, &options).unwrap();

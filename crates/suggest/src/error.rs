@@ -50,6 +50,13 @@ pub enum SuggestError {
     /// outside [0, 1] or NaN.
     #[error("neighbour_reduction must be in [0, 1], got {0}")]
     InvalidReduction(f32),
+    /// [`SuggestOptions::group_share`](crate::SuggestOptions::group_share) is outside [0, 1]
+    /// or NaN.
+    #[error("group_share must be in [0, 1], got {0}")]
+    InvalidGroupShare(f32),
+    /// The group scale is not a positive number of pixels.
+    #[error("group scale {0} px must be positive")]
+    InvalidGroupScale(f32),
     /// The start lies outside the image.
     #[error("start ({x}, {y}) is outside the {width}x{height} map")]
     StartOutside {

@@ -14,16 +14,19 @@
 mod candidates;
 mod error;
 mod field;
+mod groups;
 mod select;
 mod travel;
 mod types;
 
 pub use error::SuggestError;
+pub use groups::kmeans_groups;
 pub use types::{Belief, Budget, Leg, Per, Rule, SuggestOptions, Suggestion, Unit};
 
 use energymap_grid::Grid;
 
 use crate::field::{ErrorField, Taken};
+use crate::groups::{GroupCounts, Pools};
 use crate::select::Planner;
 use crate::travel::Travel;
 
@@ -49,7 +52,13 @@ use crate::travel::Travel;
 /// let energy = Grid::filled(40, 40, 100.0_f32);
 /// let ok = Grid::filled(40, 40, true);
 /// let error = Grid::from_fn(40, 40, |_, y| if y == 20 { 30.0_f32 } else { 1.0 });
-/// let belief = Belief { energy: &energy, transect_ok: &ok, expected_error: &error, gsd_m: 0.1 };
+/// let belief = Belief {
+///     energy: &energy,
+///     transect_ok: &ok,
+///     expected_error: &error,
+///     gsd_m: 0.1,
+///     groups: None,
+/// };
 /// let options = SuggestOptions {
 ///     count: 1,
 ///     lengths: vec![10],
@@ -99,7 +108,36 @@ pub fn suggest(
         });
     }
     let reduction = f64::from(options.neighbour_reduction);
-    let model = ErrorField::new(belief.expected_error, measured, options.reach_px, reduction);
+    // With groups, a share of each pixel's expected error goes with its group, the rest
+    // stays for the neighbourhood model.
+    let share = belief
+        .groups
+        .map_or(0.0, |_| f64::from(options.group_share));
+    let local = belief
+        .expected_error
+        .map(|&e| (f64::from(e) * (1.0 - share)) as f32);
+    let model = ErrorField::new(&local, measured, options.reach_px, reduction);
+    let groups = belief.groups.map(|g| {
+        let u: Vec<f64> = belief
+            .expected_error
+            .as_slice()
+            .iter()
+            .zip(measured.as_slice())
+            .map(|(&e, &m)| {
+                if m || !(e.is_finite() && e > 0.0) {
+                    0.0
+                } else {
+                    f64::from(e)
+                }
+            })
+            .collect();
+        let scale = f64::from(options.group_scale_px);
+        (
+            GroupCounts::new(&cands, g),
+            Pools::new(&u, g, measured, share, scale),
+        )
+    });
+    let (counts, pools) = groups.unzip();
     let planner = Planner {
         rule: options.rule,
         count: options.count,
@@ -112,8 +150,9 @@ pub fn suggest(
         travel_unit,
         reach: options.reach_px,
         reduction,
+        groups: counts.as_ref(),
     };
-    planner.run(start, model, taken)
+    planner.run(start, model, pools, taken)
 }
 
 /// Checks sizes, scalars, options and the start before any work.
@@ -138,6 +177,8 @@ fn validate(
         ),
         ("measured", measured.width(), measured.height()),
     ];
+    let groups = belief.groups.map(|g| ("groups", g.width(), g.height()));
+    let sizes = sizes.into_iter().chain(groups);
     for (grid, width, height) in sizes {
         if (width, height) != (w, h) {
             return Err(SuggestError::SizeMismatch {
@@ -194,6 +235,12 @@ fn check_options(options: &SuggestOptions) -> Result<(), SuggestError> {
     let r = options.neighbour_reduction;
     if !(0.0..=1.0).contains(&r) {
         return Err(SuggestError::InvalidReduction(r));
+    }
+    if !(0.0..=1.0).contains(&options.group_share) {
+        return Err(SuggestError::InvalidGroupShare(options.group_share));
+    }
+    if !(options.group_scale_px.is_finite() && options.group_scale_px > 0.0) {
+        return Err(SuggestError::InvalidGroupScale(options.group_scale_px));
     }
     Ok(())
 }

@@ -9,6 +9,7 @@ use energymap_planner::CostField;
 use crate::SuggestError;
 use crate::candidates::Candidate;
 use crate::field::{ErrorField, Rect, Taken, mostly_taken};
+use crate::groups::{GroupCounts, Pools};
 use crate::travel::{Drive, Travel};
 use crate::types::{Leg, Rule, Suggestion, Unit};
 
@@ -17,7 +18,7 @@ use crate::types::{Leg, Rule, Suggestion, Unit};
 const MAX_TRIES: usize = 64;
 
 /// Everything fixed across rounds.
-pub(crate) struct Planner {
+pub(crate) struct Planner<'a> {
     pub rule: Rule,
     pub count: usize,
     pub travel: Travel,
@@ -30,6 +31,8 @@ pub(crate) struct Planner {
     pub travel_unit: Unit,
     pub reach: usize,
     pub reduction: f64,
+    /// Each candidate's pixels per group, when the belief has groups.
+    pub groups: Option<&'a GroupCounts>,
 }
 
 /// What changes from round to round.
@@ -41,6 +44,8 @@ struct State {
     model: ErrorField,
     /// u with only the chosen pixels zeroed: the max-uncertainty rule's field.
     own_field: Option<ErrorField>,
+    /// The class-level share of u per group, when the belief has groups.
+    pools: Option<Pools>,
     taken: Taken,
     /// Candidates out for good: proposed, mostly taken, or unreachable from the start.
     dead: Vec<bool>,
@@ -63,26 +68,30 @@ struct Eval {
     /// u over its own pixels, and over its box, on the rule's field.
     own: f64,
     boxed: f64,
+    /// The group pools' gain (0 without groups, and for the rules other than gain).
+    group: f64,
     /// Its pixels already taken.
     overlap: usize,
     affordable: bool,
 }
 
-impl Planner {
+impl Planner<'_> {
     /// Runs the rounds from `start` on the field `model` with the measured pixels `taken`.
     pub fn run(
         &self,
         start: (usize, usize),
         model: ErrorField,
+        pools: Option<Pools>,
         taken: Taken,
     ) -> Result<Suggestion, SuggestError> {
-        let before = model.total();
+        let before = model.total() + pools.as_ref().map_or(0.0, Pools::total);
         let mut st = State {
             pos: start,
             spent: 0.0,
             legs: Vec::with_capacity(self.count),
             own_field: matches!(self.rule, Rule::MaxUncertainty).then(|| model.clone()),
             model,
+            pools,
             taken,
             dead: vec![false; self.cands.len()],
             rng: match self.rule {
@@ -102,7 +111,7 @@ impl Planner {
             metres,
             joules,
             expected_error_before: before,
-            expected_error_after: st.model.total(),
+            expected_error_after: st.model.total() + st.pools.as_ref().map_or(0.0, Pools::total),
             legs: st.legs,
         })
     }
@@ -146,6 +155,7 @@ impl Planner {
         let scored = !matches!(self.rule, Rule::Random { .. });
         // Only the gain rule looks past a transect's own pixels.
         let boxes = matches!(self.rule, Rule::Gain { .. }) && self.reduction > 0.0;
+        let boxes_or_groups = matches!(self.rule, Rule::Gain { .. });
         st.evals.clear();
         for (idx, c) in self.cands.iter().enumerate() {
             if st.dead[idx] {
@@ -177,6 +187,10 @@ impl Planner {
             } else {
                 (0.0, 0.0)
             };
+            let group = match (&st.pools, self.groups) {
+                (Some(p), Some(g)) if boxes_or_groups => p.gain(g.of(idx)),
+                _ => 0.0,
+            };
             st.evals.push(Eval {
                 idx,
                 reversed,
@@ -185,6 +199,7 @@ impl Planner {
                 cost_b,
                 own: own_sum,
                 boxed,
+                group,
                 overlap,
                 affordable: st.spent + cost_b <= self.budget,
             });
@@ -265,13 +280,18 @@ impl Planner {
             if px * rate_b + c2.cost(self.budget_unit) > left {
                 continue;
             }
-            let g2 = if b2.intersect(&b1).is_empty() {
-                self.gain(e2)
+            let local = if b2.intersect(&b1).is_empty() {
+                self.local_gain(e2)
             } else {
                 let own = (e2.own - removed(&p2)).max(0.0);
                 let boxed = (e2.boxed - removed(&b2)).max(0.0);
                 (1.0 - r) * own + r * boxed
             };
+            let group = match (&st.pools, self.groups) {
+                (Some(p), Some(g)) => p.gain_after(g.of(e1.idx), g.of(e2.idx)),
+                _ => 0.0,
+            };
+            let g2 = local + group;
             let score = ratio(g1 + g2, e1.cost_t + px * rate_t + c2.cost(self.travel_unit));
             if best_score.is_none_or(|s| score > s) {
                 best_score = Some(score);
@@ -284,8 +304,12 @@ impl Planner {
     fn commit(&self, st: &mut State, e: Eval, drive: Drive) {
         let cand = &self.cands[e.idx];
         let (own, boxed) = self.rects(cand);
-        let gain = st.model.exact_gain(&own, &boxed, self.reduction);
+        let mut gain = st.model.exact_gain(&own, &boxed, self.reduction);
         st.model.apply_model(&own, &boxed, self.reduction);
+        if let (Some(p), Some(g)) = (st.pools.as_mut(), self.groups) {
+            gain += p.gain(g.of(e.idx));
+            p.apply(g.of(e.idx));
+        }
         if let Some(f) = st.own_field.as_mut() {
             f.apply_own(&own);
         }
@@ -331,9 +355,15 @@ impl Planner {
         }
     }
 
-    /// The neighbourhood model's gain of a costed candidate.
+    /// The gain rule's gain of a costed candidate: the neighbourhood's and the groups'.
     #[inline]
     fn gain(&self, e: &Eval) -> f64 {
+        self.local_gain(e) + e.group
+    }
+
+    /// The neighbourhood model's gain of a costed candidate.
+    #[inline]
+    fn local_gain(&self, e: &Eval) -> f64 {
         (1.0 - self.reduction) * e.own + self.reduction * e.boxed
     }
 

@@ -19,6 +19,11 @@ pub struct Belief<'a> {
     pub expected_error: &'a Grid<f32>,
     /// Ground sample distance (m/px).
     pub gsd_m: f64,
+    /// Pixels the map prices as one (terrain classes, or colour clusters from
+    /// [`kmeans_groups`](crate::kmeans_groups)): a share of each pixel's expected error
+    /// ([`SuggestOptions::group_share`]) goes with a measurement anywhere in its group, with
+    /// diminishing returns per group. `None`: the neighbourhood alone.
+    pub groups: Option<&'a Grid<u16>>,
 }
 
 /// A cap on the whole route (travel and transects, no return to the start).
@@ -127,6 +132,11 @@ pub struct SuggestOptions {
     pub neighbour_reduction: f32,
     /// How each transect is chosen.
     pub rule: Rule,
+    /// With [`Belief::groups`]: the share of each pixel's expected error that a measurement
+    /// anywhere in its group removes (the rest only nearby), in [0, 1].
+    pub group_share: f32,
+    /// Pixels measured in a group after which 1 - 1/e of its share is gone (> 0).
+    pub group_scale_px: f32,
 }
 
 impl Default for SuggestOptions {
@@ -141,6 +151,8 @@ impl Default for SuggestOptions {
                 per: Per::Metre,
                 lookahead: 0,
             },
+            group_share: 0.5,
+            group_scale_px: 30.0,
         }
     }
 }

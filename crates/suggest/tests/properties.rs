@@ -161,6 +161,7 @@ fn check(c: &Case) -> Result<(), TestCaseError> {
         transect_ok: &sc.ok,
         expected_error: &sc.error,
         gsd_m: 0.25,
+        groups: None,
     };
     let budget = if c.joules {
         Budget::Joules(c.budget * 150.0)
@@ -174,6 +175,7 @@ fn check(c: &Case) -> Result<(), TestCaseError> {
         reach_px: c.reach,
         neighbour_reduction: c.reduction,
         rule: c.rule,
+        ..SuggestOptions::default()
     };
     let out = suggest(&belief, &sc.measured, start, budget, &options);
     prop_assert_eq!(

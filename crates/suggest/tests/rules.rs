@@ -33,6 +33,7 @@ impl Scene {
             transect_ok: &self.ok,
             expected_error: &self.error,
             gsd_m: GSD,
+            groups: None,
         }
     }
 
@@ -54,6 +55,7 @@ fn options(count: usize, rule: Rule) -> SuggestOptions {
         reach_px: 4,
         neighbour_reduction: 0.5,
         rule,
+        ..SuggestOptions::default()
     }
 }
 
@@ -420,4 +422,54 @@ fn random_is_seeded() {
     };
     assert_eq!(run(3), run(3));
     assert_ne!(run(3), run(4));
+}
+
+/// Groups carry a class-level share: with one class measured already (far from the robot),
+/// the next transect goes to the class nobody measured; without groups the two sides tie and
+/// the first candidate in order (the measured class's side) wins.
+#[test]
+fn groups_send_the_next_transect_to_the_unmeasured_class() {
+    let (w, h) = (60, 20);
+    let energy = Grid::filled(w, h, 100.0f32);
+    let ok = Grid::filled(w, h, true);
+    let error = Grid::filled(w, h, 10.0f32);
+    let groups = Grid::from_fn(w, h, |x, _| u16::from(x >= 30));
+    let measured = Grid::from_fn(w, h, |x, y| y == 0 && x < 10);
+    let run = |groups: Option<&Grid<u16>>| {
+        let belief = Belief {
+            energy: &energy,
+            transect_ok: &ok,
+            expected_error: &error,
+            gsd_m: GSD,
+            groups,
+        };
+        let options = SuggestOptions {
+            count: 1,
+            lengths: vec![8],
+            stride_px: 2,
+            reach_px: 2,
+            rule: GAIN,
+            group_share: 0.9,
+            group_scale_px: 8.0,
+            ..SuggestOptions::default()
+        };
+        suggest(
+            &belief,
+            &measured,
+            (29, 10),
+            Budget::Metres(100.0),
+            &options,
+        )
+        .unwrap()
+    };
+    let with = run(Some(&groups));
+    let x = with.legs[0].transect.x;
+    assert!(x >= 30, "the unmeasured class: x = {x}");
+    let without = run(None);
+    assert!(
+        without.legs[0].transect.x < 30,
+        "{:?}",
+        without.legs[0].transect
+    );
+    assert!(with.expected_error_after < with.expected_error_before);
 }

@@ -23,12 +23,14 @@ use energymap_data::{
 use energymap_eval::{Calibration, MetricsAccumulator};
 use energymap_gp_baseline::{GpError, ReconstructOptions, reconstruct};
 use energymap_grid::{EnergyMap, Grid};
-use energymap_model::{Backbone, EnergyNet, UncertainMap, measured_example};
+use energymap_model::{Backbone, EnergyNet, Example, UncertainMap, measured_example};
 use energymap_pipeline::{fit_calibration, uncertain_pixels};
 use energymap_planner::{Algorithm, BlockedPolicy, CostMap, Untraversable};
 use energymap_plot::viz::side_by_side;
 use energymap_plot::{LineChart, Series, line_chart};
-use energymap_suggest::{Belief, Budget, Per, Rule, SuggestError, SuggestOptions, suggest};
+use energymap_suggest::{
+    Belief, Budget, Per, Rule, SuggestError, SuggestOptions, kmeans_groups, suggest,
+};
 use polars::prelude::*;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -188,7 +190,7 @@ impl Site<'_> {
                 regret_pct_sum: 0.0,
                 pairs: 0,
             };
-            self.score(&ex, &m, &mut row)?;
+            self.score(sample, &ex, &m, &mut row)?;
             run.paths
                 .extend(self.judge_paths(sample, &m, &pairs, &mut row, rule)?);
             run.rounds.push(row);
@@ -255,11 +257,16 @@ impl Site<'_> {
                 },
             ),
         };
+        // `suggest` prices terrain as the network does, class by class: colour clusters of
+        // the image and its map stand for the classes.
+        let groups = matches!(rule, Rule::Gain { .. })
+            .then(|| colour_groups(&measured.scene.rgb, &m.map, seed));
         let belief = Belief {
             energy: &energy,
             transect_ok: &transect_ok,
             expected_error: &expected_error,
             gsd_m: self.sets.gsd,
+            groups: groups.as_ref(),
         };
         let options = SuggestOptions {
             count: PER_ROUND,
@@ -279,20 +286,27 @@ impl Site<'_> {
         )?)
     }
 
-    /// Adds the map's error on the evaluated pixels (the reference's scoring) to `row`.
+    /// Adds the map's error on the evaluated pixels to `row`, against the robot's true map
+    /// (untraversable ground at its fixed cost): the same truth for every rule and round,
+    /// where the reference's truth (each class's E/L over what was driven) would move with
+    /// the transects.
     fn score(
         &self,
-        ex: &energymap_model::Example,
+        sample: &Sample,
+        ex: &Example,
         m: &UncertainMap,
         row: &mut RoundRow,
     ) -> Result<()> {
         let cost = self.sets.robot.untraversable_cost;
-        let truth = ex.truth(cost)?;
+        let evaluated = ex.truth(cost)?.evaluated;
+        let truth = sample
+            .true_energy
+            .map(|&e| if e.is_finite() && e < cost { e } else { cost });
         let mut acc = MetricsAccumulator::default();
         let map = EnergyMap::new(m.map.clone(), self.sets.gsd)?;
-        acc.add_map(&map, &truth.map, cost, Some(&truth.evaluated))?;
+        acc.add_map(&map, &truth, cost, Some(&evaluated))?;
         let metrics = acc.finish()?;
-        let n = truth.evaluated.as_slice().iter().filter(|&&e| e).count();
+        let n = evaluated.as_slice().iter().filter(|&&e| e).count();
         row.rel_sum += metrics.mare * n as f64;
         row.pixels += n;
         Ok(())
@@ -377,6 +391,32 @@ fn gp_sd(sample: &Sample, gsd: f64, seed: u64) -> Result<Grid<f32>> {
         Err(e) => Err(e.into()),
     }
 }
+
+/// Groups of pixels alike in colour and predicted e ([`GROUPS`] k-means clusters).
+pub(crate) fn colour_groups(rgb: &image::RgbImage, map: &Grid<f32>, seed: u64) -> Grid<u16> {
+    let finite = map.as_slice().iter().filter(|e| e.is_finite());
+    let (sum, n) = finite.fold((0.0f64, 0usize), |(s, n), &e| (s + f64::from(e), n + 1));
+    let mean = if n > 0 { (sum / n as f64) as f32 } else { 1.0 };
+    let features = Grid::from_fn(map.width(), map.height(), |x, y| {
+        let p = rgb.get_pixel(x as u32, y as u32).0;
+        let e = map.get(x, y);
+        let e = if e.is_finite() {
+            0.5 * e / mean.max(1e-3)
+        } else {
+            0.0
+        };
+        [
+            f32::from(p[0]) / 255.0,
+            f32::from(p[1]) / 255.0,
+            f32::from(p[2]) / 255.0,
+            e,
+        ]
+    });
+    kmeans_groups(&features, GROUPS, seed)
+}
+
+/// Colour clusters standing for the terrain classes.
+const GROUPS: usize = 8;
 
 /// Whether `e` says there is no transect to drive (none on traversable ground, or none
 /// reachable), rather than a fault.
