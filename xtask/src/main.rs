@@ -10,6 +10,7 @@ mod hygiene;
 mod orthophoto;
 mod reproduce;
 mod ros_bench;
+mod suggest_bench;
 mod vendor;
 
 #[global_allocator]
@@ -42,6 +43,10 @@ enum Command {
     /// and a sharded prediction against one process; writes experiments/results/ros_bench.json
     /// and the table in docs/ros.md.
     RosBench(ros_bench::Args),
+    /// `energymap suggest` on a 1,024 px orthophoto beside `predict` with and without its
+    /// uncertainty, in one run; writes experiments/results/suggest_bench.json and the table
+    /// in docs/performance.md.
+    SuggestBench(suggest_bench::Args),
     /// Write the inputs of the CLI guide's field run in map coordinates: a Dubai orthophoto as a UTM
     /// GeoTIFF and GPS logs of simulated drives over it.
     FieldRun {
@@ -85,6 +90,7 @@ fn main() -> Result<()> {
         Command::Hygiene => hygiene::run(&workspace_root()),
         Command::Orthophoto(args) => orthophoto::run(&args, &workspace_root()),
         Command::RosBench(args) => ros_bench::run(&args, &workspace_root()),
+        Command::SuggestBench(args) => suggest_bench::run(&args, &workspace_root()),
         Command::Results => {
             energymap_study::results_page::write_results_page(&workspace_root())?;
             println!("wrote {}", energymap_study::results_page::PAGE);

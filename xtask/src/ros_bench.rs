@@ -131,7 +131,7 @@ pub fn run(args: &Args, root: &Path) -> Result<()> {
 }
 
 /// The built `energymap` beside this xtask (same profile, same target folder), built first.
-fn energymap_binary(root: &Path) -> Result<PathBuf> {
+pub(crate) fn energymap_binary(root: &Path) -> Result<PathBuf> {
     let status = Command::new(env!("CARGO"))
         .args(["build", "-q", "-p", "energymap-cli"])
         .current_dir(root)
@@ -144,7 +144,7 @@ fn energymap_binary(root: &Path) -> Result<PathBuf> {
 }
 
 /// Wall seconds and peak resident memory (MiB) of one run, by GNU time.
-fn timed(bin: &Path, args: &[&str]) -> Result<(f64, f64)> {
+pub(crate) fn timed(bin: &Path, args: &[&str]) -> Result<(f64, f64)> {
     let out = Command::new("/usr/bin/time")
         .args(["-f", "TIME %e %M"])
         .arg(bin)

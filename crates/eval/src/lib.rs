@@ -4,7 +4,7 @@
 pub mod uncertainty;
 
 pub use uncertainty::{
-    Calibration, IntervalCalibration, ReliabilityBin, Scored, Sparsified, fit_temperature,
+    Calibration, IntervalCalibration, Platt, ReliabilityBin, Scored, Sparsified, fit_platt,
     gaussian_coverage, reliability, sparsification,
 };
 

@@ -64,20 +64,42 @@ impl IntervalCalibration {
     }
 }
 
-/// A network's calibration as its checkpoint keeps it: the e-intervals and the temperature of
-/// its untraversable probability, with what they were fitted on.
+/// A network's calibration as its checkpoint keeps it: the e-intervals and the Platt scaling
+/// of its untraversable probability, with what they were fitted on.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Calibration {
     /// The e-intervals `map ± q (spread + floor)`.
     pub interval: IntervalCalibration,
-    /// The untraversable probability is read as `sigmoid(logit(p) / temperature)`.
-    pub temperature: f32,
+    /// The untraversable probability is read as `sigmoid(a logit(p) + b)`.
+    pub probability: Platt,
     /// Pixels the intervals were fitted on.
     pub pixels: u64,
     /// Images (crops) they came from.
     pub images: usize,
     /// What the images were (a folder, a site).
     pub data: String,
+}
+
+/// Platt scaling of a probability: `sigmoid(a logit(p) + b)`. A scale `a` above 1 sharpens an
+/// under-confident probability (a temperature of 1 / a); the shift `b` moves its threshold,
+/// which a temperature alone cannot.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Platt {
+    /// Multiplies the logit.
+    pub a: f32,
+    /// Added to it.
+    pub b: f32,
+}
+
+impl Platt {
+    /// The identity: the probability as it is.
+    pub const IDENTITY: Self = Self { a: 1.0, b: 0.0 };
+
+    /// The calibrated probability.
+    pub fn apply(&self, p: f32) -> f32 {
+        let z = f64::from(self.a) * logit(p) + f64::from(self.b);
+        (1.0 / (1.0 + (-z).exp())) as f32
+    }
 }
 
 impl Calibration {
@@ -88,56 +110,56 @@ impl Calibration {
 
     /// The calibrated probability of being untraversable.
     pub fn probability(&self, p: f32) -> f32 {
-        tempered(p, self.temperature)
+        self.probability.apply(p)
     }
 }
 
-/// The temperature T that makes `sigmoid(logit(p) / T)` most likely on `pairs` (probability,
-/// truly untraversable): below 1 sharpens an under-confident probability, above 1 softens an
-/// over-confident one. 1 without pairs of both kinds.
-pub fn fit_temperature(pairs: &[(f32, bool)]) -> f32 {
-    let (pos, neg) = pairs.iter().fold(
-        (0, 0),
-        |(a, b), &(_, t)| if t { (a + 1, b) } else { (a, b + 1) },
-    );
-    if pos == 0 || neg == 0 {
-        return 1.0;
+/// The Platt scaling most likely on `pairs` (probability, truly untraversable): logistic
+/// regression on the logit, by Newton's method. The identity without pairs of both kinds.
+pub fn fit_platt(pairs: &[(f32, bool)]) -> Platt {
+    let data: Vec<(f64, f64)> = pairs
+        .iter()
+        .filter(|(p, _)| p.is_finite())
+        .map(|&(p, t)| (logit(p), f64::from(u8::from(t))))
+        .collect();
+    let positives = data.iter().filter(|d| d.1 > 0.5).count();
+    if positives == 0 || positives == data.len() {
+        return Platt::IDENTITY;
     }
-    let nll = |log_t: f64| {
-        let t = log_t.exp() as f32;
-        pairs
-            .iter()
-            .filter(|(p, _)| p.is_finite())
-            .map(|&(p, truly)| {
-                let q = f64::from(tempered(p, t)).clamp(1e-7, 1.0 - 1e-7);
-                -(if truly { q.ln() } else { (1.0 - q).ln() })
-            })
-            .sum::<f64>()
-    };
-    // Golden-section search on log T over [1/20, 20]: the likelihood is unimodal in T.
-    let (mut a, mut b) = ((0.05f64).ln(), 20f64.ln());
-    let g = (5f64.sqrt() - 1.0) / 2.0;
-    let (mut c, mut d) = (b - g * (b - a), a + g * (b - a));
-    let (mut fc, mut fd) = (nll(c), nll(d));
-    for _ in 0..40 {
-        if fc < fd {
-            (b, d, fd) = (d, c, fc);
-            c = b - g * (b - a);
-            fc = nll(c);
-        } else {
-            (a, c, fc) = (c, d, fd);
-            d = a + g * (b - a);
-            fd = nll(d);
+    let (mut a, mut b) = (1.0f64, 0.0f64);
+    for _ in 0..50 {
+        // Gradient and Hessian of the negative log-likelihood in (a, b).
+        let (mut ga, mut gb, mut haa, mut hab, mut hbb) = (0.0, 0.0, 0.0, 0.0, 0.0);
+        for &(z, y) in &data {
+            let q = 1.0 / (1.0 + (-(a * z + b)).exp());
+            let (r, w) = (q - y, (q * (1.0 - q)).max(1e-12));
+            ga += r * z;
+            gb += r;
+            haa += w * z * z;
+            hab += w * z;
+            hbb += w;
+        }
+        let det = haa * hbb - hab * hab;
+        if det.abs() < 1e-12 {
+            break;
+        }
+        let (da, db) = ((hbb * ga - hab * gb) / det, (haa * gb - hab * ga) / det);
+        a -= da;
+        b -= db;
+        if da.abs() + db.abs() < 1e-9 {
+            break;
         }
     }
-    (((a + b) / 2.0).exp()) as f32
+    Platt {
+        a: a as f32,
+        b: b as f32,
+    }
 }
 
-/// `sigmoid(logit(p) / temperature)`.
-fn tempered(p: f32, temperature: f32) -> f32 {
-    let p = p.clamp(1e-6, 1.0 - 1e-6);
-    let logit = (p / (1.0 - p)).ln() / temperature.max(1e-3);
-    1.0 / (1.0 + (-logit).exp())
+/// The logit of a probability clamped off 0 and 1.
+fn logit(p: f32) -> f64 {
+    let p = f64::from(p).clamp(1e-6, 1.0 - 1e-6);
+    (p / (1.0 - p)).ln()
 }
 
 /// The share of Gaussian intervals `predicted ± z spread` holding the truth, for the 50 % and
@@ -269,41 +291,36 @@ mod tests {
     }
 
     #[test]
-    fn the_temperature_sharpens_an_under_confident_probability() {
-        // Ground called 0.3 is untraversable 10 % of the time, ground called 0.7 90 %: the
-        // truth is sharper than the probability, so T < 1, and the tempered ones come close.
+    fn platt_scaling_fixes_an_under_confident_and_shifted_probability() {
+        // Ground called 0.3 is untraversable 10 % of the time, ground called 0.6 90 %: the
+        // truth is sharper than the probability and its threshold lower.
         let pairs: Vec<(f32, bool)> = (0..1000)
             .map(|i| {
                 if i < 500 {
                     (0.3, i % 10 == 0)
                 } else {
-                    (0.7, i % 10 != 0)
+                    (0.6, i % 10 != 0)
                 }
             })
             .collect();
-        let t = fit_temperature(&pairs);
-        assert!(t < 0.6, "{t}");
-        let logit = |p: f32| (p / (1.0 - p)).ln();
-        assert!(
-            (tempered(0.7, t) - 0.9).abs() < 0.01,
-            "{}",
-            tempered(0.7, t)
-        );
-        assert!((logit(tempered(0.3, t)) + logit(0.9)).abs() < 0.05);
-        assert_eq!(fit_temperature(&[(0.2, false), (0.4, false)]), 1.0);
+        let p = fit_platt(&pairs);
+        assert!((p.apply(0.3) - 0.1).abs() < 0.01, "{}", p.apply(0.3));
+        assert!((p.apply(0.6) - 0.9).abs() < 0.01, "{}", p.apply(0.6));
+        assert!(p.a > 1.0, "sharpened: {p:?}");
+        assert_eq!(fit_platt(&[(0.2, false), (0.4, false)]), Platt::IDENTITY);
         let c = Calibration {
             interval: IntervalCalibration {
                 floor: 2.0,
                 q50: 0.5,
                 q90: 1.5,
             },
-            temperature: t,
+            probability: p,
             pixels: 1000,
             images: 1,
             data: "test".into(),
         };
         assert_eq!(c.half_width_90(4.0), 9.0);
-        assert!(c.probability(0.7) > 0.85);
+        assert!(c.probability(0.6) > 0.85);
     }
 
     #[test]

@@ -1,7 +1,7 @@
 //! The network's uncertainty scored against the truth, pixel by pixel: what calibration is
 //! fitted on (`energymap calibrate`) and what the study checks it with.
 
-use energymap_eval::{Calibration, IntervalCalibration, Scored, fit_temperature};
+use energymap_eval::{Calibration, IntervalCalibration, Scored, fit_platt};
 use energymap_model::{Device, EnergyNet, Example};
 
 use crate::error::{PipelineError, Result};
@@ -64,7 +64,7 @@ pub fn uncertain_pixels(
 }
 
 /// The calibration these pixels give: split-conformal intervals over [`SPREAD_FLOOR`] and
-/// the probability's temperature; `data` says what they were. An error without a scored
+/// the probability's Platt scaling; `data` says what they were. An error without a scored
 /// pixel.
 pub fn fit_calibration(pixels: &UncertainPixels, data: &str) -> Result<Calibration> {
     let interval = IntervalCalibration::fit(&pixels.scored, SPREAD_FLOOR).ok_or_else(|| {
@@ -74,7 +74,7 @@ pub fn fit_calibration(pixels: &UncertainPixels, data: &str) -> Result<Calibrati
     })?;
     Ok(Calibration {
         interval,
-        temperature: fit_temperature(&pixels.traversability),
+        probability: fit_platt(&pixels.traversability),
         pixels: pixels.scored.len() as u64,
         images: pixels.images,
         data: data.to_string(),

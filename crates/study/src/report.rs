@@ -40,6 +40,7 @@ pub(crate) fn write_report(out: &Path, s: &Summary) -> Result<()> {
     baselines_and_planning(&mut r);
     real_imagery_and_scaling(&mut r);
     pretrained_encoder(&mut r);
+    uncertainty_and_sampling(&mut r);
     write_text(&out.join("report.md"), &r.md)?;
     Ok(())
 }
@@ -459,6 +460,95 @@ fn pretrained_encoder(r: &mut Report) {
 }
 
 /// The real held-out error by test-imagery scale, a row per network.
+/// How far the uncertainty holds, and where to drive next.
+fn uncertainty_and_sampling(r: &mut Report) {
+    let rows =
+        r.s.uncertainty
+            .as_ref()
+            .map(|u| u.rows.as_slice())
+            .unwrap_or_default();
+    let mut table = String::from(
+        "| site | method | intervals | inside 50 % | inside 90 % | sparsification below random |\n|---|---|---|---|---|---|\n",
+    );
+    for u in rows {
+        table.push_str(&format!(
+            "| {} | {} | {} | {} | {} | {} |\n",
+            u.site,
+            u.method,
+            u.intervals,
+            pct(Some(u.inside_50)),
+            pct(Some(u.inside_90)),
+            if u.sparsification_below_random {
+                "everywhere"
+            } else {
+                "no"
+            }
+        ));
+    }
+    r.section(
+        "Uncertainty",
+        &["figures/uncertainty.png"],
+        &[
+            "tables/uncertainty.csv",
+            "tables/uncertainty_sparsification.csv",
+            "tables/uncertainty_reliability.csv",
+        ],
+        format!(
+            "The network's spread over its 8 turns and mirrorings, made into intervals \
+             calibrated on other images (split conformal), and the GP's posterior sd, on test \
+             images no network trained on (synthetic: calibrated on cornfield-val, checked on \
+             the similar area; real: calibrated on the 4 labelled images of tiles 5-6, checked \
+             on their test crops). The target is 85-95 % inside the 90 % interval. Figure: the \
+             error left as the most uncertain pixels are dropped, and the reliability of the \
+             untraversable probability before and after its Platt scaling.\n\n{table}"
+        ),
+    );
+    let Some(a) = r.s.active_sampling.as_ref() else {
+        return;
+    };
+    let mut table = String::from(
+        "| site | rule | metres driven | map error | metres to random's final error | share of random's metres |\n|---|---|---|---|---|---|\n",
+    );
+    for x in &a.rules {
+        table.push_str(&format!(
+            "| {} | {} | {} | {} | {} | {} |\n",
+            x.site,
+            x.rule.replace('_', " "),
+            num(Some(x.final_metres), 0),
+            pct(Some(x.final_mare)),
+            x.metres_to_random_final
+                .map_or("not reached".into(), |m| format!("{m:.0}")),
+            x.share_of_random_metres
+                .map_or("-".into(), |s| format!("{:.0} %", 100.0 * s)),
+        ));
+    }
+    let paths: Vec<String> = a
+        .path_inside_90
+        .iter()
+        .map(|(site, share)| format!("{} on the {site} images", pct(Some(*share))))
+        .collect();
+    r.section(
+        "Where to drive next",
+        &["figures/active_sampling.png"],
+        &[
+            "tables/active_sampling.csv",
+            "tables/active_sampling_summary.csv",
+            "tables/path_energy_intervals.csv",
+        ],
+        format!(
+            "Each test image starts from 2 transects and gains 2 per round, chosen at random \
+             (on ground the map calls traversable), by the GP's variance, by the network's \
+             uncertainty, or by `energymap suggest` (expected error removed per metre, with \
+             colour groups standing for the terrain classes); the network re-predicts after \
+             every round and is scored against the robot's true map. Metres count the travel \
+             between transects too. The target: suggest reaches random's final error with at \
+             most half its metres. A planned path's energy falls inside its 90 % interval \
+             (half-widths summed along it) for {}.\n\n{table}",
+            paths.join(" and ")
+        ),
+    );
+}
+
 fn scale_table(rows: &[crate::results::ScaleChange]) -> String {
     let factors: Vec<f64> = crate::experiments::real_imagery::scale_change::FACTORS.to_vec();
     let names = crate::experiments::real_imagery::scale_change::networks(rows);

@@ -46,6 +46,10 @@ pub enum Outcome {
     },
     /// The `scaling` experiment.
     Scaling(Scaling),
+    /// The `uncertainty` experiment.
+    Uncertainty(Uncertainty),
+    /// The `active_sampling` experiment.
+    ActiveSampling(ActiveSampling),
 }
 
 /// Every experiment's latest findings; an experiment not run (yet) is `None`.
@@ -82,6 +86,10 @@ pub struct Results {
     pub real_imagery_skipped: Option<String>,
     /// See [`Scaling`].
     pub scaling: Option<Scaling>,
+    /// See [`Uncertainty`].
+    pub uncertainty: Option<Uncertainty>,
+    /// See [`ActiveSampling`].
+    pub active_sampling: Option<ActiveSampling>,
 }
 
 impl Results {
@@ -110,6 +118,8 @@ impl Results {
                 self.real_imagery_skipped = Some(reason);
             }
             Outcome::Scaling(o) => self.scaling = Some(o),
+            Outcome::Uncertainty(o) => self.uncertainty = Some(o),
+            Outcome::ActiveSampling(o) => self.active_sampling = Some(o),
         }
     }
 }
@@ -424,6 +434,60 @@ pub struct Scaling {
     pub largest_inference_peak_mib: Option<f64>,
     /// The orthophoto streamed from a tiled GeoTIFF.
     pub orthophoto: Figures,
+}
+
+/// How far the maps' stated uncertainty holds on images no network trained on.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Uncertainty {
+    /// One row per site and method, as `tables/uncertainty.csv`.
+    pub rows: Vec<UncertaintyRow>,
+}
+
+/// One method's intervals on one site's test images.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct UncertaintyRow {
+    /// `synthetic` or `real`.
+    pub site: String,
+    /// The network on an encoder, or the GP.
+    pub method: String,
+    /// `calibrated` (on other images) or `gaussian` (the sd read as stated).
+    pub intervals: String,
+    /// Share of the test pixels inside the 50 % interval.
+    pub inside_50: f64,
+    /// Share inside the 90 % interval (the target: 0.85 to 0.95).
+    pub inside_90: f64,
+    /// Whether the error falls below a random order's at every share of pixels dropped.
+    pub sparsification_below_random: bool,
+    /// The untraversable probability's fitted Platt scaling (a, b) (the network only).
+    pub platt: Option<(f64, f64)>,
+}
+
+/// Where to drive next: four rules adding transects round by round.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ActiveSampling {
+    /// One row per site and rule, as `tables/active_sampling_summary.csv`.
+    pub rules: Vec<ActiveRule>,
+    /// Per site: the share of planned paths whose true energy fell inside their 90 %
+    /// interval (half-widths summed along the path).
+    pub path_inside_90: Vec<(String, f64)>,
+}
+
+/// One rule's standing on one site after its last round.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ActiveRule {
+    /// `synthetic` or `real`.
+    pub site: String,
+    /// `random`, `gp_variance`, `network_uncertainty` or `suggest`.
+    pub rule: String,
+    /// Metres driven (transects and travel), mean over the images.
+    pub final_metres: f64,
+    /// Map error after the last round.
+    pub final_mare: f64,
+    /// The metres at which its error first reached random transects' final error; `None`
+    /// when it never did.
+    pub metres_to_random_final: Option<f64>,
+    /// The same over random's own final metres (the target for `suggest`: at most 0.5).
+    pub share_of_random_metres: Option<f64>,
 }
 
 #[cfg(test)]

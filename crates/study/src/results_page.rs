@@ -129,6 +129,41 @@ const ROWS: &[Row] = &[
         ],
         unit: Unit::Number,
     },
+    // The uncertainty table's rows: per site the network on its own encoder, on Lite0, then
+    // the GP read as a Gaussian and calibrated.
+    Row {
+        label: "synthetic: share inside the 90 % interval, network own / Lite0 (target 85-95 %)",
+        pointers: &[
+            "/uncertainty/rows/0/inside_90",
+            "/uncertainty/rows/1/inside_90",
+        ],
+        unit: Unit::Share,
+    },
+    Row {
+        label: "real tiles 5-6: share inside the 90 % interval, network own / Lite0",
+        pointers: &[
+            "/uncertainty/rows/4/inside_90",
+            "/uncertainty/rows/5/inside_90",
+        ],
+        unit: Unit::Share,
+    },
+    // The active-sampling rules in order: random, GP variance, network uncertainty, suggest.
+    Row {
+        label: "suggest: share of random's metres to reach its final error, synthetic / real (target <= 50 %)",
+        pointers: &[
+            "/active_sampling/rules/3/share_of_random_metres",
+            "/active_sampling/rules/7/share_of_random_metres",
+        ],
+        unit: Unit::Share,
+    },
+    Row {
+        label: "GP variance rule: the same, synthetic / real",
+        pointers: &[
+            "/active_sampling/rules/1/share_of_random_metres",
+            "/active_sampling/rules/5/share_of_random_metres",
+        ],
+        unit: Unit::Share,
+    },
 ];
 
 /// The page for the two runs (either may be missing).

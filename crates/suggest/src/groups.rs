@@ -13,6 +13,27 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::candidates::Candidate;
 
+/// Groups standing for the terrain classes: `k` clusters of colour and predicted e (the map's
+/// e over its mean, weighted by a half against the colour channels in [0, 1]; an
+/// unpriced pixel counts as 0).
+pub fn colour_groups(rgb: &Grid<[u8; 3]>, map: &Grid<f32>, k: usize, seed: u64) -> Grid<u16> {
+    let finite = map.as_slice().iter().filter(|e| e.is_finite());
+    let (sum, n) = finite.fold((0.0f64, 0usize), |(s, n), &e| (s + f64::from(e), n + 1));
+    let mean = if n > 0 { (sum / n as f64) as f32 } else { 1.0 };
+    let features = Grid::from_fn(map.width(), map.height(), |x, y| {
+        let p = rgb.get(x, y);
+        let e = *map.get(x, y);
+        let e = if e.is_finite() {
+            0.5 * e / mean.max(1e-3)
+        } else {
+            0.0
+        };
+        let c = |v: u8| f32::from(v) / 255.0;
+        [c(p[0]), c(p[1]), c(p[2]), e]
+    });
+    kmeans_groups(&features, k, seed)
+}
+
 /// Groups by colour (and whatever else the features carry): k-means with k-means++ seeding
 /// from `seed`, fitted on an even subsample of at most 20,000 pixels, every pixel then given
 /// its nearest centre. Deterministic for a seed; `k` is capped at 65,535 and at the pixels.

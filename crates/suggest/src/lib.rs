@@ -20,7 +20,7 @@ mod travel;
 mod types;
 
 pub use error::SuggestError;
-pub use groups::kmeans_groups;
+pub use groups::{colour_groups, kmeans_groups};
 pub use types::{Belief, Budget, Leg, Per, Rule, SuggestOptions, Suggestion, Unit};
 
 use energymap_grid::Grid;

@@ -78,8 +78,15 @@ pub fn run(a: &CalibrateArgs, quiet: bool) -> Result<()> {
         let i = &calibration.interval;
         println!(
             "90 % interval: map ± {:.3} (spread + {:.0} J/m); 50 %: ± {:.3} (…); \
-             untraversable probability tempered by T = {:.2}; from {} pixels of {} crops",
-            i.q90, i.floor, i.q50, calibration.temperature, calibration.pixels, calibration.images
+             untraversable probability read as sigmoid({:.2} logit(p) + {:.2}); from {} pixels \
+             of {} crops",
+            i.q90,
+            i.floor,
+            i.q50,
+            calibration.probability.a,
+            calibration.probability.b,
+            calibration.pixels,
+            calibration.images
         );
         if let Some((c50, c90)) = check {
             println!(

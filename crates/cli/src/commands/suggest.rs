@@ -14,7 +14,9 @@ use energymap_geo::{Georef, MemoryCap, Orthophoto};
 use energymap_grid::Grid;
 use energymap_model::{TileOptions, UncertainRows};
 use energymap_pipeline::{MapPredictor, UNetPredictor};
-use energymap_suggest::{Belief, Budget, Per, Rule, SuggestOptions, Suggestion, suggest};
+use energymap_suggest::{
+    Belief, Budget, Per, Rule, SuggestOptions, Suggestion, colour_groups, suggest,
+};
 use serde_json::json;
 
 use crate::args::CommonArgs;
@@ -76,6 +78,11 @@ pub struct SuggestArgs {
     /// expected error it halves.
     #[arg(long, default_value_t = 16, allow_negative_numbers = true, value_parser = crate::flags::int_in(0..=4096))]
     reach: usize,
+    /// Colour clusters standing for the terrain classes (k-means of colour and predicted e):
+    /// a transect on a class nobody measured informs all of it, so --rule gain spreads the
+    /// transects over the classes. 0: the neighbourhood alone.
+    #[arg(long, default_value_t = 8, allow_negative_numbers = true, value_parser = crate::flags::int_in(0..=256))]
+    groups: usize,
     /// Ground sample distance (m/px) of a plain image (default 0.1); a georeferenced image
     /// states its own.
     #[arg(long, allow_negative_numbers = true, value_parser = crate::flags::positive_f64)]
@@ -141,11 +148,17 @@ pub fn run(a: &SuggestArgs, quiet: bool) -> Result<()> {
     };
     let measured = measurements.mask();
     let (energy, transect_ok) = belief.drivable(&measured);
+    let background = ortho.window(0, 0, w, h)?;
+    let groups = (a.groups > 0).then(|| {
+        let rgb = Grid::from_fn(w, h, |x, y| background.get_pixel(x as u32, y as u32).0);
+        colour_groups(&rgb, &belief.map, a.groups, a.common.seed)
+    });
     let b = Belief {
         energy: &energy,
         transect_ok: &transect_ok,
         expected_error: &belief.half_width,
         gsd_m: gsd,
+        groups: groups.as_ref(),
     };
     let options = SuggestOptions {
         count: a.count,
@@ -178,7 +191,6 @@ pub fn run(a: &SuggestArgs, quiet: bool) -> Result<()> {
         gsd,
         georef: georef.as_ref(),
     };
-    let background = ortho.window(0, 0, w, h)?;
     let mut set = OutputSet::new();
     set.add_text(&outputs.csv, &transects_csv(&frame, &plan))?;
     set.add_text(&outputs.route, &route_csv(&frame, &plan))?;

@@ -29,7 +29,7 @@ use energymap_planner::{Algorithm, BlockedPolicy, CostMap, Untraversable};
 use energymap_plot::viz::side_by_side;
 use energymap_plot::{LineChart, Series, line_chart};
 use energymap_suggest::{
-    Belief, Budget, Per, Rule, SuggestError, SuggestOptions, kmeans_groups, suggest,
+    Belief, Budget, Per, Rule, SuggestError, SuggestOptions, colour_groups, suggest,
 };
 use polars::prelude::*;
 use rand::{Rng, SeedableRng};
@@ -93,7 +93,37 @@ pub fn active_sampling(cx: &mut Context) -> Result<Outcome> {
             )),
         );
     }
-    Ok(Outcome::Files)
+    Ok(Outcome::ActiveSampling(crate::results::ActiveSampling {
+        rules: summary
+            .iter()
+            .map(|s| crate::results::ActiveRule {
+                site: s.site.to_string(),
+                rule: s.rule.to_string(),
+                final_metres: s.final_metres,
+                final_mare: s.final_mare_pct / 100.0,
+                metres_to_random_final: s.metres_to_random_final,
+                share_of_random_metres: s.metres_to_random_final.map(|m| m / s.random_final_metres),
+            })
+            .collect(),
+        path_inside_90: path_coverage(&intervals),
+    }))
+}
+
+/// Per site, the share of planned paths whose true energy fell inside their 90 % interval.
+fn path_coverage(paths: &[PathInterval]) -> Vec<(String, f64)> {
+    let mut sites: Vec<&str> = paths.iter().map(|p| p.site).collect();
+    sites.dedup();
+    sites
+        .into_iter()
+        .map(|site| {
+            let of: Vec<&PathInterval> = paths.iter().filter(|p| p.site == site).collect();
+            let inside = of
+                .iter()
+                .filter(|p| (p.true_j - p.predicted_j).abs() <= p.half_width_j)
+                .count();
+            (site.to_string(), inside as f64 / of.len().max(1) as f64)
+        })
+        .collect()
 }
 
 /// One site's network and its calibration.
@@ -259,8 +289,13 @@ impl Site<'_> {
         };
         // `suggest` prices terrain as the network does, class by class: colour clusters of
         // the image and its map stand for the classes.
-        let groups = matches!(rule, Rule::Gain { .. })
-            .then(|| colour_groups(&measured.scene.rgb, &m.map, seed));
+        let groups = matches!(rule, Rule::Gain { .. }).then(|| {
+            let rgb = &measured.scene.rgb;
+            let rgb = Grid::from_fn(m.map.width(), m.map.height(), |x, y| {
+                rgb.get_pixel(x as u32, y as u32).0
+            });
+            colour_groups(&rgb, &m.map, GROUPS, seed)
+        });
         let belief = Belief {
             energy: &energy,
             transect_ok: &transect_ok,
@@ -390,29 +425,6 @@ fn gp_sd(sample: &Sample, gsd: f64, seed: u64) -> Result<Grid<f32>> {
         Err(GpError::TooFewMeasurements(_)) => Ok(Grid::filled(m.width(), m.height(), 1.0)),
         Err(e) => Err(e.into()),
     }
-}
-
-/// Groups of pixels alike in colour and predicted e ([`GROUPS`] k-means clusters).
-pub(crate) fn colour_groups(rgb: &image::RgbImage, map: &Grid<f32>, seed: u64) -> Grid<u16> {
-    let finite = map.as_slice().iter().filter(|e| e.is_finite());
-    let (sum, n) = finite.fold((0.0f64, 0usize), |(s, n), &e| (s + f64::from(e), n + 1));
-    let mean = if n > 0 { (sum / n as f64) as f32 } else { 1.0 };
-    let features = Grid::from_fn(map.width(), map.height(), |x, y| {
-        let p = rgb.get_pixel(x as u32, y as u32).0;
-        let e = map.get(x, y);
-        let e = if e.is_finite() {
-            0.5 * e / mean.max(1e-3)
-        } else {
-            0.0
-        };
-        [
-            f32::from(p[0]) / 255.0,
-            f32::from(p[1]) / 255.0,
-            f32::from(p[2]) / 255.0,
-            e,
-        ]
-    });
-    kmeans_groups(&features, GROUPS, seed)
 }
 
 /// Colour clusters standing for the terrain classes.

@@ -56,7 +56,20 @@ pub fn uncertainty(cx: &mut Context) -> Result<Outcome> {
             },
         );
     }
-    Ok(Outcome::Files)
+    Ok(Outcome::Uncertainty(crate::results::Uncertainty {
+        rows: rows
+            .iter()
+            .map(|r| crate::results::UncertaintyRow {
+                site: r.short.to_string(),
+                method: r.method.clone(),
+                intervals: r.intervals.to_string(),
+                inside_50: r.coverage.0,
+                inside_90: r.coverage.1,
+                sparsification_below_random: below_random(&r.curve),
+                platt: r.platt.map(|p| (f64::from(p.a), f64::from(p.b))),
+            })
+            .collect(),
+    }))
 }
 
 /// The images one site is calibrated and checked on.
@@ -116,14 +129,14 @@ struct Row {
     /// How its intervals are made: calibrated on the calibration images, or Gaussian.
     intervals: &'static str,
     calibration: Option<IntervalCalibration>,
-    /// The untraversable probability's temperature, fitted on the calibration images.
-    temperature: Option<f32>,
+    /// The untraversable probability's Platt scaling, fitted on the calibration images.
+    platt: Option<energymap_eval::Platt>,
     /// Shares inside the 50 % and 90 % intervals.
     coverage: (f64, f64),
     test_pixels: usize,
     curve: Vec<Sparsified>,
     reliability: Vec<ReliabilityBin>,
-    /// The same after the temperature.
+    /// The same after the Platt scaling.
     reliability_tempered: Vec<ReliabilityBin>,
 }
 
@@ -147,7 +160,7 @@ fn score_site(cx: &mut Context, sets: &Sets, rows: &mut Vec<Row>) -> Result<()> 
             method: format!("network ({} encoder), spread over 8 views", encoder.name()),
             intervals: "calibrated",
             calibration: calibration.as_ref().map(|c| c.interval),
-            temperature: calibration.as_ref().map(|c: &Calibration| c.temperature),
+            platt: calibration.as_ref().map(|c: &Calibration| c.probability),
             coverage: calibration
                 .as_ref()
                 .map_or((f64::NAN, f64::NAN), |c| c.interval.coverage(&test.scored)),
@@ -178,7 +191,7 @@ fn score_site(cx: &mut Context, sets: &Sets, rows: &mut Vec<Row>) -> Result<()> 
             coverage,
             test_pixels: test.len(),
             curve: curve.clone(),
-            temperature: None,
+            platt: None,
             reliability: Vec::new(),
             reliability_tempered: Vec::new(),
         });
@@ -265,7 +278,8 @@ fn write_tables(cx: &Context, rows: &[Row]) -> Result<()> {
         "test_pixels" => rows.iter().map(|r| r.test_pixels as u64).collect::<Vec<_>>(),
         "q50" => q(|c| c.q50),
         "q90" => q(|c| c.q90),
-        "temperature" => rows.iter().map(|r| r.temperature.map(f64::from)).collect::<Vec<_>>(),
+        "platt_a" => rows.iter().map(|r| r.platt.map(|p| f64::from(p.a))).collect::<Vec<_>>(),
+        "platt_b" => rows.iter().map(|r| r.platt.map(|p| f64::from(p.b))).collect::<Vec<_>>(),
         "inside_50_pct" => rows.iter().map(|r| 100.0 * r.coverage.0).collect::<Vec<_>>(),
         "inside_90_pct" => rows.iter().map(|r| 100.0 * r.coverage.1).collect::<Vec<_>>(),
         "sparsification_below_random" => rows.iter().map(|r| below_random(&r.curve)).collect::<Vec<_>>(),
@@ -368,7 +382,7 @@ fn write_figure(cx: &Context, rows: &[Row]) -> Result<()> {
                     .flat_map(|r| {
                         [
                             ("", &r.reliability),
-                            (", tempered", &r.reliability_tempered),
+                            (", Platt-scaled", &r.reliability_tempered),
                         ]
                         .map(|(kind, bins)| Series {
                             name: format!("{}{kind}", r.method),

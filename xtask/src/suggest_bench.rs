@@ -1,0 +1,131 @@
+//! `cargo xtask suggest-bench`: how long `energymap suggest` takes on a 1,024 px orthophoto,
+//! beside its peers in the same run: a plain `predict` of the same image (one view per tile),
+//! `predict --uncertainty` (8 views per tile), and `suggest` from the files the latter wrote
+//! (the selection and routing alone).
+//!
+//! Writes experiments/results/suggest_bench.json and the table in docs/performance.md.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use energymap_data::{Environment, RobotProfile, Sample, SampleConfig};
+use energymap_formats::MeasurementsCsv;
+use rand::SeedableRng;
+use serde_json::{Value, json};
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Side of the square orthophoto (px).
+    #[arg(long, default_value_t = 1024)]
+    side: usize,
+    /// Checkpoint to predict with: by default the quick study's network
+    /// (experiments/results/quick/models/early, from `cargo xtask reproduce --quick`).
+    #[arg(long)]
+    model: Option<PathBuf>,
+    /// Transects to propose.
+    #[arg(long, default_value_t = 4)]
+    count: usize,
+    /// Working folder (removed afterwards).
+    #[arg(long, default_value = "target/suggest-bench")]
+    work: PathBuf,
+}
+
+const BEGIN: &str = "<!-- suggest table: cargo xtask suggest-bench -->";
+const END: &str = "<!-- end of suggest table -->";
+
+pub fn run(args: &Args, root: &Path) -> Result<()> {
+    let model = args
+        .model
+        .clone()
+        .unwrap_or_else(|| root.join("experiments/results/quick/models/early"));
+    if !energymap_model::has_checkpoint(&model) {
+        bail!(
+            "{}: no checkpoint; run `cargo xtask reproduce --quick` first, or give --model",
+            model.display()
+        );
+    }
+    let work = root.join(&args.work);
+    std::fs::create_dir_all(&work)?;
+    let bin = crate::ros_bench::energymap_binary(root)?;
+    let (image, measurements, from) = write_site(&work, args.side)?;
+    let s = |p: &Path| p.display().to_string();
+    let (model_s, image_s, m_s) = (s(&model), s(&image), s(&measurements));
+    let common = ["--image", &image_s, "--measurements", &m_s, "-q"];
+    let map = s(&work.join("map.tif"));
+    let unc = s(&work.join("unc.tif"));
+    let count = args.count.to_string();
+    let suggest = |extra: &[&str], out: &str| -> Vec<String> {
+        let mut v: Vec<String> = ["suggest", "--from", &from, "--pixels", "--budget-m", "150"]
+            .iter()
+            .map(|s| s.to_string())
+            .collect();
+        v.extend(["--count", &count, "--out", out].map(String::from));
+        v.extend(common.iter().chain(extra).map(|s| s.to_string()));
+        v
+    };
+    let runs: Vec<(&str, Vec<String>)> = vec![
+        ("predict (1 view per tile)", [&["predict", "--model", &model_s, "--out", &map][..], &common].concat().iter().map(|s| s.to_string()).collect()),
+        ("predict --uncertainty (8 views per tile)", [&["predict", "--uncertainty", "--model", &model_s, "--out", &unc][..], &common].concat().iter().map(|s| s.to_string()).collect()),
+        ("suggest --model (prediction with uncertainty, selection, routing)", suggest(&["--model", &model_s], &s(&work.join("a.csv")))),
+        ("suggest --prediction (selection and routing from the files)", suggest(&["--prediction", &unc], &s(&work.join("b.csv")))),
+    ];
+    let mut rows = Vec::new();
+    for (name, argv) in &runs {
+        let refs: Vec<&str> = argv.iter().map(String::as_str).collect();
+        let (secs, mib) = crate::ros_bench::timed(&bin, &refs)?;
+        println!("{name}: {secs:.2} s, {mib:.0} MiB peak");
+        rows.push(json!({ "run": name, "seconds": secs, "peak_mib": mib }));
+    }
+    let _ = std::fs::remove_dir_all(&work);
+    let value = json!({
+        "machine": crate::bench::machine_line(),
+        "side_px": args.side,
+        "model": model.display().to_string(),
+        "count": args.count,
+        "runs": rows,
+    });
+    let text = serde_json::to_string_pretty(&value)?;
+    energymap_formats::io::write_text(&root.join("experiments/results/suggest_bench.json"), &text)?;
+    crate::bench::replace_between(&root.join("docs/performance.md"), BEGIN, END, &table(&value))?;
+    println!("wrote experiments/results/suggest_bench.json and the table in docs/performance.md");
+    Ok(())
+}
+
+/// A `side` px cornfield measured by the Rover along the reference's transects: its image,
+/// its measurements CSV and where the robot stands (the last measured pixel).
+fn write_site(work: &Path, side: usize) -> Result<(PathBuf, PathBuf, String)> {
+    let robot = RobotProfile::builtin("rover").context("the built-in rover")?;
+    let scene = energymap_synthetic::generate(Environment::Cornfield, side, side, 11);
+    let config = SampleConfig {
+        size: side,
+        ..SampleConfig::default()
+    };
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+    let sample = Sample::measure(scene, &robot, &config, &mut rng)?;
+    let image = work.join("site.png");
+    sample.scene.rgb.save(&image)?;
+    let measurements = work.join("m.csv");
+    sample.measurements.write_csv(&measurements)?;
+    let last = sample
+        .measurements
+        .points()
+        .last()
+        .context("the transects measured nothing")?;
+    Ok((image, measurements, format!("{},{}", last.x, last.y)))
+}
+
+fn table(v: &Value) -> String {
+    let mut t = format!(
+        "`cargo xtask suggest-bench` on a {} px orthophoto ({}), {} transects, wall time and peak memory of each command in one run:\n\n| command | seconds | peak MiB |\n|---|---|---|\n",
+        v["side_px"], v["machine"].as_str().unwrap_or(""), v["count"]
+    );
+    for r in v["runs"].as_array().into_iter().flatten() {
+        t.push_str(&format!(
+            "| {} | {:.2} | {:.0} |\n",
+            r["run"].as_str().unwrap_or(""),
+            r["seconds"].as_f64().unwrap_or(f64::NAN),
+            r["peak_mib"].as_f64().unwrap_or(f64::NAN)
+        ));
+    }
+    t
+}
