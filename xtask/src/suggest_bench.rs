@@ -54,28 +54,59 @@ pub fn run(args: &Args, root: &Path) -> Result<()> {
     let map = s(&work.join("map.tif"));
     let unc = s(&work.join("unc.tif"));
     let count = args.count.to_string();
-    let suggest = |extra: &[&str], out: &str| -> Vec<String> {
-        let mut v: Vec<String> = ["suggest", "--from", &from, "--pixels", "--budget-m", "150"]
-            .iter()
-            .map(|s| s.to_string())
-            .collect();
-        v.extend(["--count", &count, "--out", out].map(String::from));
-        v.extend(common.iter().chain(extra).map(|s| s.to_string()));
-        v
-    };
-    let runs: Vec<(&str, Vec<String>)> = vec![
-        ("predict (1 view per tile)", [&["predict", "--model", &model_s, "--out", &map][..], &common].concat().iter().map(|s| s.to_string()).collect()),
-        ("predict --uncertainty (8 views per tile)", [&["predict", "--uncertainty", "--model", &model_s, "--out", &unc][..], &common].concat().iter().map(|s| s.to_string()).collect()),
-        ("suggest --model (prediction with uncertainty, selection, routing)", suggest(&["--model", &model_s], &s(&work.join("a.csv")))),
-        ("suggest --prediction (selection and routing from the files)", suggest(&["--prediction", &unc], &s(&work.join("b.csv")))),
+    let owned = |v: &[&str]| v.iter().map(|s| s.to_string()).collect::<Vec<String>>();
+    let predictions: Vec<(&str, Vec<String>)> = vec![
+        (
+            "predict (1 view per tile)",
+            owned(
+                &[
+                    &["predict", "--model", &model_s, "--out", &map][..],
+                    &common,
+                ]
+                .concat(),
+            ),
+        ),
+        (
+            "predict --uncertainty (8 views per tile)",
+            owned(
+                &[
+                    &[
+                        "predict",
+                        "--uncertainty",
+                        "--model",
+                        &model_s,
+                        "--out",
+                        &unc,
+                    ][..],
+                    &common,
+                ]
+                .concat(),
+            ),
+        ),
     ];
     let mut rows = Vec::new();
-    for (name, argv) in &runs {
+    let mut time = |name: &str, argv: &[String]| -> Result<()> {
         let refs: Vec<&str> = argv.iter().map(String::as_str).collect();
         let (secs, mib) = crate::ros_bench::timed(&bin, &refs)?;
         println!("{name}: {secs:.2} s, {mib:.0} MiB peak");
         rows.push(json!({ "run": name, "seconds": secs, "peak_mib": mib }));
+        Ok(())
+    };
+    for (name, argv) in &predictions {
+        time(name, argv)?;
     }
+    // The robot stands on the largest stretch of ground the map calls traversable (the
+    // last measured pixel may lie on a strip the map walls in).
+    let from = open_start(&work.join("unc.tif")).unwrap_or(from);
+    let suggest = |extra: &[&str], out: &str| suggest_args(&from, &count, &common, extra, out);
+    time(
+        "suggest --model (prediction with uncertainty, selection, routing)",
+        &suggest(&["--model", &model_s], &s(&work.join("a.csv"))),
+    )?;
+    time(
+        "suggest --prediction (selection and routing from the files)",
+        &suggest(&["--prediction", &unc], &s(&work.join("b.csv"))),
+    )?;
     let _ = std::fs::remove_dir_all(&work);
     let value = json!({
         "machine": crate::bench::machine_line(),
@@ -86,7 +117,12 @@ pub fn run(args: &Args, root: &Path) -> Result<()> {
     });
     let text = serde_json::to_string_pretty(&value)?;
     energymap_formats::io::write_text(&root.join("experiments/results/suggest_bench.json"), &text)?;
-    crate::bench::replace_between(&root.join("docs/performance.md"), BEGIN, END, &table(&value))?;
+    crate::bench::replace_between(
+        &root.join("docs/performance.md"),
+        BEGIN,
+        END,
+        &table(&value),
+    )?;
     println!("wrote experiments/results/suggest_bench.json and the table in docs/performance.md");
     Ok(())
 }
@@ -114,10 +150,83 @@ fn write_site(work: &Path, side: usize) -> Result<(PathBuf, PathBuf, String)> {
     Ok((image, measurements, format!("{},{}", last.x, last.y)))
 }
 
+/// The arguments of one `suggest` run.
+fn suggest_args(
+    from: &str,
+    count: &str,
+    common: &[&str],
+    extra: &[&str],
+    out: &str,
+) -> Vec<String> {
+    let head = [
+        "suggest",
+        "--from",
+        from,
+        "--pixels",
+        "--budget-m",
+        "150",
+        "--count",
+        count,
+    ];
+    head.iter()
+        .chain(&["--out", out])
+        .chain(common)
+        .chain(extra)
+        .map(|s| s.to_string())
+        .collect()
+}
+
+/// The pixel nearest the centre of the largest 4-connected region of finite e in the map
+/// at `path`, as `x,y`.
+fn open_start(path: &Path) -> Option<String> {
+    let map = energymap_geo::read_energy_map(path, energymap_geo::MemoryCap::default())
+        .ok()?
+        .map;
+    let (w, h) = (map.width(), map.height());
+    let open = |i: usize| map.as_slice()[i].is_finite();
+    let mut label = vec![u32::MAX; w * h];
+    let mut best: (usize, u32) = (0, u32::MAX);
+    let mut next = 0u32;
+    for seed in 0..w * h {
+        if !open(seed) || label[seed] != u32::MAX {
+            continue;
+        }
+        let (mut stack, mut size) = (vec![seed], 0usize);
+        label[seed] = next;
+        while let Some(i) = stack.pop() {
+            size += 1;
+            let (x, y) = (i % w, i / w);
+            let near = [
+                (x > 0).then(|| i - 1),
+                (x + 1 < w).then(|| i + 1),
+                (y > 0).then(|| i - w),
+                (y + 1 < h).then(|| i + w),
+            ];
+            for j in near.into_iter().flatten() {
+                if open(j) && label[j] == u32::MAX {
+                    label[j] = next;
+                    stack.push(j);
+                }
+            }
+        }
+        if size > best.0 {
+            best = (size, next);
+        }
+        next += 1;
+    }
+    let centre = |i: usize| (i % w).abs_diff(w / 2).pow(2) + (i / w).abs_diff(h / 2).pow(2);
+    let i = (0..w * h)
+        .filter(|&i| label[i] == best.1)
+        .min_by_key(|&i| centre(i))?;
+    Some(format!("{},{}", i % w, i / w))
+}
+
 fn table(v: &Value) -> String {
     let mut t = format!(
         "`cargo xtask suggest-bench` on a {} px orthophoto ({}), {} transects, wall time and peak memory of each command in one run:\n\n| command | seconds | peak MiB |\n|---|---|---|\n",
-        v["side_px"], v["machine"].as_str().unwrap_or(""), v["count"]
+        v["side_px"],
+        v["machine"].as_str().unwrap_or(""),
+        v["count"]
     );
     for r in v["runs"].as_array().into_iter().flatten() {
         t.push_str(&format!(

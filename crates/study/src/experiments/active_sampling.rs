@@ -648,7 +648,7 @@ fn write_figure(cx: &Context, rows: &[RoundRow]) -> Result<()> {
                                 .iter()
                                 .map(|p| (p.0, pick(p)))
                                 .collect(),
-                            markers: true,
+                            markers: false,
                         })
                         .collect(),
                     reference_lines: Vec::new(),

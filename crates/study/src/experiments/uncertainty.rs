@@ -137,7 +137,7 @@ struct Row {
     curve: Vec<Sparsified>,
     reliability: Vec<ReliabilityBin>,
     /// The same after the Platt scaling.
-    reliability_tempered: Vec<ReliabilityBin>,
+    reliability_calibrated: Vec<ReliabilityBin>,
 }
 
 /// Both encoders' networks and the GP on one site, into `rows`.
@@ -149,7 +149,7 @@ fn score_site(cx: &mut Context, sets: &Sets, rows: &mut Vec<Row>) -> Result<()> 
         let cal = uncertain_pixels(&net, &sets.calibrate.1, cost, batch, device)?;
         let test = uncertain_pixels(&net, &sets.test.1, cost, batch, device)?;
         let calibration = fit_calibration(&cal, sets.site).ok();
-        let tempered: Vec<(f32, bool)> = test
+        let calibrated: Vec<(f32, bool)> = test
             .traversability
             .iter()
             .map(|&(p, t)| (calibration.as_ref().map_or(p, |c| c.probability(p)), t))
@@ -167,7 +167,7 @@ fn score_site(cx: &mut Context, sets: &Sets, rows: &mut Vec<Row>) -> Result<()> 
             test_pixels: test.scored.len(),
             curve: sparsification(&test.scored, STEPS),
             reliability: reliability(&test.traversability, 10),
-            reliability_tempered: reliability(&tempered, 10),
+            reliability_calibrated: reliability(&calibrated, 10),
         });
     }
     let cal = gp_pixels(&sets.calibrate, sets.gsd, cost, cx.seed)?;
@@ -193,7 +193,7 @@ fn score_site(cx: &mut Context, sets: &Sets, rows: &mut Vec<Row>) -> Result<()> 
             curve: curve.clone(),
             platt: None,
             reliability: Vec::new(),
-            reliability_tempered: Vec::new(),
+            reliability_calibrated: Vec::new(),
         });
     }
     Ok(())
@@ -304,9 +304,9 @@ fn write_tables(cx: &Context, rows: &[Row]) -> Result<()> {
         .flat_map(|r| {
             let raw = r.reliability.iter().map(move |b| (r, "raw", b));
             raw.chain(
-                r.reliability_tempered
+                r.reliability_calibrated
                     .iter()
-                    .map(move |b| (r, "tempered", b)),
+                    .map(move |b| (r, "platt", b)),
             )
         })
         .collect();
@@ -382,7 +382,7 @@ fn write_figure(cx: &Context, rows: &[Row]) -> Result<()> {
                     .flat_map(|r| {
                         [
                             ("", &r.reliability),
-                            (", Platt-scaled", &r.reliability_tempered),
+                            (", Platt-scaled", &r.reliability_calibrated),
                         ]
                         .map(|(kind, bins)| Series {
                             name: format!("{}{kind}", r.method),
