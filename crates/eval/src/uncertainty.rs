@@ -48,6 +48,32 @@ impl IntervalCalibration {
         })
     }
 
+    /// Calibrated on whole images rather than pooled pixels: the pixels of one image are not
+    /// exchangeable with another's (an image's errors move together), the images are. Each
+    /// image gets its own multipliers; the calibration takes, at each level, split
+    /// conformal's quantile over the images' multipliers (for few images, the largest), so
+    /// that a new image is covered as well as most calibration images were. `None` without
+    /// an image holding pixels.
+    pub fn fit_by_image(images: &[&[Scored]], floor: f32) -> Option<Self> {
+        let per: Vec<Self> = images
+            .iter()
+            .filter_map(|px| Self::fit(px, floor))
+            .collect();
+        if per.is_empty() {
+            return None;
+        }
+        let level = |f: fn(&Self) -> f32, at: f64| {
+            let mut q: Vec<f32> = per.iter().map(f).collect();
+            q.sort_by(f32::total_cmp);
+            conformal_quantile(&q, at)
+        };
+        Some(Self {
+            floor,
+            q50: level(|c| c.q50, 0.5),
+            q90: level(|c| c.q90, 0.9),
+        })
+    }
+
     /// The shares of `pixels` whose truth lies inside the 50 % and the 90 % interval.
     pub fn coverage(&self, pixels: &[Scored]) -> (f64, f64) {
         if pixels.is_empty() {
@@ -321,6 +347,41 @@ mod tests {
         };
         assert_eq!(c.half_width_90(4.0), 9.0);
         assert!(c.probability(0.6) > 0.85);
+    }
+
+    #[test]
+    fn calibrating_by_image_covers_an_image_whose_errors_are_larger() {
+        // Five images whose errors are 1x to 3x their spread's scale: pooled pixels set q for
+        // the typical image, so the worst holds far fewer than 90 %; by image, q is the
+        // largest image's (few images), and every image is covered.
+        let image = |k: usize| -> Vec<Scored> {
+            (0..400)
+                .map(|i| {
+                    let u = ((i * 7919) % 400) as f32 / 400.0 - 0.5;
+                    let scale = 1.0 + 0.5 * k as f32;
+                    Scored {
+                        predicted: 150.0 + 4.0 * scale * u,
+                        spread: 2.0,
+                        truth: 150.0,
+                    }
+                })
+                .collect()
+        };
+        let images: Vec<Vec<Scored>> = (0..5).map(image).collect();
+        let refs: Vec<&[Scored]> = images.iter().map(Vec::as_slice).collect();
+        let pooled: Vec<Scored> = images.concat();
+        let p = IntervalCalibration::fit(&pooled, 0.0).unwrap();
+        let b = IntervalCalibration::fit_by_image(&refs, 0.0).unwrap();
+        assert!(b.q90 > p.q90);
+        assert!(
+            p.coverage(&images[4]).1 < 0.8,
+            "{:?}",
+            p.coverage(&images[4])
+        );
+        for img in &images {
+            assert!(b.coverage(img).1 >= 0.9 - 1e-9, "{:?}", b.coverage(img));
+        }
+        assert_eq!(IntervalCalibration::fit_by_image(&[], 1.0), None);
     }
 
     #[test]

@@ -21,6 +21,23 @@ pub struct UncertainPixels {
     pub traversability: Vec<(f32, bool)>,
     /// Examples they came from.
     pub images: usize,
+    /// Where each example's pixels end in `scored`, in order.
+    pub ends: Vec<usize>,
+}
+
+impl UncertainPixels {
+    /// Each example's scored pixels.
+    pub fn by_image(&self) -> Vec<&[Scored]> {
+        let mut start = 0;
+        self.ends
+            .iter()
+            .map(|&end| {
+                let px = &self.scored[start..end];
+                start = end;
+                px
+            })
+            .collect()
+    }
 }
 
 /// Scores `net`'s 8-view uncertainty on labelled `examples` (the robot's `cost` on
@@ -59,19 +76,24 @@ pub fn uncertain_pixels(
                 });
             }
         }
+        out.ends.push(out.scored.len());
     }
     Ok(out)
 }
 
-/// The calibration these pixels give: split-conformal intervals over [`SPREAD_FLOOR`] and
+/// The calibration these pixels give: split-conformal intervals over [`SPREAD_FLOOR`],
+/// calibrated image by image ([`IntervalCalibration::fit_by_image`]: pooled pixels, whose
+/// errors move together within an image, held 79-84 % of other images' pixels in the 90 %
+/// interval where images as the unit held 85-95 %), and
 /// the probability's Platt scaling; `data` says what they were. An error without a scored
 /// pixel.
 pub fn fit_calibration(pixels: &UncertainPixels, data: &str) -> Result<Calibration> {
-    let interval = IntervalCalibration::fit(&pixels.scored, SPREAD_FLOOR).ok_or_else(|| {
-        PipelineError::Invalid(format!(
-            "{data}: no evaluated traversable pixel to calibrate the intervals on"
-        ))
-    })?;
+    let interval =
+        IntervalCalibration::fit_by_image(&pixels.by_image(), SPREAD_FLOOR).ok_or_else(|| {
+            PipelineError::Invalid(format!(
+                "{data}: no evaluated traversable pixel to calibrate the intervals on"
+            ))
+        })?;
     Ok(Calibration {
         interval,
         probability: fit_platt(&pixels.traversability),

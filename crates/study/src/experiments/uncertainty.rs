@@ -171,8 +171,12 @@ fn score_site(cx: &mut Context, sets: &Sets, rows: &mut Vec<Row>) -> Result<()> 
         });
     }
     let cal = gp_pixels(&sets.calibrate, sets.gsd, cost, cx.seed)?;
-    let test = gp_pixels(&sets.test, sets.gsd, cost, cx.seed)?;
-    let calibration = IntervalCalibration::fit(&cal, SPREAD_FLOOR);
+    let test: Vec<Scored> = gp_pixels(&sets.test, sets.gsd, cost, cx.seed)?
+        .into_iter()
+        .flatten()
+        .collect();
+    let by_crop: Vec<&[Scored]> = cal.iter().map(Vec::as_slice).collect();
+    let calibration = IntervalCalibration::fit_by_image(&by_crop, SPREAD_FLOOR);
     let curve = sparsification(&test, STEPS);
     for (intervals, calibration, coverage) in [
         ("gaussian", None, gaussian_coverage(&test)),
@@ -207,13 +211,13 @@ fn truly_untraversable(ex: &Example) -> Result<Vec<bool>> {
 
 /// The GP's posterior mean and standard deviation on the truly traversable pixels of
 /// [`GP_CROPS`] crops spread evenly over the set (a crop too sparsely measured to fit is
-/// skipped).
+/// skipped), crop by crop.
 fn gp_pixels(
     (samples, examples): &(Vec<Sample>, Vec<Example>),
     gsd: f64,
     cost: f32,
     seed: u64,
-) -> Result<Vec<Scored>> {
+) -> Result<Vec<Vec<Scored>>> {
     let options = ReconstructOptions {
         variance: true,
         seed,
@@ -232,16 +236,18 @@ fn gp_pixels(
         };
         let truth = ex.truth(cost)?;
         let blocked = truly_untraversable(ex)?;
+        let mut crop = Vec::new();
         for (i, &blocked) in blocked.iter().enumerate() {
             let t = truth.map.as_slice()[i];
             if truth.evaluated.as_slice()[i] && t.is_finite() && !blocked {
-                pixels.push(Scored {
+                crop.push(Scored {
                     predicted: r.map.mean.as_slice()[i],
                     spread: variance.as_slice()[i].max(0.0).sqrt(),
                     truth: t,
                 });
             }
         }
+        pixels.push(crop);
     }
     Ok(pixels)
 }
