@@ -78,7 +78,7 @@ pub fn run(a: &CalibrateArgs, quiet: bool) -> Result<()> {
         let i = &calibration.interval;
         println!(
             "90 % interval: map ± {:.3} (spread + {:.0} J/m); 50 %: ± {:.3} (…); \
-             untraversable probability read as sigmoid({:.2} logit(p) + {:.2}); from {} pixels \
+             untraversable probability read as sigmoid({:.2} logit(p) {:+.2}); from {} pixels \
              of {} crops",
             i.q90,
             i.floor,

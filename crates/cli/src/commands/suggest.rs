@@ -215,7 +215,9 @@ struct Predicted {
     half_width: Grid<f32>,
     /// Probability of being untraversable.
     untraversable: Grid<f32>,
-    calibrated: bool,
+    /// Whether the network's checkpoint was calibrated; `None` for a prediction read from
+    /// files, which does not say.
+    calibrated: Option<bool>,
 }
 
 impl Predicted {
@@ -285,7 +287,7 @@ fn predict(
         map: grid(map)?,
         half_width: grid(half)?,
         untraversable: grid(p)?,
-        calibrated: calibration.is_some(),
+        calibrated: Some(calibration.is_some()),
     })
 }
 
@@ -321,7 +323,7 @@ fn read_prediction(path: &Path, (w, h): (usize, usize), cap: MemoryCap) -> Resul
         map,
         half_width,
         untraversable,
-        calibrated: false,
+        calibrated: None,
     })
 }
 
@@ -383,7 +385,7 @@ fn transects_csv(frame: &Frame, plan: &Suggestion) -> String {
         let _ = write!(
             csv,
             "{},{},{},{},{},{},{},{:.3},{:.1},{:.3},{:.1},{:.3}",
-            leg.order,
+            leg.order + 1,
             match leg.transect.orientation {
                 energymap_data::Orientation::Horizontal => "horizontal",
                 energymap_data::Orientation::Vertical => "vertical",
@@ -425,7 +427,11 @@ fn route_csv(frame: &Frame, plan: &Suggestion) -> String {
             .chain(driven.iter().map(|&c| (c, "transect")));
         for ((x, y), kind) in cells {
             let (xm, ym) = ((x as f64 + 0.5) * frame.gsd, (y as f64 + 0.5) * frame.gsd);
-            let _ = write!(csv, "{index},{},{kind},{x},{y},{xm:.3},{ym:.3}", leg.order);
+            let _ = write!(
+                csv,
+                "{index},{},{kind},{x},{y},{xm:.3},{ym:.3}",
+                leg.order + 1
+            );
             if let Some((mx, my)) = frame.map_xy((x, y)) {
                 let _ = write!(csv, ",{mx:.3},{my:.3}");
             }
@@ -452,7 +458,7 @@ fn geojson_of(g: &Georef, start: (usize, usize), plan: &Suggestion) -> serde_jso
         .collect();
     let names: Vec<String> = transects
         .iter()
-        .map(|(_, l)| format!("transect {}", l.order))
+        .map(|(_, l)| format!("transect {}", l.order + 1))
         .collect();
     let route = centres(&plan.route());
     let mut waypoints = vec![start];
@@ -468,7 +474,7 @@ fn geojson_of(g: &Georef, start: (usize, usize), plan: &Suggestion) -> serde_jso
             name,
             points,
             properties: json!({
-                "order": l.order,
+                "order": l.order + 1,
                 "length_m": l.transect_m,
                 "energy_j": l.transect_j,
                 "travel_m": l.travel_m,
@@ -526,7 +532,7 @@ fn fmt_px((x, y): (usize, usize)) -> String {
     format!("({x}, {y})")
 }
 
-fn report(a: &SuggestArgs, o: &Outputs, plan: &Suggestion, calibrated: bool, placed: bool) {
+fn report(a: &SuggestArgs, o: &Outputs, plan: &Suggestion, calibrated: Option<bool>, placed: bool) {
     let removed = 100.0 * (plan.expected_error_before - plan.expected_error_after)
         / plan.expected_error_before.max(f64::MIN_POSITIVE);
     if a.common.json {
@@ -545,7 +551,7 @@ fn report(a: &SuggestArgs, o: &Outputs, plan: &Suggestion, calibrated: bool, pla
                 "legs": plan.legs.iter().map(|l| {
                     let d = l.driven();
                     json!({
-                        "order": l.order, "from_px": d[0], "to_px": d[d.len() - 1],
+                        "order": l.order + 1, "from_px": d[0], "to_px": d[d.len() - 1],
                         "length_px": l.transect.length, "travel_m": l.travel_m,
                         "transect_m": l.transect_m, "travel_j": l.travel_j, "transect_j": l.transect_j,
                     })
@@ -560,17 +566,17 @@ fn report(a: &SuggestArgs, o: &Outputs, plan: &Suggestion, calibrated: bool, pla
         plan.metres,
         plan.joules,
         removed,
-        if calibrated {
-            ""
+        if calibrated == Some(false) {
+            " (uncertainty not calibrated: see `energymap calibrate`)"
         } else {
-            " (uncertainty not calibrated)"
+            ""
         }
     );
     for l in &plan.legs {
         let d = l.driven();
         println!(
             "  {}. drive {:.1} m to {}, then {:.1} m to {}",
-            l.order,
+            l.order + 1,
             l.travel_m,
             fmt_px(d[0]),
             l.transect_m,
