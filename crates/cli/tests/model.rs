@@ -161,6 +161,48 @@ fn predict_both_methods(dir: &Path, data: &Path, run: &Path) {
         .map
     };
     assert_ne!(read("unet").as_slice(), read("averaged").as_slice());
+    predict_at_the_networks_gsd(dir, &image, &m, run);
+}
+
+/// An image at 5 cm/px for a network trained at 10 cm/px is predicted at the network's GSD
+/// (half the pixels each way) and its map written at the image's pixels; --native-scale
+/// predicts it as it is.
+fn predict_at_the_networks_gsd(dir: &Path, image: &Path, m: &Path, run: &Path) {
+    let predict = |name: &str, extra: &[&str]| {
+        let out = dir.join(format!("{name}.tif"));
+        let a = energymap()
+            .args(["predict", "--model"])
+            .arg(run)
+            .arg("--image")
+            .arg(image)
+            .arg("--measurements")
+            .arg(m)
+            .arg("--out")
+            .arg(&out)
+            .args(["--tile", "32", "--overlap", "8", "--json", "--gsd", "0.05"])
+            .args(extra)
+            .assert()
+            .success();
+        let map = energymap_geo::read_energy_map(&out, energymap_geo::MemoryCap::default())
+            .unwrap()
+            .map;
+        (json_of(&a), map)
+    };
+    let (v, map) = predict("resampled", &[]);
+    assert!(
+        (v["predicted_at_gsd_m"].as_f64().unwrap() - 0.1).abs() < 1e-6,
+        "{v}"
+    );
+    assert_eq!(
+        v["detail"]["resampled"]["network_size"],
+        serde_json::json!([32, 32])
+    );
+    assert_eq!(v["detail"]["network"]["tiles"], 1);
+    assert_eq!((map.width(), map.height()), (64, 64));
+    let (v, native) = predict("native", &["--native-scale"]);
+    assert_eq!(v["predicted_at_gsd_m"], 0.05);
+    assert_eq!(v["detail"]["tiles"], 9);
+    assert_ne!(map.as_slice(), native.as_slice());
 }
 
 /// `eval`: the same keys for both methods, on the same transects.

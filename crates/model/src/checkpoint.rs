@@ -66,6 +66,18 @@ pub struct CheckpointMeta {
 
 const FORMAT: &str = "energymap-unet";
 
+impl CheckpointMeta {
+    /// The ground sample distance (m/px) the weights were trained at, where the notes record
+    /// it (`train` writes it, `finetune` carries it over under `run`).
+    pub fn gsd_m(&self) -> Option<f64> {
+        let notes = &self.notes;
+        [&notes["gsd_m"], &notes["run"]["gsd_m"]]
+            .into_iter()
+            .find_map(|v| v.as_f64())
+            .filter(|g| g.is_finite() && *g > 0.0)
+    }
+}
+
 impl EnergyNet {
     /// Writes `path` (burnpack weights) and `path.json` (architecture and step) as one
     /// checkpoint: see [`write_checkpoint`].

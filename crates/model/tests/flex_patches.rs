@@ -263,13 +263,18 @@ fn conv_cases(wide: usize) -> Vec<ConvCase> {
     #[rustfmt::skip]
     type Row = (usize, usize, usize, [usize; 2], [usize; 2], [usize; 2], [(usize, usize); 2], [usize; 2], usize);
     #[rustfmt::skip]
-    let rows: [Row; 10] = [
+    let rows: [Row; 13] = [
         (2, 3, 5, [12, 12], [3, 3], [1, 1], [(1, 1), (1, 1)], [1, 1], 1),
         // EfficientNet's depthwise layers: "same" 5x5 on a 1x1 and a 2x2 plane (every tap of
         // some rows in the padding), and TensorFlow's asymmetric stride-2 padding.
         (2, 6, 6, [1, 1], [5, 5], [1, 1], [(2, 2), (2, 2)], [1, 1], 6),
         (2, 4, 4, [2, 2], [5, 5], [1, 1], [(2, 2), (2, 2)], [1, 1], 4),
         (2, 4, 4, [8, 8], [3, 3], [2, 2], [(0, 1), (0, 1)], [1, 1], 4),
+        // Depthwise with odd sizes, uneven padding, stride 2 and dilation (patch 0006).
+        (3, 5, 5, [9, 10], [5, 5], [2, 2], [(1, 2), (2, 2)], [1, 1], 5),
+        (2, 3, 3, [11, 9], [3, 3], [1, 2], [(2, 2), (1, 2)], [2, 1], 3),
+        // Planes large enough that the depthwise kernels split them over several tasks.
+        (2, 3, 3, [70, 90], [3, 3], [2, 2], [(0, 1), (0, 1)], [1, 1], 3),
         (5, 4, 6, [9, 11], [3, 3], [1, 1], [(1, 1), (1, 1)], [1, 1], 1),
         (2, 32, 3, [40, wide], [3, 3], [1, 1], [(1, 1), (1, 1)], [1, 1], 1),
         (3, 2, 4, [13, 10], [3, 2], [2, 3], [(1, 0), (2, 1)], [1, 1], 1),
@@ -590,6 +595,64 @@ fn unit_stride_transposed_convolution_and_input_gradient_match_the_definition() 
         }
     }
     close(&got, &want, 1e-4, "input gradient");
+}
+
+impl ConvCase {
+    /// dx of sum(r x conv2d(x, w)) by the definition: every tap's weight times the output
+    /// gradient, added at the input pixel under the tap.
+    fn input_gradient_reference(&self, ws: &[f32], rs: &[f32]) -> Vec<f64> {
+        let [h, w] = self.size;
+        let [ho, wo] = self.output();
+        let (ci_g, co_g) = (self.c_in / self.groups, self.c_out / self.groups);
+        let [kh, kw] = self.kernel;
+        let mut dx = vec![0.0f64; self.batch * self.c_in * h * w];
+        for n in 0..self.batch {
+            for o in 0..self.c_out {
+                let group = o / co_g;
+                for oy in 0..ho {
+                    for ox in 0..wo {
+                        let g = f64::from(rs[((n * self.c_out + o) * ho + oy) * wo + ox]);
+                        for i in 0..ci_g {
+                            for ky in 0..kh {
+                                for kx in 0..kw {
+                                    let Some((iy, ix)) = self.tap(oy, ox, ky, kx) else {
+                                        continue;
+                                    };
+                                    let c = group * ci_g + i;
+                                    let wv = f64::from(ws[((o * ci_g + i) * kh + ky) * kw + kx]);
+                                    dx[((n * self.c_in + c) * h + iy) * w + ix] += g * wv;
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        dx
+    }
+}
+
+/// The input gradient through autodiff over `conv_cases`: burn's transposed convolutions,
+/// patch 0004's flipped-kernel route and patch 0006's depthwise kernel, against the
+/// definition.
+#[test]
+fn autodiff_input_gradient_matches_the_definition() {
+    use burn::tensor::module::conv2d;
+    let device = Device::flex().autodiff();
+    for (k, c) in conv_cases(70).iter().enumerate() {
+        let xs = values(c.x_dims().iter().product(), k + 900, 1.0, 0.0);
+        let ws = values(c.w_dims().iter().product(), k + 901, 0.5, 0.0);
+        let rs = values(c.y_dims().iter().product(), k + 902, 1.0, 0.1);
+        let x = Tensor::<4>::from_data(TensorData::new(xs, c.x_dims()), &device).require_grad();
+        let w = Tensor::<4>::from_data(TensorData::new(ws.clone(), c.w_dims()), &device);
+        let r = Tensor::<4>::from_data(TensorData::new(rs.clone(), c.y_dims()), &device);
+        let grads = (conv2d(x.clone(), w, None, c.options()) * r)
+            .sum()
+            .backward();
+        let got = to_vec(x.grad(&grads).unwrap());
+        let want = c.input_gradient_reference(&ws, &rs);
+        close(&got, &want, 1e-4, &format!("case {k}"));
+    }
 }
 
 /// Patch 0001 still decides the path of 1D and 3D weight gradients (burn computes them as a

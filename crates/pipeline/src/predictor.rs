@@ -77,6 +77,13 @@ pub trait MapPredictor {
         None
     }
 
+    /// The ground sample distance (m/px) the method must see an image at, where it has one
+    /// (a network, at its training GSD): [`stream_rescaled`](crate::stream_rescaled) puts an
+    /// image at another GSD onto it.
+    fn gsd_m(&self) -> Option<f64> {
+        None
+    }
+
     /// Like [`stream`](Self::stream), but the first row the writer pulls is `first_row`.
     fn stream_from<'a>(
         &'a self,
@@ -128,6 +135,8 @@ pub struct UNetPredictor {
     pub tiles: TileOptions,
     /// The checkpoint's calibration of its uncertainty, when it has one.
     pub calibration: Option<Calibration>,
+    /// The ground sample distance (m/px) it was trained at, where its checkpoint says.
+    pub gsd_m: Option<f64>,
 }
 
 impl UNetPredictor {
@@ -142,6 +151,7 @@ impl UNetPredictor {
                 ..TileOptions::default()
             },
             calibration: None,
+            gsd_m: None,
         }
     }
 
@@ -149,6 +159,7 @@ impl UNetPredictor {
     pub fn load(path: &Path, device: &Device, untraversable_cost: f32) -> Result<Self> {
         let (net, meta) = EnergyNet::load(&energymap_model::weights_path(path), None, device)?;
         Ok(Self {
+            gsd_m: meta.gsd_m(),
             calibration: meta.calibration,
             ..Self::new(net, device, untraversable_cost)
         })
@@ -236,6 +247,10 @@ impl MapPredictor for UNetPredictor {
 
     fn calibration(&self) -> Option<&Calibration> {
         self.calibration.as_ref()
+    }
+
+    fn gsd_m(&self) -> Option<f64> {
+        self.gsd_m
     }
 }
 

@@ -92,6 +92,7 @@ pub fn run(a: &FinetuneArgs, quiet: bool) -> Result<()> {
         "images": a.images,
         "robot": robot.name,
         "size": sample.size,
+        "gsd_m": sample.logging.gsd_m,
         "check": check,
     });
     let (report, kept) = if steps == 0 {

@@ -11,10 +11,11 @@ use energymap_data::Measurements;
 use energymap_formats::MeasurementsCsv;
 use energymap_geo::{MemoryCap, Orthophoto};
 use energymap_model::{TileOptions, UncertainRows};
-use energymap_pipeline::{Bar, GpPredictor, MapPredictor, UNetPredictor};
+use energymap_pipeline::{Bar, GpPredictor, MapPredictor, UNetPredictor, stream_image};
 use serde_json::{Value, json};
 
 use crate::args::{CommonArgs, Method};
+use crate::gsd::Source as GsdSource;
 
 #[derive(Args)]
 pub struct PredictArgs {
@@ -41,6 +42,11 @@ pub struct PredictArgs {
     /// are in metres); a georeferenced image states its own.
     #[arg(long, allow_negative_numbers = true, value_parser = crate::flags::positive_f64)]
     gsd: Option<f64>,
+    /// Predict at the image's own pixels even where its GSD (georeferenced, or --gsd) differs
+    /// from the network's training GSD. By default such an image is resampled to the
+    /// network's GSD as it is read, and the map back to the image's pixels.
+    #[arg(long)]
+    native_scale: bool,
     /// Tile side (px) for large images (16 to 8192).
     #[arg(long, default_value_t = 256, allow_negative_numbers = true, value_parser = crate::flags::int_in(16..=8192))]
     tile: usize,
@@ -118,6 +124,15 @@ pub fn run(a: &PredictArgs, quiet: bool) -> Result<()> {
                     None => String::new(),
                 }
             );
+            let (own, at) = (&report["gsd_m"], &report["predicted_at_gsd_m"]);
+            if let (Some(own), Some(at)) = (own.as_f64(), at.as_f64())
+                && own != at
+            {
+                println!(
+                    "predicted at the network's {at:.3} m/px (the image is at {own:.3}), \
+                     resampled back to the image's pixels"
+                );
+            }
             println!("wrote {} and {}", job.out.display(), job.png.display());
             if let Some(u) = &job.uncertainty {
                 println!(
@@ -303,6 +318,26 @@ fn predictor(a: &PredictArgs) -> Result<Box<dyn MapPredictor>> {
     })
 }
 
+/// The manifest a shard writes beside its piece: its path and text.
+fn shard_manifest(
+    job: &Job,
+    (shard, of): (usize, usize),
+    rows: &std::ops::Range<usize>,
+    (width, height): (usize, usize),
+) -> (PathBuf, String) {
+    let path = crate::shards::manifest_of(&job.out);
+    let text = serde_json::to_string_pretty(&crate::shards::Manifest {
+        shard,
+        of,
+        rows: (rows.start, rows.end),
+        width,
+        height,
+        image: job.image.display().to_string(),
+    })
+    .unwrap_or_default();
+    (path, text)
+}
+
 fn predict_one(
     a: &PredictArgs,
     method: &dyn MapPredictor,
@@ -335,19 +370,9 @@ fn predict_one(
         None => 0..h,
     };
     let piece_georef = georef.as_ref().map(|g| g.rows_from(rows.start));
-    let manifest = a.shard.map(|(i, n)| {
-        let path = crate::shards::manifest_of(&job.out);
-        let text = serde_json::to_string_pretty(&crate::shards::Manifest {
-            shard: i,
-            of: n,
-            rows: (rows.start, rows.end),
-            width: w,
-            height: h,
-            image: job.image.display().to_string(),
-        })
-        .unwrap_or_default();
-        (path, text)
-    });
+    let manifest = a
+        .shard
+        .map(|shard| shard_manifest(job, shard, &rows, (w, h)));
     if let Some((path, _)) = &manifest {
         energymap_formats::io::OutputSet::check(&[path.as_path()])?;
     }
@@ -357,13 +382,20 @@ fn predict_one(
     // its whole map.
     let read = Box::new(|x0, y0, w, h| Ok(ortho.window(x0, y0, w, h)?));
     let progress = Box::new(|done: usize, _| bar.set(done as u64, String::new));
-    let streamed = match job.uncertainty {
-        Some(_) => {
-            method.stream_uncertain_from((w, h), &measurements, gsd, rows.start, read, progress)
-        }
-        None => method.stream_from((w, h), &measurements, gsd, rows.start, read, progress),
-    };
-    let mut streamed = streamed.with_context(|| {
+    let resample = !a.native_scale && gsd_source != GsdSource::Default;
+    let uncertain = job.uncertainty.is_some();
+    let streamed = stream_image(
+        method,
+        (w, h),
+        &measurements,
+        gsd,
+        resample,
+        rows.start,
+        uncertain,
+        read,
+        progress,
+    );
+    let (mut streamed, predicted_at) = streamed.with_context(|| {
         format!(
             "the map of {} from {}",
             job.image.display(),
@@ -412,6 +444,7 @@ fn predict_one(
         "shard": a.shard.map(|(i, n)| json!({ "index": i, "of": n })),
         "gsd_m": gsd,
         "gsd_source": gsd_source.name(),
+        "predicted_at_gsd_m": predicted_at,
         "crs": georef.as_ref().map(|g| g.crs.name()),
         "measurements": measurements.len(),
         "e_min_j_per_m": lo,
