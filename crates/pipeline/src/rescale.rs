@@ -265,6 +265,12 @@ impl Upsampler<'_> {
                     let top = pick(a)[x] * (1.0 - s) + pick(a)[x1] * s;
                     let bottom = pick(b)[x] * (1.0 - s) + pick(b)[x1] * s;
                     *o = top * (1.0 - t) + bottom * t;
+                    if o.is_nan() {
+                        // Next to an untraversable (NaN) pixel: the nearest one decides, so
+                        // blocked ground does not grow by a pixel at every resampling.
+                        let row = if t < 0.5 { a } else { b };
+                        *o = pick(row)[if s < 0.5 { x } else { x1 }];
+                    }
                 }
             };
             lerp(|n| &n.e, row);
@@ -312,6 +318,8 @@ mod tests {
     /// checks the windows it reads have the size it asked for.
     struct Ramp {
         reads: RefCell<Vec<(usize, usize)>>,
+        /// A network column called untraversable (NaN).
+        blocked: Option<usize>,
     }
 
     impl MapPredictor for Ramp {
@@ -352,6 +360,9 @@ mod tests {
                     .push(window.dimensions().into_usize());
                 for (i, e) in rows.iter_mut().enumerate() {
                     *e = 1.0 + (i % w) as f32 + 10.0 * (y0 + i / w) as f32;
+                    if self.blocked == Some(i % w) {
+                        *e = f32::NAN;
+                    }
                 }
                 next += rows.len() / w;
                 Ok(())
@@ -415,6 +426,7 @@ mod tests {
         assert_eq!(rescale.network, (9, 7));
         let ramp = Ramp {
             reads: RefCell::new(vec![]),
+            blocked: None,
         };
         let map = map_of(rescale, 0, &ramp);
         let (nw, nh) = (9.0f64, 7.0f64);
@@ -442,6 +454,7 @@ mod tests {
             0,
             &Ramp {
                 reads: RefCell::new(vec![]),
+                blocked: None,
             },
         );
         let piece = map_of(
@@ -449,9 +462,27 @@ mod tests {
             4,
             &Ramp {
                 reads: RefCell::new(vec![]),
+                blocked: None,
             },
         );
         assert_eq!(&whole[4 * 8..], &piece[..]);
+    }
+
+    /// Untraversable (NaN) network pixels stay as large as they were: an image pixel is NaN
+    /// only where its nearest network pixel is.
+    #[test]
+    fn blocked_ground_does_not_grow_when_resampled() {
+        let rescale = Rescale::between(0.05, 0.1, (20, 6)).unwrap().unwrap();
+        let ramp = Ramp {
+            reads: RefCell::new(vec![]),
+            blocked: Some(4),
+        };
+        let map = map_of(rescale, 0, &ramp);
+        for x in 0..20 {
+            // Image column x's centre on the network grid: (x + 0.5) / 2 - 0.5.
+            let nearest = (((x as f64 + 0.5) * 0.5 - 0.5).max(0.0) + 0.5).floor() as usize;
+            assert_eq!(map[x].is_nan(), nearest == 4, "column {x}: {}", map[x]);
+        }
     }
 
     #[test]

@@ -8,7 +8,11 @@ use energymap_model::{EnergyNet, measured_samples};
 use energymap_plot::{LineChart, Series, line_chart};
 use polars::prelude::*;
 
-use super::scores::{real_scores_of, wrong_traversability};
+use energymap_grid::Grid;
+use energymap_model::ReadWindow;
+use energymap_pipeline::{UNetPredictor, stream_image};
+
+use super::scores::{real_scores, real_scores_of, wrong_traversability};
 use crate::context::Context;
 use crate::context::Site;
 use crate::results::ScaleChange;
@@ -17,10 +21,16 @@ use crate::results::ScaleChange;
 /// as a lower flight would give). Each octave either side of the imagery as it is.
 pub const FACTORS: [f64; 5] = [0.5, 0.71, 1.0, 1.41, 2.0];
 
+/// How the table names a network's rows predicted through [`stream_rescaled`], as `predict`
+/// does when it knows the image's GSD.
+pub const RESAMPLED: &str = "GSD known, resampled to the network's";
+
 /// Scores each of `nets` on the held-out test images of `site` (`images`, indices of the
 /// real folder) at every factor of [`FACTORS`]: the same crop size and transect rules, at
 /// most the profile's GP crop count per factor spread over the images. Writes
-/// `tables/real_scale_change.csv` and `figures/real_scale_change.png`.
+/// `tables/real_scale_change.csv` and `figures/real_scale_change.png`. The fine-tuned
+/// networks are also scored as `predict` runs them on imagery whose GSD is known: resampled
+/// back to the network's GSD and the map to the test pixels ([`RESAMPLED`]).
 pub fn scale_change(
     cx: &Context,
     site: &Site,
@@ -84,10 +94,59 @@ pub fn scale_change(
                 wrong_traversability_pixels: wrong_traversability(&scores),
             });
         }
+        // Where the test imagery's GSD is known, `predict` puts it back at the network's.
+        for (name, net) in nets.iter().filter(|(name, _)| name.ends_with("fine-tuned")) {
+            let maps = resampled_maps(cx, &at, net, factor)?;
+            let crops: Vec<usize> = (0..maps.len()).collect();
+            let scores = real_scores(&at, &maps.iter().collect::<Vec<_>>(), &crops, cost)?;
+            rows.push(ScaleChange {
+                network: format!("{name}, {RESAMPLED}"),
+                factor,
+                crops: at.test.len(),
+                mare: scores.all.mare,
+                wrong_traversability_pixels: wrong_traversability(&scores),
+            });
+        }
     }
     write_table(cx, &rows)?;
-    write_figure(cx, nets, &rows)?;
+    write_figure(cx, &rows)?;
     Ok(rows)
+}
+
+/// The maps of `at`'s test crops, taken at `factor` times the network's pixels per metre,
+/// predicted at the network's own GSD as `predict` does (NaN where it calls the ground
+/// untraversable).
+fn resampled_maps(cx: &Context, at: &Site, net: &EnergyNet, factor: f64) -> Result<Vec<Grid<f32>>> {
+    let gsd = f64::from(at.sample.logging.gsd_m);
+    let mut unet = UNetPredictor::new(net.clone(), &cx.device, f32::NAN);
+    unet.tiles.batch_size = cx.profile.batch;
+    unet.gsd_m = Some(gsd);
+    let mut maps = Vec::with_capacity(at.samples.len());
+    for s in &at.samples {
+        let rgb = &s.scene.rgb;
+        let (w, h) = (rgb.width() as usize, rgb.height() as usize);
+        let read: Box<ReadWindow<'_>> = Box::new(move |x0, y0, ww, hh| {
+            Ok(
+                image::imageops::crop_imm(rgb, x0 as u32, y0 as u32, ww as u32, hh as u32)
+                    .to_image(),
+            )
+        });
+        let (mut streamed, _) = stream_image(
+            &unet,
+            (w, h),
+            &s.measurements,
+            gsd / factor,
+            true,
+            0,
+            false,
+            read,
+            Box::new(|_, _| {}),
+        )?;
+        let mut map = vec![0.0f32; w * h];
+        (streamed.fill)(0, &mut map, None)?;
+        maps.push(Grid::from_vec(w, h, map).context("one value per pixel")?);
+    }
+    Ok(maps)
 }
 
 /// The networks of `rows`, each once, in the order they were scored.
@@ -116,14 +175,14 @@ fn write_table(cx: &Context, rows: &[ScaleChange]) -> Result<()> {
     Ok(())
 }
 
-fn write_figure(cx: &Context, nets: &[(&str, &EnergyNet)], rows: &[ScaleChange]) -> Result<()> {
-    let series = nets
-        .iter()
-        .map(|(name, _)| Series {
+fn write_figure(cx: &Context, rows: &[ScaleChange]) -> Result<()> {
+    let series = networks(rows)
+        .into_iter()
+        .map(|name| Series {
             name: name.to_string(),
             points: rows
                 .iter()
-                .filter(|r| r.network == *name)
+                .filter(|r| r.network == name)
                 .map(|r| (r.factor, 100.0 * r.mare))
                 .collect(),
             markers: false,
