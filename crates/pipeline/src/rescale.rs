@@ -478,10 +478,10 @@ mod tests {
             blocked: Some(4),
         };
         let map = map_of(rescale, 0, &ramp);
-        for x in 0..20 {
+        for (x, e) in map.iter().take(20).enumerate() {
             // Image column x's centre on the network grid: (x + 0.5) / 2 - 0.5.
             let nearest = (((x as f64 + 0.5) * 0.5 - 0.5).max(0.0) + 0.5).floor() as usize;
-            assert_eq!(map[x].is_nan(), nearest == 4, "column {x}: {}", map[x]);
+            assert_eq!(e.is_nan(), nearest == 4, "column {x}: {e}");
         }
     }
 
