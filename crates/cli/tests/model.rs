@@ -164,14 +164,14 @@ fn predict_both_methods(dir: &Path, data: &Path, run: &Path) {
     predict_at_the_networks_gsd(dir, &image, &m, run);
 }
 
-/// An image at 5 cm/px for a network trained at 10 cm/px is predicted at the network's GSD
-/// (half the pixels each way) and its map written at the image's pixels; --native-scale
-/// predicts it as it is.
+/// An image at 5 cm/px for a network trained at 10 cm/px is predicted at its own pixels;
+/// with --at-network-gsd at the network's GSD (half the pixels each way), its map still
+/// written at the image's pixels; without a stated GSD that flag is refused.
 fn predict_at_the_networks_gsd(dir: &Path, image: &Path, m: &Path, run: &Path) {
     let predict = |name: &str, extra: &[&str]| {
         let out = dir.join(format!("{name}.tif"));
-        let a = energymap()
-            .args(["predict", "--model"])
+        let mut cmd = energymap();
+        cmd.args(["predict", "--model"])
             .arg(run)
             .arg("--image")
             .arg(image)
@@ -179,16 +179,17 @@ fn predict_at_the_networks_gsd(dir: &Path, image: &Path, m: &Path, run: &Path) {
             .arg(m)
             .arg("--out")
             .arg(&out)
-            .args(["--tile", "32", "--overlap", "8", "--json", "--gsd", "0.05"])
-            .args(extra)
-            .assert()
-            .success();
-        let map = energymap_geo::read_energy_map(&out, energymap_geo::MemoryCap::default())
-            .unwrap()
-            .map;
-        (json_of(&a), map)
+            .args(["--tile", "32", "--overlap", "8", "--json"])
+            .args(extra);
+        (cmd, out)
     };
-    let (v, map) = predict("resampled", &[]);
+    let read = |out: &Path| {
+        energymap_geo::read_energy_map(out, energymap_geo::MemoryCap::default())
+            .unwrap()
+            .map
+    };
+    let (mut cmd, out) = predict("resampled", &["--gsd", "0.05", "--at-network-gsd"]);
+    let v = json_of(&cmd.assert().success());
     assert!(
         (v["predicted_at_gsd_m"].as_f64().unwrap() - 0.1).abs() < 1e-6,
         "{v}"
@@ -198,11 +199,16 @@ fn predict_at_the_networks_gsd(dir: &Path, image: &Path, m: &Path, run: &Path) {
         serde_json::json!([32, 32])
     );
     assert_eq!(v["detail"]["network"]["tiles"], 1);
+    let map = read(&out);
     assert_eq!((map.width(), map.height()), (64, 64));
-    let (v, native) = predict("native", &["--native-scale"]);
+    let (mut cmd, out) = predict("native", &["--gsd", "0.05"]);
+    let v = json_of(&cmd.assert().success());
     assert_eq!(v["predicted_at_gsd_m"], 0.05);
     assert_eq!(v["detail"]["tiles"], 9);
-    assert_ne!(map.as_slice(), native.as_slice());
+    assert_ne!(map.as_slice(), read(&out).as_slice());
+    let (mut cmd, out) = predict("unstated", &["--at-network-gsd"]);
+    fails_with(&mut cmd, "states no GSD");
+    assert!(!out.exists());
 }
 
 /// `eval`: the same keys for both methods, on the same transects.

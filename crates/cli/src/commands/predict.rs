@@ -42,11 +42,12 @@ pub struct PredictArgs {
     /// are in metres); a georeferenced image states its own.
     #[arg(long, allow_negative_numbers = true, value_parser = crate::flags::positive_f64)]
     gsd: Option<f64>,
-    /// Predict at the image's own pixels even where its GSD (georeferenced, or --gsd) differs
-    /// from the network's training GSD. By default such an image is resampled to the
-    /// network's GSD as it is read, and the map back to the image's pixels.
+    /// Run the network at the GSD it was trained at: an image whose GSD is known
+    /// (georeferenced, or --gsd) and differs is resampled to it as it is read, and the map
+    /// back to the image's pixels. Off by default: on the real test tiles it helped
+    /// traversability at half the scale but not the error (docs/cli.md).
     #[arg(long)]
-    native_scale: bool,
+    at_network_gsd: bool,
     /// Tile side (px) for large images (16 to 8192).
     #[arg(long, default_value_t = 256, allow_negative_numbers = true, value_parser = crate::flags::int_in(16..=8192))]
     tile: usize,
@@ -382,7 +383,13 @@ fn predict_one(
     // its whole map.
     let read = Box::new(|x0, y0, w, h| Ok(ortho.window(x0, y0, w, h)?));
     let progress = Box::new(|done: usize, _| bar.set(done as u64, String::new));
-    let resample = !a.native_scale && gsd_source != GsdSource::Default;
+    if a.at_network_gsd && gsd_source == GsdSource::Default {
+        bail!(
+            "--at-network-gsd: {} states no GSD; give --gsd or a georeferenced image",
+            job.image.display()
+        );
+    }
+    let resample = a.at_network_gsd;
     let uncertain = job.uncertainty.is_some();
     let streamed = stream_image(
         method,

@@ -133,7 +133,7 @@ pub fn run(a: &SuggestArgs, quiet: bool) -> Result<()> {
     let mut ortho = Orthophoto::open(&a.image, cap)?;
     let (w, h) = ortho.size();
     let georef = ortho.georef().cloned();
-    let (gsd, source) = crate::gsd::resolve(a.gsd, georef.as_ref(), &a.image, (w, h))?;
+    let (gsd, _) = crate::gsd::resolve(a.gsd, georef.as_ref(), &a.image, (w, h))?;
     let measurements = Measurements::read_csv(&a.measurements, w, h)?;
     if measurements.is_empty() {
         bail!(
@@ -144,10 +144,7 @@ pub fn run(a: &SuggestArgs, quiet: bool) -> Result<()> {
     let start = start_pixel(a, georef.as_ref(), (w, h))?;
     let belief = match &a.prediction {
         Some(map) => read_prediction(map, (w, h), cap)?,
-        None => {
-            let gsd = (gsd, source != crate::gsd::Source::Default);
-            predict(a, &mut ortho, &measurements, gsd, quiet)?
-        }
+        None => predict(a, &mut ortho, &measurements, gsd, quiet)?,
     };
     let measured = measurements.mask();
     let (energy, transect_ok) = belief.drivable(&measured);
@@ -242,13 +239,12 @@ impl Predicted {
     }
 }
 
-/// The network's map and uncertainty of the orthophoto, streamed tile row by tile row, at
-/// the network's GSD where the image's is known (`gsd`: the GSD and whether it is).
+/// The network's map and uncertainty of the orthophoto, streamed tile row by tile row.
 fn predict(
     a: &SuggestArgs,
     ortho: &mut Orthophoto,
     measurements: &Measurements,
-    (gsd, known): (f64, bool),
+    gsd: f64,
     quiet: bool,
 ) -> Result<Predicted> {
     let model = a
@@ -265,17 +261,7 @@ fn predict(
     let bar = energymap_pipeline::Bar::new(0, "tiles", quiet);
     let read = Box::new(|x0, y0, w, h| Ok(ortho.window(x0, y0, w, h)?));
     let progress = Box::new(|done: usize, _| bar.set(done as u64, String::new));
-    let (mut streamed, _) = energymap_pipeline::stream_image(
-        &unet,
-        (w, h),
-        measurements,
-        gsd,
-        known,
-        0,
-        true,
-        read,
-        progress,
-    )?;
+    let mut streamed = unet.stream_uncertain_from((w, h), measurements, gsd, 0, read, progress)?;
     bar.set_length(streamed.work as u64);
     let (mut map, mut half, mut p) = (
         vec![0.0f32; w * h],
