@@ -339,6 +339,17 @@ fn shard_manifest(
     (path, text)
 }
 
+/// Whether to predict at the network's GSD: `--at-network-gsd`, which needs the image's.
+fn at_network_gsd(a: &PredictArgs, job: &Job, source: GsdSource) -> Result<bool> {
+    if a.at_network_gsd && source == GsdSource::Default {
+        bail!(
+            "--at-network-gsd: {} states no GSD; give --gsd or a georeferenced image",
+            job.image.display()
+        );
+    }
+    Ok(a.at_network_gsd)
+}
+
 fn predict_one(
     a: &PredictArgs,
     method: &dyn MapPredictor,
@@ -383,13 +394,7 @@ fn predict_one(
     // its whole map.
     let read = Box::new(|x0, y0, w, h| Ok(ortho.window(x0, y0, w, h)?));
     let progress = Box::new(|done: usize, _| bar.set(done as u64, String::new));
-    if a.at_network_gsd && gsd_source == GsdSource::Default {
-        bail!(
-            "--at-network-gsd: {} states no GSD; give --gsd or a georeferenced image",
-            job.image.display()
-        );
-    }
-    let resample = a.at_network_gsd;
+    let resample = at_network_gsd(a, job, gsd_source)?;
     let uncertain = job.uncertainty.is_some();
     let streamed = stream_image(
         method,
