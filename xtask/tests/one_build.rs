@@ -1,6 +1,6 @@
 //! README's two commands, `cargo xtask reproduce` and `cargo test --workspace`, `cargo run -p
-//! energymap-cli` and `cargo run --example map_and_path` must share one build of the
-//! dependencies. Cargo rebuilds a dependency whenever
+//! energymap-cli`, and every member's examples and benches (`cargo run -p CRATE --example
+//! NAME`, `cargo bench -p CRATE`) must share one build of the dependencies. Cargo rebuilds a dependency whenever
 //! the features it is compiled with differ between two commands, and everything above it with it
 //! (burn and polars sit above `log` and `either`), so this test compares, crate by crate, the
 //! feature sets each command resolves. A failure names the crate: add the missing features to
@@ -44,13 +44,15 @@ fn binaries_and_tests_build_dependencies_with_the_same_features() {
         "cargo tree listed no burn: {workspace:?}"
     );
     let mut drift = Vec::new();
-    // The binaries, and the library example README runs (examples see dev-dependencies).
-    let commands: [(&str, &str); 3] = [
-        ("xtask", "normal,build"),
-        ("energymap-cli", "normal,build"),
-        ("energymap-pipeline", "normal,build,dev"),
+    // The binaries; and every member with its dev-dependencies, as `cargo run -p CRATE
+    // --example NAME`, `cargo bench -p CRATE` and `cargo test -p CRATE` build it.
+    let mut commands: Vec<(String, &str)> = vec![
+        ("xtask".into(), "normal,build"),
+        ("energymap-cli".into(), "normal,build"),
     ];
-    for (binary, edges) in commands {
+    commands.extend(members().into_iter().map(|m| (m, "normal,build,dev")));
+    for (binary, edges) in &commands {
+        let (binary, edges) = (binary.as_str(), *edges);
         for (package, feature_sets) in resolved_features(&["-p", binary, "-e", edges]) {
             let in_tests = workspace.get(&package).cloned().unwrap_or_default();
             for features in feature_sets.difference(&in_tests) {
@@ -65,6 +67,31 @@ fn binaries_and_tests_build_dependencies_with_the_same_features() {
         "feature sets drift apart:\n{}",
         drift.join("\n")
     );
+}
+
+/// The workspace's members, from `cargo metadata`.
+fn members() -> Vec<String> {
+    let output = Command::new(env!("CARGO"))
+        .current_dir(manifest_dir().join(".."))
+        .args([
+            "metadata",
+            "--offline",
+            "--no-deps",
+            "--format-version",
+            "1",
+        ])
+        .output()
+        .expect("cargo runs");
+    assert!(output.status.success(), "cargo metadata failed");
+    let meta: serde_json::Value = serde_json::from_slice(&output.stdout).expect("JSON");
+    let names: Vec<String> = meta["packages"]
+        .as_array()
+        .expect("packages")
+        .iter()
+        .filter_map(|p| p["name"].as_str().map(String::from))
+        .collect();
+    assert!(names.len() > 10, "cargo metadata listed {names:?}");
+    names
 }
 
 // The package's directory as cargo gives it at run time (a test binary built in one checkout
