@@ -132,21 +132,19 @@ pub fn stream_image<'a>(
             )?;
             (s, network)
         }
-        None if uncertain => {
-            let s = method.stream_uncertain_from(
+        None => {
+            let s = open(
+                method,
                 size,
                 measurements,
                 gsd_m,
                 first_row,
+                uncertain,
                 read,
                 progress,
             )?;
             (s, gsd_m)
         }
-        None => (
-            method.stream_from(size, measurements, gsd_m, first_row, read, progress)?,
-            gsd_m,
-        ),
     })
 }
 
@@ -172,25 +170,16 @@ pub fn stream_rescaled<'a>(
     });
     let (_, network_h) = rescale.network;
     let first_network_row = rescale.sample(first_row, network_h).0;
-    let inner = if uncertain {
-        method.stream_uncertain_from(
-            rescale.network,
-            &coarse,
-            network_gsd_m,
-            first_network_row,
-            read_network,
-            progress,
-        )?
-    } else {
-        method.stream_from(
-            rescale.network,
-            &coarse,
-            network_gsd_m,
-            first_network_row,
-            read_network,
-            progress,
-        )?
-    };
+    let inner = open(
+        method,
+        rescale.network,
+        &coarse,
+        network_gsd_m,
+        first_network_row,
+        uncertain,
+        read_network,
+        progress,
+    )?;
     let mut rows = Upsampler {
         rescale,
         inner: inner.fill,
@@ -211,6 +200,25 @@ pub fn stream_rescaled<'a>(
         work: inner.work,
         detail,
     })
+}
+
+/// `method`'s stream from `first_row`, with its uncertainty when `uncertain`.
+#[allow(clippy::too_many_arguments)]
+fn open<'a>(
+    method: &'a dyn MapPredictor,
+    size: (usize, usize),
+    measurements: &Measurements,
+    gsd_m: f64,
+    first_row: usize,
+    uncertain: bool,
+    read: Box<ReadWindow<'a>>,
+    progress: Box<dyn FnMut(usize, usize) + 'a>,
+) -> Result<Streamed<'a>> {
+    if uncertain {
+        method.stream_uncertain_from(size, measurements, gsd_m, first_row, read, progress)
+    } else {
+        method.stream_from(size, measurements, gsd_m, first_row, read, progress)
+    }
 }
 
 /// One row of the network's map and, where asked, its uncertainty.
