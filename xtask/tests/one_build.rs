@@ -1,6 +1,7 @@
 //! README's two commands, `cargo xtask reproduce` and `cargo test --workspace`, `cargo run -p
 //! energymap-cli`, and every member's examples and benches (`cargo run -p CRATE --example
-//! NAME`, `cargo bench -p CRATE`) must share one build of the dependencies. Cargo rebuilds a dependency whenever
+//! NAME`, `cargo bench --profile dev -p CRATE`) must share one build of the dependencies.
+//! Cargo rebuilds a dependency whenever
 //! the features it is compiled with differ between two commands, and everything above it with it
 //! (burn and polars sit above `log` and `either`), so this test compares, crate by crate, the
 //! feature sets each command resolves. A failure names the crate: add the missing features to

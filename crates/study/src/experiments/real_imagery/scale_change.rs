@@ -10,7 +10,7 @@ use polars::prelude::*;
 
 use energymap_grid::Grid;
 use energymap_model::ReadWindow;
-use energymap_pipeline::{UNetPredictor, stream_image};
+use energymap_pipeline::{SAME_GSD, UNetPredictor, stream_image};
 
 use super::scores::{real_scores, real_scores_of, wrong_traversability};
 use crate::context::Context;
@@ -21,7 +21,8 @@ use crate::results::ScaleChange;
 /// as a lower flight would give). Each octave either side of the imagery as it is.
 pub const FACTORS: [f64; 5] = [0.5, 0.71, 1.0, 1.41, 2.0];
 
-/// How the table names a network's rows predicted through [`stream_rescaled`], as `predict`
+/// How the table names a network's rows predicted through
+/// [`stream_rescaled`](energymap_pipeline::stream_rescaled), as `predict --at-network-gsd`
 /// does when it knows the image's GSD.
 pub const RESAMPLED: &str = "GSD known, resampled to the network's";
 
@@ -95,12 +96,23 @@ pub fn scale_change(
             });
         }
         // Where the test imagery's GSD is known, `predict` puts it back at the network's.
-        for (name, net) in nets.iter().filter(|(name, _)| name.ends_with("fine-tuned")) {
+        // At 1x there is nothing to resample: those rows are the plain ones.
+        let plain = rows.len() - nets.len()..rows.len();
+        for (k, (name, net)) in nets.iter().enumerate() {
+            if !name.ends_with("fine-tuned") {
+                continue;
+            }
+            let network = format!("{name}, {RESAMPLED}");
+            if (factor - 1.0).abs() <= SAME_GSD {
+                let same = rows[plain.start + k].clone();
+                rows.push(ScaleChange { network, ..same });
+                continue;
+            }
             let maps = resampled_maps(cx, &at, net, factor)?;
             let crops: Vec<usize> = (0..maps.len()).collect();
             let scores = real_scores(&at, &maps.iter().collect::<Vec<_>>(), &crops, cost)?;
             rows.push(ScaleChange {
-                network: format!("{name}, {RESAMPLED}"),
+                network,
                 factor,
                 crops: at.test.len(),
                 mare: scores.all.mare,
