@@ -301,14 +301,22 @@ impl UNet {
     }
 
     /// `input`: `[batch, 4, h, w]` (normalised RGB, then the normalised measurement channel).
+    /// The pooled head gives each pixel the measurements of its most likely segment alone: a
+    /// soft assignment's small weights on other segments would mix their values in, and more
+    /// so the more segments are measured, so that more transects made maps worse.
     pub fn forward(&self, input: Tensor<4>) -> Tensor<4> {
-        self.forward_with_segments(input).0
+        self.run(input, Assignment::Hard).0
     }
 
-    /// [`Self::forward`], and with the pooled head its soft segment assignment
-    /// `[batch, SEGMENTS, h, w]` (each pixel's weights summing to 1), which training pulls
-    /// toward segments of one cost each.
+    /// The training forward: with the pooled head, the output pooled by the soft segment
+    /// assignment `[batch, SEGMENTS, h, w]` (each pixel's weights summing to 1), which it
+    /// also returns and which training pulls toward segments of one cost each. Soft, since
+    /// the most likely segment has no gradient.
     pub(crate) fn forward_with_segments(&self, input: Tensor<4>) -> (Tensor<4>, Option<Tensor<4>>) {
+        self.run(input, Assignment::Soft)
+    }
+
+    fn run(&self, input: Tensor<4>, pooling: Assignment) -> (Tensor<4>, Option<Tensor<4>>) {
         let [b, _, h, w] = input.dims();
         let measured = self
             .pooled
@@ -344,7 +352,11 @@ impl UNet {
             None => (out, None),
             Some(m) => {
                 let assign = softmax(out.clone().slice([0..b, 2..2 + SEGMENTS, 0..h, 0..w]), 1);
-                (pooled_output(out, assign.clone(), m), Some(assign))
+                let pooling = match pooling {
+                    Assignment::Soft => assign.clone(),
+                    Assignment::Hard => most_likely(assign.clone()),
+                };
+                (pooled_output(out, pooling, m), Some(assign))
             }
         }
     }
@@ -416,6 +428,24 @@ impl ModuleMapper for FreezeBatchNorm {
     fn map_flag(&mut self, flag: Param<Flag>) -> Param<Flag> {
         flag.with_value(false)
     }
+}
+
+/// How the pooled head weighs a pixel's segments.
+#[derive(Debug, Clone, Copy)]
+enum Assignment {
+    /// By their soft assignment (training).
+    Soft,
+    /// The most likely one alone (prediction).
+    Hard,
+}
+
+/// The one-hot assignment to each pixel's most likely segment (a tie shares the weight).
+fn most_likely(assign: Tensor<4>) -> Tensor<4> {
+    let segments = assign.dims()[1];
+    let max = assign.clone().max_dim(1).repeat_dim(1, segments);
+    let hot = assign.greater_equal(max).float();
+    let ties = hot.clone().sum_dim(1).repeat_dim(1, segments);
+    hot / ties
 }
 
 /// The pooled head's output from the head convolution's `[b, 2 + SEGMENTS, h, w]`, its

@@ -1202,7 +1202,12 @@ fn the_held_out_check_keeps_the_pretrained_network_when_no_step_helps() {
     for (k, &(_, mean)) in adapted.choice.curve.iter().enumerate() {
         let folds: Vec<f64> = adapted.choice.folds.iter().map(|f| f[k]).collect();
         let expected = folds.iter().sum::<f64>() / folds.len() as f64;
-        assert!((mean - expected).abs() < 1e-12, "{:?}", adapted.choice);
+        // Relative: a step size of 1 blows the network up, to errors of 1e7.
+        assert!(
+            (mean - expected).abs() <= 1e-12 * expected.abs().max(1.0),
+            "{:?}",
+            adapted.choice
+        );
     }
     let best = adapted
         .choice
