@@ -301,22 +301,14 @@ impl UNet {
     }
 
     /// `input`: `[batch, 4, h, w]` (normalised RGB, then the normalised measurement channel).
-    /// The pooled head gives each pixel the measurements of its most likely segment alone: a
-    /// soft assignment's small weights on other segments would mix their values in, and more
-    /// so the more segments are measured, so that more transects made maps worse.
     pub fn forward(&self, input: Tensor<4>) -> Tensor<4> {
-        self.run(input, Assignment::Hard).0
+        self.forward_with_segments(input).0
     }
 
-    /// The training forward: [`Self::forward`]'s output, its gradient taken as if pooled by
-    /// the soft assignment (straight through, since the most likely segment has none); with
-    /// the pooled head also that soft assignment `[batch, SEGMENTS, h, w]` (each pixel's
-    /// weights summing to 1), which training pulls toward segments of one cost each.
+    /// [`Self::forward`], and with the pooled head its soft segment assignment
+    /// `[batch, SEGMENTS, h, w]` (each pixel's weights summing to 1), which training pulls
+    /// toward segments of one cost each.
     pub(crate) fn forward_with_segments(&self, input: Tensor<4>) -> (Tensor<4>, Option<Tensor<4>>) {
-        self.run(input, Assignment::StraightThrough)
-    }
-
-    fn run(&self, input: Tensor<4>, pooling: Assignment) -> (Tensor<4>, Option<Tensor<4>>) {
         let [b, _, h, w] = input.dims();
         let measured = self
             .pooled
@@ -352,12 +344,7 @@ impl UNet {
             None => (out, None),
             Some(m) => {
                 let assign = softmax(out.clone().slice([0..b, 2..2 + SEGMENTS, 0..h, 0..w]), 1);
-                let hard = most_likely(assign.clone());
-                let pooling = match pooling {
-                    Assignment::Hard => hard,
-                    Assignment::StraightThrough => hard + assign.clone() - assign.clone().detach(),
-                };
-                (pooled_output(out, pooling, m), Some(assign))
+                (pooled_output(out, assign.clone(), m), Some(assign))
             }
         }
     }
@@ -431,23 +418,6 @@ impl ModuleMapper for FreezeBatchNorm {
     }
 }
 
-/// How the pooled head weighs a pixel's segments: its most likely one alone, and in
-/// training with the gradient of the soft assignment.
-#[derive(Debug, Clone, Copy)]
-enum Assignment {
-    Hard,
-    StraightThrough,
-}
-
-/// The one-hot assignment to each pixel's most likely segment (a tie shares the weight).
-fn most_likely(assign: Tensor<4>) -> Tensor<4> {
-    let segments = assign.dims()[1];
-    let max = assign.clone().max_dim(1).repeat_dim(1, segments);
-    let hot = assign.greater_equal(max).float();
-    let ties = hot.clone().sum_dim(1).repeat_dim(1, segments);
-    hot / ties
-}
-
 /// The pooled head's output from the head convolution's `[b, 2 + SEGMENTS, h, w]`, its
 /// segment assignment (the softmax of the segment channels) and the measurement channel
 /// `[b, 1, h, w]` (e / scale, 0 where unmeasured): per segment the assignment-weighted mean
@@ -473,7 +443,7 @@ fn pooled_output(out: Tensor<4>, assign: Tensor<4>, measured: Tensor<4>) -> Tens
 #[cfg(test)]
 mod tests {
     use super::*;
-    use burn::tensor::{Distribution, TensorData};
+    use burn::tensor::Distribution;
 
     /// Folding batch norm into the convolution gives the unfolded layers' output.
     #[test]
@@ -503,55 +473,5 @@ mod tests {
         for (i, (x, y)) in a.iter().zip(&b).enumerate() {
             assert!((x - y).abs() <= 1e-4 * scale, "{i}: {x} vs {y}");
         }
-    }
-
-    /// With the most likely segment alone, a pixel's value does not move with the
-    /// measurements of another segment; by the soft assignment it does (the tails' mixing).
-    #[test]
-    fn a_pixel_takes_its_own_segments_measurements_alone() {
-        let device = Device::flex();
-        let w = 40;
-        // Direct e 0 and logit 0; pixels 0-19 lean to segment 0, 20-39 to segment 1.
-        let mut head = vec![0.0f32; (OUTPUT_CHANNELS + SEGMENTS) * w];
-        for x in 0..w {
-            let segment = usize::from(x >= 20);
-            head[(OUTPUT_CHANNELS + segment) * w + x] = 2.0;
-        }
-        let out = Tensor::<4>::from_data(
-            TensorData::new(head, [1, OUTPUT_CHANNELS + SEGMENTS, 1, w]),
-            &device,
-        );
-        let assign = softmax(
-            out.clone().slice([
-                0..1,
-                OUTPUT_CHANNELS..OUTPUT_CHANNELS + SEGMENTS,
-                0..1,
-                0..w,
-            ]),
-            1,
-        );
-        // Pixels 0-9 measured at 1, pixels 20-29 at `other`.
-        let measured = |other: f32| {
-            let m: Vec<f32> = (0..w)
-                .map(|x| match x {
-                    0..10 => 1.0,
-                    20..30 => other,
-                    _ => 0.0,
-                })
-                .collect();
-            Tensor::<4>::from_data(TensorData::new(m, [1, 1, 1, w]), &device)
-        };
-        let at_15 = |assign: Tensor<4>, other: f32| {
-            let e = pooled_output(out.clone(), assign, measured(other));
-            e.into_data().try_to_vec::<f32>().unwrap()[15]
-        };
-        let hard = most_likely(assign.clone());
-        let (near, far) = (at_15(hard.clone(), 3.0), at_15(hard, 30.0));
-        assert_eq!(near, far);
-        // Segment 0's 10 measured pixels at 1, blended with the direct 0 by its confidence.
-        let confidence = 10.0 / (10.0 + POOL_CONFIDENCE_PX);
-        assert!((near - confidence).abs() < 1e-5, "{near}");
-        let (near, far) = (at_15(assign.clone(), 3.0), at_15(assign, 30.0));
-        assert!(far > near + 0.1, "soft: {near} -> {far}");
     }
 }

@@ -208,7 +208,9 @@ fn transfer_and_ablations(r: &mut Report) {
              exact by design (inputs and outputs are divided and multiplied by the image's mean \
              measurement); the constant input comes back wherever a segment of the pooled head \
              is measured, and is learned elsewhere (a tenth of the training robots cost the \
-             same on every class).",
+             same on every class). More transects must not make the map worse: on the \
+             similar area, with 2 to 32 transects per image drawn as the reference draws them, \
+             the error is {} ([tables/transect_density.csv](tables/transect_density.csv)).",
             num(
                 r.s.measurement_ablation
                     .as_ref()
@@ -221,7 +223,8 @@ fn transfer_and_ablations(r: &mut Report) {
                     .map(|a| a.const400_output_sd),
                 1
             ),
-            num(r.s.measurement_ablation.as_ref().map(|a| a.x2_ratio), 3)
+            num(r.s.measurement_ablation.as_ref().map(|a| a.x2_ratio), 3),
+            density_list(r.s.measurement_ablation.as_ref())
         ),
     );
     r.section(
@@ -591,4 +594,17 @@ fn num(v: Option<f64>, d: usize) -> String {
 /// A count, "n/a" where the experiment did not run.
 fn count(v: Option<impl std::fmt::Display>) -> String {
     v.map_or("n/a".to_string(), |v| v.to_string())
+}
+
+/// "4.0 % with 2 transects, ..." from the measurement ablation's density points.
+fn density_list(a: Option<&crate::results::MeasurementAblation>) -> String {
+    let points = a.map_or(&[][..], |a| a.density.as_slice());
+    if points.is_empty() {
+        return "not measured".into();
+    }
+    points
+        .iter()
+        .map(|p| format!("{:.2} % with {}", 100.0 * p.mare, p.transects))
+        .collect::<Vec<_>>()
+        .join(", ")
 }

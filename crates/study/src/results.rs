@@ -241,6 +241,10 @@ pub struct MeasurementAblation {
     /// Mean output with the measurements doubled over the original mean output: about 2 when
     /// the output scales with the measurements.
     pub x2_ratio: f64,
+    /// The similar area's error against the number of transects per image (absent in
+    /// summaries of earlier runs).
+    #[serde(default)]
+    pub density: Vec<crate::experiments::transect_density::DensityPoint>,
 }
 
 /// Early against late fusion, the same data and steps.

@@ -129,6 +129,15 @@ const ROWS: &[Row] = &[
         ],
         unit: Unit::Number,
     },
+    Row {
+        label: "measurement ablation: similar-area error with 4 / 16 / 32 transects per image",
+        pointers: &[
+            "/measurement_ablation/density/1/mare",
+            "/measurement_ablation/density/4/mare",
+            "/measurement_ablation/density/5/mare",
+        ],
+        unit: Unit::Share,
+    },
     // The uncertainty table's rows: per site the network on its own encoder, on Lite0, then
     // the GP read as a Gaussian and calibrated.
     Row {

@@ -18,4 +18,5 @@ pub(crate) mod scaling;
 pub(crate) mod scene_samples;
 pub(crate) mod similar_area;
 pub(crate) mod transect_coverage;
+pub(crate) mod transect_density;
 pub(crate) mod uncertainty;
