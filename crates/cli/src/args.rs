@@ -33,7 +33,9 @@ pub(crate) struct NetArgs {
     /// pooled: soft segments, each taking the mean of the measurements on it, the direct
     /// value where nothing on a segment was measured (lower error than direct after the same
     /// training: `cargo xtask reproduce` measures both); direct: e per pixel from a 1x1
-    /// convolution (the reference).
+    /// convolution (the reference); pooled-hard: pooled, each pixel taking its most likely
+    /// segment's measurements alone (no mixing in of other segments' measurements, so more
+    /// transects do not make the map worse).
     #[arg(long, default_value = "pooled")]
     pub(crate) head: Head,
 }

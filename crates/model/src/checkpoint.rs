@@ -371,6 +371,7 @@ fn describe(c: &UNetConfig) -> String {
     let head = match c.head {
         crate::config::Head::Direct => "",
         crate::config::Head::Pooled => ", pooled head",
+        crate::config::Head::PooledHard => ", pooled head (most likely segment)",
     };
     let encoder = match c.encoder {
         Backbone::Scratch => "",

@@ -36,6 +36,28 @@ pub enum Head {
     /// truth (per class, E over L) built into the output, so measured classes need no value
     /// regression; parts nothing measured fall back to the direct prediction.
     Pooled,
+    /// [`Self::Pooled`], each pixel taking the measurements of its most likely segment alone
+    /// (trained straight through the soft assignment). The soft assignment's small weights
+    /// on other segments mix their measurements in, and the more of them are measured the
+    /// more: with it, maps got worse beyond about 8 transects per image.
+    #[serde(rename = "pooled-hard")]
+    PooledHard,
+}
+
+impl Head {
+    /// Whether the head pools measurements over segments.
+    pub fn is_pooled(self) -> bool {
+        self != Self::Direct
+    }
+
+    /// The name `train --head` takes.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Direct => "direct",
+            Self::Pooled => "pooled",
+            Self::PooledHard => "pooled-hard",
+        }
+    }
 }
 
 impl std::str::FromStr for Head {
@@ -44,6 +66,7 @@ impl std::str::FromStr for Head {
         match s {
             "direct" => Ok(Self::Direct),
             "pooled" => Ok(Self::Pooled),
+            "pooled-hard" => Ok(Self::PooledHard),
             other => Err(ConfigError::UnknownHead(other.to_string())),
         }
     }
@@ -126,8 +149,8 @@ pub enum ConfigError {
     /// A fusion name other than `early` or `late`.
     #[error("unknown fusion '{0}' (early, late)")]
     UnknownFusion(String),
-    /// A head name other than `direct` or `pooled`.
-    #[error("unknown head '{0}' (direct, pooled)")]
+    /// A head name other than `direct`, `pooled` or `pooled-hard`.
+    #[error("unknown head '{0}' (direct, pooled, pooled-hard)")]
     UnknownHead(String),
     /// An encoder name other than `scratch` or `efficientnet-lite0`.
     #[error("unknown encoder '{0}' (scratch, efficientnet-lite0)")]
@@ -249,6 +272,11 @@ mod tests {
         assert_eq!("late".parse::<Fusion>().unwrap(), Fusion::Late);
         assert!("mid".parse::<Fusion>().is_err());
         assert_eq!("pooled".parse::<Head>().unwrap(), Head::Pooled);
+        for head in [Head::Direct, Head::Pooled, Head::PooledHard] {
+            assert_eq!(head.name().parse::<Head>().unwrap(), head);
+            let json = serde_json::to_string(&head).unwrap();
+            assert_eq!(json, format!("\"{}\"", head.name()));
+        }
         assert!("mean".parse::<Head>().is_err());
         for b in [Backbone::Scratch, Backbone::EfficientNetLite0] {
             assert_eq!(b.name().parse::<Backbone>().unwrap(), b);

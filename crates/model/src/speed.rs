@@ -114,8 +114,7 @@ impl UNetConfig {
             flop += conv(below, c, 4, (size >> (level + 1)).pow(2));
             flop += conv(c + fused * c, c, 9, pixels) + conv(c, c, 9, pixels);
         }
-        let head = crate::OUTPUT_CHANNELS
-            + usize::from(self.head == crate::Head::Pooled) * crate::SEGMENTS;
+        let head = crate::OUTPUT_CHANNELS + usize::from(self.head.is_pooled()) * crate::SEGMENTS;
         flop + conv(self.base_width, head, 1, size * size)
     }
 }

@@ -14,7 +14,8 @@
 //! fusion: the measurement encoder reaches depth 5 and joins every level.
 //!
 //! Head: a 1x1 convolution to e and the untraversable logit ([`Head::Direct`]), or with
-//! [`Head::Pooled`] also to soft segments, each taking the mean measurement on it.
+//! [`Head::Pooled`] also to soft segments, each taking the mean measurement on it
+//! ([`Head::PooledHard`]: each pixel taking its most likely segment's alone).
 
 use burn::module::{Flag, Module, ModuleMapper, Param};
 use burn::nn::conv::{Conv2d, Conv2dConfig, ConvTranspose2d, ConvTranspose2dConfig};
@@ -154,6 +155,8 @@ pub struct UNet {
     /// Direct: e and logit; pooled: also one logit per segment.
     head: Conv2d,
     pooled: bool,
+    /// A pooled head weighs each pixel's most likely segment alone ([`Head::PooledHard`]).
+    hard: bool,
 }
 
 /// Output channels: normalised e and the untraversable logit.
@@ -173,7 +176,7 @@ impl UNet {
     /// [`Self::with_backbone`]).
     pub fn new(config: &UNetConfig, device: &Device) -> Self {
         let (base, depth) = (config.base_width, config.depth);
-        let pooled = usize::from(config.head == Head::Pooled);
+        let pooled = usize::from(config.head.is_pooled());
         let late = config.fusion == Fusion::Late;
         let image_inputs = if late { 3 } else { 4 };
         let (encoder, pretrained, measurement_encoder, skips, widths) = match config.encoder {
@@ -237,6 +240,7 @@ impl UNet {
             head: Conv2dConfig::new([widths[0], OUTPUT_CHANNELS + pooled * SEGMENTS], [1, 1])
                 .init(device),
             pooled: pooled == 1,
+            hard: config.head == Head::PooledHard,
         }
     }
 
@@ -302,13 +306,18 @@ impl UNet {
 
     /// `input`: `[batch, 4, h, w]` (normalised RGB, then the normalised measurement channel).
     pub fn forward(&self, input: Tensor<4>) -> Tensor<4> {
-        self.forward_with_segments(input).0
+        self.run(input, false).0
     }
 
-    /// [`Self::forward`], and with the pooled head its soft segment assignment
-    /// `[batch, SEGMENTS, h, w]` (each pixel's weights summing to 1), which training pulls
-    /// toward segments of one cost each.
+    /// The training forward: [`Self::forward`], and with a pooled head its soft segment
+    /// assignment `[batch, SEGMENTS, h, w]` (each pixel's weights summing to 1), which
+    /// training pulls toward segments of one cost each. [`Head::PooledHard`]'s gradient
+    /// goes straight through the soft assignment, since the most likely segment has none.
     pub(crate) fn forward_with_segments(&self, input: Tensor<4>) -> (Tensor<4>, Option<Tensor<4>>) {
+        self.run(input, true)
+    }
+
+    fn run(&self, input: Tensor<4>, training: bool) -> (Tensor<4>, Option<Tensor<4>>) {
         let [b, _, h, w] = input.dims();
         let measured = self
             .pooled
@@ -344,7 +353,14 @@ impl UNet {
             None => (out, None),
             Some(m) => {
                 let assign = softmax(out.clone().slice([0..b, 2..2 + SEGMENTS, 0..h, 0..w]), 1);
-                (pooled_output(out, assign.clone(), m), Some(assign))
+                let weights = match (self.hard, training) {
+                    (false, _) => assign.clone(),
+                    (true, false) => most_likely(assign.clone()),
+                    (true, true) => {
+                        most_likely(assign.clone()) + assign.clone() - assign.clone().detach()
+                    }
+                };
+                (pooled_output(out, weights, m), Some(assign))
             }
         }
     }
@@ -418,6 +434,15 @@ impl ModuleMapper for FreezeBatchNorm {
     }
 }
 
+/// The one-hot assignment to each pixel's most likely segment (a tie shares the weight).
+fn most_likely(assign: Tensor<4>) -> Tensor<4> {
+    let segments = assign.dims()[1];
+    let max = assign.clone().max_dim(1).repeat_dim(1, segments);
+    let hot = assign.greater_equal(max).float();
+    let ties = hot.clone().sum_dim(1).repeat_dim(1, segments);
+    hot / ties
+}
+
 /// The pooled head's output from the head convolution's `[b, 2 + SEGMENTS, h, w]`, its
 /// segment assignment (the softmax of the segment channels) and the measurement channel
 /// `[b, 1, h, w]` (e / scale, 0 where unmeasured): per segment the assignment-weighted mean
@@ -443,7 +468,7 @@ fn pooled_output(out: Tensor<4>, assign: Tensor<4>, measured: Tensor<4>) -> Tens
 #[cfg(test)]
 mod tests {
     use super::*;
-    use burn::tensor::Distribution;
+    use burn::tensor::{Distribution, TensorData};
 
     /// Folding batch norm into the convolution gives the unfolded layers' output.
     #[test]
@@ -473,5 +498,55 @@ mod tests {
         for (i, (x, y)) in a.iter().zip(&b).enumerate() {
             assert!((x - y).abs() <= 1e-4 * scale, "{i}: {x} vs {y}");
         }
+    }
+
+    /// With the most likely segment alone, a pixel's value does not move with the
+    /// measurements of another segment; by the soft assignment it does (the tails' mixing).
+    #[test]
+    fn a_pixel_takes_its_own_segments_measurements_alone() {
+        let device = Device::flex();
+        let w = 40;
+        // Direct e 0 and logit 0; pixels 0-19 lean to segment 0, 20-39 to segment 1.
+        let mut head = vec![0.0f32; (OUTPUT_CHANNELS + SEGMENTS) * w];
+        for x in 0..w {
+            let segment = usize::from(x >= 20);
+            head[(OUTPUT_CHANNELS + segment) * w + x] = 2.0;
+        }
+        let out = Tensor::<4>::from_data(
+            TensorData::new(head, [1, OUTPUT_CHANNELS + SEGMENTS, 1, w]),
+            &device,
+        );
+        let assign = softmax(
+            out.clone().slice([
+                0..1,
+                OUTPUT_CHANNELS..OUTPUT_CHANNELS + SEGMENTS,
+                0..1,
+                0..w,
+            ]),
+            1,
+        );
+        // Pixels 0-9 measured at 1, pixels 20-29 at `other`.
+        let measured = |other: f32| {
+            let m: Vec<f32> = (0..w)
+                .map(|x| match x {
+                    0..10 => 1.0,
+                    20..30 => other,
+                    _ => 0.0,
+                })
+                .collect();
+            Tensor::<4>::from_data(TensorData::new(m, [1, 1, 1, w]), &device)
+        };
+        let at_15 = |assign: Tensor<4>, other: f32| {
+            let e = pooled_output(out.clone(), assign, measured(other));
+            e.into_data().try_to_vec::<f32>().unwrap()[15]
+        };
+        let hard = most_likely(assign.clone());
+        let (near, far) = (at_15(hard.clone(), 3.0), at_15(hard, 30.0));
+        assert_eq!(near, far);
+        // Segment 0's 10 measured pixels at 1, blended with the direct 0 by its confidence.
+        let confidence = 10.0 / (10.0 + POOL_CONFIDENCE_PX);
+        assert!((near - confidence).abs() < 1e-5, "{near}");
+        let (near, far) = (at_15(assign.clone(), 3.0), at_15(assign, 30.0));
+        assert!(far > near + 0.1, "soft: {near} -> {far}");
     }
 }

@@ -139,7 +139,12 @@ pub const EXPERIMENTS: [Experiment; 18] = [
     ),
     experiment(
         "head_ablation",
-        &[Model::Early, Model::Direct, Model::Pooled],
+        &[
+            Model::Early,
+            Model::Direct,
+            Model::Pooled,
+            Model::PooledHard,
+        ],
         |r| experiments::head_ablation::head_ablation(r.cx),
     ),
     experiment("baselines", &[Model::Early], |r| {

@@ -27,8 +27,10 @@ pub enum Model {
     Late,
     /// The reference's direct head (`head_ablation`).
     Direct,
-    /// The pooled head (`head_ablation`, when the profile's head is the direct one).
+    /// The pooled head (`head_ablation`, when the profile's head is another).
     Pooled,
+    /// The pooled head on each pixel's most likely segment (`head_ablation`).
+    PooledHard,
     /// [`Model::Early`] fine-tuned on the 4 garden images for the Husky.
     Finetuned,
     /// [`Model::Early`] fine-tuned on the real held-out site.
@@ -49,11 +51,12 @@ pub enum Model {
 
 impl Model {
     /// Every network the study trains.
-    pub const ALL: [Model; 12] = [
+    pub const ALL: [Model; 13] = [
         Model::Early,
         Model::Late,
         Model::Direct,
         Model::Pooled,
+        Model::PooledHard,
         Model::Finetuned,
         Model::Dubai,
         Model::LiteEarly,
@@ -71,6 +74,7 @@ impl Model {
             Model::Late => "late",
             Model::Direct => "direct",
             Model::Pooled => "pooled",
+            Model::PooledHard => "pooled-hard",
             Model::Finetuned => "finetuned",
             Model::Dubai => "dubai",
             Model::LiteEarly => "lite-early",

@@ -208,9 +208,7 @@ fn transfer_and_ablations(r: &mut Report) {
              exact by design (inputs and outputs are divided and multiplied by the image's mean \
              measurement); the constant input comes back wherever a segment of the pooled head \
              is measured, and is learned elsewhere (a tenth of the training robots cost the \
-             same on every class). More transects must not make the map worse: on the \
-             similar area, with 2 to 32 transects per image drawn as the reference draws them, \
-             the error is {} ([tables/transect_density.csv](tables/transect_density.csv)).",
+             same on every class).",
             num(
                 r.s.measurement_ablation
                     .as_ref()
@@ -223,8 +221,7 @@ fn transfer_and_ablations(r: &mut Report) {
                     .map(|a| a.const400_output_sd),
                 1
             ),
-            num(r.s.measurement_ablation.as_ref().map(|a| a.x2_ratio), 3),
-            density_list(r.s.measurement_ablation.as_ref())
+            num(r.s.measurement_ablation.as_ref().map(|a| a.x2_ratio), 3)
         ),
     );
     r.section(
@@ -250,18 +247,23 @@ fn baselines_and_planning(r: &mut Report) {
     r.section(
         "Pooled head against the direct head",
         &[],
-        &["tables/head_ablation.csv"],
+        &["tables/head_ablation.csv", "tables/transect_density.csv"],
         format!(
             "The same data and number of steps: the pooled head (soft segments, each taking \
              the mean measurement on it) {} against the reference's direct head {} validation \
-             error. On class-boundary pixels (within 1 px of another class) the pooled head \
-             errs by {} (direct {}), elsewhere by {} (direct {}).",
+             error, and {} with each pixel taking its most likely segment's measurements alone \
+             (`--head pooled-hard`). On class-boundary pixels (within 1 px of another class) \
+             the pooled head errs by {} (direct {}), elsewhere by {} (direct {}). More \
+             transects must not make a map worse: on the similar area, with 2 to 32 transects \
+             per image drawn as the reference draws them, the errors are {}.",
             pct(heads.map(|h| h.pooled.mare)),
             pct(heads.map(|h| h.direct.mare)),
+            pct(heads.and_then(|h| h.pooled_hard.as_ref()).map(|s| s.mare)),
             pct(heads.map(|h| h.pooled.mare_boundary)),
             pct(heads.map(|h| h.direct.mare_boundary)),
             pct(heads.map(|h| h.pooled.mare_interior)),
-            pct(heads.map(|h| h.direct.mare_interior))
+            pct(heads.map(|h| h.direct.mare_interior)),
+            density_list(heads)
         ),
     );
     r.section(
@@ -596,15 +598,22 @@ fn count(v: Option<impl std::fmt::Display>) -> String {
     v.map_or("n/a".to_string(), |v| v.to_string())
 }
 
-/// "4.0 % with 2 transects, ..." from the measurement ablation's density points.
-fn density_list(a: Option<&crate::results::MeasurementAblation>) -> String {
-    let points = a.map_or(&[][..], |a| a.density.as_slice());
-    if points.is_empty() {
+/// "pooled: 4.00 % with 2 transects, ...; direct: ..." from the head ablation's curves.
+fn density_list(heads: Option<&crate::results::HeadAblation>) -> String {
+    let curves = heads.map_or(&[][..], |h| h.density.as_slice());
+    if curves.is_empty() {
         return "not measured".into();
     }
-    points
+    curves
         .iter()
-        .map(|p| format!("{:.2} % with {}", 100.0 * p.mare, p.transects))
+        .map(|c| {
+            let points: Vec<String> = c
+                .points
+                .iter()
+                .map(|p| format!("{:.2} % with {}", 100.0 * p.mare, p.transects))
+                .collect();
+            format!("{}: {}", c.head, points.join(", "))
+        })
         .collect::<Vec<_>>()
-        .join(", ")
+        .join("; ")
 }

@@ -241,10 +241,6 @@ pub struct MeasurementAblation {
     /// Mean output with the measurements doubled over the original mean output: about 2 when
     /// the output scales with the measurements.
     pub x2_ratio: f64,
-    /// The similar area's error against the number of transects per image (absent in
-    /// summaries of earlier runs).
-    #[serde(default)]
-    pub density: Vec<crate::experiments::transect_density::DensityPoint>,
 }
 
 /// Early against late fusion, the same data and steps.
@@ -267,8 +263,24 @@ pub struct FusionAblation {
 pub struct HeadAblation {
     /// The pooled head: soft segments, each taking the mean measurement on it.
     pub pooled: HeadScores,
+    /// The pooled head on each pixel's most likely segment (absent in earlier summaries).
+    #[serde(default)]
+    pub pooled_hard: Option<HeadScores>,
     /// The reference's direct head.
     pub direct: HeadScores,
+    /// Each head's error on the similar area against the transects per image (absent in
+    /// earlier summaries).
+    #[serde(default)]
+    pub density: Vec<HeadDensity>,
+}
+
+/// One head's map error against the number of transects per image.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct HeadDensity {
+    /// The head's name (`train --head`).
+    pub head: String,
+    /// From the fewest transects to the most.
+    pub points: Vec<crate::experiments::transect_density::DensityPoint>,
 }
 
 /// A head's validation error, over all pixels, class boundaries and interiors.

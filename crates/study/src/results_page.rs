@@ -19,9 +19,69 @@ pub fn write_results_page(root: &Path) -> Result<()> {
             .join("summary.json");
         serde_json::from_str(&std::fs::read_to_string(p).ok()?).ok()
     };
-    let page = render(read("quick").as_ref(), read("full").as_ref());
+    let previous = std::fs::read_to_string(root.join(PAGE)).ok();
+    let page = render_keeping(
+        read("quick").as_ref(),
+        read("full").as_ref(),
+        previous.as_deref(),
+    );
     energymap_formats::io::write_text(&root.join(PAGE), &page)?;
     Ok(())
+}
+
+/// [`render`], a run without its summary here (a full run made on another checkout, say)
+/// keeping its column from the `previous` page rather than losing it: the page is the only
+/// record of that run left in this checkout. Rows the previous page lacks show "-".
+pub fn render_keeping(
+    quick: Option<&Value>,
+    full: Option<&Value>,
+    previous: Option<&str>,
+) -> String {
+    let kept = previous.map(columns_of).unwrap_or_default();
+    let mut page = render(quick, full);
+    let mut carried = Vec::new();
+    for (column, run, name) in [(1, quick, "quick"), (2, full, "full")] {
+        if run.is_some() || kept.is_empty() {
+            continue;
+        }
+        carried.push(name);
+        page = page
+            .lines()
+            .map(|line| match split_row(line) {
+                Some(cells) if cells.len() == 3 && kept.contains_key(&cells[0]) => {
+                    let mut cells = cells;
+                    cells[column] = kept[&cells[0]][column - 1].clone();
+                    format!("| {} |", cells.join(" | "))
+                }
+                _ => line.to_string(),
+            })
+            .collect::<Vec<_>>()
+            .join("\n")
+            + "\n";
+    }
+    if !carried.is_empty() {
+        page.push_str(&format!(
+            "\nThe {} column is kept from this page as it stood: this checkout has no summary of \
+             that run, and rows added since show \"-\".\n",
+            carried.join(" and ")
+        ));
+    }
+    page
+}
+
+/// The quick and full cells of a page's rows, by label.
+fn columns_of(page: &str) -> std::collections::HashMap<String, [String; 2]> {
+    page.lines()
+        .filter_map(split_row)
+        .filter(|cells| cells.len() == 3 && !cells[0].is_empty() && !cells[1].starts_with("---"))
+        .map(|c| (c[0].clone(), [c[1].clone(), c[2].clone()]))
+        .collect()
+}
+
+/// The cells of a table row, trimmed.
+fn split_row(line: &str) -> Option<Vec<String>> {
+    let inner = line.strip_prefix('|')?.strip_suffix('|')?;
+    Some(inner.split('|').map(|c| c.trim().to_string()).collect())
 }
 
 /// One row: its label, the JSON pointer of its number in `results`, how to show it.
@@ -130,11 +190,20 @@ const ROWS: &[Row] = &[
         unit: Unit::Number,
     },
     Row {
-        label: "measurement ablation: similar-area error with 4 / 16 / 32 transects per image",
+        label: "similar area, pooled head: error with 4 / 16 / 32 transects per image",
         pointers: &[
-            "/measurement_ablation/density/1/mare",
-            "/measurement_ablation/density/4/mare",
-            "/measurement_ablation/density/5/mare",
+            "/head_ablation/density/0/points/1/mare",
+            "/head_ablation/density/0/points/4/mare",
+            "/head_ablation/density/0/points/5/mare",
+        ],
+        unit: Unit::Share,
+    },
+    Row {
+        label: "similar area, pooled head on the most likely segment: the same",
+        pointers: &[
+            "/head_ablation/density/1/points/1/mare",
+            "/head_ablation/density/1/points/4/mare",
+            "/head_ablation/density/1/points/5/mare",
         ],
         unit: Unit::Share,
     },
@@ -287,5 +356,29 @@ mod tests {
         assert!(page.contains("| 0.93 % / 0.25 % | - / - |"));
         assert!(page.contains("| commit | abc1234 | not recorded |"));
         assert!(page.contains("| wall time of the run | 470 s | not recorded |"));
+    }
+
+    #[test]
+    fn a_run_without_its_summary_keeps_its_column_from_the_previous_page() {
+        let old = serde_json::json!({
+            "seconds": 3235.0, "commit": "f00d123",
+            "results": { "map_building": { "val_mare": 0.0172, "lite_val_mare": 0.0166 } }
+        });
+        let previous = render(None, Some(&old));
+        let quick = serde_json::json!({
+            "seconds": 470.2, "commit": "abc1234",
+            "results": { "map_building": { "val_mare": 0.035, "lite_val_mare": 0.0321 } }
+        });
+        let page = render_keeping(Some(&quick), None, Some(&previous));
+        assert!(page.contains("| synthetic validation MARE (own encoder / EfficientNet-Lite0) | 3.50 % / 3.21 % | 1.72 % / 1.66 % |"), "{page}");
+        assert!(page.contains("| commit | abc1234 | f00d123 |"), "{page}");
+        assert!(
+            page.contains("The full column is kept from this page"),
+            "{page}"
+        );
+        // Kept once, the page keeps the same column again, and a summary replaces it.
+        assert_eq!(render_keeping(Some(&quick), None, Some(&page)), page);
+        let fresh = render_keeping(Some(&quick), Some(&quick), Some(&page));
+        assert_eq!(fresh, render(Some(&quick), Some(&quick)));
     }
 }

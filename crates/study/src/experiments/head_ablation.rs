@@ -8,12 +8,14 @@ use energymap_model::{Head, UNetConfig};
 use polars::prelude::*;
 
 use crate::context::*;
+use crate::experiments::transect_density::transect_density;
 use crate::results::{HeadAblation, HeadScores, Outcome};
 use energymap_eval::MapMetrics;
 
-/// The pooled head against the reference's direct head, same data and step budget, with the
+/// The pooled heads against the reference's direct head, same data and step budget, with the
 /// validation error split into class-boundary pixels (within 1 px of another class) and the
 /// rest: the pooled head's gain is in the class values, what is left is mostly boundaries.
+/// Also each head's error against the number of transects per image.
 pub fn head_ablation(cx: &mut Context) -> Result<Outcome> {
     // The profile's network is one of the two (pooled unless `--head direct`).
     let mut of_head = |head: Head, model: Model| {
@@ -28,11 +30,12 @@ pub fn head_ablation(cx: &mut Context) -> Result<Outcome> {
         }
     };
     let pooled = of_head(Head::Pooled, Model::Pooled)?;
+    let hard = of_head(Head::PooledHard, Model::PooledHard)?;
     let direct = of_head(Head::Direct, Model::Direct)?;
     let cost = cx.rover()?.untraversable_cost;
     let (samples, examples) = cx.samples_and_examples("cornfield-val")?;
     let mut rows = Vec::new();
-    for t in [&pooled, &direct] {
+    for t in [&pooled, &hard, &direct] {
         let preds = cx.predict(&t.net, &examples, cost)?;
         let mut acc = [MetricsAccumulator::default(); 3];
         for ((pred, ex), s) in preds.iter().zip(&examples).zip(&samples) {
@@ -60,7 +63,7 @@ pub fn head_ablation(cx: &mut Context) -> Result<Outcome> {
         });
     }
     let mut df = df!(
-        "head" => ["pooled", "direct"],
+        "head" => HEADS.map(Head::name),
         "parameters" => rows.iter().map(|r| r.trained.net.num_params() as u64).collect::<Vec<_>>(),
         "train_seconds" => rows.iter().map(|r| r.trained.seconds).collect::<Vec<_>>(),
         "steps" => rows.iter().map(|r| r.trained.steps).collect::<Vec<_>>(),
@@ -74,15 +77,17 @@ pub fn head_ablation(cx: &mut Context) -> Result<Outcome> {
             .collect::<Vec<_>>(),
     )?;
     energymap_formats::table::write_csv(&cx.out.join("tables/head_ablation.csv"), &mut df)?;
-    println!(
-        "[head_ablation] pooled {:.2} % (boundary {:.2} %, interior {:.2} %), direct {:.2} % (boundary {:.2} %, interior {:.2} %)",
-        100.0 * rows[0].all.mare,
-        100.0 * rows[0].edge.mare,
-        100.0 * rows[0].interior.mare,
-        100.0 * rows[1].all.mare,
-        100.0 * rows[1].edge.mare,
-        100.0 * rows[1].interior.mare,
-    );
+    for (head, r) in HEADS.iter().zip(&rows) {
+        println!(
+            "[head_ablation] {} {:.2} % (boundary {:.2} %, interior {:.2} %)",
+            head.name(),
+            100.0 * r.all.mare,
+            100.0 * r.edge.mare,
+            100.0 * r.interior.mare,
+        );
+    }
+    let nets = [&pooled.net, &hard.net, &direct.net];
+    let density = transect_density(cx, &HEADS.into_iter().zip(nets).collect::<Vec<_>>())?;
     let scores = |i: usize| HeadScores {
         mare: rows[i].all.mare,
         mare_boundary: rows[i].edge.mare,
@@ -90,9 +95,14 @@ pub fn head_ablation(cx: &mut Context) -> Result<Outcome> {
     };
     Ok(Outcome::HeadAblation(HeadAblation {
         pooled: scores(0),
-        direct: scores(1),
+        pooled_hard: Some(scores(1)),
+        direct: scores(2),
+        density,
     }))
 }
+
+/// The heads compared, in the table's order.
+const HEADS: [Head; 3] = [Head::Pooled, Head::PooledHard, Head::Direct];
 
 /// One head's validation errors: over every evaluated pixel, those within 1 px of another
 /// class, and the rest.

@@ -9,11 +9,10 @@ use energymap_plot::{titled, with_colour_bar};
 use polars::prelude::*;
 
 use crate::context::*;
-use crate::experiments::transect_density::transect_density;
 use crate::results::{MeasurementAblation, Outcome};
 
 /// Sec. IV-G, Fig. 10: the same weights and images with the measurements replaced by a
-/// constant 400 J/m, and multiplied by 2; and the error against the number of transects.
+/// constant 400 J/m, and multiplied by 2.
 pub fn measurement_ablation(cx: &mut Context) -> Result<Outcome> {
     let t = cx.pretrained()?;
     let (samples, _) = cx.samples_and_examples("cornfield-val")?;
@@ -97,19 +96,9 @@ pub fn measurement_ablation(cx: &mut Context) -> Result<Outcome> {
         "[measurement_ablation] constant 400 -> {:.1} J/m (sd {:.1}), x2 -> ratio {:.3}",
         means[1], const_sd, ratio
     );
-    let density = transect_density(cx, &t.net)?;
-    for p in &density {
-        println!(
-            "[measurement_ablation] {} transects per image ({:.2} % measured): {:.2} % error",
-            p.transects,
-            100.0 * p.measured,
-            100.0 * p.mare
-        );
-    }
     Ok(Outcome::MeasurementAblation(MeasurementAblation {
         const400_output_mean: means[1],
         const400_output_sd: const_sd,
         x2_ratio: ratio,
-        density,
     }))
 }

@@ -1,18 +1,19 @@
-//! The measurement ablation's third check: the map error against the number of transects
-//! driven on the same images. More measurements must not make the map worse; a pooled head
-//! that mixed other segments' measurements into a pixel did, beyond about 8 transects.
+//! The head ablation's second check: the map error against the number of transects driven
+//! on the same images. More measurements must not make the map worse; the soft pooled head,
+//! which mixes other segments' measurements into a pixel, did beyond about 8 transects.
 
 use anyhow::Result;
 use energymap_data::{Sample, TransectConfig, TransectSet};
 use energymap_eval::MetricsAccumulator;
 use energymap_grid::EnergyMap;
-use energymap_model::{EnergyNet, measured_example};
+use energymap_model::{EnergyNet, Head, measured_example};
 use polars::prelude::*;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::context::Context;
+use crate::results::HeadDensity;
 
 /// Transects per image, from the fewest the active-sampling stage starts with to twice the
 /// most the reference draws.
@@ -23,6 +24,7 @@ const DRAWS: u64 = 2;
 /// The map error with one number of transects per image.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct DensityPoint {
+    /// Transects drawn per image.
     pub transects: usize,
     /// Share of the pixels measured.
     pub measured: f64,
@@ -30,9 +32,38 @@ pub struct DensityPoint {
     pub mare: f64,
 }
 
-/// `net`'s error on the similar area's images with each of [`COUNTS`] transects, drawn as
-/// the reference draws them, into `tables/transect_density.csv`.
-pub(crate) fn transect_density(cx: &Context, net: &EnergyNet) -> Result<Vec<DensityPoint>> {
+/// Each head's error on the similar area's images with each of [`COUNTS`] transects, drawn
+/// as the reference draws them (the same draws for every head), into
+/// `tables/transect_density.csv`.
+pub(crate) fn transect_density(
+    cx: &Context,
+    nets: &[(Head, &EnergyNet)],
+) -> Result<Vec<HeadDensity>> {
+    let out: Vec<HeadDensity> = nets
+        .iter()
+        .map(|&(head, net)| {
+            Ok(HeadDensity {
+                head: head.name().to_string(),
+                points: curve(cx, net)?,
+            })
+        })
+        .collect::<Result<_>>()?;
+    let rows = || {
+        out.iter()
+            .flat_map(|d| d.points.iter().map(move |p| (d, p)))
+    };
+    let mut df = df!(
+        "head" => rows().map(|(d, _)| d.head.clone()).collect::<Vec<_>>(),
+        "transects_per_image" => rows().map(|(_, p)| p.transects as u64).collect::<Vec<_>>(),
+        "measured_pct" => rows().map(|(_, p)| 100.0 * p.measured).collect::<Vec<_>>(),
+        "mare_pct" => rows().map(|(_, p)| 100.0 * p.mare).collect::<Vec<_>>(),
+    )?;
+    energymap_formats::table::write_csv(&cx.out.join("tables/transect_density.csv"), &mut df)?;
+    Ok(out)
+}
+
+/// `net`'s error against the transects per image.
+fn curve(cx: &Context, net: &EnergyNet) -> Result<Vec<DensityPoint>> {
     let split = "similar-area";
     let samples = cx.dataset.samples(split)?;
     let robot = cx.dataset.robot_of(split)?;
@@ -75,11 +106,5 @@ pub(crate) fn transect_density(cx: &Context, net: &EnergyNet) -> Result<Vec<Dens
             mare: rel / pixels.max(1) as f64,
         });
     }
-    let mut df = df!(
-        "transects_per_image" => points.iter().map(|p| p.transects as u64).collect::<Vec<_>>(),
-        "measured_pct" => points.iter().map(|p| 100.0 * p.measured).collect::<Vec<_>>(),
-        "mare_pct" => points.iter().map(|p| 100.0 * p.mare).collect::<Vec<_>>(),
-    )?;
-    energymap_formats::table::write_csv(&cx.out.join("tables/transect_density.csv"), &mut df)?;
     Ok(points)
 }
