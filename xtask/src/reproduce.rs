@@ -20,8 +20,9 @@ pub struct Args {
     /// compiled in with a feature (`--features cuda` or `wgpu`).
     #[arg(long, default_value = "cpu")]
     device: String,
-    /// The networks' head, instead of the profile's: `direct` (the reference's U-Net) or
-    /// `pooled` (soft segments taking the mean measurement on them).
+    /// The networks' head, instead of the profile's: `direct` (the reference's U-Net),
+    /// `pooled` (soft segments taking the mean measurement on them) or `pooled-hard` (each
+    /// pixel taking its most likely segment's).
     #[arg(long)]
     head: Option<energymap_model::Head>,
 }
