@@ -72,7 +72,78 @@ fn train_resume_predict_eval_and_finetune() {
     predict_both_methods(dir.path(), &data, &run);
     eval_both_methods(&data, &run);
     calibrate_and_predict_uncertainty(dir.path(), &data, &run);
+    calibrate_the_gp(dir.path(), &data);
     finetune_on_garden(dir.path(), &data, &run);
+}
+
+/// `calibrate --method gp` writes the GP's calibration to a file of its own, which `predict
+/// --method gp --uncertainty --calibration` applies; without --out, or with a file that is no
+/// calibration, one line and nothing written.
+fn calibrate_the_gp(dir: &Path, data: &Path) {
+    let calibrate = |extra: &[&str]| {
+        let mut c = energymap();
+        c.args([
+            "calibrate",
+            "--method",
+            "gp",
+            "--robot",
+            "rover",
+            "--size",
+            "64",
+        ])
+        .arg("--data")
+        .arg(data.join("cornfield-val"))
+        .args(extra);
+        c
+    };
+    fails_with(&mut calibrate(&[]), "--out");
+    let file = dir.join("gp-calibration.json");
+    let file_arg = file.to_str().unwrap();
+    let check = data.join("similar-area");
+    let args = [
+        "--json",
+        "--check",
+        check.to_str().unwrap(),
+        "--out",
+        file_arg,
+    ];
+    let v = json_of(&calibrate(&args).assert().success());
+    assert!(
+        v["calibration"]["interval"]["q90"].as_f64().unwrap() > 0.0,
+        "{v}"
+    );
+    assert_eq!(v["stored_in"], file_arg, "{v}");
+    assert!(v["check"]["inside_90_pct"].as_f64().is_some(), "{v}");
+    let image = data.join("cornfield-val/images/cornfield-val_000.png");
+    let m = data.join("cornfield-val/measurements/cornfield-val_000.csv");
+    let predict = |calibration: &Path, out: &Path| {
+        let mut c = energymap();
+        c.args([
+            "predict",
+            "--method",
+            "gp",
+            "--uncertainty",
+            "--json",
+            "--calibration",
+        ])
+        .arg(calibration)
+        .arg("--image")
+        .arg(&image)
+        .arg("--measurements")
+        .arg(&m)
+        .arg("--out")
+        .arg(out);
+        c
+    };
+    let out = dir.join("gp-calibrated.tif");
+    let v = json_of(&predict(&file, &out).assert().success());
+    assert_eq!(v["uncertainty"]["calibrated"], true, "{v}");
+    assert!(dir.join("gp-calibrated.e90.tif").is_file());
+    let corrupt = dir.join("not-a-calibration.json");
+    std::fs::write(&corrupt, "{\"interval\": 3}").unwrap();
+    let out = dir.join("gp-corrupt.tif");
+    fails_with(&mut predict(&corrupt, &out), "not-a-calibration.json");
+    assert!(!out.exists() && !dir.join("gp-corrupt.e90.tif").exists());
 }
 
 /// `train` writes its checkpoint and metrics, refuses to overwrite a run without --resume,

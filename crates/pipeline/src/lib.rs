@@ -36,4 +36,6 @@ pub use progress::Bar;
 pub use rescale::{Rescale, SAME_GSD, stream_image, stream_rescaled};
 pub use stage::{Stage, StageRecord, StageState};
 pub use training::{TrainingRun, finished_records, open_trainer};
-pub use uncertainty::{SPREAD_FLOOR, UncertainPixels, fit_calibration, uncertain_pixels};
+pub use uncertainty::{
+    SPREAD_FLOOR, UncertainPixels, fit_calibration, gp_uncertain_pixels, uncertain_pixels,
+};

@@ -285,6 +285,8 @@ impl UNetPredictor {
 pub struct GpPredictor {
     /// How the GP is fitted and solved.
     pub options: ReconstructOptions,
+    /// How far its posterior sd holds (`energymap calibrate --method gp`), when calibrated.
+    pub calibration: Option<Calibration>,
 }
 
 impl GpPredictor {
@@ -295,6 +297,7 @@ impl GpPredictor {
                 seed,
                 ..ReconstructOptions::default()
             },
+            calibration: None,
         }
     }
 
@@ -321,6 +324,10 @@ impl GpPredictor {
 impl MapPredictor for GpPredictor {
     fn name(&self) -> &'static str {
         "gp"
+    }
+
+    fn calibration(&self) -> Option<&Calibration> {
+        self.calibration.as_ref()
     }
 
     /// The mean, the variance and the fit's working plane, f32 each.

@@ -2,7 +2,10 @@
 //! fitted on (`energymap calibrate`) and what the study checks it with.
 
 use energymap_eval::{Calibration, IntervalCalibration, Scored, fit_platt};
+use energymap_gp_baseline::{GpError, ReconstructOptions, reconstruct};
 use energymap_model::{Device, EnergyNet, Example};
+
+use crate::measured::Measured;
 
 use crate::error::{PipelineError, Result};
 
@@ -76,6 +79,50 @@ pub fn uncertain_pixels(
                 });
             }
         }
+        out.ends.push(out.scored.len());
+    }
+    Ok(out)
+}
+
+/// The GP's uncertainty on measured crops, pixel by pixel: its posterior sd as the spread,
+/// each crop fitted on its own measurements. The GP never calls ground untraversable, so
+/// it scores the truly traversable pixels and has no probability to calibrate. A crop with
+/// too few measurements to fit is left out.
+pub fn gp_uncertain_pixels(
+    crops: &Measured,
+    gsd_m: f64,
+    cost: f32,
+    options: &ReconstructOptions,
+) -> Result<UncertainPixels> {
+    let options = ReconstructOptions {
+        variance: true,
+        ..options.clone()
+    };
+    let mut out = UncertainPixels::default();
+    for (s, ex) in crops.samples.iter().zip(&crops.examples) {
+        let r = match reconstruct(&s.measurements, gsd_m, &options) {
+            Ok(r) => r,
+            Err(GpError::TooFewMeasurements(_)) => continue,
+            Err(e) => return Err(e.into()),
+        };
+        let Some(variance) = &r.map.variance else {
+            continue;
+        };
+        let truth = ex.truth(cost)?;
+        let target = ex.target.as_ref().ok_or_else(|| {
+            PipelineError::Invalid("an example without a target cannot be scored".into())
+        })?;
+        for (i, &u) in target.untraversable.iter().enumerate() {
+            let t = truth.map.as_slice()[i];
+            if truth.evaluated.as_slice()[i] && u <= 0.5 && t.is_finite() {
+                out.scored.push(Scored {
+                    predicted: r.map.mean.as_slice()[i],
+                    spread: variance.as_slice()[i].max(0.0).sqrt(),
+                    truth: t,
+                });
+            }
+        }
+        out.images += 1;
         out.ends.push(out.scored.len());
     }
     Ok(out)

@@ -1,15 +1,22 @@
 //! `energymap calibrate`: fits how far a network's uncertainty holds on labelled images it
 //! never trained on, and stores it in the checkpoint, so that `predict --uncertainty` writes
-//! calibrated 90 % intervals and probabilities.
+//! calibrated 90 % intervals and probabilities. With `--method gp`, the GP's posterior sd,
+//! into a file of its own (`predict --method gp --calibration FILE`): the GP has no
+//! checkpoint.
 
 use std::path::PathBuf;
 
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use energymap_data::RobotProfile;
+use energymap_eval::Calibration;
 use energymap_formats::LabelledFolder;
-use energymap_model::{Device, EnergyNet, Example};
-use energymap_pipeline::{Bar, UncertainPixels, fit_calibration, measure_each, uncertain_pixels};
+use energymap_gp_baseline::ReconstructOptions;
+use energymap_model::{Device, EnergyNet};
+use energymap_pipeline::{
+    Bar, Measured, UncertainPixels, fit_calibration, gp_uncertain_pixels, measure_each,
+    uncertain_pixels,
+};
 use serde_json::json;
 
 use crate::args::*;
@@ -17,9 +24,16 @@ use crate::training::*;
 
 #[derive(Args)]
 pub struct CalibrateArgs {
-    /// Checkpoint (model.bpk or its folder); its JSON gains the calibration.
+    /// Checkpoint (model.bpk or its folder); its JSON gains the calibration (unless --out).
+    #[arg(long, required_if_eq("method", "unet"))]
+    model: Option<PathBuf>,
+    /// unet: the network's spread over its 8 views; gp: the GP's posterior sd.
+    #[arg(long, value_enum, default_value_t = Method::Unet)]
+    method: Method,
+    /// Write the calibration to this JSON file (`predict --calibration`) instead of the
+    /// checkpoint; needed with --method gp.
     #[arg(long)]
-    model: PathBuf,
+    out: Option<PathBuf>,
     /// Labelled folder the network never trained on (a validation set, or a new site's
     /// labelled images), measured along freshly drawn transects (seeded).
     #[arg(long)]
@@ -43,30 +57,40 @@ pub struct CalibrateArgs {
 }
 
 pub fn run(a: &CalibrateArgs, quiet: bool) -> Result<()> {
-    let device = energymap_model::device(&a.common.device)?;
-    let weights = energymap_model::weights_path(&a.model);
-    let (net, _) = EnergyNet::load(&weights, None, &device)
-        .with_context(|| format!("--model {}", a.model.display()))?;
-    let pixels = folder_pixels(a, &net, &a.data, &device, quiet)?;
+    if a.method == Method::Gp && a.out.is_none() && !a.dry_run {
+        bail!("--method gp needs --out FILE: the GP has no checkpoint to keep its calibration in");
+    }
+    let method = Scorer::new(a)?;
+    let pixels = folder_pixels(a, &method, &a.data, quiet)?;
     let data = a.data.display().to_string();
     let calibration = fit_calibration(&pixels, &data)?;
     let check = match &a.check {
         Some(folder) => {
-            let check = folder_pixels(a, &net, folder, &device, quiet)?;
+            let check = folder_pixels(a, &method, folder, quiet)?;
             Some(calibration.interval.coverage(&check.scored))
         }
         None => None,
     };
-    if !a.dry_run {
-        energymap_model::set_calibration(&weights, calibration.clone())?;
-    }
+    let stored = match (&a.out, &method) {
+        _ if a.dry_run => None,
+        (Some(out), _) => {
+            write_calibration(out, &calibration)?;
+            Some(out.clone())
+        }
+        (None, Scorer::Net { weights, .. }) => {
+            energymap_model::set_calibration(weights, calibration.clone())?;
+            Some(energymap_model::meta_path(weights))
+        }
+        (None, Scorer::Gp) => None,
+    };
     let fitted = calibration.interval.coverage(&pixels.scored);
     if a.common.json {
         println!(
             "{}",
             json!({
                 "calibration": calibration,
-                "stored": !a.dry_run,
+                "stored": stored.is_some(),
+                "stored_in": stored.as_ref().map(|p| p.display().to_string()),
                 "inside_50_pct": 100.0 * fitted.0,
                 "inside_90_pct": 100.0 * fitted.1,
                 "check": check.map(|(c50, c90)| json!({
@@ -96,24 +120,67 @@ pub fn run(a: &CalibrateArgs, quiet: bool) -> Result<()> {
                 100.0 * c90
             );
         }
-        if a.dry_run {
-            println!("not stored (--dry-run)");
-        } else {
-            println!(
-                "stored in {}",
-                energymap_model::meta_path(&weights).display()
-            );
+        match &stored {
+            Some(path) => println!("stored in {}", path.display()),
+            None => println!("not stored (--dry-run)"),
         }
     }
     Ok(())
 }
 
-/// The network's uncertainty on every crop of a labelled folder.
+/// Reads a calibration `calibrate --out` wrote.
+pub fn read_calibration(path: &std::path::Path) -> Result<Calibration> {
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("cannot read the calibration {}", path.display()))?;
+    serde_json::from_str(&text).with_context(|| {
+        format!(
+            "{} is not a calibration `energymap calibrate --out` wrote",
+            path.display()
+        )
+    })
+}
+
+/// What is calibrated: a network, or the GP.
+enum Scorer {
+    Net {
+        net: Box<EnergyNet>,
+        weights: PathBuf,
+        device: Device,
+    },
+    Gp,
+}
+
+impl Scorer {
+    fn new(a: &CalibrateArgs) -> Result<Self> {
+        if a.method == Method::Gp {
+            return Ok(Self::Gp);
+        }
+        let model = a.model.as_deref().context("--method unet needs --model")?;
+        let device = energymap_model::device(&a.common.device)?;
+        let weights = energymap_model::weights_path(model);
+        let (net, _) = EnergyNet::load(&weights, None, &device)
+            .with_context(|| format!("--model {}", model.display()))?;
+        Ok(Self::Net {
+            net: Box::new(net),
+            weights,
+            device,
+        })
+    }
+}
+
+/// Writes `calibration` as JSON, atomically.
+fn write_calibration(path: &std::path::Path, calibration: &Calibration) -> Result<()> {
+    let text = serde_json::to_string_pretty(calibration)?;
+    energymap_formats::io::write_text(path, &text)
+        .with_context(|| format!("cannot write {}", path.display()))?;
+    Ok(())
+}
+
+/// The method's uncertainty on every crop of a labelled folder.
 fn folder_pixels(
     a: &CalibrateArgs,
-    net: &EnergyNet,
+    method: &Scorer,
     folder: &std::path::Path,
-    device: &Device,
     quiet: bool,
 ) -> Result<UncertainPixels> {
     let sample = sample_config(&a.sampling)?;
@@ -121,22 +188,35 @@ fn folder_pixels(
     let robot = RobotProfile::resolve(&a.robot.robot, Some(labelled.classes()))?;
     robot.class_costs(labelled.classes())?;
     let bar = Bar::new(labelled.len() as u64, "images", quiet);
-    let mut examples: Vec<Example> = Vec::new();
+    let mut all = Measured::default();
     for i in 0..labelled.len() {
         let scenes = labelled.scenes(Some(i..i + 1), sample.size)?;
         let crops = measure_each(scenes, &robot, &sample, |k| {
             energymap_data::image_seed(a.common.seed, i as u64, k as u64)
         })?;
-        examples.extend(crops.examples);
+        all.samples.extend(crops.samples);
+        all.examples.extend(crops.examples);
         bar.set(i as u64 + 1, String::new);
     }
     bar.finish();
-    if examples.is_empty() {
+    if all.examples.is_empty() {
         bail!(
             "{}: no crop had a measurement to predict from",
             folder.display()
         );
     }
     let cost = robot.untraversable_cost;
-    Ok(uncertain_pixels(net, &examples, cost, a.batch, device)?)
+    Ok(match method {
+        Scorer::Net { net, device, .. } => {
+            uncertain_pixels(net, &all.examples, cost, a.batch, device)?
+        }
+        Scorer::Gp => {
+            let options = ReconstructOptions {
+                seed: a.common.seed,
+                ..ReconstructOptions::default()
+            };
+            let gsd = f64::from(sample.logging.gsd_m);
+            gp_uncertain_pixels(&all, gsd, cost, &options)?
+        }
+    })
 }

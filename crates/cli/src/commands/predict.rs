@@ -84,6 +84,11 @@ pub struct PredictArgs {
     /// its posterior standard deviation.
     #[arg(long, conflicts_with = "shard")]
     uncertainty: bool,
+    /// With --uncertainty: the calibration `energymap calibrate --out` wrote, instead of the
+    /// checkpoint's (the GP's own calibration comes only this way). Uncalibrated, the GP's
+    /// 90 % interval is its posterior mean ± 1.645 sd.
+    #[arg(long, requires = "uncertainty")]
+    calibration: Option<PathBuf>,
     #[command(flatten)]
     common: CommonArgs,
 }
@@ -300,12 +305,21 @@ fn uncertainty_out(
 
 /// The method, loaded once for every image.
 fn predictor(a: &PredictArgs) -> Result<Box<dyn MapPredictor>> {
+    let calibration = || {
+        a.calibration
+            .as_deref()
+            .map(crate::commands::calibrate::read_calibration)
+            .transpose()
+    };
     Ok(match a.method {
         Method::Unet => {
             let device = energymap_model::device(&a.common.device)?;
             let model = a.model.as_deref().context("--method unet needs --model")?;
             let cost = a.untraversable_cost.unwrap_or(f32::NAN);
             let mut unet = UNetPredictor::load(model, &device, cost)?;
+            if let Some(c) = calibration()? {
+                unet.calibration = Some(c);
+            }
             unet.tiles = TileOptions {
                 tile: a.tile,
                 overlap: a.overlap,
@@ -315,7 +329,10 @@ fn predictor(a: &PredictArgs) -> Result<Box<dyn MapPredictor>> {
             };
             Box::new(unet)
         }
-        Method::Gp => Box::new(GpPredictor::new(a.common.seed)),
+        Method::Gp => Box::new(GpPredictor {
+            calibration: calibration()?,
+            ..GpPredictor::new(a.common.seed)
+        }),
     })
 }
 

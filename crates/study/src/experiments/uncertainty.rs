@@ -8,16 +8,18 @@
 //! labelled images of the held-out site (those fine-tuning would use), checked on its test
 //! crops, which come from other images.
 
-use anyhow::{Context as _, Result};
+use anyhow::Result;
 use energymap_data::{RobotProfile, Sample, SampleConfig, Scene};
 use energymap_eval::{
     Calibration, IntervalCalibration, ReliabilityBin, Scored, Sparsified, gaussian_coverage,
     reliability, sparsification,
 };
 use energymap_formats::io::write_png;
-use energymap_gp_baseline::{GpError, ReconstructOptions, reconstruct};
+use energymap_gp_baseline::ReconstructOptions;
 use energymap_model::{Backbone, Example, measured_samples};
-use energymap_pipeline::{SPREAD_FLOOR, fit_calibration, uncertain_pixels};
+use energymap_pipeline::{
+    Measured, SPREAD_FLOOR, fit_calibration, gp_uncertain_pixels, uncertain_pixels,
+};
 use energymap_plot::viz::side_by_side;
 use energymap_plot::{LineChart, Series, line_chart};
 use polars::prelude::*;
@@ -203,12 +205,6 @@ fn score_site(cx: &mut Context, sets: &Sets, rows: &mut Vec<Row>) -> Result<()> 
     Ok(())
 }
 
-/// Whether each pixel of an example is untraversable, from its target.
-fn truly_untraversable(ex: &Example) -> Result<Vec<bool>> {
-    let target = ex.target.as_ref().context("an example without a target")?;
-    Ok(target.untraversable.iter().map(|&u| u > 0.5).collect())
-}
-
 /// The GP's posterior mean and standard deviation on the truly traversable pixels of
 /// [`GP_CROPS`] crops spread evenly over the set (a crop too sparsely measured to fit is
 /// skipped), crop by crop.
@@ -218,38 +214,28 @@ fn gp_pixels(
     cost: f32,
     seed: u64,
 ) -> Result<Vec<Vec<Scored>>> {
+    let every = samples.len().div_ceil(GP_CROPS).max(1);
+    let (samples, examples) = samples
+        .iter()
+        .zip(examples)
+        .step_by(every)
+        .map(|(s, e)| (s.clone(), e.clone()))
+        .unzip();
+    let crops = Measured {
+        samples,
+        examples,
+        skipped: 0,
+    };
     let options = ReconstructOptions {
-        variance: true,
         seed,
         ..ReconstructOptions::default()
     };
-    let mut pixels = Vec::new();
-    let every = samples.len().div_ceil(GP_CROPS).max(1);
-    for (s, ex) in samples.iter().zip(examples).step_by(every) {
-        let r = match reconstruct(&s.measurements, gsd, &options) {
-            Ok(r) => r,
-            Err(GpError::TooFewMeasurements(_)) => continue,
-            Err(e) => return Err(e.into()),
-        };
-        let Some(variance) = &r.map.variance else {
-            continue;
-        };
-        let truth = ex.truth(cost)?;
-        let blocked = truly_untraversable(ex)?;
-        let mut crop = Vec::new();
-        for (i, &blocked) in blocked.iter().enumerate() {
-            let t = truth.map.as_slice()[i];
-            if truth.evaluated.as_slice()[i] && t.is_finite() && !blocked {
-                crop.push(Scored {
-                    predicted: r.map.mean.as_slice()[i],
-                    spread: variance.as_slice()[i].max(0.0).sqrt(),
-                    truth: t,
-                });
-            }
-        }
-        pixels.push(crop);
-    }
-    Ok(pixels)
+    let pixels = gp_uncertain_pixels(&crops, gsd, cost, &options)?;
+    Ok(pixels
+        .by_image()
+        .into_iter()
+        .map(<[Scored]>::to_vec)
+        .collect())
 }
 
 /// Non-overlapping `size` px crops of a scene (none when it is smaller).
