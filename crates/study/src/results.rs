@@ -274,13 +274,24 @@ pub struct HeadAblation {
     pub density: Vec<HeadDensity>,
 }
 
+/// The map error with one number of transects per image.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct DensityPoint {
+    /// Transects drawn per image.
+    pub transects: usize,
+    /// Share of the pixels measured.
+    pub measured: f64,
+    /// Pixel-weighted mean absolute relative error against the robot's true map.
+    pub mare: f64,
+}
+
 /// One head's map error against the number of transects per image.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct HeadDensity {
     /// The head's name (`train --head`).
     pub head: String,
     /// From the fewest transects to the most.
-    pub points: Vec<crate::experiments::transect_density::DensityPoint>,
+    pub points: Vec<DensityPoint>,
 }
 
 /// A head's validation error, over all pixels, class boundaries and interiors.

@@ -10,27 +10,15 @@ use energymap_model::{EnergyNet, Head, measured_example};
 use polars::prelude::*;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use serde::{Deserialize, Serialize};
 
 use crate::context::Context;
-use crate::results::HeadDensity;
+use crate::results::{DensityPoint, HeadDensity};
 
 /// Transects per image, from the fewest the active-sampling stage starts with to twice the
 /// most the reference draws.
 const COUNTS: [usize; 6] = [2, 4, 8, 12, 16, 32];
 /// Draws of transects per image and count.
 const DRAWS: u64 = 2;
-
-/// The map error with one number of transects per image.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct DensityPoint {
-    /// Transects drawn per image.
-    pub transects: usize,
-    /// Share of the pixels measured.
-    pub measured: f64,
-    /// Pixel-weighted mean absolute relative error against the robot's true map.
-    pub mare: f64,
-}
 
 /// Each head's error on the similar area's images with each of [`COUNTS`] transects, drawn
 /// as the reference draws them (the same draws for every head), into
