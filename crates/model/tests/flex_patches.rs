@@ -342,41 +342,48 @@ impl ConvCase {
         (iy < self.size[0] && ix < self.size[1]).then_some((iy, ix))
     }
 
-    /// dW by the definition (sum over images and output pixels of dY x the input under the
-    /// tap), and for each entry the sum of the terms' magnitudes, which bounds f32 rounding.
-    fn reference(&self, xs: &[f32], gs: &[f32]) -> (Vec<f64>, Vec<f64>) {
+    /// Calls `f(x, w, y)` with the flat indices of the input, weight and output under every
+    /// tap of the convolution that falls inside the image: the loop every reference shares.
+    fn each_tap(&self, mut f: impl FnMut(usize, usize, usize)) {
         let [h, w] = self.size;
         let [ho, wo] = self.output();
         let (ci_g, co_g) = (self.c_in / self.groups, self.c_out / self.groups);
         let [kh, kw] = self.kernel;
-        let mut dw = vec![0.0f64; self.c_out * ci_g * kh * kw];
-        let mut magnitude = dw.clone();
-        for o in 0..self.c_out {
-            let group = o / co_g;
-            for i in 0..ci_g {
-                let channel = group * ci_g + i;
-                for ky in 0..kh {
-                    for kx in 0..kw {
-                        let (mut sum, mut size) = (0.0f64, 0.0f64);
-                        for n in 0..self.batch {
+        for n in 0..self.batch {
+            for o in 0..self.c_out {
+                let group = o / co_g;
+                for i in 0..ci_g {
+                    let channel = group * ci_g + i;
+                    for ky in 0..kh {
+                        for kx in 0..kw {
+                            let wi = ((o * ci_g + i) * kh + ky) * kw + kx;
                             for y in 0..ho {
                                 for x in 0..wo {
                                     let Some((iy, ix)) = self.tap(y, x, ky, kx) else {
                                         continue;
                                     };
-                                    let xv = xs[((n * self.c_in + channel) * h + iy) * w + ix];
-                                    let gv = gs[((n * self.c_out + o) * ho + y) * wo + x];
-                                    sum += f64::from(xv) * f64::from(gv);
-                                    size += f64::from(xv * gv).abs();
+                                    let xi = ((n * self.c_in + channel) * h + iy) * w + ix;
+                                    let yi = ((n * self.c_out + o) * ho + y) * wo + x;
+                                    f(xi, wi, yi);
                                 }
                             }
                         }
-                        dw[((o * ci_g + i) * kh + ky) * kw + kx] = sum;
-                        magnitude[((o * ci_g + i) * kh + ky) * kw + kx] = size;
                     }
                 }
             }
         }
+    }
+
+    /// dW by the definition (sum over images and output pixels of dY x the input under the
+    /// tap), and for each entry the sum of the terms' magnitudes, which bounds f32 rounding.
+    fn reference(&self, xs: &[f32], gs: &[f32]) -> (Vec<f64>, Vec<f64>) {
+        let mut dw = vec![0.0f64; self.w_dims().iter().product()];
+        let mut magnitude = dw.clone();
+        self.each_tap(|xi, wi, yi| {
+            let (xv, gv) = (xs[xi], gs[yi]);
+            dw[wi] += f64::from(xv) * f64::from(gv);
+            magnitude[wi] += f64::from(xv * gv).abs();
+        });
         (dw, magnitude)
     }
 
@@ -452,35 +459,11 @@ fn autodiff_weight_gradient_is_the_definition_and_repeatable() {
 impl ConvCase {
     /// y = conv2d(x, w) + bias by the definition.
     fn forward_reference(&self, xs: &[f32], ws: &[f32], bias: &[f32]) -> Vec<f64> {
-        let [h, w] = self.size;
-        let [ho, wo] = self.output();
-        let (ci_g, co_g) = (self.c_in / self.groups, self.c_out / self.groups);
-        let [kh, kw] = self.kernel;
-        let mut y = vec![0.0f64; self.batch * self.c_out * ho * wo];
-        for n in 0..self.batch {
-            for o in 0..self.c_out {
-                let group = o / co_g;
-                for oy in 0..ho {
-                    for ox in 0..wo {
-                        let mut sum = f64::from(bias[o]);
-                        for i in 0..ci_g {
-                            for ky in 0..kh {
-                                for kx in 0..kw {
-                                    let Some((iy, ix)) = self.tap(oy, ox, ky, kx) else {
-                                        continue;
-                                    };
-                                    let c = group * ci_g + i;
-                                    let xv = xs[((n * self.c_in + c) * h + iy) * w + ix];
-                                    let wv = ws[((o * ci_g + i) * kh + ky) * kw + kx];
-                                    sum += f64::from(xv) * f64::from(wv);
-                                }
-                            }
-                        }
-                        y[((n * self.c_out + o) * ho + oy) * wo + ox] = sum;
-                    }
-                }
-            }
-        }
+        let [_, c_out, ho, wo] = self.y_dims();
+        let mut y: Vec<f64> = (0..self.batch * c_out * ho * wo)
+            .map(|yi| f64::from(bias[yi / (ho * wo) % c_out]))
+            .collect();
+        self.each_tap(|xi, wi, yi| y[yi] += f64::from(xs[xi]) * f64::from(ws[wi]));
         y
     }
 }
@@ -601,33 +584,8 @@ impl ConvCase {
     /// dx of sum(r x conv2d(x, w)) by the definition: every tap's weight times the output
     /// gradient, added at the input pixel under the tap.
     fn input_gradient_reference(&self, ws: &[f32], rs: &[f32]) -> Vec<f64> {
-        let [h, w] = self.size;
-        let [ho, wo] = self.output();
-        let (ci_g, co_g) = (self.c_in / self.groups, self.c_out / self.groups);
-        let [kh, kw] = self.kernel;
-        let mut dx = vec![0.0f64; self.batch * self.c_in * h * w];
-        for n in 0..self.batch {
-            for o in 0..self.c_out {
-                let group = o / co_g;
-                for oy in 0..ho {
-                    for ox in 0..wo {
-                        let g = f64::from(rs[((n * self.c_out + o) * ho + oy) * wo + ox]);
-                        for i in 0..ci_g {
-                            for ky in 0..kh {
-                                for kx in 0..kw {
-                                    let Some((iy, ix)) = self.tap(oy, ox, ky, kx) else {
-                                        continue;
-                                    };
-                                    let c = group * ci_g + i;
-                                    let wv = f64::from(ws[((o * ci_g + i) * kh + ky) * kw + kx]);
-                                    dx[((n * self.c_in + c) * h + iy) * w + ix] += g * wv;
-                                }
-                            }
-                        }
-                    }
-                }
-            }
-        }
+        let mut dx = vec![0.0f64; self.x_dims().iter().product()];
+        self.each_tap(|xi, wi, yi| dx[xi] += f64::from(rs[yi]) * f64::from(ws[wi]));
         dx
     }
 }
