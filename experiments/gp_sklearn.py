@@ -3,6 +3,8 @@
 
   python3 experiments/gp_sklearn.py reference   # writes crates/gp-baseline/tests/data/sklearn_gp.json
   python3 experiments/gp_sklearn.py bench       # times sklearn, then the Rust criterion bench, same run
+  python3 experiments/gp_sklearn.py peer N SIZE RUNS   # one JSON line: sklearn's time and error
+                                                       # (what `cargo xtask bench` runs)
 
 Needs `pip install scikit-learn numpy`. The test suite reads the committed JSON; only this script
 needs Python. Both sides build the benchmark case from the same closed-form generator
@@ -41,6 +43,13 @@ def bench_case(n, size):
         pts.append([(px + 0.5) * GSD, (py + 0.5) * GSD])
         vals.append(base + smooth + noise)
     return np.array(pts), np.array(vals)
+
+
+def truth(size):
+    """The case's true map (`bench_truth` in the gp-baseline crate), [row, col]."""
+    py, px = np.mgrid[0:size, 0:size]
+    base = np.array([117.0, 185.0, 250.0])[(px // 64 + py // 64) % 3]
+    return base + 10.0 * np.sin(px / 17.0) * np.cos(py / 23.0)
 
 
 def sk_kernel(kind, s2, ell, noise, fixed):
@@ -84,8 +93,9 @@ def reference():
     print("wrote", path)
 
 
-def bench():
-    n, size = 1000, 256
+def timed_fit_predict(n, size, runs):
+    """Best of `runs` fits (n_restarts_optimizer=1, as the crate's default of one restart) and
+    mean + std predictions at every pixel; the fit's LML and the mean map's MARE."""
     x, y = bench_case(n, size)
     ym = y - y.mean()
     var, extent = ym.var(), np.ptp(x, axis=0).max()
@@ -101,13 +111,29 @@ def bench():
         t1 = time.perf_counter()
         mean, std = gp.predict(grid, return_std=True)
         t2 = time.perf_counter()
-        return t1 - t0, t2 - t1, gp.log_marginal_likelihood_value_
+        return t1 - t0, t2 - t1, gp.log_marginal_likelihood_value_, mean
 
-    runs = [run() for _ in range(3)]
-    fit_s = min(r[0] for r in runs)
-    pred_s = min(r[1] for r in runs)
+    results = [run() for _ in range(runs)]
+    fit_s = min(r[0] for r in results)
+    pred_s = min(r[1] for r in results)
+    t = truth(size).ravel()
+    mare = float(np.mean(np.abs(results[0][3] + y.mean() - t) / t))
+    return fit_s, pred_s, results[0][2], mare
+
+
+def peer():
+    n, size, runs = (int(v) for v in sys.argv[2:5])
+    fit_s, pred_s, lml, mare = timed_fit_predict(n, size, runs)
+    print(json.dumps({"sklearn": sklearn.__version__, "numpy": np.__version__, "n": n,
+                      "size": size, "fit_s": fit_s, "predict_s": pred_s, "lml": lml,
+                      "mare": mare}))
+
+
+def bench():
+    n, size = 1000, 256
+    fit_s, pred_s, lml, _ = timed_fit_predict(n, size, 3)
     print(f"scikit-learn {sklearn.__version__}: fit {fit_s:.3f} s, predict (mean+std) {pred_s:.3f} s, "
-          f"lml {runs[0][2]:.3f}")
+          f"lml {lml:.3f}")
     subprocess.run(["cargo", "bench", "--profile", "dev", "-p", "energymap-gp-baseline", "--bench", "gp",
                     "--", "exact_n1000"], cwd=ROOT, check=True)
     est = os.path.join(ROOT, "target/criterion/gp/exact_n1000_fit_predict_256/new/estimates.json")
@@ -117,7 +143,7 @@ def bench():
         ours = json.load(f)
     res = {"sklearn": sklearn.__version__, "n": n, "size": size,
            "sklearn_fit_s": fit_s, "sklearn_predict_s": pred_s,
-           "sklearn_total_s": fit_s + pred_s, "sklearn_lml": runs[0][2],
+           "sklearn_total_s": fit_s + pred_s, "sklearn_lml": lml,
            "energymap_total_s": rust_s, "energymap_fit_s": ours["fit_s"],
            "energymap_predict_s": ours["predict_s"], "energymap_lml": ours["lml"], "speedup": (fit_s + pred_s) / rust_s}
     out = os.path.join(ROOT, "target/criterion/gp_vs_sklearn.json")
@@ -127,4 +153,4 @@ def bench():
 
 
 if __name__ == "__main__":
-    {"reference": reference, "bench": bench}[sys.argv[1] if len(sys.argv) > 1 else "reference"]()
+    {"reference": reference, "bench": bench, "peer": peer}[sys.argv[1] if len(sys.argv) > 1 else "reference"]()

@@ -1,10 +1,11 @@
-//! `cargo xtask bench`: the U-Net's training and inference speed beside PyTorch's, in one run
-//! on this machine, on its own encoder and on EfficientNet-Lite0. PyTorch runs first
-//! (`experiments/unet_torch.py` and `experiments/efficientnet_torch.py bench`, the same
-//! architectures),
-//! installed from PyPI into a virtual environment under the target folder when the machine's
-//! Python lacks it; then burn. Writes `experiments/results/speed.{md,json}` and the speed
-//! table of docs/performance.md.
+//! `cargo xtask bench`: energymap beside the tools a user would compare it with, each pair in
+//! one run on this machine. The U-Net's training and inference speed beside PyTorch's, on its
+//! own encoder and on EfficientNet-Lite0: PyTorch runs first (`experiments/unet_torch.py` and
+//! `experiments/efficientnet_torch.py bench`, the same architectures), installed from PyPI
+//! into a virtual environment under the target folder when the machine's Python lacks it; then
+//! burn. The planner end to end beside scikit-image, and the GP beside scikit-learn
+//! ([`crate::peer_bench`]). Writes `experiments/results/bench.{md,json}` and the tables of
+//! docs/performance.md.
 
 use std::fs;
 use std::path::{Path, PathBuf};
@@ -16,6 +17,16 @@ use serde::{Deserialize, Serialize};
 
 #[derive(clap::Args)]
 pub struct Args {
+    /// Which pairs to run: unet (beside PyTorch), planner (beside scikit-image), gp (beside
+    /// scikit-learn).
+    #[arg(long, value_delimiter = ',', default_value = "unet,planner,gp")]
+    suites: Vec<Suite>,
+    /// Map sides (px) of the planner pair.
+    #[arg(long, value_delimiter = ',', default_value = "4096,8192")]
+    planner_sizes: Vec<usize>,
+    /// Runs of each planner and GP measurement; the best counts.
+    #[arg(long, default_value_t = 2)]
+    runs: usize,
     /// U-Net widths (channels of the first level).
     #[arg(long, value_delimiter = ',', default_value = "16,32")]
     widths: Vec<usize>,
@@ -37,13 +48,83 @@ pub struct Args {
     no_readme: bool,
 }
 
-/// Markers around the generated table in docs/performance.md.
+#[derive(Clone, Copy, PartialEq, clap::ValueEnum)]
+enum Suite {
+    Unet,
+    Planner,
+    Gp,
+}
+
+/// Markers around the generated tables in docs/performance.md.
 const BEGIN: &str = "<!-- speed table: cargo xtask bench -->";
 const END: &str = "<!-- end of speed table -->";
+const PEERS_BEGIN: &str = "<!-- peers table: cargo xtask bench -->";
+const PEERS_END: &str = "<!-- end of peers table -->";
+/// The GP pair's case: the reference's n = 1,000 measurements on a 256 px map.
+const GP_CASE: (usize, usize) = (1000, 256);
 const BATCH: usize = 4;
 const SIZE: usize = 256;
 
 pub fn run(args: &Args, root: &Path) -> Result<()> {
+    if args.planner_sizes.iter().any(|&s| s < 16) || args.runs == 0 {
+        bail!("--planner-sizes takes sides of at least 16 px, --runs at least 1");
+    }
+    let unet = if args.suites.contains(&Suite::Unet) {
+        Some(unet(args, root)?)
+    } else {
+        None
+    };
+    let planner = if args.suites.contains(&Suite::Planner) {
+        crate::peer_bench::planner(root, &args.planner_sizes, args.runs)?
+    } else {
+        Vec::new()
+    };
+    let gp = if args.suites.contains(&Suite::Gp) {
+        Some(crate::peer_bench::gp(
+            root, GP_CASE.0, GP_CASE.1, args.runs,
+        )?)
+    } else {
+        None
+    };
+    let peers = crate::peer_bench::markdown(&planner, gp.as_ref());
+    let machine = format!(
+        "On {}, in one run of `cargo xtask bench`.\n\n",
+        machine_line()
+    );
+    let mut text = machine.clone();
+    if let Some(r) = &unet {
+        text.push_str(&r.markdown());
+        text.push('\n');
+    }
+    text.push_str(&peers);
+    let dir = root.join("experiments/results");
+    energymap_formats::io::write_text(&dir.join("bench.md"), &text)?;
+    let json = serde_json::json!({
+        "machine": Machine::detect(),
+        "unet": unet,
+        "planner": planner,
+        "gp": gp,
+    });
+    energymap_formats::io::write_text(
+        &dir.join("bench.json"),
+        &serde_json::to_string_pretty(&json)?,
+    )?;
+    println!("{text}");
+    if !args.no_readme {
+        let doc = root.join("docs/performance.md");
+        if let Some(r) = &unet {
+            update_readme(&doc, &r.markdown())?;
+        }
+        if !peers.is_empty() {
+            replace_between(&doc, PEERS_BEGIN, PEERS_END, &format!("{machine}{peers}"))?;
+        }
+        println!("docs/performance.md: the tables of this run replaced");
+    }
+    Ok(())
+}
+
+/// The U-Net pair: PyTorch, then burn, at each width and encoder.
+fn unet(args: &Args, root: &Path) -> Result<Report> {
     if args.widths.is_empty() || args.widths.iter().any(|&w| w == 0 || w > 256) {
         bail!("--widths takes widths from 1 to 256");
     }
@@ -85,26 +166,12 @@ pub fn run(args: &Args, root: &Path) -> Result<()> {
             });
         }
     }
-    let machine = Machine::detect();
-    let report = Report {
+    Ok(Report {
         torch_version: torch_version.0,
         threads: torch_version.1,
-        machine,
+        machine: Machine::detect(),
         rows,
-    };
-    let table = report.markdown();
-    let dir = root.join("experiments/results");
-    energymap_formats::io::write_text(&dir.join("speed.md"), &table)?;
-    energymap_formats::io::write_text(
-        &dir.join("speed.json"),
-        &serde_json::to_string_pretty(&report)?,
-    )?;
-    println!("{table}");
-    if !args.no_readme {
-        update_readme(&root.join("docs/performance.md"), &table)?;
-        println!("docs/performance.md: speed table replaced");
-    }
-    Ok(())
+    })
 }
 
 #[derive(Serialize)]
@@ -260,9 +327,9 @@ fn torch_python(given: Option<&Path>, root: &Path) -> Result<PathBuf> {
         return Ok(python);
     }
     eprintln!("PyTorch missing: installing it into {}", venv.display());
-    status(Command::new("python3").arg("-m").arg("venv").arg(&venv))?;
+    crate::process::status(Command::new("python3").arg("-m").arg("venv").arg(&venv))?;
     let pip = |extra: &[&str]| {
-        status(
+        crate::process::status(
             Command::new(&python)
                 .args(["-m", "pip", "install", "--quiet", "torch"])
                 .args(extra),
@@ -325,7 +392,7 @@ fn run_torch(
                 .arg("bench")
         }
     };
-    status(
+    crate::process::status(
         command
             .args(widths.iter().map(|w| w.to_string()))
             .env("THREADS", threads.to_string())
@@ -345,17 +412,9 @@ fn ensure_module(python: &Path, module: &str, package: &str) -> Result<()> {
         .is_ok_and(|o| o.status.success());
     if !imports {
         eprintln!("{module} missing: installing {package}");
-        status(Command::new(python).args(["-m", "pip", "install", "--quiet", package]))?;
-    }
-    Ok(())
-}
-
-fn status(cmd: &mut Command) -> Result<()> {
-    let s = cmd
-        .status()
-        .with_context(|| format!("running {:?}", cmd.get_program()))?;
-    if !s.success() {
-        bail!("{:?} failed ({s})", cmd.get_program());
+        crate::process::status(
+            Command::new(python).args(["-m", "pip", "install", "--quiet", package]),
+        )?;
     }
     Ok(())
 }

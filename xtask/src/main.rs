@@ -1,5 +1,5 @@
 //! Project tasks: `cargo xtask reproduce` (the study), `cargo xtask bench` (speed beside
-//! PyTorch), `cargo xtask hygiene` (the sources' shape), `cargo xtask samples` (the scene
+//! the peers), `cargo xtask hygiene` (the sources' shape), `cargo xtask samples` (the scene
 //! pictures) and `cargo xtask vendor` (the patched
 //! burn-flex). A thin layer over the library
 //! crates.
@@ -8,6 +8,8 @@ mod bench;
 mod field_run;
 mod hygiene;
 mod orthophoto;
+mod peer_bench;
+mod process;
 mod reproduce;
 mod ros_bench;
 mod suggest_bench;
@@ -32,8 +34,10 @@ struct Cli {
 enum Command {
     /// Regenerate the study's tables and figures into experiments/results/<profile>/.
     Reproduce(reproduce::Args),
-    /// Time training and inference of the U-Net beside PyTorch's, in one run; writes
-    /// experiments/results/speed.{md,json} and the speed table of docs/performance.md.
+    /// energymap beside its peers, each pair in one run: the U-Net's training and inference
+    /// beside PyTorch's, the planner end to end beside scikit-image, the GP beside
+    /// scikit-learn; writes experiments/results/bench.{md,json} and the tables of
+    /// docs/performance.md.
     Bench(bench::Args),
     /// Predict an orthophoto too large to hold (32,768 px square by default) from a tiled
     /// GeoTIFF into a tiled GeoTIFF map; writes its time and peak memory to

@@ -15,11 +15,13 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Instant;
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Result, bail};
 use energymap_geo::MapLayout;
 use energymap_model::{EnergyNet, UNetConfig};
 use energymap_ros::cdr::CdrWriter;
 use serde_json::{Value, json};
+
+use crate::process::{energymap_binary, timed};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -128,42 +130,6 @@ pub fn run(args: &Args, root: &Path) -> Result<()> {
     crate::bench::replace_between(&root.join("docs/ros.md"), BEGIN, END, &table(&value))?;
     println!("wrote experiments/results/ros_bench.json and the table in docs/ros.md");
     Ok(())
-}
-
-/// The built `energymap` beside this xtask (same profile, same target folder), built first.
-pub(crate) fn energymap_binary(root: &Path) -> Result<PathBuf> {
-    let status = Command::new(env!("CARGO"))
-        .args(["build", "-q", "-p", "energymap-cli"])
-        .current_dir(root)
-        .status()?;
-    if !status.success() {
-        bail!("cargo build -p energymap-cli failed");
-    }
-    let exe = std::env::current_exe()?;
-    Ok(exe.with_file_name("energymap"))
-}
-
-/// Wall seconds and peak resident memory (MiB) of one run, by GNU time.
-pub(crate) fn timed(bin: &Path, args: &[&str]) -> Result<(f64, f64)> {
-    let out = Command::new("/usr/bin/time")
-        .args(["-f", "TIME %e %M"])
-        .arg(bin)
-        .args(args)
-        .output()
-        .context("/usr/bin/time (Debian's time package)")?;
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    if !out.status.success() {
-        bail!("energymap {}: {stderr}", args.join(" "));
-    }
-    let line = stderr
-        .lines()
-        .rfind(|l| l.starts_with("TIME "))
-        .context("no figures from /usr/bin/time")?;
-    let v: Vec<f64> = line[5..]
-        .split_whitespace()
-        .filter_map(|s| s.parse().ok())
-        .collect();
-    Ok((v[0], v[1] / 1024.0))
 }
 
 /// An hour-style drive of `minutes` at 50 Hz as an MCAP recording (zstd chunks, odometry 5 ms

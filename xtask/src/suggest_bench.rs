@@ -46,7 +46,7 @@ pub fn run(args: &Args, root: &Path) -> Result<()> {
     }
     let work = root.join(&args.work);
     std::fs::create_dir_all(&work)?;
-    let bin = crate::ros_bench::energymap_binary(root)?;
+    let bin = crate::process::energymap_binary(root)?;
     let (image, measurements, from) = write_site(&work, args.side)?;
     let s = |p: &Path| p.display().to_string();
     let (model_s, image_s, m_s) = (s(&model), s(&image), s(&measurements));
@@ -87,7 +87,7 @@ pub fn run(args: &Args, root: &Path) -> Result<()> {
     let mut rows = Vec::new();
     let mut time = |name: &str, argv: &[String]| -> Result<()> {
         let refs: Vec<&str> = argv.iter().map(String::as_str).collect();
-        let (secs, mib) = crate::ros_bench::timed(&bin, &refs)?;
+        let (secs, mib) = crate::process::timed(&bin, &refs)?;
         println!("{name}: {secs:.2} s, {mib:.0} MiB peak");
         rows.push(json!({ "run": name, "seconds": secs, "peak_mib": mib }));
         Ok(())

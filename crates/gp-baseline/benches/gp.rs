@@ -21,26 +21,9 @@ use rand_chacha::ChaCha8Rng;
 
 const GSD: f64 = 0.1;
 
-/// The case of `experiments/gp_sklearn.py` (`bench_case`): `n` pixels of a `size`-square map on
-/// the R2 low-discrepancy sequence; piecewise-constant classes plus a smooth term and a
-/// deterministic pseudo-noise.
+/// The case of `experiments/gp_sklearn.py` (`bench_case`), from the library.
 fn bench_case(n: usize, size: usize) -> Observations {
-    let g = 1.324_717_957_244_746_f64;
-    let (a1, a2) = (1.0 / g, 1.0 / (g * g));
-    let (points, values) = (0..n)
-        .map(|i| {
-            let k = (i + 1) as f64;
-            let px = (((0.5 + a1 * k) % 1.0) * size as f64).floor();
-            let py = (((0.5 + a2 * k) % 1.0) * size as f64).floor();
-            let class = ((px as usize / 64) + (py as usize / 64)) % 3;
-            let base = [117.0, 185.0, 250.0][class];
-            let smooth = 10.0 * (px / 17.0).sin() * (py / 23.0).cos();
-            let h = (i as f64 * 12.9898).sin() * 43758.5453;
-            let noise = 3.0 * ((h - h.floor()) - 0.5);
-            ([(px + 0.5) * GSD, (py + 0.5) * GSD], base + smooth + noise)
-        })
-        .unzip();
-    Observations::new(points, values).expect("finite case")
+    energymap_gp_baseline::bench_case(n, size, GSD).expect("finite case")
 }
 
 fn fit(obs: &Observations) -> GpParams {

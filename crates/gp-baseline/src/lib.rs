@@ -9,6 +9,7 @@
 //! - [`reconstruct`]: measurements in, map out, choosing exact or sparse by size.
 //! - [`compare_sampling`]: the reference's comparison, 1 % uniform samples against transects.
 
+mod bench_case;
 mod compare;
 mod cross;
 mod error;
@@ -19,6 +20,7 @@ mod posterior;
 mod reconstruct;
 mod sparse;
 
+pub use bench_case::{bench_case, bench_truth};
 pub use compare::{
     CompareOptions, Sampling, SamplingCase, SamplingComparison, SamplingResult, compare_sampling,
 };

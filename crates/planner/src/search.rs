@@ -64,7 +64,7 @@ impl CostMap {
     ) -> Result<PlannedPath, PlanError> {
         let s = self.endpoint(Endpoint::Start, start)?;
         let g = self.endpoint(Endpoint::Goal, goal)?;
-        let run = shortest_search(self, s, g, |i| self.octile_m(self.cell(i), goal));
+        let run = shortest_search(self, s, g, goal);
         self.finish(run, start, goal)
     }
 
@@ -159,7 +159,7 @@ impl CostField {
     pub fn memory_bytes(&self) -> usize {
         self.dist.len() * std::mem::size_of::<f64>()
             + self.parent.len()
-            + self.heap_peak * std::mem::size_of::<Reverse<(u64, usize)>>()
+            + self.heap_peak * Frontier::<u64>::ENTRY_BYTES
     }
 }
 
@@ -184,15 +184,15 @@ pub(crate) fn search(
     let n = map.cells();
     let mut dist = vec![f64::INFINITY; n];
     let mut parent = vec![NO_PARENT; n];
-    let mut heap = BinaryHeap::new();
+    let mut heap = Frontier::new();
     let mut heap_peak = 0;
     let mut expanded = 0;
     dist[source] = 0.0;
-    heap.push(Reverse((heuristic(source).to_bits(), source)));
-    while let Some(Reverse((key, i))) = heap.pop() {
+    heap.push(heuristic(source).to_bits(), source);
+    while let Some((key, i)) = heap.pop() {
         let g = dist[i];
         if key > (g + heuristic(i)).to_bits() {
-            continue; // stale entry
+            continue; // stale entry: a shorter way in was found after this one was pushed
         }
         expanded += 1;
         if Some(i) == target {
@@ -204,7 +204,7 @@ pub(crate) fn search(
             if cand < dist[j] {
                 dist[j] = cand;
                 parent[j] = d as u8;
-                heap.push(Reverse(((cand + heuristic(j)).to_bits(), j)));
+                heap.push((cand + heuristic(j)).to_bits(), j);
             }
         }
         heap_peak = heap_peak.max(heap.len());
@@ -217,50 +217,105 @@ pub(crate) fn search(
     }
 }
 
-/// A* on length with energy as the tie-break: a node's parent is the least-energy one among
-/// predecessors giving (to a relative 1e-12) the same shortest length.
-fn shortest_search(
-    map: &CostMap,
-    source: usize,
-    target: usize,
-    heuristic: impl Fn(usize) -> f64,
-) -> Run {
+/// A* on length with energy as the tie-break, both exact: a path's length is counted in
+/// straight and diagonal steps, so equally short paths have bit-equal lengths (a + b sqrt 2
+/// takes one value per count), and the queue orders nodes by (length + octile heuristic,
+/// energy). That order settles each node once with its least-energy shortest path, where a
+/// float length with a tolerance would re-expand nodes each time a tie lowered their energy.
+fn shortest_search(map: &CostMap, source: usize, target: usize, goal: (usize, usize)) -> Run {
     let n = map.cells();
-    let mut len = vec![f64::INFINITY; n];
+    let mut steps = vec![u64::MAX; n];
     let mut energy = vec![f64::INFINITY; n];
     let mut parent = vec![NO_PARENT; n];
-    let mut heap = BinaryHeap::new();
+    let mut closed = vec![false; n];
+    let mut heap = Frontier::new();
     let (mut heap_peak, mut expanded) = (0, 0);
-    len[source] = 0.0;
+    let key = |i: usize, counts: u64, e: f64| {
+        let (hx, hy) = map.cell(i);
+        let (dx, dy) = (hx.abs_diff(goal.0) as u64, hy.abs_diff(goal.1) as u64);
+        let to_go = ((dx.max(dy) - dx.min(dy)) << 32) + dx.min(dy);
+        (length_px(counts + to_go).to_bits(), e.to_bits())
+    };
+    steps[source] = 0;
     energy[source] = 0.0;
-    heap.push(Reverse((heuristic(source).to_bits(), source)));
-    while let Some(Reverse((key, i))) = heap.pop() {
-        if key > (len[i] + heuristic(i)).to_bits() {
-            continue; // stale entry
+    heap.push(key(source, 0, 0.0), source);
+    while let Some((_, i)) = heap.pop() {
+        if std::mem::replace(&mut closed[i], true) {
+            continue; // settled already: a later entry of a node whose label improved
         }
         expanded += 1;
         if i == target {
             break;
         }
-        for (d, step_px) in STEP_PX.iter().enumerate() {
+        for (d, &step_px) in STEP_PX.iter().enumerate() {
             let Some(j) = map.step(i, d) else { continue };
-            let l = len[i] + step_px * map.gsd_m;
+            let counts = steps[i] + if step_px == 1.0 { 1 << 32 } else { 1 };
             let e = energy[i] + map.step_energy(i, j, d);
-            let tie = (l - len[j]).abs() <= 1e-12 * l;
-            if (l < len[j] && !tie) || (tie && e < energy[j]) {
-                len[j] = l.min(len[j]);
+            let (l, lj) = (length_px(counts), length_px(steps[j]));
+            if !closed[j] && (l < lj || (counts == steps[j] && e < energy[j])) {
+                steps[j] = counts;
                 energy[j] = e;
                 parent[j] = d as u8;
-                heap.push(Reverse(((len[j] + heuristic(j)).to_bits(), j)));
+                heap.push(key(j, counts, e), j);
             }
         }
         heap_peak = heap_peak.max(heap.len());
     }
+    let dist = steps
+        .into_iter()
+        .map(|c| {
+            if c == u64::MAX {
+                f64::INFINITY
+            } else {
+                length_px(c) * map.gsd_m
+            }
+        })
+        .collect();
     Run {
-        dist: len,
+        dist,
         parent,
         heap_peak,
         expanded,
+    }
+}
+
+/// The length (px) of `counts` steps: straight ones in the high 32 bits, diagonal ones in the
+/// low; `u64::MAX` (unreached) is infinite.
+fn length_px(counts: u64) -> f64 {
+    if counts == u64::MAX {
+        return f64::INFINITY;
+    }
+    (counts >> 32) as f64 + (counts & u64::from(u32::MAX)) as f64 * std::f64::consts::SQRT_2
+}
+
+/// The open set of a search: a binary heap of (key, node), least key first (ties to the
+/// lower node, so the order is deterministic). Keys are non-negative f64s as bit patterns,
+/// which order the same way, or tuples of them.
+pub(crate) struct Frontier<K: Ord + Copy> {
+    heap: BinaryHeap<Reverse<(K, usize)>>,
+}
+
+impl<K: Ord + Copy> Frontier<K> {
+    /// Bytes one entry takes, for the memory figures.
+    pub(crate) const ENTRY_BYTES: usize = std::mem::size_of::<Reverse<(K, usize)>>();
+
+    pub(crate) fn new() -> Self {
+        Self {
+            heap: BinaryHeap::new(),
+        }
+    }
+
+    pub(crate) fn push(&mut self, key: K, node: usize) {
+        self.heap.push(Reverse((key, node)));
+    }
+
+    /// The entry of least key.
+    pub(crate) fn pop(&mut self) -> Option<(K, usize)> {
+        self.heap.pop().map(|Reverse(entry)| entry)
+    }
+
+    pub(crate) fn len(&self) -> usize {
+        self.heap.len()
     }
 }
 

@@ -26,8 +26,9 @@ fn open_cells(g: &Grid<f32>) -> Vec<(usize, usize)> {
         .collect()
 }
 
-/// Bellman-Ford over the same graph, written independently of the planner.
-fn bellman_ford(g: &Grid<f32>, gsd: f64, start: (usize, usize)) -> Vec<f64> {
+/// The graph's edges as (from, to, straight?, energy J), row-major cells, written
+/// independently of the planner.
+fn edges(g: &Grid<f32>, gsd: f64) -> Vec<(usize, usize, bool, f64)> {
     let (w, h) = (g.width() as i64, g.height() as i64);
     let ok = |x: i64, y: i64| {
         x >= 0 && y >= 0 && x < w && y < h && g.get(x as usize, y as usize).is_finite()
@@ -51,16 +52,23 @@ fn bellman_ford(g: &Grid<f32>, gsd: f64, start: (usize, usize)) -> Vec<f64> {
                     let e = 0.5
                         * (*g.get(x as usize, y as usize) as f64
                             + *g.get(nx as usize, ny as usize) as f64);
-                    edges.push(((y * w + x) as usize, (ny * w + nx) as usize, len * e));
+                    let (from, to) = ((y * w + x) as usize, (ny * w + nx) as usize);
+                    edges.push((from, to, dx == 0 || dy == 0, len * e));
                 }
             }
         }
     }
-    let mut dist = vec![f64::INFINITY; (w * h) as usize];
-    dist[start.1 * w as usize + start.0] = 0.0;
+    edges
+}
+
+/// Bellman-Ford on energy over the same graph.
+fn bellman_ford(g: &Grid<f32>, gsd: f64, start: (usize, usize)) -> Vec<f64> {
+    let edges = edges(g, gsd);
+    let mut dist = vec![f64::INFINITY; g.width() * g.height()];
+    dist[start.1 * g.width() + start.0] = 0.0;
     for _ in 0..dist.len() {
         let mut changed = false;
-        for &(a, b, c) in &edges {
+        for &(a, b, _, c) in &edges {
             if dist[a] + c < dist[b] - 1e-12 {
                 dist[b] = dist[a] + c;
                 changed = true;
@@ -71,6 +79,45 @@ fn bellman_ford(g: &Grid<f32>, gsd: f64, start: (usize, usize)) -> Vec<f64> {
         }
     }
     dist
+}
+
+/// Bellman-Ford on (length, energy) in that order: per cell the straight and diagonal steps of
+/// its shortest paths and the least energy among them.
+fn shortest_then_cheapest(
+    g: &Grid<f32>,
+    gsd: f64,
+    start: (usize, usize),
+) -> Vec<Option<(u64, u64, f64)>> {
+    let edges = edges(g, gsd);
+    let length = |(s, d, _): (u64, u64, f64)| s as f64 + d as f64 * std::f64::consts::SQRT_2;
+    let mut best: Vec<Option<(u64, u64, f64)>> = vec![None; g.width() * g.height()];
+    best[start.1 * g.width() + start.0] = Some((0, 0, 0.0));
+    for _ in 0..best.len() {
+        let mut changed = false;
+        for &(a, b, straight, c) in &edges {
+            let Some((s, d, e)) = best[a] else { continue };
+            let cand = if straight {
+                (s + 1, d, e + c)
+            } else {
+                (s, d + 1, e + c)
+            };
+            let better = match best[b] {
+                None => true,
+                Some(old) => {
+                    length(cand) < length(old) - 1e-9
+                        || ((cand.0, cand.1) == (old.0, old.1) && cand.2 < old.2 - 1e-9)
+                }
+            };
+            if better {
+                best[b] = Some(cand);
+                changed = true;
+            }
+        }
+        if !changed {
+            break;
+        }
+    }
+    best
 }
 
 fn close(a: f64, b: f64) -> bool {
@@ -160,6 +207,36 @@ proptest! {
         prop_assert!(turned.cost >= plain.cost * (1.0 - 1e-12));
         let plain_turned = map.evaluate_with_turns(&plain.path, turn).unwrap();
         prop_assert!(turned.cost <= plain_turned.energy_j * (1.0 + 1e-12));
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { rng_seed: RngSeed::Fixed(0x5407), ..ProptestConfig::with_cases(48) })]
+
+    #[test]
+    fn shortest_path_is_the_cheapest_of_the_shortest(w in 2usize..16, h in 2usize..16, blocked in 0.0f64..0.3, seed in any::<u64>(), gsd in 0.05f64..2.0, classes in any::<bool>()) {
+        // With `classes`, e takes three values only, so many shortest paths tie on energy too.
+        let mut g = random_map(w, h, blocked, seed);
+        if classes {
+            g = Grid::from_fn(w, h, |x, y| {
+                let v = *g.get(x, y);
+                if v.is_finite() { [100.0, 150.0, 200.0][(x / 3 + y / 2) % 3] } else { v }
+            });
+        }
+        let cells = open_cells(&g);
+        prop_assume!(cells.len() >= 2);
+        let map = CostMap::new(&g, gsd, Untraversable::default()).unwrap();
+        let (a, b) = (cells[seed as usize % cells.len()], cells[(seed as usize / 7) % cells.len()]);
+        let reference = shortest_then_cheapest(&g, gsd, a)[b.1 * w + b.0];
+        match (map.shortest_path(a, b), reference) {
+            (Ok(p), Some((s, d, e))) => {
+                let length = (s as f64 + d as f64 * std::f64::consts::SQRT_2) * gsd;
+                prop_assert!(close(p.stats.length_m, length), "length {} vs {length}", p.stats.length_m);
+                prop_assert!(close(p.stats.energy_j, e), "energy {} vs {e}", p.stats.energy_j);
+            }
+            (Err(PlanError::NoPath { .. }), None) => {}
+            (x, y) => prop_assert!(false, "planner {x:?} vs brute force {y:?}"),
+        }
     }
 }
 

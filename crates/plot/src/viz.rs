@@ -24,17 +24,41 @@ pub fn value_range(values: impl IntoIterator<Item = f32>) -> Option<(f32, f32)> 
         })
 }
 
-/// An energy map in colour (viridis over `[lo, hi]` J/m); NaN pixels are dark grey.
+/// An energy map in colour (viridis over `[lo, hi]` J/m); NaN pixels are dark grey. The scale
+/// is read from a table of [`LEVELS`] colours, since evaluating the spline per pixel took as
+/// long as a planner search on a large map.
 pub fn colour_map(map: &Grid<f32>, lo: f32, hi: f32) -> image::RgbImage {
+    let table: Vec<image::Rgb<u8>> = (0..LEVELS)
+        .map(|k| {
+            let c = colorous::VIRIDIS.eval_continuous(k as f64 / (LEVELS - 1) as f64);
+            image::Rgb([c.r, c.g, c.b])
+        })
+        .collect();
+    let scale = if hi > lo {
+        (LEVELS - 1) as f32 / (hi - lo)
+    } else {
+        0.0
+    };
+    let middle = if hi > lo {
+        0.0
+    } else {
+        0.5 * (LEVELS - 1) as f32
+    };
     image::RgbImage::from_fn(map.width() as u32, map.height() as u32, |x, y| {
         let v = *map.get(x as usize, y as usize);
         if v.is_finite() {
-            viridis(v, lo, hi)
+            let k = ((v - lo) * scale + middle)
+                .round()
+                .clamp(0.0, (LEVELS - 1) as f32);
+            table[k as usize]
         } else {
             image::Rgb([40, 40, 40])
         }
     })
 }
+
+/// Colours of [`colour_map`]'s scale: finer than a u8 channel's steps along viridis.
+pub const LEVELS: usize = 1024;
 
 /// The image dimmed to grey with the measured pixels drawn in colour (viridis over
 /// `[lo, hi]`), each enlarged to `dot` x `dot` pixels so one-pixel transects stay visible.

@@ -168,11 +168,28 @@ pub fn run(a: &PlanArgs) -> Result<()> {
         Search::Astar => Algorithm::AStar,
         Search::Dijkstra => Algorithm::Dijkstra,
     };
-    let shortest = map.shortest_path(start, goal)?;
+    // The baseline and the planned path are independent searches: one core each.
     let mut summary = json!({});
-    let (planned, energies) = search(a, &map, (start, goal), &shortest, algorithm, &mut summary)?;
-    let (energy, shortest_energy) =
-        energies.unwrap_or((planned.stats.energy_j, shortest.stats.energy_j));
+    let (shortest, planned) = std::thread::scope(|scope| {
+        let shortest = scope.spawn(|| map.shortest_path(start, goal));
+        let planned = search(a, &map, (start, goal), algorithm, &mut summary);
+        let shortest = shortest
+            .join()
+            .map_err(|_| anyhow::anyhow!("the shortest-path search panicked"));
+        (shortest, planned)
+    });
+    let (shortest, (planned, turn)) = (shortest??, planned?);
+    let (energy, shortest_energy) = match turn {
+        Some(turn) => {
+            let with_turns = map.evaluate_with_turns(&planned.path, turn)?;
+            let short_turns = map.evaluate_with_turns(&shortest.path, turn)?;
+            summary["turn_energy_j"] = json!(with_turns.turn_energy_j);
+            summary["shortest_turn_energy_j"] = json!(short_turns.turn_energy_j);
+            // Both paths are judged with their turns, the cost the search minimised.
+            (with_turns.energy_j, short_turns.energy_j)
+        }
+        None => (planned.stats.energy_j, shortest.stats.energy_j),
+    };
     let compared = Compared {
         length_m: planned.stats.length_m,
         energy_j: energy,
@@ -457,15 +474,15 @@ fn to_pixel(
 }
 
 /// The planned path by the flags' method (within a budget, with turns, or energy-optimal),
-/// its method's numbers added to `summary`; with turns, both paths' energies with them.
+/// its method's numbers added to `summary`; with turns, the turn cost, by which both paths
+/// are then judged.
 fn search(
     a: &PlanArgs,
     map: &CostMap,
     (start, goal): ((usize, usize), (usize, usize)),
-    shortest: &PlannedPath,
     algorithm: Algorithm,
     summary: &mut serde_json::Value,
-) -> Result<(PlannedPath, Option<(f64, f64)>)> {
+) -> Result<(PlannedPath, Option<f64>)> {
     Ok(match (a.budget, a.turn_cost) {
         (Some(budget), _) => {
             let exact = match a.budget_method {
@@ -496,14 +513,8 @@ fn search(
             (b.planned, None)
         }
         (None, Some(turn)) => {
-            let p = map.energy_path_with_turns(start, goal, turn)?;
-            let with_turns = map.evaluate_with_turns(&p.path, turn)?;
-            let short_turns = map.evaluate_with_turns(&shortest.path, turn)?;
             summary["turn_cost_j"] = json!(turn);
-            summary["turn_energy_j"] = json!(with_turns.turn_energy_j);
-            summary["shortest_turn_energy_j"] = json!(short_turns.turn_energy_j);
-            // Both paths are judged with their turns, the cost the search minimised.
-            (p, Some((with_turns.energy_j, short_turns.energy_j)))
+            (map.energy_path_with_turns(start, goal, turn)?, Some(turn))
         }
         (None, None) => (map.energy_path(start, goal, algorithm)?, None),
     })
