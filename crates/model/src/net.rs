@@ -197,6 +197,8 @@ impl EnergyNet {
         let n = w * h;
         let mut e_sum = vec![0.0f32; examples.len() * n];
         let mut p_sum = e_sum.clone();
+        // The segment assignment's variance, summed over the views (a hard head's only).
+        let mut spread_sum = vec![0.0f32; examples.len() * n];
         let mut views = Vec::with_capacity(usize::from(VIEWS));
         for view in 0..VIEWS {
             let (turns, flip) = (view / 2, view % 2 == 1);
@@ -204,7 +206,8 @@ impl EnergyNet {
                 .iter()
                 .map(|ex| ex.transformed(turns, flip))
                 .collect();
-            let (e, p) = self.raw(&turned.iter().collect::<Vec<_>>(), device)?;
+            let RawOutput { e, p, spread } =
+                self.raw_with_spread(&turned.iter().collect::<Vec<_>>(), device)?;
             let (_, _, source) = crate::example::view_source(w, h, turns, flip);
             let mut placed = vec![0.0f32; e.len()];
             for k in 0..examples.len() {
@@ -213,6 +216,9 @@ impl EnergyNet {
                     e_sum[k * n + i] += v;
                     placed[k * n + i] = v;
                     p_sum[k * n + i] += p[k * n + j];
+                    if let Some(s) = &spread {
+                        spread_sum[k * n + i] += s[k * n + j];
+                    }
                 }
             }
             views.push(placed);
@@ -220,7 +226,9 @@ impl EnergyNet {
         let mean =
             |v: Vec<f32>| -> Vec<f32> { v.into_iter().map(|x| x / f32::from(VIEWS)).collect() };
         let e_mean = mean(e_sum);
-        let mut e_var = vec![0.0f32; e_mean.len()];
+        // The views' spread, and the assignment's (zero for a soft head, whose mean already
+        // mixes the segments): the variance of e over views and segments together.
+        let mut e_var = spread_sum;
         for view in &views {
             for ((var, &m), &v) in e_var.iter_mut().zip(&e_mean).zip(view) {
                 *var += (v - m) * (v - m);
@@ -240,11 +248,25 @@ impl EnergyNet {
         examples: &[&Example],
         device: &Device,
     ) -> Result<(Vec<f32>, Vec<f32>)> {
+        let raw = self.raw_with_spread(examples, device)?;
+        Ok((raw.e, raw.p))
+    }
+
+    /// [`Self::raw`], and from a head that reads each pixel's most likely segment the
+    /// variance (normalised) of the segments' values under its soft assignment.
+    fn raw_with_spread(&self, examples: &[&Example], device: &Device) -> Result<RawOutput> {
         let out = self.forward(examples, device)?;
-        let [b, _, h, w] = out.dims();
+        let [b, c, h, w] = out.dims();
         let e = out.clone().slice([0..b, 0..1, 0..h, 0..w]);
-        let p = sigmoid(out.slice([0..b, 1..2, 0..h, 0..w]));
-        Ok((to_vec(e)?, to_vec(p)?))
+        let p = sigmoid(out.clone().slice([0..b, 1..2, 0..h, 0..w]));
+        let spread = (c > 2)
+            .then(|| to_vec(out.slice([0..b, 2..3, 0..h, 0..w])))
+            .transpose()?;
+        Ok(RawOutput {
+            e: to_vec(e)?,
+            p: to_vec(p)?,
+            spread,
+        })
     }
 
     /// Whether every weight is a finite number.
@@ -285,10 +307,19 @@ pub fn encoder_change(before: &EnergyNet, after: &EnergyNet) -> (f32, f32) {
 pub struct UncertainMap {
     /// e (J/m), the mean over the 8 views, priced as [`EnergyNet::predict`] prices it.
     pub map: Grid<f32>,
-    /// Standard deviation of e over the 8 views (J/m).
+    /// Standard deviation of e over the 8 views (J/m); for a head that reads each pixel's most
+    /// likely segment, over the views and the soft assignment's segments together.
     pub spread: Grid<f32>,
     /// Mean probability over the views that the pixel is untraversable.
     pub untraversable: Grid<f32>,
+}
+
+/// The network's output on a batch, image after image, row-major: normalised e, the
+/// untraversable probability and, from a hard pooled head, the assignment's variance.
+struct RawOutput {
+    e: Vec<f32>,
+    p: Vec<f32>,
+    spread: Option<Vec<f32>>,
 }
 
 /// Per-pixel moments over the 8 views of a batch, image after image, row-major.

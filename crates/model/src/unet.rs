@@ -353,14 +353,15 @@ impl UNet {
             None => (out, None),
             Some(m) => {
                 let assign = softmax(out.clone().slice([0..b, 2..2 + SEGMENTS, 0..h, 0..w]), 1);
-                let weights = match (self.hard, training) {
-                    (false, _) => assign.clone(),
-                    (true, false) => most_likely(assign.clone()),
-                    (true, true) => {
-                        most_likely(assign.clone()) + assign.clone() - assign.clone().detach()
-                    }
+                let (weights, spread) = match (self.hard, training) {
+                    (false, _) => (assign.clone(), None),
+                    (true, false) => (most_likely(assign.clone()), Some(assign.clone())),
+                    (true, true) => (
+                        most_likely(assign.clone()) + assign.clone() - assign.clone().detach(),
+                        None,
+                    ),
                 };
-                (pooled_output(out, weights, m), Some(assign))
+                (pooled_output(out, weights, m, spread), Some(assign))
             }
         }
     }
@@ -444,11 +445,20 @@ fn most_likely(assign: Tensor<4>) -> Tensor<4> {
 }
 
 /// The pooled head's output from the head convolution's `[b, 2 + SEGMENTS, h, w]`, its
-/// segment assignment (the softmax of the segment channels) and the measurement channel
-/// `[b, 1, h, w]` (e / scale, 0 where unmeasured): per segment the assignment-weighted mean
-/// of the measurements, blended per pixel with the direct e by how much of the segment was
-/// measured.
-fn pooled_output(out: Tensor<4>, assign: Tensor<4>, measured: Tensor<4>) -> Tensor<4> {
+/// segment assignment (the softmax of the segment channels, or the most likely segment) and
+/// the measurement channel `[b, 1, h, w]` (e / scale, 0 where unmeasured): per segment the
+/// assignment-weighted mean of the measurements, blended per pixel with the direct e by how
+/// much of the segment was measured. With `spread_of` (the soft assignment, where `assign`
+/// is the most likely segment), a third channel: the variance of the segments' values under
+/// it, `sum_s a_s (v_s - e)^2`. The hard readout discards what the soft assignment says about
+/// the other segments; where a pixel's segment is in doubt (at boundaries, most of the
+/// error), this is how far its value may be off, and the uncertainty map adds it.
+fn pooled_output(
+    out: Tensor<4>,
+    assign: Tensor<4>,
+    measured: Tensor<4>,
+    spread_of: Option<Tensor<4>>,
+) -> Tensor<4> {
     let [b, _, h, w] = out.dims();
     let direct = out.clone().slice([0..b, 0..1, 0..h, 0..w]);
     let logit = out.slice([0..b, 1..2, 0..h, 0..w]);
@@ -460,9 +470,20 @@ fn pooled_output(out: Tensor<4>, assign: Tensor<4>, measured: Tensor<4>) -> Tens
     let value = total / count.clone().add_scalar(1e-6);
     let confidence = count.clone() / count.add_scalar(POOL_CONFIDENCE_PX);
     let weight = (assign.clone() * confidence.clone()).sum_dim(1);
-    let pooled = (assign * (confidence * value)).sum_dim(1);
-    let e = pooled + (weight.neg().add_scalar(1.0)) * direct;
-    Tensor::cat(vec![e, logit], 1)
+    let pooled = (assign * (confidence.clone() * value.clone())).sum_dim(1);
+    let e = pooled + (weight.neg().add_scalar(1.0)) * direct.clone();
+    let Some(soft) = spread_of else {
+        return Tensor::cat(vec![e, logit], 1);
+    };
+    // [b, SEGMENTS, h, w]: the value a pixel would take in each segment.
+    let segments = soft.dims()[1];
+    let v = (confidence.clone() * value)
+        .repeat_dim(2, h)
+        .repeat_dim(3, w)
+        + confidence.neg().add_scalar(1.0) * direct.repeat_dim(1, segments);
+    let deviation = v - e.clone().repeat_dim(1, segments);
+    let variance = (soft * deviation.powi_scalar(2)).sum_dim(1);
+    Tensor::cat(vec![e, logit, variance], 1)
 }
 
 #[cfg(test)]
@@ -537,7 +558,7 @@ mod tests {
             Tensor::<4>::from_data(TensorData::new(m, [1, 1, 1, w]), &device)
         };
         let at_15 = |assign: Tensor<4>, other: f32| {
-            let e = pooled_output(out.clone(), assign, measured(other));
+            let e = pooled_output(out.clone(), assign, measured(other), None);
             e.into_data().try_to_vec::<f32>().unwrap()[15]
         };
         let hard = most_likely(assign.clone());
@@ -548,5 +569,62 @@ mod tests {
         assert!((near - confidence).abs() < 1e-5, "{near}");
         let (near, far) = (at_15(assign.clone(), 3.0), at_15(assign, 30.0));
         assert!(far > near + 0.1, "soft: {near} -> {far}");
+    }
+
+    /// The hard readout's third channel is the variance of the segments' values under the
+    /// soft assignment, about the value read.
+    #[test]
+    fn the_hard_readout_reports_the_assignments_spread() {
+        let device = Device::flex();
+        let w = 40;
+        let mut head = vec![0.0f32; (OUTPUT_CHANNELS + SEGMENTS) * w];
+        for x in 0..w {
+            head[(OUTPUT_CHANNELS + usize::from(x >= 20)) * w + x] = 2.0;
+        }
+        let out = Tensor::<4>::from_data(
+            TensorData::new(head, [1, OUTPUT_CHANNELS + SEGMENTS, 1, w]),
+            &device,
+        );
+        let assign = softmax(
+            out.clone().slice([
+                0..1,
+                OUTPUT_CHANNELS..OUTPUT_CHANNELS + SEGMENTS,
+                0..1,
+                0..w,
+            ]),
+            1,
+        );
+        // Segment 0 measured at 1 on pixels 0-9, segment 1 at 3 on pixels 20-29.
+        let m: Vec<f32> = (0..w)
+            .map(|x| match x {
+                0..10 => 1.0,
+                20..30 => 3.0,
+                _ => 0.0,
+            })
+            .collect();
+        let measured = Tensor::<4>::from_data(TensorData::new(m, [1, 1, 1, w]), &device);
+        let result = pooled_output(
+            out.clone(),
+            most_likely(assign.clone()),
+            measured.clone(),
+            Some(assign.clone()),
+        );
+        assert_eq!(result.dims(), [1, 3, 1, w]);
+        let v = result.into_data().try_to_vec::<f32>().unwrap();
+        // Both measured segments are 10 / 14 confident; the six others fall to the direct 0.
+        // Off its own segment, a pixel's softmax weight is 1 / (e^2 + 7) on each.
+        let c = 10.0 / (10.0 + POOL_CONFIDENCE_PX);
+        let (own, other) = (c, 3.0 * c);
+        let b = 1.0 / (2.0f32.exp() + 7.0);
+        let expected = b * (other - own).powi(2) + 6.0 * b * own.powi(2);
+        assert!((v[15] - own).abs() < 1e-5, "e {}", v[15]);
+        assert!(
+            (v[2 * w + 15] - expected).abs() < 1e-4,
+            "{} vs {expected}",
+            v[2 * w + 15]
+        );
+        // The soft readout has no such channel: its value already mixes the segments.
+        let soft = pooled_output(out, assign, measured, None);
+        assert_eq!(soft.dims()[1], 2);
     }
 }

@@ -40,7 +40,8 @@ pub struct Options {
     pub force: bool,
     /// Where the networks run: `cpu` (burn's flex backend) or a device of a backend compiled in.
     pub device: String,
-    /// The networks' head, instead of the profile's.
+    /// The networks' head, instead of the profile's (late fusion's follows it but for
+    /// `fusion_ablation::late_head`).
     pub head: Option<energymap_model::Head>,
 }
 
@@ -285,6 +286,7 @@ fn open_context(
     };
     if let Some(head) = args.head {
         net_profile.net.head = head;
+        net_profile.lite_net.head = head;
     }
     let device = energymap_model::device(&args.device)?;
     let real_dir = std::env::var_os("ENERGYMAP_DUBAI_DIR")

@@ -3,7 +3,7 @@
 use crate::models::Model;
 use anyhow::Result;
 use energymap_formats::io::write_png;
-use energymap_model::{Backbone, Fusion, UNetConfig, evaluate};
+use energymap_model::{Backbone, Fusion, Head, UNetConfig, evaluate};
 use energymap_plot::viz::stacked;
 use polars::prelude::*;
 
@@ -11,17 +11,31 @@ use crate::context::*;
 use crate::figures::*;
 use crate::results::{FusionAblation, Outcome};
 
+/// The head late fusion trains with: the study's, but the soft pooled head where the study's
+/// reads the most likely segment. Trained straight through that hard readout, the late
+/// network's untraversable logit fails to learn (quick profile: 16.82 % against 3.75 % soft,
+/// 5.13 % against 3.65 % on EfficientNet-Lite0; docs/journal/2026-12-18-more-transects-worse-maps.md),
+/// and the cause is not yet found.
+pub(crate) fn late_head(head: Head) -> Head {
+    match head {
+        Head::PooledHard => Head::Pooled,
+        other => other,
+    }
+}
+
 /// Early against late fusion, same data and step budget, on either encoder.
 pub fn fusion_ablation(cx: &mut Context) -> Result<Outcome> {
     let early = cx.pretrained()?;
     let late_config = UNetConfig {
         fusion: Fusion::Late,
+        head: late_head(cx.profile.net.head),
         ..cx.profile.net.clone()
     };
     let late = cx.train_fresh(Model::Late, &late_config)?;
     let lite_early = cx.pretrained_on(Backbone::EfficientNetLite0)?;
     let lite_late_config = UNetConfig {
         fusion: Fusion::Late,
+        head: late_head(cx.profile.lite_net.head),
         ..cx.profile.lite_net.clone()
     };
     let (_, lite_late) = cx.train_lite(Model::LiteLate, &lite_late_config)?;
