@@ -154,20 +154,25 @@ pub fn markdown(planner: &[PlannerRow], gp: Option<&GpRow>) -> String {
         s.push_str(
             "Planner end to end: read the GeoTIFF map, the energy-optimal and the shortest \
              path corner to corner, waypoints, path CSV, waypoints CSV, GeoJSON and PNG. \
-             `energymap plan` timed as a whole process, scikit-image's MCP script from its \
-             first read to its last write (imports left out); best of each.\n\n\
-             | map | energymap plan | scikit-image MCP | ratio | path energy, energymap / scikit-image |\n\
-             |---|---|---|---|---|\n",
+             `energymap plan` (its default, bidirectional search) timed as a whole process, \
+             scikit-image's MCP script from its first read to its last write (imports left \
+             out); best of each. Both find the same optimal energy. The shortest paths differ \
+             by design: scikit-image lets a diagonal cut the corner of a blocked pixel, \
+             energymap does not.\n\n\
+             | map | energymap plan | scikit-image MCP | ratio | path energy, energymap / scikit-image | shortest path, energymap / scikit-image |\n\
+             |---|---|---|---|---|---|\n",
         );
         for r in planner {
             s.push_str(&format!(
-                "| {0} x {0} px | {1:.2} s | {2:.2} s | **{3:.2}x** | {4:.1} / {5:.1} J |\n",
+                "| {0} x {0} px | {1:.2} s | {2:.2} s | **{3:.2}x** | {4:.1} / {5:.1} J | {6:.2} / {7:.2} m |\n",
                 r.size,
                 r.energymap_s,
                 r.skimage_s,
                 r.skimage_s / r.energymap_s,
                 r.energy_j.0,
-                r.energy_j.1
+                r.energy_j.1,
+                r.shortest_length_m.0,
+                r.shortest_length_m.1
             ));
         }
         s.push('\n');

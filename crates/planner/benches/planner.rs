@@ -61,6 +61,7 @@ fn bench(c: &mut Criterion) {
         for (name, algo) in [
             ("path_astar", Algorithm::AStar),
             ("path_dijkstra", Algorithm::Dijkstra),
+            ("path_bidirectional", Algorithm::Bidirectional),
         ] {
             group.bench_function(name, |b| {
                 b.iter(|| black_box(map.energy_path(start, goal, algo).unwrap()))

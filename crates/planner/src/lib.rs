@@ -2,10 +2,11 @@
 //!
 //! The grid model: every traversable pixel is a node, 8-connected; a move costs its length
 //! (m) times the mean e (J/m) of the two pixels; diagonals never cut the corner of a blocked
-//! pixel. On it: Dijkstra and A* (same optimal energy), single-source cost fields, the
-//! geometric shortest path as the baseline, path evaluation on any map, energy budgets
-//! (exact and Lagrangian) and turn costs.
+//! pixel. On it: Dijkstra, A* and a bidirectional Dijkstra on two cores (same optimal energy),
+//! single-source cost fields, the geometric shortest path as the baseline, path evaluation on
+//! any map, energy budgets (exact and Lagrangian) and turn costs.
 
+mod bidirectional;
 mod budget;
 mod error;
 mod map;

@@ -17,6 +17,10 @@ pub enum Algorithm {
     /// A* with the octile distance x the map's minimum e: admissible and consistent.
     #[default]
     AStar,
+    /// Dijkstra from both ends at once, each on its own core, in lockstep rounds (the path
+    /// does not depend on the threads' timing): the same optimal energy in less wall time on
+    /// large maps.
+    Bidirectional,
 }
 
 /// Energy-to-go from one start to every pixel, with the tree to recover any path.
@@ -31,7 +35,7 @@ pub struct CostField {
     heap_peak: usize,
 }
 
-const NO_PARENT: u8 = u8::MAX;
+pub(crate) const NO_PARENT: u8 = u8::MAX;
 
 impl CostMap {
     /// The least-energy path from `start` to `goal` (pixels, x = column, y = row).
@@ -50,6 +54,7 @@ impl CostMap {
             Algorithm::AStar => search(self, s, Some(g), weight, |i| {
                 self.octile_m(self.cell(i), goal) * rate
             }),
+            Algorithm::Bidirectional => return self.bidirectional_path(s, g, (start, goal)),
         };
         self.finish(run, start, goal)
     }

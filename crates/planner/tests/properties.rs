@@ -144,10 +144,13 @@ proptest! {
                 None => prop_assert!(bf.is_infinite()),
             }
         }
+        let both = map.energy_path(a, b, Algorithm::Bidirectional);
         match (map.energy_path(a, b, Algorithm::Dijkstra), map.energy_path(a, b, Algorithm::AStar)) {
             (Ok(d), Ok(s)) => {
                 prop_assert!(close(d.cost, s.cost), "dijkstra {} vs A* {}", d.cost, s.cost);
-                for p in [&d, &s] {
+                let both = both.unwrap();
+                prop_assert!(close(d.cost, both.cost), "dijkstra {} vs bidirectional {}", d.cost, both.cost);
+                for p in [&d, &s, &both] {
                     let re = map.evaluate(&p.path).unwrap();
                     prop_assert!(close(p.cost, re.energy_j));
                     prop_assert_eq!(p.path.cells.first(), Some(&a));
@@ -162,6 +165,7 @@ proptest! {
             }
             (Err(PlanError::NoPath { .. }), Err(PlanError::NoPath { .. })) => {
                 prop_assert!(reference[b.1 * w + b.0].is_infinite());
+                prop_assert!(matches!(both, Err(PlanError::NoPath { .. })), "{both:?}");
             }
             (x, y) => prop_assert!(false, "dijkstra {x:?} vs A* {y:?}"),
         }
@@ -237,6 +241,37 @@ proptest! {
             (Err(PlanError::NoPath { .. }), None) => {}
             (x, y) => prop_assert!(false, "planner {x:?} vs brute force {y:?}"),
         }
+    }
+}
+
+/// Over many rounds of the two searches, on a map of three costs where many paths tie: the
+/// same optimal energy as Dijkstra, and the same path every time.
+#[test]
+fn bidirectional_search_is_optimal_and_deterministic() {
+    let g = random_map(220, 180, 0.1, 7);
+    let g = Grid::from_fn(220, 180, |x, y| {
+        let v = *g.get(x, y);
+        if v.is_finite() {
+            [100.0, 150.0, 200.0][(x / 9 + y / 7) % 3]
+        } else {
+            v
+        }
+    });
+    let cells = open_cells(&g);
+    let map = CostMap::new(&g, 0.1, Untraversable::default()).unwrap();
+    let (a, b) = (cells[0], cells[cells.len() - 1]);
+    let d = map.energy_path(a, b, Algorithm::Dijkstra).unwrap();
+    let first = map.energy_path(a, b, Algorithm::Bidirectional).unwrap();
+    assert!(
+        first.expanded > 2 * 8192,
+        "several rounds: {}",
+        first.expanded
+    );
+    assert!(close(d.cost, first.cost), "{} vs {}", d.cost, first.cost);
+    assert!(close(first.cost, first.stats.energy_j));
+    for _ in 0..3 {
+        let again = map.energy_path(a, b, Algorithm::Bidirectional).unwrap();
+        assert_eq!(again.path, first.path);
     }
 }
 

@@ -63,7 +63,9 @@ pub struct PlanArgs {
     /// 256x256, falling back to LARAC when the exact search grows too large).
     #[arg(long, value_enum, default_value_t = BudgetMethod::Auto)]
     budget_method: BudgetMethod,
-    #[arg(long, value_enum, default_value_t = Search::Astar)]
+    /// Search for the energy-optimal path: all three find the same optimal energy;
+    /// bidirectional searches from both ends on two cores, the fastest on large maps.
+    #[arg(long, value_enum, default_value_t = Search::Bidirectional)]
     algorithm: Search,
     /// Path CSV to write (x_m, y_m are pixel centres; x_map, y_map too on a georeferenced map);
     /// a PNG of both paths, the waypoints CSV and, on a georeferenced map, a GeoJSON of the
@@ -98,6 +100,7 @@ enum BudgetMethod {
 enum Search {
     Astar,
     Dijkstra,
+    Bidirectional,
 }
 
 /// The graph of the map under the flags (NaN blocked, or driven at `--high-cost`), and the
@@ -167,6 +170,7 @@ pub fn run(a: &PlanArgs) -> Result<()> {
     let algorithm = match a.algorithm {
         Search::Astar => Algorithm::AStar,
         Search::Dijkstra => Algorithm::Dijkstra,
+        Search::Bidirectional => Algorithm::Bidirectional,
     };
     // The baseline and the planned path are independent searches: one core each.
     let mut summary = json!({});
