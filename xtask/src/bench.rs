@@ -91,24 +91,28 @@ pub fn run(args: &Args, root: &Path) -> Result<()> {
         "On {}, in one run of `cargo xtask bench`.\n\n",
         machine_line()
     );
-    let mut text = machine.clone();
+    // Each suite's figures and table, as this run made them, and the commit they measured.
+    let commit = energymap_study::results_page::commit(root);
+    let mut suites = serde_json::Map::new();
     if let Some(r) = &unet {
-        text.push_str(&r.markdown());
-        text.push('\n');
+        suites.insert(
+            "unet".into(),
+            serde_json::json!({ "markdown": r.markdown(), "commit": commit, "report": r }),
+        );
     }
-    text.push_str(&peers);
+    if !peers.is_empty() {
+        suites.insert(
+            "peers".into(),
+            serde_json::json!({
+                "markdown": format!("{machine}{peers}"),
+                "commit": commit,
+                "planner": planner,
+                "gp": gp,
+            }),
+        );
+    }
     let dir = root.join("experiments/results");
-    energymap_formats::io::write_text(&dir.join("bench.md"), &text)?;
-    let json = serde_json::json!({
-        "machine": Machine::detect(),
-        "unet": unet,
-        "planner": planner,
-        "gp": gp,
-    });
-    energymap_formats::io::write_text(
-        &dir.join("bench.json"),
-        &serde_json::to_string_pretty(&json)?,
-    )?;
+    let text = write_results(&dir, suites)?;
     println!("{text}");
     if !args.no_readme {
         let doc = root.join("docs/performance.md");
@@ -121,6 +125,28 @@ pub fn run(args: &Args, root: &Path) -> Result<()> {
         println!("docs/performance.md: the tables of this run replaced");
     }
     Ok(())
+}
+
+/// Writes `bench.json` and `bench.md` in `dir`: the suites of this run replace their earlier
+/// figures there, and the suites it did not run keep theirs (each says the run it came from).
+/// Returns the page.
+fn write_results(dir: &Path, suites: serde_json::Map<String, serde_json::Value>) -> Result<String> {
+    let path = dir.join("bench.json");
+    let mut all: serde_json::Map<String, serde_json::Value> = fs::read_to_string(&path)
+        .ok()
+        .and_then(|t| serde_json::from_str(&t).ok())
+        .unwrap_or_default();
+    all.extend(suites);
+    let mut text = String::new();
+    for key in ["unet", "peers"] {
+        if let Some(md) = all.get(key).and_then(|s| s["markdown"].as_str()) {
+            text.push_str(md);
+            text.push('\n');
+        }
+    }
+    energymap_formats::io::write_text(&dir.join("bench.md"), &text)?;
+    energymap_formats::io::write_text(&path, &serde_json::to_string_pretty(&all)?)?;
+    Ok(text)
 }
 
 /// The U-Net pair: PyTorch, then burn, at each width and encoder.
@@ -448,6 +474,25 @@ pub(crate) fn machine_line() -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_run_of_some_suites_keeps_the_others_figures() {
+        let tmp = tempfile::tempdir().unwrap();
+        let dir = tmp.path().to_path_buf();
+        let suite = |md: &str| serde_json::json!({ "markdown": md });
+        let mut first = serde_json::Map::new();
+        first.insert("unet".into(), suite("| unet 1 |\n"));
+        first.insert("peers".into(), suite("| peers 1 |\n"));
+        write_results(&dir, first).unwrap();
+        let mut second = serde_json::Map::new();
+        second.insert("peers".into(), suite("| peers 2 |\n"));
+        let text = write_results(&dir, second).unwrap();
+        assert_eq!(text, "| unet 1 |\n\n| peers 2 |\n\n");
+        assert_eq!(fs::read_to_string(dir.join("bench.md")).unwrap(), text);
+        let json: serde_json::Value =
+            serde_json::from_str(&fs::read_to_string(dir.join("bench.json")).unwrap()).unwrap();
+        assert_eq!(json["unet"]["markdown"], "| unet 1 |\n");
+    }
 
     #[test]
     fn the_readme_table_is_replaced_between_its_markers_only() {
