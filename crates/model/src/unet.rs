@@ -527,25 +527,7 @@ mod tests {
     fn a_pixel_takes_its_own_segments_measurements_alone() {
         let device = Device::flex();
         let w = 40;
-        // Direct e 0 and logit 0; pixels 0-19 lean to segment 0, 20-39 to segment 1.
-        let mut head = vec![0.0f32; (OUTPUT_CHANNELS + SEGMENTS) * w];
-        for x in 0..w {
-            let segment = usize::from(x >= 20);
-            head[(OUTPUT_CHANNELS + segment) * w + x] = 2.0;
-        }
-        let out = Tensor::<4>::from_data(
-            TensorData::new(head, [1, OUTPUT_CHANNELS + SEGMENTS, 1, w]),
-            &device,
-        );
-        let assign = softmax(
-            out.clone().slice([
-                0..1,
-                OUTPUT_CHANNELS..OUTPUT_CHANNELS + SEGMENTS,
-                0..1,
-                0..w,
-            ]),
-            1,
-        );
+        let (out, assign) = two_segments(w, &device);
         // Pixels 0-9 measured at 1, pixels 20-29 at `other`.
         let measured = |other: f32| {
             let m: Vec<f32> = (0..w)
@@ -577,23 +559,7 @@ mod tests {
     fn the_hard_readout_reports_the_assignments_spread() {
         let device = Device::flex();
         let w = 40;
-        let mut head = vec![0.0f32; (OUTPUT_CHANNELS + SEGMENTS) * w];
-        for x in 0..w {
-            head[(OUTPUT_CHANNELS + usize::from(x >= 20)) * w + x] = 2.0;
-        }
-        let out = Tensor::<4>::from_data(
-            TensorData::new(head, [1, OUTPUT_CHANNELS + SEGMENTS, 1, w]),
-            &device,
-        );
-        let assign = softmax(
-            out.clone().slice([
-                0..1,
-                OUTPUT_CHANNELS..OUTPUT_CHANNELS + SEGMENTS,
-                0..1,
-                0..w,
-            ]),
-            1,
-        );
+        let (out, assign) = two_segments(w, &device);
         // Segment 0 measured at 1 on pixels 0-9, segment 1 at 3 on pixels 20-29.
         let m: Vec<f32> = (0..w)
             .map(|x| match x {
@@ -626,5 +592,25 @@ mod tests {
         // The soft readout has no such channel: its value already mixes the segments.
         let soft = pooled_output(out, assign, measured, None);
         assert_eq!(soft.dims()[1], 2);
+    }
+
+    /// A head output one row of `w` pixels wide: direct e 0 and logit 0, pixels left of the
+    /// middle leaning to segment 0 and the others to segment 1; and its soft assignment.
+    fn two_segments(w: usize, device: &Device) -> (Tensor<4>, Tensor<4>) {
+        let mut head = vec![0.0f32; (OUTPUT_CHANNELS + SEGMENTS) * w];
+        for x in 0..w {
+            head[(OUTPUT_CHANNELS + usize::from(x >= w / 2)) * w + x] = 2.0;
+        }
+        let out = Tensor::<4>::from_data(
+            TensorData::new(head, [1, OUTPUT_CHANNELS + SEGMENTS, 1, w]),
+            device,
+        );
+        let segments = out.clone().slice([
+            0..1,
+            OUTPUT_CHANNELS..OUTPUT_CHANNELS + SEGMENTS,
+            0..1,
+            0..w,
+        ]);
+        (out, softmax(segments, 1))
     }
 }
