@@ -344,9 +344,7 @@ fn torch_python(given: Option<&Path>, root: &Path) -> Result<PathBuf> {
     if has_torch(&system) {
         return Ok(system);
     }
-    let target = std::env::var_os("CARGO_TARGET_DIR")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| root.join("target"));
+    let target = crate::process::target_dir(root);
     let venv = target.join("torch-venv");
     let python = venv.join("bin").join("python");
     if has_torch(&python) {

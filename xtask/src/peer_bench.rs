@@ -284,9 +284,7 @@ fn peer_python(root: &Path) -> Result<PathBuf> {
         "tifffile",
         "pillow",
     ];
-    let target = std::env::var_os("CARGO_TARGET_DIR")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| root.join("target"));
+    let target = crate::process::target_dir(root);
     let venv = target.join("peers-venv");
     let python = venv.join("bin").join("python");
     let ready = || {

@@ -51,3 +51,10 @@ pub(crate) fn status(cmd: &mut Command) -> Result<()> {
     }
     Ok(())
 }
+
+/// The cargo target folder the build uses: `CARGO_TARGET_DIR`, else `target` in the checkout.
+pub(crate) fn target_dir(root: &Path) -> PathBuf {
+    std::env::var_os("CARGO_TARGET_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| root.join("target"))
+}

@@ -12,6 +12,8 @@ use std::process::Command;
 
 use anyhow::{Context, Result, bail, ensure};
 
+use crate::process::target_dir;
+
 /// The release the patches apply to.
 pub const CRATE: &str = "burn-flex";
 pub const VERSION: &str = "0.22.1";
@@ -227,12 +229,6 @@ fn scratch_dir(root: &Path) -> Result<PathBuf> {
     remove_if_present(&dir)?;
     fs::create_dir_all(&dir)?;
     Ok(dir)
-}
-
-fn target_dir(root: &Path) -> PathBuf {
-    std::env::var_os("CARGO_TARGET_DIR")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| root.join("target"))
 }
 
 fn remove_if_present(dir: &Path) -> Result<()> {
