@@ -652,3 +652,77 @@ fn one_dimensional_weight_gradient_matches_the_definition() {
     }
     close(&got, &want, 1e-3, "1D weight gradient");
 }
+
+/// Patch 0007's 2x2 max pooling at stride 2, against the definition: per window the first
+/// maximum in row-major order, a NaN always winning (the last NaN), the index within the
+/// input plane. Values from a few levels, so windows hold ties; odd sizes drop the last row
+/// and column. The gradient through autodiff lands on the winners.
+#[test]
+fn two_by_two_max_pooling_matches_the_definition() {
+    use burn::tensor::Int;
+    use burn::tensor::module::{max_pool2d, max_pool2d_with_indices};
+    use burn::tensor::ops::MaxPoolOptions;
+    let options = || MaxPoolOptions::new([2, 2]).with_stride([2, 2]);
+    let device = Device::flex().autodiff();
+    for (k, dims) in [[2, 3, 6, 8], [1, 2, 7, 5], [3, 1, 2, 2], [1, 40, 9, 130]]
+        .into_iter()
+        .enumerate()
+    {
+        let [b, c, h, w] = dims;
+        let n = b * c * h * w;
+        let mut xs: Vec<f32> = values(n, k + 950, 2.0, 0.0)
+            .into_iter()
+            .map(|v| v.round())
+            .collect();
+        for i in (k..n).step_by(29) {
+            xs[i] = f32::NAN;
+        }
+        let (ho, wo) = (h / 2, w / 2);
+        let (mut want, mut want_at) = (Vec::new(), Vec::new());
+        for plane in 0..b * c {
+            let src = &xs[plane * h * w..(plane + 1) * h * w];
+            for oy in 0..ho {
+                for ox in 0..wo {
+                    let window = [0, 1, w, w + 1].map(|d| 2 * oy * w + 2 * ox + d);
+                    let mut at = window[0];
+                    for &p in &window[1..] {
+                        if src[p] > src[at] || src[p].is_nan() {
+                            at = p;
+                        }
+                    }
+                    want.push(src[at]);
+                    want_at.push(at as i64);
+                }
+            }
+        }
+        let same = |got: &[f32], what: &str| {
+            assert_eq!(got.len(), want.len(), "{what}: length");
+            for (i, (g, w)) in got.iter().zip(&want).enumerate() {
+                assert!(
+                    g == w || (g.is_nan() && w.is_nan()),
+                    "{what} {dims:?} [{i}]: {g} vs {w}"
+                );
+            }
+        };
+        let x = Tensor::<4>::from_data(TensorData::new(xs.clone(), dims), &device).require_grad();
+        let plain = max_pool2d(x.clone().inner(), options());
+        same(&to_vec(plain), "values");
+        let (pooled, at): (Tensor<4>, Tensor<4, Int>) =
+            max_pool2d_with_indices(x.clone(), options());
+        same(&to_vec(pooled.clone()), "values with indices");
+        let got_at = at.into_data().convert::<i64>().try_to_vec::<i64>().unwrap();
+        assert_eq!(got_at, want_at, "indices {dims:?}");
+        let r: Vec<f32> = (0..want.len()).map(|i| 1.0 + i as f32).collect();
+        let r = Tensor::<4>::from_data(TensorData::new(r, [b, c, ho, wo]), &device);
+        let grads = (pooled * r).sum().backward();
+        let grad = to_vec(x.grad(&grads).unwrap());
+        for (o, &at) in want_at.iter().enumerate() {
+            let plane = o / (ho * wo);
+            let g = grad[plane * h * w + at as usize];
+            assert!(
+                g == 1.0 + o as f32 || g.is_nan(),
+                "gradient {dims:?} [{o}]: {g}"
+            );
+        }
+    }
+}
