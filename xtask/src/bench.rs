@@ -406,6 +406,10 @@ fn run_torch(
     match encoder {
         Backbone::Scratch => command.arg(root.join("experiments/unet_torch.py")),
         Backbone::EfficientNetLite0 => {
+            // The script imports numpy and Pillow at its top, which neither torch nor
+            // efficientnet-lite-pytorch pulls in.
+            ensure_module(python, "numpy", "numpy")?;
+            ensure_module(python, "PIL", "Pillow")?;
             ensure_module(
                 python,
                 "efficientnet_lite_pytorch",
