@@ -1,7 +1,8 @@
 //! `cargo xtask suggest-bench`: how long `energymap suggest` takes on a 1,024 px orthophoto,
 //! beside its peers in the same run: a plain `predict` of the same image (one view per tile),
 //! `predict --uncertainty` (8 views per tile), and `suggest` from the files the latter wrote
-//! (the selection and routing alone).
+//! (the selection and routing alone); then `predict --uncertainty` and `suggest --model` again
+//! on a copy of the network calibrated with a variance head (1 view per tile).
 //!
 //! Writes experiments/results/suggest_bench.json and the table in docs/performance.md.
 
@@ -107,6 +108,15 @@ pub fn run(args: &Args, root: &Path) -> Result<()> {
         "suggest --prediction (selection and routing from the files)",
         &suggest(&["--prediction", &unc], &s(&work.join("b.csv"))),
     )?;
+    time_head(
+        root,
+        &work,
+        &model,
+        &bin,
+        &common,
+        &mut |name, argv| time(name, argv),
+        &suggest,
+    )?;
     let _ = std::fs::remove_dir_all(&work);
     let value = json!({
         "machine": crate::bench::machine_line(),
@@ -124,6 +134,75 @@ pub fn run(args: &Args, root: &Path) -> Result<()> {
         &table(&value),
     )?;
     println!("wrote experiments/results/suggest_bench.json and the table in docs/performance.md");
+    Ok(())
+}
+
+/// Times `predict --uncertainty` and `suggest --model` on a copy of `model` calibrated with
+/// a variance head (1 pass per tile instead of 8); the calibration itself is not timed.
+fn time_head(
+    root: &Path,
+    work: &Path,
+    model: &Path,
+    bin: &Path,
+    common: &[&str],
+    time: &mut dyn FnMut(&str, &[String]) -> Result<()>,
+    suggest: &dyn Fn(&[&str], &str) -> Vec<String>,
+) -> Result<()> {
+    let s = |p: &Path| p.display().to_string();
+    let owned = |v: &[&str]| v.iter().map(|s| s.to_string()).collect::<Vec<String>>();
+    let head_model = work.join("head-model");
+    copy_checkpoint(model, &head_model)?;
+    let head_s = s(&head_model);
+    let val = root.join("datasets/synthetic/quick/cornfield-val");
+    let calibrate = [
+        "calibrate",
+        "--model",
+        &head_s,
+        "--data",
+        &s(&val),
+        "--spread",
+        "head",
+        "--robot",
+        "rover",
+        "-q",
+    ];
+    crate::process::timed(bin, &calibrate)
+        .with_context(|| format!("calibrating a copy of the network on {}", val.display()))?;
+    let head_unc = s(&work.join("head-unc.tif"));
+    time(
+        "predict --uncertainty, variance head (1 view per tile)",
+        &owned(
+            &[
+                &[
+                    "predict",
+                    "--uncertainty",
+                    "--model",
+                    &head_s,
+                    "--out",
+                    &head_unc,
+                ][..],
+                common,
+            ]
+            .concat(),
+        ),
+    )?;
+    time(
+        "suggest --model, variance head",
+        &suggest(&["--model", &head_s], &s(&work.join("c.csv"))),
+    )
+}
+
+/// Copies the checkpoint at `from` (a folder or its model.bpk) to the folder `to`: its
+/// weights and their JSON, which `calibrate` rewrites.
+fn copy_checkpoint(from: &Path, to: &Path) -> Result<()> {
+    std::fs::create_dir_all(to)?;
+    let weights = energymap_model::weights_path(from);
+    let meta = energymap_model::meta_path(&weights);
+    for file in [&weights, &meta] {
+        let name = file.file_name().context("a checkpoint file has a name")?;
+        std::fs::copy(file, to.join(name))
+            .with_context(|| format!("cannot copy {}", file.display()))?;
+    }
     Ok(())
 }
 

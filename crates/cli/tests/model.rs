@@ -72,6 +72,7 @@ fn train_resume_predict_eval_and_finetune() {
     predict_both_methods(dir.path(), &data, &run);
     eval_both_methods(&data, &run);
     calibrate_and_predict_uncertainty(dir.path(), &data, &run);
+    calibrate_with_a_variance_head(dir.path(), &data, &run);
     calibrate_the_gp(dir.path(), &data);
     finetune_on_garden(dir.path(), &data, &run);
 }
@@ -405,6 +406,47 @@ fn calibrate_and_predict_uncertainty(dir: &Path, data: &Path, run: &Path) {
         assert_eq!(err.trim_end().lines().count(), 1, "{err}");
         assert!(!out.exists() && !out.with_extension("png").exists());
     }
+}
+
+/// With a variance head, the calibration says so and `predict --uncertainty` takes its spread
+/// from it, one pass per tile.
+fn calibrate_with_a_variance_head(dir: &Path, data: &Path, run: &Path) {
+    let image = data.join("cornfield-val/images/cornfield-val_000.png");
+    let m = data.join("cornfield-val/measurements/cornfield-val_000.csv");
+    let a = energymap()
+        .args(["calibrate", "--robot", "rover", "--size", "64", "--json"])
+        .args(["--spread", "head", "--model"])
+        .arg(run)
+        .arg("--data")
+        .arg(data.join("cornfield-val"))
+        .assert()
+        .success();
+    let v = json_of(&a);
+    assert_eq!(v["calibration"]["spread"]["kind"], "head", "{v}");
+    let out = dir.join("unc-head.tif");
+    let a = energymap()
+        .args(["predict", "--uncertainty", "--json", "--model"])
+        .arg(run)
+        .arg("--image")
+        .arg(&image)
+        .arg("--measurements")
+        .arg(&m)
+        .arg("--out")
+        .arg(&out)
+        .args(["--tile", "32", "--overlap", "8"])
+        .assert()
+        .success();
+    let v = json_of(&a);
+    assert_eq!(
+        v["uncertainty"]["calibration"]["spread"]["kind"], "head",
+        "{v}"
+    );
+    let p = dir.join("unc-head.e90.tif");
+    let half = energymap_geo::read_energy_map(&p, energymap_geo::MemoryCap::default())
+        .unwrap()
+        .map;
+    assert!(half.as_slice().iter().all(|h| h.is_finite() && *h >= 0.0));
+    assert!(half.as_slice().iter().any(|h| *h > 0.0));
 }
 
 /// `finetune`: 4 garden images with the Husky, tested on the fifth.

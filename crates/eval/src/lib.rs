@@ -4,8 +4,8 @@
 pub mod uncertainty;
 
 pub use uncertainty::{
-    Calibration, IntervalCalibration, Platt, ReliabilityBin, Scored, Sparsified, fit_platt,
-    gaussian_coverage, reliability, sparsification,
+    Calibration, IntervalCalibration, Platt, ReliabilityBin, Scored, Sparsified, SpreadSource,
+    VarianceHead, fit_platt, gaussian_coverage, reliability, sparsification,
 };
 
 use energymap_grid::EnergyMap;

@@ -104,6 +104,63 @@ pub struct Calibration {
     pub images: usize,
     /// What the images were (a folder, a site).
     pub data: String,
+    /// Where the spread the intervals scale comes from. Calibrations written before there
+    /// was a choice are the 8 views'.
+    #[serde(default)]
+    pub spread: SpreadSource,
+}
+
+/// Where a map's spread of e comes from: each costs a different number of forward passes
+/// and says different things, so a calibration holds only for the source it was fitted on.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum SpreadSource {
+    /// The standard deviation over the 8 turns and mirrorings (8 forward passes): how much
+    /// the answer hangs on the view.
+    #[default]
+    Views,
+    /// A variance head's standard deviation (1 forward pass): where errors were large on
+    /// labelled images, learned from the network's own features.
+    Head(VarianceHead),
+    /// Both: the views' variance plus the head's, over the 8 views.
+    ViewsAndHead(VarianceHead),
+}
+
+impl SpreadSource {
+    /// The variance head, if this source uses one.
+    pub fn head(&self) -> Option<&VarianceHead> {
+        match self {
+            Self::Views => None,
+            Self::Head(h) | Self::ViewsAndHead(h) => Some(h),
+        }
+    }
+
+    /// Whether the spread takes the 8 views (and the map is their mean).
+    pub fn uses_views(&self) -> bool {
+        !matches!(self, Self::Head(_))
+    }
+
+    /// A short name for tables and messages.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::Views => "views",
+            Self::Head(_) => "head",
+            Self::ViewsAndHead(_) => "views+head",
+        }
+    }
+}
+
+/// A linear head on the network's last decoder features giving the log variance of the
+/// normalised e (e / the image's mean measured e), fitted by a Gaussian negative
+/// log-likelihood on labelled images with the network frozen.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct VarianceHead {
+    /// One weight per feature channel.
+    pub weights: Vec<f32>,
+    /// The constant term.
+    pub bias: f32,
+    /// Pixels it was fitted on.
+    pub pixels: u64,
 }
 
 /// Platt scaling of a probability: `sigmoid(a logit(p) + b)`. A scale `a` above 1 sharpens an
@@ -344,8 +401,14 @@ mod tests {
             pixels: 1000,
             images: 1,
             data: "test".into(),
+            spread: SpreadSource::Views,
         };
         assert_eq!(c.half_width_90(4.0), 9.0);
+        // A calibration written before the spread's source was recorded is the views'.
+        let mut old = serde_json::to_value(&c).unwrap();
+        old.as_object_mut().unwrap().remove("spread");
+        let back: Calibration = serde_json::from_value(old).unwrap();
+        assert_eq!(back, c);
         assert!(c.probability(0.6) > 0.85);
     }
 

@@ -86,6 +86,17 @@ pub enum ModelError {
     /// A training setting is out of range (a step size that is not positive, a zero batch).
     #[error("invalid training settings: {0}")]
     InvalidTraining(String),
+    /// A calibration's variance head does not fit this network's features.
+    #[error(
+        "the variance head has {head} weights but the network's features have {features} \
+         channels: calibrate this network again"
+    )]
+    VarianceHeadMismatch {
+        /// The head's weights.
+        head: usize,
+        /// The features' channels.
+        features: usize,
+    },
     /// An unknown or unavailable device, or a data-parallel worker that panicked.
     #[error("{0}")]
     Device(String),

@@ -16,6 +16,7 @@ mod speed;
 mod tiled;
 mod train;
 mod unet;
+mod variance;
 
 /// The burn device type every function here takes (from [`device`]).
 pub use adapt::{
@@ -46,3 +47,4 @@ pub use tiled::{
 };
 pub use train::{StepLoss, TrainConfig, Trainer, evaluate};
 pub use unet::{OUTPUT_CHANNELS, SEGMENTS, UNet};
+pub use variance::fit_variance_head;

@@ -4,6 +4,7 @@
 use burn::module::Module;
 use burn::tensor::activation::sigmoid;
 use burn::tensor::{Device, Tensor, TensorData};
+use energymap_eval::{SpreadSource, VarianceHead};
 use energymap_grid::Grid;
 
 use crate::config::{Backbone, UNetConfig};
@@ -154,9 +155,28 @@ impl EnergyNet {
         batch: usize,
         device: &Device,
     ) -> Result<Vec<UncertainMap>> {
+        self.predict_uncertain_from(
+            examples,
+            untraversable_cost,
+            batch,
+            &SpreadSource::Views,
+            device,
+        )
+    }
+
+    /// [`Self::predict_uncertain`] with the spread from `spread`: with a variance head alone,
+    /// one forward pass per image (the map then is the plain [`Self::predict`] one).
+    pub fn predict_uncertain_from<'a>(
+        &self,
+        examples: impl IntoIterator<Item = &'a Example>,
+        untraversable_cost: f32,
+        batch: usize,
+        spread: &SpreadSource,
+        device: &Device,
+    ) -> Result<Vec<UncertainMap>> {
         let mut out = Vec::new();
         for refs in batches(examples, batch) {
-            let views = self.raw_views(&refs, device)?;
+            let views = self.raw_moments(&refs, spread, device)?;
             let maps = maps_of(&refs, &views.e_mean, &views.p_mean, untraversable_cost);
             let n = refs.first().map_or(0, |ex| ex.width * ex.height);
             for (k, (ex, map)) in refs.iter().zip(maps).enumerate() {
@@ -192,22 +212,35 @@ impl EnergyNet {
     /// variance takes a second pass over the views, since the mean of squares less the squared
     /// mean loses a small spread to rounding in f32.
     pub(crate) fn raw_views(&self, examples: &[&Example], device: &Device) -> Result<ViewMoments> {
-        const VIEWS: u8 = 8;
+        self.raw_moments(examples, &SpreadSource::Views, device)
+    }
+
+    /// [`Self::raw_views`] with the spread from `spread`: over the 8 views, or over the
+    /// first view alone with a variance head alone; a head's variance is added to each
+    /// view's (the law of total variance).
+    pub(crate) fn raw_moments(
+        &self,
+        examples: &[&Example],
+        spread: &SpreadSource,
+        device: &Device,
+    ) -> Result<ViewMoments> {
+        let views: u8 = if spread.uses_views() { 8 } else { 1 };
+        let head = spread.head();
         let (w, h) = check_batch(examples)?;
         let n = w * h;
         let mut e_sum = vec![0.0f32; examples.len() * n];
         let mut p_sum = e_sum.clone();
         // The segment assignment's variance, summed over the views (a hard head's only).
         let mut spread_sum = vec![0.0f32; examples.len() * n];
-        let mut views = Vec::with_capacity(usize::from(VIEWS));
-        for view in 0..VIEWS {
+        let mut placed_views = Vec::with_capacity(usize::from(views));
+        for view in 0..views {
             let (turns, flip) = (view / 2, view % 2 == 1);
             let turned: Vec<Example> = examples
                 .iter()
                 .map(|ex| ex.transformed(turns, flip))
                 .collect();
             let RawOutput { e, p, spread } =
-                self.raw_with_spread(&turned.iter().collect::<Vec<_>>(), device)?;
+                self.raw_with_spread(&turned.iter().collect::<Vec<_>>(), head, device)?;
             let (_, _, source) = crate::example::view_source(w, h, turns, flip);
             let mut placed = vec![0.0f32; e.len()];
             for k in 0..examples.len() {
@@ -221,15 +254,15 @@ impl EnergyNet {
                     }
                 }
             }
-            views.push(placed);
+            placed_views.push(placed);
         }
         let mean =
-            |v: Vec<f32>| -> Vec<f32> { v.into_iter().map(|x| x / f32::from(VIEWS)).collect() };
+            |v: Vec<f32>| -> Vec<f32> { v.into_iter().map(|x| x / f32::from(views)).collect() };
         let e_mean = mean(e_sum);
         // The views' spread, and the assignment's (zero for a soft head, whose mean already
         // mixes the segments): the variance of e over views and segments together.
         let mut e_var = spread_sum;
-        for view in &views {
+        for view in &placed_views {
             for ((var, &m), &v) in e_var.iter_mut().zip(&e_mean).zip(view) {
                 *var += (v - m) * (v - m);
             }
@@ -248,25 +281,53 @@ impl EnergyNet {
         examples: &[&Example],
         device: &Device,
     ) -> Result<(Vec<f32>, Vec<f32>)> {
-        let raw = self.raw_with_spread(examples, device)?;
+        let raw = self.raw_with_spread(examples, None, device)?;
         Ok((raw.e, raw.p))
     }
 
     /// [`Self::raw`], and from a head that reads each pixel's most likely segment the
-    /// variance (normalised) of the segments' values under its soft assignment.
-    fn raw_with_spread(&self, examples: &[&Example], device: &Device) -> Result<RawOutput> {
-        let out = self.forward(examples, device)?;
+    /// variance (normalised) of the segments' values under its soft assignment, plus
+    /// `head`'s variance where given.
+    fn raw_with_spread(
+        &self,
+        examples: &[&Example],
+        head: Option<&VarianceHead>,
+        device: &Device,
+    ) -> Result<RawOutput> {
+        let (out, head_variance) = match head {
+            None => (self.forward(examples, device)?, None),
+            Some(head) => {
+                let (out, features) = self.forward_with_features(examples, device)?;
+                (out, Some(to_vec(head_variance(head, features)?)?))
+            }
+        };
         let [b, c, h, w] = out.dims();
         let e = out.clone().slice([0..b, 0..1, 0..h, 0..w]);
         let p = sigmoid(out.clone().slice([0..b, 1..2, 0..h, 0..w]));
-        let spread = (c > 2)
+        let segments = (c > 2)
             .then(|| to_vec(out.slice([0..b, 2..3, 0..h, 0..w])))
             .transpose()?;
+        let spread = match (segments, head_variance) {
+            (Some(s), Some(v)) => Some(s.iter().zip(&v).map(|(a, b)| a + b).collect()),
+            (s, v) => s.or(v),
+        };
         Ok(RawOutput {
             e: to_vec(e)?,
             p: to_vec(p)?,
             spread,
         })
+    }
+
+    /// [`Self::forward`] and the last decoder level's features, which a variance head reads.
+    pub(crate) fn forward_with_features(
+        &self,
+        examples: &[&Example],
+        device: &Device,
+    ) -> Result<(Tensor<4>, Tensor<4>)> {
+        let input = input_tensor(examples, device)?;
+        let (w, h) = (examples[0].width, examples[0].height);
+        self.config.check_input(w, h)?;
+        Ok(self.net.forward_with_features(input))
     }
 
     /// Whether every weight is a finite number.
@@ -329,8 +390,32 @@ pub(crate) struct ViewMoments {
     pub p_mean: Vec<f32>,
 }
 
+/// A variance head's variance (normalised e squared) of every pixel, `[batch, 1, h, w]`, from the
+/// features `[batch, channels, h, w]` that [`EnergyNet`]'s head reads.
+fn head_variance(head: &VarianceHead, features: Tensor<4>) -> Result<Tensor<4>> {
+    let [_, c, _, _] = features.dims();
+    if head.weights.len() != c {
+        return Err(ModelError::VarianceHeadMismatch {
+            head: head.weights.len(),
+            features: c,
+        });
+    }
+    let device = features.device();
+    let weights = Tensor::<1>::from_data(TensorData::new(head.weights.clone(), [c]), &device)
+        .reshape([1, c, 1, 1]);
+    let (lo, hi) = LOG_VARIANCE_RANGE;
+    Ok((features * weights)
+        .sum_dim(1)
+        .add_scalar(head.bias)
+        .clamp(lo, hi)
+        .exp())
+}
+
+/// Log variances are clamped to this range before `exp`, far outside any fitted value.
+const LOG_VARIANCE_RANGE: (f32, f32) = (-30.0, 10.0);
+
 /// `examples` in batches of `batch` (at least 1), the last one shorter.
-fn batches<'a>(
+pub(crate) fn batches<'a>(
     examples: impl IntoIterator<Item = &'a Example>,
     batch: usize,
 ) -> impl Iterator<Item = Vec<&'a Example>> {
@@ -412,6 +497,7 @@ mod tests {
     use crate::tiled::{TileOptions, TilePredictor, UncertainRows, predict_tiled};
     use energymap_data::{Environment, RobotProfile};
     use energymap_data::{Sample, SampleConfig};
+    use rand::SeedableRng;
 
     /// A network whose logit calls every pixel untraversable still leaves the measured ones
     /// traversable, whole or tiled.
@@ -478,6 +564,62 @@ mod tests {
         assert!(spread.iter().any(|s| *s > 0.0));
         let p = uncertain[0].untraversable.as_slice();
         assert!(p.iter().all(|p| (0.0..=1.0).contains(p)));
+    }
+
+    /// A variance head fitted on labelled examples gives a spread in one pass: the map is
+    /// then the plain one, and its spread is the head's, positive everywhere; with the views
+    /// too, the map is the averaged one and the spread at least the views' alone.
+    #[test]
+    fn a_variance_head_gives_a_one_pass_spread() {
+        let (device, net) = tiny_pooled(6);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+        let examples: Vec<Example> = (0..4)
+            .map(|k| crate::source::example_of(&cornfield(32, 10 + k), false, &mut rng).unwrap())
+            .collect();
+        let head = crate::fit_variance_head(&net, &examples, 2, &device).unwrap();
+        assert_eq!(
+            head.weights.len(),
+            5,
+            "a weight per feature of width 4, one for the pooling"
+        );
+        assert!(head.bias.is_finite() && head.weights.iter().all(|w| w.is_finite()));
+        let ex = &examples[0];
+        let one = SpreadSource::Head(head.clone());
+        let u = net
+            .predict_uncertain_from([ex], 250.0, 1, &one, &device)
+            .unwrap()
+            .remove(0);
+        let plain = net.predict(&[ex], 250.0, &device).unwrap().remove(0);
+        assert_eq!(u.map, plain);
+        assert!(
+            u.spread
+                .as_slice()
+                .iter()
+                .all(|s| s.is_finite() && *s > 0.0)
+        );
+        let both = SpreadSource::ViewsAndHead(head);
+        let u2 = net
+            .predict_uncertain_from([ex], 250.0, 1, &both, &device)
+            .unwrap()
+            .remove(0);
+        let views = net
+            .predict_uncertain([ex], 250.0, 1, &device)
+            .unwrap()
+            .remove(0);
+        assert_eq!(u2.map, views.map);
+        for (a, b) in u2.spread.as_slice().iter().zip(views.spread.as_slice()) {
+            assert!(*a >= *b * (1.0 - 1e-5), "{a} below the views' {b}");
+        }
+        // A head for another network's features is refused with a clear error.
+        let wrong = SpreadSource::Head(VarianceHead {
+            weights: vec![0.0; 7],
+            bias: 0.0,
+            pixels: 1,
+        });
+        let err = net
+            .predict_uncertain_from([ex], 250.0, 1, &wrong, &device)
+            .unwrap_err();
+        assert!(err.to_string().contains("7 weights"), "{err}");
     }
 
     /// Test-time averaging sees the same 8 views of an image and of any of its turns or

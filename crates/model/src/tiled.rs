@@ -9,6 +9,7 @@
 
 use burn::tensor::Device;
 use energymap_data::Measurements;
+use energymap_eval::SpreadSource;
 use energymap_grid::Grid;
 use image::RgbImage;
 use serde::{Deserialize, Serialize};
@@ -118,6 +119,8 @@ pub struct TilePredictor<'a> {
     /// deviation of its mean), which keeps a small spread that a sum of squares would round
     /// away.
     moments: Option<[Vec<f32>; 2]>,
+    /// Where the spread comes from, with `moments`.
+    spread: SpreadSource,
     tiles_done: usize,
 }
 
@@ -169,6 +172,7 @@ impl<'a> TilePredictor<'a> {
             acc_y0: 0,
             sums: [Vec::new(), Vec::new(), Vec::new()],
             moments: None,
+            spread: SpreadSource::Views,
             tiles_done: 0,
         })
     }
@@ -176,9 +180,16 @@ impl<'a> TilePredictor<'a> {
     /// Also measures each pixel's uncertainty, for [`rows_uncertain`](Self::rows_uncertain):
     /// every tile runs its 8 turns and mirrorings (as `average_views` does, so the map is the
     /// view-averaged one) and their spread is kept.
-    pub fn uncertain(mut self) -> Self {
-        self.average_views = true;
+    pub fn uncertain(self) -> Self {
+        self.uncertain_from(SpreadSource::Views)
+    }
+
+    /// [`uncertain`](Self::uncertain) with the spread from `spread`: with a variance head
+    /// alone each tile runs once, and the map is the plain one.
+    pub fn uncertain_from(mut self, spread: SpreadSource) -> Self {
+        self.average_views = spread.uses_views();
         self.moments = Some([Vec::new(), Vec::new()]);
+        self.spread = spread;
         self
     }
 
@@ -358,7 +369,7 @@ impl<'a> TilePredictor<'a> {
             let refs: Vec<&Example> = examples.iter().collect();
             let b = chunk.len();
             let (e, p, e_var) = if self.moments.is_some() {
-                let v = self.net.raw_views(&refs, self.device)?;
+                let v = self.net.raw_moments(&refs, &self.spread, self.device)?;
                 (v.e_mean, v.p_mean, Some(v.e_var))
             } else if self.average_views {
                 let (e, p) = self.net.raw_averaged(&refs, self.device)?;

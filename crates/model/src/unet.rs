@@ -317,7 +317,25 @@ impl UNet {
         self.run(input, true)
     }
 
+    /// [`Self::forward`], and what a variance head is fitted on `[batch, channels, h, w]`:
+    /// the last decoder level's features that the head reads and, with a pooled head, the
+    /// weight of the pooled measurements in each pixel's e (near 0 where the pixel's segment
+    /// was not measured and e is the network's guess).
+    pub(crate) fn forward_with_features(&self, input: Tensor<4>) -> (Tensor<4>, Tensor<4>) {
+        let (out, _, features) = self.run_with_features(input, false);
+        (out, features)
+    }
+
     fn run(&self, input: Tensor<4>, training: bool) -> (Tensor<4>, Option<Tensor<4>>) {
+        let (out, segments, _) = self.run_with_features(input, training);
+        (out, segments)
+    }
+
+    fn run_with_features(
+        &self,
+        input: Tensor<4>,
+        training: bool,
+    ) -> (Tensor<4>, Option<Tensor<4>>, Tensor<4>) {
         let [b, _, h, w] = input.dims();
         let measured = self
             .pooled
@@ -348,9 +366,9 @@ impl UNet {
             x = up.up.forward(x);
             x = up.conv.forward(Tensor::cat(vec![x, skip], 1));
         }
-        let out = self.head.forward(x);
-        match measured {
-            None => (out, None),
+        let out = self.head.forward(x.clone());
+        let (out, segments, features) = match measured {
+            None => (out, None, x),
             Some(m) => {
                 let assign = softmax(out.clone().slice([0..b, 2..2 + SEGMENTS, 0..h, 0..w]), 1);
                 let (weights, spread) = match (self.hard, training) {
@@ -361,9 +379,11 @@ impl UNet {
                         None,
                     ),
                 };
-                (pooled_output(out, weights, m, spread), Some(assign))
+                let (out, pooled_weight) = pooled_output(out, weights, m, spread);
+                (out, Some(assign), Tensor::cat(vec![x, pooled_weight], 1))
             }
-        }
+        };
+        (out, segments, features)
     }
 }
 
@@ -453,12 +473,13 @@ fn most_likely(assign: Tensor<4>) -> Tensor<4> {
 /// it, `sum_s a_s (v_s - e)^2`. The hard readout discards what the soft assignment says about
 /// the other segments; where a pixel's segment is in doubt (at boundaries, most of the
 /// error), this is how far its value may be off, and the uncertainty map adds it.
+/// Also returns `[b, 1, h, w]`, each pixel's blend weight of the pooled value.
 fn pooled_output(
     out: Tensor<4>,
     assign: Tensor<4>,
     measured: Tensor<4>,
     spread_of: Option<Tensor<4>>,
-) -> Tensor<4> {
+) -> (Tensor<4>, Tensor<4>) {
     let [b, _, h, w] = out.dims();
     let direct = out.clone().slice([0..b, 0..1, 0..h, 0..w]);
     let logit = out.slice([0..b, 1..2, 0..h, 0..w]);
@@ -471,9 +492,9 @@ fn pooled_output(
     let confidence = count.clone() / count.add_scalar(POOL_CONFIDENCE_PX);
     let weight = (assign.clone() * confidence.clone()).sum_dim(1);
     let pooled = (assign * (confidence.clone() * value.clone())).sum_dim(1);
-    let e = pooled + (weight.neg().add_scalar(1.0)) * direct.clone();
+    let e = pooled + (weight.clone().neg().add_scalar(1.0)) * direct.clone();
     let Some(soft) = spread_of else {
-        return Tensor::cat(vec![e, logit], 1);
+        return (Tensor::cat(vec![e, logit], 1), weight);
     };
     // [b, SEGMENTS, h, w]: the value a pixel would take in each segment.
     let segments = soft.dims()[1];
@@ -483,7 +504,7 @@ fn pooled_output(
         + confidence.neg().add_scalar(1.0) * direct.repeat_dim(1, segments);
     let deviation = v - e.clone().repeat_dim(1, segments);
     let variance = (soft * deviation.powi_scalar(2)).sum_dim(1);
-    Tensor::cat(vec![e, logit, variance], 1)
+    (Tensor::cat(vec![e, logit, variance], 1), weight)
 }
 
 #[cfg(test)]
@@ -540,7 +561,7 @@ mod tests {
             Tensor::<4>::from_data(TensorData::new(m, [1, 1, 1, w]), &device)
         };
         let at_15 = |assign: Tensor<4>, other: f32| {
-            let e = pooled_output(out.clone(), assign, measured(other), None);
+            let (e, _) = pooled_output(out.clone(), assign, measured(other), None);
             e.into_data().try_to_vec::<f32>().unwrap()[15]
         };
         let hard = most_likely(assign.clone());
@@ -569,7 +590,7 @@ mod tests {
             })
             .collect();
         let measured = Tensor::<4>::from_data(TensorData::new(m, [1, 1, 1, w]), &device);
-        let result = pooled_output(
+        let (result, _) = pooled_output(
             out.clone(),
             most_likely(assign.clone()),
             measured.clone(),
@@ -590,7 +611,7 @@ mod tests {
             v[2 * w + 15]
         );
         // The soft readout has no such channel: its value already mixes the segments.
-        let soft = pooled_output(out, assign, measured, None);
+        let (soft, _) = pooled_output(out, assign, measured, None);
         assert_eq!(soft.dims()[1], 2);
     }
 

@@ -37,5 +37,6 @@ pub use rescale::{Rescale, SAME_GSD, stream_image, stream_rescaled};
 pub use stage::{Stage, StageRecord, StageState};
 pub use training::{TrainingRun, finished_records, open_trainer};
 pub use uncertainty::{
-    SPREAD_FLOOR, UncertainPixels, fit_calibration, gp_uncertain_pixels, uncertain_pixels,
+    SPREAD_FLOOR, UncertainPixels, fit_calibration, fit_head_calibration, gp_uncertain_pixels,
+    uncertain_pixels,
 };

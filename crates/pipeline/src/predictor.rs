@@ -5,7 +5,7 @@ use std::path::Path;
 
 use energymap_data::Measurements;
 
-use energymap_eval::Calibration;
+use energymap_eval::{Calibration, SpreadSource};
 use energymap_gp_baseline::{GpError, ReconstructOptions, reconstruct};
 use energymap_grid::EnergyMap;
 use energymap_grid::Grid;
@@ -242,7 +242,12 @@ impl MapPredictor for UNetPredictor {
         progress: Box<dyn FnMut(usize, usize) + 'a>,
     ) -> Result<Streamed<'a>> {
         let tiles = TilePredictor::new(&self.net, size, measurements, &self.tiles, &self.device)?;
-        self.stream_tiles(tiles.uncertain(), first_row, read, progress)
+        // The spread its calibration was fitted on; uncalibrated, the 8 views'.
+        let spread = self
+            .calibration
+            .as_ref()
+            .map_or(SpreadSource::Views, |c| c.spread.clone());
+        self.stream_tiles(tiles.uncertain_from(spread), first_row, read, progress)
     }
 
     fn calibration(&self) -> Option<&Calibration> {

@@ -1,9 +1,9 @@
 //! The network's uncertainty scored against the truth, pixel by pixel: what calibration is
 //! fitted on (`energymap calibrate`) and what the study checks it with.
 
-use energymap_eval::{Calibration, IntervalCalibration, Scored, fit_platt};
+use energymap_eval::{Calibration, IntervalCalibration, Scored, SpreadSource, fit_platt};
 use energymap_gp_baseline::{GpError, ReconstructOptions, reconstruct};
-use energymap_model::{Device, EnergyNet, Example};
+use energymap_model::{Device, EnergyNet, Example, fit_variance_head};
 
 use crate::measured::Measured;
 
@@ -43,16 +43,17 @@ impl UncertainPixels {
     }
 }
 
-/// Scores `net`'s 8-view uncertainty on labelled `examples` (the robot's `cost` on
+/// Scores `net`'s uncertainty from `spread` on labelled `examples` (the robot's `cost` on
 /// untraversable ground), `batch` at a time.
 pub fn uncertain_pixels(
     net: &EnergyNet,
     examples: &[Example],
     cost: f32,
     batch: usize,
+    spread: &SpreadSource,
     device: &Device,
 ) -> Result<UncertainPixels> {
-    let maps = net.predict_uncertain(examples, cost, batch, device)?;
+    let maps = net.predict_uncertain_from(examples, cost, batch, spread, device)?;
     let mut out = UncertainPixels {
         images: examples.len(),
         ..UncertainPixels::default()
@@ -134,7 +135,11 @@ pub fn gp_uncertain_pixels(
 /// interval where images as the unit held 85-95 %), and
 /// the probability's Platt scaling; `data` says what they were. An error without a scored
 /// pixel.
-pub fn fit_calibration(pixels: &UncertainPixels, data: &str) -> Result<Calibration> {
+pub fn fit_calibration(
+    pixels: &UncertainPixels,
+    data: &str,
+    spread: SpreadSource,
+) -> Result<Calibration> {
     let interval =
         IntervalCalibration::fit_by_image(&pixels.by_image(), SPREAD_FLOOR).ok_or_else(|| {
             PipelineError::Invalid(format!(
@@ -147,5 +152,44 @@ pub fn fit_calibration(pixels: &UncertainPixels, data: &str) -> Result<Calibrati
         pixels: pixels.scored.len() as u64,
         images: pixels.images,
         data: data.to_string(),
+        spread,
     })
+}
+
+/// A calibration whose spread comes from a variance head ([`SpreadSource::Head`], or with
+/// `views` [`SpreadSource::ViewsAndHead`]), on labelled `examples` split in two: the head
+/// is fitted on every other example from the first, the intervals on the others, so that
+/// the intervals are checked on images the head never saw. Also returns the pixels the
+/// intervals were fitted on.
+pub fn fit_head_calibration(
+    net: &EnergyNet,
+    examples: &[Example],
+    cost: f32,
+    batch: usize,
+    views: bool,
+    data: &str,
+    device: &Device,
+) -> Result<(Calibration, UncertainPixels)> {
+    if examples.len() < 2 {
+        return Err(PipelineError::Invalid(format!(
+            "{data}: a variance head's calibration needs at least 2 labelled crops (the head \
+             is fitted on half of them, the intervals on the other half); it has {}",
+            examples.len()
+        )));
+    }
+    let (head_part, interval_part): (Vec<Example>, Vec<Example>) = {
+        let (a, b): (Vec<_>, Vec<_>) = examples.iter().enumerate().partition(|(i, _)| i % 2 == 0);
+        (
+            a.into_iter().map(|(_, e)| e.clone()).collect(),
+            b.into_iter().map(|(_, e)| e.clone()).collect(),
+        )
+    };
+    let head = fit_variance_head(net, &head_part, batch, device)?;
+    let spread = if views {
+        SpreadSource::ViewsAndHead(head)
+    } else {
+        SpreadSource::Head(head)
+    };
+    let pixels = uncertain_pixels(net, &interval_part, cost, batch, &spread, device)?;
+    Ok((fit_calibration(&pixels, data, spread)?, pixels))
 }

@@ -503,7 +503,9 @@ fn uncertainty_and_sampling(r: &mut Report) {
              calibrated on other images (split conformal), and the GP's posterior sd, on test \
              images no network trained on (synthetic: calibrated on cornfield-val, checked on \
              the similar area; real: calibrated on the 4 labelled images of tiles 5-6, checked \
-             on their test crops). The target is 85-95 % inside the 90 % interval. Figure: the \
+             on their test crops). Then a variance head in place of the views (1 forward pass \
+             instead of 8), and added to them: fitted on every other calibration crop, the \
+             intervals on the others. The target is 85-95 % inside the 90 % interval. Figure: the \
              error left as the most uncertain pixels are dropped, and the reliability of the \
              untraversable probability before and after its Platt scaling.\n\n{table}"
         ),

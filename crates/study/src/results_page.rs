@@ -207,8 +207,9 @@ const ROWS: &[Row] = &[
         ],
         unit: Unit::Share,
     },
-    // The uncertainty table's rows: per site the network on its own encoder, on Lite0, then
-    // the GP read as a Gaussian and calibrated.
+    // The uncertainty table's rows: per site the network's 8-view spread on its own
+    // encoder and on Lite0, the GP read as a Gaussian and calibrated, then the networks'
+    // variance head alone and with the views (own, Lite0 each).
     Row {
         label: "synthetic: share inside the 90 % interval, network own / Lite0 (target 85-95 %)",
         pointers: &[
@@ -220,8 +221,18 @@ const ROWS: &[Row] = &[
     Row {
         label: "real tiles 5-6: share inside the 90 % interval, network own / Lite0",
         pointers: &[
+            "/uncertainty/rows/8/inside_90",
+            "/uncertainty/rows/9/inside_90",
+        ],
+        unit: Unit::Share,
+    },
+    Row {
+        label: "variance head (1 pass): share inside the 90 % interval, synthetic own / Lite0, real own / Lite0",
+        pointers: &[
             "/uncertainty/rows/4/inside_90",
             "/uncertainty/rows/5/inside_90",
+            "/uncertainty/rows/12/inside_90",
+            "/uncertainty/rows/13/inside_90",
         ],
         unit: Unit::Share,
     },

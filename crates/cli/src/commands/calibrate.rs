@@ -9,13 +9,13 @@ use std::path::PathBuf;
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use energymap_data::RobotProfile;
-use energymap_eval::Calibration;
+use energymap_eval::{Calibration, SpreadSource};
 use energymap_formats::LabelledFolder;
 use energymap_gp_baseline::ReconstructOptions;
 use energymap_model::{Device, EnergyNet};
 use energymap_pipeline::{
-    Bar, Measured, UncertainPixels, fit_calibration, gp_uncertain_pixels, measure_each,
-    uncertain_pixels,
+    Bar, Measured, UncertainPixels, fit_calibration, fit_head_calibration, gp_uncertain_pixels,
+    measure_each, uncertain_pixels,
 };
 use serde_json::json;
 
@@ -27,9 +27,15 @@ pub struct CalibrateArgs {
     /// Checkpoint (model.bpk or its folder); its JSON gains the calibration (unless --out).
     #[arg(long, required_if_eq("method", "unet"))]
     model: Option<PathBuf>,
-    /// unet: the network's spread over its 8 views; gp: the GP's posterior sd.
+    /// unet: the network's spread (see --spread); gp: the GP's posterior sd.
     #[arg(long, value_enum, default_value_t = Method::Unet)]
     method: Method,
+    /// The network's spread: over its 8 views (8 passes per tile); from a variance head
+    /// fitted here (1 pass, so `predict --uncertainty` and `suggest` run about 8 times
+    /// faster); or both (8 passes). The head is fitted on every other crop of --data, the
+    /// intervals on the others.
+    #[arg(long, value_enum, default_value_t = Spread::Views)]
+    spread: Spread,
     /// Write the calibration to this JSON file (`predict --calibration`) instead of the
     /// checkpoint; needed with --method gp.
     #[arg(long)]
@@ -60,13 +66,30 @@ pub fn run(a: &CalibrateArgs, quiet: bool) -> Result<()> {
     if a.method == Method::Gp && a.out.is_none() && !a.dry_run {
         bail!("--method gp needs --out FILE: the GP has no checkpoint to keep its calibration in");
     }
+    if a.method == Method::Gp && a.spread != Spread::Views {
+        bail!("--spread is the network's: the GP's spread is its posterior sd");
+    }
     let method = Scorer::new(a)?;
-    let pixels = folder_pixels(a, &method, &a.data, quiet)?;
+    let (measured, cost) = folder_examples(a, &a.data, quiet)?;
     let data = a.data.display().to_string();
-    let calibration = fit_calibration(&pixels, &data)?;
+    let (calibration, pixels) = match (&method, a.spread) {
+        (Scorer::Net { net, device, .. }, Spread::Head | Spread::ViewsAndHead) => {
+            let views = a.spread == Spread::ViewsAndHead;
+            let examples = &measured.examples;
+            fit_head_calibration(net, examples, cost, a.batch, views, &data, device)?
+        }
+        _ => {
+            let pixels = score(a, &method, &measured, cost, &SpreadSource::Views)?;
+            (
+                fit_calibration(&pixels, &data, SpreadSource::Views)?,
+                pixels,
+            )
+        }
+    };
     let check = match &a.check {
         Some(folder) => {
-            let check = folder_pixels(a, &method, folder, quiet)?;
+            let (measured, cost) = folder_examples(a, folder, quiet)?;
+            let check = score(a, &method, &measured, cost, &calibration.spread)?;
             Some(calibration.interval.coverage(&check.scored))
         }
         None => None,
@@ -176,13 +199,21 @@ fn write_calibration(path: &std::path::Path, calibration: &Calibration) -> Resul
     Ok(())
 }
 
-/// The method's uncertainty on every crop of a labelled folder.
-fn folder_pixels(
+/// Where `calibrate --spread` takes the network's spread from.
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum Spread {
+    Views,
+    Head,
+    ViewsAndHead,
+}
+
+/// Every crop of a labelled folder, measured along freshly drawn transects, and the robot's
+/// cost of untraversable ground.
+fn folder_examples(
     a: &CalibrateArgs,
-    method: &Scorer,
     folder: &std::path::Path,
     quiet: bool,
-) -> Result<UncertainPixels> {
+) -> Result<(Measured, f32)> {
     let sample = sample_config(&a.sampling)?;
     let labelled = LabelledFolder::open(folder)?;
     let robot = RobotProfile::resolve(&a.robot.robot, Some(labelled.classes()))?;
@@ -205,10 +236,21 @@ fn folder_pixels(
             folder.display()
         );
     }
-    let cost = robot.untraversable_cost;
+    Ok((all, robot.untraversable_cost))
+}
+
+/// The method's uncertainty on measured crops, a network's from `spread`.
+fn score(
+    a: &CalibrateArgs,
+    method: &Scorer,
+    all: &Measured,
+    cost: f32,
+    spread: &SpreadSource,
+) -> Result<UncertainPixels> {
+    let sample = sample_config(&a.sampling)?;
     Ok(match method {
         Scorer::Net { net, device, .. } => {
-            uncertain_pixels(net, &all.examples, cost, a.batch, device)?
+            uncertain_pixels(net, &all.examples, cost, a.batch, spread, device)?
         }
         Scorer::Gp => {
             let options = ReconstructOptions {
@@ -216,7 +258,7 @@ fn folder_pixels(
                 ..ReconstructOptions::default()
             };
             let gsd = f64::from(sample.logging.gsd_m);
-            gp_uncertain_pixels(&all, gsd, cost, &options)?
+            gp_uncertain_pixels(all, gsd, cost, &options)?
         }
     })
 }

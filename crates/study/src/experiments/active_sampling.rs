@@ -20,7 +20,7 @@ use anyhow::{Context as _, Result};
 use energymap_data::{
     Orientation, RobotProfile, Sample, SampleConfig, Transect, TransectConfig, TransectSet,
 };
-use energymap_eval::{Calibration, MetricsAccumulator};
+use energymap_eval::{Calibration, MetricsAccumulator, SpreadSource};
 use energymap_gp_baseline::{GpError, ReconstructOptions, reconstruct};
 use energymap_grid::{EnergyMap, Grid};
 use energymap_model::{Backbone, EnergyNet, Example, UncertainMap, measured_example};
@@ -60,8 +60,9 @@ pub fn active_sampling(cx: &mut Context) -> Result<Outcome> {
     let mut intervals = Vec::new();
     for sets in sites(cx)? {
         let cost = sets.robot.untraversable_cost;
-        let cal = uncertain_pixels(&net, &sets.calibrate.1, cost, cx.profile.batch, &cx.device)?;
-        let calibration = fit_calibration(&cal, sets.site)?;
+        let (batch, views) = (cx.profile.batch, &SpreadSource::Views);
+        let cal = uncertain_pixels(&net, &sets.calibrate.1, cost, batch, views, &cx.device)?;
+        let calibration = fit_calibration(&cal, sets.site, SpreadSource::Views)?;
         let site = Site {
             sets: &sets,
             net: &net,

@@ -10,15 +10,17 @@
 
 use anyhow::Result;
 use energymap_data::{RobotProfile, Sample, SampleConfig, Scene};
+use energymap_eval::SpreadSource::Views;
 use energymap_eval::{
     Calibration, IntervalCalibration, ReliabilityBin, Scored, Sparsified, gaussian_coverage,
     reliability, sparsification,
 };
 use energymap_formats::io::write_png;
 use energymap_gp_baseline::ReconstructOptions;
-use energymap_model::{Backbone, Example, measured_samples};
+use energymap_model::{Backbone, EnergyNet, Example, measured_samples};
 use energymap_pipeline::{
-    Measured, SPREAD_FLOOR, fit_calibration, gp_uncertain_pixels, uncertain_pixels,
+    Measured, SPREAD_FLOOR, fit_calibration, fit_head_calibration, gp_uncertain_pixels,
+    uncertain_pixels,
 };
 use energymap_plot::viz::side_by_side;
 use energymap_plot::{LineChart, Series, line_chart};
@@ -142,36 +144,42 @@ struct Row {
     reliability_calibrated: Vec<ReliabilityBin>,
 }
 
-/// Both encoders' networks and the GP on one site, into `rows`.
+/// Both encoders' networks and the GP on one site, into `rows`: first the networks' 8-view
+/// spread, then the GP read as a Gaussian and calibrated, then the networks' variance head
+/// alone (1 pass) and with the views.
 fn score_site(cx: &mut Context, sets: &Sets, rows: &mut Vec<Row>) -> Result<()> {
     let cost = sets.robot.untraversable_cost;
-    for encoder in [Backbone::Scratch, Backbone::EfficientNetLite0] {
+    let encoders = [Backbone::Scratch, Backbone::EfficientNetLite0];
+    for encoder in encoders {
         let net = cx.pretrained_on(encoder)?.net;
         let (batch, device) = (cx.profile.batch, &cx.device);
-        let cal = uncertain_pixels(&net, &sets.calibrate.1, cost, batch, device)?;
-        let test = uncertain_pixels(&net, &sets.test.1, cost, batch, device)?;
-        let calibration = fit_calibration(&cal, sets.site).ok();
-        let calibrated: Vec<(f32, bool)> = test
-            .traversability
-            .iter()
-            .map(|&(p, t)| (calibration.as_ref().map_or(p, |c| c.probability(p)), t))
-            .collect();
-        rows.push(Row {
-            site: sets.site,
-            short: sets.short,
-            method: format!("network ({} encoder), spread over 8 views", encoder.name()),
-            intervals: "calibrated",
-            calibration: calibration.as_ref().map(|c| c.interval),
-            platt: calibration.as_ref().map(|c: &Calibration| c.probability),
-            coverage: calibration
-                .as_ref()
-                .map_or((f64::NAN, f64::NAN), |c| c.interval.coverage(&test.scored)),
-            test_pixels: test.scored.len(),
-            curve: sparsification(&test.scored, STEPS),
-            reliability: reliability(&test.traversability, 10),
-            reliability_calibrated: reliability(&calibrated, 10),
-        });
+        let cal = uncertain_pixels(&net, &sets.calibrate.1, cost, batch, &Views, device)?;
+        let calibration = fit_calibration(&cal, sets.site, Views).ok();
+        let method = format!("network ({} encoder), spread over 8 views", encoder.name());
+        rows.push(network_row(cx, sets, &net, calibration, method)?);
     }
+    let head_rows = |cx: &mut Context, rows: &mut Vec<Row>| -> Result<()> {
+        for views in [false, true] {
+            for encoder in encoders {
+                let net = cx.pretrained_on(encoder)?.net;
+                let (batch, device) = (cx.profile.batch, &cx.device);
+                let examples = &sets.calibrate.1;
+                let (calibration, _) =
+                    fit_head_calibration(&net, examples, cost, batch, views, sets.site, device)?;
+                let method = format!(
+                    "network ({} encoder), {}",
+                    encoder.name(),
+                    if views {
+                        "8 views + variance head"
+                    } else {
+                        "variance head (1 pass)"
+                    }
+                );
+                rows.push(network_row(cx, sets, &net, Some(calibration), method)?);
+            }
+        }
+        Ok(())
+    };
     let cal = gp_pixels(&sets.calibrate, sets.gsd, cost, cx.seed)?;
     let test: Vec<Scored> = gp_pixels(&sets.test, sets.gsd, cost, cx.seed)?
         .into_iter()
@@ -202,7 +210,42 @@ fn score_site(cx: &mut Context, sets: &Sets, rows: &mut Vec<Row>) -> Result<()> 
             reliability_calibrated: Vec::new(),
         });
     }
-    Ok(())
+    head_rows(cx, rows)
+}
+
+/// A network's row: `calibration` (its spread's source with it) checked on the site's test
+/// images.
+fn network_row(
+    cx: &Context,
+    sets: &Sets,
+    net: &EnergyNet,
+    calibration: Option<Calibration>,
+    method: String,
+) -> Result<Row> {
+    let cost = sets.robot.untraversable_cost;
+    let spread = calibration.as_ref().map_or(Views, |c| c.spread.clone());
+    let (batch, device) = (cx.profile.batch, &cx.device);
+    let test = uncertain_pixels(net, &sets.test.1, cost, batch, &spread, device)?;
+    let calibrated: Vec<(f32, bool)> = test
+        .traversability
+        .iter()
+        .map(|&(p, t)| (calibration.as_ref().map_or(p, |c| c.probability(p)), t))
+        .collect();
+    Ok(Row {
+        site: sets.site,
+        short: sets.short,
+        method,
+        intervals: "calibrated",
+        calibration: calibration.as_ref().map(|c| c.interval),
+        platt: calibration.as_ref().map(|c: &Calibration| c.probability),
+        coverage: calibration
+            .as_ref()
+            .map_or((f64::NAN, f64::NAN), |c| c.interval.coverage(&test.scored)),
+        test_pixels: test.scored.len(),
+        curve: sparsification(&test.scored, STEPS),
+        reliability: reliability(&test.traversability, 10),
+        reliability_calibrated: reliability(&calibrated, 10),
+    })
 }
 
 /// The GP's posterior mean and standard deviation on the truly traversable pixels of
