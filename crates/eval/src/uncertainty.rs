@@ -122,8 +122,6 @@ pub enum SpreadSource {
     /// A variance head's standard deviation (1 forward pass): where errors were large on
     /// labelled images, learned from the network's own features.
     Head(VarianceHead),
-    /// Both: the views' variance plus the head's, over the 8 views.
-    ViewsAndHead(VarianceHead),
 }
 
 impl SpreadSource {
@@ -131,13 +129,13 @@ impl SpreadSource {
     pub fn head(&self) -> Option<&VarianceHead> {
         match self {
             Self::Views => None,
-            Self::Head(h) | Self::ViewsAndHead(h) => Some(h),
+            Self::Head(h) => Some(h),
         }
     }
 
     /// Whether the spread takes the 8 views (and the map is their mean).
     pub fn uses_views(&self) -> bool {
-        !matches!(self, Self::Head(_))
+        matches!(self, Self::Views)
     }
 
     /// A short name for tables and messages.
@@ -145,7 +143,6 @@ impl SpreadSource {
         match self {
             Self::Views => "views",
             Self::Head(_) => "head",
-            Self::ViewsAndHead(_) => "views+head",
         }
     }
 }

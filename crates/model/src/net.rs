@@ -215,9 +215,9 @@ impl EnergyNet {
         self.raw_moments(examples, &SpreadSource::Views, device)
     }
 
-    /// [`Self::raw_views`] with the spread from `spread`: over the 8 views, or over the
-    /// first view alone with a variance head alone; a head's variance is added to each
-    /// view's (the law of total variance).
+    /// [`Self::raw_views`] with the spread from `spread`: over the 8 views, or from a
+    /// variance head on the first view alone (the head's variance added to the hard pooled
+    /// head's assignment variance, where there is one).
     pub(crate) fn raw_moments(
         &self,
         examples: &[&Example],
@@ -567,8 +567,7 @@ mod tests {
     }
 
     /// A variance head fitted on labelled examples gives a spread in one pass: the map is
-    /// then the plain one, and its spread is the head's, positive everywhere; with the views
-    /// too, the map is the averaged one and the spread at least the views' alone.
+    /// then the plain one, and its spread is the head's, positive everywhere.
     #[test]
     fn a_variance_head_gives_a_one_pass_spread() {
         let (device, net) = tiny_pooled(6);
@@ -584,7 +583,7 @@ mod tests {
         );
         assert!(head.bias.is_finite() && head.weights.iter().all(|w| w.is_finite()));
         let ex = &examples[0];
-        let one = SpreadSource::Head(head.clone());
+        let one = SpreadSource::Head(head);
         let u = net
             .predict_uncertain_from([ex], 250.0, 1, &one, &device)
             .unwrap()
@@ -597,19 +596,6 @@ mod tests {
                 .iter()
                 .all(|s| s.is_finite() && *s > 0.0)
         );
-        let both = SpreadSource::ViewsAndHead(head);
-        let u2 = net
-            .predict_uncertain_from([ex], 250.0, 1, &both, &device)
-            .unwrap()
-            .remove(0);
-        let views = net
-            .predict_uncertain([ex], 250.0, 1, &device)
-            .unwrap()
-            .remove(0);
-        assert_eq!(u2.map, views.map);
-        for (a, b) in u2.spread.as_slice().iter().zip(views.spread.as_slice()) {
-            assert!(*a >= *b * (1.0 - 1e-5), "{a} below the views' {b}");
-        }
         // A head for another network's features is refused with a clear error.
         let wrong = SpreadSource::Head(VarianceHead {
             weights: vec![0.0; 7],

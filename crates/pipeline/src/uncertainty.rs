@@ -156,8 +156,8 @@ pub fn fit_calibration(
     })
 }
 
-/// A calibration whose spread comes from a variance head ([`SpreadSource::Head`], or with
-/// `views` [`SpreadSource::ViewsAndHead`]), on labelled `examples` split in two: the head
+/// A calibration whose spread comes from a variance head ([`SpreadSource::Head`]), on
+/// labelled `examples` split in two: the head
 /// is fitted on every other example from the first, the intervals on the others, so that
 /// the intervals are checked on images the head never saw. Also returns the pixels the
 /// intervals were fitted on.
@@ -166,7 +166,6 @@ pub fn fit_head_calibration(
     examples: &[Example],
     cost: f32,
     batch: usize,
-    views: bool,
     data: &str,
     device: &Device,
 ) -> Result<(Calibration, UncertainPixels)> {
@@ -184,12 +183,7 @@ pub fn fit_head_calibration(
             b.into_iter().map(|(_, e)| e.clone()).collect(),
         )
     };
-    let head = fit_variance_head(net, &head_part, batch, device)?;
-    let spread = if views {
-        SpreadSource::ViewsAndHead(head)
-    } else {
-        SpreadSource::Head(head)
-    };
+    let spread = SpreadSource::Head(fit_variance_head(net, &head_part, batch, device)?);
     let pixels = uncertain_pixels(net, &interval_part, cost, batch, &spread, device)?;
     Ok((fit_calibration(&pixels, data, spread)?, pixels))
 }

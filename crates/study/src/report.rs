@@ -504,8 +504,8 @@ fn uncertainty_and_sampling(r: &mut Report) {
              images no network trained on (synthetic: calibrated on cornfield-val, checked on \
              the similar area; real: calibrated on the 4 labelled images of tiles 5-6, checked \
              on their test crops). Then a variance head in place of the views (1 forward pass \
-             instead of 8), and added to them: fitted on every other calibration crop, the \
-             intervals on the others. The target is 85-95 % inside the 90 % interval. Figure: the \
+             instead of 8): fitted on every other calibration crop, the intervals on the \
+             others. The target is 85-95 % inside the 90 % interval. Figure: the \
              error left as the most uncertain pixels are dropped, and the reliability of the \
              untraversable probability before and after its Platt scaling.\n\n{table}"
         ),
@@ -548,8 +548,10 @@ fn uncertainty_and_sampling(r: &mut Report) {
              uncertainty, or by `energymap suggest` (expected error removed per metre, with \
              colour groups standing for the terrain classes); the network re-predicts after \
              every round and is scored against the robot's true map. Metres count the travel \
-             between transects too. The target: suggest reaches random's final error with at \
-             most half its metres. A planned path's energy falls inside its 90 % interval \
+             between transects too. A rule that drives less per round than random gets more \
+             rounds (up to 3 times as many) until it has driven as far as random did on the \
+             image, and the curves pool the images at equal shares of random's distance. The \
+             target: suggest reaches random's final error with at most half its metres. A planned path's energy falls inside its 90 % interval \
              (half-widths summed along it) for {}.\n\n{table}",
             paths.join(" and ")
         ),

@@ -209,7 +209,7 @@ const ROWS: &[Row] = &[
     },
     // The uncertainty table's rows: per site the network's 8-view spread on its own
     // encoder and on Lite0, the GP read as a Gaussian and calibrated, then the networks'
-    // variance head alone and with the views (own, Lite0 each).
+    // variance head on its own encoder and on Lite0.
     Row {
         label: "synthetic: share inside the 90 % interval, network own / Lite0 (target 85-95 %)",
         pointers: &[
@@ -221,8 +221,8 @@ const ROWS: &[Row] = &[
     Row {
         label: "real tiles 5-6: share inside the 90 % interval, network own / Lite0",
         pointers: &[
-            "/uncertainty/rows/8/inside_90",
-            "/uncertainty/rows/9/inside_90",
+            "/uncertainty/rows/6/inside_90",
+            "/uncertainty/rows/7/inside_90",
         ],
         unit: Unit::Share,
     },
@@ -231,8 +231,8 @@ const ROWS: &[Row] = &[
         pointers: &[
             "/uncertainty/rows/4/inside_90",
             "/uncertainty/rows/5/inside_90",
-            "/uncertainty/rows/12/inside_90",
-            "/uncertainty/rows/13/inside_90",
+            "/uncertainty/rows/10/inside_90",
+            "/uncertainty/rows/11/inside_90",
         ],
         unit: Unit::Share,
     },

@@ -30,10 +30,10 @@ pub struct CalibrateArgs {
     /// unet: the network's spread (see --spread); gp: the GP's posterior sd.
     #[arg(long, value_enum, default_value_t = Method::Unet)]
     method: Method,
-    /// The network's spread: over its 8 views (8 passes per tile); from a variance head
-    /// fitted here (1 pass, so `predict --uncertainty` and `suggest` run about 8 times
-    /// faster); or both (8 passes). The head is fitted on every other crop of --data, the
-    /// intervals on the others.
+    /// The network's spread: over its 8 views (8 passes per tile), or from a variance head
+    /// fitted here (1 pass, so `predict --uncertainty` and `suggest` run about 7 times
+    /// faster). The head is fitted on every other crop of --data, the intervals on the
+    /// others.
     #[arg(long, value_enum, default_value_t = Spread::Views)]
     spread: Spread,
     /// Write the calibration to this JSON file (`predict --calibration`) instead of the
@@ -73,10 +73,9 @@ pub fn run(a: &CalibrateArgs, quiet: bool) -> Result<()> {
     let (measured, cost) = folder_examples(a, &a.data, quiet)?;
     let data = a.data.display().to_string();
     let (calibration, pixels) = match (&method, a.spread) {
-        (Scorer::Net { net, device, .. }, Spread::Head | Spread::ViewsAndHead) => {
-            let views = a.spread == Spread::ViewsAndHead;
+        (Scorer::Net { net, device, .. }, Spread::Head) => {
             let examples = &measured.examples;
-            fit_head_calibration(net, examples, cost, a.batch, views, &data, device)?
+            fit_head_calibration(net, examples, cost, a.batch, &data, device)?
         }
         _ => {
             let pixels = score(a, &method, &measured, cost, &SpreadSource::Views)?;
@@ -204,7 +203,6 @@ fn write_calibration(path: &std::path::Path, calibration: &Calibration) -> Resul
 enum Spread {
     Views,
     Head,
-    ViewsAndHead,
 }
 
 /// Every crop of a labelled folder, measured along freshly drawn transects, and the robot's

@@ -39,11 +39,15 @@ use crate::context::Context;
 use crate::experiments::uncertainty::{Sets, sites};
 use crate::results::Outcome;
 
-/// The rules compared, in the tables' order.
-const RULES: [&str; 4] = ["random", "gp_variance", "network_uncertainty", "suggest"];
+mod curves;
+use curves::{RULES, RoundRow, SummaryRow, curve, summarise};
+
 /// Transects each image starts with, and gains per round.
 const START_TRANSECTS: usize = 2;
 const PER_ROUND: usize = 2;
+/// A rule that drives less per round than random gets up to this many times its rounds to
+/// drive as far as random did.
+const EXTRA_ROUNDS: usize = 3;
 /// A start and a goal (pixels).
 type Pair = ((usize, usize), (usize, usize));
 
@@ -70,8 +74,13 @@ pub fn active_sampling(cx: &mut Context) -> Result<Outcome> {
         };
         for (k, sample) in spread_evenly(&sets.test.0, images).into_iter().enumerate() {
             let seed = energymap_data::image_seed(cx.seed ^ 0x6163_7469, k as u64, 0);
+            // Random first: how far it drives is how far every other rule may drive.
+            let mut distance = None;
             for rule in RULES {
-                let run = site.drive_rounds(cx, (k, sample), rule, rounds, seed)?;
+                let run = site.drive_rounds(cx, (k, sample), rule, (rounds, distance), seed)?;
+                if rule == "random" {
+                    distance = run.rounds.last().map(|r| r.metres);
+                }
                 rows.extend(run.rounds);
                 intervals.extend(run.paths);
             }
@@ -140,23 +149,6 @@ struct Run {
     paths: Vec<PathInterval>,
 }
 
-/// The map after one round of one rule on one image.
-#[derive(Debug, Clone)]
-struct RoundRow {
-    site: &'static str,
-    rule: &'static str,
-    image: usize,
-    round: usize,
-    transects: usize,
-    metres: f64,
-    /// Pooled sums of the map's relative error and of its pixels, and of the regret of the
-    /// pairs planned on it.
-    rel_sum: f64,
-    pixels: usize,
-    regret_pct_sum: f64,
-    pairs: usize,
-}
-
 /// A path planned on a predicted map: its predicted energy, the 90 % half-width, the truth.
 #[derive(Debug, Clone, Copy)]
 struct PathInterval {
@@ -169,15 +161,23 @@ struct PathInterval {
 
 impl Site<'_> {
     /// Measures `sample`'s scene along 2 transects, then `rounds` times along 2 more chosen
-    /// by `rule`, scoring the network's map after each.
+    /// by `rule`, scoring the network's map after each; with a `distance` (random's metres on
+    /// this image), more rounds until the rule has driven as far, at most
+    /// [`EXTRA_ROUNDS`] times as many, so that a rule driving less per round is compared at
+    /// the distance random drove and not cut short.
     fn drive_rounds(
         &self,
         cx: &Context,
         (image, sample): (usize, &Sample),
         rule: &'static str,
-        rounds: usize,
+        (rounds, distance): (usize, Option<f64>),
         seed: u64,
     ) -> Result<Run> {
+        let most = if distance.is_some() {
+            EXTRA_ROUNDS * rounds
+        } else {
+            rounds
+        };
         let sets = self.sets;
         let config = &sets.sample;
         let measurable = sample.scene.classes.measurable_mask(&sample.scene.labels);
@@ -199,7 +199,7 @@ impl Site<'_> {
             rounds: Vec::new(),
             paths: Vec::new(),
         };
-        for round in 0..=rounds {
+        for round in 0..=most {
             let measured = measure(sample, &sets.robot, config, &plan, seed)?;
             let Some(ex) = measured_example(&measured)? else {
                 break;
@@ -225,17 +225,23 @@ impl Site<'_> {
             run.paths
                 .extend(self.judge_paths(sample, &m, &pairs, &mut row, rule)?);
             run.rounds.push(row);
-            if round == rounds {
+            let extra = round >= rounds;
+            if round == most || (extra && distance.is_none_or(|d| metres >= d)) {
                 break;
             }
             // A map that leaves no straight run on ground it calls traversable within reach
-            // gets no new transects this round: the rule has nothing to propose.
+            // gets no new transects this round: the rule has nothing to propose, and past
+            // its rounds it stops.
             let chosen = match self.choose(&measured, &m, rule, position, seed ^ round as u64) {
                 Ok(chosen) => chosen,
+                Err(e) if nothing_to_drive(&e) && extra => break,
                 Err(e) if nothing_to_drive(&e) => continue,
                 Err(e) => return Err(e),
             };
             let Some(last) = chosen.legs.last() else {
+                if extra {
+                    break;
+                }
                 continue;
             };
             position = last.exit();
@@ -492,84 +498,6 @@ fn nearest_traversable(energy: &Grid<f32>, p: (usize, usize)) -> Option<(usize, 
         .filter(|(_, _, e)| e.is_finite())
         .min_by_key(|&(x, y, _)| (x.abs_diff(p.0).pow(2) + y.abs_diff(p.1).pow(2), y, x))
         .map(|(x, y, _)| (x, y))
-}
-
-/// One rule's standing on one site: where it ends, and the metres it needs to reach the
-/// error random transects reach at their full distance.
-struct SummaryRow {
-    site: &'static str,
-    rule: &'static str,
-    final_metres: f64,
-    final_mare_pct: f64,
-    random_final_metres: f64,
-    random_final_mare_pct: f64,
-    metres_to_random_final: Option<f64>,
-}
-
-/// The mean over images of each rule's round: (metres, error %, regret %).
-fn curve(rows: &[RoundRow], site: &str, rule: &str) -> Vec<(f64, f64, f64)> {
-    let rounds = rows
-        .iter()
-        .filter(|r| r.site == site && r.rule == rule)
-        .map(|r| r.round)
-        .max();
-    (0..=rounds.unwrap_or(0))
-        .filter_map(|round| {
-            let of: Vec<&RoundRow> = rows
-                .iter()
-                .filter(|r| r.site == site && r.rule == rule && r.round == round)
-                .collect();
-            if of.is_empty() {
-                return None;
-            }
-            let metres = of.iter().map(|r| r.metres).sum::<f64>() / of.len() as f64;
-            let pixels: usize = of.iter().map(|r| r.pixels).sum();
-            let mare = 100.0 * of.iter().map(|r| r.rel_sum).sum::<f64>() / pixels.max(1) as f64;
-            let pairs: usize = of.iter().map(|r| r.pairs).sum();
-            let regret = of.iter().map(|r| r.regret_pct_sum).sum::<f64>() / pairs.max(1) as f64;
-            Some((metres, mare, regret))
-        })
-        .collect()
-}
-
-fn summarise(rows: &[RoundRow]) -> Vec<SummaryRow> {
-    let mut sites: Vec<&'static str> = rows.iter().map(|r| r.site).collect();
-    sites.dedup();
-    let mut out = Vec::new();
-    for site in sites {
-        let random = curve(rows, site, "random");
-        let Some(&(rm, re, _)) = random.last() else {
-            continue;
-        };
-        for rule in RULES {
-            let c = curve(rows, site, rule);
-            let Some(&(fm, fe, _)) = c.last() else {
-                continue;
-            };
-            out.push(SummaryRow {
-                site,
-                rule,
-                final_metres: fm,
-                final_mare_pct: fe,
-                random_final_metres: rm,
-                random_final_mare_pct: re,
-                metres_to_random_final: metres_to_reach(&c, re),
-            });
-        }
-    }
-    out
-}
-
-/// The metres at which a curve first reaches `target` error, interpolated between rounds.
-fn metres_to_reach(curve: &[(f64, f64, f64)], target: f64) -> Option<f64> {
-    let first = curve.first()?;
-    if first.1 <= target {
-        return Some(first.0);
-    }
-    curve.windows(2).find_map(|w| {
-        let ((m0, e0, _), (m1, e1, _)) = (w[0], w[1]);
-        (e1 <= target).then(|| m0 + (m1 - m0) * (e0 - target) / (e0 - e1).max(1e-12))
-    })
 }
 
 fn write_tables(

@@ -146,7 +146,7 @@ struct Row {
 
 /// Both encoders' networks and the GP on one site, into `rows`: first the networks' 8-view
 /// spread, then the GP read as a Gaussian and calibrated, then the networks' variance head
-/// alone (1 pass) and with the views.
+/// (1 pass).
 fn score_site(cx: &mut Context, sets: &Sets, rows: &mut Vec<Row>) -> Result<()> {
     let cost = sets.robot.untraversable_cost;
     let encoders = [Backbone::Scratch, Backbone::EfficientNetLite0];
@@ -158,28 +158,6 @@ fn score_site(cx: &mut Context, sets: &Sets, rows: &mut Vec<Row>) -> Result<()> 
         let method = format!("network ({} encoder), spread over 8 views", encoder.name());
         rows.push(network_row(cx, sets, &net, calibration, method)?);
     }
-    let head_rows = |cx: &mut Context, rows: &mut Vec<Row>| -> Result<()> {
-        for views in [false, true] {
-            for encoder in encoders {
-                let net = cx.pretrained_on(encoder)?.net;
-                let (batch, device) = (cx.profile.batch, &cx.device);
-                let examples = &sets.calibrate.1;
-                let (calibration, _) =
-                    fit_head_calibration(&net, examples, cost, batch, views, sets.site, device)?;
-                let method = format!(
-                    "network ({} encoder), {}",
-                    encoder.name(),
-                    if views {
-                        "8 views + variance head"
-                    } else {
-                        "variance head (1 pass)"
-                    }
-                );
-                rows.push(network_row(cx, sets, &net, Some(calibration), method)?);
-            }
-        }
-        Ok(())
-    };
     let cal = gp_pixels(&sets.calibrate, sets.gsd, cost, cx.seed)?;
     let test: Vec<Scored> = gp_pixels(&sets.test, sets.gsd, cost, cx.seed)?
         .into_iter()
@@ -210,7 +188,19 @@ fn score_site(cx: &mut Context, sets: &Sets, rows: &mut Vec<Row>) -> Result<()> 
             reliability_calibrated: Vec::new(),
         });
     }
-    head_rows(cx, rows)
+    for encoder in encoders {
+        let net = cx.pretrained_on(encoder)?.net;
+        let (batch, device) = (cx.profile.batch, &cx.device);
+        let examples = &sets.calibrate.1;
+        let (calibration, _) =
+            fit_head_calibration(&net, examples, cost, batch, sets.site, device)?;
+        let method = format!(
+            "network ({} encoder), variance head (1 pass)",
+            encoder.name()
+        );
+        rows.push(network_row(cx, sets, &net, Some(calibration), method)?);
+    }
+    Ok(())
 }
 
 /// A network's row: `calibration` (its spread's source with it) checked on the site's test
