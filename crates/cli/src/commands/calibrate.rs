@@ -122,8 +122,15 @@ pub fn run(a: &CalibrateArgs, quiet: bool) -> Result<()> {
         );
     } else if !quiet {
         let i = &calibration.interval;
+        let spread = match &calibration.spread {
+            SpreadSource::Views => "the 8 views' spread".to_string(),
+            SpreadSource::Head(h) => format!(
+                "a variance head's spread (1 pass; fitted on {} pixels of the other crops)",
+                h.pixels
+            ),
+        };
         println!(
-            "90 % interval: map ± {:.3} (spread + {:.0} J/m); 50 %: ± {:.3} (…); \
+            "spread: {spread}\n90 % interval: map ± {:.3} (spread + {:.0} J/m); 50 %: ± {:.3} (…); \
              untraversable probability read as sigmoid({:.2} logit(p) {:+.2}); from {} pixels \
              of {} crops",
             i.q90,
