@@ -86,6 +86,9 @@ pub enum ModelError {
     /// A training setting is out of range (a step size that is not positive, a zero batch).
     #[error("invalid training settings: {0}")]
     InvalidTraining(String),
+    /// A variance head could not be fitted on the images given.
+    #[error("cannot fit a variance head: {0}")]
+    VarianceHeadFit(String),
     /// A calibration's variance head does not fit this network's features.
     #[error(
         "the variance head has {head} weights but the network's features have {features} \

@@ -239,7 +239,7 @@ impl EnergyNet {
                 .iter()
                 .map(|ex| ex.transformed(turns, flip))
                 .collect();
-            let RawOutput { e, p, spread } =
+            let RawOutput { e, p, variance } =
                 self.raw_with_spread(&turned.iter().collect::<Vec<_>>(), head, device)?;
             let (_, _, source) = crate::example::view_source(w, h, turns, flip);
             let mut placed = vec![0.0f32; e.len()];
@@ -249,8 +249,8 @@ impl EnergyNet {
                     e_sum[k * n + i] += v;
                     placed[k * n + i] = v;
                     p_sum[k * n + i] += p[k * n + j];
-                    if let Some(s) = &spread {
-                        spread_sum[k * n + i] += s[k * n + j];
+                    if let Some(v) = &variance {
+                        spread_sum[k * n + i] += v[k * n + j];
                     }
                 }
             }
@@ -285,9 +285,9 @@ impl EnergyNet {
         Ok((raw.e, raw.p))
     }
 
-    /// [`Self::raw`], and from a head that reads each pixel's most likely segment the
-    /// variance (normalised) of the segments' values under its soft assignment, plus
-    /// `head`'s variance where given.
+    /// [`Self::raw`], and a variance (normalised) per pixel: `head`'s where given, else from a
+    /// head that reads each pixel's most likely segment the variance of the segments' values
+    /// under its soft assignment.
     fn raw_with_spread(
         &self,
         examples: &[&Example],
@@ -304,17 +304,18 @@ impl EnergyNet {
         let [b, c, h, w] = out.dims();
         let e = out.clone().slice([0..b, 0..1, 0..h, 0..w]);
         let p = sigmoid(out.clone().slice([0..b, 1..2, 0..h, 0..w]));
-        let segments = (c > 2)
-            .then(|| to_vec(out.slice([0..b, 2..3, 0..h, 0..w])))
-            .transpose()?;
-        let spread = match (segments, head_variance) {
-            (Some(s), Some(v)) => Some(s.iter().zip(&v).map(|(a, b)| a + b).collect()),
-            (s, v) => s.or(v),
+        // A head was fitted on the whole residual, the assignment's error included, so its
+        // variance stands alone.
+        let variance = match head_variance {
+            Some(v) => Some(v),
+            None => (c > 2)
+                .then(|| to_vec(out.slice([0..b, 2..3, 0..h, 0..w])))
+                .transpose()?,
         };
         Ok(RawOutput {
             e: to_vec(e)?,
             p: to_vec(p)?,
-            spread,
+            variance,
         })
     }
 
@@ -376,14 +377,16 @@ pub struct UncertainMap {
 }
 
 /// The network's output on a batch, image after image, row-major: normalised e, the
-/// untraversable probability and, from a hard pooled head, the assignment's variance.
+/// untraversable probability and a variance of e: a variance head's, or from a hard pooled
+/// head the assignment's.
 struct RawOutput {
     e: Vec<f32>,
     p: Vec<f32>,
-    spread: Option<Vec<f32>>,
+    variance: Option<Vec<f32>>,
 }
 
-/// Per-pixel moments over the 8 views of a batch, image after image, row-major.
+/// Per-pixel moments over the views of a batch (8, or 1 with a variance head), image after
+/// image, row-major.
 pub(crate) struct ViewMoments {
     pub e_mean: Vec<f32>,
     pub e_var: Vec<f32>,

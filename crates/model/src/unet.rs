@@ -323,6 +323,10 @@ impl UNet {
     /// was not measured and e is the network's guess).
     pub(crate) fn forward_with_features(&self, input: Tensor<4>) -> (Tensor<4>, Tensor<4>) {
         let (out, _, features) = self.run_with_features(input, false);
+        let features = match features.pooled_weight {
+            Some(weight) => Tensor::cat(vec![features.decoder, weight], 1),
+            None => features.decoder,
+        };
         (out, features)
     }
 
@@ -335,7 +339,7 @@ impl UNet {
         &self,
         input: Tensor<4>,
         training: bool,
-    ) -> (Tensor<4>, Option<Tensor<4>>, Tensor<4>) {
+    ) -> (Tensor<4>, Option<Tensor<4>>, Features) {
         let [b, _, h, w] = input.dims();
         let measured = self
             .pooled
@@ -367,8 +371,8 @@ impl UNet {
             x = up.conv.forward(Tensor::cat(vec![x, skip], 1));
         }
         let out = self.head.forward(x.clone());
-        let (out, segments, features) = match measured {
-            None => (out, None, x),
+        let (out, segments, pooled_weight) = match measured {
+            None => (out, None, None),
             Some(m) => {
                 let assign = softmax(out.clone().slice([0..b, 2..2 + SEGMENTS, 0..h, 0..w]), 1);
                 let (weights, spread) = match (self.hard, training) {
@@ -380,8 +384,12 @@ impl UNet {
                     ),
                 };
                 let (out, pooled_weight) = pooled_output(out, weights, m, spread);
-                (out, Some(assign), Tensor::cat(vec![x, pooled_weight], 1))
+                (out, Some(assign), Some(pooled_weight))
             }
+        };
+        let features = Features {
+            decoder: x,
+            pooled_weight,
         };
         (out, segments, features)
     }
@@ -432,6 +440,13 @@ impl PretrainedEncoder {
         levels.extend(self.backbone.features(pretrained_input));
         levels
     }
+}
+
+/// What the head read: the last decoder level's features and, with a pooled head, each
+/// pixel's blend weight of the pooled measurements `[b, 1, h, w]`.
+struct Features {
+    decoder: Tensor<4>,
+    pooled_weight: Option<Tensor<4>>,
 }
 
 /// Channels of the first level of the late-fusion measurement encoder under a pretrained

@@ -24,6 +24,7 @@ const PIXEL_STRIDE: usize = 3;
 const RESIDUAL_FLOOR: f64 = 1e-6;
 /// Ridge on the feature weights (not the bias), against collinear features.
 const RIDGE: f64 = 1e-4;
+/// Newton's method takes a handful of steps from the constant fit; this only bounds it.
 const MAX_NEWTON_STEPS: usize = 50;
 
 /// Fits a variance head for `net` on labelled `examples`, `batch` at a time: on the pixels
@@ -56,10 +57,11 @@ pub fn fit_variance_head(
                     continue;
                 }
                 let r = f64::from(target.e[i] - e[k * n + i]);
-                if !r.is_finite() {
+                let x = (0..c).map(|ch| f64::from(f[(k * c + ch) * n + i]));
+                if !r.is_finite() || !x.clone().all(f64::is_finite) {
                     continue;
                 }
-                rows.extend((0..c).map(|ch| f64::from(f[(k * c + ch) * n + i])));
+                rows.extend(x);
                 rows.push(1.0);
                 r2.push(r * r + RESIDUAL_FLOOR);
             }
@@ -67,9 +69,9 @@ pub fn fit_variance_head(
     }
     let d = channels + 1;
     if r2.len() < 10 * d {
-        return Err(ModelError::InvalidTraining(format!(
-            "a variance head needs at least {} labelled traversable pixels that the network \
-             calls traversable; these images have {}",
+        return Err(ModelError::VarianceHeadFit(format!(
+            "it needs at least {} labelled traversable pixels that the network calls \
+             traversable; these images have {}",
             10 * d * PIXEL_STRIDE,
             r2.len() * PIXEL_STRIDE
         )));
@@ -127,13 +129,9 @@ fn newton(rows: &[f64], r2: &[f64], d: usize) -> Result<Vec<f64>> {
                 hessian[i * d + i] += RIDGE;
             }
         }
-        let llt = Llt::new(MatRef::from_column_major_slice(&hessian, d, d), Side::Lower).map_err(
-            |_| {
-                ModelError::InvalidTraining(
-                    "the variance head's fit is singular: the features do not vary".into(),
-                )
-            },
-        )?;
+        // The ridge keeps the Hessian positive definite; only overflow can break it.
+        let llt = Llt::new(MatRef::from_column_major_slice(&hessian, d, d), Side::Lower)
+            .map_err(|_| ModelError::VarianceHeadFit("Newton's step overflowed".into()))?;
         let g = Col::from_fn(d, |i| gradient[i]);
         let step = llt.solve(&g);
         let decrement: f64 = (0..d).map(|i| step[i] * gradient[i]).sum();
@@ -158,6 +156,7 @@ fn newton(rows: &[f64], r2: &[f64], d: usize) -> Result<Vec<f64>> {
     Ok(theta)
 }
 
+/// The dot product of two rows.
 fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
 }

@@ -157,9 +157,9 @@ pub fn fit_calibration(
 }
 
 /// A calibration whose spread comes from a variance head ([`SpreadSource::Head`]), on
-/// labelled `examples` split in two: the head
-/// is fitted on every other example from the first, the intervals on the others, so that
-/// the intervals are checked on images the head never saw. Also returns the pixels the
+/// labelled `examples` split in two: the head is fitted on every other example from the
+/// first, the intervals on the others, so that the intervals are checked on crops the head
+/// never saw (crops of one image may fall on both sides). Also returns the pixels the
 /// intervals were fitted on.
 pub fn fit_head_calibration(
     net: &EnergyNet,

@@ -329,10 +329,19 @@ fn predictor(a: &PredictArgs) -> Result<Box<dyn MapPredictor>> {
             };
             Box::new(unet)
         }
-        Method::Gp => Box::new(GpPredictor {
-            calibration: calibration()?,
-            ..GpPredictor::new(a.common.seed)
-        }),
+        Method::Gp => {
+            let calibration = calibration()?;
+            if calibration.as_ref().is_some_and(|c| c.spread.head().is_some()) {
+                bail!(
+                    "--calibration: that calibration is a network's variance head, not the GP's; \
+                     calibrate the GP with `energymap calibrate --method gp --out FILE`"
+                );
+            }
+            Box::new(GpPredictor {
+                calibration,
+                ..GpPredictor::new(a.common.seed)
+            })
+        }
     })
 }
 

@@ -192,13 +192,33 @@ fn score_site(cx: &mut Context, sets: &Sets, rows: &mut Vec<Row>) -> Result<()> 
         let net = cx.pretrained_on(encoder)?.net;
         let (batch, device) = (cx.profile.batch, &cx.device);
         let examples = &sets.calibrate.1;
-        let (calibration, _) =
-            fit_head_calibration(&net, examples, cost, batch, sets.site, device)?;
         let method = format!(
             "network ({} encoder), variance head (1 pass)",
             encoder.name()
         );
-        rows.push(network_row(cx, sets, &net, Some(calibration), method)?);
+        // A head that cannot be fitted keeps its row, with nothing measured (the results
+        // page reads the rows by position).
+        rows.push(
+            match fit_head_calibration(&net, examples, cost, batch, sets.site, device) {
+                Ok((calibration, _)) => network_row(cx, sets, &net, Some(calibration), method)?,
+                Err(e) => {
+                    println!("[uncertainty] {}, {method}: {e}", sets.site);
+                    Row {
+                        site: sets.site,
+                        short: sets.short,
+                        method,
+                        intervals: "calibrated",
+                        calibration: None,
+                        platt: None,
+                        coverage: (f64::NAN, f64::NAN),
+                        test_pixels: 0,
+                        curve: Vec::new(),
+                        reliability: Vec::new(),
+                        reliability_calibrated: Vec::new(),
+                    }
+                }
+            },
+        );
     }
     Ok(())
 }

@@ -24,7 +24,10 @@ pub(super) struct RoundRow {
 }
 
 /// One rule's standing on one site: where it ends, and the metres it needs to reach the
-/// error random transects reach at their full distance.
+/// error random transects reach at their full distance. `final_metres` is the mean over the
+/// images of the metres driven; `metres_to_random_final` is in the curves' metres (a share
+/// of random's distance on each image times random's mean distance), so that over
+/// `random_final_metres` it is the share of random's metres.
 pub(super) struct SummaryRow {
     pub(super) site: &'static str,
     pub(super) rule: &'static str,
@@ -55,24 +58,34 @@ pub(super) fn curve(rows: &[RoundRow], site: &str, rule: &str) -> Vec<(f64, f64,
         }
         images
     };
-    let random = of_rule("random");
+    // Images random drove no distance on (or did not run on) cannot be put in its shares.
+    let random: Vec<Vec<&RoundRow>> = of_rule("random")
+        .into_iter()
+        .filter(|i| {
+            let d = i[i.len() - 1].metres;
+            d.is_finite() && d > 0.0
+        })
+        .collect();
     let distance = |image: usize| {
         random
             .iter()
             .find(|i| i[0].image == image)
-            .map_or(f64::NAN, |i| i[i.len() - 1].metres.max(1e-9))
+            .map(|i| i[i.len() - 1].metres)
     };
-    let images = of_rule(rule);
+    let images: Vec<(Vec<&RoundRow>, f64)> = of_rule(rule)
+        .into_iter()
+        .filter_map(|i| distance(i[0].image).map(|d| (i, d)))
+        .collect();
     let mean_distance =
-        random.iter().map(|i| distance(i[0].image)).sum::<f64>() / random.len().max(1) as f64;
-    let share = |r: &RoundRow| r.metres / distance(r.image);
+        random.iter().map(|i| i[i.len() - 1].metres).sum::<f64>() / random.len().max(1) as f64;
+    let share = |r: &RoundRow, d: f64| r.metres / d;
     let lo = images
         .iter()
-        .map(|i| share(i[0]))
+        .map(|(i, d)| share(i[0], *d))
         .fold(f64::INFINITY, f64::min);
     let hi = images
         .iter()
-        .map(|i| share(i[i.len() - 1]))
+        .map(|(i, d)| share(i[i.len() - 1], *d))
         .fold(f64::NEG_INFINITY, f64::max);
     if !(lo.is_finite() && hi.is_finite()) {
         return Vec::new();
@@ -81,8 +94,7 @@ pub(super) fn curve(rows: &[RoundRow], site: &str, rule: &str) -> Vec<(f64, f64,
         .map(|j| {
             let at = lo + (hi - lo) * j as f64 / (CURVE_POINTS - 1) as f64;
             let mut sums = [0.0f64; 4];
-            for image in &images {
-                let d = distance(image[0].image);
+            for (image, d) in &images {
                 for (sum, v) in sums.iter_mut().zip(sums_at(image, at * d)) {
                     *sum += v;
                 }
