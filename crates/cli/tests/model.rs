@@ -51,6 +51,24 @@ fn train(data: &Path, out: &Path, extra: &[&str]) -> assert_cmd::assert::Assert 
         .assert()
 }
 
+/// `energymap predict` of one image with `run`'s network, 32 px tiles overlapping by 8, and
+/// `extra` arguments.
+fn predict_tiled(run: &Path, image: &Path, m: &Path, out: &Path, extra: &[&str]) -> Command {
+    let mut cmd = energymap();
+    cmd.arg("predict")
+        .args(extra)
+        .arg("--model")
+        .arg(run)
+        .arg("--image")
+        .arg(image)
+        .arg("--measurements")
+        .arg(m)
+        .arg("--out")
+        .arg(out)
+        .args(["--tile", "32", "--overlap", "8"]);
+    cmd
+}
+
 fn json_of(a: &assert_cmd::assert::Assert) -> serde_json::Value {
     serde_json::from_slice(&a.get_output().stdout).expect("one JSON object on stdout")
 }
@@ -195,17 +213,8 @@ fn predict_both_methods(dir: &Path, data: &Path, run: &Path) {
     let m = data.join("cornfield-val/measurements/cornfield-val_000.csv");
     for (name, method) in [("unet", "unet"), ("gp", "gp"), ("averaged", "unet")] {
         let out = dir.join(format!("{name}.tif"));
-        let mut cmd = energymap();
-        cmd.args(["predict", "--method", method, "--model"])
-            .arg(run)
-            .arg("--image")
-            .arg(&image)
-            .arg("--measurements")
-            .arg(&m)
-            .arg("--out")
-            .arg(&out)
-            .args(["--tile", "32", "--overlap", "8", "--json"])
-            .args(["--untraversable-cost", "250"]);
+        let mut cmd = predict_tiled(run, &image, &m, &out, &["--method", method, "--json"]);
+        cmd.args(["--untraversable-cost", "250"]);
         if name == "averaged" {
             cmd.arg("--average-views");
         }
@@ -242,17 +251,8 @@ fn predict_both_methods(dir: &Path, data: &Path, run: &Path) {
 fn predict_at_the_networks_gsd(dir: &Path, image: &Path, m: &Path, run: &Path) {
     let predict = |name: &str, extra: &[&str]| {
         let out = dir.join(format!("{name}.tif"));
-        let mut cmd = energymap();
-        cmd.args(["predict", "--model"])
-            .arg(run)
-            .arg("--image")
-            .arg(image)
-            .arg("--measurements")
-            .arg(m)
-            .arg("--out")
-            .arg(&out)
-            .args(["--tile", "32", "--overlap", "8", "--json"])
-            .args(extra);
+        let mut cmd = predict_tiled(run, image, m, &out, &["--json"]);
+        cmd.args(extra);
         (cmd, out)
     };
     let read = |out: &Path| {
@@ -340,16 +340,8 @@ fn calibrate_and_predict_uncertainty(dir: &Path, data: &Path, run: &Path) {
     let m = data.join("cornfield-val/measurements/cornfield-val_000.csv");
     for method in ["unet", "gp"] {
         let out = dir.join(format!("unc-{method}.tif"));
-        let a = energymap()
-            .args(["predict", "--uncertainty", "--method", method, "--model"])
-            .arg(run)
-            .arg("--image")
-            .arg(&image)
-            .arg("--measurements")
-            .arg(&m)
-            .arg("--out")
-            .arg(&out)
-            .args(["--tile", "32", "--overlap", "8", "--json"])
+        let extra = ["--uncertainty", "--method", method, "--json"];
+        let a = predict_tiled(run, &image, &m, &out, &extra)
             .assert()
             .success();
         let v = json_of(&a);
@@ -424,16 +416,7 @@ fn calibrate_with_a_variance_head(dir: &Path, data: &Path, run: &Path) {
     let v = json_of(&a);
     assert_eq!(v["calibration"]["spread"]["kind"], "head", "{v}");
     let out = dir.join("unc-head.tif");
-    let a = energymap()
-        .args(["predict", "--uncertainty", "--json", "--model"])
-        .arg(run)
-        .arg("--image")
-        .arg(&image)
-        .arg("--measurements")
-        .arg(&m)
-        .arg("--out")
-        .arg(&out)
-        .args(["--tile", "32", "--overlap", "8"])
+    let a = predict_tiled(run, &image, &m, &out, &["--uncertainty", "--json"])
         .assert()
         .success();
     let v = json_of(&a);

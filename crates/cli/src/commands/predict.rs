@@ -331,7 +331,10 @@ fn predictor(a: &PredictArgs) -> Result<Box<dyn MapPredictor>> {
         }
         Method::Gp => {
             let calibration = calibration()?;
-            if calibration.as_ref().is_some_and(|c| c.spread.head().is_some()) {
+            if calibration
+                .as_ref()
+                .is_some_and(|c| c.spread.head().is_some())
+            {
                 bail!(
                     "--calibration: that calibration is a network's variance head, not the GP's; \
                      calibrate the GP with `energymap calibrate --method gp --out FILE`"
