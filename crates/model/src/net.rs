@@ -87,10 +87,7 @@ impl EnergyNet {
 
     /// Raw network output `[batch, 2, h, w]` for a batch of same-size examples.
     pub fn forward(&self, examples: &[&Example], device: &Device) -> Result<Tensor<4>> {
-        let input = input_tensor(examples, device)?;
-        let (w, h) = (examples[0].width, examples[0].height);
-        self.config.check_input(w, h)?;
-        Ok(self.net.forward(input))
+        Ok(self.net.forward(self.checked_input(examples, device)?))
     }
 
     /// Energy maps (J/m): normalised output times each image's scale (negative values clamped
@@ -216,8 +213,8 @@ impl EnergyNet {
     }
 
     /// [`Self::raw_views`] with the spread from `spread`: over the 8 views, or from a
-    /// variance head on the first view alone (the head's variance added to the hard pooled
-    /// head's assignment variance, where there is one).
+    /// variance head on the first view alone (its variance standing for the whole residual's,
+    /// a hard pooled head's assignment variance included).
     pub(crate) fn raw_moments(
         &self,
         examples: &[&Example],
@@ -325,10 +322,17 @@ impl EnergyNet {
         examples: &[&Example],
         device: &Device,
     ) -> Result<(Tensor<4>, Tensor<4>)> {
+        Ok(self
+            .net
+            .forward_with_features(self.checked_input(examples, device)?))
+    }
+
+    /// The input tensor of a batch, its size checked against the architecture.
+    fn checked_input(&self, examples: &[&Example], device: &Device) -> Result<Tensor<4>> {
         let input = input_tensor(examples, device)?;
         let (w, h) = (examples[0].width, examples[0].height);
         self.config.check_input(w, h)?;
-        Ok(self.net.forward_with_features(input))
+        Ok(input)
     }
 
     /// Whether every weight is a finite number.

@@ -176,13 +176,10 @@ pub fn fit_head_calibration(
             examples.len()
         )));
     }
-    let (head_part, interval_part): (Vec<Example>, Vec<Example>) = {
-        let (a, b): (Vec<_>, Vec<_>) = examples.iter().enumerate().partition(|(i, _)| i % 2 == 0);
-        (
-            a.into_iter().map(|(_, e)| e.clone()).collect(),
-            b.into_iter().map(|(_, e)| e.clone()).collect(),
-        )
+    let every_other = |first: usize| -> Vec<Example> {
+        examples.iter().skip(first).step_by(2).cloned().collect()
     };
+    let (head_part, interval_part) = (every_other(0), every_other(1));
     let spread = SpreadSource::Head(fit_variance_head(net, &head_part, batch, device)?);
     let pixels = uncertain_pixels(net, &interval_part, cost, batch, &spread, device)?;
     Ok((fit_calibration(&pixels, data, spread)?, pixels))

@@ -252,7 +252,6 @@ fn score(
     cost: f32,
     spread: &SpreadSource,
 ) -> Result<UncertainPixels> {
-    let sample = sample_config(&a.sampling)?;
     Ok(match method {
         Scorer::Net { net, device, .. } => {
             uncertain_pixels(net, &all.examples, cost, a.batch, spread, device)?
@@ -262,7 +261,7 @@ fn score(
                 seed: a.common.seed,
                 ..ReconstructOptions::default()
             };
-            let gsd = f64::from(sample.logging.gsd_m);
+            let gsd = f64::from(sample_config(&a.sampling)?.logging.gsd_m);
             gp_uncertain_pixels(all, gsd, cost, &options)?
         }
     })
