@@ -25,6 +25,11 @@ pub struct Args {
     /// pixel taking its most likely segment's).
     #[arg(long)]
     head: Option<energymap_model::Head>,
+    /// How the pretrained-encoder networks pretrain: `frozen-first` (the profile's: the
+    /// encoder frozen, then every weight at a tenth of the step size) or `unfrozen` (every
+    /// weight from the start, then the same second phase).
+    #[arg(long, default_value = "frozen-first")]
+    encoder_schedule: energymap_study::EncoderSchedule,
 }
 
 pub fn run(args: &Args) -> anyhow::Result<()> {
@@ -35,5 +40,6 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         force: args.force,
         device: args.device.clone(),
         head: args.head,
+        encoder_schedule: args.encoder_schedule,
     })
 }

@@ -194,7 +194,10 @@ impl Context {
         config: &UNetConfig,
     ) -> Result<(Trained, Trained)> {
         let p = &self.profile;
-        let first = Phase::first(p, p.lite_trainable);
+        let mut first = Phase::first(p, p.lite_trainable);
+        // Every weight learning from the start keeps the ImageNet batch-norm statistics, as
+        // the second phase does: batches of 4 are too few to estimate them.
+        first.freeze_batch_norm = matches!(p.lite_trainable, Trainable::All);
         let frozen = self.train(model, config, &first, None)?;
         if p.lite_unfrozen_steps == 0 {
             return Ok((frozen.clone(), frozen));

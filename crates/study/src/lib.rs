@@ -24,6 +24,7 @@ use energymap_pipeline::{Stage, StageState};
 use energymap_synthetic::{DatasetConfig, SplitSummary};
 pub use experiments::scene_samples::write_scene_samples;
 pub use models::Model;
+pub use profile::EncoderSchedule;
 use results::{Outcome, Results};
 use serde_json::json;
 
@@ -43,6 +44,9 @@ pub struct Options {
     /// The networks' head, instead of the profile's (late fusion's follows it but for
     /// `fusion_ablation::late_head`).
     pub head: Option<energymap_model::Head>,
+    /// How the pretrained-encoder networks pretrain, instead of the profile's (encoder frozen
+    /// first).
+    pub encoder_schedule: EncoderSchedule,
 }
 
 /// An experiment of the study, the trained networks it reads (`models/<name>`) and how it
@@ -287,6 +291,9 @@ fn open_context(
     if let Some(head) = args.head {
         net_profile.net.head = head;
         net_profile.lite_net.head = head;
+    }
+    if args.encoder_schedule == EncoderSchedule::Unfrozen {
+        net_profile.lite_trainable = energymap_model::Trainable::All;
     }
     let device = energymap_model::device(&args.device)?;
     let real_dir = std::env::var_os("ENERGYMAP_DUBAI_DIR")

@@ -146,6 +146,53 @@ impl Profile {
     }
 }
 
+/// How the networks on the ImageNet-pretrained encoder pretrain. Both run the profile's two
+/// phases with the same steps and step sizes; they differ in what learns in the first.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub enum EncoderSchedule {
+    /// The encoder and its batch norm frozen while the decoder learns, then every weight at
+    /// a tenth of the step size (the study's schedule).
+    #[default]
+    FrozenFirst,
+    /// Every weight learning from the first step (batch norm keeping its ImageNet
+    /// statistics), as a PyTorch user fine-tuning a segmentation model would start.
+    Unfrozen,
+}
+
+impl std::str::FromStr for EncoderSchedule {
+    type Err = String;
+    fn from_str(s: &str) -> std::result::Result<Self, Self::Err> {
+        match s {
+            "frozen-first" => Ok(Self::FrozenFirst),
+            "unfrozen" => Ok(Self::Unfrozen),
+            other => Err(format!(
+                "unknown encoder schedule {other:?}: frozen-first or unfrozen"
+            )),
+        }
+    }
+}
+
+impl Profile {
+    /// What learns in the first pretraining phase of the pretrained-encoder networks, for
+    /// tables and logs.
+    pub(crate) fn lite_first_phase(&self) -> &'static str {
+        match self.lite_trainable {
+            Trainable::All => "every weight learning",
+            Trainable::Decoder => "encoder frozen",
+            Trainable::Head => "the head alone",
+        }
+    }
+
+    /// Both phases of that pretraining, for tables and logs.
+    pub(crate) fn lite_schedule(&self) -> &'static str {
+        match self.lite_trainable {
+            Trainable::All => "all learning, then at a tenth of the step size",
+            Trainable::Decoder => "frozen, then all learning",
+            Trainable::Head => "head alone, then all learning",
+        }
+    }
+}
+
 /// The study's network on the pretrained encoder: early fusion (the measurement channel a
 /// zero-initialised fourth input of the pretrained stem), the pooled head, decoder width 16.
 pub(crate) fn lite_net() -> UNetConfig {
@@ -173,3 +220,16 @@ pub(crate) fn default_untraversable_weight() -> f32 {
 
 /// The step-size schedule of the trainings (part of their stage inputs).
 pub(crate) const TRAIN_DECAY: LrDecay = LrDecay::Cosine { floor: 0.05 };
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn encoder_schedules_parse_and_an_unknown_one_names_the_choices() {
+        assert_eq!("unfrozen".parse(), Ok(EncoderSchedule::Unfrozen));
+        assert_eq!("frozen-first".parse(), Ok(EncoderSchedule::FrozenFirst));
+        let e = "thawed".parse::<EncoderSchedule>().unwrap_err();
+        assert!(e.contains("frozen-first or unfrozen"), "{e}");
+    }
+}

@@ -33,6 +33,7 @@ pub(crate) fn write_report(out: &Path, s: &Summary) -> Result<()> {
     let mut r = Report {
         out,
         s: &s.results,
+        profile: p,
         md,
     };
     synthetic_and_training(&mut r);
@@ -49,6 +50,8 @@ pub(crate) fn write_report(out: &Path, s: &Summary) -> Result<()> {
 struct Report<'a> {
     out: &'a Path,
     s: &'a Results,
+    /// The profile the networks were trained with.
+    profile: &'a crate::profile::Profile,
     md: String,
 }
 
@@ -392,8 +395,8 @@ fn pretrained_encoder(r: &mut Report) {
         "The same examples, seed and first {} steps on the U-Net's own encoder and on \
          EfficientNet-Lite0 with its ImageNet weights (early fusion: the measurement channel is \
          a fourth input of the pretrained stem, zero at the start). The pretrained encoder \
-         trains in two phases: the encoder frozen with its batch norm, then every weight at a \
-         tenth of the step size (batch norm still frozen).\n\n\
+         trains in two phases: {}, then every weight at a tenth of the step size (batch norm \
+         keeping its ImageNet statistics throughout).\n\n\
          | | scratch encoder | EfficientNet-Lite0 |\n|---|---|---|\n\
          | synthetic validation | {} | {} (first phase alone {}) |\n\
          | training (s) | {} | {} (first phase {}) |\n\
@@ -407,6 +410,7 @@ fn pretrained_encoder(r: &mut Report) {
              | real held-out tiles after the first phase alone: error / wrong traversability | | {} / {} |\n\
              | path regret, median of all pairs / of the real site | {} / {} | {} / {} |",
         map.map_or(0, |m| m.train_steps),
+        r.profile.lite_first_phase(),
         pct(map.map(|m| m.val_mare)),
         pct(map.and_then(|m| m.lite_val_mare)),
         pct(map.and_then(|m| m.lite_frozen_val_mare)),

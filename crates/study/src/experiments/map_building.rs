@@ -20,13 +20,14 @@ pub fn map_building(cx: &mut Context) -> Result<Outcome> {
     let mut method_col = Vec::new();
     let mut rows: Vec<MapMetrics> = Vec::new();
     let mut images = Vec::new();
+    let first_phase = format!(
+        "unet-early-efficientnet-lite0, first phase ({})",
+        cx.profile.lite_first_phase()
+    );
     for (method, net) in [
         ("unet-early", &t.net),
         ("unet-early-efficientnet-lite0", &lite.net),
-        (
-            "unet-early-efficientnet-lite0, first phase (encoder frozen)",
-            &frozen.net,
-        ),
+        (first_phase.as_str(), &frozen.net),
     ] {
         for split in ["cornfield-train", "cornfield-val"] {
             let ex = cx.examples(split)?;
@@ -46,15 +47,10 @@ pub fn map_building(cx: &mut Context) -> Result<Outcome> {
         "mare" => rows.iter().map(|m| m.mare).collect::<Vec<_>>(),
     )?;
     energymap_formats::table::write_csv(&cx.out.join("tables/map_building.csv"), &mut df)?;
+    let lite_curve = format!("early, EfficientNet-Lite0 ({})", cx.profile.lite_schedule());
     write_learning_curve(
         &cx.out,
-        &[
-            ("early", &t.records),
-            (
-                "early, EfficientNet-Lite0 (frozen, then all learning)",
-                &lite.records,
-            ),
-        ],
+        &[("early", &t.records), (lite_curve.as_str(), &lite.records)],
     )?;
 
     let (samples, examples) = cx.samples_and_examples("cornfield-val")?;
@@ -69,7 +65,7 @@ pub fn map_building(cx: &mut Context) -> Result<Outcome> {
     )?;
     let (val, lite_val, frozen_val) = (rows[1], rows[3], rows[5]);
     println!(
-        "[map_building] validation error {:.2} % (MAE {:.2} J/m) after {:.0} s, {} steps; on the pretrained encoder {:.2} % after {:.0} s, {} steps ({:.2} % after its first, frozen phase, {:.0} s)",
+        "[map_building] validation error {:.2} % (MAE {:.2} J/m) after {:.0} s, {} steps; on the pretrained encoder {:.2} % after {:.0} s, {} steps ({:.2} % after its first phase, {}, {:.0} s)",
         100.0 * val.mare,
         val.mae_j_per_m,
         t.seconds,
@@ -78,6 +74,7 @@ pub fn map_building(cx: &mut Context) -> Result<Outcome> {
         lite.seconds,
         lite.steps,
         100.0 * frozen_val.mare,
+        cx.profile.lite_first_phase(),
         frozen.seconds,
     );
     Ok(Outcome::MapBuilding(MapBuilding {

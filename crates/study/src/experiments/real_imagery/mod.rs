@@ -5,7 +5,7 @@ use std::time::Instant;
 
 use anyhow::Result;
 use energymap_grid::Grid;
-use energymap_model::{Adapted, Backbone, EnergyNet};
+use energymap_model::{Adapted, Backbone, EnergyNet, Trainable};
 
 use crate::context::*;
 use crate::results::{RealEncoder, RealImagery};
@@ -161,8 +161,10 @@ struct LiteMaps {
     adapted: EnergyNet,
     direct: Vec<Grid<f32>>,
     direct_seconds: f64,
-    /// The network after its first pretraining phase alone (encoder frozen), applied directly.
+    /// The network after its first pretraining phase alone, applied directly.
     frozen_direct: Vec<Grid<f32>>,
+    /// That network's row in the table, named for what learned in the phase.
+    first_phase_method: &'static str,
     tuned: Vec<Grid<f32>>,
     /// Fine-tuning steps taken.
     steps: u64,
@@ -191,6 +193,17 @@ impl LiteMaps {
         let direct_seconds = started.elapsed().as_secs_f64();
         let frozen = cx.lite_frozen()?;
         let frozen_direct = cx.predict(&frozen.net, test, f32::NAN)?;
+        let first_phase_method = match cx.profile.lite_trainable {
+            Trainable::All => {
+                "pretrained encoder, first phase alone (every weight learning), applied directly"
+            }
+            Trainable::Decoder => {
+                "pretrained encoder, first phase alone (encoder frozen), applied directly"
+            }
+            Trainable::Head => {
+                "pretrained encoder, first phase alone (the head alone), applied directly"
+            }
+        };
         let tuned = cx.predict(&lite_adapted.net, test, f32::NAN)?;
         let lr = &lite_adapted.report;
         Ok(Self {
@@ -201,6 +214,7 @@ impl LiteMaps {
             direct,
             direct_seconds,
             frozen_direct,
+            first_phase_method,
             tuned,
         })
     }
@@ -312,7 +326,7 @@ fn real_rows<'a>(
             lite.tuned_seconds,
         ),
         ScoredMaps::new(
-            "pretrained encoder, first phase alone (encoder frozen), applied directly",
+            lite.first_phase_method,
             "all",
             lite.frozen_direct.iter().collect(),
             all_crops,
