@@ -1,6 +1,8 @@
 //! The network with its configuration: batching examples into tensors and prediction in
 //! J/m. Its checkpoints are [`crate::checkpoint`]'s.
 
+use std::path::Path;
+
 use burn::module::Module;
 use burn::tensor::activation::sigmoid;
 use burn::tensor::{Device, Tensor, TensorData};
@@ -48,13 +50,27 @@ impl EnergyNet {
     /// draws from that device meanwhile. A pretrained encoder's weights come from
     /// [`energymap_weights::default_dir`], fetched there on first use.
     pub fn new(config: &UNetConfig, device: &Device, seed: u64) -> Result<Self> {
+        Self::with_weights_in(config, device, seed, &energymap_weights::default_dir())
+    }
+
+    /// [`Self::new`] with the pretrained encoder's weights kept in `weights` (fetched and
+    /// converted there on first use).
+    pub fn with_weights_in(
+        config: &UNetConfig,
+        device: &Device,
+        seed: u64,
+        weights: &Path,
+    ) -> Result<Self> {
         config.validate()?;
+        // Converting draws from the device's generator otherwise than reading does, so the
+        // file is made ready before the seed and read after it, as on every later run.
+        let backbone = (config.encoder == Backbone::EfficientNetLite0)
+            .then(|| crate::pretrained::ensure_lite0(weights, Network::Allowed, device))
+            .transpose()?;
         device.seed(seed);
         let mut net = UNet::new(config, device);
-        if config.encoder == Backbone::EfficientNetLite0 {
-            let dir = energymap_weights::default_dir();
-            let (backbone, _) = crate::pretrained::lite0(&dir, Network::Allowed, device)?;
-            net = net.with_backbone(backbone);
+        if let Some(path) = backbone {
+            net = net.with_backbone(crate::pretrained::read_lite0(&path, device)?);
         }
         Ok(Self {
             config: config.clone(),

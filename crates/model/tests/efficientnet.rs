@@ -186,3 +186,42 @@ fn scene(size: usize) -> (image::RgbImage, energymap_data::Measurements) {
     .unwrap();
     (sample.scene.rgb, sample.measurements)
 }
+
+/// A first run converts the checkpoint and a later one reads the burnpack: both must build the
+/// same network from the same seed, since the U-Net's new layers are initialised from the
+/// device's generator after the encoder is loaded. They did not, and a first `reproduce`
+/// trained other networks than every later one (quick profile: 4.09 % against 4.89 % synthetic
+/// validation error on the pretrained encoder).
+#[test]
+fn a_first_run_that_converts_the_weights_builds_the_network_a_later_run_does() {
+    let device = Device::flex();
+    if lite0(&device).is_none() {
+        return;
+    }
+    let cached = energymap_weights::default_dir();
+    let wheel = energymap_weights::EFFICIENTNET_LITE0.wheel;
+    let fresh = tempfile::tempdir().unwrap();
+    std::fs::copy(cached.join(wheel), fresh.path().join(wheel)).unwrap();
+    let config = lite_config(Fusion::Early, Head::Pooled);
+    let (rgb, measurements) = scene(32);
+    let example = Example::new(&rgb, &measurements).unwrap();
+    let output = |weights: &Path| {
+        let net = EnergyNet::with_weights_in(&config, &device, 7, weights).unwrap();
+        net.forward(&[&example], &device)
+            .unwrap()
+            .into_data()
+            .to_vec::<f32>()
+            .unwrap()
+    };
+    let converting = output(fresh.path());
+    assert!(
+        pretrained::lite0_path(fresh.path()).is_file(),
+        "the first run converts"
+    );
+    assert_eq!(converting, output(fresh.path()), "converting, then reading");
+    assert_eq!(
+        converting,
+        output(&cached),
+        "converting, then the user's folder"
+    );
+}
