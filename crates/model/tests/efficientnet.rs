@@ -210,7 +210,7 @@ fn a_first_run_that_converts_the_weights_builds_the_network_a_later_run_does() {
         net.forward(&[&example], &device)
             .unwrap()
             .into_data()
-            .to_vec::<f32>()
+            .try_to_vec::<f32>()
             .unwrap()
     };
     let converting = output(fresh.path());
