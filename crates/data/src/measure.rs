@@ -109,20 +109,44 @@ impl Measurements {
     /// Builds measurements from per-pixel sums of `e * length` and of `length` (a log
     /// integrated over the pixels it crossed).
     pub fn from_sums(energy_length: &Grid<f64>, length: &Grid<f64>) -> Self {
-        let points = energy_length
-            .iter_xy()
-            .zip(length.as_slice())
-            .filter(|&(_, &l)| l > 0.0)
-            .map(|((x, y, &el), &l)| Measurement {
+        Self::from_pixel_sums(
+            energy_length.width(),
+            energy_length.height(),
+            energy_length
+                .iter_xy()
+                .zip(length.as_slice())
+                .map(|((x, y, &el), &l)| ((x, y), (el, l))),
+        )
+    }
+
+    /// The same from sums of only the pixels a log crossed, `((x, y), (e * length, length))`
+    /// in row-major order inside the image: a drive over a large orthophoto then needs memory
+    /// for the pixels it crossed, not for the image.
+    pub fn from_pixel_sums(
+        width: usize,
+        height: usize,
+        sums: impl IntoIterator<Item = ((usize, usize), (f64, f64))>,
+    ) -> Self {
+        let points: Vec<Measurement> = sums
+            .into_iter()
+            .filter(|&(_, (_, l))| l > 0.0)
+            .map(|((x, y), (el, l))| Measurement {
                 x,
                 y,
                 e: (el / l) as f32,
                 length_px: l as f32,
             })
             .collect();
+        debug_assert!(
+            points
+                .windows(2)
+                .all(|w| (w[0].y, w[0].x) < (w[1].y, w[1].x)),
+            "sums in row-major order, one per pixel"
+        );
+        debug_assert!(points.iter().all(|p| p.x < width && p.y < height));
         Self {
-            width: energy_length.width(),
-            height: energy_length.height(),
+            width,
+            height,
             points,
         }
     }

@@ -1,6 +1,7 @@
 //! Robot telemetry logs (CSV or Parquet, read with polars) turned into energy measurements:
 //! integrate motor power V*I over time, divide by the distance driven, segment by segment.
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use polars::prelude::*;
@@ -10,7 +11,6 @@ use crate::error::{Error, Result};
 use crate::table::{f64_column, read_table};
 use energymap_data::LogSample;
 use energymap_data::measure::Measurements;
-use energymap_grid::Grid;
 
 /// Column names of a log.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
@@ -327,8 +327,8 @@ impl Telemetry {
 
 /// A log measured sample by sample as it streams past (from a recording too long to hold,
 /// say): the same checks and the same arithmetic as [`Telemetry`], in the same order, so the
-/// same samples give the same measurements to the last bit. Memory: two planes of the image,
-/// whatever the log's length.
+/// same samples give the same measurements to the last bit. Memory: an entry per pixel driven
+/// over (never more than the image), however long the log.
 pub struct StreamedDrive {
     source: PathBuf,
     gsd_m: f64,
@@ -514,8 +514,12 @@ fn check_gsd(gsd_m: f64) -> Result<()> {
 /// Length-weighted sums of J/m per pixel, segment by segment.
 struct Raster {
     source: PathBuf,
-    el: Grid<f64>,
-    len: Grid<f64>,
+    width: usize,
+    height: usize,
+    /// `e * length` and `length` summed per pixel crossed, keyed by (row, column) so that
+    /// they come out row-major: memory follows the drive, not the orthophoto (two dense
+    /// planes of a 20,000 px image would take 6.4 GB).
+    sums: BTreeMap<(usize, usize), (f64, f64)>,
     outside_px: f64,
     /// A robot cannot cross more than the whole image between two log samples: a longer jump
     /// means wrong units or gsd, and would take unbounded work to rasterise.
@@ -526,8 +530,9 @@ impl Raster {
     fn new(source: &Path, width: usize, height: usize) -> Self {
         Self {
             source: source.to_path_buf(),
-            el: Grid::filled(width, height, 0.0f64),
-            len: Grid::filled(width, height, 0.0f64),
+            width,
+            height,
+            sums: BTreeMap::new(),
             outside_px: 0.0,
             max_jump: 2.0 * (width + height) as f64 + 16.0,
         }
@@ -538,7 +543,7 @@ impl Raster {
         let (dx, dy) = (s.to_px.0 - s.from_px.0, s.to_px.1 - s.from_px.1);
         let d = dx.hypot(dy);
         if d > self.max_jump {
-            let (w, h) = (self.el.width(), self.el.height());
+            let (w, h) = (self.width, self.height);
             return Err(bad_row(
                 &self.source,
                 s.row,
@@ -554,10 +559,14 @@ impl Raster {
         for k in 0..n {
             let t = (k as f64 + 0.5) / n as f64;
             let (x, y) = (s.from_px.0 + t * dx, s.from_px.1 + t * dy);
-            let (ix, iy) = (x.floor() as i64, y.floor() as i64);
-            if self.el.contains(ix, iy) {
-                *self.el.get_mut(ix as usize, iy as usize) += e * step;
-                *self.len.get_mut(ix as usize, iy as usize) += step;
+            let (ix, iy) = (x.floor(), y.floor());
+            if ix >= 0.0 && iy >= 0.0 && ix < self.width as f64 && iy < self.height as f64 {
+                let (el, len) = self
+                    .sums
+                    .entry((iy as usize, ix as usize))
+                    .or_insert((0.0, 0.0));
+                *el += e * step;
+                *len += step;
             } else {
                 self.outside_px += step;
             }
@@ -567,7 +576,11 @@ impl Raster {
 
     /// The measurements, and `report` completed with what only the raster knows.
     fn finish(self, report: IngestReport, gsd_m: f64) -> (Measurements, IngestReport) {
-        let m = Measurements::from_sums(&self.el, &self.len);
+        let m = Measurements::from_pixel_sums(
+            self.width,
+            self.height,
+            self.sums.into_iter().map(|((y, x), sums)| ((x, y), sums)),
+        );
         let report = IngestReport {
             outside_m: self.outside_px * gsd_m,
             measured_pixels: m.len(),
@@ -657,6 +670,7 @@ pub fn write_log_csv(path: &Path, samples: &[LogSample], gsd_m: f64) -> Result<(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use energymap_grid::Grid;
 
     fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
         let p = dir.join(name);
@@ -785,6 +799,32 @@ mod tests {
             e.to_string().contains("row 1") && e.to_string().contains("units"),
             "{e}"
         );
+    }
+
+    #[test]
+    fn a_short_drive_over_a_huge_orthophoto_needs_memory_for_its_pixels_only() {
+        // Two dense planes of 200,000 x 200,000 px would take 640 GB.
+        let dir = tempfile::tempdir().unwrap();
+        let p = write(
+            dir.path(),
+            "far.csv",
+            "time,x,y,voltage,current\n0,10000,15000,10,2\n1,10000.5,15000,10,2\n2,10001,15000,10,2\n",
+        );
+        let cfg = TelemetryConfig::default();
+        let (m, report) = Telemetry::read(&p, &cfg)
+            .unwrap()
+            .to_measurements(200_000, 200_000)
+            .unwrap();
+        assert_eq!((m.width(), m.height()), (200_000, 200_000));
+        assert_eq!(report.measured_pixels, m.len());
+        // 1 m at 0.1 m/px crosses 10 pixels of one row, each at 20 W over 0.5 m/s.
+        let x0 = (10_000.0 / cfg.gsd_m) as usize;
+        let y0 = (15_000.0 / cfg.gsd_m) as usize;
+        assert_eq!(m.len(), 10, "{:?}", m.points());
+        for (k, q) in m.points().iter().enumerate() {
+            assert_eq!((q.x, q.y), (x0 + k, y0));
+            assert!((q.e - 40.0).abs() < 1e-3, "{q:?}");
+        }
     }
 
     #[test]
