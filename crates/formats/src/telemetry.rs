@@ -517,8 +517,8 @@ struct Raster {
     width: usize,
     height: usize,
     /// `e * length` and `length` summed per pixel crossed, keyed by (row, column) so that
-    /// they come out row-major: memory follows the drive, not the orthophoto (two dense
-    /// planes of a 20,000 px image would take 6.4 GB).
+    /// they come out row-major: memory and the final scan follow the drive, not the
+    /// orthophoto (two dense planes of a 20,000 px image are 6.4 GB to allocate and read).
     sums: BTreeMap<(usize, usize), (f64, f64)>,
     outside_px: f64,
     /// A robot cannot cross more than the whole image between two log samples: a longer jump
@@ -803,7 +803,7 @@ mod tests {
 
     #[test]
     fn a_short_drive_over_a_huge_orthophoto_needs_memory_for_its_pixels_only() {
-        // Two dense planes of 200,000 x 200,000 px would take 640 GB.
+        // Two dense planes of 200,000 x 200,000 px would be a 640 GB allocation.
         let dir = tempfile::tempdir().unwrap();
         let p = write(
             dir.path(),
