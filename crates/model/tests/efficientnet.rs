@@ -7,6 +7,7 @@
 //! machine with neither the files nor the network skips, saying so).
 
 use std::path::Path;
+use std::sync::{Mutex, MutexGuard};
 
 use burn::tensor::{Device, Tensor, TensorData};
 use energymap_model::efficientnet::{EfficientNetLite0, IMAGENET_MEAN, IMAGENET_STD};
@@ -28,6 +29,16 @@ struct Case {
     logits: Vec<f64>,
 }
 
+/// One test at a time on the device: burn's generator is the device's, shared by the tests'
+/// threads, and a test that compares two networks built from one seed needs nothing else to
+/// seed it or draw from it meanwhile.
+fn serial() -> MutexGuard<'static, ()> {
+    static DEVICE: Mutex<()> = Mutex::new(());
+    DEVICE
+        .lock()
+        .unwrap_or_else(|poisoned| poisoned.into_inner())
+}
+
 /// EfficientNet-Lite0 from the converted checkpoint, or `None` (skip) off CI without network.
 fn lite0(device: &Device) -> Option<EfficientNetLite0> {
     let dir = energymap_weights::default_dir();
@@ -45,6 +56,7 @@ fn lite0(device: &Device) -> Option<EfficientNetLite0> {
 
 #[test]
 fn imagenet_logits_match_pytorch_on_the_same_checkpoint() {
+    let _serial = serial();
     let device = Device::flex();
     let Some(net) = lite0(&device) else { return };
     let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data");
@@ -90,6 +102,7 @@ fn imagenet_logits_match_pytorch_on_the_same_checkpoint() {
 /// measurement channel, so at step 0 the encoder responds to RGB exactly as on ImageNet.
 #[test]
 fn the_measurement_channel_enters_the_pretrained_stem_with_zero_weights() {
+    let _serial = serial();
     let device = Device::flex();
     let Some(reference) = lite0(&device) else {
         return;
@@ -130,6 +143,7 @@ fn the_measurement_channel_enters_the_pretrained_stem_with_zero_weights() {
 /// fused, and a checkpoint that reads back as the same network with no flag.
 #[test]
 fn a_late_fusion_pretrained_network_round_trips_through_a_checkpoint() {
+    let _serial = serial();
     let device = Device::flex();
     if lite0(&device).is_none() {
         return;
@@ -194,6 +208,7 @@ fn scene(size: usize) -> (image::RgbImage, energymap_data::Measurements) {
 /// validation error on the pretrained encoder).
 #[test]
 fn a_first_run_that_converts_the_weights_builds_the_network_a_later_run_does() {
+    let _serial = serial();
     let device = Device::flex();
     if lite0(&device).is_none() {
         return;
