@@ -12,30 +12,19 @@ use energymap_weights::{EFFICIENTNET_LITE0, Network, ensure_files, read_state_di
 use crate::efficientnet::EfficientNetLite0;
 use crate::error::{ModelError, Result};
 
-/// The converted EfficientNet-Lite0 (ImageNet classifier included) in `dir`, converted from
-/// the pinned checkpoint first when it is not there whole ([`ensure_lite0`]). Returns the
-/// network and the burnpack's path.
+/// The converted EfficientNet-Lite0 (ImageNet classifier included) in `dir`: read when it is
+/// there and whole, else converted from the pinned checkpoint (fetched first when `network`
+/// allows). Returns the network and the burnpack's path.
 pub fn lite0(
     dir: &Path,
     network: Network,
     device: &Device,
 ) -> Result<(EfficientNetLite0, PathBuf)> {
-    let path = ensure_lite0(dir, network, device)?;
-    Ok((read_lite0(&path, device)?, path))
-}
-
-/// The converted network's file in `dir`: kept when it reads back whole, else converted from
-/// the pinned checkpoint (fetched first when `network` allows).
-///
-/// Converting and reading draw differently from the device's random generator (burn
-/// initialises the parameters a load then overwrites), and a new U-Net's layers are
-/// initialised from that generator. So [`EnergyNet::new`](crate::EnergyNet::new) makes the
-/// file ready before it seeds the device and reads it after, the same on a first run as on
-/// every later one.
-pub fn ensure_lite0(dir: &Path, network: Network, device: &Device) -> Result<PathBuf> {
     let path = lite0_path(dir);
-    if path.is_file() && read_lite0(&path, device).is_ok() {
-        return Ok(path);
+    if path.is_file()
+        && let Ok(net) = read_lite0(&path, device)
+    {
+        return Ok((net, path));
     }
     let files = ensure_files(&EFFICIENTNET_LITE0, dir, network)?;
     let state = read_state_dict(&files.checkpoint)?;
@@ -48,7 +37,18 @@ pub fn ensure_lite0(dir: &Path, network: Network, device: &Device) -> Result<Pat
         .get_bytes()
         .map_err(|e| ModelError::Pretrained(format!("converting to {}: {e}", path.display())))?;
     energymap_formats::io::write_bytes(&path, &bytes)?;
-    Ok(path)
+    Ok((net, path))
+}
+
+/// The converted network's file in `dir`, made ready as [`lite0`] does.
+///
+/// Converting and reading draw differently from the device's random generator (burn
+/// initialises the parameters a load then overwrites), and a new U-Net's layers are
+/// initialised from that generator. So [`EnergyNet::new`](crate::EnergyNet::new) makes the
+/// file ready before it seeds the device and reads it after, the same on a first run as on
+/// every later one.
+pub(crate) fn ensure_lite0(dir: &Path, network: Network, device: &Device) -> Result<PathBuf> {
+    Ok(lite0(dir, network, device)?.1)
 }
 
 /// Where [`lite0`] keeps the converted network in `dir`.
@@ -58,7 +58,7 @@ pub fn lite0_path(dir: &Path) -> PathBuf {
 
 /// The converted network in the burnpack at `path`, refused unless it holds every tensor of
 /// EfficientNet-Lite0 and nothing else.
-pub fn read_lite0(path: &Path, device: &Device) -> Result<EfficientNetLite0> {
+pub(crate) fn read_lite0(path: &Path, device: &Device) -> Result<EfficientNetLite0> {
     let mut net = EfficientNetLite0::new(3, true, device);
     let mut store = BurnpackStore::from_file(path)
         .auto_extension(false)
